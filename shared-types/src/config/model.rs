@@ -1,0 +1,200 @@
+//! Parameters of the generative model (the inference core). Every number the method tunes
+//! is a field here, with the default of the reference design; a robot profile overrides
+//! them in its `[model]` table.
+
+use serde::{Deserialize, Serialize};
+
+use super::ConfigError;
+
+/// Learning rates of one row of the transition-learning table (forward or reverse).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RateRow {
+    /// The robot reached the target.
+    pub possible: f64,
+    /// Control reported the move blocked (negative).
+    pub impossible: f64,
+    /// The lidar shows the way free.
+    pub predicted_possible: f64,
+    /// The lidar shows the way blocked (negative).
+    pub predicted_impossible: f64,
+}
+
+/// The transition learning-rate table (the paper's Table 1).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LearningRates {
+    pub forward: RateRow,
+    pub reverse: RateRow,
+}
+
+impl Default for LearningRates {
+    fn default() -> Self {
+        Self {
+            forward: RateRow {
+                possible: 7.0,
+                impossible: -7.0,
+                predicted_possible: 5.0,
+                predicted_impossible: -5.0,
+            },
+            reverse: RateRow {
+                possible: 5.0,
+                impossible: -5.0,
+                predicted_possible: 3.0,
+                predicted_impossible: -3.0,
+            },
+        }
+    }
+}
+
+/// What the agent does once its goal is reached.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum OnGoalReached {
+    /// Stay where it is (STAY) until the goal is cleared or changed.
+    #[default]
+    Stay,
+    /// Clear the goal and go back to exploring.
+    Explore,
+}
+
+/// Parameters of the generative model, with the defaults of SPEC §11.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ModelParams {
+    /// Headings (actions besides STAY); even, at least 4.
+    pub n_headings: u32,
+    /// Merge radius of a state, metres.
+    pub influence_radius: f64,
+    /// Margin against walls, metres.
+    pub robot_radius: f64,
+    /// How many states ahead the lidar may create or update.
+    pub node_lookahead: u32,
+    /// Imagined states created around a state in one step.
+    pub max_new_per_step: u32,
+    /// Transition learning rates.
+    pub learning_rates: LearningRates,
+    /// Observation learning rate.
+    pub eta_a: f64,
+    /// Total prior concentration of a state's observation column.
+    pub alpha0: f64,
+    /// Floor of every transition count.
+    pub b_min: f64,
+    /// Prior count of a fresh edge towards its neighbour.
+    pub prior_neighbour: f64,
+    /// Prior count of a fresh edge's self-loop (blocked).
+    pub prior_self: f64,
+    /// State confidence for pose correction and relocalisation.
+    pub conf_threshold: f64,
+    /// Observation surprise threshold, nats.
+    pub surprise_threshold: f64,
+    /// Consistent confident steps before a lost agent resumes.
+    pub relocalise_steps: u32,
+    /// Tree depth of the planner.
+    pub lookahead: u32,
+    /// MCTS simulations per decision.
+    pub num_simulations: u32,
+    /// UCB exploration constant (on normalised values).
+    pub c_ucb: f64,
+    /// Discount of the path value.
+    pub gamma: f64,
+    /// Weight of the goal preference.
+    pub utility_weight: f64,
+    /// Probability the preference assigns to the preferred observation.
+    pub goal_preference: f64,
+    /// Penalty for a planned step into a state already on the path (nats).
+    pub revisit_penalty: f64,
+    /// Temperature of the collision probability of growth, metres.
+    pub collision_tau: f64,
+    /// Information gain of adding a state in unmapped space, nats.
+    pub expansion_gain: f64,
+    /// Low percentile of a sector's ranges used as its free distance.
+    pub sector_percentile: f64,
+    /// What happens once a goal is reached.
+    pub on_goal_reached: OnGoalReached,
+}
+
+impl Default for ModelParams {
+    fn default() -> Self {
+        Self {
+            n_headings: 12,
+            influence_radius: 0.5,
+            robot_radius: 0.15,
+            node_lookahead: 8,
+            max_new_per_step: 6,
+            learning_rates: LearningRates::default(),
+            eta_a: 5.0,
+            alpha0: 0.1,
+            b_min: 0.05,
+            prior_neighbour: 1.0,
+            prior_self: 1.0,
+            conf_threshold: 0.8,
+            surprise_threshold: 3.0,
+            relocalise_steps: 2,
+            lookahead: 14,
+            num_simulations: 200,
+            c_ucb: 5.0,
+            gamma: 0.95,
+            utility_weight: 2.0,
+            goal_preference: 0.9,
+            revisit_penalty: 0.5,
+            collision_tau: 0.1,
+            expansion_gain: std::f64::consts::LN_2,
+            sector_percentile: 0.1,
+            on_goal_reached: OnGoalReached::Stay,
+        }
+    }
+}
+
+impl ModelParams {
+    /// Distance between neighbouring states: `influence_radius + robot_radius`.
+    pub fn spacing(&self) -> f64 {
+        self.influence_radius + self.robot_radius
+    }
+
+    /// Checks every field; the error names the field (as `model.<field>`) and the value.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        use super::check;
+        let n = self.n_headings;
+        if !(4..=64).contains(&n) || n % 2 != 0 {
+            return Err(ConfigError::invalid(
+                "model.n_headings",
+                n,
+                "must be even and between 4 and 64",
+            ));
+        }
+        check::positive("model.influence_radius", self.influence_radius)?;
+        check::non_negative("model.robot_radius", self.robot_radius)?;
+        check::range_u32("model.node_lookahead", self.node_lookahead, 1, 64)?;
+        check::range_u32("model.max_new_per_step", self.max_new_per_step, 0, 64)?;
+        for (row, r) in [
+            ("forward", &self.learning_rates.forward),
+            ("reverse", &self.learning_rates.reverse),
+        ] {
+            let f = |name: &str| format!("model.learning_rates.{row}.{name}");
+            check::non_negative_owned(f("possible"), r.possible)?;
+            check::non_positive_owned(f("impossible"), r.impossible)?;
+            check::non_negative_owned(f("predicted_possible"), r.predicted_possible)?;
+            check::non_positive_owned(f("predicted_impossible"), r.predicted_impossible)?;
+        }
+        check::positive("model.eta_a", self.eta_a)?;
+        check::positive("model.alpha0", self.alpha0)?;
+        check::positive("model.b_min", self.b_min)?;
+        check::positive("model.prior_neighbour", self.prior_neighbour)?;
+        check::positive("model.prior_self", self.prior_self)?;
+        check::open_unit("model.conf_threshold", self.conf_threshold)?;
+        check::positive("model.surprise_threshold", self.surprise_threshold)?;
+        check::range_u32("model.relocalise_steps", self.relocalise_steps, 1, 100)?;
+        check::range_u32("model.lookahead", self.lookahead, 1, 64)?;
+        check::range_u32("model.num_simulations", self.num_simulations, 1, 1_000_000)?;
+        check::non_negative("model.c_ucb", self.c_ucb)?;
+        check::open_unit("model.gamma", self.gamma)?;
+        check::non_negative("model.utility_weight", self.utility_weight)?;
+        check::open_unit("model.goal_preference", self.goal_preference)?;
+        check::non_negative("model.revisit_penalty", self.revisit_penalty)?;
+        check::positive("model.collision_tau", self.collision_tau)?;
+        check::positive("model.expansion_gain", self.expansion_gain)?;
+        check::open_unit("model.sector_percentile", self.sector_percentile)?;
+        Ok(())
+    }
+}
