@@ -1,0 +1,146 @@
+//! Growing the map with imagined states (SPEC §4), and the lidar's predicted transition
+//! evidence (SPEC §5, "predicted possible / impossible").
+
+use nalgebra::Vector2;
+
+use crate::model::{Model, StateId, StateStatus, StepInput};
+use crate::transition_model::{VERDICT_BLOCKED, VERDICT_FREE};
+
+/// The expected free energy of adding a state at a candidate place (the paper's
+/// `G(A_p)`): information gained by mapping unmapped space, against the expected
+/// collision of getting there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ExpansionEfe {
+    /// `P(c)`: probability that the way to the candidate is obstructed.
+    pub p_collision: f64,
+    /// Information gain of the new state (0 when a state already covers the place).
+    pub info_gain: f64,
+    /// `G = −info_gain − ln(1 − P(c))`... as a free energy: `−info_gain + collision`.
+    pub g: f64,
+}
+
+impl ExpansionEfe {
+    /// `P(A_p) = σ(−G)`: expand when above one half.
+    pub fn p_expand(&self) -> f64 {
+        1.0 / (1.0 + self.g.exp())
+    }
+}
+
+impl Model {
+    /// EFE of expanding towards a candidate `dist` metres away, given the free distance
+    /// `free` measured in that heading, for a place that is `mapped` or not.
+    pub fn expansion_efe(&self, dist: f64, free: f64, mapped: bool) -> ExpansionEfe {
+        let p = &self.params;
+        let p_collision = 1.0 / (1.0 + (-(dist + p.robot_radius - free) / p.collision_tau).exp());
+        let info_gain = if mapped { 0.0 } else { p.expansion_gain };
+        let collision = -(1.0 - p_collision).max(1e-12).ln();
+        ExpansionEfe {
+            p_collision,
+            info_gain,
+            g: collision - info_gain,
+        }
+    }
+
+    /// Grows the map around state `s` from the step's free distances; returns the number
+    /// of states created.
+    pub(crate) fn grow(&mut self, s: StateId, input: &StepInput) -> u32 {
+        let spacing = self.params.spacing();
+        let r = self.params.influence_radius;
+        let lookahead = self.params.node_lookahead as usize;
+        let budget = self.params.max_new_per_step;
+        let origin = self.pose;
+        let mut created = 0;
+        for k in 0..self.headings.len() {
+            let free = input.free_distance[k].min(input.sensor_range);
+            let u = self.headings.unit(k);
+            let mut from = s;
+            for j in 1..=lookahead {
+                let dist = j as f64 * spacing;
+                if dist > input.sensor_range {
+                    break;
+                }
+                let c: Vector2<f64> = origin + u * dist;
+                let existing = self.nearest_state(c, r).map(|e| e.0).filter(|&e| e != from);
+                // Seen free at this distance? (P(c) < 1/2 for a mapped place, which is
+                // the lidar's verdict whatever the map holds.)
+                let seen = self.expansion_efe(dist, free, true);
+                if seen.p_collision >= 0.5 {
+                    // Blocked: predicted-impossible evidence towards the neighbour in
+                    // this heading, if there is one.
+                    let target = existing.or_else(|| self.neighbour_in(from, k));
+                    if let Some(t) = target {
+                        self.predicted_blocked(from, k, t);
+                    }
+                    break;
+                }
+                let to = match existing {
+                    Some(e) => e,
+                    None => {
+                        let efe = self.expansion_efe(dist, free, false);
+                        if created >= budget || efe.p_expand() <= 0.5 {
+                            break;
+                        }
+                        created += 1;
+                        self.add_state([c.x, c.y], StateStatus::Imagined)
+                    }
+                };
+                self.predicted_free(from, k, to);
+                from = to;
+            }
+        }
+        created
+    }
+
+    /// The most probable stored successor of `s` in heading `k` other than itself.
+    fn neighbour_in(&self, s: StateId, k: usize) -> Option<StateId> {
+        let mut best: Option<(StateId, f64)> = None;
+        self.trans[k].for_each_successor(s, |to, p| {
+            if to != s && best.is_none_or(|b| p > b.1) {
+                best = Some((to, p));
+            }
+        });
+        best.map(|b| b.0)
+    }
+
+    fn predicted_free(&mut self, from: StateId, k: usize, to: StateId) {
+        let n = self.headings.len();
+        let rk = (k + n / 2) % n;
+        let lr = self.params.learning_rates;
+        let (pn, ps, b_min) = (self.params.prior_neighbour, self.params.prior_self, self.params.b_min);
+        let fresh = self.trans[k].prob(from, to) == 0.0;
+        let t = &mut self.trans[k];
+        t.link(from, to, pn, ps);
+        if fresh || t.verdict[from as usize] != VERDICT_FREE {
+            t.add(from, to, lr.forward.predicted_possible, b_min);
+            t.verdict[from as usize] = VERDICT_FREE;
+        }
+        let fresh = self.trans[rk].prob(to, from) == 0.0;
+        let t = &mut self.trans[rk];
+        t.link(to, from, pn, ps);
+        if fresh || t.verdict[to as usize] != VERDICT_FREE {
+            t.add(to, from, lr.reverse.predicted_possible, b_min);
+            t.verdict[to as usize] = VERDICT_FREE;
+        }
+    }
+
+    fn predicted_blocked(&mut self, from: StateId, k: usize, to: StateId) {
+        let n = self.headings.len();
+        let rk = (k + n / 2) % n;
+        let lr = self.params.learning_rates;
+        let (pn, ps, b_min) = (self.params.prior_neighbour, self.params.prior_self, self.params.b_min);
+        let t = &mut self.trans[k];
+        if t.verdict[from as usize] != VERDICT_BLOCKED {
+            t.link(from, to, pn, ps);
+            t.add(from, to, lr.forward.predicted_impossible, b_min);
+            t.add(from, from, -lr.forward.predicted_impossible, b_min);
+            t.verdict[from as usize] = VERDICT_BLOCKED;
+        }
+        let t = &mut self.trans[rk];
+        if t.verdict[to as usize] != VERDICT_BLOCKED {
+            t.link(to, from, pn, ps);
+            t.add(to, from, lr.reverse.predicted_impossible, b_min);
+            t.add(to, to, -lr.reverse.predicted_impossible, b_min);
+            t.verdict[to as usize] = VERDICT_BLOCKED;
+        }
+    }
+}

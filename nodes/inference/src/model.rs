@@ -1,0 +1,767 @@
+//! The generative model and its one-step update (SPEC §3, §6).
+
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+use shared_types::config::{ModelParams, OnGoalReached};
+
+use crate::action::{Action, Headings};
+use crate::belief::Belief;
+use crate::error::{GoalError, NewModelError, StepError};
+use crate::observation_model::ObservationModel;
+use crate::spatial::SpatialIndex;
+use crate::transition_model::ActionCounts;
+
+/// Index of a state. States are only ever added; an index is stable.
+pub type StateId = u32;
+
+/// Observation ids above this are refused (they would size the model's tables).
+pub const MAX_OBSERVATION_ID: u32 = 1 << 24;
+
+/// Prior weight given to every state near the predicted pose, so a robot that ended up
+/// somewhere the transition model did not predict is still found by its pose.
+const SPATIAL_PRIOR_FLOOR: f64 = 1e-3;
+/// Posterior entries below this are dropped (SPEC §3.3).
+const POSTERIOR_EPS: f64 = 1e-9;
+/// Share of the uniform prior over visited states kept while relocalising, so a wrong
+/// hypothesis can be abandoned.
+const RELOCALISE_MIXING: f64 = 0.01;
+/// Belief mass below which a state is not worth a learning update.
+const LEARN_EPS: f64 = 1e-3;
+
+/// Outcome of the motion that executed the previous decision.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum MotionOutcome {
+    /// No motion was attempted (first step, or the decision was STAY).
+    None,
+    /// The robot reached the target.
+    Reached,
+    /// The robot was physically stopped or timed out before the target.
+    Blocked,
+}
+
+/// The agent's mode, as published in its belief.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Mode {
+    Explore,
+    Goal,
+    Lost,
+}
+
+/// Whether a state has been reached by the robot, or only predicted from the lidar.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum StateStatus {
+    Visited,
+    Imagined,
+}
+
+/// A goal: a preferred observation, a preferred pose with a radius (Gaussian), or both.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Goal {
+    pub observation: Option<u32>,
+    /// `(x, y, radius)` in the odometry frame, metres.
+    pub pose: Option<[f64; 3]>,
+}
+
+impl Goal {
+    pub fn observation(o: u32) -> Self {
+        Self {
+            observation: Some(o),
+            pose: None,
+        }
+    }
+    pub fn pose(x: f64, y: f64, radius: f64) -> Self {
+        Self {
+            observation: None,
+            pose: Some([x, y, radius]),
+        }
+    }
+}
+
+/// One step's input.
+#[derive(Debug, Clone, Copy)]
+pub struct StepInput<'a> {
+    /// Visual id from perception.
+    pub observation: u32,
+    /// Free distance per heading (metres, `n_headings` values, odometry frame).
+    pub free_distance: &'a [f64],
+    /// Range up to which the free distances are meaningful (the lidar's range_max).
+    pub sensor_range: f64,
+    /// Odometry displacement since the previous step (metres, odometry frame).
+    pub odometry_delta: [f64; 2],
+    /// Outcome of the previous decision's motion.
+    pub motion: MotionOutcome,
+}
+
+/// What the agent decided.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Decision {
+    pub action: Action,
+    /// The state the action leads to with the highest probability.
+    pub target_state: StateId,
+    /// Its pose (odometry frame).
+    pub target_pose: [f64; 2],
+    /// Gaussian sigma of the target, metres.
+    pub tolerance: f64,
+    pub mode: Mode,
+    pub goal_reached: bool,
+    /// Most likely current state and its probability.
+    pub state: StateId,
+    pub confidence: f64,
+    /// Believed pose after this step.
+    pub pose: [f64; 2],
+    /// Observation surprise of this step, nats.
+    pub surprise: f64,
+    /// States created in this step.
+    pub new_states: u32,
+}
+
+/// Relocalisation bookkeeping while lost.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub(crate) struct LostState {
+    pub steps: u32,
+    pub consistent: u32,
+    pub last_argmax: Option<StateId>,
+}
+
+/// Counters of what the model did, for monitoring and tests.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct ModelStats {
+    pub steps: u64,
+    pub rejected_inputs: u64,
+    pub times_lost: u64,
+    pub relocalisations: u64,
+    pub goals_reached: u64,
+}
+
+/// The generative model: states, observation and transition counts, beliefs, goal.
+#[derive(Debug, Clone)]
+pub struct Model {
+    pub(crate) params: ModelParams,
+    pub(crate) seed: u64,
+    pub(crate) headings: Headings,
+    pub(crate) poses: Vec<Vector2<f64>>,
+    pub(crate) visited: Vec<bool>,
+    pub(crate) visited_ids: Vec<StateId>,
+    pub(crate) index: SpatialIndex,
+    pub(crate) obs: ObservationModel,
+    pub(crate) trans: Vec<ActionCounts>,
+    pub(crate) belief: Belief,
+    pub(crate) pose: Vector2<f64>,
+    pub(crate) last_action: Option<Action>,
+    pub(crate) lost: Option<LostState>,
+    pub(crate) contradicted_streak: u32,
+    pub(crate) goal: Option<Goal>,
+    pub(crate) goal_reached: bool,
+    pub(crate) stats: ModelStats,
+}
+
+impl Model {
+    /// A model with no states. `seed` makes planning deterministic.
+    pub fn new(params: ModelParams, seed: u64) -> Result<Self, NewModelError> {
+        params.validate()?;
+        let n = params.n_headings as usize;
+        Ok(Self {
+            headings: Headings::new(n),
+            index: SpatialIndex::new(params.influence_radius),
+            obs: ObservationModel::new(params.alpha0),
+            trans: (0..n).map(|_| ActionCounts::new()).collect(),
+            params,
+            seed,
+            poses: Vec::new(),
+            visited: Vec::new(),
+            visited_ids: Vec::new(),
+            belief: Belief::default(),
+            pose: Vector2::zeros(),
+            last_action: None,
+            lost: None,
+            contradicted_streak: 0,
+            goal: None,
+            goal_reached: false,
+            stats: ModelStats::default(),
+        })
+    }
+
+    // ----- accessors -------------------------------------------------------------------
+
+    pub fn params(&self) -> &ModelParams {
+        &self.params
+    }
+    pub fn n_states(&self) -> usize {
+        self.poses.len()
+    }
+    pub fn n_visited(&self) -> usize {
+        self.visited_ids.len()
+    }
+    /// Number of known observation ids.
+    pub fn n_observations(&self) -> u32 {
+        self.obs.n_obs()
+    }
+    pub fn belief(&self) -> &Belief {
+        &self.belief
+    }
+    /// Believed pose (odometry frame).
+    pub fn pose(&self) -> [f64; 2] {
+        [self.pose.x, self.pose.y]
+    }
+    pub fn state_pose(&self, s: StateId) -> [f64; 2] {
+        let p = self.poses[s as usize];
+        [p.x, p.y]
+    }
+    pub fn state_status(&self, s: StateId) -> StateStatus {
+        if self.visited[s as usize] {
+            StateStatus::Visited
+        } else {
+            StateStatus::Imagined
+        }
+    }
+    /// The observation most often seen at `s` (None for a state never visited).
+    pub fn state_observation(&self, s: StateId) -> Option<u32> {
+        self.obs.dominant(s)
+    }
+    /// `P(o | s)`.
+    pub fn observation_likelihood(&self, o: u32, s: StateId) -> f64 {
+        self.obs.likelihood(o, s)
+    }
+    /// `P(s' | s, a)`.
+    pub fn transition_prob(&self, s: StateId, a: Action, to: StateId) -> f64 {
+        match a {
+            Action::Stay => f64::from(u8::from(s == to)),
+            Action::Heading(k) => self.trans[k as usize].prob(s, to),
+        }
+    }
+    /// Calls `f(heading, to, P(to | s, heading))` for every stored successor of `s`.
+    pub fn for_each_edge(&self, s: StateId, mut f: impl FnMut(usize, StateId, f64)) {
+        for (k, t) in self.trans.iter().enumerate() {
+            t.for_each_successor(s, |to, p| f(k, to, p));
+        }
+    }
+    pub fn mode(&self) -> Mode {
+        if self.lost.is_some() {
+            Mode::Lost
+        } else if self.goal.is_some() {
+            Mode::Goal
+        } else {
+            Mode::Explore
+        }
+    }
+    pub fn is_lost(&self) -> bool {
+        self.lost.is_some()
+    }
+    pub fn goal(&self) -> Option<Goal> {
+        self.goal
+    }
+    pub fn stats(&self) -> ModelStats {
+        self.stats
+    }
+    /// Heap memory held by the model, bytes (states, counts, index).
+    pub fn heap_bytes(&self) -> usize {
+        self.poses.capacity() * 16
+            + self.visited.capacity()
+            + self.visited_ids.capacity() * 4
+            + self.index.heap_bytes()
+            + self.obs.heap_bytes()
+            + self.trans.iter().map(|t| t.heap_bytes()).sum::<usize>()
+            + self.belief.len() * 16
+    }
+
+    // ----- goals -----------------------------------------------------------------------
+
+    /// Sets the goal and switches to goal mode.
+    pub fn set_goal(&mut self, goal: Goal) -> Result<(), GoalError> {
+        if goal.observation.is_none() && goal.pose.is_none() {
+            return Err(GoalError::Empty);
+        }
+        if let Some(o) = goal.observation
+            && o > MAX_OBSERVATION_ID
+        {
+            return Err(GoalError::ObservationOutOfRange(o));
+        }
+        if let Some([x, y, r]) = goal.pose {
+            for (field, v) in [("pose.x", x), ("pose.y", y), ("pose.radius", r)] {
+                if !v.is_finite() || (field == "pose.radius" && v <= 0.0) {
+                    return Err(GoalError::InvalidPose {
+                        field,
+                        value: v.to_string(),
+                    });
+                }
+            }
+        }
+        if let Some(o) = goal.observation {
+            self.obs.ensure_obs(o);
+        }
+        self.goal = Some(goal);
+        self.goal_reached = false;
+        Ok(())
+    }
+
+    /// Clears the goal and goes back to exploring.
+    pub fn clear_goal(&mut self) {
+        self.goal = None;
+        self.goal_reached = false;
+    }
+
+    // ----- building maps directly (benchmarks, tests, tools) ----------------------------
+
+    /// Adds a state at `pose`; returns its id.
+    pub fn add_state(&mut self, pose: [f64; 2], status: StateStatus) -> StateId {
+        let id = self.poses.len() as StateId;
+        let p = Vector2::new(pose[0], pose[1]);
+        self.poses.push(p);
+        self.visited.push(false);
+        self.index.insert(id, p);
+        self.obs.push_state();
+        for t in &mut self.trans {
+            t.push_column();
+        }
+        if status == StateStatus::Visited {
+            self.mark_visited(id);
+        }
+        id
+    }
+
+    /// Makes `to` a successor of `s` in `heading` with the prior counts, plus `extra`
+    /// counts on the edge.
+    pub fn link(&mut self, s: StateId, heading: usize, to: StateId, extra: f64) {
+        let (pn, ps, b_min) = (
+            self.params.prior_neighbour,
+            self.params.prior_self,
+            self.params.b_min,
+        );
+        let t = &mut self.trans[heading];
+        t.link(s, to, pn, ps);
+        if extra != 0.0 {
+            t.add(s, to, extra, b_min);
+        }
+    }
+
+    /// Adds `count` to `a[o, s]`.
+    pub fn observe(&mut self, s: StateId, o: u32, count: f64) {
+        self.obs.learn(o, s, count);
+    }
+
+    /// Puts the belief on `s` and the pose at its pose (a known start).
+    pub fn place_at(&mut self, s: StateId) {
+        self.belief = Belief::point(s);
+        self.pose = self.poses[s as usize];
+        self.lost = None;
+    }
+
+    pub(crate) fn mark_visited(&mut self, s: StateId) {
+        if !self.visited[s as usize] {
+            self.visited[s as usize] = true;
+            self.visited_ids.push(s);
+        }
+    }
+
+    pub(crate) fn sigma_p(&self) -> f64 {
+        self.params.influence_radius / 2.0
+    }
+
+    pub(crate) fn nearest_state(&self, p: Vector2<f64>, r: f64) -> Option<(StateId, f64)> {
+        self.index.nearest(p, r, |id| self.poses[id as usize])
+    }
+
+    // ----- the step --------------------------------------------------------------------
+
+    fn validate_input(&self, input: &StepInput) -> Result<(), StepError> {
+        let bad = |field, value: String, reason| StepError::InvalidInput {
+            field,
+            value,
+            reason,
+        };
+        if input.observation > MAX_OBSERVATION_ID {
+            return Err(bad(
+                "observation",
+                input.observation.to_string(),
+                "observation id out of range",
+            ));
+        }
+        if input.free_distance.len() != self.params.n_headings as usize {
+            return Err(bad(
+                "free_distance",
+                format!("{} values", input.free_distance.len()),
+                "must hold one value per heading",
+            ));
+        }
+        if let Some(d) = input.free_distance.iter().find(|d| d.is_nan() || **d < 0.0) {
+            return Err(bad(
+                "free_distance",
+                d.to_string(),
+                "must be >= 0 and not NaN (use +inf for no return)",
+            ));
+        }
+        if !(input.sensor_range.is_finite() && input.sensor_range > 0.0) {
+            return Err(bad(
+                "sensor_range",
+                input.sensor_range.to_string(),
+                "must be finite and > 0",
+            ));
+        }
+        for v in input.odometry_delta {
+            if !v.is_finite() || v.abs() > 1e4 {
+                return Err(bad(
+                    "odometry_delta",
+                    format!("{:?}", input.odometry_delta),
+                    "must be finite and below 10 km",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// One step: infer state and pose, learn, grow, plan. A bad input is rejected with
+    /// an error naming the field, and the model is left untouched.
+    pub fn update(&mut self, input: &StepInput) -> Result<Decision, StepError> {
+        if let Err(e) = self.validate_input(input) {
+            self.stats.rejected_inputs += 1;
+            return Err(e);
+        }
+        self.stats.steps += 1;
+        let o = input.observation;
+        self.obs.ensure_obs(o);
+        let delta = Vector2::new(input.odometry_delta[0], input.odometry_delta[1]);
+
+        if self.poses.is_empty() {
+            // The first step: the robot is at the origin of its own frame.
+            let s = self.add_state([delta.x, delta.y], StateStatus::Visited);
+            self.pose = delta;
+            self.belief = Belief::point(s);
+            self.obs.learn(o, s, self.params.eta_a);
+            let created = self.grow(s, input);
+            return Ok(self.decide(o, 0.0, created));
+        }
+
+        let predicted = self.pose + delta;
+        let prev = std::mem::take(&mut self.belief);
+        let action = self.last_action;
+        let heading = action.and_then(Action::heading);
+        let moved = heading.is_some() && input.motion != MotionOutcome::Blocked;
+
+        // 2. prior, 3. joint posterior.
+        let prior = if self.lost.is_some() {
+            self.relocalisation_prior(&prev, if moved { heading } else { None })
+        } else {
+            self.tracking_prior(&prev, if moved { heading } else { None }, predicted)
+        };
+        let use_pose = self.lost.is_none();
+        let (mut post, l_obs) = self.posterior(&prior, o, predicted, use_pose);
+        let surprise = -l_obs.max(1e-300).ln();
+
+        // 6. surprise and kidnapping.
+        let mut relocalised = false;
+        if self.lost.is_none() {
+            let excess = surprise - (self.obs.n_obs() as f64).ln();
+            let contradicted = excess > self.params.surprise_threshold;
+            let far = contradicted && self.far_explanation(o, predicted, surprise);
+            let lost_now = contradicted && (far || self.contradicted_streak >= 1);
+            self.contradicted_streak = if contradicted {
+                self.contradicted_streak + 1
+            } else {
+                0
+            };
+            if lost_now {
+                self.stats.times_lost += 1;
+                self.contradicted_streak = 0;
+                self.lost = Some(LostState {
+                    steps: 0,
+                    consistent: 0,
+                    last_argmax: None,
+                });
+                let global = self.relocalisation_prior(&Belief::default(), None);
+                post = self.posterior(&global, o, predicted, false).0;
+            }
+        }
+        if let Some(mut lost) = self.lost {
+            lost.steps += 1;
+            let (am, conf) = post.argmax().unwrap_or((0, 0.0));
+            let consistent = match (lost.last_argmax, heading) {
+                (Some(p), _) if p == am => true,
+                (Some(p), Some(k)) => self.trans[k].prob(p, am) >= 0.1,
+                (Some(_), None) => false,
+                (None, _) => true,
+            };
+            lost.consistent = match (conf >= self.params.conf_threshold, consistent) {
+                (true, true) => lost.consistent + 1,
+                (true, false) => 1,
+                _ => 0,
+            };
+            lost.last_argmax = Some(am);
+            if lost.consistent >= self.params.relocalise_steps {
+                self.lost = None;
+                self.pose = self.poses[am as usize];
+                self.stats.relocalisations += 1;
+                relocalised = true;
+            } else {
+                self.lost = Some(lost);
+                self.pose = predicted;
+            }
+            if self.lost.is_some() || relocalised {
+                self.belief = post;
+                return Ok(self.decide(o, surprise, 0));
+            }
+        }
+
+        // A place no state covers: the robot is somewhere new (e.g. stopped between
+        // states). Add a visited state where it is.
+        let mut created = 0;
+        let (am, conf) = post.argmax().unwrap_or((0, 0.0));
+        let r = self.params.influence_radius;
+        if (self.poses[am as usize] - predicted).norm() > r && self.nearest_state(predicted, r).is_none()
+        {
+            let s = self.add_state([predicted.x, predicted.y], StateStatus::Visited);
+            post = Belief::point(s);
+            created += 1;
+            self.pose = predicted;
+        } else if conf >= self.params.conf_threshold {
+            // 4. pose correction.
+            let mu = self.poses[am as usize];
+            self.pose = predicted * (1.0 - conf) + mu * conf;
+        } else {
+            self.pose = predicted;
+        }
+
+        // 5. learning.
+        self.learn_observation(o, &post);
+        if let Some(k) = heading {
+            self.learn_transition(&prev, &post, k, input.motion);
+        }
+        let (am, _) = post.argmax().unwrap_or((0, 0.0));
+        self.mark_visited(am);
+        self.belief = post;
+
+        // 6. growth, 7. plan.
+        created += self.grow(am, input);
+        Ok(self.decide(o, surprise, created))
+    }
+
+    /// Prior while tracking: the transition prediction (or the previous belief when the
+    /// robot did not move), plus a small floor on the states near the predicted pose.
+    fn tracking_prior(&self, prev: &Belief, heading: Option<usize>, predicted: Vector2<f64>) -> Belief {
+        let mut w = match heading {
+            Some(k) => self.predict_sparse(prev.entries(), k),
+            None => prev.entries().to_vec(),
+        };
+        let r = 2.0 * self.params.influence_radius;
+        self.index.for_each_near(predicted, r, |s| {
+            if (self.poses[s as usize] - predicted).norm() <= r {
+                w.push((s, SPATIAL_PRIOR_FLOOR));
+            }
+        });
+        Belief::from_weights(w)
+    }
+
+    /// Prior while lost: uniform over the visited states at first, then the transition
+    /// prediction of the relocalisation belief mixed with a little of that uniform prior.
+    fn relocalisation_prior(&self, prev: &Belief, heading: Option<usize>) -> Belief {
+        let n_vis = self.visited_ids.len().max(1) as f64;
+        if prev.is_empty() {
+            return Belief::from_weights(self.visited_ids.iter().map(|&s| (s, 1.0 / n_vis)).collect());
+        }
+        let mut w = match heading {
+            Some(k) if prev.len() * 8 > self.n_states() => {
+                let mut x = vec![0.0; self.n_states()];
+                prev.entries().iter().for_each(|&(s, p)| x[s as usize] = p);
+                crate::transition_model::dense_predict(&self.trans[k], &x)
+                    .into_iter()
+                    .enumerate()
+                    .filter(|e| e.1 > 0.0)
+                    .map(|(s, p)| (s as u32, p * (1.0 - RELOCALISE_MIXING)))
+                    .collect()
+            }
+            Some(k) => self
+                .predict_sparse(prev.entries(), k)
+                .into_iter()
+                .map(|(s, p)| (s, p * (1.0 - RELOCALISE_MIXING)))
+                .collect(),
+            None => prev
+                .entries()
+                .iter()
+                .map(|&(s, p)| (s, p * (1.0 - RELOCALISE_MIXING)))
+                .collect::<Vec<_>>(),
+        };
+        w.extend(self.visited_ids.iter().map(|&s| (s, RELOCALISE_MIXING / n_vis)));
+        Belief::from_weights(w)
+    }
+
+    /// `Σ_s P(· | s, heading) q(s)` as unmerged weights.
+    pub(crate) fn predict_sparse(&self, q: &[(u32, f64)], k: usize) -> Vec<(u32, f64)> {
+        let mut out = Vec::with_capacity(q.len() * 3);
+        let t = &self.trans[k];
+        for &(s, p) in q {
+            t.for_each_successor(s, |to, pt| out.push((to, p * pt)));
+        }
+        out
+    }
+
+    /// Joint posterior `Q(s) ∝ P(o|s) P(p̂|s) prior(s)` and the predictive probability of
+    /// the observation `Σ_s P(o|s) prior(s)`.
+    fn posterior(&self, prior: &Belief, o: u32, predicted: Vector2<f64>, use_pose: bool) -> (Belief, f64) {
+        let inv2s2 = 1.0 / (2.0 * self.sigma_p().powi(2));
+        let mut l_obs = 0.0;
+        let mut w = Vec::with_capacity(prior.len());
+        for &(s, pr) in prior.entries() {
+            let lo = self.obs.likelihood(o, s);
+            l_obs += lo * pr;
+            let lp = if use_pose {
+                (-(self.poses[s as usize] - predicted).norm_squared() * inv2s2).exp()
+            } else {
+                1.0
+            };
+            w.push((s, lo * lp * pr));
+        }
+        let mut post = Belief::from_sorted_unchecked(w);
+        post.normalise();
+        if post.is_empty() {
+            // Everything underflowed: fall back on the observation alone.
+            post = Belief::from_weights(
+                prior
+                    .entries()
+                    .iter()
+                    .map(|&(s, pr)| (s, self.obs.likelihood(o, s) * pr.max(1e-300)))
+                    .collect(),
+            );
+        }
+        post.prune(POSTERIOR_EPS);
+        (post, l_obs)
+    }
+
+    /// Is the observation explained much better by a visited state far from the
+    /// predicted pose than by the prediction?
+    fn far_explanation(&self, o: u32, predicted: Vector2<f64>, surprise: f64) -> bool {
+        let d_far = 2.0 * self.params.influence_radius;
+        self.obs.states_with(o).iter().any(|&s| {
+            (self.poses[s as usize] - predicted).norm() > d_far
+                && self.obs.likelihood(o, s).ln() + surprise > self.params.surprise_threshold
+        })
+    }
+
+    fn learn_observation(&mut self, o: u32, post: &Belief) {
+        let eta = self.params.eta_a;
+        for &(s, q) in post.entries() {
+            if q >= LEARN_EPS {
+                self.obs.learn(o, s, eta * q);
+            }
+        }
+    }
+
+    /// Transition learning for the executed move (SPEC §5, possible / impossible).
+    fn learn_transition(&mut self, prev: &Belief, post: &Belief, k: usize, outcome: MotionOutcome) {
+        let n = self.params.n_headings as usize;
+        let rk = (k + n / 2) % n;
+        let lr = self.params.learning_rates;
+        let b_min = self.params.b_min;
+        let (pn, ps) = (self.params.prior_neighbour, self.params.prior_self);
+        match outcome {
+            MotionOutcome::Reached => {
+                for &(s, qs) in prev.entries() {
+                    if qs < LEARN_EPS {
+                        continue;
+                    }
+                    for &(to, qt) in post.entries() {
+                        if to == s || qt < LEARN_EPS {
+                            continue;
+                        }
+                        let known = self.trans[k].prob(s, to) > 0.0;
+                        let in_heading = self.headings.of(self.poses[to as usize] - self.poses[s as usize]) == Some(k);
+                        if !known && !(in_heading && qt >= 0.5) {
+                            continue;
+                        }
+                        let w = qs * qt;
+                        self.trans[k].link(s, to, pn, ps);
+                        self.trans[k].add(s, to, lr.forward.possible * w, b_min);
+                        self.trans[rk].link(to, s, pn, ps);
+                        self.trans[rk].add(to, s, lr.reverse.possible * w, b_min);
+                    }
+                }
+            }
+            MotionOutcome::Blocked => {
+                for &(s, qs) in prev.entries() {
+                    if qs < LEARN_EPS {
+                        continue;
+                    }
+                    let mut targets: Vec<(u32, f64)> = Vec::new();
+                    self.trans[k].for_each_successor(s, |to, p| {
+                        if to != s {
+                            targets.push((to, p));
+                        }
+                    });
+                    let z: f64 = targets.iter().map(|t| t.1).sum();
+                    if z <= 0.0 {
+                        continue;
+                    }
+                    for (to, p) in targets {
+                        let w = qs * p / z;
+                        self.trans[k].add(s, to, lr.forward.impossible * w, b_min);
+                        self.trans[k].add(s, s, -lr.forward.impossible * w, b_min);
+                        self.trans[rk].link(to, s, pn, ps);
+                        self.trans[rk].add(to, s, lr.reverse.impossible * w, b_min);
+                        self.trans[rk].add(to, to, -lr.reverse.impossible * w, b_min);
+                    }
+                }
+            }
+            MotionOutcome::None => {}
+        }
+    }
+
+    /// Checks the goal, plans, and builds the decision.
+    fn decide(&mut self, o: u32, surprise: f64, created: u32) -> Decision {
+        let (state, confidence) = self.belief.argmax().unwrap_or((0, 0.0));
+        let mut reached = false;
+        if let Some(goal) = self.goal
+            && self.lost.is_none()
+        {
+            let obs_ok = goal.observation.is_none_or(|g| g == o);
+            let pose_ok = goal.pose.is_none_or(|[x, y, r]| {
+                (self.pose - Vector2::new(x, y)).norm() <= r
+            });
+            if obs_ok && pose_ok {
+                reached = true;
+                if !self.goal_reached {
+                    self.stats.goals_reached += 1;
+                }
+                self.goal_reached = true;
+            }
+        }
+        let mode = self.mode();
+        let action = if reached && self.params.on_goal_reached == OnGoalReached::Stay {
+            Action::Stay
+        } else {
+            if reached {
+                self.clear_goal();
+            }
+            crate::planner::plan(self)
+        };
+        let target_state = self.target_of(action, state);
+        self.last_action = Some(action);
+        let tp = self.poses[target_state as usize];
+        Decision {
+            action,
+            target_state,
+            target_pose: [tp.x, tp.y],
+            tolerance: self.sigma_p(),
+            mode,
+            goal_reached: reached,
+            state,
+            confidence,
+            pose: [self.pose.x, self.pose.y],
+            surprise,
+            new_states: created,
+        }
+    }
+
+    /// The state an action leads to with the highest probability (not the state itself,
+    /// unless nothing else is possible).
+    fn target_of(&self, action: Action, state: StateId) -> StateId {
+        let Some(k) = action.heading() else {
+            return state;
+        };
+        let mut best: Option<(u32, f64)> = None;
+        let next = Belief::from_weights(self.predict_sparse(self.belief.entries(), k));
+        for &(to, p) in next.entries() {
+            if to != state && best.is_none_or(|b| p > b.1 || (p == b.1 && to < b.0)) {
+                best = Some((to, p));
+            }
+        }
+        best.map(|b| b.0).unwrap_or(state)
+    }
+}

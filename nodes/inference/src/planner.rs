@@ -1,0 +1,397 @@
+//! Planning by expected free energy (SPEC §7): Monte-Carlo tree search over actions.
+//!
+//! Each tree node holds a sparse belief. Arriving at belief `q' = B_a q` earns `−G`:
+//! state information gain + parameter information gain (novelty) − expected collision
+//! + utility (goal mode). The value of a path is the discounted sum of `−G` along it. A
+//! leaf is evaluated by a value estimate computed once per step on the part of the map
+//! within `lookahead` transitions: the discounted value of the best single place
+//! reachable from each state (`V(s) = max_{a,s'} P(s'|s,a) γ max(R(s'), V(s'))`), which
+//! counts each place's reward once, so back-and-forth loops earn nothing.
+//! Selection is UCB1 on values normalised over the tree; the decision is the root child
+//! visited most (ties by value). Steps into a state already on the path are allowed but
+//! earn no reward for it and pay `revisit_penalty`. Deterministic given the seed.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rustc_hash::FxHashMap;
+
+use crate::action::Action;
+use crate::model::{Model, StateId};
+
+/// Beliefs in the tree keep at most this many states.
+const TREE_SUPPORT: usize = 6;
+/// Predicted probabilities below this are dropped in the tree.
+const TREE_EPS: f64 = 1e-3;
+/// Bound on the states of the value-estimate region.
+const MAX_REGION: usize = 8192;
+/// `P(collision)` is clamped below 1 so a certain collision costs a finite amount.
+const MAX_P_COLLISION: f64 = 1.0 - 1e-3;
+
+const NONE: u32 = u32::MAX;
+
+struct Node {
+    belief: Vec<(u32, f64)>,
+    /// Most likely state of `belief`.
+    main: StateId,
+    depth: u32,
+    visits: u32,
+    value_sum: f64,
+    /// `−G` earned by arriving here (from the parent's belief).
+    reward: f64,
+    /// Children (action, node), created on the first visit; `NONE` node until then.
+    children: Vec<(Action, u32)>,
+    expanded: bool,
+    parent: u32,
+}
+
+/// Per-step planning context: rewards and value estimates on the local region.
+struct Context<'m> {
+    m: &'m Model,
+    epistemic_only: bool,
+    reward: FxHashMap<StateId, f64>,
+    value: FxHashMap<StateId, f64>,
+}
+
+/// Plans from the model's current belief and returns the chosen action.
+pub(crate) fn plan(m: &Model) -> Action {
+    let root_belief: Vec<(u32, f64)> = {
+        let mut b = m.belief.clone();
+        b.truncate_top(if m.lost.is_some() { 64 } else { TREE_SUPPORT });
+        b.entries().to_vec()
+    };
+    if root_belief.is_empty() {
+        return Action::Stay;
+    }
+    let mut ctx = Context {
+        m,
+        epistemic_only: m.lost.is_some(),
+        reward: FxHashMap::default(),
+        value: FxHashMap::default(),
+    };
+    ctx.build_values(&root_belief);
+    let mut rng = ChaCha8Rng::seed_from_u64(m.seed ^ m.stats.steps.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    let mut tree = Tree {
+        nodes: Vec::with_capacity(m.params.num_simulations as usize * 2 + 1),
+        min_q: f64::INFINITY,
+        max_q: f64::NEG_INFINITY,
+    };
+    let main = argmax(&root_belief);
+    tree.nodes.push(Node {
+        belief: root_belief,
+        main,
+        depth: 0,
+        visits: 0,
+        value_sum: 0.0,
+        reward: 0.0,
+        children: Vec::new(),
+        expanded: false,
+        parent: NONE,
+    });
+    let gamma = m.params.gamma;
+    let depth_limit = m.params.lookahead;
+    let c = m.params.c_ucb;
+    let mut path_states: Vec<StateId> = Vec::with_capacity(depth_limit as usize + 1);
+    for _ in 0..m.params.num_simulations {
+        // Selection.
+        let mut node = 0u32;
+        path_states.clear();
+        path_states.push(tree.nodes[0].main);
+        let leaf_value;
+        loop {
+            if tree.nodes[node as usize].depth >= depth_limit {
+                leaf_value = 0.0;
+                break;
+            }
+            if !tree.nodes[node as usize].expanded {
+                tree.expand(node, &ctx, &path_states, &mut rng);
+            }
+            let n = &tree.nodes[node as usize];
+            if n.children.is_empty() {
+                leaf_value = 0.0;
+                break;
+            }
+            // An unvisited child (the expansion ordered them best first), else UCB.
+            let next = n
+                .children
+                .iter()
+                .find(|ch| tree.nodes[ch.1 as usize].visits == 0)
+                .map(|ch| ch.1);
+            if let Some(child) = next {
+                node = child;
+                let ch = &tree.nodes[child as usize];
+                leaf_value = ctx.leaf_value(&ch.belief);
+                path_states.push(ch.main);
+                break;
+            }
+            let ln_n = (n.visits.max(1) as f64).ln();
+            let span = (tree.max_q - tree.min_q).max(1e-9);
+            let mut best = (NONE, f64::NEG_INFINITY);
+            for &(_, ch) in &n.children {
+                let cn = &tree.nodes[ch as usize];
+                let q = (cn.value_sum / cn.visits as f64 - tree.min_q) / span;
+                let u = q + c * (ln_n / cn.visits as f64).sqrt();
+                if u > best.1 {
+                    best = (ch, u);
+                }
+            }
+            node = best.0;
+            path_states.push(tree.nodes[node as usize].main);
+        }
+        // Backup of the discounted return.
+        let mut ret = leaf_value;
+        let mut cur = node;
+        while cur != 0 {
+            let n = &mut tree.nodes[cur as usize];
+            ret = n.reward + gamma * ret;
+            n.visits += 1;
+            n.value_sum += ret;
+            let q = n.value_sum / n.visits as f64;
+            tree.min_q = tree.min_q.min(q);
+            tree.max_q = tree.max_q.max(q);
+            cur = n.parent;
+        }
+        tree.nodes[0].visits += 1;
+    }
+    let root = &tree.nodes[0];
+    root.children
+        .iter()
+        .map(|&(a, ch)| {
+            let n = &tree.nodes[ch as usize];
+            let mean = if n.visits > 0 {
+                n.value_sum / n.visits as f64
+            } else {
+                f64::NEG_INFINITY
+            };
+            (a, n.visits, mean)
+        })
+        .max_by(|x, y| x.1.cmp(&y.1).then(x.2.total_cmp(&y.2)))
+        .map(|x| x.0)
+        .unwrap_or(Action::Stay)
+}
+
+struct Tree {
+    nodes: Vec<Node>,
+    min_q: f64,
+    max_q: f64,
+}
+
+impl Tree {
+    /// Creates the children of `node`: one per action that can lead somewhere (plus
+    /// STAY), each with its belief and reward, ordered by reward + estimated value.
+    fn expand(&mut self, node: u32, ctx: &Context, path: &[StateId], rng: &mut ChaCha8Rng) {
+        let m = ctx.m;
+        let n_h = m.params.n_headings as usize;
+        let gamma = m.params.gamma;
+        let (belief, depth) = {
+            let n = &self.nodes[node as usize];
+            (n.belief.clone(), n.depth)
+        };
+        let mut kids: Vec<(Action, Vec<(u32, f64)>, f64, f64)> = Vec::new();
+        for i in 0..=n_h {
+            let a = Action::from_index(i, n_h);
+            let next = match a {
+                Action::Stay => belief.clone(),
+                Action::Heading(k) => {
+                    let t = &m.trans[k as usize];
+                    if !belief.iter().any(|&(s, _)| t.has_exit(s)) {
+                        continue;
+                    }
+                    predict(m, &belief, k as usize)
+                }
+            };
+            let r = ctx.step_reward(&belief, a, &next, path);
+            let order = r + gamma * ctx.leaf_value(&next) + rng.random::<f64>() * 1e-9;
+            kids.push((a, next, r, order));
+        }
+        kids.sort_by(|x, y| y.3.total_cmp(&x.3));
+        let mut children = Vec::with_capacity(kids.len());
+        for (a, b, r, _) in kids {
+            let id = self.nodes.len() as u32;
+            let main = argmax(&b);
+            self.nodes.push(Node {
+                belief: b,
+                main,
+                depth: depth + 1,
+                visits: 0,
+                value_sum: 0.0,
+                reward: r,
+                children: Vec::new(),
+                expanded: false,
+                parent: node,
+            });
+            children.push((a, id));
+        }
+        let n = &mut self.nodes[node as usize];
+        n.children = children;
+        n.expanded = true;
+    }
+}
+
+/// `B_k q`, merged, pruned and truncated for the tree.
+fn predict(m: &Model, q: &[(u32, f64)], k: usize) -> Vec<(u32, f64)> {
+    let mut b = crate::belief::Belief::from_weights(m.predict_sparse(q, k));
+    b.prune(TREE_EPS);
+    b.truncate_top(TREE_SUPPORT);
+    b.entries().to_vec()
+}
+
+fn argmax(q: &[(u32, f64)]) -> StateId {
+    q.iter()
+        .copied()
+        .fold((0, f64::NEG_INFINITY), |b, e| if e.1 > b.1 { e } else { b })
+        .0
+}
+
+impl Context<'_> {
+    /// `R(s)`: the parameter information gain of a point belief at `s` plus its utility.
+    fn state_reward(&self, s: StateId) -> f64 {
+        if let Some(&r) = self.reward.get(&s) {
+            return r;
+        }
+        state_reward(self.m, s)
+    }
+
+    /// `−G` of taking `a` from belief `q` to arrive at `next`.
+    fn step_reward(&self, q: &[(u32, f64)], a: Action, next: &[(u32, f64)], path: &[StateId]) -> f64 {
+        let m = self.m;
+        let collision = match a {
+            Action::Stay => 0.0,
+            Action::Heading(k) => {
+                let t = &m.trans[k as usize];
+                q.iter()
+                    .map(|&(s, w)| -w * (1.0 - t.prob(s, s).min(MAX_P_COLLISION)).ln())
+                    .sum::<f64>()
+            }
+        };
+        let info_states = m.obs.information_gain(next);
+        if self.epistemic_only {
+            return info_states - collision;
+        }
+        let mut gain = 0.0;
+        for &(s, w) in next {
+            let on_path = path.contains(&s);
+            // Rewards are earned once per path; STAY keeps earning where it is (a goal).
+            if !on_path || a == Action::Stay {
+                gain += w * self.state_reward(s);
+            }
+        }
+        let revisit = if a != Action::Stay && path.contains(&argmax(next)) {
+            m.params.revisit_penalty
+        } else {
+            0.0
+        };
+        info_states + gain - collision - revisit
+    }
+
+    fn leaf_value(&self, q: &[(u32, f64)]) -> f64 {
+        q.iter()
+            .map(|&(s, w)| w * self.value.get(&s).copied().unwrap_or(0.0))
+            .sum()
+    }
+
+    /// The value estimate on the region within `lookahead` transitions of the belief.
+    fn build_values(&mut self, root: &[(u32, f64)]) {
+        if self.epistemic_only {
+            return;
+        }
+        let m = self.m;
+        let depth = m.params.lookahead as usize;
+        let gamma = m.params.gamma;
+        // BFS over successors.
+        let mut local: FxHashMap<StateId, u32> = FxHashMap::default();
+        let mut region: Vec<StateId> = Vec::new();
+        for &(s, _) in root {
+            if local.insert(s, region.len() as u32).is_none() {
+                region.push(s);
+            }
+        }
+        let mut frontier = 0;
+        for _ in 0..depth {
+            let end = region.len();
+            for i in frontier..end {
+                let s = region[i];
+                for t in &m.trans {
+                    let (rows, _) = t.column(s);
+                    for &to in rows {
+                        if region.len() < MAX_REGION && !local.contains_key(&to) {
+                            local.insert(to, region.len() as u32);
+                            region.push(to);
+                        }
+                    }
+                }
+            }
+            frontier = end;
+            if frontier == region.len() {
+                break;
+            }
+        }
+        // Local adjacency (successor, probability), and rewards.
+        let mut adj_ptr = Vec::with_capacity(region.len() + 1);
+        let mut adj: Vec<(u32, f64)> = Vec::new();
+        adj_ptr.push(0usize);
+        for &s in &region {
+            for t in &m.trans {
+                t.for_each_successor(s, |to, p| {
+                    if to != s
+                        && let Some(&l) = local.get(&to)
+                    {
+                        adj.push((l, p * gamma));
+                    }
+                });
+            }
+            adj_ptr.push(adj.len());
+        }
+        let rewards: Vec<f64> = region.iter().map(|&s| state_reward(m, s)).collect();
+        let mut v = vec![0.0f64; region.len()];
+        for _ in 0..depth {
+            let mut changed = false;
+            for i in (0..region.len()).rev() {
+                let mut best = v[i];
+                for &(l, pg) in &adj[adj_ptr[i]..adj_ptr[i + 1]] {
+                    let c = pg * rewards[l as usize].max(v[l as usize]);
+                    if c > best {
+                        best = c;
+                    }
+                }
+                if best > v[i] + 1e-12 {
+                    v[i] = best;
+                    changed = true;
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+        self.reward = region.iter().copied().zip(rewards).collect();
+        self.value = region.iter().copied().zip(v).collect();
+    }
+}
+
+/// `R(s)`: Dirichlet novelty of the state's observation column plus the goal utility.
+pub(crate) fn state_reward(m: &Model, s: StateId) -> f64 {
+    let p = &m.params;
+    let novelty = 1.0 / (2.0 * (m.obs.total(s) + p.alpha0));
+    novelty + utility(m, s)
+}
+
+/// Utility of being at `s` under the goal, relative to a state that predicts nothing.
+pub(crate) fn utility(m: &Model, s: StateId) -> f64 {
+    let Some(goal) = m.goal else {
+        return 0.0;
+    };
+    let p = &m.params;
+    let n = m.obs.n_obs() as f64;
+    let log_odds = (p.goal_preference / (1.0 - p.goal_preference)).ln();
+    let mut u = 0.0;
+    if let Some(g) = goal.observation {
+        // Σ_o P(o|s) ln C(o), with C(g) = goal_preference and the rest spread evenly,
+        // minus the same for a uniform P(o|s).
+        let slope = log_odds + (n - 1.0).max(1.0).ln();
+        u += (m.obs.likelihood(g, s) - 1.0 / n) * slope;
+    }
+    if let Some([x, y, r]) = goal.pose {
+        let d2 = (m.poses[s as usize] - nalgebra::Vector2::new(x, y)).norm_squared();
+        u += (log_odds + 2.0 - d2 / (2.0 * r * r)).max(0.0);
+    }
+    p.utility_weight * u
+}

@@ -1,0 +1,190 @@
+//! Snapshot and restore of the whole model, in a versioned, checksummed binary format:
+//!
+//! ```text
+//! magic  b"AIFNAVM\0"   8 bytes
+//! format version        u32 little-endian (currently 1)
+//! payload length        u64 little-endian
+//! CRC-32 of payload     u32 little-endian
+//! payload               postcard-encoded model state
+//! ```
+//!
+//! A snapshot of another version, a truncated or corrupt file, or one whose content is
+//! inconsistent is refused with a [`SnapshotError`]; nothing is partially restored.
+
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+use shared_types::config::ModelParams;
+
+use crate::action::{Action, Headings};
+use crate::belief::Belief;
+use crate::error::SnapshotError;
+use crate::model::{Goal, LostState, Model, ModelStats};
+use crate::observation_model::{ObsColumn, ObservationModel};
+use crate::spatial::SpatialIndex;
+use crate::transition_model::ActionCounts;
+
+const MAGIC: &[u8; 8] = b"AIFNAVM\0";
+/// The snapshot format this build writes and reads.
+pub const SNAPSHOT_VERSION: u32 = 1;
+const HEADER: usize = 8 + 4 + 8 + 4;
+
+#[derive(Serialize, Deserialize)]
+struct SnapshotV1 {
+    params: ModelParams,
+    seed: u64,
+    poses: Vec<[f64; 2]>,
+    visited: Vec<bool>,
+    obs_cols: Vec<ObsColumn>,
+    n_obs: u32,
+    trans: Vec<ActionCounts>,
+    belief: Belief,
+    pose: [f64; 2],
+    last_action: Option<Action>,
+    lost: Option<LostState>,
+    contradicted_streak: u32,
+    goal: Option<Goal>,
+    goal_reached: bool,
+    stats: ModelStats,
+}
+
+impl Model {
+    /// The whole model as bytes (see the module docs for the format).
+    pub fn snapshot(&self) -> Vec<u8> {
+        let snap = SnapshotV1 {
+            params: self.params.clone(),
+            seed: self.seed,
+            poses: self.poses.iter().map(|p| [p.x, p.y]).collect(),
+            visited: self.visited.clone(),
+            obs_cols: self.obs.cols.clone(),
+            n_obs: self.obs.n_obs(),
+            trans: self.trans.clone(),
+            belief: self.belief.clone(),
+            pose: [self.pose.x, self.pose.y],
+            last_action: self.last_action,
+            lost: self.lost,
+            contradicted_streak: self.contradicted_streak,
+            goal: self.goal,
+            goal_reached: self.goal_reached,
+            stats: self.stats,
+        };
+        let payload = postcard::to_stdvec(&snap).expect("model state always encodes");
+        let mut out = Vec::with_capacity(HEADER + payload.len());
+        out.extend_from_slice(MAGIC);
+        out.extend_from_slice(&SNAPSHOT_VERSION.to_le_bytes());
+        out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        out.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+        out.extend_from_slice(&payload);
+        out
+    }
+
+    /// Restores a model from [`Model::snapshot`] bytes.
+    pub fn restore(bytes: &[u8]) -> Result<Model, SnapshotError> {
+        if bytes.len() < 8 || &bytes[..8] != MAGIC {
+            return Err(SnapshotError::BadMagic);
+        }
+        if bytes.len() < HEADER {
+            return Err(SnapshotError::Truncated("header"));
+        }
+        let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
+        if version != SNAPSHOT_VERSION {
+            return Err(SnapshotError::UnsupportedVersion {
+                found: version,
+                supported: SNAPSHOT_VERSION,
+            });
+        }
+        let len = u64::from_le_bytes(bytes[12..20].try_into().unwrap());
+        let stored = u32::from_le_bytes(bytes[20..24].try_into().unwrap());
+        let payload = &bytes[HEADER..];
+        if (payload.len() as u64) < len {
+            return Err(SnapshotError::Truncated("payload"));
+        }
+        let payload = &payload[..len as usize];
+        let computed = crc32fast::hash(payload);
+        if computed != stored {
+            return Err(SnapshotError::Checksum { stored, computed });
+        }
+        let snap: SnapshotV1 =
+            postcard::from_bytes(payload).map_err(|e| SnapshotError::Decode(e.to_string()))?;
+        Self::from_snapshot(snap)
+    }
+
+    fn from_snapshot(s: SnapshotV1) -> Result<Model, SnapshotError> {
+        let bad = |m: String| Err(SnapshotError::Inconsistent(m));
+        s.params.validate()?;
+        let n = s.poses.len();
+        let nh = s.params.n_headings as usize;
+        if s.visited.len() != n || s.obs_cols.len() != n {
+            return bad(format!(
+                "{} poses, {} visited flags, {} observation columns",
+                n,
+                s.visited.len(),
+                s.obs_cols.len()
+            ));
+        }
+        if s.trans.len() != nh {
+            return bad(format!("{} transition matrices for {nh} headings", s.trans.len()));
+        }
+        if s.poses.iter().flatten().any(|v| !v.is_finite()) || s.pose.iter().any(|v| !v.is_finite()) {
+            return bad("a pose is not finite".into());
+        }
+        for (j, c) in s.obs_cols.iter().enumerate() {
+            let sum: f64 = c.entries.iter().map(|e| e.1 as f64).sum();
+            if c.entries.iter().any(|e| e.0 >= s.n_obs || !e.1.is_finite() || e.1 < 0.0)
+                || c.entries.windows(2).any(|w| w[0].0 >= w[1].0)
+                || !c.total.is_finite()
+                || (sum - c.total).abs() > 1e-3 * (1.0 + c.total)
+            {
+                return bad(format!("observation column {j} is invalid"));
+            }
+        }
+        let mut trans = s.trans;
+        for (k, t) in trans.iter_mut().enumerate() {
+            t.check(n, s.params.b_min)
+                .map_err(|e| SnapshotError::Inconsistent(format!("transitions of heading {k}: {e}")))?;
+            t.recompute_sums();
+        }
+        let b = s.belief.entries();
+        if b.iter().any(|&(st, p)| st as usize >= n || !p.is_finite() || p < 0.0)
+            || b.windows(2).any(|w| w[0].0 >= w[1].0)
+            || (!b.is_empty() && (s.belief.total() - 1.0).abs() > 1e-6)
+        {
+            return bad("belief is not a distribution over the states".into());
+        }
+        if let Some(Action::Heading(k)) = s.last_action
+            && k as usize >= nh
+        {
+            return bad(format!("last action heading {k} out of range"));
+        }
+        if let Some(l) = s.lost
+            && l.last_argmax.is_some_and(|a| a as usize >= n)
+        {
+            return bad("relocalisation state refers to a missing state".into());
+        }
+        let mut model = Model::new(s.params.clone(), s.seed)?;
+        if let Some(g) = s.goal {
+            model
+                .set_goal(g)
+                .map_err(|e| SnapshotError::Inconsistent(format!("goal: {e}")))?;
+        }
+        let mut index = SpatialIndex::new(s.params.influence_radius);
+        let poses: Vec<Vector2<f64>> = s.poses.iter().map(|p| Vector2::new(p[0], p[1])).collect();
+        for (i, p) in poses.iter().enumerate() {
+            index.insert(i as u32, *p);
+        }
+        model.headings = Headings::new(nh);
+        model.visited_ids = (0..n as u32).filter(|&i| s.visited[i as usize]).collect();
+        model.poses = poses;
+        model.visited = s.visited;
+        model.index = index;
+        model.obs = ObservationModel::from_columns(s.params.alpha0, s.obs_cols, s.n_obs);
+        model.trans = trans;
+        model.belief = s.belief;
+        model.pose = Vector2::new(s.pose[0], s.pose[1]);
+        model.last_action = s.last_action;
+        model.lost = s.lost;
+        model.contradicted_streak = s.contradicted_streak;
+        model.goal_reached = s.goal_reached;
+        model.stats = s.stats;
+        Ok(model)
+    }
+}
