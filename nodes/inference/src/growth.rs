@@ -27,6 +27,30 @@ impl ExpansionEfe {
 }
 
 impl Model {
+    /// In how many headings the lidar contradicts what the map holds around `s`: a
+    /// wall right ahead where the map knows a likely passage (P ≥ 0.8), or free space
+    /// where the lidar earlier saw a wall and the map knows no passage.
+    pub(crate) fn lidar_contradictions(&self, s: StateId, input: &StepInput) -> u32 {
+        let spacing = self.params.spacing();
+        let mut n = 0;
+        for (k, t) in self.trans.iter().enumerate() {
+            let free = input.free_distance[k].min(input.sensor_range);
+            let blocked_now = self.expansion_efe(spacing, free, true).p_collision >= 0.5;
+            let mut best = 0.0f64;
+            t.for_each_successor(s, |to, p| {
+                if to != s {
+                    best = best.max(p);
+                }
+            });
+            let map_free = best >= 0.8;
+            let map_wall = t.verdict[s as usize] == VERDICT_BLOCKED && best < 0.2;
+            if (blocked_now && map_free) || (!blocked_now && map_wall) {
+                n += 1;
+            }
+        }
+        n
+    }
+
     /// EFE of expanding towards a candidate `dist` metres away, given the free distance
     /// `free` measured in that heading, for a place that is `mapped` or not.
     pub fn expansion_efe(&self, dist: f64, free: f64, mapped: bool) -> ExpansionEfe {
@@ -50,42 +74,46 @@ impl Model {
         let budget = self.params.max_new_per_step;
         let origin = self.pose;
         let mut created = 0;
-        for k in 0..self.headings.len() {
-            let free = input.free_distance[k].min(input.sensor_range);
-            let u = self.headings.unit(k);
-            let mut from = s;
-            for j in 1..=lookahead {
-                let dist = j as f64 * spacing;
-                if dist > input.sensor_range {
-                    break;
-                }
-                let c: Vector2<f64> = origin + u * dist;
+        // Breadth first: distance j for every heading before distance j + 1, so the
+        // creation budget goes to the nearest places whatever their heading.
+        let n = self.headings.len();
+        let mut chain: Vec<Option<StateId>> = vec![Some(s); n];
+        for j in 1..=lookahead {
+            let dist = j as f64 * spacing;
+            if dist > input.sensor_range {
+                break;
+            }
+            for (k, link) in chain.iter_mut().enumerate() {
+                let Some(from) = *link else { continue };
+                let free = input.free_distance[k].min(input.sensor_range);
+                let c: Vector2<f64> = origin + self.headings.unit(k) * dist;
                 let existing = self.nearest_state(c, r).map(|e| e.0).filter(|&e| e != from);
-                // Seen free at this distance? (P(c) < 1/2 for a mapped place, which is
-                // the lidar's verdict whatever the map holds.)
+                // Seen free at this distance? (P(c) < 1/2, whatever the map holds.)
                 let seen = self.expansion_efe(dist, free, true);
                 if seen.p_collision >= 0.5 {
                     // Blocked: predicted-impossible evidence towards the neighbour in
                     // this heading, if there is one.
-                    let target = existing.or_else(|| self.neighbour_in(from, k));
-                    if let Some(t) = target {
-                        self.predicted_blocked(from, k, t);
+                    match existing.or_else(|| self.neighbour_in(from, k)) {
+                        Some(t) => self.predicted_blocked(from, k, t),
+                        None => self.trans[k].verdict[from as usize] = VERDICT_BLOCKED,
                     }
-                    break;
+                    *link = None;
+                    continue;
                 }
                 let to = match existing {
                     Some(e) => e,
                     None => {
                         let efe = self.expansion_efe(dist, free, false);
                         if created >= budget || efe.p_expand() <= 0.5 {
-                            break;
+                            *link = None;
+                            continue;
                         }
                         created += 1;
                         self.add_state([c.x, c.y], StateStatus::Imagined)
                     }
                 };
                 self.predicted_free(from, k, to);
-                from = to;
+                *link = Some(to);
             }
         }
         created
@@ -106,19 +134,19 @@ impl Model {
         let n = self.headings.len();
         let rk = (k + n / 2) % n;
         let lr = self.params.learning_rates;
-        let (pn, ps, b_min) = (self.params.prior_neighbour, self.params.prior_self, self.params.b_min);
+        let (pn, ps, b_min, b_max) = (self.params.prior_neighbour, self.params.prior_self, self.params.b_min, self.params.b_max);
         let fresh = self.trans[k].prob(from, to) == 0.0;
         let t = &mut self.trans[k];
         t.link(from, to, pn, ps);
         if fresh || t.verdict[from as usize] != VERDICT_FREE {
-            t.add(from, to, lr.forward.predicted_possible, b_min);
+            t.add(from, to, lr.forward.predicted_possible, b_min, b_max);
             t.verdict[from as usize] = VERDICT_FREE;
         }
         let fresh = self.trans[rk].prob(to, from) == 0.0;
         let t = &mut self.trans[rk];
         t.link(to, from, pn, ps);
         if fresh || t.verdict[to as usize] != VERDICT_FREE {
-            t.add(to, from, lr.reverse.predicted_possible, b_min);
+            t.add(to, from, lr.reverse.predicted_possible, b_min, b_max);
             t.verdict[to as usize] = VERDICT_FREE;
         }
     }
@@ -127,19 +155,19 @@ impl Model {
         let n = self.headings.len();
         let rk = (k + n / 2) % n;
         let lr = self.params.learning_rates;
-        let (pn, ps, b_min) = (self.params.prior_neighbour, self.params.prior_self, self.params.b_min);
+        let (pn, ps, b_min, b_max) = (self.params.prior_neighbour, self.params.prior_self, self.params.b_min, self.params.b_max);
         let t = &mut self.trans[k];
         if t.verdict[from as usize] != VERDICT_BLOCKED {
             t.link(from, to, pn, ps);
-            t.add(from, to, lr.forward.predicted_impossible, b_min);
-            t.add(from, from, -lr.forward.predicted_impossible, b_min);
+            t.add(from, to, lr.forward.predicted_impossible, b_min, b_max);
+            t.add(from, from, -lr.forward.predicted_impossible, b_min, b_max);
             t.verdict[from as usize] = VERDICT_BLOCKED;
         }
         let t = &mut self.trans[rk];
         if t.verdict[to as usize] != VERDICT_BLOCKED {
             t.link(to, from, pn, ps);
-            t.add(to, from, lr.reverse.predicted_impossible, b_min);
-            t.add(to, to, -lr.reverse.predicted_impossible, b_min);
+            t.add(to, from, lr.reverse.predicted_impossible, b_min, b_max);
+            t.add(to, to, -lr.reverse.predicted_impossible, b_min, b_max);
             t.verdict[to as usize] = VERDICT_BLOCKED;
         }
     }

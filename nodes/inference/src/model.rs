@@ -153,6 +153,7 @@ pub struct Model {
     pub(crate) goal: Option<Goal>,
     pub(crate) goal_reached: bool,
     pub(crate) stats: ModelStats,
+    pub(crate) last_plan: Vec<crate::planner::PlanChild>,
 }
 
 impl Model {
@@ -178,6 +179,7 @@ impl Model {
             goal: None,
             goal_reached: false,
             stats: ModelStats::default(),
+            last_plan: Vec::new(),
         })
     }
 
@@ -249,6 +251,10 @@ impl Model {
     }
     pub fn goal(&self) -> Option<Goal> {
         self.goal
+    }
+    /// The root actions of the last plan (empty when the last decision needed none).
+    pub fn last_plan(&self) -> &[crate::planner::PlanChild] {
+        &self.last_plan
     }
     pub fn stats(&self) -> ModelStats {
         self.stats
@@ -322,15 +328,16 @@ impl Model {
     /// Makes `to` a successor of `s` in `heading` with the prior counts, plus `extra`
     /// counts on the edge.
     pub fn link(&mut self, s: StateId, heading: usize, to: StateId, extra: f64) {
-        let (pn, ps, b_min) = (
+        let (pn, ps, b_min, b_max) = (
             self.params.prior_neighbour,
             self.params.prior_self,
             self.params.b_min,
+            self.params.b_max,
         );
         let t = &mut self.trans[heading];
         t.link(s, to, pn, ps);
         if extra != 0.0 {
-            t.add(s, to, extra, b_min);
+            t.add(s, to, extra, b_min, b_max);
         }
     }
 
@@ -444,7 +451,7 @@ impl Model {
             self.tracking_prior(&prev, if moved { heading } else { None }, predicted)
         };
         let use_pose = self.lost.is_none();
-        let (mut post, l_obs) = self.posterior(&prior, o, predicted, use_pose);
+        let (mut post, l_obs) = self.posterior(&prior, o, predicted, use_pose, input);
         let surprise = -l_obs.max(1e-300).ln();
 
         // 6. surprise and kidnapping.
@@ -453,7 +460,16 @@ impl Model {
             let excess = surprise - (self.obs.n_obs() as f64).ln();
             let contradicted = excess > self.params.surprise_threshold;
             let far = contradicted && self.far_explanation(o, predicted, surprise);
-            let lost_now = contradicted && (far || self.contradicted_streak >= 1);
+            // The lidar as a second modality: the expected number of headings in which
+            // it contradicts the map at the predicted states.
+            let lidar: f64 = prior
+                .entries()
+                .iter()
+                .filter(|e| e.1 >= 0.05)
+                .map(|&(s, p)| p * f64::from(self.lidar_contradictions(s, input)))
+                .sum();
+            let lidar_lost = lidar >= f64::from(self.params.lidar_contradictions_lost) - 1e-9;
+            let lost_now = (contradicted && (far || self.contradicted_streak >= 1)) || lidar_lost;
             self.contradicted_streak = if contradicted {
                 self.contradicted_streak + 1
             } else {
@@ -468,7 +484,7 @@ impl Model {
                     last_argmax: None,
                 });
                 let global = self.relocalisation_prior(&Belief::default(), None);
-                post = self.posterior(&global, o, predicted, false).0;
+                post = self.posterior(&global, o, predicted, false, input).0;
             }
         }
         if let Some(mut lost) = self.lost {
@@ -550,12 +566,13 @@ impl Model {
         Belief::from_weights(w)
     }
 
-    /// Prior while lost: uniform over the visited states at first, then the transition
+    /// Prior while lost: uniform over all states (visited or imagined: the robot may be
+    /// somewhere it only predicted) at first, then the transition
     /// prediction of the relocalisation belief mixed with a little of that uniform prior.
     fn relocalisation_prior(&self, prev: &Belief, heading: Option<usize>) -> Belief {
-        let n_vis = self.visited_ids.len().max(1) as f64;
+        let n_all = self.n_states().max(1) as f64;
         if prev.is_empty() {
-            return Belief::from_weights(self.visited_ids.iter().map(|&s| (s, 1.0 / n_vis)).collect());
+            return Belief::from_weights((0..self.n_states() as u32).map(|s| (s, 1.0 / n_all)).collect());
         }
         let mut w = match heading {
             Some(k) if prev.len() * 8 > self.n_states() => {
@@ -579,7 +596,7 @@ impl Model {
                 .map(|&(s, p)| (s, p * (1.0 - RELOCALISE_MIXING)))
                 .collect::<Vec<_>>(),
         };
-        w.extend(self.visited_ids.iter().map(|&s| (s, RELOCALISE_MIXING / n_vis)));
+        w.extend((0..self.n_states() as u32).map(|s| (s, RELOCALISE_MIXING / n_all)));
         Belief::from_weights(w)
     }
 
@@ -595,8 +612,16 @@ impl Model {
 
     /// Joint posterior `Q(s) ∝ P(o|s) P(p̂|s) prior(s)` and the predictive probability of
     /// the observation `Σ_s P(o|s) prior(s)`.
-    fn posterior(&self, prior: &Belief, o: u32, predicted: Vector2<f64>, use_pose: bool) -> (Belief, f64) {
+    fn posterior(
+        &self,
+        prior: &Belief,
+        o: u32,
+        predicted: Vector2<f64>,
+        use_pose: bool,
+        input: &StepInput,
+    ) -> (Belief, f64) {
         let inv2s2 = 1.0 / (2.0 * self.sigma_p().powi(2));
+        let cost = self.params.lidar_contradiction_cost;
         let mut l_obs = 0.0;
         let mut w = Vec::with_capacity(prior.len());
         for &(s, pr) in prior.entries() {
@@ -607,7 +632,12 @@ impl Model {
             } else {
                 1.0
             };
-            w.push((s, lo * lp * pr));
+            let ll = if cost > 0.0 {
+                (-cost * f64::from(self.lidar_contradictions(s, input))).exp()
+            } else {
+                1.0
+            };
+            w.push((s, lo * lp * ll * pr));
         }
         let mut post = Belief::from_sorted_unchecked(w);
         post.normalise();
@@ -649,7 +679,7 @@ impl Model {
         let n = self.params.n_headings as usize;
         let rk = (k + n / 2) % n;
         let lr = self.params.learning_rates;
-        let b_min = self.params.b_min;
+        let (b_min, b_max) = (self.params.b_min, self.params.b_max);
         let (pn, ps) = (self.params.prior_neighbour, self.params.prior_self);
         match outcome {
             MotionOutcome::Reached => {
@@ -663,14 +693,14 @@ impl Model {
                         }
                         let known = self.trans[k].prob(s, to) > 0.0;
                         let in_heading = self.headings.of(self.poses[to as usize] - self.poses[s as usize]) == Some(k);
-                        if !known && !(in_heading && qt >= 0.5) {
+                        if !known && !(in_heading && qt >= 0.5 && qs >= 0.5) {
                             continue;
                         }
                         let w = qs * qt;
                         self.trans[k].link(s, to, pn, ps);
-                        self.trans[k].add(s, to, lr.forward.possible * w, b_min);
+                        self.trans[k].add(s, to, lr.forward.possible * w, b_min, b_max);
                         self.trans[rk].link(to, s, pn, ps);
-                        self.trans[rk].add(to, s, lr.reverse.possible * w, b_min);
+                        self.trans[rk].add(to, s, lr.reverse.possible * w, b_min, b_max);
                     }
                 }
             }
@@ -691,11 +721,11 @@ impl Model {
                     }
                     for (to, p) in targets {
                         let w = qs * p / z;
-                        self.trans[k].add(s, to, lr.forward.impossible * w, b_min);
-                        self.trans[k].add(s, s, -lr.forward.impossible * w, b_min);
+                        self.trans[k].add(s, to, lr.forward.impossible * w, b_min, b_max);
+                        self.trans[k].add(s, s, -lr.forward.impossible * w, b_min, b_max);
                         self.trans[rk].link(to, s, pn, ps);
-                        self.trans[rk].add(to, s, lr.reverse.impossible * w, b_min);
-                        self.trans[rk].add(to, to, -lr.reverse.impossible * w, b_min);
+                        self.trans[rk].add(to, s, lr.reverse.impossible * w, b_min, b_max);
+                        self.trans[rk].add(to, to, -lr.reverse.impossible * w, b_min, b_max);
                     }
                 }
             }
@@ -729,7 +759,9 @@ impl Model {
             if reached {
                 self.clear_goal();
             }
-            crate::planner::plan(self)
+            let (a, children) = crate::planner::plan(self);
+            self.last_plan = children;
+            a
         };
         let target_state = self.target_of(action, state);
         self.last_action = Some(action);

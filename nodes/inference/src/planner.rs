@@ -42,6 +42,8 @@ struct Node {
     children: Vec<(Action, u32)>,
     expanded: bool,
     parent: u32,
+    /// Value estimate of the state reached here (the leaf value of its first visit).
+    estimate: f64,
 }
 
 /// Per-step planning context: rewards and value estimates on the local region.
@@ -52,15 +54,27 @@ struct Context<'m> {
     value: FxHashMap<StateId, f64>,
 }
 
-/// Plans from the model's current belief and returns the chosen action.
-pub(crate) fn plan(m: &Model) -> Action {
+/// One root action of the last plan: how often the search tried it and what it found.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PlanChild {
+    pub action: Action,
+    pub visits: u32,
+    /// Mean discounted return (−G summed along the paths through it).
+    pub value: f64,
+    /// `−G` of the first step alone.
+    pub reward: f64,
+}
+
+/// Plans from the model's current belief and returns the chosen action, with the
+/// statistics of every root action.
+pub(crate) fn plan(m: &Model) -> (Action, Vec<PlanChild>) {
     let root_belief: Vec<(u32, f64)> = {
         let mut b = m.belief.clone();
         b.truncate_top(if m.lost.is_some() { 64 } else { TREE_SUPPORT });
         b.entries().to_vec()
     };
     if root_belief.is_empty() {
-        return Action::Stay;
+        return (Action::Stay, Vec::new());
     }
     let mut ctx = Context {
         m,
@@ -86,6 +100,7 @@ pub(crate) fn plan(m: &Model) -> Action {
         children: Vec::new(),
         expanded: false,
         parent: NONE,
+        estimate: 0.0,
     });
     let gamma = m.params.gamma;
     let depth_limit = m.params.lookahead;
@@ -121,6 +136,7 @@ pub(crate) fn plan(m: &Model) -> Action {
                 let ch = &tree.nodes[child as usize];
                 leaf_value = ctx.leaf_value(&ch.belief);
                 path_states.push(ch.main);
+                tree.nodes[child as usize].estimate = leaf_value;
                 break;
             }
             let ln_n = (n.visits.max(1) as f64).ln();
@@ -153,20 +169,29 @@ pub(crate) fn plan(m: &Model) -> Action {
         tree.nodes[0].visits += 1;
     }
     let root = &tree.nodes[0];
-    root.children
+    let children: Vec<PlanChild> = root
+        .children
         .iter()
-        .map(|&(a, ch)| {
+        .map(|&(action, ch)| {
             let n = &tree.nodes[ch as usize];
-            let mean = if n.visits > 0 {
-                n.value_sum / n.visits as f64
-            } else {
-                f64::NEG_INFINITY
-            };
-            (a, n.visits, mean)
+            PlanChild {
+                action,
+                visits: n.visits,
+                value: if n.visits > 0 {
+                    tree.best_path(ch, gamma)
+                } else {
+                    f64::NEG_INFINITY
+                },
+                reward: n.reward,
+            }
         })
-        .max_by(|x, y| x.1.cmp(&y.1).then(x.2.total_cmp(&y.2)))
-        .map(|x| x.0)
-        .unwrap_or(Action::Stay)
+        .collect();
+    // The first action of the best path found (ties by visits).
+    let best = children
+        .iter()
+        .max_by(|x, y| x.value.total_cmp(&y.value).then(x.visits.cmp(&y.visits)))
+        .map_or(Action::Stay, |c| c.action);
+    (best, children)
 }
 
 struct Tree {
@@ -176,6 +201,19 @@ struct Tree {
 }
 
 impl Tree {
+    /// Discounted return of the best path through the visited part of the subtree.
+    fn best_path(&self, node: u32, gamma: f64) -> f64 {
+        let n = &self.nodes[node as usize];
+        let below = n
+            .children
+            .iter()
+            .filter(|c| self.nodes[c.1 as usize].visits > 0)
+            .map(|c| self.best_path(c.1, gamma))
+            .fold(f64::NEG_INFINITY, f64::max);
+        let below = if below.is_finite() { below } else { n.estimate };
+        n.reward + gamma * below
+    }
+
     /// Creates the children of `node`: one per action that can lead somewhere (plus
     /// STAY), each with its belief and reward, ordered by reward + estimated value.
     fn expand(&mut self, node: u32, ctx: &Context, path: &[StateId], rng: &mut ChaCha8Rng) {
@@ -218,6 +256,7 @@ impl Tree {
                 children: Vec::new(),
                 expanded: false,
                 parent: node,
+                estimate: 0.0,
             });
             children.push((a, id));
         }
@@ -341,7 +380,16 @@ impl Context<'_> {
             }
             adj_ptr.push(adj.len());
         }
-        let rewards: Vec<f64> = region.iter().map(|&s| state_reward(m, s)).collect();
+        // A preferred place is worth staying at: its utility is earned every step there
+        // (`u / (1 − γ)`), while novelty is consumed by one visit.
+        let goal_horizon = 1.0 / (1.0 - gamma);
+        let rewards: Vec<f64> = region
+            .iter()
+            .map(|&s| {
+                let u = utility(m, s);
+                state_reward(m, s) - u + u.max(0.0) * goal_horizon
+            })
+            .collect();
         let mut v = vec![0.0f64; region.len()];
         for _ in 0..depth {
             let mut changed = false;

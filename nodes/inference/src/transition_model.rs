@@ -191,13 +191,27 @@ impl ActionCounts {
         self.insert(s, s, ps);
     }
 
-    /// `b[to, s] += delta`, floored at `b_min`. The entry must exist (see [`Self::link`]).
-    pub fn add(&mut self, s: u32, to: u32, delta: f64, b_min: f64) {
+    /// `b[to, s] += delta`, floored at `b_min`; a column whose total would exceed
+    /// `b_max` is scaled down to it (entries still floored). The entry must exist (see
+    /// [`Self::link`]).
+    pub fn add(&mut self, s: u32, to: u32, delta: f64, b_min: f64, b_max: f64) {
         if let Ok(i) = self.slot(s, to) {
             let old = self.val[i];
             let new = (old + delta).max(b_min);
             self.val[i] = new;
-            self.col_sum[s as usize] += new - old;
+            let j = s as usize;
+            self.col_sum[j] += new - old;
+            if self.col_sum[j] > b_max {
+                let f = b_max / self.col_sum[j];
+                let a = self.col_ptr[j] as usize;
+                let e = a + self.col_nnz[j] as usize;
+                let mut sum = 0.0;
+                for v in &mut self.val[a..e] {
+                    *v = (*v * f).max(b_min);
+                    sum += *v;
+                }
+                self.col_sum[j] = sum;
+            }
         }
     }
 
@@ -265,17 +279,37 @@ mod tests {
         assert_eq!(b.prob(0, 0), 1.0);
         b.link(0, 1, 1.0, 1.0);
         assert!((b.prob(0, 1) - 0.5).abs() < 1e-12);
-        b.add(0, 1, 7.0, 0.05);
-        assert!((b.prob(0, 1) - 0.8).abs() < 1e-12);
+        b.add(0, 1, 7.0, 0.05, 30.0);
+        assert!((b.prob(0, 1) - 8.0 / 9.0).abs() < 1e-12);
         // A third entry overflows the two slots and rebuilds the arrays.
         b.link(0, 2, 1.0, 1.0);
         b.link(3, 2, 1.0, 1.0);
         assert!((b.prob(0, 1) - 8.0 / 10.0).abs() < 1e-12);
         assert!((b.prob(0, 2) - 0.1).abs() < 1e-12);
         assert!((b.prob(3, 2) - 0.5).abs() < 1e-12);
-        b.add(0, 1, -100.0, 0.05);
+        b.add(0, 1, -100.0, 0.05, 30.0);
         assert!((b.prob(0, 1) - 0.05 / 2.05).abs() < 1e-12);
         b.check(4, 0.05).unwrap();
+    }
+
+    #[test]
+    fn column_total_is_capped() {
+        let mut b = ActionCounts::new();
+        b.push_column();
+        b.push_column();
+        b.link(0, 1, 1.0, 1.0);
+        for _ in 0..20 {
+            b.add(0, 1, 7.0, 0.05, 30.0);
+        }
+        let (_, vals) = b.column(0);
+        let total: f64 = vals.iter().sum();
+        assert!((29.9..=30.1).contains(&total), "{total}");
+        // Still plastic: four failures turn a near-certain edge below 0.2.
+        for _ in 0..4 {
+            b.add(0, 1, -7.0, 0.05, 30.0);
+            b.add(0, 0, 7.0, 0.05, 30.0);
+        }
+        assert!(b.prob(0, 1) < 0.2, "{}", b.prob(0, 1));
     }
 
     #[test]

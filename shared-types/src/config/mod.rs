@@ -2,8 +2,17 @@
 //! field is validated, and errors name the key (and the file, when loaded from one).
 
 mod model;
+mod profile;
+mod sections;
+mod topics;
 
 pub use model::{LearningRates, ModelParams, OnGoalReached, RateRow};
+pub use profile::{ProfileError, RobotProfile};
+pub use sections::{
+    BaseParams, CameraParams, ControlBackend, ControlParams, LidarParams, PerceptionParams,
+    SimParams, SsimKernel,
+};
+pub use topics::RosTopics;
 
 /// A configuration value that is out of range or inconsistent.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -35,7 +44,7 @@ impl ConfigError {
 pub(crate) mod check {
     use super::ConfigError;
 
-    fn finite(field: &str, v: f64) -> Result<(), ConfigError> {
+    pub fn finite(field: &str, v: f64) -> Result<(), ConfigError> {
         if v.is_finite() {
             Ok(())
         } else {
@@ -75,14 +84,35 @@ pub(crate) mod check {
         if v > 0.0 && v < 1.0 {
             Ok(())
         } else {
-            Err(ConfigError::invalid(field, v, "must be strictly between 0 and 1"))
+            Err(ConfigError::invalid(
+                field,
+                v,
+                "must be strictly between 0 and 1",
+            ))
         }
     }
     pub fn range_u32(field: &str, v: u32, lo: u32, hi: u32) -> Result<(), ConfigError> {
         if (lo..=hi).contains(&v) {
             Ok(())
         } else {
-            Err(ConfigError::invalid(field, v, format!("must be between {lo} and {hi}")))
+            Err(ConfigError::invalid(
+                field,
+                v,
+                format!("must be between {lo} and {hi}"),
+            ))
+        }
+    }
+    /// Finite and `lo <= v <= hi`.
+    pub fn range_f64(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
+        finite(field, v)?;
+        if (lo..=hi).contains(&v) {
+            Ok(())
+        } else {
+            Err(ConfigError::invalid(
+                field,
+                v,
+                format!("must be between {lo} and {hi}"),
+            ))
         }
     }
 }

@@ -80,6 +80,10 @@ pub struct ModelParams {
     pub alpha0: f64,
     /// Floor of every transition count.
     pub b_min: f64,
+    /// Cap on the total count of a transition column: a column that would exceed it is
+    /// scaled down, so no edge becomes so certain that evidence against it cannot turn
+    /// it within a few steps (the model stays plastic).
+    pub b_max: f64,
     /// Prior count of a fresh edge towards its neighbour.
     pub prior_neighbour: f64,
     /// Prior count of a fresh edge's self-loop (blocked).
@@ -112,6 +116,13 @@ pub struct ModelParams {
     pub sector_percentile: f64,
     /// What happens once a goal is reached.
     pub on_goal_reached: OnGoalReached,
+    /// Headings in which the lidar must contradict the map at the predicted state (a
+    /// wall where the map knows a passage, or a passage where it knows a wall) for the
+    /// agent to conclude it is not where it thinks (kidnapped).
+    pub lidar_contradictions_lost: u32,
+    /// Log-likelihood cost of each heading in which the lidar contradicts a state's
+    /// map (the lidar as a second observation modality), nats.
+    pub lidar_contradiction_cost: f64,
 }
 
 impl Default for ModelParams {
@@ -126,6 +137,7 @@ impl Default for ModelParams {
             eta_a: 5.0,
             alpha0: 0.1,
             b_min: 0.05,
+            b_max: 30.0,
             prior_neighbour: 1.0,
             prior_self: 1.0,
             conf_threshold: 0.8,
@@ -142,6 +154,8 @@ impl Default for ModelParams {
             expansion_gain: std::f64::consts::LN_2,
             sector_percentile: 0.1,
             on_goal_reached: OnGoalReached::Stay,
+            lidar_contradictions_lost: 2,
+            lidar_contradiction_cost: std::f64::consts::LN_10,
         }
     }
 }
@@ -156,7 +170,7 @@ impl ModelParams {
     pub fn validate(&self) -> Result<(), ConfigError> {
         use super::check;
         let n = self.n_headings;
-        if !(4..=64).contains(&n) || n % 2 != 0 {
+        if !(4..=64).contains(&n) || !n.is_multiple_of(2) {
             return Err(ConfigError::invalid(
                 "model.n_headings",
                 n,
@@ -180,6 +194,13 @@ impl ModelParams {
         check::positive("model.eta_a", self.eta_a)?;
         check::positive("model.alpha0", self.alpha0)?;
         check::positive("model.b_min", self.b_min)?;
+        if !(self.b_max.is_finite() && self.b_max > 4.0 * self.b_min.max(self.prior_neighbour + self.prior_self)) {
+            return Err(ConfigError::invalid(
+                "model.b_max",
+                self.b_max,
+                "must be finite and well above b_min and the prior counts",
+            ));
+        }
         check::positive("model.prior_neighbour", self.prior_neighbour)?;
         check::positive("model.prior_self", self.prior_self)?;
         check::open_unit("model.conf_threshold", self.conf_threshold)?;
@@ -195,6 +216,13 @@ impl ModelParams {
         check::positive("model.collision_tau", self.collision_tau)?;
         check::positive("model.expansion_gain", self.expansion_gain)?;
         check::open_unit("model.sector_percentile", self.sector_percentile)?;
+        check::non_negative("model.lidar_contradiction_cost", self.lidar_contradiction_cost)?;
+        check::range_u32(
+            "model.lidar_contradictions_lost",
+            self.lidar_contradictions_lost,
+            1,
+            self.n_headings,
+        )?;
         Ok(())
     }
 }

@@ -1,0 +1,4 @@
+//! Experiments the paper reports, reproducible from a seed.
+
+pub mod rooms;
+pub mod tolman;

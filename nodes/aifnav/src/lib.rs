@@ -1,0 +1,5 @@
+//! The `aifnav` command's logic: experiments, benchmarks, and (later) launching and
+//! supervising the pipeline. `main.rs` is a thin CLI over this library.
+
+pub mod cli;
+pub mod experiments;

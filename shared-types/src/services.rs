@@ -1,0 +1,236 @@
+//! Names of the iceoryx2 services. Every topic is a publish-subscribe service
+//! `<prefix><topic>` paired with an event service `<prefix><topic>/event` that the
+//! publisher notifies after each send, so subscribers can block in a WaitSet.
+//!
+//! The prefix (default `aifnav/`) lets two stacks run side by side.
+
+use std::fmt;
+
+use iceoryx2::prelude::ServiceName;
+
+/// The topics of the stack, one per pub/sub service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Topic {
+    /// [`crate::messages::Scan`], sim/gateway -> perception, control.
+    Scan,
+    /// [`crate::messages::Odom`], sim/gateway -> inference, control.
+    Odom,
+    /// `[u8]` pixels with a [`crate::messages::PanoramaHeader`] user header, sim/gateway ->
+    /// perception.
+    Panorama,
+    /// [`crate::messages::Observation`], perception -> inference.
+    Observation,
+    /// [`crate::messages::Belief`], inference -> gateway, monitoring, `aifnav`.
+    Belief,
+    /// [`crate::messages::Goal`], inference -> control.
+    Goal,
+    /// [`crate::messages::MotionResult`], control -> inference.
+    MotionResult,
+    /// [`crate::messages::CmdVel`], control -> sim/gateway.
+    CmdVel,
+}
+
+impl Topic {
+    /// Every topic.
+    pub const ALL: [Topic; 8] = [
+        Topic::Scan,
+        Topic::Odom,
+        Topic::Panorama,
+        Topic::Observation,
+        Topic::Belief,
+        Topic::Goal,
+        Topic::MotionResult,
+        Topic::CmdVel,
+    ];
+
+    /// The topic's name after the prefix, e.g. `"motion_result"`.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Topic::Scan => "scan",
+            Topic::Odom => "odom",
+            Topic::Panorama => "panorama",
+            Topic::Observation => "observation",
+            Topic::Belief => "belief",
+            Topic::Goal => "goal",
+            Topic::MotionResult => "motion_result",
+            Topic::CmdVel => "cmd_vel",
+        }
+    }
+}
+
+impl fmt::Display for Topic {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// Suffix of a topic's event service.
+pub const EVENT_SUFFIX: &str = "/event";
+
+/// A prefix that cannot name services.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum PrefixError {
+    /// The prefix is empty (or only `/`).
+    #[error("service prefix is empty")]
+    Empty,
+    /// The prefix has a character outside `A-Z a-z 0-9 _ - . /`.
+    #[error(
+        "service prefix {prefix:?} has the invalid character {character:?} (allowed: A-Z a-z 0-9 _ - . /)"
+    )]
+    InvalidCharacter { prefix: String, character: char },
+    /// The prefix is longer than [`ServiceNames::MAX_PREFIX_LEN`].
+    #[error("service prefix {prefix:?} is {len} bytes long, more than {max}", max = ServiceNames::MAX_PREFIX_LEN)]
+    TooLong { prefix: String, len: usize },
+    /// The prefix contains `//` or starts with `/`.
+    #[error("service prefix {prefix:?} must not start with '/' or contain an empty segment '//'")]
+    EmptySegment { prefix: String },
+}
+
+/// The service names of one stack, from a validated prefix that ends with `/`.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct ServiceNames {
+    prefix: String,
+}
+
+impl ServiceNames {
+    /// The default prefix.
+    pub const DEFAULT_PREFIX: &str = "aifnav/";
+    /// Longest accepted prefix: leaves room for the longest topic and `/event` within
+    /// iceoryx2's 255-byte service names.
+    pub const MAX_PREFIX_LEN: usize = 200;
+
+    /// Names under `prefix`; a missing trailing `/` is added (`"test1"` -> `"test1/"`).
+    pub fn new(prefix: &str) -> Result<Self, PrefixError> {
+        let trimmed = prefix.strip_suffix('/').unwrap_or(prefix);
+        if trimmed.is_empty() {
+            return Err(PrefixError::Empty);
+        }
+        if let Some(character) = trimmed
+            .chars()
+            .find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.' | '/')))
+        {
+            return Err(PrefixError::InvalidCharacter {
+                prefix: prefix.to_owned(),
+                character,
+            });
+        }
+        if trimmed.starts_with('/') || trimmed.contains("//") {
+            return Err(PrefixError::EmptySegment {
+                prefix: prefix.to_owned(),
+            });
+        }
+        let prefix = format!("{trimmed}/");
+        if prefix.len() > Self::MAX_PREFIX_LEN {
+            return Err(PrefixError::TooLong {
+                len: prefix.len(),
+                prefix,
+            });
+        }
+        Ok(Self { prefix })
+    }
+
+    /// The normalised prefix (ends with `/`).
+    pub fn prefix(&self) -> &str {
+        &self.prefix
+    }
+
+    /// Name of the topic's pub/sub service, e.g. `aifnav/scan`.
+    pub fn data(&self, topic: Topic) -> String {
+        format!("{}{}", self.prefix, topic.as_str())
+    }
+
+    /// Name of the topic's event service, e.g. `aifnav/scan/event`.
+    pub fn event(&self, topic: Topic) -> String {
+        format!("{}{}{EVENT_SUFFIX}", self.prefix, topic.as_str())
+    }
+
+    /// [`ServiceNames::data`] as an iceoryx2 [`ServiceName`].
+    pub fn data_service(&self, topic: Topic) -> ServiceName {
+        Self::service_name(&self.data(topic))
+    }
+
+    /// [`ServiceNames::event`] as an iceoryx2 [`ServiceName`].
+    pub fn event_service(&self, topic: Topic) -> ServiceName {
+        Self::service_name(&self.event(topic))
+    }
+
+    fn service_name(name: &str) -> ServiceName {
+        // The prefix is validated non-empty, short enough and not `iox2://`.
+        ServiceName::new(name).expect("validated prefix always yields a valid service name")
+    }
+}
+
+impl Default for ServiceNames {
+    fn default() -> Self {
+        Self {
+            prefix: Self::DEFAULT_PREFIX.to_owned(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_names() {
+        let n = ServiceNames::default();
+        assert_eq!(n, ServiceNames::new("aifnav/").unwrap());
+        assert_eq!(n.data(Topic::Scan), "aifnav/scan");
+        assert_eq!(n.event(Topic::Scan), "aifnav/scan/event");
+        assert_eq!(n.data(Topic::MotionResult), "aifnav/motion_result");
+        assert_eq!(
+            n.event_service(Topic::CmdVel).as_str(),
+            "aifnav/cmd_vel/event"
+        );
+        assert_eq!(n.data_service(Topic::Panorama).as_str(), "aifnav/panorama");
+    }
+
+    #[test]
+    fn names_are_distinct() {
+        let n = ServiceNames::default();
+        let mut all: Vec<String> = Topic::ALL
+            .iter()
+            .flat_map(|&t| [n.data(t), n.event(t)])
+            .collect();
+        all.sort();
+        all.dedup();
+        assert_eq!(all.len(), 2 * Topic::ALL.len());
+    }
+
+    #[test]
+    fn prefix_is_normalised_and_validated() {
+        assert_eq!(ServiceNames::new("test-1").unwrap().prefix(), "test-1/");
+        assert_eq!(
+            ServiceNames::new("a/b/").unwrap().data(Topic::Goal),
+            "a/b/goal"
+        );
+        assert_eq!(ServiceNames::new(""), Err(PrefixError::Empty));
+        assert_eq!(ServiceNames::new("/"), Err(PrefixError::Empty));
+        assert!(matches!(
+            ServiceNames::new("my stack"),
+            Err(PrefixError::InvalidCharacter { character: ' ', .. })
+        ));
+        assert!(matches!(
+            ServiceNames::new("ü/"),
+            Err(PrefixError::InvalidCharacter { .. })
+        ));
+        assert!(matches!(
+            ServiceNames::new("iox2://x"),
+            Err(PrefixError::InvalidCharacter { character: ':', .. })
+        ));
+        assert!(matches!(
+            ServiceNames::new("a//b"),
+            Err(PrefixError::EmptySegment { .. })
+        ));
+        assert!(matches!(
+            ServiceNames::new(&"x".repeat(300)),
+            Err(PrefixError::TooLong { len: 301, .. })
+        ));
+        // The longest prefix still makes valid iceoryx2 names.
+        let long = ServiceNames::new(&"x".repeat(ServiceNames::MAX_PREFIX_LEN - 1)).unwrap();
+        for t in Topic::ALL {
+            assert!(ServiceName::new(&long.event(t)).is_ok());
+        }
+    }
+}
