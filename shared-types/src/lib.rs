@@ -3,6 +3,7 @@
 //! schema, robot profiles ([`config`]).
 
 pub mod config;
+pub mod ipc;
 pub mod messages;
 pub mod services;
 

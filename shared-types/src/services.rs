@@ -28,11 +28,14 @@ pub enum Topic {
     MotionResult,
     /// [`crate::messages::CmdVel`], control -> sim/gateway.
     CmdVel,
+    /// [`crate::messages::SimStatus`], sim -> `aifnav` (ground truth and run statistics;
+    /// never read by the agent).
+    SimStatus,
 }
 
 impl Topic {
     /// Every topic.
-    pub const ALL: [Topic; 8] = [
+    pub const ALL: [Topic; 9] = [
         Topic::Scan,
         Topic::Odom,
         Topic::Panorama,
@@ -41,6 +44,7 @@ impl Topic {
         Topic::Goal,
         Topic::MotionResult,
         Topic::CmdVel,
+        Topic::SimStatus,
     ];
 
     /// The topic's name after the prefix, e.g. `"motion_result"`.
@@ -54,6 +58,7 @@ impl Topic {
             Topic::Goal => "goal",
             Topic::MotionResult => "motion_result",
             Topic::CmdVel => "cmd_vel",
+            Topic::SimStatus => "sim_status",
         }
     }
 }

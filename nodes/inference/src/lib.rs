@@ -7,8 +7,9 @@
 //! kidnapping / relocalisation, Monte-Carlo tree search on expected free energy, goals,
 //! and versioned snapshots.
 //!
-//! It has no I/O, no clock and no threads: [`Model::update`] is a pure function of the
-//! model and its input, deterministic given the seed.
+//! The core has no I/O, no clock and no threads: [`Model::update`] is a pure function of
+//! the model and its input, deterministic given the seed. The [`node`] module is the
+//! process around it (messages, goal sequence, checkpoint files), used by `main.rs`.
 //!
 //! ```
 //! use aifnav_inference::{Model, MotionOutcome, StepInput};
@@ -35,6 +36,7 @@ mod belief;
 mod error;
 mod growth;
 mod model;
+pub mod node;
 mod observation_model;
 mod planner;
 mod snapshot;

@@ -70,6 +70,7 @@ mod observation;
 mod odom;
 mod panorama;
 mod scan;
+mod sim_status;
 mod stamp;
 
 pub use belief::{Belief, Mode};
@@ -80,6 +81,7 @@ pub use observation::Observation;
 pub use odom::{Odom, OdomFrame};
 pub use panorama::{PanoramaHeader, PixelEncoding};
 pub use scan::Scan;
+pub use sim_status::SimStatus;
 pub use stamp::{StampChain, now_ns};
 
 /// `a` wrapped to `(-π, π]`.

@@ -33,9 +33,10 @@ impl PixelEncoding {
 /// row-major, top row first, tightly packed (`width * channels` bytes a row).
 ///
 /// The image is a full 360° equirectangular panorama seen from inside: the centre of
-/// column `c` looks in the direction `heading - c * 2π / width` (radians, odometry frame,
-/// counter-clockwise), so left to right in the image is clockwise seen from above, as in a
-/// camera. See [`PanoramaHeader::column_direction`].
+/// column `c` looks in the direction `heading + c * 2π / width` (radians, odometry frame,
+/// counter-clockwise): column angles grow counter-clockwise, like the headings and the
+/// scan. A camera-style image (left to right = clockwise) is flipped horizontally by the
+/// gateway before publishing. See [`PanoramaHeader::column_direction`].
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("aifnav::PanoramaHeader")]
@@ -105,14 +106,14 @@ impl PanoramaHeader {
 
     /// Direction of the centre of column `c` in the odometry frame, radians (unwrapped).
     pub fn column_direction(&self, c: f64) -> f64 {
-        self.heading - c * TAU / f64::from(self.width.max(1))
+        self.heading + c * TAU / f64::from(self.width.max(1))
     }
 
     /// The (fractional) column looking in `direction` (radians, odometry frame), in
     /// `[0, width)`.
     pub fn column_of_direction(&self, direction: f64) -> f64 {
         let w = f64::from(self.width.max(1));
-        ((self.heading - direction) * w / TAU).rem_euclid(w)
+        ((direction - self.heading) * w / TAU).rem_euclid(w)
     }
 
     /// Checks the header alone: sizes in range, heading finite, encoding known.
@@ -258,10 +259,10 @@ mod tests {
         let h =
             PanoramaHeader::new(StampChain::default(), 1.0, 360, 10, PixelEncoding::Mono8).unwrap();
         assert!((h.column_direction(0.0) - 1.0).abs() < 1e-12);
-        // 90 columns to the right is 90° clockwise.
+        // 90 columns further is 90° counter-clockwise.
         let d = h.column_direction(90.0);
-        assert!((d - (1.0 - std::f64::consts::FRAC_PI_2)).abs() < 1e-12);
+        assert!((d - (1.0 + std::f64::consts::FRAC_PI_2)).abs() < 1e-12);
         assert!((h.column_of_direction(d) - 90.0).abs() < 1e-9);
-        assert!((h.column_of_direction(1.0 + 0.1) - (360.0 - 0.1 * 360.0 / TAU)).abs() < 1e-9);
+        assert!((h.column_of_direction(1.0 - 0.1) - (360.0 - 0.1 * 360.0 / TAU)).abs() < 1e-9);
     }
 }

@@ -1,0 +1,334 @@
+//! The inference **process** around the core: message conversion, the goal sequence, and
+//! checkpoints. This module (and only this one) touches files; the model itself stays
+//! pure. The iceoryx2 loop lives in `main.rs` and calls [`InferenceNode`].
+//!
+//! Frames: the model reasons in its *believed* frame; control drives on raw odometry.
+//! Goals are therefore sent in the odometry frame: the target's offset from the believed
+//! pose, added to the odometry pose at capture.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use shared_types::config::RobotProfile;
+use shared_types::messages::{
+    Belief as BeliefMsg, Goal as GoalMsg, MessageError, Mode as ModeMsg, MotionOutcome as Outcome,
+    MotionResult, Observation, Odom,
+};
+
+use crate::{Action, Mode, Model, MotionOutcome, SnapshotError, StepError, StepInput};
+
+const CHECKPOINT_MAGIC: &[u8; 8] = b"AIFNAVC1";
+
+/// Why a message was rejected (the model is untouched) or a checkpoint failed.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    /// A message failed its own validation.
+    #[error("rejected message: {0}")]
+    Message(#[from] MessageError),
+    /// The observation's heading count differs from the model's.
+    #[error("Observation.n_headings = {found}: the model uses {expected} headings")]
+    Headings { found: u32, expected: u32 },
+    /// The core refused the step.
+    #[error("rejected step: {0}")]
+    Step(#[from] StepError),
+    /// Reading or writing the checkpoint file failed.
+    #[error("checkpoint {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// The checkpoint file is not a valid checkpoint.
+    #[error("checkpoint {path}: {reason}")]
+    Checkpoint { path: PathBuf, reason: String },
+    /// The model inside the checkpoint was refused.
+    #[error("checkpoint {path}: {source}")]
+    Snapshot {
+        path: PathBuf,
+        source: SnapshotError,
+    },
+}
+
+/// Counters of the node.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct NodeStats {
+    pub steps: u64,
+    pub rejected: u64,
+    pub checkpoints: u64,
+}
+
+/// The inference node's state between messages.
+pub struct InferenceNode {
+    model: Model,
+    sensor_range: f64,
+    goal_seq: u64,
+    /// Odometry (x, y) at the previous step's capture.
+    last_odom: Option<[f64; 2]>,
+    latest_motion: Option<MotionResult>,
+    stats: NodeStats,
+}
+
+impl InferenceNode {
+    /// A fresh node for a robot profile.
+    pub fn new(profile: &RobotProfile, seed: u64) -> Result<Self, shared_types::ConfigError> {
+        Ok(Self::with_model(
+            Model::new(profile.model.clone(), seed)?,
+            profile.lidar.range_max,
+        ))
+    }
+
+    pub fn with_model(model: Model, sensor_range: f64) -> Self {
+        Self {
+            model,
+            sensor_range,
+            goal_seq: 0,
+            last_odom: None,
+            latest_motion: None,
+            stats: NodeStats::default(),
+        }
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+    pub fn model_mut(&mut self) -> &mut Model {
+        &mut self.model
+    }
+    pub fn stats(&self) -> NodeStats {
+        self.stats
+    }
+    pub fn goal_seq(&self) -> u64 {
+        self.goal_seq
+    }
+
+    /// Records a motion result (validated; a bad one is rejected and counted).
+    pub fn on_motion_result(&mut self, m: &MotionResult) -> Result<(), NodeError> {
+        if let Err(e) = m.validate() {
+            self.stats.rejected += 1;
+            return Err(e.into());
+        }
+        self.latest_motion = Some(*m);
+        Ok(())
+    }
+
+    /// One agent step from an observation and the odometry at its capture. Returns the
+    /// goal (odometry frame) and belief to publish. A bad message is rejected, counted,
+    /// and leaves the model untouched.
+    pub fn on_observation(&mut self, obs: &Observation, odom: &Odom) -> Result<(GoalMsg, BeliefMsg), NodeError> {
+        let r = self.step(obs, odom);
+        if r.is_err() {
+            self.stats.rejected += 1;
+        }
+        r
+    }
+
+    fn step(&mut self, obs: &Observation, odom: &Odom) -> Result<(GoalMsg, BeliefMsg), NodeError> {
+        obs.validate()?;
+        odom.validate()?;
+        let expected = self.model.params().n_headings;
+        if obs.n_headings != expected {
+            return Err(NodeError::Headings {
+                found: obs.n_headings,
+                expected,
+            });
+        }
+        // The outcome of the motion towards the last goal, if it has been reported.
+        let motion = match self.latest_motion {
+            Some(m) if m.seq == self.goal_seq && self.goal_seq > 0 => match m.outcome()? {
+                Outcome::Reached => MotionOutcome::Reached,
+                Outcome::Blocked | Outcome::Aborted => MotionOutcome::Blocked,
+            },
+            _ => MotionOutcome::None,
+        };
+        let here = [odom.x, odom.y];
+        let delta = match self.last_odom {
+            Some(p) => [here[0] - p[0], here[1] - p[1]],
+            None => [0.0, 0.0],
+        };
+        let free: Vec<f64> = obs.free_distances().iter().map(|&d| f64::from(d)).collect();
+        let decision = self.model.update(&StepInput {
+            observation: obs.observation_id,
+            free_distance: &free,
+            sensor_range: self.sensor_range,
+            odometry_delta: delta,
+            motion,
+        })?;
+        self.last_odom = Some(here);
+        self.stats.steps += 1;
+        self.goal_seq += 1;
+
+        let stamps = obs.stamps.decided();
+        let offset = [
+            decision.target_pose[0] - decision.pose[0],
+            decision.target_pose[1] - decision.pose[1],
+        ];
+        let (action, yaw) = match decision.action {
+            Action::Heading(k) => (
+                u32::from(k),
+                k as f64 * std::f64::consts::TAU / f64::from(expected),
+            ),
+            Action::Stay => (GoalMsg::STAY, odom.yaw),
+        };
+        let goal = GoalMsg {
+            stamps,
+            seq: self.goal_seq,
+            x: here[0] + offset[0],
+            y: here[1] + offset[1],
+            yaw: shared_types::messages::wrap_angle(yaw),
+            tolerance: decision.tolerance,
+            target_state: decision.target_state,
+            action,
+            ..GoalMsg::default()
+        };
+        let mut belief = BeliefMsg {
+            stamps,
+            step: self.stats.steps,
+            x: decision.pose[0],
+            y: decision.pose[1],
+            yaw: odom.yaw,
+            state: decision.state,
+            probability: decision.confidence as f32,
+            state_count: self.model.n_states() as u32,
+            observation_count: self.model.n_observations(),
+            entropy: entropy(self.model.belief().entries()) as f32,
+            surprise: decision.surprise.min(1e6) as f32,
+            ..BeliefMsg::default()
+        };
+        belief.set_mode(match decision.mode {
+            Mode::Explore => ModeMsg::Explore,
+            Mode::Goal => ModeMsg::Goal,
+            Mode::Lost => ModeMsg::Lost,
+        });
+        belief.set_goal_reached(decision.goal_reached);
+        belief.set_top(
+            self.model
+                .belief()
+                .top(BeliefMsg::TOP_K)
+                .into_iter()
+                .map(|(s, p)| (s, p as f32)),
+        );
+        Ok((goal, belief))
+    }
+
+    /// Writes the checkpoint atomically: a temporary file in the same folder, synced,
+    /// then renamed over the old one.
+    pub fn save_checkpoint(&mut self, path: &Path) -> Result<(), NodeError> {
+        let io = |source| NodeError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let mut bytes = Vec::new();
+        bytes.extend_from_slice(CHECKPOINT_MAGIC);
+        bytes.extend_from_slice(&self.goal_seq.to_le_bytes());
+        let odom = self.last_odom.unwrap_or([f64::NAN, f64::NAN]);
+        bytes.extend_from_slice(&odom[0].to_le_bytes());
+        bytes.extend_from_slice(&odom[1].to_le_bytes());
+        bytes.extend_from_slice(&self.model.snapshot());
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(io)?;
+        }
+        let tmp = path.with_extension("tmp");
+        {
+            let mut f = std::fs::File::create(&tmp).map_err(io)?;
+            f.write_all(&bytes).map_err(io)?;
+            f.sync_all().map_err(io)?;
+        }
+        std::fs::rename(&tmp, path).map_err(io)?;
+        self.stats.checkpoints += 1;
+        Ok(())
+    }
+
+    /// Restores a node from a checkpoint written by [`Self::save_checkpoint`].
+    pub fn load_checkpoint(path: &Path, sensor_range: f64) -> Result<Self, NodeError> {
+        let bytes = std::fs::read(path).map_err(|source| NodeError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let bad = |reason: &str| NodeError::Checkpoint {
+            path: path.to_path_buf(),
+            reason: reason.to_string(),
+        };
+        if bytes.len() < 32 || &bytes[..8] != CHECKPOINT_MAGIC {
+            return Err(bad("not an aifnav inference checkpoint"));
+        }
+        let goal_seq = u64::from_le_bytes(bytes[8..16].try_into().unwrap());
+        let x = f64::from_le_bytes(bytes[16..24].try_into().unwrap());
+        let y = f64::from_le_bytes(bytes[24..32].try_into().unwrap());
+        let model = Model::restore(&bytes[32..]).map_err(|source| NodeError::Snapshot {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mut node = Self::with_model(model, sensor_range);
+        node.goal_seq = goal_seq;
+        node.last_odom = (x.is_finite() && y.is_finite()).then_some([x, y]);
+        Ok(node)
+    }
+}
+
+fn entropy(q: &[(u32, f64)]) -> f64 {
+    -q.iter()
+        .filter(|e| e.1 > 0.0)
+        .map(|e| e.1 * e.1.ln())
+        .sum::<f64>()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared_types::messages::{MotionOutcome as Out, StampChain};
+
+    fn profile() -> RobotProfile {
+        RobotProfile::builtin("turtlebot3_waffle").unwrap()
+    }
+
+    fn obs(id: u32, free: f32, n: usize) -> Observation {
+        Observation::new(StampChain::ingest(1), id, false, 0.9, &vec![free; n]).unwrap()
+    }
+
+    #[test]
+    fn steps_publish_odometry_frame_goals_and_checkpoints_round_trip() {
+        let p = profile();
+        let n = p.model.n_headings as usize;
+        let mut node = InferenceNode::new(&p, 3).unwrap();
+        let odom = Odom::new(StampChain::ingest(1), 10.0, -2.0, 0.0, 0.0, 0.0);
+        let (goal, belief) = node.on_observation(&obs(0, 8.0, n), &odom).unwrap();
+        assert_eq!(goal.seq, 1);
+        assert!(belief.state_count > 1);
+        // The goal is expressed around the odometry pose, a spacing away.
+        let d = ((goal.x - 10.0).powi(2) + (goal.y + 2.0).powi(2)).sqrt();
+        assert!((d - p.model.spacing()).abs() < 1e-6 || goal.is_stay(), "{d}");
+        node.on_motion_result(&MotionResult::for_goal(&goal, Out::Reached, (goal.x, goal.y, 0.0), d))
+            .unwrap();
+        let odom2 = Odom::new(StampChain::ingest(2), goal.x, goal.y, 0.0, 0.0, 0.0);
+        let (goal2, _) = node.on_observation(&obs(1, 8.0, n), &odom2).unwrap();
+        assert_eq!(goal2.seq, 2);
+
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("model.ckpt");
+        node.save_checkpoint(&path).unwrap();
+        let restored = InferenceNode::load_checkpoint(&path, p.lidar.range_max).unwrap();
+        assert_eq!(restored.goal_seq(), 2);
+        assert_eq!(restored.model().snapshot(), node.model().snapshot());
+        assert!(!path.with_extension("tmp").exists());
+    }
+
+    #[test]
+    fn bad_messages_are_rejected_and_counted() {
+        let p = profile();
+        let mut node = InferenceNode::new(&p, 3).unwrap();
+        let odom = Odom::new(StampChain::ingest(1), 0.0, 0.0, 0.0, 0.0, 0.0);
+        let wrong = obs(0, 1.0, 4);
+        let e = node.on_observation(&wrong, &odom).unwrap_err();
+        assert!(e.to_string().contains("n_headings"), "{e}");
+        let mut nan = obs(0, 1.0, p.model.n_headings as usize);
+        nan.free_distance[2] = f32::NAN;
+        let e = node.on_observation(&nan, &odom).unwrap_err();
+        assert!(e.to_string().contains("free_distance"), "{e}");
+        assert_eq!(node.stats().rejected, 2);
+        assert_eq!(node.model().n_states(), 0);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("junk.ckpt");
+        std::fs::write(&path, b"definitely not a checkpoint, just text").unwrap();
+        let e = InferenceNode::load_checkpoint(&path, 12.0).err().unwrap();
+        assert!(e.to_string().contains("junk.ckpt"), "{e}");
+    }
+}

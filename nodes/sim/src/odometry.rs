@@ -1,0 +1,160 @@
+//! Wheel odometry with drift.
+//!
+//! The odometry frame's origin is the robot's start pose: the first reading is (0, 0, 0)
+//! whatever the start pose in the map is, so the agent never sees map coordinates. Each
+//! physics step the true relative motion of the robot (in its own frame) is measured with
+//! noise and composed onto the odometry pose. The noise is a random walk: its variance
+//! grows linearly with the distance travelled / angle turned, so the standard deviations
+//! below are "per √metre" / "per √radian" and do not depend on the step size.
+//! After driving 1 m straight the position error along track has std `trans_noise`, and the
+//! heading error has std `rot_noise_per_m`.
+
+use crate::error::{SimError, non_negative};
+use crate::geom::Pose2;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+fn d_trans() -> f64 {
+    0.02
+}
+fn d_rot() -> f64 {
+    0.02
+}
+fn d_rot_per_m() -> f64 {
+    0.01
+}
+
+/// Odometry drift parameters (standard deviations; 0 = perfect odometry).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OdometryParams {
+    /// Translation error, metres per √metre travelled.
+    #[serde(default = "d_trans")]
+    pub trans_noise: f64,
+    /// Heading error, radians per √radian turned.
+    #[serde(default = "d_rot")]
+    pub rot_noise: f64,
+    /// Heading error, radians per √metre travelled.
+    #[serde(default = "d_rot_per_m")]
+    pub rot_noise_per_m: f64,
+}
+
+impl Default for OdometryParams {
+    fn default() -> Self {
+        OdometryParams {
+            trans_noise: d_trans(),
+            rot_noise: d_rot(),
+            rot_noise_per_m: d_rot_per_m(),
+        }
+    }
+}
+
+impl OdometryParams {
+    /// No drift at all.
+    pub fn perfect() -> Self {
+        OdometryParams {
+            trans_noise: 0.0,
+            rot_noise: 0.0,
+            rot_noise_per_m: 0.0,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), SimError> {
+        non_negative("odometry.trans_noise", self.trans_noise)?;
+        non_negative("odometry.rot_noise", self.rot_noise)?;
+        non_negative("odometry.rot_noise_per_m", self.rot_noise_per_m)?;
+        Ok(())
+    }
+}
+
+/// An odometry reading (`nav_msgs/Odometry` essentials), in the odometry frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct OdomReading {
+    /// Simulated time, nanoseconds.
+    pub stamp_ns: u64,
+    /// Pose in the odometry frame (origin = the start pose).
+    pub pose: Pose2,
+    /// Measured forward speed over the last step, m/s.
+    pub linear: f64,
+    /// Measured turn rate over the last step, rad/s.
+    pub angular: f64,
+}
+
+/// The odometry integrator.
+#[derive(Debug, Clone)]
+pub struct Odometry {
+    params: OdometryParams,
+    rng: ChaCha8Rng,
+    pose: Pose2,
+    linear: f64,
+    angular: f64,
+    distance: f64,
+    turned: f64,
+}
+
+impl Odometry {
+    /// Starts at (0, 0, 0) with its own random stream.
+    pub fn new(params: OdometryParams, rng: ChaCha8Rng) -> Self {
+        Odometry {
+            params,
+            rng,
+            pose: Pose2::default(),
+            linear: 0.0,
+            angular: 0.0,
+            distance: 0.0,
+            turned: 0.0,
+        }
+    }
+
+    /// Measures a true motion `delta` (the new pose seen from the old one) over `dt`.
+    pub fn update(&mut self, delta: &Pose2, dt: f64) {
+        let ds = delta.x.hypot(delta.y);
+        let dth = delta.yaw;
+        let mut m = *delta;
+        if ds > 0.0 || dth != 0.0 {
+            let p = &self.params;
+            if p.trans_noise > 0.0 && ds > 0.0 {
+                let z: f64 = self.rng.sample(StandardNormal);
+                let scale = 1.0 + p.trans_noise * ds.sqrt() * z / ds;
+                m.x *= scale;
+                m.y *= scale;
+            }
+            let var =
+                p.rot_noise * p.rot_noise * dth.abs() + p.rot_noise_per_m * p.rot_noise_per_m * ds;
+            if var > 0.0 {
+                let z: f64 = self.rng.sample(StandardNormal);
+                m.yaw += var.sqrt() * z;
+            }
+        }
+        self.pose = self.pose.compose(&m);
+        self.distance += ds;
+        self.turned += dth.abs();
+        if dt > 0.0 {
+            let sign = if m.x < 0.0 { -1.0 } else { 1.0 };
+            self.linear = sign * m.x.hypot(m.y) / dt;
+            self.angular = m.yaw / dt;
+        }
+    }
+
+    /// Pose in the odometry frame.
+    pub fn pose(&self) -> Pose2 {
+        self.pose
+    }
+    /// Measured velocities of the last step (m/s, rad/s).
+    pub fn velocity(&self) -> (f64, f64) {
+        (self.linear, self.angular)
+    }
+    /// True distance travelled so far, metres.
+    pub fn distance(&self) -> f64 {
+        self.distance
+    }
+    /// True angle turned so far (sum of |Δyaw|), radians.
+    pub fn turned(&self) -> f64 {
+        self.turned
+    }
+    pub fn params(&self) -> &OdometryParams {
+        &self.params
+    }
+}

@@ -1,0 +1,597 @@
+//! The simulator: one world, one robot, box obstacles, sensors, scenario events and
+//! coverage, advanced in lock-step simulated time.
+//!
+//! Time advances only in [`Simulator::step`], in fixed physics steps of `1 / rate_hz`
+//! seconds; a run is reproducible from its seed (the lidar noise and the odometry drift use
+//! separate random streams, so how often the lidar is read does not change the drift).
+
+use crate::coverage::{Coverage, CoverageStats};
+use crate::error::{SimError, positive};
+use crate::geom::{BoxObstacle, Pose2};
+use crate::lidar::{Lidar, LidarParams, Scan};
+use crate::map::OccupancyGrid;
+use crate::odometry::{OdomReading, Odometry, OdometryParams};
+use crate::panorama::{Panorama, PanoramaParams, PanoramaRenderer};
+use crate::robot::{CmdVel, DiffDrive, RobotParams, footprint_free};
+use crate::worlds::World;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+fn d_rate() -> f64 {
+    100.0
+}
+
+/// All simulator parameters, with defaults (a small indoor robot).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimParams {
+    /// Physics rate, Hz (fixed step `1 / rate_hz`).
+    #[serde(default = "d_rate")]
+    pub rate_hz: f64,
+    #[serde(default)]
+    pub robot: RobotParams,
+    #[serde(default)]
+    pub lidar: LidarParams,
+    #[serde(default)]
+    pub odometry: OdometryParams,
+    #[serde(default)]
+    pub panorama: PanoramaParams,
+}
+
+impl Default for SimParams {
+    fn default() -> Self {
+        SimParams {
+            rate_hz: d_rate(),
+            robot: RobotParams::default(),
+            lidar: LidarParams::default(),
+            odometry: OdometryParams::default(),
+            panorama: PanoramaParams::default(),
+        }
+    }
+}
+
+impl SimParams {
+    /// Checks every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), SimError> {
+        positive("rate_hz", self.rate_hz)?;
+        if self.rate_hz > 10_000.0 {
+            return Err(SimError::param("rate_hz", self.rate_hz, "must be <= 10000"));
+        }
+        self.robot.validate()?;
+        self.lidar.validate()?;
+        self.odometry.validate()?;
+        self.panorama.validate()?;
+        Ok(())
+    }
+}
+
+/// A scenario event.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Event {
+    /// Adds a box (ids are unique).
+    AddBox { id: String, obstacle: BoxObstacle },
+    /// Moves a box to a new pose (centre and yaw, map frame).
+    MoveBox { id: String, pose: Pose2 },
+    /// Removes a box.
+    RemoveBox { id: String },
+    /// Moves the robot without notice (kidnapping): ground truth jumps, velocities drop to
+    /// zero, odometry is *not* told. Rejected if the footprint would not be free.
+    Teleport { pose: Pose2 },
+}
+
+/// When a scheduled event fires: at the start of the first physics step that begins at or
+/// after this simulated time (seconds) / step number. Serialised as `{time: 5.0}` or
+/// `{step: 500}`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "TriggerRepr", into = "TriggerRepr")]
+pub enum Trigger {
+    Time(f64),
+    Step(u64),
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TriggerRepr {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    time: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    step: Option<u64>,
+}
+
+impl TryFrom<TriggerRepr> for Trigger {
+    type Error = String;
+    fn try_from(r: TriggerRepr) -> Result<Self, String> {
+        match (r.time, r.step) {
+            (Some(t), None) if t.is_finite() && t >= 0.0 => Ok(Trigger::Time(t)),
+            (Some(t), None) => Err(format!("trigger time = {t}: must be finite and >= 0")),
+            (None, Some(n)) => Ok(Trigger::Step(n)),
+            _ => Err("a trigger needs exactly one of `time` or `step`".into()),
+        }
+    }
+}
+
+impl From<Trigger> for TriggerRepr {
+    fn from(t: Trigger) -> Self {
+        match t {
+            Trigger::Time(t) => TriggerRepr {
+                time: Some(t),
+                step: None,
+            },
+            Trigger::Step(n) => TriggerRepr {
+                time: None,
+                step: Some(n),
+            },
+        }
+    }
+}
+
+/// An event with its trigger.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScheduledEvent {
+    pub at: Trigger,
+    pub event: Event,
+}
+
+/// What happened to a scheduled event.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EventRecord {
+    /// Step count and simulated time when it fired.
+    pub step: u64,
+    pub time: f64,
+    pub event: Event,
+    pub result: Result<(), SimError>,
+}
+
+/// The simulator.
+#[derive(Debug, Clone)]
+pub struct Simulator {
+    world: World,
+    params: SimParams,
+    seed: u64,
+    dt: f64,
+    steps: u64,
+    accum: f64,
+    robot: DiffDrive,
+    odom: Odometry,
+    lidar: Lidar,
+    lidar_rng: ChaCha8Rng,
+    renderer: PanoramaRenderer,
+    coverage: Coverage,
+    box_ids: Vec<String>,
+    boxes: Vec<BoxObstacle>,
+    schedule: Vec<ScheduledEvent>,
+    log: Vec<EventRecord>,
+    collisions: u64,
+    blocked_steps: u64,
+    last_blocked: Option<u64>,
+    rejected_inputs: u64,
+    debounce_steps: u64,
+}
+
+impl Simulator {
+    /// A simulator with the robot at `world.start`, at rest, time 0.
+    pub fn new(world: World, params: SimParams, seed: u64) -> Result<Simulator, SimError> {
+        params.validate()?;
+        let start = world.start;
+        if !start.is_finite() {
+            return Err(SimError::PoseNotFinite {
+                what: "start",
+                pose: start,
+            });
+        }
+        if !footprint_free(&world.grid, &[], &[], start.x, start.y, params.robot.radius) {
+            return Err(SimError::PoseBlocked {
+                what: "start",
+                pose: start,
+            });
+        }
+        let mut odom_rng = ChaCha8Rng::seed_from_u64(seed);
+        odom_rng.set_stream(2);
+        let mut lidar_rng = ChaCha8Rng::seed_from_u64(seed);
+        lidar_rng.set_stream(1);
+        let dt = 1.0 / params.rate_hz;
+        Ok(Simulator {
+            lidar: Lidar::new(params.lidar.clone())?,
+            renderer: PanoramaRenderer::new(&world.grid, params.panorama.clone())?,
+            coverage: Coverage::new(&world.grid, start.x, start.y, params.robot.radius),
+            odom: Odometry::new(params.odometry.clone(), odom_rng),
+            robot: DiffDrive::new(start),
+            lidar_rng,
+            debounce_steps: (params.robot.collision_debounce * params.rate_hz).round() as u64,
+            world,
+            params,
+            seed,
+            dt,
+            steps: 0,
+            accum: 0.0,
+            box_ids: Vec::new(),
+            boxes: Vec::new(),
+            schedule: Vec::new(),
+            log: Vec::new(),
+            collisions: 0,
+            blocked_steps: 0,
+            last_blocked: None,
+            rejected_inputs: 0,
+        })
+    }
+
+    // ----- time -----------------------------------------------------------------------
+
+    /// Advances simulated time by `dt` seconds with the command `cmd` held, in whole
+    /// physics steps (a remainder shorter than one step is carried to the next call).
+    /// Returns the number of physics steps run. A non-finite command is replaced by a stop;
+    /// a negative or non-finite `dt` advances nothing; both count in
+    /// [`Simulator::rejected_inputs`].
+    pub fn step(&mut self, cmd: CmdVel, dt: f64) -> usize {
+        if !(dt.is_finite() && dt >= 0.0) {
+            self.rejected_inputs += 1;
+            return 0;
+        }
+        let cmd = if cmd.is_finite() {
+            cmd
+        } else {
+            self.rejected_inputs += 1;
+            CmdVel::STOP
+        };
+        self.accum += dt;
+        let eps = 1e-6 * self.dt;
+        let mut n = 0;
+        while self.accum + eps >= self.dt {
+            self.accum -= self.dt;
+            self.physics_step(cmd);
+            n += 1;
+        }
+        if self.accum < 0.0 {
+            self.accum = 0.0;
+        }
+        n
+    }
+
+    /// Runs exactly one physics step.
+    pub fn step_once(&mut self, cmd: CmdVel) {
+        let cmd = if cmd.is_finite() {
+            cmd
+        } else {
+            self.rejected_inputs += 1;
+            CmdVel::STOP
+        };
+        self.physics_step(cmd);
+    }
+
+    fn physics_step(&mut self, cmd: CmdVel) {
+        self.fire_due_events();
+        let out = self.robot.step(
+            cmd,
+            self.dt,
+            &self.params.robot,
+            &self.world.grid,
+            &self.boxes,
+        );
+        self.steps += 1;
+        if out.blocked {
+            self.blocked_steps += 1;
+            let new_contact = match self.last_blocked {
+                None => true,
+                Some(k) => self.steps - k > self.debounce_steps,
+            };
+            if new_contact {
+                self.collisions += 1;
+            }
+            self.last_blocked = Some(self.steps);
+        }
+        let delta = out.from.between(&out.to);
+        self.odom.update(&delta, self.dt);
+    }
+
+    /// Physics step length, seconds.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+    /// Physics steps run so far.
+    pub fn steps(&self) -> u64 {
+        self.steps
+    }
+    /// Simulated time, seconds.
+    pub fn time(&self) -> f64 {
+        self.steps as f64 * self.dt
+    }
+    /// Simulated time, nanoseconds.
+    pub fn time_ns(&self) -> u64 {
+        (self.steps as f64 * self.dt * 1e9).round() as u64
+    }
+
+    // ----- sensors --------------------------------------------------------------------
+
+    /// A lidar scan from the true pose (with noise); marks the floor it sees for coverage.
+    pub fn scan(&mut self) -> Scan {
+        let mut s = Scan::default();
+        self.scan_into(&mut s);
+        s
+    }
+
+    /// [`Simulator::scan`] into a reused buffer.
+    pub fn scan_into(&mut self, out: &mut Scan) {
+        let cov = &mut self.coverage;
+        self.lidar.scan_into(
+            &self.world.grid,
+            &self.boxes,
+            &self.robot.pose,
+            Some(&mut self.lidar_rng),
+            |i| cov.mark(i),
+            out,
+        );
+        out.stamp_ns = self.time_ns();
+    }
+
+    /// A noise-free scan from the true pose; no coverage, no random numbers drawn.
+    pub fn scan_noiseless(&self) -> Scan {
+        let mut s = Scan::default();
+        self.lidar.scan_into::<ChaCha8Rng, _>(
+            &self.world.grid,
+            &self.boxes,
+            &self.robot.pose,
+            None,
+            |_| {},
+            &mut s,
+        );
+        s.stamp_ns = self.time_ns();
+        s
+    }
+
+    /// The panorama from the true pose. `heading` is the odometry yaw (what a real robot
+    /// would stamp), column `c` looks at true yaw + 2π·c/width.
+    pub fn panorama(&self) -> Panorama {
+        let mut p = Panorama::default();
+        self.panorama_into(&mut p);
+        p
+    }
+
+    /// [`Simulator::panorama`] into a reused buffer.
+    pub fn panorama_into(&self, out: &mut Panorama) {
+        self.renderer
+            .render_into(&self.world.grid, &self.boxes, &self.robot.pose, out);
+        out.heading = self.odom.pose().yaw;
+        out.stamp_ns = self.time_ns();
+    }
+
+    /// The odometry reading (odometry frame: origin at the start pose).
+    pub fn odometry(&self) -> OdomReading {
+        let (linear, angular) = self.odom.velocity();
+        OdomReading {
+            stamp_ns: self.time_ns(),
+            pose: self.odom.pose(),
+            linear,
+            angular,
+        }
+    }
+
+    /// The robot's true pose in the map frame.
+    pub fn ground_truth(&self) -> Pose2 {
+        self.robot.pose
+    }
+
+    /// The robot's true velocities (m/s, rad/s).
+    pub fn ground_truth_velocity(&self) -> (f64, f64) {
+        (self.robot.linear, self.robot.angular)
+    }
+
+    /// The true pose of the odometry frame in the map frame (the start pose). Without drift
+    /// or teleports, `odom_origin().compose(&odometry().pose) == ground_truth()`.
+    pub fn odom_origin(&self) -> Pose2 {
+        self.world.start
+    }
+
+    /// True distance driven, metres.
+    pub fn distance_travelled(&self) -> f64 {
+        self.odom.distance()
+    }
+
+    // ----- contacts -------------------------------------------------------------------
+
+    /// Collisions: contact episodes (see [`RobotParams::collision_debounce`]).
+    pub fn collisions(&self) -> u64 {
+        self.collisions
+    }
+    /// Physics steps whose motion was cut short by contact.
+    pub fn blocked_steps(&self) -> u64 {
+        self.blocked_steps
+    }
+    /// Whether the last physics step was blocked.
+    pub fn in_contact(&self) -> bool {
+        self.last_blocked == Some(self.steps) && self.steps > 0
+    }
+    /// Inputs rejected by [`Simulator::step`] (non-finite command or bad dt).
+    pub fn rejected_inputs(&self) -> u64 {
+        self.rejected_inputs
+    }
+
+    /// Whether the footprint at `pose` is free of the map and the boxes.
+    pub fn is_free(&self, pose: &Pose2) -> bool {
+        pose.is_finite()
+            && footprint_free(
+                &self.world.grid,
+                &self.boxes,
+                &[],
+                pose.x,
+                pose.y,
+                self.params.robot.radius,
+            )
+    }
+
+    // ----- events ---------------------------------------------------------------------
+
+    /// Applies an event now.
+    pub fn apply(&mut self, event: &Event) -> Result<(), SimError> {
+        match event {
+            Event::AddBox { id, obstacle } => {
+                obstacle
+                    .validate()
+                    .map_err(|(field, value)| SimError::InvalidBox {
+                        id: id.clone(),
+                        field,
+                        value,
+                    })?;
+                if self.box_ids.iter().any(|b| b == id) {
+                    return Err(SimError::DuplicateBox { id: id.clone() });
+                }
+                self.box_ids.push(id.clone());
+                self.boxes.push(*obstacle);
+                Ok(())
+            }
+            Event::MoveBox { id, pose } => {
+                let i = self.box_index(id)?;
+                let mut b = self.boxes[i];
+                b.pose = *pose;
+                b.validate()
+                    .map_err(|(field, value)| SimError::InvalidBox {
+                        id: id.clone(),
+                        field,
+                        value,
+                    })?;
+                self.boxes[i] = b;
+                Ok(())
+            }
+            Event::RemoveBox { id } => {
+                let i = self.box_index(id)?;
+                self.box_ids.remove(i);
+                self.boxes.remove(i);
+                Ok(())
+            }
+            Event::Teleport { pose } => {
+                if !pose.is_finite() {
+                    return Err(SimError::PoseNotFinite {
+                        what: "teleport",
+                        pose: *pose,
+                    });
+                }
+                if !self.is_free(pose) {
+                    return Err(SimError::PoseBlocked {
+                        what: "teleport",
+                        pose: *pose,
+                    });
+                }
+                self.robot = DiffDrive::new(Pose2::new(
+                    pose.x,
+                    pose.y,
+                    crate::geom::wrap_angle(pose.yaw),
+                ));
+                self.last_blocked = None;
+                Ok(())
+            }
+        }
+    }
+
+    fn box_index(&self, id: &str) -> Result<usize, SimError> {
+        self.box_ids
+            .iter()
+            .position(|b| b == id)
+            .ok_or_else(|| SimError::UnknownBox { id: id.to_string() })
+    }
+
+    /// Schedules an event (see [`Trigger`]); the outcome goes to [`Simulator::event_log`].
+    pub fn schedule(&mut self, at: Trigger, event: Event) {
+        self.schedule.push(ScheduledEvent { at, event });
+    }
+
+    /// Schedules several events.
+    pub fn schedule_all(&mut self, events: impl IntoIterator<Item = ScheduledEvent>) {
+        self.schedule.extend(events);
+    }
+
+    /// Events still waiting.
+    pub fn pending_events(&self) -> &[ScheduledEvent] {
+        &self.schedule
+    }
+
+    /// Events fired so far, with their outcome.
+    pub fn event_log(&self) -> &[EventRecord] {
+        &self.log
+    }
+
+    fn fire_due_events(&mut self) {
+        if self.schedule.is_empty() {
+            return;
+        }
+        let now = self.time();
+        let step = self.steps;
+        let eps = 1e-6 * self.dt;
+        let mut i = 0;
+        while i < self.schedule.len() {
+            let due = match self.schedule[i].at {
+                Trigger::Time(t) => !t.is_finite() || t <= now + eps,
+                Trigger::Step(n) => n <= step,
+            };
+            if due {
+                let ev = self.schedule.remove(i);
+                let result = if let Trigger::Time(t) = ev.at
+                    && !t.is_finite()
+                {
+                    Err(SimError::param("trigger.time", t, "must be finite"))
+                } else {
+                    self.apply(&ev.event)
+                };
+                self.log.push(EventRecord {
+                    step,
+                    time: now,
+                    event: ev.event,
+                    result,
+                });
+            } else {
+                i += 1;
+            }
+        }
+    }
+
+    /// The boxes with their ids.
+    pub fn boxes(&self) -> impl Iterator<Item = (&str, &BoxObstacle)> {
+        self.box_ids
+            .iter()
+            .map(String::as_str)
+            .zip(self.boxes.iter())
+    }
+
+    /// A box by id.
+    pub fn box_by_id(&self, id: &str) -> Option<&BoxObstacle> {
+        self.box_index(id).ok().map(|i| &self.boxes[i])
+    }
+
+    // ----- coverage -------------------------------------------------------------------
+
+    /// Reachable floor seen by the lidar so far and all reachable floor (m²).
+    pub fn coverage(&self) -> CoverageStats {
+        self.coverage.stats()
+    }
+
+    /// The coverage tracker (per-cell masks).
+    pub fn coverage_tracker(&self) -> &Coverage {
+        &self.coverage
+    }
+
+    /// Forgets the seen floor.
+    pub fn reset_coverage(&mut self) {
+        self.coverage.reset();
+    }
+
+    // ----- accessors ------------------------------------------------------------------
+
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+    pub fn grid(&self) -> &OccupancyGrid {
+        &self.world.grid
+    }
+    pub fn params(&self) -> &SimParams {
+        &self.params
+    }
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+    pub fn lidar_params(&self) -> &LidarParams {
+        self.lidar.params()
+    }
+    pub fn panorama_params(&self) -> &PanoramaParams {
+        self.renderer.params()
+    }
+}

@@ -1,0 +1,40 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use aifnav_sim::map::{CellState, OccupancyGrid};
+use aifnav_sim::{OdometryParams, Pose2, SimParams, World};
+
+/// A rectangular room whose free interior is exactly [0, w] × [0, h] in the map frame
+/// (when `yaw` is 0): `border` cells of wall around it, 0.05 m cells. With a non-zero
+/// `yaw` the whole grid is rotated about the map origin.
+pub fn room(w: f64, h: f64, yaw: f64) -> OccupancyGrid {
+    let res = 0.05;
+    let border = 4usize;
+    let (nx, ny) = (
+        (w / res).round() as usize + 2 * border,
+        (h / res).round() as usize + 2 * border,
+    );
+    let off = border as f64 * res;
+    let (s, c) = yaw.sin_cos();
+    // origin so that grid point (border, border) is at the map origin
+    let origin = Pose2::new(-(c * off - s * off), -(s * off + c * off), yaw);
+    let mut g = OccupancyGrid::new(nx, ny, res, origin, CellState::Occupied).unwrap();
+    for iy in border..ny - border {
+        for ix in border..nx - border {
+            g.set(ix, iy, CellState::Free);
+        }
+    }
+    g
+}
+
+pub fn room_world(w: f64, h: f64, start: Pose2) -> World {
+    World::from_grid("room", room(w, h, 0.0), start)
+}
+
+/// Default parameters without any noise.
+pub fn exact_params() -> SimParams {
+    let mut p = SimParams::default();
+    p.lidar.noise_std = 0.0;
+    p.odometry = OdometryParams::perfect();
+    p
+}

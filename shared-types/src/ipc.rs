@@ -1,0 +1,450 @@
+//! The transport: iceoryx2 services for every topic, created the same way by every node.
+//!
+//! Each topic is a publish-subscribe service paired with an event service: a publisher
+//! sends, then notifies; a subscriber's listener is attached to a [`WaitSet`] so nodes
+//! block until data arrives (no polling). All services of one stack share a prefix
+//! ([`ServiceNames`]), so stacks (and tests) run side by side. Panoramas travel as a
+//! `[u8]` slice with a [`PanoramaHeader`] user header, written in place in shared memory.
+//!
+//! # The step protocol
+//!
+//! One agent step: control reports a [`MotionResult`](crate::messages::MotionResult)
+//! (or the stack starts); the simulator (or gateway) captures a panorama at once and
+//! publishes it; perception turns it, with the latest scan and odometry, into an
+//! observation; inference publishes the next goal; control drives to it.
+//!
+//! **Lock-step simulated time** (the simulator's default for experiments): the simulator
+//! publishes odom and then scan at every control tick, stamped with the simulated time
+//! (`stamps.sensor_ns`), and waits for the [`CmdVel`](crate::messages::CmdVel) whose
+//! `stamps.sensor_ns` equals that tick's before it integrates the tick. Control answers
+//! every scan with exactly one command carrying the scan's stamps; while it has no goal
+//! to drive to it holds its answer until one arrives, so no simulated time passes while
+//! the agent perceives and decides. In **real time** the simulator ticks on the wall
+//! clock with the latest command, and control answers at once (zero velocity when idle).
+
+use std::fmt::Debug;
+use std::time::Duration;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+use crate::messages::PanoramaHeader;
+use crate::services::{ServiceNames, Topic};
+
+/// The iceoryx2 service flavour used between processes.
+pub type Service = ipc::Service;
+
+type EventFactory = iceoryx2::service::port_factory::event::PortFactory<Service>;
+type PubSubFactory<T, H> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Service, T, H>;
+
+/// Subscriber queue depth of every topic.
+const BUFFER: usize = 16;
+/// Samples kept for late joiners (a restarted node sees the last message).
+const HISTORY: usize = 1;
+const MAX_PUBLISHERS: usize = 4;
+const MAX_SUBSCRIBERS: usize = 16;
+const MAX_NODES: usize = 32;
+
+/// A transport failure: which operation, on which service, and iceoryx2's reason.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum IpcError {
+    /// Creating the iceoryx2 node failed.
+    #[error("cannot create iceoryx2 node `{name}`: {reason}")]
+    Node { name: String, reason: String },
+    /// Creating or opening a service failed (for example a stack with other settings
+    /// already uses the name).
+    #[error("cannot open service `{service}`: {reason}")]
+    Service { service: String, reason: String },
+    /// Creating a port (publisher, subscriber, notifier, listener) failed.
+    #[error("cannot create {port} on `{service}`: {reason}")]
+    Port {
+        port: &'static str,
+        service: String,
+        reason: String,
+    },
+    /// Sending failed.
+    #[error("cannot send on `{service}`: {reason}")]
+    Send { service: String, reason: String },
+    /// Receiving failed.
+    #[error("cannot receive on `{service}`: {reason}")]
+    Receive { service: String, reason: String },
+    /// The waitset failed.
+    #[error("waitset: {0}")]
+    WaitSet(String),
+}
+
+fn reason(e: impl Debug) -> String {
+    format!("{e:?}")
+}
+
+/// One process's connection to a stack: an iceoryx2 node and the stack's names.
+pub struct Bus {
+    node: Node<Service>,
+    names: ServiceNames,
+}
+
+impl Bus {
+    /// Connects to the stack whose services start with `names`' prefix.
+    pub fn new(names: ServiceNames, node_name: &str) -> Result<Self, IpcError> {
+        let err = |r| IpcError::Node {
+            name: node_name.to_string(),
+            reason: r,
+        };
+        let name = NodeName::new(node_name).map_err(|e| err(reason(e)))?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+            .create::<Service>()
+            .map_err(|e| err(reason(e)))?;
+        Ok(Self { node, names })
+    }
+
+    pub fn names(&self) -> &ServiceNames {
+        &self.names
+    }
+
+    pub fn node(&self) -> &Node<Service> {
+        &self.node
+    }
+
+    fn event_ports(&self, topic: Topic) -> Result<(String, EventFactory), IpcError> {
+        let name = self.names.event(topic);
+        let sn = ServiceName::new(&name).map_err(|e| IpcError::Service {
+            service: name.clone(),
+            reason: reason(e),
+        })?;
+        let svc = self
+            .node
+            .service_builder(&sn)
+            .event()
+            .max_nodes(MAX_NODES)
+            .max_listeners(MAX_SUBSCRIBERS)
+            .max_notifiers(MAX_PUBLISHERS * 2)
+            .open_or_create()
+            .map_err(|e| IpcError::Service {
+                service: name.clone(),
+                reason: reason(e),
+            })?;
+        Ok((name, svc))
+    }
+
+    fn data_service<T: Debug + ZeroCopySend + 'static>(
+        &self,
+        topic: Topic,
+    ) -> Result<(String, PubSubFactory<T, ()>), IpcError> {
+        let name = self.names.data(topic);
+        let sn = ServiceName::new(&name).map_err(|e| IpcError::Service {
+            service: name.clone(),
+            reason: reason(e),
+        })?;
+        let svc = self
+            .node
+            .service_builder(&sn)
+            .publish_subscribe::<T>()
+            .max_publishers(MAX_PUBLISHERS)
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .max_nodes(MAX_NODES)
+            .history_size(HISTORY)
+            .subscriber_max_buffer_size(BUFFER)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| IpcError::Service {
+                service: name.clone(),
+                reason: reason(e),
+            })?;
+        Ok((name, svc))
+    }
+
+    /// A publisher of `T` on `topic`, with its notifier.
+    pub fn publisher<T: Debug + Copy + ZeroCopySend + 'static>(&self, topic: Topic) -> Result<Pub<T>, IpcError> {
+        let (name, svc) = self.data_service::<T>(topic)?;
+        let publisher = svc.publisher_builder().create().map_err(|e| IpcError::Port {
+            port: "publisher",
+            service: name.clone(),
+            reason: reason(e),
+        })?;
+        let (ename, esvc) = self.event_ports(topic)?;
+        let notifier = esvc.notifier_builder().create().map_err(|e| IpcError::Port {
+            port: "notifier",
+            service: ename,
+            reason: reason(e),
+        })?;
+        Ok(Pub {
+            name,
+            publisher,
+            notifier,
+        })
+    }
+
+    /// A subscriber of `T` on `topic`, with its listener.
+    pub fn subscriber<T: Debug + Copy + ZeroCopySend + 'static>(&self, topic: Topic) -> Result<Sub<T>, IpcError> {
+        let (name, svc) = self.data_service::<T>(topic)?;
+        let subscriber = svc.subscriber_builder().create().map_err(|e| IpcError::Port {
+            port: "subscriber",
+            service: name.clone(),
+            reason: reason(e),
+        })?;
+        let (ename, esvc) = self.event_ports(topic)?;
+        let listener = esvc.listener_builder().create().map_err(|e| IpcError::Port {
+            port: "listener",
+            service: ename,
+            reason: reason(e),
+        })?;
+        Ok(Sub {
+            name,
+            subscriber,
+            listener,
+        })
+    }
+
+    fn panorama_service(
+        &self,
+    ) -> Result<(String, PubSubFactory<[u8], PanoramaHeader>), IpcError> {
+        let name = self.names.data(Topic::Panorama);
+        let sn = ServiceName::new(&name).map_err(|e| IpcError::Service {
+            service: name.clone(),
+            reason: reason(e),
+        })?;
+        let svc = self
+            .node
+            .service_builder(&sn)
+            .publish_subscribe::<[u8]>()
+            .user_header::<PanoramaHeader>()
+            .max_publishers(MAX_PUBLISHERS)
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .max_nodes(MAX_NODES)
+            .history_size(HISTORY)
+            .subscriber_max_buffer_size(4)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| IpcError::Service {
+                service: name.clone(),
+                reason: reason(e),
+            })?;
+        Ok((name, svc))
+    }
+
+    /// The panorama publisher; slices up to `initial_max_len` bytes without reallocation
+    /// (larger ones grow the shared-memory pool by powers of two).
+    pub fn panorama_publisher(&self, initial_max_len: usize) -> Result<PanoramaPub, IpcError> {
+        let (name, svc) = self.panorama_service()?;
+        let publisher = svc
+            .publisher_builder()
+            .initial_max_slice_len(initial_max_len.max(1))
+            .allocation_strategy(AllocationStrategy::PowerOfTwo)
+            .create()
+            .map_err(|e| IpcError::Port {
+                port: "publisher",
+                service: name.clone(),
+                reason: reason(e),
+            })?;
+        let (ename, esvc) = self.event_ports(Topic::Panorama)?;
+        let notifier = esvc.notifier_builder().create().map_err(|e| IpcError::Port {
+            port: "notifier",
+            service: ename,
+            reason: reason(e),
+        })?;
+        Ok(PanoramaPub {
+            name,
+            publisher,
+            notifier,
+        })
+    }
+
+    /// The panorama subscriber.
+    pub fn panorama_subscriber(&self) -> Result<PanoramaSub, IpcError> {
+        let (name, svc) = self.panorama_service()?;
+        let subscriber = svc.subscriber_builder().create().map_err(|e| IpcError::Port {
+            port: "subscriber",
+            service: name.clone(),
+            reason: reason(e),
+        })?;
+        let (ename, esvc) = self.event_ports(Topic::Panorama)?;
+        let listener = esvc.listener_builder().create().map_err(|e| IpcError::Port {
+            port: "listener",
+            service: ename,
+            reason: reason(e),
+        })?;
+        Ok(PanoramaSub {
+            name,
+            subscriber,
+            listener,
+        })
+    }
+}
+
+/// A new waitset that returns on SIGINT / SIGTERM.
+pub fn waitset() -> Result<WaitSet<Service>, IpcError> {
+    WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .create::<Service>()
+        .map_err(|e| IpcError::WaitSet(reason(e)))
+}
+
+/// Publisher of one fixed-size message type, plus the event that wakes subscribers.
+pub struct Pub<T: Debug + ZeroCopySend + 'static> {
+    name: String,
+    publisher: Publisher<Service, T, ()>,
+    notifier: Notifier<Service>,
+}
+
+impl<T: Debug + Copy + ZeroCopySend + 'static> Pub<T> {
+    /// Sends `value` and wakes the subscribers.
+    pub fn send(&self, value: T) -> Result<(), IpcError> {
+        let sample = self.publisher.loan_uninit().map_err(|e| self.send_error(e))?;
+        sample
+            .write_payload(value)
+            .send()
+            .map_err(|e| self.send_error(e))?;
+        self.notifier.notify().map_err(|e| self.send_error(e))?;
+        Ok(())
+    }
+
+    pub fn service(&self) -> &str {
+        &self.name
+    }
+
+    fn send_error(&self, e: impl Debug) -> IpcError {
+        IpcError::Send {
+            service: self.name.clone(),
+            reason: reason(e),
+        }
+    }
+}
+
+/// Subscriber of one fixed-size message type, with the listener to wait on.
+pub struct Sub<T: Debug + ZeroCopySend + 'static> {
+    name: String,
+    subscriber: Subscriber<Service, T, ()>,
+    listener: Listener<Service>,
+}
+
+impl<T: Debug + Copy + ZeroCopySend + 'static> Sub<T> {
+    /// The listener, to attach to a [`WaitSet`].
+    pub fn listener(&self) -> &Listener<Service> {
+        &self.listener
+    }
+
+    /// Consumes pending wake-ups and calls `f` on every received message, oldest first.
+    pub fn drain(&self, mut f: impl FnMut(T)) -> Result<usize, IpcError> {
+        // Wake-ups carry no data; clear them so the waitset blocks again.
+        let _ = self.listener.try_wait(|_| {});
+        let mut n = 0;
+        loop {
+            match self.subscriber.receive() {
+                Ok(Some(sample)) => {
+                    f(*sample.payload());
+                    n += 1;
+                }
+                Ok(None) => return Ok(n),
+                Err(e) => {
+                    return Err(IpcError::Receive {
+                        service: self.name.clone(),
+                        reason: reason(e),
+                    });
+                }
+            }
+        }
+    }
+
+    /// The newest pending message, if any (older ones are dropped).
+    pub fn latest(&self) -> Result<Option<T>, IpcError> {
+        let mut last = None;
+        self.drain(|v| last = Some(v))?;
+        Ok(last)
+    }
+
+    /// Blocks up to `timeout` for the next message (for tools and tests).
+    pub fn recv_timeout(&self, timeout: Duration) -> Result<Option<T>, IpcError> {
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            if let Some(v) = self.next()? {
+                return Ok(Some(v));
+            }
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            if left.is_zero() {
+                return Ok(None);
+            }
+            let _ = self
+                .listener
+                .timed_wait(|_| {}, left.min(Duration::from_millis(50)));
+        }
+    }
+
+    /// The oldest pending message, if any.
+    pub fn next(&self) -> Result<Option<T>, IpcError> {
+        match self.subscriber.receive() {
+            Ok(s) => Ok(s.map(|s| *s.payload())),
+            Err(e) => Err(IpcError::Receive {
+                service: self.name.clone(),
+                reason: reason(e),
+            }),
+        }
+    }
+
+    pub fn service(&self) -> &str {
+        &self.name
+    }
+}
+
+/// Panorama publisher: the pixels are written in place in shared memory.
+pub struct PanoramaPub {
+    name: String,
+    publisher: Publisher<Service, [u8], PanoramaHeader>,
+    notifier: Notifier<Service>,
+}
+
+impl PanoramaPub {
+    /// Loans `len` bytes, lets `fill` write the pixels in place, and sends them with
+    /// `header`.
+    pub fn send_with(&self, header: PanoramaHeader, len: usize, fill: impl FnOnce(&mut [u8])) -> Result<(), IpcError> {
+        let err = |e: String| IpcError::Send {
+            service: self.name.clone(),
+            reason: e,
+        };
+        let mut sample = self.publisher.loan_slice(len).map_err(|e| err(reason(e)))?;
+        *sample.user_header_mut() = header;
+        fill(sample.payload_mut());
+        sample.send().map_err(|e| err(reason(e)))?;
+        self.notifier.notify().map_err(|e| err(reason(e)))?;
+        Ok(())
+    }
+}
+
+/// Panorama subscriber.
+pub struct PanoramaSub {
+    name: String,
+    subscriber: Subscriber<Service, [u8], PanoramaHeader>,
+    listener: Listener<Service>,
+}
+
+impl PanoramaSub {
+    pub fn listener(&self) -> &Listener<Service> {
+        &self.listener
+    }
+
+    /// Consumes wake-ups and calls `f(header, pixels)` on every pending panorama, the
+    /// pixels borrowed from shared memory (zero-copy).
+    pub fn drain(&self, mut f: impl FnMut(&PanoramaHeader, &[u8])) -> Result<usize, IpcError> {
+        let _ = self.listener.try_wait(|_| {});
+        let mut n = 0;
+        loop {
+            match self.subscriber.receive() {
+                Ok(Some(sample)) => {
+                    f(sample.user_header(), sample.payload());
+                    n += 1;
+                }
+                Ok(None) => return Ok(n),
+                Err(e) => {
+                    return Err(IpcError::Receive {
+                        service: self.name.clone(),
+                        reason: reason(e),
+                    });
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,65 @@
+//! Round trips through real iceoryx2 services, each test under its own prefix.
+
+use std::time::Duration;
+
+use shared_types::ipc::{Bus, waitset};
+use shared_types::messages::{CmdVel, PanoramaHeader, PixelEncoding, StampChain};
+use shared_types::services::{ServiceNames, Topic};
+
+fn unique_prefix(tag: &str) -> ServiceNames {
+    ServiceNames::new(&format!("aifnav_test_{tag}_{}/", std::process::id())).unwrap()
+}
+
+#[test]
+fn fixed_size_message_round_trip_with_wakeup() {
+    let names = unique_prefix("cmd");
+    let bus = Bus::new(names, "ipc_test").unwrap();
+    let sub = bus.subscriber::<CmdVel>(Topic::CmdVel).unwrap();
+    let publ = bus.publisher::<CmdVel>(Topic::CmdVel).unwrap();
+    publ.send(CmdVel::new(StampChain::ingest(42), 0.25, -0.5)).unwrap();
+    // The waitset wakes on the notification.
+    let ws = waitset().unwrap();
+    let guard = ws.attach_notification(sub.listener()).unwrap();
+    let mut got = Vec::new();
+    ws.wait_and_process_once_with_timeout(
+        |id| {
+            if id.has_event_from(&guard) {
+                sub.drain(|m| got.push(m)).unwrap();
+            }
+            iceoryx2::prelude::CallbackProgression::Stop
+        },
+        Duration::from_secs(2),
+    )
+    .unwrap();
+    assert_eq!(got.len(), 1);
+    assert_eq!(got[0].linear, 0.25);
+    assert_eq!(got[0].angular, -0.5);
+    assert_eq!(got[0].stamps.sensor_ns, 42);
+}
+
+#[test]
+fn panorama_slice_travels_with_its_header() {
+    let names = unique_prefix("pano");
+    let bus = Bus::new(names, "ipc_test_pano").unwrap();
+    let sub = bus.panorama_subscriber().unwrap();
+    let publ = bus.panorama_publisher(64 * 16 * 3).unwrap();
+    let h = PanoramaHeader::new(StampChain::ingest(7), 0.5, 64, 16, PixelEncoding::Rgb8).unwrap();
+    publ.send_with(h, 64 * 16 * 3, |buf| {
+        for (i, b) in buf.iter_mut().enumerate() {
+            *b = (i % 251) as u8;
+        }
+    })
+    .unwrap();
+    // A larger panorama than the initial maximum still goes through.
+    let big = PanoramaHeader::new(StampChain::ingest(8), 0.0, 512, 128, PixelEncoding::Rgb8).unwrap();
+    publ.send_with(big, 512 * 128 * 3, |buf| buf.fill(9)).unwrap();
+    let mut seen = Vec::new();
+    sub.drain(|hdr, px| seen.push((*hdr, px.len(), px[100], px[px.len() - 1])))
+        .unwrap();
+    assert_eq!(seen.len(), 2);
+    assert_eq!(seen[0].0.width, 64);
+    assert_eq!(seen[0].1, 64 * 16 * 3);
+    assert_eq!(seen[0].2, 100);
+    assert_eq!(seen[1].1, 512 * 128 * 3);
+    assert_eq!(seen[1].3, 9);
+}
