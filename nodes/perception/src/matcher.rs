@@ -1,0 +1,603 @@
+//! View memory and matching (SPEC §9): working images → discrete observation ids.
+//!
+//! Each id owns one stored view (the first image that got it) and, when known, the
+//! position where it was stored. [`ViewMemory::match_view`] compares a new view with the
+//! stored ones by shift-tolerant SSIM ([`crate::ssim`](mod@crate::ssim)):
+//!
+//! 1. **local**: the views stored within `local_radius` of the predicted position,
+//!    found through a uniform grid (cell = `local_radius`), nearest first;
+//! 2. **global**: all the other views, only when the agent is lost or no local view
+//!    reaches `match_threshold` (the latter can be turned off: `global_fallback`). They are tried in the order of their global mean/std
+//!    distance to the query (a cheap statistic), so that a good match is usually met
+//!    early and raises the bar for the others.
+//!
+//! The best score `>= match_threshold` gives that id; otherwise the view gets the next
+//! id (0, 1, 2, … in order of creation) and is stored. In the common case (not lost, a
+//! view of this place is stored nearby) the cost depends on the number of views near the
+//! predicted pose, not on the size of the memory.
+//!
+//! With `prune` on (default), a comparison stops as soon as it provably cannot beat
+//! `max(match_threshold, best so far)` ([`SsimScratch::best_shift_at_least`]): the
+//! matched id and its score are exact; only the reported best score of an unmatched view
+//! is affected (see [`MatchResult::best_similarity`]).
+
+use rustc_hash::FxHashMap;
+
+use crate::error::{PerceptionError, Result};
+use crate::gray::GrayImage;
+use crate::ssim::{PreparedView, ShiftMatch, SsimParams, SsimScratch};
+
+/// A discrete visual observation id.
+pub type ViewId = u32;
+
+/// Matching parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MatcherConfig {
+    /// SSIM at or above which a view is recognised (default 0.7).
+    pub match_threshold: f64,
+    /// Radius around the predicted position searched first, metres (default 1.5; a few
+    /// times the state spacing plus the expected drift).
+    pub local_radius: f64,
+    /// Circular column shifts tried, ± columns (default 8 = ±11.25° at 256 columns); see
+    /// [`shift_for_yaw_tolerance`].
+    pub max_shift: usize,
+    /// Exact early termination of hopeless comparisons (default on).
+    pub prune: bool,
+    /// Search all views when no local view matches (default on, SPEC §9: this is what
+    /// reveals a kidnapping). Off: the global pass runs only when `lost`, and a new place
+    /// costs only its local comparisons.
+    pub global_fallback: bool,
+    /// SSIM constants (default [`SsimParams::U8`]).
+    pub ssim: SsimParams,
+}
+
+impl Default for MatcherConfig {
+    fn default() -> Self {
+        Self {
+            match_threshold: 0.7,
+            local_radius: 1.5,
+            max_shift: 8,
+            prune: true,
+            global_fallback: true,
+            ssim: SsimParams::U8,
+        }
+    }
+}
+
+/// Columns needed to cover a yaw error of `yaw_tolerance` radians at `width` columns per
+/// turn (rounded up).
+pub fn shift_for_yaw_tolerance(yaw_tolerance: f64, width: usize) -> usize {
+    (yaw_tolerance.abs() * width as f64 / std::f64::consts::TAU).ceil() as usize
+}
+
+/// Work done by one match.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct MatchStats {
+    /// Stored views within `local_radius` of the predicted position.
+    pub local_candidates: usize,
+    /// Whether the global pass ran.
+    pub global_search: bool,
+    /// Views compared (local + global).
+    pub comparisons: usize,
+    /// Comparisons abandoned early (every shift provably below the bar).
+    pub pruned: usize,
+    /// SSIM windows evaluated, all shifts and views together.
+    pub windows: u64,
+}
+
+/// Outcome of [`ViewMemory::match_view`] / [`ViewMemory::register_goal`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MatchResult {
+    /// The observation id: the matched view's, or the new one.
+    pub id: ViewId,
+    /// A new id was created and the view stored.
+    pub is_new: bool,
+    /// The best SSIM evaluated in full. Exact when `is_new` is false (the matched score)
+    /// or pruning is off. With pruning and a new view it is the best of the comparisons
+    /// that were not abandoned, `None` if all were (all below the threshold) or nothing
+    /// was compared (empty memory).
+    pub best_similarity: Option<f64>,
+    /// Column shift of the best match ([`ShiftMatch::shift`]: the stored view rolled by
+    /// `shift` columns aligns with the query), 0 if none.
+    pub shift: i32,
+    pub stats: MatchStats,
+}
+
+#[derive(Clone)]
+struct Stored {
+    image: GrayImage,
+    pose: Option<[f64; 2]>,
+    mean: f32,
+    std: f32,
+}
+
+type Cell = (i64, i64);
+
+/// All stored views, their ids and positions, and the spatial index over them.
+#[derive(Clone)]
+pub struct ViewMemory {
+    cfg: MatcherConfig,
+    width: usize,
+    height: usize,
+    /// Index = id.
+    views: Vec<Stored>,
+    grid: FxHashMap<Cell, Vec<ViewId>>,
+    scratch: SsimScratch,
+    query: PreparedView,
+    /// Reused buffers: local candidates (distance², id), global order (key, id), and
+    /// per-view marks of the current match.
+    local: Vec<(f64, ViewId)>,
+    order: Vec<(f32, ViewId)>,
+    mark: Vec<u32>,
+    generation: u32,
+}
+
+impl std::fmt::Debug for ViewMemory {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ViewMemory")
+            .field("cfg", &self.cfg)
+            .field("width", &self.width)
+            .field("height", &self.height)
+            .field("views", &self.views.len())
+            .finish_non_exhaustive()
+    }
+}
+
+impl ViewMemory {
+    /// An empty memory for working images of `width × height` (at least 7×7).
+    pub fn new(cfg: MatcherConfig, width: usize, height: usize) -> Result<Self> {
+        if !(cfg.match_threshold.is_finite() && (-1.0..=1.0).contains(&cfg.match_threshold)) {
+            return Err(PerceptionError::param(
+                "match_threshold",
+                cfg.match_threshold,
+                "must be in [-1, 1]",
+            ));
+        }
+        if !(cfg.local_radius.is_finite() && cfg.local_radius > 0.0) {
+            return Err(PerceptionError::param(
+                "local_radius",
+                cfg.local_radius,
+                "must be finite and > 0",
+            ));
+        }
+        // Validates the size against the SSIM window.
+        PreparedView::new(&GrayImage::filled(width, height, 0)?)?;
+        Ok(Self {
+            cfg,
+            width,
+            height,
+            views: Vec::new(),
+            grid: FxHashMap::default(),
+            scratch: SsimScratch::new(cfg.ssim)?,
+            query: PreparedView::default(),
+            local: Vec::new(),
+            order: Vec::new(),
+            mark: Vec::new(),
+            generation: 0,
+        })
+    }
+
+    pub fn config(&self) -> &MatcherConfig {
+        &self.cfg
+    }
+    /// Number of ids (= stored views).
+    pub fn len(&self) -> usize {
+        self.views.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.views.is_empty()
+    }
+    /// The stored view of `id`.
+    pub fn view(&self, id: ViewId) -> Option<&GrayImage> {
+        self.views.get(id as usize).map(|s| &s.image)
+    }
+    /// Where the view of `id` was stored (`None` for a goal view not yet seen, or a view
+    /// stored while lost).
+    pub fn pose(&self, id: ViewId) -> Option<[f64; 2]> {
+        self.views.get(id as usize).and_then(|s| s.pose)
+    }
+
+    /// Matches `view` (a working image) seen at `predicted_pose` (`[x, y]`, metres,
+    /// odometry frame). `lost`: skip the local pass and compare with every view; a new
+    /// view stored while lost gets no position (it gets one the first time it is matched
+    /// while not lost).
+    pub fn match_view(
+        &mut self,
+        view: &GrayImage,
+        predicted_pose: [f64; 2],
+        lost: bool,
+    ) -> Result<MatchResult> {
+        if !(predicted_pose[0].is_finite() && predicted_pose[1].is_finite()) {
+            return Err(PerceptionError::param(
+                "predicted_pose",
+                format!("{predicted_pose:?}"),
+                "must be finite",
+            ));
+        }
+        self.match_impl(view, (!lost).then_some(predicted_pose))
+    }
+
+    /// Registers a goal view (a panorama given by the user, preprocessed to the working
+    /// size): if it matches a stored view (all views are searched) its id is returned,
+    /// otherwise it gets a new id and is stored without a position; it gets the robot's
+    /// position the first time an observation matches it.
+    pub fn register_goal(&mut self, view: &GrayImage) -> Result<MatchResult> {
+        self.match_impl(view, None)
+    }
+
+    /// Stores `view` under a new id without matching (e.g. restoring a saved memory).
+    pub fn insert(&mut self, view: &GrayImage, pose: Option<[f64; 2]>) -> Result<ViewId> {
+        self.check_size(view)?;
+        if let Some(p) = pose
+            && !(p[0].is_finite() && p[1].is_finite())
+        {
+            return Err(PerceptionError::param(
+                "pose",
+                format!("{p:?}"),
+                "must be finite",
+            ));
+        }
+        Ok(self.store(view, pose))
+    }
+
+    fn check_size(&self, view: &GrayImage) -> Result<()> {
+        if (view.width(), view.height()) != (self.width, self.height) {
+            return Err(PerceptionError::SizeMismatch {
+                a_width: self.width,
+                a_height: self.height,
+                b_width: view.width(),
+                b_height: view.height(),
+            });
+        }
+        Ok(())
+    }
+
+    fn cell(&self, p: [f64; 2]) -> Cell {
+        let r = self.cfg.local_radius;
+        ((p[0] / r).floor() as i64, (p[1] / r).floor() as i64)
+    }
+
+    fn store(&mut self, view: &GrayImage, pose: Option<[f64; 2]>) -> ViewId {
+        let id = ViewId::try_from(self.views.len()).expect("fewer than 2^32 views");
+        let (mean, std) = view.mean_std();
+        self.views.push(Stored {
+            image: view.clone(),
+            pose,
+            mean: mean as f32,
+            std: std as f32,
+        });
+        self.mark.push(0);
+        if let Some(p) = pose {
+            self.grid.entry(self.cell(p)).or_default().push(id);
+        }
+        id
+    }
+
+    /// Compares the prepared query with view `id`; updates `best`.
+    fn compare(
+        &mut self,
+        id: ViewId,
+        best: &mut Option<(ShiftMatch, ViewId)>,
+        stats: &mut MatchStats,
+    ) {
+        let floor = if self.cfg.prune {
+            best.map_or(self.cfg.match_threshold, |(b, _)| {
+                b.score.max(self.cfg.match_threshold)
+            })
+        } else {
+            f64::NEG_INFINITY
+        };
+        let before = self.scratch.stats().windows;
+        let img = &self.views[id as usize].image;
+        let r = self
+            .scratch
+            .best_shift_at_least(&self.query, img, self.cfg.max_shift, floor)
+            .expect("sizes checked on entry");
+        stats.comparisons += 1;
+        stats.windows += self.scratch.stats().windows - before;
+        match r {
+            Some(m) if best.is_none_or(|(b, _)| m.score > b.score) => *best = Some((m, id)),
+            Some(_) => {}
+            None => stats.pruned += 1,
+        }
+    }
+
+    fn match_impl(&mut self, view: &GrayImage, pose: Option<[f64; 2]>) -> Result<MatchResult> {
+        self.check_size(view)?;
+        self.query.prepare(view)?;
+        self.generation = self.generation.wrapping_add(1);
+        if self.generation == 0 {
+            self.mark.fill(0);
+            self.generation = 1;
+        }
+        let generation = self.generation;
+        let threshold = self.cfg.match_threshold;
+        let mut stats = MatchStats::default();
+        let mut best: Option<(ShiftMatch, ViewId)> = None;
+
+        // 1. Local pass.
+        if let Some(p) = pose {
+            let r = self.cfg.local_radius;
+            let (lo, hi) = (
+                self.cell([p[0] - r, p[1] - r]),
+                self.cell([p[0] + r, p[1] + r]),
+            );
+            let mut local = std::mem::take(&mut self.local);
+            local.clear();
+            for cx in lo.0..=hi.0 {
+                for cy in lo.1..=hi.1 {
+                    for &id in self.grid.get(&(cx, cy)).into_iter().flatten() {
+                        let q = self.views[id as usize]
+                            .pose
+                            .expect("indexed views have a pose");
+                        let d2 = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2);
+                        if d2 <= r * r {
+                            local.push((d2, id));
+                        }
+                    }
+                }
+            }
+            local.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            stats.local_candidates = local.len();
+            for &(_, id) in &local {
+                self.mark[id as usize] = generation;
+                self.compare(id, &mut best, &mut stats);
+            }
+            self.local = local;
+        }
+
+        // 2. Global pass, only when needed.
+        let no_local_match = best.is_none_or(|(b, _)| b.score < threshold);
+        if no_local_match && (pose.is_none() || self.cfg.global_fallback) {
+            stats.global_search = true;
+            let (qm, qs) = self.query.mean_std();
+            let (qm, qs) = (qm as f32, qs as f32);
+            let mut order = std::mem::take(&mut self.order);
+            order.clear();
+            order.extend(
+                self.views
+                    .iter()
+                    .enumerate()
+                    .filter(|&(i, _)| self.mark[i] != generation)
+                    .map(|(i, s)| ((s.mean - qm).abs() + (s.std - qs).abs(), i as ViewId)),
+            );
+            order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            for &(_, id) in &order {
+                self.compare(id, &mut best, &mut stats);
+            }
+            self.order = order;
+        }
+
+        let best_similarity = best.map(|(m, _)| m.score);
+        Ok(match best {
+            Some((m, id)) if m.score >= threshold => {
+                // A goal view (or one stored while lost) gets its first position.
+                if let Some(p) = pose
+                    && self.views[id as usize].pose.is_none()
+                {
+                    self.views[id as usize].pose = Some(p);
+                    let cell = self.cell(p);
+                    self.grid.entry(cell).or_default().push(id);
+                }
+                MatchResult {
+                    id,
+                    is_new: false,
+                    best_similarity,
+                    shift: m.shift,
+                    stats,
+                }
+            }
+            _ => MatchResult {
+                id: self.store(view, pose),
+                is_new: true,
+                best_similarity,
+                shift: best.map_or(0, |(m, _)| m.shift),
+                stats,
+            },
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const W: usize = 32;
+    const H: usize = 16;
+
+    fn noise(seed: u64) -> GrayImage {
+        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        GrayImage::from_fn(W, H, |_, _| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 56) as u8
+        })
+        .unwrap()
+    }
+
+    /// `img` with a small perturbation (a second look at the same place).
+    fn perturbed(img: &GrayImage, seed: u64) -> GrayImage {
+        let n = noise(seed);
+        GrayImage::from_fn(W, H, |x, y| {
+            let v = i32::from(img.get(x, y).unwrap()) + i32::from(n.get(x, y).unwrap() % 9) - 4;
+            v.clamp(0, 255) as u8
+        })
+        .unwrap()
+    }
+
+    fn memory() -> ViewMemory {
+        ViewMemory::new(MatcherConfig::default(), W, H).unwrap()
+    }
+
+    #[test]
+    fn same_view_same_id_new_view_new_id() {
+        let mut m = memory();
+        let a = noise(1);
+        let r0 = m.match_view(&a, [0.0, 0.0], false).unwrap();
+        assert_eq!((r0.id, r0.is_new, r0.best_similarity), (0, true, None));
+        let r1 = m.match_view(&perturbed(&a, 7), [0.2, 0.1], false).unwrap();
+        assert_eq!((r1.id, r1.is_new), (0, false));
+        assert!(r1.best_similarity.unwrap() > 0.9);
+        assert_eq!(r1.stats.local_candidates, 1);
+        assert!(!r1.stats.global_search);
+        let r2 = m.match_view(&noise(2), [0.3, 0.0], false).unwrap();
+        assert_eq!((r2.id, r2.is_new), (1, true));
+        let r3 = m.match_view(&noise(3), [5.0, 0.0], false).unwrap();
+        assert_eq!((r3.id, r3.is_new), (2, true));
+        assert_eq!(m.len(), 3);
+        assert_eq!(m.pose(2), Some([5.0, 0.0]));
+        // Rotated (heading error) second look: found through the shift search.
+        let r4 = m.match_view(&a.rolled(3), [0.0, 0.0], false).unwrap();
+        assert_eq!((r4.id, r4.shift), (0, 3));
+        assert_eq!(r4.best_similarity, Some(1.0));
+    }
+
+    #[test]
+    fn local_first_does_not_scan_all_views() {
+        let mut m = memory();
+        // 400 distinct views on a 20×20 grid with 1 m spacing.
+        let mut ids = Vec::new();
+        for i in 0..400u64 {
+            let p = [(i % 20) as f64, (i / 20) as f64];
+            ids.push(m.insert(&noise(100 + i), Some(p)).unwrap());
+        }
+        let target = 7 * 20 + 12;
+        let q = perturbed(&noise(100 + target), 5);
+        let r = m.match_view(&q, [12.3, 7.2], false).unwrap();
+        assert_eq!((r.id, r.is_new), (ids[target as usize], false));
+        assert!(!r.stats.global_search);
+        // Within 1.5 m of (12.3, 7.2): at most the 3×3 block plus a few.
+        assert!(r.stats.local_candidates <= 12, "{:?}", r.stats);
+        assert_eq!(r.stats.comparisons, r.stats.local_candidates);
+        // The same match when lost needs the global pass, over everything.
+        let r = m.match_view(&q, [12.3, 7.2], true).unwrap();
+        assert_eq!(r.id, ids[target as usize]);
+        assert!(r.stats.global_search);
+        assert_eq!(r.stats.local_candidates, 0);
+        // Pruning: most of the 400 comparisons are abandoned early.
+        assert!(r.stats.pruned > 300, "{:?}", r.stats);
+        let full = 400 * 17 * ((W - 6) * (H - 6)) as u64;
+        assert!(r.stats.windows < full / 3, "{:?}", r.stats);
+    }
+
+    #[test]
+    fn kidnapped_view_is_found_globally_when_no_local_match() {
+        let mut m = memory();
+        let far = noise(50);
+        m.match_view(&far, [30.0, -4.0], false).unwrap();
+        m.match_view(&noise(51), [0.0, 0.0], false).unwrap();
+        // Seen at a predicted pose near (0, 0), but it is the far place.
+        let r = m
+            .match_view(&perturbed(&far, 9), [0.5, 0.0], false)
+            .unwrap();
+        assert_eq!((r.id, r.is_new), (0, false));
+        assert!(r.stats.global_search);
+        assert_eq!(r.stats.local_candidates, 1);
+        assert_eq!(r.stats.comparisons, 2);
+        // The stored pose is not moved.
+        assert_eq!(m.pose(0), Some([30.0, -4.0]));
+        // Without the global fallback the same view is a new place (unless lost).
+        let mut m2 = ViewMemory::new(
+            MatcherConfig {
+                global_fallback: false,
+                ..MatcherConfig::default()
+            },
+            W,
+            H,
+        )
+        .unwrap();
+        m2.match_view(&far, [30.0, -4.0], false).unwrap();
+        let r = m2
+            .match_view(&perturbed(&far, 9), [0.5, 0.0], false)
+            .unwrap();
+        assert!(r.is_new && !r.stats.global_search && r.stats.comparisons == 0);
+        // When lost, it is recognised (as the copy just stored, which is identical).
+        let r = m2
+            .match_view(&perturbed(&far, 9), [0.5, 0.0], true)
+            .unwrap();
+        assert_eq!((r.id, r.is_new, r.stats.global_search), (1, false, true));
+    }
+
+    #[test]
+    fn pruning_does_not_change_the_ids() {
+        let views: Vec<GrayImage> = (0..30).map(|i| noise(300 + i)).collect();
+        let run = |prune: bool| {
+            let mut m = ViewMemory::new(
+                MatcherConfig {
+                    prune,
+                    ..MatcherConfig::default()
+                },
+                W,
+                H,
+            )
+            .unwrap();
+            let mut out = Vec::new();
+            for round in 0..2u64 {
+                for (i, v) in views.iter().enumerate() {
+                    let q = if round == 0 {
+                        v.clone()
+                    } else {
+                        perturbed(v, i as u64)
+                    };
+                    let r = m
+                        .match_view(&q, [i as f64 * 0.4, 0.0], round == 1 && i % 3 == 0)
+                        .unwrap();
+                    let s = if r.is_new { None } else { r.best_similarity };
+                    out.push((r.id, r.is_new, s));
+                }
+            }
+            out
+        };
+        assert_eq!(run(true), run(false));
+    }
+
+    #[test]
+    fn goal_view_gets_an_id_and_is_recognised_later() {
+        let mut m = memory();
+        m.match_view(&noise(1), [0.0, 0.0], false).unwrap();
+        let goal = noise(2);
+        let g = m.register_goal(&goal).unwrap();
+        assert_eq!((g.id, g.is_new), (1, true));
+        assert_eq!(m.pose(1), None);
+        // Registering it again gives the same id.
+        assert_eq!(m.register_goal(&perturbed(&goal, 3)).unwrap().id, 1);
+        m.match_view(&noise(3), [4.0, 0.0], false).unwrap();
+        // The robot arrives there: the goal id, and the view is now located.
+        let r = m
+            .match_view(&perturbed(&goal, 4), [8.0, 1.0], false)
+            .unwrap();
+        assert_eq!((r.id, r.is_new), (1, false));
+        assert_eq!(m.pose(1), Some([8.0, 1.0]));
+        let r = m.match_view(&goal, [8.2, 1.0], false).unwrap();
+        assert_eq!(r.id, 1);
+        assert!(!r.stats.global_search);
+    }
+
+    #[test]
+    fn lost_new_views_have_no_pose_and_errors_are_typed() {
+        let mut m = memory();
+        let r = m.match_view(&noise(1), [1.0, 1.0], true).unwrap();
+        assert!(r.is_new);
+        assert_eq!(m.pose(r.id), None);
+        let wrong = GrayImage::filled(W + 1, H, 0).unwrap();
+        assert!(matches!(
+            m.match_view(&wrong, [0.0, 0.0], false),
+            Err(PerceptionError::SizeMismatch { .. })
+        ));
+        assert!(m.match_view(&noise(2), [f64::NAN, 0.0], false).is_err());
+        assert!(ViewMemory::new(MatcherConfig::default(), 6, 6).is_err());
+        assert!(
+            ViewMemory::new(
+                MatcherConfig {
+                    local_radius: 0.0,
+                    ..MatcherConfig::default()
+                },
+                W,
+                H
+            )
+            .is_err()
+        );
+        assert_eq!(shift_for_yaw_tolerance(0.2, 256), 9);
+    }
+}

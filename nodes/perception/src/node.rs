@@ -1,0 +1,299 @@
+//! The perception **process**: panorama (zero-copy slice) + latest scan + odometry ->
+//! [`Observation`]. Blocks on panorama and belief wake-ups; the scan and odometry are
+//! read when a panorama arrives. Every input is validated; a bad one is rejected,
+//! counted and logged, and the node goes on.
+
+use clap::Parser;
+use iceoryx2::prelude::CallbackProgression;
+use shared_types::RobotProfile;
+use shared_types::ipc::{Bus, waitset};
+use shared_types::messages::{
+    Belief, MessageError, Mode, Observation, Odom, PanoramaHeader, PixelEncoding, Scan,
+};
+use shared_types::services::{ServiceNames, Topic};
+
+use crate::matcher::{MatcherConfig, ViewMemory, shift_for_yaw_tolerance};
+use crate::panorama::{PanoramaConfig, PanoramaRef, PixelFormat, Preprocessor};
+use crate::sectors::{LaserScanRef, SectorComputer, SectorConfig};
+use crate::{GrayImage, PerceptionError};
+
+/// Why an input was rejected.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    /// A message failed its own validation.
+    #[error("rejected message: {0}")]
+    Message(#[from] MessageError),
+    /// The perception library refused the data.
+    #[error("rejected panorama or scan: {0}")]
+    Perception(#[from] PerceptionError),
+}
+
+/// Counters of the node.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct NodeStats {
+    pub observations: u64,
+    pub new_views: u64,
+    pub rejected: u64,
+}
+
+/// Perception state between messages: the view memory and reusable buffers.
+pub struct PerceptionNode {
+    cfg: PanoramaConfig,
+    pre: Option<(usize, Preprocessor)>,
+    view: GrayImage,
+    memory: ViewMemory,
+    sectors: SectorComputer,
+    lost: bool,
+    stats: NodeStats,
+}
+
+impl PerceptionNode {
+    pub fn new(profile: &RobotProfile) -> Result<Self, PerceptionError> {
+        let p = &profile.perception;
+        let (w, h) = (p.panorama_width as usize, p.panorama_height as usize);
+        let cfg = PanoramaConfig {
+            out_width: w,
+            out_height: h,
+            ..PanoramaConfig::default()
+        };
+        let matcher = MatcherConfig {
+            match_threshold: p.match_threshold,
+            local_radius: p.local_match_radius,
+            max_shift: shift_for_yaw_tolerance(p.yaw_tolerance_deg.to_radians(), w),
+            ..MatcherConfig::default()
+        };
+        Ok(Self {
+            cfg,
+            pre: None,
+            view: GrayImage::filled(w, h, 0)?,
+            memory: ViewMemory::new(matcher, w, h)?,
+            sectors: SectorComputer::new(SectorConfig::from_model(&profile.model, profile.lidar.mount_yaw))?,
+            lost: false,
+            stats: NodeStats::default(),
+        })
+    }
+
+    pub fn stats(&self) -> NodeStats {
+        self.stats
+    }
+
+    /// Number of stored views.
+    pub fn views(&self) -> usize {
+        self.memory.len()
+    }
+
+    /// Follows the agent's mode: while it is lost, views are matched against all views.
+    pub fn on_belief(&mut self, b: &Belief) {
+        if b.validate().is_ok() {
+            self.lost = b.mode() == Ok(Mode::Lost);
+        }
+    }
+
+    /// One observation from a panorama, the latest scan and the odometry at capture.
+    pub fn on_panorama(
+        &mut self,
+        header: &PanoramaHeader,
+        pixels: &[u8],
+        scan: &Scan,
+        odom: &Odom,
+    ) -> Result<Observation, NodeError> {
+        let r = self.observe(header, pixels, scan, odom);
+        if r.is_err() {
+            self.stats.rejected += 1;
+        }
+        r
+    }
+
+    fn observe(
+        &mut self,
+        header: &PanoramaHeader,
+        pixels: &[u8],
+        scan: &Scan,
+        odom: &Odom,
+    ) -> Result<Observation, NodeError> {
+        header.validate()?;
+        header.validate_payload(pixels.len())?;
+        scan.validate()?;
+        odom.validate()?;
+        let format = match header.encoding()? {
+            PixelEncoding::Rgb8 => PixelFormat::Rgb8,
+            PixelEncoding::Mono8 => PixelFormat::Mono8,
+        };
+        let (w, h) = (header.width as usize, header.height as usize);
+        // Column c's centre looks at heading + 2πc/W: column 0's edge is half a column
+        // clockwise of the heading.
+        if self.pre.as_ref().is_none_or(|(pw, _)| *pw != w) {
+            let cfg = PanoramaConfig {
+                column0_offset: -std::f64::consts::PI / w as f64,
+                ..self.cfg
+            };
+            self.pre = Some((w, Preprocessor::new(cfg)?));
+        }
+        let (_, pre) = self.pre.as_mut().expect("just set");
+        pre.process_into(PanoramaRef::new(pixels, w, h, format)?, header.heading, &mut self.view)?;
+        let m = self.memory.match_view(&self.view, [odom.x, odom.y], self.lost)?;
+        let free = self.sectors.compute(
+            &LaserScanRef {
+                ranges: scan.ranges(),
+                angle_min: scan.angle_min,
+                angle_increment: scan.angle_increment,
+                range_min: scan.range_min,
+                range_max: scan.range_max,
+            },
+            odom.yaw,
+        )?;
+        let free: Vec<f32> = free.iter().map(|&d| d as f32).collect();
+        let obs = Observation::new(
+            header.stamps.observed(),
+            m.id,
+            m.is_new,
+            m.best_similarity.map_or(-1.0, |s| s as f32),
+            &free,
+        )?;
+        self.stats.observations += 1;
+        if m.is_new {
+            self.stats.new_views += 1;
+        }
+        Ok(obs)
+    }
+}
+
+/// Command line of the perception node.
+#[derive(Debug, Parser)]
+#[command(name = "aifnav-perception", version, about = "aifnav perception node")]
+pub struct Args {
+    /// Service-name prefix of the stack.
+    #[arg(long, default_value = "aifnav/")]
+    pub prefix: String,
+    /// Robot profile: a built-in name or a .toml file.
+    #[arg(long, default_value = "turtlebot3_waffle")]
+    pub robot: String,
+}
+
+/// Parses `argv` (program name first) and runs the node until SIGINT/SIGTERM.
+pub fn main_with_args<I, T>(argv: I) -> anyhow::Result<()>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    run(Args::parse_from(argv))
+}
+
+/// Runs the node until SIGINT/SIGTERM.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let profile = RobotProfile::resolve(&args.robot)?;
+    let names = ServiceNames::new(&args.prefix)?;
+    let mut node = PerceptionNode::new(&profile)?;
+    let bus = Bus::new(names, "perception")?;
+    let pano_sub = bus.panorama_subscriber()?;
+    let scan_sub = bus.subscriber::<Scan>(Topic::Scan)?;
+    let odom_sub = bus.subscriber::<Odom>(Topic::Odom)?;
+    let belief_sub = bus.subscriber::<Belief>(Topic::Belief)?;
+    let obs_pub = bus.publisher::<Observation>(Topic::Observation)?;
+    let ws = waitset()?;
+    let pano_guard = ws.attach_notification(pano_sub.listener())?;
+    let belief_guard = ws.attach_notification(belief_sub.listener())?;
+    tracing::info!(pid = std::process::id(), prefix = %args.prefix, robot = %profile.name, "perception node ready");
+    let (mut scan, mut odom): (Option<Scan>, Option<Odom>) = (None, None);
+    let mut failure = None;
+    let r = ws.wait_and_process(|id| {
+        if id.has_event_from(&belief_guard) {
+            let _ = belief_sub.drain(|b| node.on_belief(&b));
+        }
+        if id.has_event_from(&pano_guard) {
+            let mut pending = Vec::new();
+            if let Err(e) = pano_sub.drain(|h, px| {
+                // The scan and odometry at the capture: the newest ones.
+                if let Ok(Some(s)) = scan_sub.latest() {
+                    scan = Some(s);
+                }
+                if let Ok(Some(o)) = odom_sub.latest() {
+                    odom = Some(o);
+                }
+                let (Some(s), Some(o)) = (scan.as_ref(), odom.as_ref()) else {
+                    tracing::warn!("panorama before any scan and odometry: skipped");
+                    return;
+                };
+                match node.on_panorama(h, px, s, o) {
+                    Ok(obs) => pending.push(obs),
+                    Err(e) => tracing::warn!("{e}"),
+                }
+            }) {
+                failure = Some(e);
+                return CallbackProgression::Stop;
+            }
+            for obs in pending {
+                if let Err(e) = obs_pub.send(obs) {
+                    failure = Some(e);
+                    return CallbackProgression::Stop;
+                }
+            }
+        }
+        CallbackProgression::Continue
+    });
+    if let Some(e) = failure {
+        return Err(e.into());
+    }
+    let r = r.map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+    let s = node.stats();
+    tracing::info!(?r, observations = s.observations, views = node.views(), rejected = s.rejected, "perception node stopped");
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use shared_types::messages::StampChain;
+
+    fn profile() -> RobotProfile {
+        RobotProfile::builtin("turtlebot3_waffle").unwrap()
+    }
+
+    fn scan(n: usize, r: f32) -> Scan {
+        Scan::full_circle(StampChain::ingest(1), 0.1, 12.0, &vec![r; n]).unwrap()
+    }
+
+    fn pano(w: u32, h: u32, seed: u8) -> (PanoramaHeader, Vec<u8>) {
+        let hd = PanoramaHeader::new(StampChain::ingest(5), 0.0, w, h, PixelEncoding::Rgb8).unwrap();
+        let px = (0..(w * h * 3) as usize)
+            .map(|i| ((i / 3 % w as usize) as u8).wrapping_mul(seed).wrapping_add((i / (3 * w as usize)) as u8))
+            .collect();
+        (hd, px)
+    }
+
+    #[test]
+    fn same_view_same_id_other_view_new_id() {
+        let p = profile();
+        let mut node = PerceptionNode::new(&p).unwrap();
+        let odom = Odom::new(StampChain::ingest(1), 0.0, 0.0, 0.0, 0.0, 0.0);
+        let s = scan(360, 3.0);
+        let (h, px) = pano(512, 128, 3);
+        let a = node.on_panorama(&h, &px, &s, &odom).unwrap();
+        let b = node.on_panorama(&h, &px, &s, &odom).unwrap();
+        assert!(a.is_new() && !b.is_new());
+        assert_eq!(a.observation_id, b.observation_id);
+        assert!(b.best_similarity > 0.99);
+        assert_eq!(a.n_headings, p.model.n_headings);
+        assert!(a.free_distances().iter().all(|&d| (d - 3.0).abs() < 1e-3));
+        assert!(a.stamps.observation_ns >= a.stamps.ingest_ns);
+        let (h2, px2) = pano(512, 128, 97);
+        let c = node.on_panorama(&h2, &px2, &s, &odom).unwrap();
+        assert!(c.is_new());
+        assert_ne!(c.observation_id, a.observation_id);
+    }
+
+    #[test]
+    fn a_panorama_whose_size_disagrees_with_its_header_is_rejected() {
+        let p = profile();
+        let mut node = PerceptionNode::new(&p).unwrap();
+        let odom = Odom::new(StampChain::ingest(1), 0.0, 0.0, 0.0, 0.0, 0.0);
+        let (h, px) = pano(512, 128, 3);
+        let e = node.on_panorama(&h, &px[..px.len() - 7], &scan(360, 3.0), &odom).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("PanoramaHeader") || msg.contains("payload"), "{msg}");
+        assert_eq!(node.stats().rejected, 1);
+        assert_eq!(node.views(), 0);
+        // And the node goes on.
+        assert!(node.on_panorama(&h, &px, &scan(360, 3.0), &odom).is_ok());
+    }
+}
