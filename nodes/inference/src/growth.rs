@@ -85,9 +85,21 @@ impl Model {
             }
             for (k, link) in chain.iter_mut().enumerate() {
                 let Some(from) = *link else { continue };
+                // Beyond what the lidar can tell: no evidence either way.
+                if dist + self.params.robot_radius > input.sensor_range {
+                    *link = None;
+                    continue;
+                }
                 let free = input.free_distance[k].min(input.sensor_range);
                 let c: Vector2<f64> = origin + self.headings.unit(k) * dist;
-                let existing = self.nearest_state(c, r).map(|e| e.0).filter(|&e| e != from);
+                // The state covering the candidate place, if it lies in this heading's
+                // sector as seen from `from`; a place covered by `from` itself or by a
+                // state of another heading is not this heading's to map.
+                let nearest = self.nearest_state(c, r).map(|e| e.0);
+                let existing = nearest.filter(|&e| {
+                    e != from
+                        && self.headings.of(self.poses[e as usize] - self.poses[from as usize]) == Some(k)
+                });
                 // Seen free at this distance? (P(c) < 1/2, whatever the map holds.)
                 let seen = self.expansion_efe(dist, free, true);
                 if seen.p_collision >= 0.5 {
@@ -97,6 +109,10 @@ impl Model {
                         Some(t) => self.predicted_blocked(from, k, t),
                         None => self.trans[k].verdict[from as usize] = VERDICT_BLOCKED,
                     }
+                    *link = None;
+                    continue;
+                }
+                if nearest.is_some() && existing.is_none() {
                     *link = None;
                     continue;
                 }

@@ -37,6 +37,7 @@ mod error;
 mod growth;
 mod model;
 pub mod node;
+pub mod runner;
 mod observation_model;
 mod planner;
 mod snapshot;

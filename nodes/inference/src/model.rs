@@ -346,11 +346,19 @@ impl Model {
         self.obs.learn(o, s, count);
     }
 
-    /// Puts the belief on `s` and the pose at its pose (a known start).
+    /// Puts the belief on `s` and the pose at its pose (a known start, no motion
+    /// pending).
     pub fn place_at(&mut self, s: StateId) {
         self.belief = Belief::point(s);
         self.pose = self.poses[s as usize];
         self.lost = None;
+        self.last_action = None;
+    }
+
+    /// Declares the action executed since the last step (for replaying a log, or a
+    /// benchmark that starts mid-motion).
+    pub fn set_last_action(&mut self, a: Action) {
+        self.last_action = Some(a);
     }
 
     pub(crate) fn mark_visited(&mut self, s: StateId) {

@@ -1,0 +1,139 @@
+//! The inference process loop: the core behind iceoryx2. Subscribes observation, odom
+//! and motion_result; publishes goal and belief; checkpoints its model every N steps and
+//! on shutdown, and resumes from the checkpoint at start.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Parser;
+use iceoryx2::prelude::CallbackProgression;
+use shared_types::RobotProfile;
+use shared_types::ipc::{Bus, waitset};
+use shared_types::messages::{Belief, Goal, MotionResult, Observation, Odom};
+use shared_types::services::{ServiceNames, Topic};
+
+use crate::node::InferenceNode;
+
+#[derive(Debug, Parser)]
+#[command(name = "aifnav-inference", version, about = "aifnav inference node")]
+pub struct Args {
+    /// Service-name prefix of the stack.
+    #[arg(long, default_value = "aifnav/")]
+    pub prefix: String,
+    /// Robot profile: a built-in name or a .toml file.
+    #[arg(long, default_value = "turtlebot3_waffle")]
+    pub robot: String,
+    /// Checkpoint file: restored at start if it exists, written every N steps and on exit.
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// Steps between checkpoints.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
+    pub checkpoint_every: u64,
+    /// Seed of the planner.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+}
+
+/// Parses `argv` (program name first) and runs the node until SIGINT/SIGTERM.
+pub fn main_with_args<I, T>(argv: I) -> anyhow::Result<()>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    run(Args::parse_from(argv))
+}
+
+/// Runs the node until SIGINT/SIGTERM.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let profile = RobotProfile::resolve(&args.robot)?;
+    let names = ServiceNames::new(&args.prefix)?;
+    let mut node = match &args.checkpoint {
+        Some(p) if p.exists() => {
+            let n = InferenceNode::load_checkpoint(p, profile.lidar.range_max)?;
+            tracing::info!(
+                path = %p.display(),
+                states = n.model().n_states(),
+                goal_seq = n.goal_seq(),
+                "resumed from checkpoint"
+            );
+            n
+        }
+        _ => InferenceNode::new(&profile, args.seed)?,
+    };
+    let bus = Bus::new(names, "inference")?;
+    let obs_sub = bus.subscriber::<Observation>(Topic::Observation)?;
+    let odom_sub = bus.subscriber::<Odom>(Topic::Odom)?;
+    let motion_sub = bus.subscriber::<MotionResult>(Topic::MotionResult)?;
+    let goal_pub = bus.publisher::<Goal>(Topic::Goal)?;
+    let belief_pub = bus.publisher::<Belief>(Topic::Belief)?;
+    let ws = waitset()?;
+    let obs_guard = ws.attach_notification(obs_sub.listener())?;
+    let motion_guard = ws.attach_notification(motion_sub.listener())?;
+    tracing::info!(pid = std::process::id(), prefix = %args.prefix, robot = %profile.name, "inference node ready");
+
+    let mut latest_odom: Option<Odom> = None;
+    let mut failure: Option<anyhow::Error> = None;
+    let mut last_checkpoint = node.stats().steps;
+    let result = ws.wait_and_process(|id| {
+        let mut run = || -> anyhow::Result<()> {
+            if id.has_event_from(&motion_guard) {
+                motion_sub.drain(|m| {
+                    if let Err(e) = node.on_motion_result(&m) {
+                        tracing::warn!("{e}");
+                    }
+                })?;
+            }
+            if id.has_event_from(&obs_guard) {
+                let mut pending = Vec::new();
+                obs_sub.drain(|o| pending.push(o))?;
+                for obs in pending {
+                    // Motion results and odometry up to the capture come first.
+                    motion_sub.drain(|m| {
+                        if let Err(e) = node.on_motion_result(&m) {
+                            tracing::warn!("{e}");
+                        }
+                    })?;
+                    if let Some(o) = odom_sub.latest()? {
+                        latest_odom = Some(o);
+                    }
+                    let Some(odom) = latest_odom else {
+                        tracing::warn!("observation before any odometry: skipped");
+                        continue;
+                    };
+                    match node.on_observation(&obs, &odom) {
+                        Ok((goal, belief)) => {
+                            goal_pub.send(goal)?;
+                            belief_pub.send(belief)?;
+                        }
+                        Err(e) => tracing::warn!("{e}"),
+                    }
+                }
+                if let Some(p) = &args.checkpoint
+                    && node.stats().steps >= last_checkpoint + args.checkpoint_every
+                {
+                    node.save_checkpoint(p)?;
+                    last_checkpoint = node.stats().steps;
+                }
+            }
+            Ok(())
+        };
+        match run() {
+            Ok(()) => CallbackProgression::Continue,
+            Err(e) => {
+                failure = Some(e);
+                CallbackProgression::Stop
+            }
+        }
+    });
+    if let Some(p) = &args.checkpoint {
+        node.save_checkpoint(p)
+            .with_context(|| "final checkpoint on shutdown")?;
+        tracing::info!(path = %p.display(), states = node.model().n_states(), "checkpoint written");
+    }
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    let r = result.map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+    tracing::info!(?r, steps = node.stats().steps, "inference node stopped");
+    Ok(())
+}
