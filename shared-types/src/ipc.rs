@@ -38,7 +38,8 @@ use crate::services::{ServiceNames, Topic};
 pub type Service = ipc::Service;
 
 type EventFactory = iceoryx2::service::port_factory::event::PortFactory<Service>;
-type PubSubFactory<T, H> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Service, T, H>;
+type PubSubFactory<T, H> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Service, T, H>;
 
 /// Subscriber queue depth of every topic.
 const BUFFER: usize = 16;
@@ -47,6 +48,8 @@ const HISTORY: usize = 1;
 const MAX_PUBLISHERS: usize = 4;
 const MAX_SUBSCRIBERS: usize = 16;
 const MAX_NODES: usize = 32;
+/// Panorama readers (perception, a gateway, a recorder, a viewer).
+const PANORAMA_SUBSCRIBERS: usize = 4;
 
 /// A transport failure: which operation, on which service, and iceoryx2's reason.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -89,6 +92,8 @@ pub struct Bus {
 impl Bus {
     /// Connects to the stack whose services start with `names`' prefix.
     pub fn new(names: ServiceNames, node_name: &str) -> Result<Self, IpcError> {
+        // iceoryx2's own log: errors only, unless IOX2_LOG_LEVEL says otherwise.
+        set_log_level_from_env_or(LogLevel::Error);
         let err = |r| IpcError::Node {
             name: node_name.to_string(),
             reason: r,
@@ -159,19 +164,28 @@ impl Bus {
     }
 
     /// A publisher of `T` on `topic`, with its notifier.
-    pub fn publisher<T: Debug + Copy + ZeroCopySend + 'static>(&self, topic: Topic) -> Result<Pub<T>, IpcError> {
+    pub fn publisher<T: Debug + Copy + ZeroCopySend + 'static>(
+        &self,
+        topic: Topic,
+    ) -> Result<Pub<T>, IpcError> {
         let (name, svc) = self.data_service::<T>(topic)?;
-        let publisher = svc.publisher_builder().create().map_err(|e| IpcError::Port {
-            port: "publisher",
-            service: name.clone(),
-            reason: reason(e),
-        })?;
+        let publisher = svc
+            .publisher_builder()
+            .create()
+            .map_err(|e| IpcError::Port {
+                port: "publisher",
+                service: name.clone(),
+                reason: reason(e),
+            })?;
         let (ename, esvc) = self.event_ports(topic)?;
-        let notifier = esvc.notifier_builder().create().map_err(|e| IpcError::Port {
-            port: "notifier",
-            service: ename,
-            reason: reason(e),
-        })?;
+        let notifier = esvc
+            .notifier_builder()
+            .create()
+            .map_err(|e| IpcError::Port {
+                port: "notifier",
+                service: ename,
+                reason: reason(e),
+            })?;
         Ok(Pub {
             name,
             publisher,
@@ -180,19 +194,28 @@ impl Bus {
     }
 
     /// A subscriber of `T` on `topic`, with its listener.
-    pub fn subscriber<T: Debug + Copy + ZeroCopySend + 'static>(&self, topic: Topic) -> Result<Sub<T>, IpcError> {
+    pub fn subscriber<T: Debug + Copy + ZeroCopySend + 'static>(
+        &self,
+        topic: Topic,
+    ) -> Result<Sub<T>, IpcError> {
         let (name, svc) = self.data_service::<T>(topic)?;
-        let subscriber = svc.subscriber_builder().create().map_err(|e| IpcError::Port {
-            port: "subscriber",
-            service: name.clone(),
-            reason: reason(e),
-        })?;
+        let subscriber = svc
+            .subscriber_builder()
+            .create()
+            .map_err(|e| IpcError::Port {
+                port: "subscriber",
+                service: name.clone(),
+                reason: reason(e),
+            })?;
         let (ename, esvc) = self.event_ports(topic)?;
-        let listener = esvc.listener_builder().create().map_err(|e| IpcError::Port {
-            port: "listener",
-            service: ename,
-            reason: reason(e),
-        })?;
+        let listener = esvc
+            .listener_builder()
+            .create()
+            .map_err(|e| IpcError::Port {
+                port: "listener",
+                service: ename,
+                reason: reason(e),
+            })?;
         Ok(Sub {
             name,
             subscriber,
@@ -200,9 +223,7 @@ impl Bus {
         })
     }
 
-    fn panorama_service(
-        &self,
-    ) -> Result<(String, PubSubFactory<[u8], PanoramaHeader>), IpcError> {
+    fn panorama_service(&self) -> Result<(String, PubSubFactory<[u8], PanoramaHeader>), IpcError> {
         let name = self.names.data(Topic::Panorama);
         let sn = ServiceName::new(&name).map_err(|e| IpcError::Service {
             service: name.clone(),
@@ -213,11 +234,13 @@ impl Bus {
             .service_builder(&sn)
             .publish_subscribe::<[u8]>()
             .user_header::<PanoramaHeader>()
-            .max_publishers(MAX_PUBLISHERS)
-            .max_subscribers(MAX_SUBSCRIBERS)
+            // Few readers and a short queue: each slot is a whole image.
+            .max_publishers(2)
+            .max_subscribers(PANORAMA_SUBSCRIBERS)
             .max_nodes(MAX_NODES)
             .history_size(HISTORY)
-            .subscriber_max_buffer_size(4)
+            .subscriber_max_buffer_size(2)
+            .subscriber_max_borrowed_samples(1)
             .enable_safe_overflow(true)
             .open_or_create()
             .map_err(|e| IpcError::Service {
@@ -242,11 +265,14 @@ impl Bus {
                 reason: reason(e),
             })?;
         let (ename, esvc) = self.event_ports(Topic::Panorama)?;
-        let notifier = esvc.notifier_builder().create().map_err(|e| IpcError::Port {
-            port: "notifier",
-            service: ename,
-            reason: reason(e),
-        })?;
+        let notifier = esvc
+            .notifier_builder()
+            .create()
+            .map_err(|e| IpcError::Port {
+                port: "notifier",
+                service: ename,
+                reason: reason(e),
+            })?;
         Ok(PanoramaPub {
             name,
             publisher,
@@ -257,17 +283,23 @@ impl Bus {
     /// The panorama subscriber.
     pub fn panorama_subscriber(&self) -> Result<PanoramaSub, IpcError> {
         let (name, svc) = self.panorama_service()?;
-        let subscriber = svc.subscriber_builder().create().map_err(|e| IpcError::Port {
-            port: "subscriber",
-            service: name.clone(),
-            reason: reason(e),
-        })?;
+        let subscriber = svc
+            .subscriber_builder()
+            .create()
+            .map_err(|e| IpcError::Port {
+                port: "subscriber",
+                service: name.clone(),
+                reason: reason(e),
+            })?;
         let (ename, esvc) = self.event_ports(Topic::Panorama)?;
-        let listener = esvc.listener_builder().create().map_err(|e| IpcError::Port {
-            port: "listener",
-            service: ename,
-            reason: reason(e),
-        })?;
+        let listener = esvc
+            .listener_builder()
+            .create()
+            .map_err(|e| IpcError::Port {
+                port: "listener",
+                service: ename,
+                reason: reason(e),
+            })?;
         Ok(PanoramaSub {
             name,
             subscriber,
@@ -294,7 +326,10 @@ pub struct Pub<T: Debug + ZeroCopySend + 'static> {
 impl<T: Debug + Copy + ZeroCopySend + 'static> Pub<T> {
     /// Sends `value` and wakes the subscribers.
     pub fn send(&self, value: T) -> Result<(), IpcError> {
-        let sample = self.publisher.loan_uninit().map_err(|e| self.send_error(e))?;
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| self.send_error(e))?;
         sample
             .write_payload(value)
             .send()
@@ -398,16 +433,36 @@ pub struct PanoramaPub {
 }
 
 impl PanoramaPub {
-    /// Loans `len` bytes, lets `fill` write the pixels in place, and sends them with
+    /// Loans `len` bytes in shared memory, lets `fill` write the pixels in place (the
+    /// buffer is not cleared first: `fill` writes every byte), and sends them with
     /// `header`.
-    pub fn send_with(&self, header: PanoramaHeader, len: usize, fill: impl FnOnce(&mut [u8])) -> Result<(), IpcError> {
+    pub fn send_with(
+        &self,
+        header: PanoramaHeader,
+        len: usize,
+        fill: impl FnOnce(&mut [u8]),
+    ) -> Result<(), IpcError> {
         let err = |e: String| IpcError::Send {
             service: self.name.clone(),
             reason: e,
         };
-        let mut sample = self.publisher.loan_slice(len).map_err(|e| err(reason(e)))?;
+        let mut sample = self
+            .publisher
+            .loan_slice_uninit(len)
+            .map_err(|e| err(reason(e)))?;
         *sample.user_header_mut() = header;
-        fill(sample.payload_mut());
+        let payload = sample.payload_mut();
+        // SAFETY: the payload lives in a shared-memory segment mapped from a file: every
+        // byte is an initialised `u8` at the OS level (zero pages or an earlier sample's
+        // pixels), iceoryx2 only types it as `MaybeUninit`. Skipping its zero-fill is what
+        // makes a 1 MiB publish cost microseconds; `fill` must write every byte it means
+        // to send (stale bytes are never undefined values, only old pixels).
+        let bytes = unsafe {
+            std::slice::from_raw_parts_mut(payload.as_mut_ptr().cast::<u8>(), payload.len())
+        };
+        fill(bytes);
+        // SAFETY: as above, every byte is initialised.
+        let sample = unsafe { sample.assume_init() };
         sample.send().map_err(|e| err(reason(e)))?;
         self.notifier.notify().map_err(|e| err(reason(e)))?;
         Ok(())

@@ -16,7 +16,8 @@ fn fixed_size_message_round_trip_with_wakeup() {
     let bus = Bus::new(names, "ipc_test").unwrap();
     let sub = bus.subscriber::<CmdVel>(Topic::CmdVel).unwrap();
     let publ = bus.publisher::<CmdVel>(Topic::CmdVel).unwrap();
-    publ.send(CmdVel::new(StampChain::ingest(42), 0.25, -0.5)).unwrap();
+    publ.send(CmdVel::new(StampChain::ingest(42), 0.25, -0.5))
+        .unwrap();
     // The waitset wakes on the notification.
     let ws = waitset().unwrap();
     let guard = ws.attach_notification(sub.listener()).unwrap();
@@ -51,8 +52,10 @@ fn panorama_slice_travels_with_its_header() {
     })
     .unwrap();
     // A larger panorama than the initial maximum still goes through.
-    let big = PanoramaHeader::new(StampChain::ingest(8), 0.0, 512, 128, PixelEncoding::Rgb8).unwrap();
-    publ.send_with(big, 512 * 128 * 3, |buf| buf.fill(9)).unwrap();
+    let big =
+        PanoramaHeader::new(StampChain::ingest(8), 0.0, 512, 128, PixelEncoding::Rgb8).unwrap();
+    publ.send_with(big, 512 * 128 * 3, |buf| buf.fill(9))
+        .unwrap();
     let mut seen = Vec::new();
     sub.drain(|hdr, px| seen.push((*hdr, px.len(), px[100], px[px.len() - 1])))
         .unwrap();

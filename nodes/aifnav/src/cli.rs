@@ -11,7 +11,11 @@ use crate::experiments::{rooms::Layout, tolman};
 pub const TOLMAN_LAYOUT: &str = include_str!("../../../configs/mazes/tolman.txt");
 
 #[derive(Debug, Parser)]
-#[command(name = "aifnav", version, about = "Active-inference navigation: explore, reach goals, run experiments and benchmarks")]
+#[command(
+    name = "aifnav",
+    version,
+    about = "Active-inference navigation: explore, reach goals, run experiments and benchmarks"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
@@ -19,6 +23,20 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Explore a world with the whole stack (simulator, perception, inference, control as
+    /// separate processes) and write trajectory, coverage, map and summary.
+    Explore(ExploreArgs),
+    /// Attach to a running stack and print the latency of each hop, live.
+    Latency(LatencyArgs),
+    /// Run one node of the stack in this process (what `explore` spawns).
+    #[command(hide = true)]
+    Node {
+        /// sim, perception, inference or control.
+        name: String,
+        /// The node's own arguments.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<std::ffi::OsString>,
+    },
     /// Run one of the paper's experiments.
     #[command(subcommand)]
     Experiment(Experiment),
@@ -83,11 +101,159 @@ pub struct StepArgs {
     pub json: bool,
 }
 
+#[derive(Debug, Args)]
+pub struct ExploreArgs {
+    /// A shipped world (warehouse, house, mini_warehouse, tolman) or a Nav2 map YAML.
+    #[arg(long, default_value = "warehouse")]
+    pub world: String,
+    /// A shipped robot profile (turtlebot3_waffle, turtlebot3_lds, rosbot_xl) or a .toml.
+    #[arg(long, default_value = "turtlebot3_waffle")]
+    pub robot: String,
+    /// Start pose in the map frame, `x,y,yaw` (metres, radians); default: the world's.
+    #[arg(long, value_parser = parse_pose)]
+    pub start: Option<[f64; 3]>,
+    /// Stop after driving this far, metres.
+    #[arg(long, default_value_t = 400.0)]
+    pub max_distance: f64,
+    /// Stop after this many agent steps.
+    #[arg(long, default_value_t = 300)]
+    pub max_steps: u64,
+    /// Stop once this share of the reachable floor has been seen.
+    #[arg(long, default_value_t = 0.99)]
+    pub stop_coverage: f64,
+    /// Seed of the simulator and the planner.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output folder.
+    #[arg(long, default_value = "out/explore")]
+    pub out: PathBuf,
+    /// Real time instead of lock-step simulated time.
+    #[arg(long)]
+    pub realtime: bool,
+    /// Wall-clock limit, seconds.
+    #[arg(long, default_value_t = 110.0)]
+    pub timeout: f64,
+    /// Service-name prefix (default: unique to this run).
+    #[arg(long)]
+    pub prefix: Option<String>,
+    /// Scenario file for the simulator (timed obstacle and teleport events).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct LatencyArgs {
+    /// Service-name prefix of the running stack.
+    #[arg(long, default_value = "aifnav/")]
+    pub prefix: String,
+    /// Stop after this many seconds (default: until Ctrl-C).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Seconds between reports.
+    #[arg(long, default_value_t = 1.0)]
+    pub every: f64,
+}
+
+/// Parses `x,y,yaw`.
+pub fn parse_pose(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("`{s}`: {e} (expected x,y,yaw)"))?;
+    match v.as_slice() {
+        [x, y, yaw] if v.iter().all(|f| f.is_finite()) => Ok([*x, *y, *yaw]),
+        _ => Err(format!("`{s}`: expected three finite numbers x,y,yaw")),
+    }
+}
+
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Explore(a) => run_explore(a),
+        Command::Latency(a) => crate::latency::run(&a.prefix, a.duration, a.every),
+        Command::Node { name, args } => run_node(&name, args),
         Command::Experiment(Experiment::Tolman(a)) => run_tolman(a),
         Command::Bench(Bench::Step(a)) => run_bench_step(a),
+    }
+}
+
+fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        a.max_distance > 0.0 && a.max_distance.is_finite(),
+        "--max-distance {}: must be a positive number of metres",
+        a.max_distance
+    );
+    anyhow::ensure!(
+        a.timeout > 0.0 && a.timeout.is_finite(),
+        "--timeout {}: must be a positive number of seconds",
+        a.timeout
+    );
+    anyhow::ensure!(
+        a.stop_coverage > 0.0 && a.stop_coverage <= 1.0,
+        "--stop-coverage {}: must be in (0, 1]",
+        a.stop_coverage
+    );
+    let mut sim_args = Vec::new();
+    if let Some(s) = &a.scenario {
+        sim_args.push("--scenario".into());
+        sim_args.push(s.clone().into_os_string());
+    }
+    let cfg = crate::explore::ExploreConfig {
+        world: a.world,
+        robot: a.robot,
+        start: a.start,
+        max_distance: a.max_distance,
+        max_steps: a.max_steps,
+        stop_coverage: a.stop_coverage,
+        seed: a.seed,
+        out: a.out.clone(),
+        realtime: a.realtime,
+        timeout: std::time::Duration::from_secs_f64(a.timeout),
+        prefix: a.prefix,
+        progress: !a.quiet,
+        sim_args,
+        exe: None,
+    };
+    let s = crate::explore::run(&cfg)?;
+    println!(
+        "explored {} with {}: {} steps, {:.1} m driven, {:.1} of {:.1} m² seen ({:.1}%), {} states ({} visited), {} observations, {} collisions, {} restarts; stopped on {}",
+        s.world,
+        s.robot,
+        s.steps,
+        s.distance_m,
+        s.covered_m2,
+        s.reachable_m2,
+        100.0 * s.coverage,
+        s.states,
+        s.visited_states,
+        s.observations,
+        s.collisions,
+        s.restarts,
+        s.stop_reason
+    );
+    println!(
+        "decision latency (observation -> goal): p50 {:.2} ms, p99 {:.2} ms; sensor -> goal p50 {:.2} ms",
+        s.latency_decision.p50_ms, s.latency_decision.p99_ms, s.latency_sensor_to_goal.p50_ms
+    );
+    println!("results in {}", a.out.display());
+    Ok(())
+}
+
+/// Runs one node in this process (the multi-call entry `explore` spawns).
+fn run_node(name: &str, args: Vec<std::ffi::OsString>) -> anyhow::Result<()> {
+    let argv = std::iter::once(std::ffi::OsString::from(format!("aifnav-{name}"))).chain(args);
+    match name {
+        "inference" => aifnav_inference::runner::main_with_args(argv),
+        "sim" => aifnav_sim::node::main_with_args(argv),
+        "perception" => aifnav_perception::node::main_with_args(argv),
+        "control" => aifnav_control::runner::main_with_args(argv),
+        other => {
+            anyhow::bail!("unknown node `{other}` (expected sim, perception, inference or control)")
+        }
     }
 }
 
@@ -100,7 +266,9 @@ fn run_tolman(a: TolmanArgs) -> anyhow::Result<()> {
     let name = a
         .maze
         .as_ref()
-        .map_or("configs/mazes/tolman.txt (built in)".to_string(), |p| p.display().to_string());
+        .map_or("configs/mazes/tolman.txt (built in)".to_string(), |p| {
+            p.display().to_string()
+        });
     let layout = Layout::parse(&text).with_context(|| format!("invalid maze layout {name}"))?;
     let cfg = tolman::TolmanConfig {
         agents: a.agents as usize,
@@ -125,6 +293,14 @@ fn run_tolman(a: TolmanArgs) -> anyhow::Result<()> {
 }
 
 fn run_bench_step(a: StepArgs) -> anyhow::Result<()> {
-    let _ = a;
-    anyhow::bail!("pending")
+    let stats = aifnav_bench::measure_step(a.states as usize, a.iterations as usize, a.seed);
+    if a.json {
+        println!("{}", serde_json::to_string(&stats)?);
+    } else {
+        println!(
+            "full step at {} states: median {:.1} µs, p99 {:.1} µs, {} bytes/state",
+            stats.states, stats.median_us, stats.p99_us, stats.bytes_per_state
+        );
+    }
+    Ok(())
 }

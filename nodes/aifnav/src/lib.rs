@@ -3,3 +3,6 @@
 
 pub mod cli;
 pub mod experiments;
+pub mod explore;
+pub mod latency;
+pub mod render;

@@ -34,7 +34,9 @@ impl Action {
     /// `reverse(k) = (k + n/2) mod n`; STAY is its own reverse.
     pub fn reverse(self, n_headings: usize) -> Action {
         match self {
-            Action::Heading(k) => Action::Heading(((k as usize + n_headings / 2) % n_headings) as u16),
+            Action::Heading(k) => {
+                Action::Heading(((k as usize + n_headings / 2) % n_headings) as u16)
+            }
             Action::Stay => Action::Stay,
         }
     }

@@ -38,13 +38,17 @@ pub enum SnapshotError {
     #[error("not an aifnav model snapshot (bad magic)")]
     BadMagic,
     /// The snapshot was written by a format version this build does not read.
-    #[error("snapshot format version {found} is not supported (this build reads version {supported})")]
+    #[error(
+        "snapshot format version {found} is not supported (this build reads version {supported})"
+    )]
     UnsupportedVersion { found: u32, supported: u32 },
     /// The file is shorter than its header says: truncated.
     #[error("snapshot truncated: {0}")]
     Truncated(&'static str),
     /// The checksum does not match: the file is corrupt.
-    #[error("snapshot checksum mismatch (stored {stored:#010x}, computed {computed:#010x}): the file is corrupt")]
+    #[error(
+        "snapshot checksum mismatch (stored {stored:#010x}, computed {computed:#010x}): the file is corrupt"
+    )]
     Checksum { stored: u32, computed: u32 },
     /// The payload does not decode.
     #[error("snapshot payload does not decode: {0}")]

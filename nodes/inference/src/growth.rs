@@ -98,7 +98,10 @@ impl Model {
                 let nearest = self.nearest_state(c, r).map(|e| e.0);
                 let existing = nearest.filter(|&e| {
                     e != from
-                        && self.headings.of(self.poses[e as usize] - self.poses[from as usize]) == Some(k)
+                        && self
+                            .headings
+                            .of(self.poses[e as usize] - self.poses[from as usize])
+                            == Some(k)
                 });
                 // Seen free at this distance? (P(c) < 1/2, whatever the map holds.)
                 let seen = self.expansion_efe(dist, free, true);
@@ -150,7 +153,12 @@ impl Model {
         let n = self.headings.len();
         let rk = (k + n / 2) % n;
         let lr = self.params.learning_rates;
-        let (pn, ps, b_min, b_max) = (self.params.prior_neighbour, self.params.prior_self, self.params.b_min, self.params.b_max);
+        let (pn, ps, b_min, b_max) = (
+            self.params.prior_neighbour,
+            self.params.prior_self,
+            self.params.b_min,
+            self.params.b_max,
+        );
         let fresh = self.trans[k].prob(from, to) == 0.0;
         let t = &mut self.trans[k];
         t.link(from, to, pn, ps);
@@ -171,7 +179,12 @@ impl Model {
         let n = self.headings.len();
         let rk = (k + n / 2) % n;
         let lr = self.params.learning_rates;
-        let (pn, ps, b_min, b_max) = (self.params.prior_neighbour, self.params.prior_self, self.params.b_min, self.params.b_max);
+        let (pn, ps, b_min, b_max) = (
+            self.params.prior_neighbour,
+            self.params.prior_self,
+            self.params.b_min,
+            self.params.b_max,
+        );
         let t = &mut self.trans[k];
         if t.verdict[from as usize] != VERDICT_BLOCKED {
             t.link(from, to, pn, ps);

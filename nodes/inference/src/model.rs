@@ -368,6 +368,13 @@ impl Model {
         }
     }
 
+    /// Moves a state (its pose is learnt on its first visit).
+    pub(crate) fn relocate_state(&mut self, s: StateId, to: Vector2<f64>) {
+        let from = self.poses[s as usize];
+        self.index.relocate(s, from, to);
+        self.poses[s as usize] = to;
+    }
+
     pub(crate) fn sigma_p(&self) -> f64 {
         self.params.influence_radius / 2.0
     }
@@ -476,8 +483,13 @@ impl Model {
                 .filter(|e| e.1 >= 0.05)
                 .map(|&(s, p)| p * f64::from(self.lidar_contradictions(s, input)))
                 .sum();
+            // Kidnapped: the lidar alone contradicts the map in enough headings, or the
+            // observation is contradicted (explained far away, or twice in a row) and the
+            // lidar disagrees somewhere too. A changed view alone (a moved box, a place
+            // seen from a little off) keeps the position and is learnt.
             let lidar_lost = lidar >= f64::from(self.params.lidar_contradictions_lost) - 1e-9;
-            let lost_now = (contradicted && (far || self.contradicted_streak >= 1)) || lidar_lost;
+            let obs_lost = contradicted && (far || self.contradicted_streak >= 1) && lidar >= 0.5;
+            let lost_now = lidar_lost || obs_lost;
             self.contradicted_streak = if contradicted {
                 self.contradicted_streak + 1
             } else {
@@ -530,11 +542,18 @@ impl Model {
         let mut created = 0;
         let (am, conf) = post.argmax().unwrap_or((0, 0.0));
         let r = self.params.influence_radius;
-        if (self.poses[am as usize] - predicted).norm() > r && self.nearest_state(predicted, r).is_none()
+        if (self.poses[am as usize] - predicted).norm() > r
+            && self.nearest_state(predicted, r).is_none()
         {
             let s = self.add_state([predicted.x, predicted.y], StateStatus::Visited);
             post = Belief::point(s);
             created += 1;
+            self.pose = predicted;
+        } else if !self.visited[am as usize] && conf >= self.params.conf_threshold {
+            // First visit of an imagined state: its pose was a prediction from the
+            // lidar; now it is measured (learning A_p). The state moves to where the
+            // robot actually arrived, so the map stays true to the world.
+            self.relocate_state(am, predicted);
             self.pose = predicted;
         } else if conf >= self.params.conf_threshold {
             // 4. pose correction.
@@ -560,7 +579,12 @@ impl Model {
 
     /// Prior while tracking: the transition prediction (or the previous belief when the
     /// robot did not move), plus a small floor on the states near the predicted pose.
-    fn tracking_prior(&self, prev: &Belief, heading: Option<usize>, predicted: Vector2<f64>) -> Belief {
+    fn tracking_prior(
+        &self,
+        prev: &Belief,
+        heading: Option<usize>,
+        predicted: Vector2<f64>,
+    ) -> Belief {
         let mut w = match heading {
             Some(k) => self.predict_sparse(prev.entries(), k),
             None => prev.entries().to_vec(),
@@ -580,7 +604,11 @@ impl Model {
     fn relocalisation_prior(&self, prev: &Belief, heading: Option<usize>) -> Belief {
         let n_all = self.n_states().max(1) as f64;
         if prev.is_empty() {
-            return Belief::from_weights((0..self.n_states() as u32).map(|s| (s, 1.0 / n_all)).collect());
+            return Belief::from_weights(
+                (0..self.n_states() as u32)
+                    .map(|s| (s, 1.0 / n_all))
+                    .collect(),
+            );
         }
         let mut w = match heading {
             Some(k) if prev.len() * 8 > self.n_states() => {
@@ -700,7 +728,10 @@ impl Model {
                             continue;
                         }
                         let known = self.trans[k].prob(s, to) > 0.0;
-                        let in_heading = self.headings.of(self.poses[to as usize] - self.poses[s as usize]) == Some(k);
+                        let in_heading = self
+                            .headings
+                            .of(self.poses[to as usize] - self.poses[s as usize])
+                            == Some(k);
                         if !known && !(in_heading && qt >= 0.5 && qs >= 0.5) {
                             continue;
                         }
@@ -749,9 +780,9 @@ impl Model {
             && self.lost.is_none()
         {
             let obs_ok = goal.observation.is_none_or(|g| g == o);
-            let pose_ok = goal.pose.is_none_or(|[x, y, r]| {
-                (self.pose - Vector2::new(x, y)).norm() <= r
-            });
+            let pose_ok = goal
+                .pose
+                .is_none_or(|[x, y, r]| (self.pose - Vector2::new(x, y)).norm() <= r);
             if obs_ok && pose_ok {
                 reached = true;
                 if !self.goal_reached {

@@ -113,7 +113,11 @@ impl InferenceNode {
     /// One agent step from an observation and the odometry at its capture. Returns the
     /// goal (odometry frame) and belief to publish. A bad message is rejected, counted,
     /// and leaves the model untouched.
-    pub fn on_observation(&mut self, obs: &Observation, odom: &Odom) -> Result<(GoalMsg, BeliefMsg), NodeError> {
+    pub fn on_observation(
+        &mut self,
+        obs: &Observation,
+        odom: &Odom,
+    ) -> Result<(GoalMsg, BeliefMsg), NodeError> {
         let r = self.step(obs, odom);
         if r.is_err() {
             self.stats.rejected += 1;
@@ -295,9 +299,17 @@ mod tests {
         assert!(belief.state_count > 1);
         // The goal is expressed around the odometry pose, a spacing away.
         let d = ((goal.x - 10.0).powi(2) + (goal.y + 2.0).powi(2)).sqrt();
-        assert!((d - p.model.spacing()).abs() < 1e-6 || goal.is_stay(), "{d}");
-        node.on_motion_result(&MotionResult::for_goal(&goal, Out::Reached, (goal.x, goal.y, 0.0), d))
-            .unwrap();
+        assert!(
+            (d - p.model.spacing()).abs() < 1e-6 || goal.is_stay(),
+            "{d}"
+        );
+        node.on_motion_result(&MotionResult::for_goal(
+            &goal,
+            Out::Reached,
+            (goal.x, goal.y, 0.0),
+            d,
+        ))
+        .unwrap();
         let odom2 = Odom::new(StampChain::ingest(2), goal.x, goal.y, 0.0, 0.0, 0.0);
         let (goal2, _) = node.on_observation(&obs(1, 8.0, n), &odom2).unwrap();
         assert_eq!(goal2.seq, 2);

@@ -96,7 +96,10 @@ impl ObservationModel {
 
     /// States that have counts for `o`.
     pub fn states_with(&self, o: u32) -> &[u32] {
-        self.by_obs.get(o as usize).map(|v| v.as_slice()).unwrap_or(&[])
+        self.by_obs
+            .get(o as usize)
+            .map(|v| v.as_slice())
+            .unwrap_or(&[])
     }
 
     /// `a[o, s] += amount`.
@@ -165,8 +168,16 @@ impl ObservationModel {
 
     pub fn heap_bytes(&self) -> usize {
         self.cols.capacity() * std::mem::size_of::<ObsColumn>()
-            + self.cols.iter().map(|c| c.entries.capacity() * 8).sum::<usize>()
-            + self.by_obs.iter().map(|v| v.capacity() * 4 + 24).sum::<usize>()
+            + self
+                .cols
+                .iter()
+                .map(|c| c.entries.capacity() * 8)
+                .sum::<usize>()
+            + self
+                .by_obs
+                .iter()
+                .map(|v| v.capacity() * 4 + 24)
+                .sum::<usize>()
     }
 }
 

@@ -83,7 +83,8 @@ pub(crate) fn plan(m: &Model) -> (Action, Vec<PlanChild>) {
         value: FxHashMap::default(),
     };
     ctx.build_values(&root_belief);
-    let mut rng = ChaCha8Rng::seed_from_u64(m.seed ^ m.stats.steps.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    let mut rng =
+        ChaCha8Rng::seed_from_u64(m.seed ^ m.stats.steps.wrapping_mul(0x9E37_79B9_7F4A_7C15));
     let mut tree = Tree {
         nodes: Vec::with_capacity(m.params.num_simulations as usize * 2 + 1),
         min_q: f64::INFINITY,
@@ -291,7 +292,13 @@ impl Context<'_> {
     }
 
     /// `−G` of taking `a` from belief `q` to arrive at `next`.
-    fn step_reward(&self, q: &[(u32, f64)], a: Action, next: &[(u32, f64)], path: &[StateId]) -> f64 {
+    fn step_reward(
+        &self,
+        q: &[(u32, f64)],
+        a: Action,
+        next: &[(u32, f64)],
+        path: &[StateId],
+    ) -> f64 {
         let m = self.m;
         let collision = match a {
             Action::Stay => 0.0,
@@ -302,7 +309,12 @@ impl Context<'_> {
                     .sum::<f64>()
             }
         };
-        let info_states = m.obs.information_gain(next);
+        // Staying re-observes the same place: nothing new to learn about where it is.
+        let info_states = if a == Action::Stay {
+            0.0
+        } else {
+            m.obs.information_gain(next)
+        };
         if self.epistemic_only {
             return info_states - collision;
         }

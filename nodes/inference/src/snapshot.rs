@@ -122,14 +122,20 @@ impl Model {
             ));
         }
         if s.trans.len() != nh {
-            return bad(format!("{} transition matrices for {nh} headings", s.trans.len()));
+            return bad(format!(
+                "{} transition matrices for {nh} headings",
+                s.trans.len()
+            ));
         }
-        if s.poses.iter().flatten().any(|v| !v.is_finite()) || s.pose.iter().any(|v| !v.is_finite()) {
+        if s.poses.iter().flatten().any(|v| !v.is_finite()) || s.pose.iter().any(|v| !v.is_finite())
+        {
             return bad("a pose is not finite".into());
         }
         for (j, c) in s.obs_cols.iter().enumerate() {
             let sum: f64 = c.entries.iter().map(|e| e.1 as f64).sum();
-            if c.entries.iter().any(|e| e.0 >= s.n_obs || !e.1.is_finite() || e.1 < 0.0)
+            if c.entries
+                .iter()
+                .any(|e| e.0 >= s.n_obs || !e.1.is_finite() || e.1 < 0.0)
                 || c.entries.windows(2).any(|w| w[0].0 >= w[1].0)
                 || !c.total.is_finite()
                 || (sum - c.total).abs() > 1e-3 * (1.0 + c.total)
@@ -139,12 +145,14 @@ impl Model {
         }
         let mut trans = s.trans;
         for (k, t) in trans.iter_mut().enumerate() {
-            t.check(n, s.params.b_min)
-                .map_err(|e| SnapshotError::Inconsistent(format!("transitions of heading {k}: {e}")))?;
+            t.check(n, s.params.b_min).map_err(|e| {
+                SnapshotError::Inconsistent(format!("transitions of heading {k}: {e}"))
+            })?;
             t.recompute_sums();
         }
         let b = s.belief.entries();
-        if b.iter().any(|&(st, p)| st as usize >= n || !p.is_finite() || p < 0.0)
+        if b.iter()
+            .any(|&(st, p)| st as usize >= n || !p.is_finite() || p < 0.0)
             || b.windows(2).any(|w| w[0].0 >= w[1].0)
             || (!b.is_empty() && (s.belief.total() - 1.0).abs() > 1e-6)
         {

@@ -30,6 +30,18 @@ impl SpatialIndex {
         self.cells.entry(k).or_default().push(id);
     }
 
+    /// Moves `id` from `from` to `to`.
+    pub fn relocate(&mut self, id: u32, from: Vector2<f64>, to: Vector2<f64>) {
+        let k = self.key(from);
+        if let Some(ids) = self.cells.get_mut(&k) {
+            ids.retain(|&i| i != id);
+            if ids.is_empty() {
+                self.cells.remove(&k);
+            }
+        }
+        self.insert(id, to);
+    }
+
     /// Calls `f(id)` for every state in the cells overlapping the disc (a superset of the
     /// states within `r`; the caller checks the distance).
     pub fn for_each_near(&self, p: Vector2<f64>, r: f64, mut f: impl FnMut(u32)) {

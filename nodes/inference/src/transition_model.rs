@@ -61,7 +61,9 @@ impl ActionCounts {
         if self.col_nnz.len() != n || self.col_ptr.len() != n + 1 || self.verdict.len() != n {
             return Err(format!("column count differs from the {n} states"));
         }
-        if self.row_idx.len() != self.val.len() || *self.col_ptr.last().unwrap() as usize > self.row_idx.len() {
+        if self.row_idx.len() != self.val.len()
+            || *self.col_ptr.last().unwrap() as usize > self.row_idx.len()
+        {
             return Err("array lengths disagree".into());
         }
         for j in 0..n {
@@ -74,7 +76,9 @@ impl ActionCounts {
                 return Err(format!("column {j} has unsorted or out-of-range rows"));
             }
             if vals.iter().any(|v| !v.is_finite() || *v < b_min * 0.999) {
-                return Err(format!("column {j} has a count below the floor or not finite"));
+                return Err(format!(
+                    "column {j} has a count below the floor or not finite"
+                ));
             }
         }
         Ok(())
@@ -84,8 +88,7 @@ impl ActionCounts {
     pub fn push_column(&mut self) {
         let end = *self.col_ptr.last().unwrap();
         self.col_ptr.push(end + INITIAL_CAPACITY);
-        self.row_idx
-            .resize((end + INITIAL_CAPACITY) as usize, 0);
+        self.row_idx.resize((end + INITIAL_CAPACITY) as usize, 0);
         self.val.resize((end + INITIAL_CAPACITY) as usize, 0.0);
         self.col_nnz.push(0);
         self.col_sum.push(0.0);
@@ -168,7 +171,11 @@ impl ActionCounts {
         let mut val = Vec::with_capacity(row_idx.capacity());
         col_ptr.push(0u32);
         for c in 0..n {
-            let cap = if c == j { new_cap } else { self.col_ptr[c + 1] - self.col_ptr[c] };
+            let cap = if c == j {
+                new_cap
+            } else {
+                self.col_ptr[c + 1] - self.col_ptr[c]
+            };
             let (rows, vals) = self.column(c as u32);
             row_idx.extend_from_slice(rows);
             val.extend_from_slice(vals);

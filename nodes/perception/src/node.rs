@@ -67,7 +67,10 @@ impl PerceptionNode {
             pre: None,
             view: GrayImage::filled(w, h, 0)?,
             memory: ViewMemory::new(matcher, w, h)?,
-            sectors: SectorComputer::new(SectorConfig::from_model(&profile.model, profile.lidar.mount_yaw))?,
+            sectors: SectorComputer::new(SectorConfig::from_model(
+                &profile.model,
+                profile.lidar.mount_yaw,
+            ))?,
             lost: false,
             stats: NodeStats::default(),
         })
@@ -130,8 +133,14 @@ impl PerceptionNode {
             self.pre = Some((w, Preprocessor::new(cfg)?));
         }
         let (_, pre) = self.pre.as_mut().expect("just set");
-        pre.process_into(PanoramaRef::new(pixels, w, h, format)?, header.heading, &mut self.view)?;
-        let m = self.memory.match_view(&self.view, [odom.x, odom.y], self.lost)?;
+        pre.process_into(
+            PanoramaRef::new(pixels, w, h, format)?,
+            header.heading,
+            &mut self.view,
+        )?;
+        let m = self
+            .memory
+            .match_view(&self.view, [odom.x, odom.y], self.lost)?;
         let free = self.sectors.compute(
             &LaserScanRef {
                 ranges: scan.ranges(),
@@ -236,7 +245,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let r = r.map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
     let s = node.stats();
-    tracing::info!(?r, observations = s.observations, views = node.views(), rejected = s.rejected, "perception node stopped");
+    tracing::info!(
+        ?r,
+        observations = s.observations,
+        views = node.views(),
+        rejected = s.rejected,
+        "perception node stopped"
+    );
     Ok(())
 }
 
@@ -254,9 +269,14 @@ mod tests {
     }
 
     fn pano(w: u32, h: u32, seed: u8) -> (PanoramaHeader, Vec<u8>) {
-        let hd = PanoramaHeader::new(StampChain::ingest(5), 0.0, w, h, PixelEncoding::Rgb8).unwrap();
+        let hd =
+            PanoramaHeader::new(StampChain::ingest(5), 0.0, w, h, PixelEncoding::Rgb8).unwrap();
         let px = (0..(w * h * 3) as usize)
-            .map(|i| ((i / 3 % w as usize) as u8).wrapping_mul(seed).wrapping_add((i / (3 * w as usize)) as u8))
+            .map(|i| {
+                ((i / 3 % w as usize) as u8)
+                    .wrapping_mul(seed)
+                    .wrapping_add((i / (3 * w as usize)) as u8)
+            })
             .collect();
         (hd, px)
     }
@@ -288,9 +308,14 @@ mod tests {
         let mut node = PerceptionNode::new(&p).unwrap();
         let odom = Odom::new(StampChain::ingest(1), 0.0, 0.0, 0.0, 0.0, 0.0);
         let (h, px) = pano(512, 128, 3);
-        let e = node.on_panorama(&h, &px[..px.len() - 7], &scan(360, 3.0), &odom).unwrap_err();
+        let e = node
+            .on_panorama(&h, &px[..px.len() - 7], &scan(360, 3.0), &odom)
+            .unwrap_err();
         let msg = e.to_string();
-        assert!(msg.contains("PanoramaHeader") || msg.contains("payload"), "{msg}");
+        assert!(
+            msg.contains("PanoramaHeader") || msg.contains("payload"),
+            "{msg}"
+        );
         assert_eq!(node.stats().rejected, 1);
         assert_eq!(node.views(), 0);
         // And the node goes on.

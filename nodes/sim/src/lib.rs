@@ -1,4 +1,5 @@
-//! `aifnav-sim`: the built-in 2-D simulator as a library (pure logic, no IPC, no clocks).
+//! `aifnav-sim`: the built-in 2-D simulator as a library (pure logic, no IPC, no clocks),
+//! and in [`node`] the simulator process around it (iceoryx2, files, wall clock).
 //!
 //! - [`map`]: Nav2 map YAML + PGM/PNG loading with `map_server` semantics, the
 //!   [`OccupancyGrid`], and a Nav2 writer.
@@ -11,6 +12,7 @@
 //! - [`odometry`]: drifting wheel odometry in its own frame.
 //! - [`coverage`]: c-space, reachable floor and lidar coverage.
 //! - [`sim`]: the [`Simulator`] tying it together, in lock-step simulated time.
+//! - [`node`]: the `aifnav-sim` process (the only module that does I/O).
 //!
 //! # Frames and units
 //! SI units (metres, seconds, radians), ROS REP 103 axes. The **map frame** is the Nav2
@@ -27,6 +29,7 @@ pub mod error;
 pub mod geom;
 pub mod lidar;
 pub mod map;
+pub mod node;
 pub mod odometry;
 pub mod panorama;
 pub mod robot;

@@ -331,12 +331,49 @@ impl PanoramaRenderer {
         out: &mut Panorama,
     ) {
         let p = &self.params;
-        let (w, h) = (p.width as usize, p.height as usize);
         out.width = p.width;
         out.height = p.height;
         out.heading = pose.yaw;
         out.stamp_ns = 0;
-        out.data.resize(w * h * 3, 0);
+        out.data.resize(self.byte_len(), 0);
+        self.fill(grid, boxes, pose, &mut out.data);
+    }
+
+    /// Bytes of one rendered panorama: `width × height × 3` (RGB8).
+    pub fn byte_len(&self) -> usize {
+        self.params.width as usize * self.params.height as usize * 3
+    }
+
+    /// Renders from `pose` straight into `out`, RGB8 row-major (for example a loaned
+    /// shared-memory buffer); column 0 looks along `pose.yaw`. Fails, leaving `out`
+    /// untouched, unless `out.len()` is [`PanoramaRenderer::byte_len`].
+    pub fn render_slice(
+        &self,
+        grid: &OccupancyGrid,
+        boxes: &[BoxObstacle],
+        pose: &Pose2,
+        out: &mut [u8],
+    ) -> Result<(), SimError> {
+        if out.len() != self.byte_len() {
+            return Err(SimError::param(
+                "panorama buffer length",
+                out.len(),
+                format!(
+                    "must be width x height x 3 = {} x {} x 3 = {}",
+                    self.params.width,
+                    self.params.height,
+                    self.byte_len()
+                ),
+            ));
+        }
+        self.fill(grid, boxes, pose, out);
+        Ok(())
+    }
+
+    /// Writes every pixel of `out` (`byte_len()` bytes).
+    fn fill(&self, grid: &OccupancyGrid, boxes: &[BoxObstacle], pose: &Pose2, out: &mut [u8]) {
+        let p = &self.params;
+        let w = p.width as usize;
         let (s, c) = pose.yaw.sin_cos();
         let mut box_hits: Vec<(f64, usize, BoxHit)> = Vec::with_capacity(boxes.len());
         for (col, &(dc, ds)) in self.dirs.iter().enumerate() {
@@ -372,9 +409,9 @@ impl PanoramaRenderer {
                     }
                 }
                 let o = (row * w + col) * 3;
-                out.data[o] = colr[0].clamp(0.0, 255.0) as u8;
-                out.data[o + 1] = colr[1].clamp(0.0, 255.0) as u8;
-                out.data[o + 2] = colr[2].clamp(0.0, 255.0) as u8;
+                out[o] = colr[0].clamp(0.0, 255.0) as u8;
+                out[o + 1] = colr[1].clamp(0.0, 255.0) as u8;
+                out[o + 2] = colr[2].clamp(0.0, 255.0) as u8;
             }
         }
     }

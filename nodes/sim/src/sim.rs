@@ -356,6 +356,32 @@ impl Simulator {
         out.stamp_ns = self.time_ns();
     }
 
+    /// Bytes of one panorama (`width × height × 3`, RGB8).
+    pub fn panorama_len(&self) -> usize {
+        self.renderer.byte_len()
+    }
+
+    /// Renders the panorama from the true pose straight into `out` (for example a loaned
+    /// shared-memory buffer of [`Simulator::panorama_len`] bytes), with the camera turned
+    /// by `mount_yaw` (radians, CCW) from the robot's heading: column `c` looks at
+    /// true yaw + `mount_yaw` + 2π·c/width. Returns the heading to stamp: odometry yaw +
+    /// `mount_yaw`. Fails, leaving `out` untouched, on a wrong buffer length or a
+    /// non-finite `mount_yaw`.
+    pub fn panorama_into_slice(&self, mount_yaw: f64, out: &mut [u8]) -> Result<f64, SimError> {
+        if !mount_yaw.is_finite() {
+            return Err(SimError::param(
+                "camera mount_yaw",
+                mount_yaw,
+                "must be finite",
+            ));
+        }
+        let p = self.robot.pose;
+        let camera = Pose2::new(p.x, p.y, crate::geom::wrap_angle(p.yaw + mount_yaw));
+        self.renderer
+            .render_slice(&self.world.grid, &self.boxes, &camera, out)?;
+        Ok(self.odom.pose().yaw + mount_yaw)
+    }
+
     /// The odometry reading (odometry frame: origin at the start pose).
     pub fn odometry(&self) -> OdomReading {
         let (linear, angular) = self.odom.velocity();

@@ -154,7 +154,7 @@ impl Default for ModelParams {
             expansion_gain: std::f64::consts::LN_2,
             sector_percentile: 0.1,
             on_goal_reached: OnGoalReached::Stay,
-            lidar_contradictions_lost: 2,
+            lidar_contradictions_lost: 3,
             lidar_contradiction_cost: std::f64::consts::LN_10,
         }
     }
@@ -194,7 +194,9 @@ impl ModelParams {
         check::positive("model.eta_a", self.eta_a)?;
         check::positive("model.alpha0", self.alpha0)?;
         check::positive("model.b_min", self.b_min)?;
-        if !(self.b_max.is_finite() && self.b_max > 4.0 * self.b_min.max(self.prior_neighbour + self.prior_self)) {
+        if !(self.b_max.is_finite()
+            && self.b_max > 4.0 * self.b_min.max(self.prior_neighbour + self.prior_self))
+        {
             return Err(ConfigError::invalid(
                 "model.b_max",
                 self.b_max,
@@ -216,7 +218,10 @@ impl ModelParams {
         check::positive("model.collision_tau", self.collision_tau)?;
         check::positive("model.expansion_gain", self.expansion_gain)?;
         check::open_unit("model.sector_percentile", self.sector_percentile)?;
-        check::non_negative("model.lidar_contradiction_cost", self.lidar_contradiction_cost)?;
+        check::non_negative(
+            "model.lidar_contradiction_cost",
+            self.lidar_contradiction_cost,
+        )?;
         check::range_u32(
             "model.lidar_contradictions_lost",
             self.lidar_contradictions_lost,

@@ -37,8 +37,14 @@ pub enum Room {
 /// A layout parse error, naming the line and column.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum LayoutError {
-    #[error("line {line}, column {column}: unknown room character {ch:?} (expected one of # S G A B 1 2 3 .)")]
-    UnknownChar { line: usize, column: usize, ch: char },
+    #[error(
+        "line {line}, column {column}: unknown room character {ch:?} (expected one of # S G A B 1 2 3 .)"
+    )]
+    UnknownChar {
+        line: usize,
+        column: usize,
+        ch: char,
+    },
     #[error("the layout needs exactly one start `S`, found {0}")]
     Start(usize),
     #[error("the layout needs exactly one goal `G`, found {0}")]
@@ -301,9 +307,19 @@ mod tests {
     #[test]
     fn layout_errors_name_the_place() {
         let e = Layout::parse("#G#\n#x#\n#S#").unwrap_err();
-        assert_eq!(e, LayoutError::UnknownChar { line: 2, column: 2, ch: 'x' });
+        assert_eq!(
+            e,
+            LayoutError::UnknownChar {
+                line: 2,
+                column: 2,
+                ch: 'x'
+            }
+        );
         assert!(e.to_string().contains("line 2, column 2"));
-        assert_eq!(Layout::parse("#G#\n#.#").unwrap_err(), LayoutError::Start(0));
+        assert_eq!(
+            Layout::parse("#G#\n#.#").unwrap_err(),
+            LayoutError::Start(0)
+        );
         assert_eq!(Layout::parse("SG\nG.").unwrap_err(), LayoutError::Goal(2));
         assert_eq!(Layout::parse("\n\n").unwrap_err(), LayoutError::Empty);
     }

@@ -194,7 +194,10 @@ pub fn run_agent(layout: &Layout, cfg: &TolmanConfig, agent: usize) -> AgentReco
                         decision.target_state
                     );
                     for c in model.last_plan() {
-                        eprintln!("    {:?} visits {} value {:.2} reward {:.2}", c.action, c.visits, c.value, c.reward);
+                        eprintln!(
+                            "    {:?} visits {} value {:.2} reward {:.2}",
+                            c.action, c.visits, c.value, c.reward
+                        );
                     }
                 }
                 if env.room() == Room::Goal {
@@ -232,7 +235,9 @@ pub fn run(layout: &Layout, cfg: &TolmanConfig) -> (TolmanResult, Vec<AgentRecor
     let threads = cfg.threads.clamp(1, cfg.agents.max(1));
     let mut records: Vec<Option<AgentRecord>> = vec![None; cfg.agents];
     std::thread::scope(|scope| {
-        let chunks: Vec<_> = records.chunks_mut(cfg.agents.div_ceil(threads).max(1)).collect();
+        let chunks: Vec<_> = records
+            .chunks_mut(cfg.agents.div_ceil(threads).max(1))
+            .collect();
         let mut first = 0;
         for chunk in chunks {
             let start = first;
@@ -244,7 +249,10 @@ pub fn run(layout: &Layout, cfg: &TolmanConfig) -> (TolmanResult, Vec<AgentRecor
             });
         }
     });
-    let records: Vec<AgentRecord> = records.into_iter().map(|r| r.expect("every agent ran")).collect();
+    let records: Vec<AgentRecord> = records
+        .into_iter()
+        .map(|r| r.expect("every agent ran"))
+        .collect();
     let mut result = TolmanResult::default();
     for rec in &records {
         for &(cond, route, _) in &rec.runs {
@@ -270,7 +278,8 @@ pub fn table(result: &TolmanResult) -> String {
             pct(c.route2),
             pct(c.route3),
             pct(c.failed),
-            c.dominant().map_or("-".to_string(), |r| format!("route {r}")),
+            c.dominant()
+                .map_or("-".to_string(), |r| format!("route {r}")),
         );
     }
     s

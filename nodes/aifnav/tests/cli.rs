@@ -1,0 +1,112 @@
+//! The `aifnav` command as a user runs it (this also makes `cargo test` build the binary,
+//! which the stack tests in `tests/` launch).
+
+use std::process::Command;
+
+fn aifnav() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_aifnav"))
+}
+
+#[test]
+fn tolman_json_on_a_custom_layout() {
+    let dir = tempfile::tempdir().unwrap();
+    let maze = dir.path().join("small.txt");
+    // A small maze in the same format: route 1 short, route 2 long.
+    std::fs::write(&maze, "#####\n#2G1#\n#2#A#\n#2S.#\n#####\n").unwrap();
+    let out = aifnav()
+        .args([
+            "experiment",
+            "tolman",
+            "--agents",
+            "2",
+            "--runs",
+            "2",
+            "--json",
+            "--maze",
+        ])
+        .arg(&maze)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for cond in ["none", "block_a", "block_b"] {
+        let c = &v["conditions"][cond];
+        let total: u64 = ["route1", "route2", "route3", "failed"]
+            .iter()
+            .map(|k| {
+                c[k].as_u64()
+                    .unwrap_or_else(|| panic!("{cond}.{k} missing"))
+            })
+            .sum();
+        assert_eq!(total, 4, "{cond}: 2 agents x 2 runs");
+    }
+}
+
+#[test]
+fn bad_arguments_get_clear_errors() {
+    let out = aifnav()
+        .args(["experiment", "tolman", "--maze", "/nonexistent/maze.txt"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("/nonexistent/maze.txt"), "{err}");
+
+    let dir = tempfile::tempdir().unwrap();
+    let maze = dir.path().join("bad.txt");
+    std::fs::write(&maze, "#G#\n#x#\n#S#\n").unwrap();
+    let out = aifnav()
+        .args(["experiment", "tolman", "--maze"])
+        .arg(&maze)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("line 2, column 2"), "{err}");
+
+    let out = aifnav()
+        .args(["explore", "--start", "1,2"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("x,y,yaw"));
+
+    let out = aifnav()
+        .args(["explore", "--world", "atlantis"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("atlantis"), "{err}");
+}
+
+#[test]
+fn bench_step_prints_its_figures() {
+    let out = aifnav()
+        .args([
+            "bench",
+            "step",
+            "--states",
+            "200",
+            "--iterations",
+            "5",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let states = v["states"].as_u64().unwrap();
+    assert!((180..=220).contains(&states), "{states}");
+    assert!(v["median_us"].as_f64().unwrap() > 0.0);
+    assert!(v["p99_us"].as_f64().unwrap() >= v["median_us"].as_f64().unwrap());
+    assert!(v["bytes_per_state"].as_f64().unwrap() > 0.0);
+}

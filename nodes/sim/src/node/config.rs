@@ -1,0 +1,390 @@
+//! The command line and the resolved configuration of the simulator process: world,
+//! robot profile mapped onto [`SimParams`], start pose, scenario and timing.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use anyhow::{Context, bail};
+use clap::Parser;
+use shared_types::RobotProfile;
+use shared_types::services::ServiceNames;
+
+use crate::geom::Pose2;
+use crate::lidar::LidarParams;
+use crate::odometry::OdometryParams;
+use crate::panorama::PanoramaParams;
+use crate::robot::RobotParams;
+use crate::sim::{ScheduledEvent, SimParams};
+use crate::worlds::World;
+
+/// Trajectory samples per simulated second the outputs guarantee at least.
+pub const MIN_TRAJECTORY_HZ: f64 = 10.0;
+
+/// `aifnav-sim`: the built-in 2-D simulator as an iceoryx2 process.
+#[derive(Debug, Clone, Parser)]
+#[command(name = "aifnav-sim", version, about = "aifnav simulator node")]
+pub struct Args {
+    /// Service-name prefix of the stack.
+    #[arg(long, default_value = ServiceNames::DEFAULT_PREFIX)]
+    pub prefix: String,
+    /// World: a built-in name (warehouse, house, mini_warehouse, tolman) or a Nav2 map
+    /// YAML file.
+    #[arg(long, default_value = "warehouse")]
+    pub world: String,
+    /// Robot profile: a built-in name or a .toml file.
+    #[arg(long, default_value = "turtlebot3_waffle")]
+    pub robot: String,
+    /// Start pose `x,y,yaw` in the map frame (metres, radians); default: the world's.
+    #[arg(long, value_name = "X,Y,YAW", allow_hyphen_values = true, value_parser = parse_pose)]
+    pub start: Option<Pose2>,
+    /// Seed of the lidar noise and the odometry drift.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Tick on the wall clock with the latest command instead of lock-step simulated time.
+    #[arg(long)]
+    pub realtime: bool,
+    /// Scenario: a YAML list of timed events (`- at: {time: 5.0}` / `{step: 100}`,
+    /// `event: {type: add_box | move_box | remove_box | teleport, ...}`).
+    #[arg(long, value_name = "FILE")]
+    pub scenario: Option<PathBuf>,
+    /// Directory for trajectory.csv, coverage.csv and sim_summary.json.
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Stop (exit 0) once this much simulated time has passed, seconds.
+    #[arg(long, value_name = "S", value_parser = parse_non_negative)]
+    pub max_sim_time: Option<f64>,
+    /// Wall-clock seconds without an answer after which lock-step logs that nobody
+    /// answers (it keeps waiting).
+    #[arg(long, value_name = "S", default_value_t = 5.0, value_parser = parse_positive)]
+    pub wait_timeout: f64,
+}
+
+/// Parses `x,y,yaw` (three finite numbers).
+pub fn parse_pose(s: &str) -> Result<Pose2, String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        return Err(format!(
+            "start = {s:?}: expected three comma-separated numbers x,y,yaw"
+        ));
+    }
+    let mut v = [0.0; 3];
+    for (i, (p, name)) in parts.iter().zip(["x", "y", "yaw"]).enumerate() {
+        let x: f64 = p
+            .parse()
+            .map_err(|_| format!("start.{name} = {p:?}: not a number"))?;
+        if !x.is_finite() {
+            return Err(format!("start.{name} = {x}: must be finite"));
+        }
+        v[i] = x;
+    }
+    Ok(Pose2::new(v[0], v[1], v[2]))
+}
+
+fn parse_non_negative(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        _ => Err(format!("{s:?}: must be a finite number >= 0")),
+    }
+}
+
+fn parse_positive(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        _ => Err(format!("{s:?}: must be a finite number > 0")),
+    }
+}
+
+/// How simulated time advances.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// One control tick per answered scan (the `CmdVel` carrying the tick's stamp).
+    LockStep,
+    /// One control tick per `1 / control.rate_hz` of wall clock, with the latest command.
+    RealTime,
+}
+
+impl Mode {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Mode::LockStep => "lockstep",
+            Mode::RealTime => "realtime",
+        }
+    }
+}
+
+/// Everything the simulator process needs, resolved and validated.
+#[derive(Debug, Clone)]
+pub struct NodeConfig {
+    pub names: ServiceNames,
+    /// iceoryx2 node name.
+    pub node_name: String,
+    /// The world, with the start pose applied.
+    pub world: World,
+    pub profile: RobotProfile,
+    /// The library's parameters, mapped from the profile (see [`sim_params`]).
+    pub params: SimParams,
+    /// Physics steps per control tick (`params.rate_hz = control.rate_hz · substeps`).
+    pub substeps: u32,
+    /// Yaw of the camera's column 0 relative to the robot's heading, radians.
+    pub camera_mount_yaw: f64,
+    pub seed: u64,
+    pub mode: Mode,
+    pub scenario: Vec<ScheduledEvent>,
+    pub out_dir: Option<PathBuf>,
+    /// Stop after this much simulated time, seconds.
+    pub max_sim_time: Option<f64>,
+    /// Lock-step: log "nobody answers" after this long without the answer.
+    pub wait_timeout: Duration,
+    /// Real time: a command older than this is replaced by a stop.
+    pub command_timeout: Duration,
+}
+
+impl NodeConfig {
+    /// A configuration with the defaults of the command line: no scenario, no outputs,
+    /// no time limit. `camera_section` says whether the profile has a `[camera]` table
+    /// (its size then overrides perception's working size for the panorama).
+    pub fn new(
+        names: ServiceNames,
+        world: World,
+        profile: RobotProfile,
+        camera_section: bool,
+        seed: u64,
+        mode: Mode,
+    ) -> anyhow::Result<Self> {
+        let (params, substeps) = sim_params(&profile, camera_section);
+        params
+            .validate()
+            .context("robot profile does not map onto valid simulator parameters")?;
+        Ok(Self {
+            names,
+            node_name: "sim".into(),
+            world,
+            camera_mount_yaw: profile.camera.mount_yaw,
+            profile,
+            params,
+            substeps,
+            seed,
+            mode,
+            scenario: Vec::new(),
+            out_dir: None,
+            max_sim_time: None,
+            wait_timeout: Duration::from_secs(5),
+            command_timeout: Duration::from_millis(500),
+        })
+    }
+
+    /// Resolves the command line: loads the world, profile and scenario.
+    pub fn from_args(args: &Args) -> anyhow::Result<Self> {
+        let names = ServiceNames::new(&args.prefix).context("--prefix")?;
+        let profile = RobotProfile::resolve(&args.robot).context("--robot")?;
+        let camera_section = has_camera_section(&args.robot);
+        let mut world = World::resolve(&args.world).context("--world")?;
+        if let Some(start) = args.start {
+            world = world.with_start(start);
+        }
+        let mode = if args.realtime {
+            Mode::RealTime
+        } else {
+            Mode::LockStep
+        };
+        let mut cfg = Self::new(names, world, profile, camera_section, args.seed, mode)?;
+        if let Some(path) = &args.scenario {
+            cfg.scenario = load_scenario(path)?;
+        }
+        cfg.out_dir = args.out.clone();
+        cfg.max_sim_time = args.max_sim_time;
+        cfg.wait_timeout = Duration::from_secs_f64(args.wait_timeout);
+        Ok(cfg)
+    }
+
+    /// Control ticks per simulated second.
+    pub fn control_rate_hz(&self) -> f64 {
+        self.profile.control.rate_hz
+    }
+
+    /// Simulated seconds per control tick.
+    pub fn tick_seconds(&self) -> f64 {
+        f64::from(self.substeps) / self.params.rate_hz
+    }
+
+    /// Panorama width and height, pixels.
+    pub fn panorama_size(&self) -> (u32, u32) {
+        (self.params.panorama.width, self.params.panorama.height)
+    }
+}
+
+/// Maps a robot profile onto the library's parameters; returns them and the physics steps
+/// per control tick.
+///
+/// - Physics runs at a whole multiple of `control.rate_hz`, the smallest at or above
+///   `max(sim.rate_hz, 10 Hz)`, so every control tick is a whole number of physics steps
+///   (50 Hz physics with 20 Hz control becomes 60 Hz: 3 steps a tick).
+/// - `base` gives the footprint radius and the limits (reverse as fast as forward).
+/// - `lidar` gives beams, ranges and noise; the beams are turned by `mount_yaw` (the
+///   published scan is in the sensor frame, beam 0 along the sensor's forward axis).
+///   The sensor sits at the base centre (`mount_x` is not simulated).
+/// - `sim.odom_noise_per_m` / `per_rad` are the odometry drift per √m / per √rad.
+/// - The panorama is `camera.width × camera.height` if the profile has a `[camera]`
+///   section, else `perception.panorama_width × panorama_height`.
+pub fn sim_params(profile: &RobotProfile, camera_section: bool) -> (SimParams, u32) {
+    let control = profile.control.rate_hz;
+    let physics_min = profile.sim.rate_hz.max(MIN_TRAJECTORY_HZ);
+    // The epsilon keeps exact multiples exact (100 / 20 = 5, not 6).
+    let substeps = ((physics_min / control) - 1e-9).ceil().max(1.0) as u32;
+    let b = &profile.base;
+    let robot = RobotParams {
+        radius: b.radius,
+        max_linear: b.max_linear,
+        max_reverse: b.max_linear,
+        max_angular: b.max_angular,
+        max_linear_accel: b.max_linear_accel,
+        max_angular_accel: b.max_angular_accel,
+        ..RobotParams::default()
+    };
+    let l = &profile.lidar;
+    let lidar = LidarParams {
+        beams: l.beams as usize,
+        range_min: l.range_min,
+        range_max: l.range_max,
+        noise_std: l.noise_std,
+        angle_min: l.mount_yaw,
+    };
+    let odometry = OdometryParams {
+        trans_noise: profile.sim.odom_noise_per_m,
+        rot_noise: profile.sim.odom_noise_per_rad,
+        ..OdometryParams::default()
+    };
+    let (width, height) = if camera_section {
+        (profile.camera.width, profile.camera.height)
+    } else {
+        (
+            profile.perception.panorama_width,
+            profile.perception.panorama_height,
+        )
+    };
+    let panorama = PanoramaParams {
+        width,
+        height,
+        ..PanoramaParams::default()
+    };
+    let params = SimParams {
+        rate_hz: control * f64::from(substeps),
+        robot,
+        lidar,
+        odometry,
+        panorama,
+    };
+    (params, substeps)
+}
+
+/// Whether the profile `name_or_path` (as [`RobotProfile::resolve`] reads it) has a
+/// `[camera]` table.
+pub fn has_camera_section(name_or_path: &str) -> bool {
+    let path = Path::new(name_or_path);
+    let text = if name_or_path.ends_with(".toml") || name_or_path.contains('/') || path.is_file() {
+        std::fs::read_to_string(path).ok()
+    } else {
+        RobotProfile::builtin_toml(name_or_path).map(str::to_owned)
+    };
+    text.and_then(|t| t.parse::<toml::Table>().ok())
+        .is_some_and(|t| t.contains_key("camera"))
+}
+
+/// Reads a scenario: a YAML list of [`ScheduledEvent`]s (an empty file is no events).
+pub fn load_scenario(path: &Path) -> anyhow::Result<Vec<ScheduledEvent>> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read scenario {}", path.display()))?;
+    parse_scenario(&text).with_context(|| format!("scenario {}", path.display()))
+}
+
+/// Parses a scenario's YAML text.
+pub fn parse_scenario(text: &str) -> anyhow::Result<Vec<ScheduledEvent>> {
+    if text.trim().is_empty() {
+        return Ok(Vec::new());
+    }
+    let events: Vec<ScheduledEvent> = serde_yaml_ng::from_str(text)?;
+    for (i, e) in events.iter().enumerate() {
+        if let crate::sim::Event::Teleport { pose } = &e.event
+            && !pose.is_finite()
+        {
+            bail!("event {i}: teleport pose {pose:?} is not finite");
+        }
+    }
+    Ok(events)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn poses_parse_and_reject_garbage() {
+        assert_eq!(
+            parse_pose("1,-2.5,0.3").unwrap(),
+            Pose2::new(1.0, -2.5, 0.3)
+        );
+        assert_eq!(
+            parse_pose(" 1 , 2 , 3 ").unwrap(),
+            Pose2::new(1.0, 2.0, 3.0)
+        );
+        assert!(parse_pose("1,2").unwrap_err().contains("three"));
+        assert!(parse_pose("1,x,2").unwrap_err().contains("start.y"));
+        assert!(parse_pose("1,2,NaN").unwrap_err().contains("start.yaw"));
+        assert!(parse_pose("1,2,inf").is_err());
+    }
+
+    #[test]
+    fn cli_defaults_and_start_with_minus() {
+        let a = Args::parse_from(["aifnav-sim"]);
+        assert_eq!(a.prefix, "aifnav/");
+        assert_eq!(a.world, "warehouse");
+        assert_eq!(a.robot, "turtlebot3_waffle");
+        assert!(!a.realtime && a.start.is_none() && a.out.is_none());
+        let a = Args::parse_from(["aifnav-sim", "--start", "-1,2,-0.5", "--max-sim-time", "3"]);
+        assert_eq!(a.start, Some(Pose2::new(-1.0, 2.0, -0.5)));
+        assert_eq!(a.max_sim_time, Some(3.0));
+        assert!(Args::try_parse_from(["aifnav-sim", "--max-sim-time", "-1"]).is_err());
+        assert!(Args::try_parse_from(["aifnav-sim", "--start", "1,2"]).is_err());
+    }
+
+    #[test]
+    fn waffle_maps_onto_sim_params() {
+        let p = RobotProfile::builtin("turtlebot3_waffle").unwrap();
+        assert!(has_camera_section("turtlebot3_waffle"));
+        let (sp, sub) = sim_params(&p, true);
+        sp.validate().unwrap();
+        assert_eq!(sub, 3, "50 Hz physics, 20 Hz control -> 3 steps of 1/60 s");
+        assert!((sp.rate_hz - 60.0).abs() < 1e-12);
+        assert_eq!(sp.lidar.beams, 360);
+        assert_eq!(sp.lidar.range_max, 12.0);
+        let mut turned = p.clone();
+        turned.lidar.mount_yaw = 0.5;
+        turned.camera.mount_yaw = -0.25;
+        assert_eq!(sim_params(&turned, true).0.lidar.angle_min, 0.5);
+        assert_eq!(sp.robot.radius, 0.22);
+        assert_eq!(sp.robot.max_linear, 0.26);
+        assert_eq!(sp.odometry.trans_noise, 0.02);
+        assert_eq!((sp.panorama.width, sp.panorama.height), (512, 128));
+        let (sp, _) = sim_params(&p, false);
+        assert_eq!((sp.panorama.width, sp.panorama.height), (256, 64));
+        // Exact multiples stay exact; slow control keeps >= 10 Hz physics.
+        let mut q = p.clone();
+        q.sim.rate_hz = 100.0;
+        assert_eq!(sim_params(&q, true).1, 5);
+        q.sim.rate_hz = 1.0;
+        q.control.rate_hz = 4.0;
+        assert_eq!(sim_params(&q, true).1, 3);
+    }
+
+    #[test]
+    fn scenarios_use_the_library_events() {
+        let ev = parse_scenario(
+            "- at: {time: 1.5}\n  event: {type: add_box, id: b, obstacle: {pose: {x: 1, y: 2, yaw: 0}, size_x: 0.5, size_y: 0.5}}\n\
+             - at: {step: 3}\n  event: {type: remove_box, id: b}\n",
+        )
+        .unwrap();
+        assert_eq!(ev.len(), 2);
+        assert!(parse_scenario("  \n").unwrap().is_empty());
+        assert!(parse_scenario("- at: {time: 1}\n  event: {type: explode}\n").is_err());
+    }
+}

@@ -1,0 +1,321 @@
+//! The process's state without IPC: the [`Simulator`], the control-tick clock, the
+//! messages of a tick, panorama captures, command validation and the output files.
+//! [`super::run`] puts it behind iceoryx2; tests can drive it directly.
+
+use std::time::Instant;
+
+use shared_types::messages::{
+    CmdVel as CmdVelMsg, MessageError, Odom, PanoramaHeader, PixelEncoding, Scan as ScanMsg,
+    SimStatus, StampChain,
+};
+
+use super::config::{MIN_TRAJECTORY_HZ, NodeConfig};
+use super::output::{OutputFiles, Summary};
+use crate::lidar::Scan;
+use crate::robot::CmdVel;
+use crate::sim::Simulator;
+
+/// The messages of one control tick; all three carry the same [`StampChain`]
+/// (`sensor_ns` = simulated time, `ingest_ns` = host time of publishing).
+#[derive(Debug, Clone, Copy)]
+pub struct TickMessages {
+    pub odom: Odom,
+    pub scan: ScanMsg,
+    pub status: SimStatus,
+}
+
+/// Logs the first occurrence of something, then at most once every few seconds, with
+/// the running count.
+#[derive(Debug, Default)]
+pub struct Throttle {
+    count: u64,
+    last: Option<Instant>,
+}
+
+impl Throttle {
+    const EVERY: std::time::Duration = std::time::Duration::from_secs(5);
+
+    /// Counts one occurrence; true when it should be logged.
+    pub fn hit(&mut self) -> bool {
+        self.count += 1;
+        let due = self.last.is_none_or(|t| t.elapsed() >= Self::EVERY);
+        if due {
+            self.last = Some(Instant::now());
+        }
+        due
+    }
+
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+}
+
+/// The simulator with its control-tick clock and bookkeeping.
+pub struct SimCore {
+    sim: Simulator,
+    substeps: u32,
+    camera_mount_yaw: f64,
+    panorama: (u32, u32),
+    /// Trajectory row on every physics step (ticks slower than 10 Hz) or every tick.
+    trajectory_every_step: bool,
+    scan: Scan,
+    ticks: u64,
+    captures: u64,
+    rejected_cmd: Throttle,
+    last_coverage: Option<(f64, f64)>,
+    events_logged: usize,
+    out: Option<OutputFiles>,
+    io_errors: Throttle,
+    world: String,
+    robot: String,
+    mode: String,
+}
+
+impl SimCore {
+    /// The simulator at the configured start, time 0, with the scenario scheduled and the
+    /// output files (if any) created, the first trajectory row written.
+    pub fn new(cfg: &NodeConfig) -> anyhow::Result<Self> {
+        use anyhow::Context;
+        let mut sim = Simulator::new(cfg.world.clone(), cfg.params.clone(), cfg.seed)
+            .with_context(|| format!("world {}", cfg.world.name))?;
+        sim.schedule_all(cfg.scenario.iter().cloned());
+        let out = match &cfg.out_dir {
+            Some(d) => Some(
+                OutputFiles::create(d)
+                    .with_context(|| format!("cannot create output files in {}", d.display()))?,
+            ),
+            None => None,
+        };
+        let mut core = Self {
+            sim,
+            substeps: cfg.substeps.max(1),
+            camera_mount_yaw: cfg.camera_mount_yaw,
+            panorama: cfg.panorama_size(),
+            trajectory_every_step: cfg.control_rate_hz() < MIN_TRAJECTORY_HZ,
+            scan: Scan::default(),
+            ticks: 0,
+            captures: 0,
+            rejected_cmd: Throttle::default(),
+            last_coverage: None,
+            events_logged: 0,
+            out,
+            io_errors: Throttle::default(),
+            world: cfg.world.name.clone(),
+            robot: cfg.profile.name.clone(),
+            mode: cfg.mode.as_str().to_owned(),
+        };
+        core.record_trajectory();
+        Ok(core)
+    }
+
+    pub fn simulator(&self) -> &Simulator {
+        &self.sim
+    }
+
+    /// Simulated time of the current tick, ns: the stamp of its messages.
+    pub fn stamp_ns(&self) -> u64 {
+        self.sim.time_ns()
+    }
+
+    /// Simulated time, seconds.
+    pub fn sim_time(&self) -> f64 {
+        self.sim.time()
+    }
+
+    /// Control ticks integrated so far.
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+
+    pub fn captures(&self) -> u64 {
+        self.captures
+    }
+
+    /// Commands rejected by validation.
+    pub fn rejected_commands(&self) -> u64 {
+        self.rejected_cmd.count()
+    }
+
+    /// Bytes of one panorama.
+    pub fn panorama_len(&self) -> usize {
+        self.sim.panorama_len()
+    }
+
+    /// Whether `max` simulated seconds have passed.
+    pub fn reached(&self, max: Option<f64>) -> bool {
+        max.is_some_and(|m| self.sim.time() + 0.25 * self.sim.dt() >= m)
+    }
+
+    /// Reads the sensors at the current tick (the lidar scan also updates the coverage)
+    /// and returns the tick's messages; writes a coverage row if distance or coverage
+    /// changed.
+    pub fn sense(&mut self) -> Result<TickMessages, MessageError> {
+        let stamps = StampChain::ingest(self.sim.time_ns());
+        self.sim.scan_into(&mut self.scan);
+        // The library turns the beams by the mount yaw (its angle_min); the message is in
+        // the sensor frame, beam 0 along the sensor's forward axis.
+        let scan = ScanMsg::from_ranges(
+            stamps,
+            0.0,
+            self.scan.angle_increment,
+            self.scan.range_min,
+            self.scan.range_max,
+            &self.scan.ranges,
+        )?;
+        let o = self.sim.odometry();
+        let odom = Odom::new(stamps, o.pose.x, o.pose.y, o.pose.yaw, o.linear, o.angular);
+        let gt = self.sim.ground_truth();
+        let cov = self.sim.coverage();
+        let distance = self.sim.distance_travelled();
+        let status = SimStatus {
+            stamps,
+            x: gt.x,
+            y: gt.y,
+            yaw: gt.yaw,
+            distance,
+            covered_m2: cov.seen_m2,
+            reachable_m2: cov.reachable_m2,
+            sim_time: self.sim.time(),
+            collisions: u32::try_from(self.sim.collisions()).unwrap_or(u32::MAX),
+            captures: u32::try_from(self.captures).unwrap_or(u32::MAX),
+        };
+        if self.last_coverage != Some((distance, cov.seen_m2)) {
+            self.last_coverage = Some((distance, cov.seen_m2));
+            if let Some(out) = &mut self.out {
+                let r = out.coverage(distance, cov.seen_m2);
+                self.io_result(r);
+            }
+        }
+        Ok(TickMessages { odom, scan, status })
+    }
+
+    /// Validates a command: a bad one (NaN, infinite) is counted, logged now and then,
+    /// and replaced by a stop.
+    pub fn accept_command(&mut self, c: &CmdVelMsg) -> CmdVel {
+        match c.validate() {
+            Ok(()) => CmdVel::new(c.linear, c.angular),
+            Err(e) => {
+                if self.rejected_cmd.hit() {
+                    tracing::warn!(
+                        rejected = self.rejected_cmd.count(),
+                        "rejected cmd_vel ({e}); treated as stop"
+                    );
+                }
+                CmdVel::STOP
+            }
+        }
+    }
+
+    /// Integrates one control tick with `cmd` held (the configured physics steps).
+    pub fn integrate(&mut self, cmd: CmdVel) {
+        for i in 0..self.substeps {
+            self.sim.step_once(cmd);
+            if self.trajectory_every_step || i + 1 == self.substeps {
+                self.record_trajectory();
+            }
+        }
+        self.ticks += 1;
+        self.log_events();
+        if let Some(out) = &mut self.out {
+            let r = out.maybe_flush();
+            self.io_result(r);
+        }
+    }
+
+    /// The header of a panorama captured now: stamped with the current tick, heading =
+    /// odometry yaw + camera mount yaw.
+    pub fn panorama_header(&self) -> Result<PanoramaHeader, MessageError> {
+        let heading = self.sim.odometry().pose.yaw + self.camera_mount_yaw;
+        PanoramaHeader::new(
+            StampChain::ingest(self.sim.time_ns()),
+            heading,
+            self.panorama.0,
+            self.panorama.1,
+            PixelEncoding::Rgb8,
+        )
+    }
+
+    /// Renders the panorama at the current true pose into `buf`
+    /// ([`SimCore::panorama_len`] bytes, e.g. a loaned shared-memory slice).
+    pub fn render_panorama(&self, buf: &mut [u8]) -> Result<(), crate::SimError> {
+        self.sim
+            .panorama_into_slice(self.camera_mount_yaw, buf)
+            .map(|_| ())
+    }
+
+    /// Counts a published capture.
+    pub fn count_capture(&mut self) {
+        self.captures += 1;
+    }
+
+    /// The run's totals.
+    pub fn summary(&self, seed: u64) -> Summary {
+        let cov = self.sim.coverage();
+        let start = self.sim.world().start;
+        let origin = self.sim.odom_origin();
+        Summary {
+            sim_time_s: self.sim.time(),
+            distance_m: self.sim.distance_travelled(),
+            covered_m2: cov.seen_m2,
+            reachable_m2: cov.reachable_m2,
+            coverage: cov.fraction(),
+            collisions: self.sim.collisions(),
+            captures: self.captures,
+            world: self.world.clone(),
+            robot: self.robot.clone(),
+            start: [start.x, start.y, start.yaw],
+            odom_origin: [origin.x, origin.y, origin.yaw],
+            ticks: self.ticks,
+            mode: self.mode.clone(),
+            seed,
+            rejected_cmd_vel: self.rejected_cmd.count(),
+        }
+    }
+
+    /// Flushes the CSV files and writes `sim_summary.json` (if `--out` was given).
+    pub fn finish(&mut self, seed: u64) -> std::io::Result<()> {
+        let summary = self.summary(seed);
+        if let Some(out) = &mut self.out {
+            out.flush()?;
+            out.write_summary(&summary)?;
+            let (t, c) = out.rows();
+            tracing::info!(
+                dir = %out.dir().display(),
+                trajectory_rows = t,
+                coverage_rows = c,
+                "output files written"
+            );
+        }
+        Ok(())
+    }
+
+    fn record_trajectory(&mut self) {
+        if let Some(out) = &mut self.out {
+            let r = out.trajectory(self.sim.time(), &self.sim.ground_truth());
+            self.io_result(r);
+        }
+    }
+
+    fn io_result(&mut self, r: std::io::Result<()>) {
+        if let Err(e) = r
+            && self.io_errors.hit()
+        {
+            tracing::error!(errors = self.io_errors.count(), "writing output files: {e}");
+        }
+    }
+
+    fn log_events(&mut self) {
+        let log = self.sim.event_log();
+        for rec in &log[self.events_logged.min(log.len())..] {
+            match &rec.result {
+                Ok(()) => {
+                    tracing::info!(t = rec.time, event = ?rec.event, "scenario event applied")
+                }
+                Err(e) => {
+                    tracing::warn!(t = rec.time, event = ?rec.event, "scenario event rejected: {e}")
+                }
+            }
+        }
+        self.events_logged = log.len();
+    }
+}

@@ -1,0 +1,382 @@
+//! The iceoryx2 loop of the simulator process (see the module docs of [`super`]).
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use iceoryx2::prelude::CallbackProgression;
+use iceoryx2::waitset::WaitSetRunResult;
+use shared_types::ipc::{Bus, PanoramaPub, Pub, Sub, waitset};
+use shared_types::messages::{CmdVel as CmdVelMsg, MotionResult, Odom, Scan, SimStatus};
+use shared_types::services::Topic;
+
+use super::config::{Mode, NodeConfig};
+use super::core::{SimCore, Throttle};
+use crate::robot::CmdVel;
+
+/// Why the loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// SIGINT / SIGTERM (the waitset's `TerminationRequest` or `Interrupt`).
+    Signal,
+    /// `--max-sim-time` reached.
+    MaxSimTime,
+    /// The caller's stop flag was set (tests, embedding).
+    Requested,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSummary {
+    pub stop: StopReason,
+    /// Control ticks integrated.
+    pub ticks: u64,
+    pub sim_time_s: f64,
+    pub captures: u64,
+    /// Commands that failed validation (each treated as stop).
+    pub rejected_cmd_vel: u64,
+    /// Commands for another tick than the one waited for (lock-step), dropped.
+    pub stale_cmd_vel: u64,
+    /// Motion results that failed validation, dropped.
+    pub rejected_motion_results: u64,
+}
+
+/// A flag that stops [`run`] at its next wake-up (within `wait_timeout`, at most 50 ms in
+/// lock-step when the flag is given).
+#[derive(Debug, Clone, Default)]
+pub struct StopHandle(Arc<AtomicBool>);
+
+impl StopHandle {
+    pub fn new() -> Self {
+        Self::default()
+    }
+    pub fn stop(&self) {
+        self.0.store(true, Ordering::SeqCst);
+    }
+    pub fn is_stopped(&self) -> bool {
+        self.0.load(Ordering::SeqCst)
+    }
+}
+
+/// Longest real-time backlog caught up at once, ticks; a longer stall is skipped.
+const MAX_CATCH_UP: u64 = 10;
+
+struct Ports {
+    odom: Pub<Odom>,
+    scan: Pub<Scan>,
+    status: Pub<SimStatus>,
+    panorama: PanoramaPub,
+    cmd: Sub<CmdVelMsg>,
+    motion: Sub<MotionResult>,
+}
+
+/// Loop state shared by both modes.
+struct Node<'a> {
+    cfg: &'a NodeConfig,
+    core: SimCore,
+    /// Shared: the WaitSet guards borrow the listeners too.
+    ports: &'a Ports,
+    last_motion_seq: Option<u64>,
+    rejected_motion: Throttle,
+    stale_cmd: Throttle,
+    pano_errors: Throttle,
+}
+
+impl Node<'_> {
+    /// Publishes odom, scan and sim_status of the current tick.
+    fn publish_tick(&mut self) -> anyhow::Result<()> {
+        let m = self.core.sense().context("building the tick's scan")?;
+        self.ports.odom.send(m.odom)?;
+        self.ports.scan.send(m.scan)?;
+        self.ports.status.send(m.status)?;
+        Ok(())
+    }
+
+    /// Captures a panorama at the current pose, rendered in place in shared memory.
+    fn capture(&mut self) -> anyhow::Result<()> {
+        let header = self.core.panorama_header()?;
+        let len = self.core.panorama_len();
+        let mut failed = None;
+        let core = &self.core;
+        self.ports.panorama.send_with(header, len, |buf| {
+            if let Err(e) = core.render_panorama(buf) {
+                failed = Some(e);
+            }
+        })?;
+        if let Some(e) = failed {
+            if self.pano_errors.hit() {
+                tracing::error!("panorama not rendered: {e}");
+            }
+        } else {
+            self.core.count_capture();
+            tracing::debug!(
+                t = self.core.sim_time(),
+                captures = self.core.captures(),
+                "panorama captured"
+            );
+        }
+        Ok(())
+    }
+
+    /// Drains motion results; captures once if any carries a new sequence number.
+    fn handle_motion_results(&mut self) -> anyhow::Result<()> {
+        let mut new = false;
+        let last = &mut self.last_motion_seq;
+        let rejected = &mut self.rejected_motion;
+        self.ports.motion.drain(|m| match m.validate() {
+            Ok(()) => {
+                if *last != Some(m.seq) {
+                    *last = Some(m.seq);
+                    new = true;
+                }
+            }
+            Err(e) => {
+                if rejected.hit() {
+                    tracing::warn!(rejected = rejected.count(), "rejected motion_result: {e}");
+                }
+            }
+        })?;
+        if new {
+            self.capture()?;
+        }
+        Ok(())
+    }
+
+    fn summary(&self, stop: StopReason) -> RunSummary {
+        RunSummary {
+            stop,
+            ticks: self.core.ticks(),
+            sim_time_s: self.core.sim_time(),
+            captures: self.core.captures(),
+            rejected_cmd_vel: self.core.rejected_commands(),
+            stale_cmd_vel: self.stale_cmd.count(),
+            rejected_motion_results: self.rejected_motion.count(),
+        }
+    }
+}
+
+fn is_signal(r: WaitSetRunResult) -> bool {
+    matches!(
+        r,
+        WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
+    )
+}
+
+/// Runs the simulator process until SIGINT/SIGTERM, `max_sim_time`, or `stop`. The output
+/// files are flushed and the summary written however the loop ends.
+pub fn run(cfg: &NodeConfig, stop: Option<&StopHandle>) -> anyhow::Result<RunSummary> {
+    let bus = Bus::new(cfg.names.clone(), &cfg.node_name)?;
+    // iceoryx2 installs its SIGINT/SIGTERM handlers on the first check: do it before the
+    // slow part of the start, so a signal from now on ends the run cleanly.
+    let early_signal = bus.node().wait(Duration::ZERO).is_err();
+    let core = SimCore::new(cfg)?;
+    let ports = Ports {
+        odom: bus.publisher::<Odom>(Topic::Odom)?,
+        scan: bus.publisher::<Scan>(Topic::Scan)?,
+        status: bus.publisher::<SimStatus>(Topic::SimStatus)?,
+        panorama: bus.panorama_publisher(core.panorama_len())?,
+        cmd: bus.subscriber::<CmdVelMsg>(Topic::CmdVel)?,
+        motion: bus.subscriber::<MotionResult>(Topic::MotionResult)?,
+    };
+    let mut node = Node {
+        cfg,
+        core,
+        ports: &ports,
+        last_motion_seq: None,
+        rejected_motion: Throttle::default(),
+        stale_cmd: Throttle::default(),
+        pano_errors: Throttle::default(),
+    };
+    // Samples kept from before this run (a previous run's last command and motion
+    // result) answer nothing here; the start capture stands for the last motion result.
+    node.ports.cmd.drain(|_| {})?;
+    let last = &mut node.last_motion_seq;
+    node.ports.motion.drain(|m| {
+        if m.validate().is_ok() {
+            *last = Some(m.seq);
+        }
+    })?;
+
+    let (w, h) = cfg.panorama_size();
+    let start = cfg.world.start;
+    tracing::info!(
+        pid = std::process::id(),
+        prefix = cfg.names.prefix(),
+        world = %cfg.world.name,
+        robot = %cfg.profile.name,
+        mode = cfg.mode.as_str(),
+        start = %format!("{:.3},{:.3},{:.3}", start.x, start.y, start.yaw),
+        control_hz = cfg.control_rate_hz(),
+        physics_hz = cfg.params.rate_hz,
+        beams = cfg.params.lidar.beams,
+        panorama = %format!("{w}x{h}"),
+        seed = cfg.seed,
+        "simulator node ready"
+    );
+
+    let result = match cfg.mode {
+        _ if early_signal => Ok(StopReason::Signal),
+        Mode::LockStep => lock_step(&mut node, stop),
+        Mode::RealTime => real_time(&mut node, stop),
+    };
+    // Whatever happened, keep what was recorded.
+    let finished = node.core.finish(cfg.seed);
+    let stop = result?;
+    finished.context("writing the output files")?;
+    let s = node.summary(stop);
+    tracing::info!(
+        reason = ?s.stop,
+        ticks = s.ticks,
+        sim_time = s.sim_time_s,
+        captures = s.captures,
+        rejected_cmd_vel = s.rejected_cmd_vel,
+        stale_cmd_vel = s.stale_cmd_vel,
+        "simulator node stopped"
+    );
+    Ok(s)
+}
+
+/// Lock-step: publish tick n, wait for its answer (capturing on motion results
+/// meanwhile), integrate, repeat.
+fn lock_step(node: &mut Node<'_>, stop: Option<&StopHandle>) -> anyhow::Result<StopReason> {
+    let ws = waitset()?;
+    let _cmd_guard = ws.attach_notification(node.ports.cmd.listener())?;
+    let _motion_guard = ws.attach_notification(node.ports.motion.listener())?;
+    // The first wait installs the signal handlers: do it before anyone sees us.
+    if is_signal(
+        ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, Duration::ZERO)?,
+    ) {
+        return Ok(StopReason::Signal);
+    }
+    let slice = if stop.is_some() {
+        node.cfg.wait_timeout.min(Duration::from_millis(50))
+    } else {
+        node.cfg.wait_timeout
+    };
+    node.publish_tick()?;
+    node.capture()?;
+    loop {
+        if node.core.reached(node.cfg.max_sim_time) {
+            return Ok(StopReason::MaxSimTime);
+        }
+        let stamp = node.core.stamp_ns();
+        let since = Instant::now();
+        let mut last_log = since;
+        let answer = loop {
+            if stop.is_some_and(StopHandle::is_stopped) {
+                return Ok(StopReason::Requested);
+            }
+            let r =
+                ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, slice)?;
+            if is_signal(r) {
+                return Ok(StopReason::Signal);
+            }
+            node.handle_motion_results()?;
+            let mut answer = None;
+            let stale = &mut node.stale_cmd;
+            node.ports.cmd.drain(|c| {
+                if answer.is_none() && c.stamps.sensor_ns == stamp {
+                    answer = Some(c);
+                } else if stale.hit() {
+                    tracing::debug!(
+                        got = c.stamps.sensor_ns,
+                        waiting_for = stamp,
+                        stale = stale.count(),
+                        "cmd_vel for another tick ignored"
+                    );
+                }
+            })?;
+            if let Some(a) = answer {
+                // A result sent just before the answer is captured at this tick's pose.
+                node.handle_motion_results()?;
+                break a;
+            }
+            if last_log.elapsed() >= node.cfg.wait_timeout {
+                last_log = Instant::now();
+                tracing::warn!(
+                    tick = node.core.ticks(),
+                    stamp_ns = stamp,
+                    waited_s = since.elapsed().as_secs_f64(),
+                    "no cmd_vel answers this tick's scan yet: re-sending the tick and \
+                     re-capturing (a restarted node sees no history until the next send)"
+                );
+                // Simulated time does not move: the same tick, sensed again.
+                node.publish_tick()?;
+                node.capture()?;
+            }
+        };
+        let cmd = node.core.accept_command(&answer);
+        node.core.integrate(cmd);
+        node.publish_tick()?;
+    }
+}
+
+/// Real time: one tick per period of wall clock with the latest fresh command.
+fn real_time(node: &mut Node<'_>, stop: Option<&StopHandle>) -> anyhow::Result<StopReason> {
+    let tick = Duration::from_secs_f64(node.core_tick_seconds());
+    let ws = waitset()?;
+    let _tick_guard = ws.attach_interval(tick)?;
+    let _cmd_guard = ws.attach_notification(node.ports.cmd.listener())?;
+    let _motion_guard = ws.attach_notification(node.ports.motion.listener())?;
+    if is_signal(
+        ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, Duration::ZERO)?,
+    ) {
+        return Ok(StopReason::Signal);
+    }
+    node.publish_tick()?;
+    node.capture()?;
+    let mut t0 = Instant::now();
+    let mut done: u64 = 0;
+    let mut latest: Option<(CmdVel, Instant)> = None;
+    let mut skipped = Throttle::default();
+    loop {
+        if node.core.reached(node.cfg.max_sim_time) {
+            return Ok(StopReason::MaxSimTime);
+        }
+        if stop.is_some_and(StopHandle::is_stopped) {
+            return Ok(StopReason::Requested);
+        }
+        let r = ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, tick)?;
+        if is_signal(r) {
+            return Ok(StopReason::Signal);
+        }
+        node.handle_motion_results()?;
+        let mut newest = None;
+        node.ports.cmd.drain(|c| newest = Some(c))?;
+        if let Some(c) = newest {
+            latest = Some((node.core.accept_command(&c), Instant::now()));
+        }
+        let due = (t0.elapsed().as_secs_f64() / tick.as_secs_f64()).floor() as u64;
+        let mut todo = due.saturating_sub(done);
+        if todo > MAX_CATCH_UP {
+            if skipped.hit() {
+                tracing::warn!(
+                    behind = todo,
+                    "real time: {todo} ticks behind the wall clock; skipping ahead"
+                );
+            }
+            // Re-anchor the clock so simulated time stays continuous.
+            t0 += tick.mul_f64((todo - 1) as f64);
+            todo = 1;
+        }
+        for _ in 0..todo {
+            let cmd = match latest {
+                Some((c, at)) if at.elapsed() <= node.cfg.command_timeout => c,
+                _ => CmdVel::STOP,
+            };
+            node.core.integrate(cmd);
+            node.publish_tick()?;
+            done += 1;
+            if node.core.reached(node.cfg.max_sim_time) {
+                return Ok(StopReason::MaxSimTime);
+            }
+        }
+    }
+}
+
+impl Node<'_> {
+    fn core_tick_seconds(&self) -> f64 {
+        self.cfg.tick_seconds()
+    }
+}
