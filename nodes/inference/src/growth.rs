@@ -32,23 +32,50 @@ impl Model {
     /// where the lidar earlier saw a wall and the map knows no passage.
     pub(crate) fn lidar_contradictions(&self, s: StateId, input: &StepInput) -> u32 {
         let spacing = self.params.spacing();
+        let rr = self.params.robot_radius;
+        let margin = spacing / 2.0;
         let mut n = 0;
-        for (k, t) in self.trans.iter().enumerate() {
+        for k in 0..self.trans.len() {
             let free = input.free_distance[k].min(input.sensor_range);
-            let blocked_now = self.expansion_efe(spacing, free, true).p_collision >= 0.5;
-            let mut best = 0.0f64;
-            t.for_each_successor(s, |to, p| {
-                if to != s {
-                    best = best.max(p);
+            // Follow the map's likely passage in this heading (P ≥ 0.8 per hop).
+            let (mut cur, mut hops) = (s, 0usize);
+            while hops < self.params.node_lookahead as usize {
+                match self.strongest_exit(cur, k) {
+                    Some((next, p)) if p >= 0.8 => {
+                        cur = next;
+                        hops += 1;
+                    }
+                    _ => break,
                 }
-            });
-            let map_free = best >= 0.8;
-            let map_wall = t.verdict[s as usize] == VERDICT_BLOCKED && best < 0.2;
-            if (blocked_now && map_free) || (!blocked_now && map_wall) {
+            }
+            let reach = hops as f64 * spacing + rr;
+            // The map knows a passage of `hops` states, but the lidar sees a wall short
+            // of it.
+            let wall_in_passage = hops > 0 && reach <= input.sensor_range && free + margin < reach;
+            // The map knows the passage ends at a wall (seen by the lidar), but the lidar
+            // sees free space well past it.
+            let t = &self.trans[k];
+            let ends_at_wall = t.verdict[cur as usize] == VERDICT_BLOCKED
+                && self.strongest_exit(cur, k).is_none_or(|e| e.1 < 0.2);
+            let wall_at = (hops + 1) as f64 * spacing + rr;
+            let passage_in_wall =
+                ends_at_wall && wall_at + margin < input.sensor_range && free > wall_at + margin;
+            if wall_in_passage || passage_in_wall {
                 n += 1;
             }
         }
         n
+    }
+
+    /// The most probable successor of `s` in heading `k` other than itself.
+    fn strongest_exit(&self, s: StateId, k: usize) -> Option<(StateId, f64)> {
+        let mut best: Option<(StateId, f64)> = None;
+        self.trans[k].for_each_successor(s, |to, p| {
+            if to != s && best.is_none_or(|b| p > b.1) {
+                best = Some((to, p));
+            }
+        });
+        best
     }
 
     /// EFE of expanding towards a candidate `dist` metres away, given the free distance

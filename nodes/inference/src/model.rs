@@ -127,7 +127,6 @@ pub(crate) struct LostState {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct ModelStats {
     pub steps: u64,
-    pub rejected_inputs: u64,
     pub times_lost: u64,
     pub relocalisations: u64,
     pub goals_reached: u64,
@@ -434,10 +433,8 @@ impl Model {
     /// One step: infer state and pose, learn, grow, plan. A bad input is rejected with
     /// an error naming the field, and the model is left untouched.
     pub fn update(&mut self, input: &StepInput) -> Result<Decision, StepError> {
-        if let Err(e) = self.validate_input(input) {
-            self.stats.rejected_inputs += 1;
-            return Err(e);
-        }
+        // A rejected input leaves the model exactly as it was (the caller counts it).
+        self.validate_input(input)?;
         self.stats.steps += 1;
         let o = input.observation;
         self.obs.ensure_obs(o);
@@ -732,7 +729,7 @@ impl Model {
                             .headings
                             .of(self.poses[to as usize] - self.poses[s as usize])
                             == Some(k);
-                        if !known && !(in_heading && qt >= 0.5 && qs >= 0.5) {
+                        if !(known || in_heading && qt >= 0.5 && qs >= 0.5) {
                             continue;
                         }
                         let w = qs * qt;

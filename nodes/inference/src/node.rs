@@ -181,7 +181,6 @@ impl InferenceNode {
             tolerance: decision.tolerance,
             target_state: decision.target_state,
             action,
-            ..GoalMsg::default()
         };
         let mut belief = BeliefMsg {
             stamps,

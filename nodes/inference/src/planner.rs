@@ -1,15 +1,18 @@
 //! Planning by expected free energy (SPEC §7): Monte-Carlo tree search over actions.
 //!
-//! Each tree node holds a sparse belief. Arriving at belief `q' = B_a q` earns `−G`:
-//! state information gain + parameter information gain (novelty) − expected collision
-//! + utility (goal mode). The value of a path is the discounted sum of `−G` along it. A
-//! leaf is evaluated by a value estimate computed once per step on the part of the map
-//! within `lookahead` transitions: the discounted value of the best single place
-//! reachable from each state (`V(s) = max_{a,s'} P(s'|s,a) γ max(R(s'), V(s'))`), which
-//! counts each place's reward once, so back-and-forth loops earn nothing.
-//! Selection is UCB1 on values normalised over the tree; the decision is the root child
-//! visited most (ties by value). Steps into a state already on the path are allowed but
-//! earn no reward for it and pay `revisit_penalty`. Deterministic given the seed.
+//! Each tree node holds a sparse belief. Arriving at belief `q' = B_a q` earns `−G`, that
+//! is the state information gain, plus the parameter information gain (novelty), plus the
+//! goal utility, minus the expected collision. The value of a path is the discounted sum
+//! of `−G` along it. A leaf is evaluated by a value estimate computed once per step on the
+//! part of the map within `lookahead` transitions: the discounted value of the best single
+//! place reachable from each state, `V(s) = max P(s'|s,a) γ max(R(s'), V(s'))`, which
+//! counts each place's reward once, so back-and-forth loops earn nothing (a preferred place
+//! counts its utility for every step spent there).
+//!
+//! Selection is UCB1 on values normalised over the tree; the decision is the first action
+//! of the best path found (ties by visits). Steps into a state already on the path are
+//! allowed but earn no reward for it and pay `revisit_penalty`. Deterministic given the
+//! seed.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -28,6 +31,9 @@ const MAX_REGION: usize = 8192;
 const MAX_P_COLLISION: f64 = 1.0 - 1e-3;
 
 const NONE: u32 = u32::MAX;
+
+/// A child being created: action, belief, reward, ordering score.
+type Child = (Action, Vec<(u32, f64)>, f64, f64);
 
 struct Node {
     belief: Vec<(u32, f64)>,
@@ -225,7 +231,7 @@ impl Tree {
             let n = &self.nodes[node as usize];
             (n.belief.clone(), n.depth)
         };
-        let mut kids: Vec<(Action, Vec<(u32, f64)>, f64, f64)> = Vec::new();
+        let mut kids: Vec<Child> = Vec::new();
         for i in 0..=n_h {
             let a = Action::from_index(i, n_h);
             let next = match a {
@@ -443,11 +449,17 @@ pub(crate) fn utility(m: &Model, s: StateId) -> f64 {
     let n = m.obs.n_obs() as f64;
     let log_odds = (p.goal_preference / (1.0 - p.goal_preference)).ln();
     let mut u = 0.0;
+    // With a pose, the preferred view counts only there: the preference is the view at
+    // that place (a lookalike elsewhere is not the goal).
+    let near = goal.pose.map_or(1.0, |[x, y, r]| {
+        let d2 = (m.poses[s as usize] - nalgebra::Vector2::new(x, y)).norm_squared();
+        (-d2 / (2.0 * r * r)).exp()
+    });
     if let Some(g) = goal.observation {
         // Σ_o P(o|s) ln C(o), with C(g) = goal_preference and the rest spread evenly,
         // minus the same for a uniform P(o|s).
         let slope = log_odds + (n - 1.0).max(1.0).ln();
-        u += (m.obs.likelihood(g, s) - 1.0 / n) * slope;
+        u += (m.obs.likelihood(g, s) - 1.0 / n) * slope * near;
     }
     if let Some([x, y, r]) = goal.pose {
         let d2 = (m.poses[s as usize] - nalgebra::Vector2::new(x, y)).norm_squared();

@@ -26,8 +26,9 @@ pub struct Args {
     /// Checkpoint file: restored at start if it exists, written every N steps and on exit.
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
-    /// Steps between checkpoints.
-    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
+    /// Steps between checkpoints (1: every step, before its goal is published, so a
+    /// crash loses nothing).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
     pub checkpoint_every: u64,
     /// Seed of the planner.
     #[arg(long, default_value_t = 1)]
@@ -102,17 +103,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     };
                     match node.on_observation(&obs, &odom) {
                         Ok((goal, belief)) => {
+                            // Persist before anyone sees the decision: a crash after this
+                            // point loses nothing that was published.
+                            if let Some(p) = &args.checkpoint
+                                && node.stats().steps >= last_checkpoint + args.checkpoint_every
+                            {
+                                node.save_checkpoint(p)?;
+                                last_checkpoint = node.stats().steps;
+                            }
                             goal_pub.send(goal)?;
                             belief_pub.send(belief)?;
                         }
                         Err(e) => tracing::warn!("{e}"),
                     }
-                }
-                if let Some(p) = &args.checkpoint
-                    && node.stats().steps >= last_checkpoint + args.checkpoint_every
-                {
-                    node.save_checkpoint(p)?;
-                    last_checkpoint = node.stats().steps;
                 }
             }
             Ok(())

@@ -113,6 +113,13 @@ impl Model {
         s.params.validate()?;
         let n = s.poses.len();
         let nh = s.params.n_headings as usize;
+        if s.n_obs > crate::model::MAX_OBSERVATION_ID + 1 {
+            return bad(format!(
+                "{} observation ids (at most {})",
+                s.n_obs,
+                crate::model::MAX_OBSERVATION_ID + 1
+            ));
+        }
         if s.visited.len() != n || s.obs_cols.len() != n {
             return bad(format!(
                 "{} poses, {} visited flags, {} observation columns",

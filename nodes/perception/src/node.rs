@@ -85,6 +85,12 @@ impl PerceptionNode {
         self.memory.len()
     }
 
+    /// Counts and logs an input rejected before it reached the node's logic.
+    pub fn reject(&mut self, why: &str) {
+        self.stats.rejected += 1;
+        tracing::warn!("rejected {why}");
+    }
+
     /// Follows the agent's mode: while it is lost, views are matched against all views.
     pub fn on_belief(&mut self, b: &Belief) {
         if b.validate().is_ok() {
@@ -212,13 +218,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if id.has_event_from(&pano_guard) {
             let mut pending = Vec::new();
             if let Err(e) = pano_sub.drain(|h, px| {
-                // The scan and odometry at the capture: the newest ones.
-                if let Ok(Some(s)) = scan_sub.latest() {
-                    scan = Some(s);
-                }
-                if let Ok(Some(o)) = odom_sub.latest() {
-                    odom = Some(o);
-                }
+                // The scan and odometry at the capture: the newest valid ones (a bad
+                // message is rejected, counted and logged; the last good one stays).
+                let _ = scan_sub.drain(|s| match s.validate() {
+                    Ok(()) => scan = Some(s),
+                    Err(e) => node.reject(&format!("scan: {e}")),
+                });
+                let _ = odom_sub.drain(|o| match o.validate() {
+                    Ok(()) => odom = Some(o),
+                    Err(e) => node.reject(&format!("odom: {e}")),
+                });
                 let (Some(s), Some(o)) = (scan.as_ref(), odom.as_ref()) else {
                     tracing::warn!("panorama before any scan and odometry: skipped");
                     return;

@@ -137,7 +137,7 @@ impl Default for ModelParams {
             eta_a: 5.0,
             alpha0: 0.1,
             b_min: 0.05,
-            b_max: 30.0,
+            b_max: 20.0,
             prior_neighbour: 1.0,
             prior_self: 1.0,
             conf_threshold: 0.8,
