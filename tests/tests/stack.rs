@@ -237,8 +237,10 @@ fn malformed_messages_are_rejected_and_no_node_crashes() {
         bad.ranges[7] = f32::NAN;
         scans.send(bad).unwrap();
         // A scan claiming more beams than it can hold (the wrong length).
-        let mut long = Scan::default();
-        long.beam_count = 5000;
+        let long = Scan {
+            beam_count: 5000,
+            ..Scan::default()
+        };
         scans.send(long).unwrap();
         // A panorama whose size disagrees with its header.
         let h =
