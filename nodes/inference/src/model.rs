@@ -546,10 +546,23 @@ impl Model {
             post = Belief::point(s);
             created += 1;
             self.pose = predicted;
-        } else if !self.visited[am as usize] && conf >= self.params.conf_threshold {
+        } else if !self.visited[am as usize]
+            && conf >= self.params.conf_threshold
+            && self
+                .index
+                .nearest(predicted, r, |id| {
+                    if id == am {
+                        Vector2::new(f64::INFINITY, f64::INFINITY)
+                    } else {
+                        self.poses[id as usize]
+                    }
+                })
+                .is_none()
+        {
             // First visit of an imagined state: its pose was a prediction from the
             // lidar; now it is measured (learning A_p). The state moves to where the
-            // robot actually arrived, so the map stays true to the world.
+            // robot actually arrived (unless that is another state's place), so the map
+            // stays true to the world.
             self.relocate_state(am, predicted);
             self.pose = predicted;
         } else if conf >= self.params.conf_threshold {
@@ -560,10 +573,17 @@ impl Model {
             self.pose = predicted;
         }
 
-        // 5. learning.
+        // 5. learning. A motion reported reached that left the agent where it was (the
+        // target lay within control's tolerance, or the report is wrong) did not make the
+        // transition: it counts as blocked, so the same decision cannot repeat forever.
         self.learn_observation(o, &post);
         if let Some(k) = heading {
-            self.learn_transition(&prev, &post, k, input.motion);
+            let stayed = prev.argmax().map(|p| p.0) == post.argmax().map(|p| p.0);
+            let outcome = match input.motion {
+                MotionOutcome::Reached if stayed => MotionOutcome::Blocked,
+                m => m,
+            };
+            self.learn_transition(&prev, &post, k, outcome);
         }
         let (am, _) = post.argmax().unwrap_or((0, 0.0));
         self.mark_visited(am);

@@ -82,9 +82,15 @@ pub(crate) fn plan(m: &Model) -> (Action, Vec<PlanChild>) {
     if root_belief.is_empty() {
         return (Action::Stay, Vec::new());
     }
+    // Lost: plan to reduce state uncertainty only, until one state holds the confidence
+    // threshold; from then on (while it confirms) the agent plans as usual.
+    let confident = m
+        .belief
+        .argmax()
+        .is_some_and(|(_, p)| p >= m.params.conf_threshold);
     let mut ctx = Context {
         m,
-        epistemic_only: m.lost.is_some(),
+        epistemic_only: m.lost.is_some() && !confident,
         reward: FxHashMap::default(),
         value: FxHashMap::default(),
     };
