@@ -5,6 +5,7 @@
 pub mod config;
 pub mod ipc;
 pub mod messages;
+pub mod node_args;
 pub mod services;
 
 pub use config::{ConfigError, ModelParams, ProfileError, RobotProfile};

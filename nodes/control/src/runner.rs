@@ -2,9 +2,7 @@
 
 use crate::{ControlNode, Mode};
 use clap::Parser;
-use shared_types::RobotProfile;
 use shared_types::config::ControlBackend;
-use shared_types::services::ServiceNames;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -13,12 +11,8 @@ use shared_types::services::ServiceNames;
     about = "aifnav control node (built-in local planner)"
 )]
 pub struct Args {
-    /// Service-name prefix of the stack.
-    #[arg(long, default_value = ServiceNames::DEFAULT_PREFIX)]
-    pub prefix: String,
-    /// Robot profile: a built-in name or a .toml file.
-    #[arg(long, default_value = "turtlebot3_waffle")]
-    pub robot: String,
+    #[command(flatten)]
+    pub stack: shared_types::node_args::StackArgs,
     /// Answer every scan at once (zero velocity when idle) instead of lock-step.
     #[arg(long)]
     pub realtime: bool,
@@ -35,8 +29,7 @@ where
 
 /// Runs the node until SIGINT/SIGTERM.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let profile = RobotProfile::resolve(&args.robot)?;
-    let names = ServiceNames::new(&args.prefix)?;
+    let (names, profile) = args.stack.resolve()?;
     let mode = if args.realtime {
         Mode::RealTime
     } else {
@@ -51,7 +44,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut node = ControlNode::new(names, "control", &profile, mode)?;
     tracing::info!(
         pid = std::process::id(),
-        prefix = %args.prefix,
+        prefix = %args.stack.prefix,
         robot = %profile.name,
         ?mode,
         "control node ready"

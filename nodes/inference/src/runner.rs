@@ -7,22 +7,17 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Parser;
 use iceoryx2::prelude::CallbackProgression;
-use shared_types::RobotProfile;
 use shared_types::ipc::{Bus, waitset};
 use shared_types::messages::{Belief, Goal, MotionResult, Observation, Odom};
-use shared_types::services::{ServiceNames, Topic};
+use shared_types::services::Topic;
 
 use crate::node::InferenceNode;
 
 #[derive(Debug, Parser)]
 #[command(name = "aifnav-inference", version, about = "aifnav inference node")]
 pub struct Args {
-    /// Service-name prefix of the stack.
-    #[arg(long, default_value = "aifnav/")]
-    pub prefix: String,
-    /// Robot profile: a built-in name or a .toml file.
-    #[arg(long, default_value = "turtlebot3_waffle")]
-    pub robot: String,
+    #[command(flatten)]
+    pub stack: shared_types::node_args::StackArgs,
     /// Checkpoint file: restored at start if it exists, written every N steps and on exit.
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
@@ -46,8 +41,7 @@ where
 
 /// Runs the node until SIGINT/SIGTERM.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let profile = RobotProfile::resolve(&args.robot)?;
-    let names = ServiceNames::new(&args.prefix)?;
+    let (names, profile) = args.stack.resolve()?;
     let mut node = match &args.checkpoint {
         Some(p) if p.exists() => {
             let n = InferenceNode::load_checkpoint(p, profile.lidar.range_max)?;
@@ -70,7 +64,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let ws = waitset()?;
     let obs_guard = ws.attach_notification(obs_sub.listener())?;
     let motion_guard = ws.attach_notification(motion_sub.listener())?;
-    tracing::info!(pid = std::process::id(), prefix = %args.prefix, robot = %profile.name, "inference node ready");
+    tracing::info!(pid = std::process::id(), prefix = %args.stack.prefix, robot = %profile.name, "inference node ready");
 
     let mut latest_odom: Option<Odom> = None;
     let mut failure: Option<anyhow::Error> = None;

@@ -1,12 +1,6 @@
 //! `aifnav-perception`: the perception node (see `aifnav_perception::node`).
 
 fn main() -> anyhow::Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    shared_types::node_args::init_logging();
     aifnav_perception::node::main_with_args(std::env::args_os())
 }

@@ -10,7 +10,7 @@ use shared_types::ipc::{Bus, waitset};
 use shared_types::messages::{
     Belief, MessageError, Mode, Observation, Odom, PanoramaHeader, PixelEncoding, Scan,
 };
-use shared_types::services::{ServiceNames, Topic};
+use shared_types::services::Topic;
 
 use crate::matcher::{MatcherConfig, ViewMemory, shift_for_yaw_tolerance};
 use crate::panorama::{PanoramaConfig, PanoramaRef, PixelFormat, Preprocessor};
@@ -177,12 +177,8 @@ impl PerceptionNode {
 #[derive(Debug, Parser)]
 #[command(name = "aifnav-perception", version, about = "aifnav perception node")]
 pub struct Args {
-    /// Service-name prefix of the stack.
-    #[arg(long, default_value = "aifnav/")]
-    pub prefix: String,
-    /// Robot profile: a built-in name or a .toml file.
-    #[arg(long, default_value = "turtlebot3_waffle")]
-    pub robot: String,
+    #[command(flatten)]
+    pub stack: shared_types::node_args::StackArgs,
 }
 
 /// Parses `argv` (program name first) and runs the node until SIGINT/SIGTERM.
@@ -196,8 +192,7 @@ where
 
 /// Runs the node until SIGINT/SIGTERM.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let profile = RobotProfile::resolve(&args.robot)?;
-    let names = ServiceNames::new(&args.prefix)?;
+    let (names, profile) = args.stack.resolve()?;
     let mut node = PerceptionNode::new(&profile)?;
     let bus = Bus::new(names, "perception")?;
     let pano_sub = bus.panorama_subscriber()?;
@@ -208,7 +203,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let ws = waitset()?;
     let pano_guard = ws.attach_notification(pano_sub.listener())?;
     let belief_guard = ws.attach_notification(belief_sub.listener())?;
-    tracing::info!(pid = std::process::id(), prefix = %args.prefix, robot = %profile.name, "perception node ready");
+    tracing::info!(pid = std::process::id(), prefix = %args.stack.prefix, robot = %profile.name, "perception node ready");
     let (mut scan, mut odom): (Option<Scan>, Option<Odom>) = (None, None);
     let mut failure = None;
     let r = ws.wait_and_process(|id| {

@@ -1,0 +1,50 @@
+//! What every node process shares: the stack arguments (service prefix, robot profile)
+//! that the `aifnav` supervisor passes to each node, and the logging set-up.
+
+use crate::config::{ProfileError, RobotProfile};
+use crate::services::{PrefixError, ServiceNames};
+
+/// `--prefix` and `--robot`, flattened into each node's command line.
+#[derive(Debug, Clone, PartialEq, Eq, clap::Args)]
+pub struct StackArgs {
+    /// Service-name prefix of the stack.
+    #[arg(long, default_value = ServiceNames::DEFAULT_PREFIX)]
+    pub prefix: String,
+    /// Robot profile: a built-in name or a .toml file.
+    #[arg(long, default_value = "turtlebot3_waffle")]
+    pub robot: String,
+}
+
+/// Why the stack arguments are unusable.
+#[derive(Debug, thiserror::Error)]
+pub enum StackArgsError {
+    /// `--prefix` cannot name services.
+    #[error("--prefix: {0}")]
+    Prefix(#[from] PrefixError),
+    /// `--robot` names no profile, or the profile is invalid.
+    #[error("--robot: {0}")]
+    Profile(#[from] ProfileError),
+}
+
+impl StackArgs {
+    /// The service names and the robot profile, validated.
+    pub fn resolve(&self) -> Result<(ServiceNames, RobotProfile), StackArgsError> {
+        Ok((
+            ServiceNames::new(&self.prefix)?,
+            RobotProfile::resolve(&self.robot)?,
+        ))
+    }
+}
+
+/// Logs to stderr (`RUST_LOG` filters, default `info`; colours only on a terminal).
+pub fn init_logging() {
+    use std::io::IsTerminal;
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_writer(std::io::stderr)
+        .try_init();
+}
