@@ -203,6 +203,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let ws = waitset()?;
     let pano_guard = ws.attach_notification(pano_sub.listener())?;
     let belief_guard = ws.attach_notification(belief_sub.listener())?;
+    // Scans and odometry are read as they come (each one validated, the last good one
+    // kept), so a bad message is always noticed even if no panorama follows it.
+    let scan_guard = ws.attach_notification(scan_sub.listener())?;
+    let odom_guard = ws.attach_notification(odom_sub.listener())?;
     tracing::info!(pid = std::process::id(), prefix = %args.stack.prefix, robot = %profile.name, "perception node ready");
     let (mut scan, mut odom): (Option<Scan>, Option<Odom>) = (None, None);
     let mut failure = None;
@@ -210,19 +214,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if id.has_event_from(&belief_guard) {
             let _ = belief_sub.drain(|b| node.on_belief(&b));
         }
+        if id.has_event_from(&scan_guard) || id.has_event_from(&pano_guard) {
+            let _ = scan_sub.drain(|s| match s.validate() {
+                Ok(()) => scan = Some(s),
+                Err(e) => node.reject(&format!("scan: {e}")),
+            });
+        }
+        if id.has_event_from(&odom_guard) || id.has_event_from(&pano_guard) {
+            let _ = odom_sub.drain(|o| match o.validate() {
+                Ok(()) => odom = Some(o),
+                Err(e) => node.reject(&format!("odom: {e}")),
+            });
+        }
         if id.has_event_from(&pano_guard) {
             let mut pending = Vec::new();
             if let Err(e) = pano_sub.drain(|h, px| {
-                // The scan and odometry at the capture: the newest valid ones (a bad
-                // message is rejected, counted and logged; the last good one stays).
-                let _ = scan_sub.drain(|s| match s.validate() {
-                    Ok(()) => scan = Some(s),
-                    Err(e) => node.reject(&format!("scan: {e}")),
-                });
-                let _ = odom_sub.drain(|o| match o.validate() {
-                    Ok(()) => odom = Some(o),
-                    Err(e) => node.reject(&format!("odom: {e}")),
-                });
+                // The scan and odometry at the capture: the newest valid ones.
                 let (Some(s), Some(o)) = (scan.as_ref(), odom.as_ref()) else {
                     tracing::warn!("panorama before any scan and odometry: skipped");
                     return;
