@@ -16,7 +16,8 @@
 //!   idle.
 //! - On reached / blocked / aborted: one [`MotionResult`] per goal seq (published before
 //!   the stop command that answers the same scan). A goal replaced by a newer one is
-//!   reported `Aborted`, and so is the active goal at shutdown.
+//!   dropped without a result (the newer decision supersedes it); the active goal at
+//!   shutdown is reported `Aborted`.
 //! - A goal is driven only if its seq is greater than every seq seen so far, on `goal` and
 //!   on `motion_result` (which this node also subscribes to): after a restart, a goal that
 //!   already has a result is not driven again.
@@ -176,7 +177,7 @@ impl ControlCore {
     }
 
     /// A goal: driven if valid and new (seq greater than any seen); a goal it replaces is
-    /// reported aborted. In lock-step the held scans are then answered.
+    /// dropped without a result. In lock-step the held scans are then answered.
     pub fn on_goal(&mut self, g: &Goal, out: &mut Vec<Output>) {
         if let Err(e) = g.validate() {
             self.stats.rejected_goals += 1;
@@ -193,11 +194,12 @@ impl ControlCore {
             return;
         }
         if let Some(old) = self.planner.goal().copied() {
-            let pose = self.pose_for_report();
-            let distance = self.planner.distance_driven();
+            // Replaced by a newer decision: the decider has already moved on, so no
+            // result is reported (a result triggers the next capture and step; reporting
+            // a superseded goal would keep a second step in flight for ever).
             self.planner.cancel();
-            self.report(&old, MotionOutcome::Aborted, pose, distance, out);
-            tracing::info!(seq = old.seq, by = g.seq, "goal replaced: aborted");
+            self.reported_seq = self.reported_seq.max(old.seq);
+            tracing::info!(seq = old.seq, by = g.seq, "goal replaced by a newer one");
         }
         if let Err(e) = self.planner.set_goal(*g) {
             // Validated above; kept for completeness.

@@ -328,16 +328,11 @@ fn a_newer_goal_aborts_the_current_one_and_bad_input_is_survived() {
     let s = node.core().stats();
     assert_eq!((s.rejected_scans, s.rejected_odom), (1, 1));
 
-    // Goal 2 replaces goal 1: goal 1 is reported aborted, goal 2 is driven.
+    // Goal 2 replaces goal 1: goal 1 is dropped without a result (a result would
+    // trigger a second capture and keep two steps in flight), goal 2 is driven.
     sim.goal.send(goal(2, 0.0, 0.0)).unwrap();
     node.process_pending();
-    let r = sim.results();
-    assert_eq!(r.len(), 1);
-    assert_eq!(
-        (r[0].seq, r[0].outcome().unwrap()),
-        (1, MotionOutcome::Aborted)
-    );
-    assert!(r[0].distance > 0.0);
+    assert!(sim.results().is_empty(), "a superseded goal gets no result");
     let (r, _) = drive_until_result(&mut sim, &mut node, 600);
     assert_eq!((r.seq, r.outcome().unwrap()), (2, MotionOutcome::Reached));
     // Shutdown with no goal: nothing to report.

@@ -79,9 +79,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 })?;
             }
             if id.has_event_from(&obs_guard) {
-                let mut pending = Vec::new();
-                obs_sub.drain(|o| pending.push(o))?;
-                for obs in pending {
+                // Several observations at once are captures of the same moment (a
+                // re-capture, or history delivered late): only the newest is a step.
+                let mut newest = None;
+                obs_sub.drain(|o| newest = Some(o))?;
+                if let Some(obs) = newest {
                     // Motion results and odometry up to the capture come first.
                     motion_sub.drain(|m| {
                         if let Err(e) = node.on_motion_result(&m) {
@@ -93,7 +95,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     }
                     let Some(odom) = latest_odom else {
                         tracing::warn!("observation before any odometry: skipped");
-                        continue;
+                        return Ok(());
                     };
                     match node.on_observation(&obs, &odom) {
                         Ok((goal, belief)) => {
