@@ -524,6 +524,20 @@ impl Model {
                 self.pose = self.poses[am as usize];
                 self.stats.relocalisations += 1;
                 relocalised = true;
+            } else if lost.steps >= self.params.relocalise_timeout {
+                // Relocalisation failed (the agent may be somewhere it only imagined, or
+                // nowhere it knows): trust dead reckoning again, at the state under the
+                // odometry pose or at a new one.
+                self.lost = None;
+                self.pose = predicted;
+                let r = self.params.influence_radius;
+                post = match self.nearest_state(predicted, r) {
+                    Some((s, _)) => Belief::point(s),
+                    None => Belief::point(
+                        self.add_state([predicted.x, predicted.y], StateStatus::Visited),
+                    ),
+                };
+                relocalised = true;
             } else {
                 self.lost = Some(lost);
                 self.pose = predicted;

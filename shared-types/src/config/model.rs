@@ -94,6 +94,9 @@ pub struct ModelParams {
     pub surprise_threshold: f64,
     /// Consistent confident steps before a lost agent resumes.
     pub relocalise_steps: u32,
+    /// Steps after which a lost agent that could not relocalise trusts its dead
+    /// reckoning again (it resumes at the state under its odometry pose, or a new one).
+    pub relocalise_timeout: u32,
     /// Tree depth of the planner.
     pub lookahead: u32,
     /// MCTS simulations per decision.
@@ -143,6 +146,7 @@ impl Default for ModelParams {
             conf_threshold: 0.8,
             surprise_threshold: 3.0,
             relocalise_steps: 2,
+            relocalise_timeout: 12,
             lookahead: 14,
             num_simulations: 200,
             c_ucb: 5.0,
@@ -208,6 +212,12 @@ impl ModelParams {
         check::open_unit("model.conf_threshold", self.conf_threshold)?;
         check::positive("model.surprise_threshold", self.surprise_threshold)?;
         check::range_u32("model.relocalise_steps", self.relocalise_steps, 1, 100)?;
+        check::range_u32(
+            "model.relocalise_timeout",
+            self.relocalise_timeout,
+            1,
+            100_000,
+        )?;
         check::range_u32("model.lookahead", self.lookahead, 1, 64)?;
         check::range_u32("model.num_simulations", self.num_simulations, 1, 1_000_000)?;
         check::non_negative("model.c_ucb", self.c_ucb)?;
