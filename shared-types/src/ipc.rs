@@ -83,6 +83,14 @@ fn reason(e: impl Debug) -> String {
     format!("{e:?}")
 }
 
+fn port_error(port: &'static str, service: &str, e: impl Debug) -> IpcError {
+    IpcError::Port {
+        port,
+        service: service.to_string(),
+        reason: reason(e),
+    }
+}
+
 /// One process's connection to a stack: an iceoryx2 node and the stack's names.
 pub struct Bus {
     node: Node<Service>,
@@ -172,20 +180,12 @@ impl Bus {
         let publisher = svc
             .publisher_builder()
             .create()
-            .map_err(|e| IpcError::Port {
-                port: "publisher",
-                service: name.clone(),
-                reason: reason(e),
-            })?;
+            .map_err(|e| port_error("publisher", &name, e))?;
         let (ename, esvc) = self.event_ports(topic)?;
         let notifier = esvc
             .notifier_builder()
             .create()
-            .map_err(|e| IpcError::Port {
-                port: "notifier",
-                service: ename,
-                reason: reason(e),
-            })?;
+            .map_err(|e| port_error("notifier", &ename, e))?;
         Ok(Pub {
             name,
             publisher,
@@ -202,20 +202,12 @@ impl Bus {
         let subscriber = svc
             .subscriber_builder()
             .create()
-            .map_err(|e| IpcError::Port {
-                port: "subscriber",
-                service: name.clone(),
-                reason: reason(e),
-            })?;
+            .map_err(|e| port_error("subscriber", &name, e))?;
         let (ename, esvc) = self.event_ports(topic)?;
         let listener = esvc
             .listener_builder()
             .create()
-            .map_err(|e| IpcError::Port {
-                port: "listener",
-                service: ename,
-                reason: reason(e),
-            })?;
+            .map_err(|e| port_error("listener", &ename, e))?;
         Ok(Sub {
             name,
             subscriber,
@@ -259,20 +251,12 @@ impl Bus {
             .initial_max_slice_len(initial_max_len.max(1))
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .create()
-            .map_err(|e| IpcError::Port {
-                port: "publisher",
-                service: name.clone(),
-                reason: reason(e),
-            })?;
+            .map_err(|e| port_error("publisher", &name, e))?;
         let (ename, esvc) = self.event_ports(Topic::Panorama)?;
         let notifier = esvc
             .notifier_builder()
             .create()
-            .map_err(|e| IpcError::Port {
-                port: "notifier",
-                service: ename,
-                reason: reason(e),
-            })?;
+            .map_err(|e| port_error("notifier", &ename, e))?;
         Ok(PanoramaPub {
             name,
             publisher,
@@ -286,20 +270,12 @@ impl Bus {
         let subscriber = svc
             .subscriber_builder()
             .create()
-            .map_err(|e| IpcError::Port {
-                port: "subscriber",
-                service: name.clone(),
-                reason: reason(e),
-            })?;
+            .map_err(|e| port_error("subscriber", &name, e))?;
         let (ename, esvc) = self.event_ports(Topic::Panorama)?;
         let listener = esvc
             .listener_builder()
             .create()
-            .map_err(|e| IpcError::Port {
-                port: "listener",
-                service: ename,
-                reason: reason(e),
-            })?;
+            .map_err(|e| port_error("listener", &ename, e))?;
         Ok(PanoramaSub {
             name,
             subscriber,
