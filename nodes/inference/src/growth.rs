@@ -135,7 +135,7 @@ impl Model {
                 if seen.p_collision >= 0.5 {
                     // Blocked: predicted-impossible evidence towards the neighbour in
                     // this heading, if there is one.
-                    match existing.or_else(|| self.neighbour_in(from, k)) {
+                    match existing.or_else(|| self.strongest_exit(from, k).map(|e| e.0)) {
                         Some(t) => self.predicted_blocked(from, k, t),
                         None => self.trans[k].verdict[from as usize] = VERDICT_BLOCKED,
                     }
@@ -165,47 +165,39 @@ impl Model {
         created
     }
 
-    /// The most probable stored successor of `s` in heading `k` other than itself.
-    fn neighbour_in(&self, s: StateId, k: usize) -> Option<StateId> {
-        let mut best: Option<(StateId, f64)> = None;
-        self.trans[k].for_each_successor(s, |to, p| {
-            if to != s && best.is_none_or(|b| p > b.1) {
-                best = Some((to, p));
-            }
-        });
-        best.map(|b| b.0)
-    }
-
+    /// Lidar evidence that the way `from` → `to` in heading `k` is free, on the edge and
+    /// on its reverse.
     fn predicted_free(&mut self, from: StateId, k: usize, to: StateId) {
-        let n = self.headings.len();
-        let rk = (k + n / 2) % n;
+        let rk = (k + self.headings.len() / 2) % self.headings.len();
         let lr = self.params.learning_rates;
-        let (pn, ps, b_min, b_max) = (
-            self.params.prior_neighbour,
-            self.params.prior_self,
-            self.params.b_min,
-            self.params.b_max,
-        );
-        let fresh = self.trans[k].prob(from, to) == 0.0;
-        let t = &mut self.trans[k];
-        t.link(from, to, pn, ps);
-        if fresh || t.verdict[from as usize] != VERDICT_FREE {
-            t.add(from, to, lr.forward.predicted_possible, b_min, b_max);
-            t.verdict[from as usize] = VERDICT_FREE;
-        }
-        let fresh = self.trans[rk].prob(to, from) == 0.0;
-        let t = &mut self.trans[rk];
-        t.link(to, from, pn, ps);
-        if fresh || t.verdict[to as usize] != VERDICT_FREE {
-            t.add(to, from, lr.reverse.predicted_possible, b_min, b_max);
-            t.verdict[to as usize] = VERDICT_FREE;
-        }
+        self.lidar_evidence(from, k, to, VERDICT_FREE, lr.forward.predicted_possible);
+        self.lidar_evidence(to, rk, from, VERDICT_FREE, lr.reverse.predicted_possible);
     }
 
+    /// Lidar evidence that the way `from` → `to` in heading `k` is blocked, on the edge and
+    /// on its reverse.
     fn predicted_blocked(&mut self, from: StateId, k: usize, to: StateId) {
-        let n = self.headings.len();
-        let rk = (k + n / 2) % n;
+        let rk = (k + self.headings.len() / 2) % self.headings.len();
         let lr = self.params.learning_rates;
+        self.lidar_evidence(
+            from,
+            k,
+            to,
+            VERDICT_BLOCKED,
+            lr.forward.predicted_impossible,
+        );
+        self.lidar_evidence(
+            to,
+            rk,
+            from,
+            VERDICT_BLOCKED,
+            lr.reverse.predicted_impossible,
+        );
+    }
+
+    /// Applies `rate` to `s → to` (the self-loop gains what the edge loses) when the
+    /// lidar's verdict on column `(s, k)` changes, or the edge is new and seen free.
+    fn lidar_evidence(&mut self, s: StateId, k: usize, to: StateId, verdict: u8, rate: f64) {
         let (pn, ps, b_min, b_max) = (
             self.params.prior_neighbour,
             self.params.prior_self,
@@ -213,18 +205,15 @@ impl Model {
             self.params.b_max,
         );
         let t = &mut self.trans[k];
-        if t.verdict[from as usize] != VERDICT_BLOCKED {
-            t.link(from, to, pn, ps);
-            t.add(from, to, lr.forward.predicted_impossible, b_min, b_max);
-            t.add(from, from, -lr.forward.predicted_impossible, b_min, b_max);
-            t.verdict[from as usize] = VERDICT_BLOCKED;
+        let fresh = t.prob(s, to) == 0.0;
+        if t.verdict[s as usize] == verdict && !(fresh && verdict == VERDICT_FREE) {
+            return;
         }
-        let t = &mut self.trans[rk];
-        if t.verdict[to as usize] != VERDICT_BLOCKED {
-            t.link(to, from, pn, ps);
-            t.add(to, from, lr.reverse.predicted_impossible, b_min, b_max);
-            t.add(to, to, -lr.reverse.predicted_impossible, b_min, b_max);
-            t.verdict[to as usize] = VERDICT_BLOCKED;
+        t.link(s, to, pn, ps);
+        t.add(s, to, rate, b_min, b_max);
+        if rate < 0.0 {
+            t.add(s, s, -rate, b_min, b_max);
         }
+        t.verdict[s as usize] = verdict;
     }
 }
