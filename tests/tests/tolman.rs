@@ -77,6 +77,26 @@ fn classic_maze_route_choice_follows_the_blocks() {
 }
 
 #[test]
+fn after_meeting_block_b_most_agents_take_route_3_directly() {
+    let (result, records) = tolman::run(&classic(), &config(1, AGENTS));
+    let i = result.insight;
+    assert_eq!(
+        i.never_met_block_b, 0,
+        "every agent tries the door of B in block_b: {i:?}"
+    );
+    assert_eq!(
+        i.decided() + i.undecided + i.never_met_block_b,
+        AGENTS as u32,
+        "one verdict per agent: {i:?}"
+    );
+    assert!(
+        i.route3_share() >= 0.8,
+        "insight: route 3 chosen directly by {:.0}% of the agents (target 80%): {i:?}\n{records:?}",
+        100.0 * i.route3_share()
+    );
+}
+
+#[test]
 fn same_seed_same_result_whatever_the_threads() {
     let layout = classic();
     let (a, ra) = tolman::run(&layout, &config(7, 1));
@@ -97,7 +117,22 @@ fn json_output_has_exactly_the_documented_keys() {
     let (result, _) = tolman::run(&classic(), &cfg);
     let v = serde_json::to_value(&result).expect("the result serialises");
     let top = v.as_object().expect("an object");
-    assert_eq!(top.keys().collect::<Vec<_>>(), ["conditions"]);
+    assert_eq!(top.keys().collect::<Vec<_>>(), ["conditions", "insight"]);
+    let insight = top["insight"].as_object().expect("insight is an object");
+    let mut ikeys: Vec<&str> = insight.keys().map(String::as_str).collect();
+    ikeys.sort_unstable();
+    assert_eq!(
+        ikeys,
+        [
+            "never_met_block_b",
+            "route1",
+            "route2",
+            "route3",
+            "undecided"
+        ]
+    );
+    let agents: u64 = insight.values().filter_map(|n| n.as_u64()).sum();
+    assert_eq!(agents, 1, "insight counts each agent once: {insight:?}");
     let conds = top["conditions"]
         .as_object()
         .expect("conditions is an object");

@@ -7,6 +7,12 @@
 //! back at the start without notice. The route of a run is the label of the route rooms
 //! it crossed last on its final uninterrupted walk to the goal (since the start or the
 //! last kidnapping).
+//!
+//! In `block_b` the layout forces the last route (only Route 3 reaches the goal), so the
+//! route counts alone cannot show Tolman & Honzik's "insight". [`Insight`] records it: the
+//! route of the first walk from the start after the agent first met block B (tried to
+//! enter the closed room B). Route 2 again means it had not learnt that B also closes
+//! Route 2; Route 3 directly is the insight.
 
 use aifnav_inference::{Action, Goal, Model, MotionOutcome, StepInput};
 use serde::Serialize;
@@ -84,10 +90,47 @@ impl Conditions {
     }
 }
 
+/// Per agent, the first route taken from the start after first meeting block B.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct Insight {
+    pub route1: u32,
+    pub route2: u32,
+    pub route3: u32,
+    /// Agents that met block B but never walked from the start again within the runs.
+    pub undecided: u32,
+    /// Agents that never tried to enter room B.
+    pub never_met_block_b: u32,
+}
+
+impl Insight {
+    fn add(&mut self, first_after_b: Option<Option<u8>>) {
+        match first_after_b {
+            None => self.never_met_block_b += 1,
+            Some(None) => self.undecided += 1,
+            Some(Some(1)) => self.route1 += 1,
+            Some(Some(2)) => self.route2 += 1,
+            Some(Some(_)) => self.route3 += 1,
+        }
+    }
+
+    /// Agents that met block B and then chose a route.
+    pub fn decided(&self) -> u32 {
+        self.route1 + self.route2 + self.route3
+    }
+
+    /// Share of the agents that met block B which chose Route 3 directly.
+    pub fn route3_share(&self) -> f64 {
+        let met = self.decided() + self.undecided;
+        self.route3 as f64 / met.max(1) as f64
+    }
+}
+
 /// The result of the protocol.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct TolmanResult {
     pub conditions: Conditions,
+    /// `block_b`: the first route from the start after first meeting block B.
+    pub insight: Insight,
 }
 
 /// Protocol settings.
@@ -140,6 +183,43 @@ pub fn maze_params() -> ModelParams {
 #[derive(Debug, Clone, PartialEq)]
 pub struct AgentRecord {
     pub runs: Vec<(Condition, Route, usize)>,
+    /// `None`: never met block B; `Some(None)`: met it, never left the start again;
+    /// `Some(Some(r))`: the first route room entered from the start afterwards.
+    pub first_route_after_block_b: Option<Option<u8>>,
+}
+
+/// Follows one agent in `block_b`: when it first meets block B, then the first route room
+/// it enters on a walk that begins at the start.
+#[derive(Debug, Clone, Copy, Default)]
+struct InsightTracker {
+    met: bool,
+    /// At the start since meeting B, no route room entered yet.
+    from_start: bool,
+    first: Option<u8>,
+}
+
+impl InsightTracker {
+    /// After each move attempt (or teleport) in `block_b`.
+    fn observe(&mut self, met_block_b: bool, room: Room) {
+        if self.first.is_some() {
+            return;
+        }
+        if met_block_b {
+            self.met = true;
+        }
+        if !self.met {
+            return;
+        }
+        match room {
+            Room::Start => self.from_start = true,
+            Room::Route(r) if self.from_start => self.first = Some(r),
+            _ => {}
+        }
+    }
+
+    fn result(&self) -> Option<Option<u8>> {
+        self.met.then_some(self.first)
+    }
 }
 
 /// Sensor range of the rooms "lidar", rooms.
@@ -153,6 +233,7 @@ pub fn run_agent(layout: &Layout, cfg: &TolmanConfig, agent: usize) -> AgentReco
         .set_goal(Goal::observation(RED))
         .expect("an observation goal is valid");
     let mut runs = Vec::new();
+    let mut insight = InsightTracker::default();
     let mut motion = MotionOutcome::None;
     let mut delta = [0.0, 0.0];
     for cond in Condition::ALL {
@@ -160,6 +241,9 @@ pub fn run_agent(layout: &Layout, cfg: &TolmanConfig, agent: usize) -> AgentReco
         for _ in 0..cfg.runs {
             // Back at the start, without notice.
             env.teleport(layout.start());
+            if cond == Condition::BlockB {
+                insight.observe(false, env.room());
+            }
             let mut label: Option<u8> = None;
             let mut outcome = Route::Failed;
             let mut steps = 0;
@@ -167,6 +251,9 @@ pub fn run_agent(layout: &Layout, cfg: &TolmanConfig, agent: usize) -> AgentReco
                 if t > 0 && cfg.kidnap_every > 0 && t % cfg.kidnap_every == 0 {
                     env.teleport(layout.start());
                     label = None;
+                    if cond == Condition::BlockB {
+                        insight.observe(false, env.room());
+                    }
                 }
                 steps = t + 1;
                 let free = env.free_distances();
@@ -206,7 +293,13 @@ pub fn run_agent(layout: &Layout, cfg: &TolmanConfig, agent: usize) -> AgentReco
                 }
                 (motion, delta) = match decision.action {
                     Action::Heading(k) => {
+                        let target = env.layout.neighbour(env.position, k as usize);
                         let r = env.try_move(k as usize);
+                        if cond == Condition::BlockB {
+                            let met_b =
+                                !r.reached && target.is_some_and(|n| env.layout.blocked(n, cond));
+                            insight.observe(met_b, env.room());
+                        }
                         let m = if r.reached {
                             MotionOutcome::Reached
                         } else {
@@ -227,7 +320,10 @@ pub fn run_agent(layout: &Layout, cfg: &TolmanConfig, agent: usize) -> AgentReco
                 .expect("an observation goal is valid");
         }
     }
-    AgentRecord { runs }
+    AgentRecord {
+        runs,
+        first_route_after_block_b: insight.result(),
+    }
 }
 
 /// Runs the whole protocol.
@@ -258,6 +354,7 @@ pub fn run(layout: &Layout, cfg: &TolmanConfig) -> (TolmanResult, Vec<AgentRecor
         for &(cond, route, _) in &rec.runs {
             result.conditions.get_mut(cond).add(route);
         }
+        result.insight.add(rec.first_route_after_block_b);
     }
     (result, records)
 }
@@ -282,5 +379,58 @@ pub fn table(result: &TolmanResult) -> String {
                 .map_or("-".to_string(), |r| format!("route {r}")),
         );
     }
+    let i = &result.insight;
+    s += &format!(
+        "insight   first route after meeting block B: route 1 {}, route 2 {}, route 3 {} \
+         ({:.0}% route 3 directly), undecided {}, never met B {}\n",
+        i.route1,
+        i.route2,
+        i.route3,
+        100.0 * i.route3_share(),
+        i.undecided,
+        i.never_met_block_b
+    );
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn insight_is_the_first_route_from_the_start_after_meeting_b() {
+        let mut t = InsightTracker::default();
+        // Before B is met nothing counts, route rooms included.
+        t.observe(false, Room::Start);
+        t.observe(false, Room::Route(2));
+        assert_eq!(t.result(), None);
+        // B met; walking back through route 2 rooms is not yet a choice.
+        t.observe(true, Room::Plain);
+        t.observe(false, Room::Route(2));
+        assert_eq!(t.result(), Some(None));
+        // From the start, the first route room decides, and later ones do not.
+        t.observe(false, Room::Start);
+        t.observe(false, Room::Plain);
+        t.observe(false, Room::Route(2));
+        t.observe(false, Room::Start);
+        t.observe(false, Room::Route(3));
+        assert_eq!(t.result(), Some(Some(2)));
+    }
+
+    #[test]
+    fn insight_counts_each_verdict() {
+        let mut i = Insight::default();
+        for v in [
+            None,
+            Some(None),
+            Some(Some(1)),
+            Some(Some(2)),
+            Some(Some(3)),
+        ] {
+            i.add(v);
+        }
+        assert_eq!((i.route1, i.route2, i.route3), (1, 1, 1));
+        assert_eq!((i.undecided, i.never_met_block_b), (1, 1));
+        assert!((i.route3_share() - 0.25).abs() < 1e-12);
+    }
 }
