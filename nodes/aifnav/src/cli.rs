@@ -43,6 +43,31 @@ pub enum Command {
     /// Measure the inference core.
     #[command(subcommand)]
     Bench(Bench),
+    /// Write the systemd units of a robot PC (one per node and aifnav.target).
+    InstallUnits(InstallUnitsArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct InstallUnitsArgs {
+    /// Root under which `etc/systemd/system/`, `etc/aifnav/aifnav.env` and
+    /// `etc/sysusers.d/aifnav.conf` are written (`/` on the robot PC).
+    #[arg(long, default_value = "/")]
+    pub prefix: PathBuf,
+    /// The aifnav executable the units start (default: this one).
+    #[arg(long)]
+    pub exe: Option<PathBuf>,
+    /// Robot profile: a shipped name or an absolute path to a .toml.
+    #[arg(long, default_value = "turtlebot3_waffle")]
+    pub robot: String,
+    /// Drive the built-in simulator (aifnav-sim) instead of a ROS 2 robot (aifnav-gateway).
+    #[arg(long)]
+    pub sim: bool,
+    /// The simulator's world (with --sim).
+    #[arg(long, default_value = "warehouse")]
+    pub world: String,
+    /// DDS domain of the robot's ROS 2 graph (default: $ROS_DOMAIN_ID, else 0).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(0..=232))]
+    pub ros_domain_id: Option<u32>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -178,7 +203,43 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Node { name, args } => run_node(&name, args),
         Command::Experiment(Experiment::Tolman(a)) => run_tolman(a),
         Command::Bench(Bench::Step(a)) => run_bench_step(a),
+        Command::InstallUnits(a) => run_install_units(a),
     }
+}
+
+fn run_install_units(a: InstallUnitsArgs) -> anyhow::Result<()> {
+    // The profile must load now, not when systemd first starts a node.
+    shared_types::RobotProfile::resolve(&a.robot)
+        .with_context(|| format!("--robot {}", a.robot))?;
+    let exe = match a.exe {
+        Some(e) => e,
+        None => std::env::current_exe().context("cannot find the aifnav executable")?,
+    };
+    let ros_domain_id = match a.ros_domain_id {
+        Some(d) => d,
+        None => match std::env::var("ROS_DOMAIN_ID") {
+            Ok(v) => v
+                .trim()
+                .parse::<u32>()
+                .ok()
+                .filter(|d| *d <= 232)
+                .with_context(|| format!("ROS_DOMAIN_ID={v}: expected a domain 0..=232"))?,
+            Err(_) => 0,
+        },
+    };
+    let bridge = if a.sim {
+        crate::units::Bridge::Sim
+    } else {
+        crate::units::Bridge::Gateway
+    };
+    let done = crate::units::install(&a.prefix, &exe, &a.robot, &a.world, bridge, ros_domain_id)?;
+    for f in &done.files {
+        println!("wrote {}", f.display());
+    }
+    println!(
+        "next: systemd-sysusers; systemctl daemon-reload; systemctl enable --now aifnav.target"
+    );
+    Ok(())
 }
 
 fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {

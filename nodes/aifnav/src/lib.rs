@@ -6,3 +6,4 @@ pub mod experiments;
 pub mod explore;
 pub mod latency;
 pub mod render;
+pub mod units;
