@@ -46,13 +46,13 @@
 
 use std::time::{Duration, Instant};
 
+use aifnav_config::ModelParams;
 use aifnav_inference::{
     Action, Decision, Goal, Model, MotionOutcome, StateId, StateStatus, StepInput,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
-use shared_types::config::ModelParams;
 
 /// The lidar's range, metres.
 pub const SENSOR_RANGE: f64 = 12.0;

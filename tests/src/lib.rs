@@ -7,8 +7,8 @@
 //! executed in the environment right away.
 
 use aifnav::experiments::rooms::{Condition, Layout, RoomsEnv};
+use aifnav_config::ModelParams;
 use aifnav_inference::{Action, Decision, Model, MotionOutcome, StepInput};
-use shared_types::config::ModelParams;
 
 /// Sensor range of the rooms "lidar", rooms (as in the Tolman protocol).
 pub const SENSOR_RANGE: f64 = 10.0;

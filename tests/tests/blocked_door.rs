@@ -17,9 +17,9 @@
 
 use aifnav::experiments::rooms::{Condition, Layout, RED};
 use aifnav::experiments::tolman::maze_params;
+use aifnav_config::ModelParams;
 use aifnav_inference::{Action, Goal};
 use aifnav_tests::{Agent, StepRecord, room_pose, state_near, trace};
-use shared_types::config::ModelParams;
 
 const CORRIDOR: &str = "S..A..G\n";
 /// The room west of the door, the door room, and the start.

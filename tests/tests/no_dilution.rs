@@ -4,9 +4,9 @@
 
 use aifnav::experiments::rooms::{Condition, Layout, RED};
 use aifnav::experiments::tolman::maze_params;
+use aifnav_config::ModelParams;
 use aifnav_inference::{Action, Goal, Model, StateStatus};
 use aifnav_tests::{Agent, Learnt, room_pose, state_near, trace};
-use shared_types::config::ModelParams;
 
 const EXTRA: usize = 10_000;
 

@@ -3,13 +3,13 @@
 //! invalid inputs are rejected with `StepError::InvalidInput` naming the field and
 //! change nothing.
 
+use aifnav_config::ModelParams;
 use aifnav_inference::{
     Action, Goal, MAX_OBSERVATION_ID, Model, MotionOutcome, StepError, StepInput,
 };
 use aifnav_tests::Learnt;
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngSeed};
-use shared_types::config::ModelParams;
 
 fn config(cases: u32) -> Config {
     Config {

@@ -4,11 +4,11 @@
 
 use aifnav::experiments::rooms::Condition;
 use aifnav::experiments::tolman::maze_params;
+use aifnav_config::ModelParams;
 use aifnav_inference::{Goal, Model, MotionOutcome, SNAPSHOT_VERSION, SnapshotError, StepInput};
 use aifnav_tests::{Agent, open_grid, run_steps};
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngSeed};
-use shared_types::config::ModelParams;
 
 const HEADER: usize = 8 + 4 + 8 + 4;
 

@@ -6,11 +6,11 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use aifnav::explore::{ExploreConfig, Summary, run};
+use aifnav_messages::{Belief, PanoramaHeader, PixelEncoding, Scan, StampChain};
+use aifnav_messages::{ServiceNames, Topic};
 use aifnav_sim::World;
 use aifnav_sim::map::CellState;
-use shared_types::ipc::Bus;
-use shared_types::messages::{Belief, PanoramaHeader, PixelEncoding, Scan, StampChain};
-use shared_types::services::{ServiceNames, Topic};
+use aifnav_transport::Bus;
 
 /// The `aifnav` binary `cargo test` built next to this test (target/<profile>/aifnav).
 fn aifnav_exe() -> PathBuf {
@@ -132,7 +132,7 @@ fn mini_warehouse_is_explored_without_collision() {
         traj.len() as f64 >= 10.0 * s.sim_time_s * 0.95,
         "fewer than 10 samples per second"
     );
-    let profile = shared_types::RobotProfile::resolve("turtlebot3_lds").unwrap();
+    let profile = aifnav_config::RobotProfile::resolve("turtlebot3_lds").unwrap();
     assert_no_collision(&world, &traj, profile.base.radius);
     let seen = seen_area(&world, &traj, profile.lidar.range_max);
     assert!(
@@ -233,7 +233,8 @@ fn malformed_messages_are_rejected_and_no_node_crashes() {
     }
     for i in 0..5 {
         // A scan with NaN ranges.
-        let mut bad = Scan::full_circle(StampChain::ingest(1), 0.1, 3.5, &[1.0; 360]).unwrap();
+        let mut bad =
+            Scan::full_circle(StampChain::ingest(1, 1_000), 0.1, 3.5, &[1.0; 360]).unwrap();
         bad.ranges[7] = f32::NAN;
         scans.send(bad).unwrap();
         // A scan claiming more beams than it can hold (the wrong length).
@@ -243,8 +244,14 @@ fn malformed_messages_are_rejected_and_no_node_crashes() {
         };
         scans.send(long).unwrap();
         // A panorama whose size disagrees with its header.
-        let h =
-            PanoramaHeader::new(StampChain::ingest(i), 0.0, 64, 16, PixelEncoding::Rgb8).unwrap();
+        let h = PanoramaHeader::new(
+            StampChain::ingest(i, 1_000),
+            0.0,
+            64,
+            16,
+            PixelEncoding::Rgb8,
+        )
+        .unwrap();
         panos.send_with(h, 64 * 16 * 3 - 5, |b| b.fill(1)).unwrap();
         std::thread::sleep(Duration::from_millis(50));
     }
@@ -294,7 +301,7 @@ fn bad_worlds_and_profiles_get_errors_naming_the_problem() {
     )
     .unwrap();
     // A robot profile with an unknown key.
-    let mut profile = shared_types::RobotProfile::builtin_toml("turtlebot3_lds")
+    let mut profile = aifnav_config::RobotProfile::builtin_toml("turtlebot3_lds")
         .unwrap()
         .to_string();
     profile.push_str("\n[extra]\nwheel_count = 3\n");

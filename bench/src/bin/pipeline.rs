@@ -32,8 +32,15 @@ use std::fmt::Debug;
 use std::process::{Child, Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
 
+use aifnav_config::RobotProfile;
 use aifnav_inference::node::InferenceNode;
+use aifnav_messages::{
+    Belief, Goal, Observation, Odom, PanoramaHeader, PixelEncoding, Scan, StampChain,
+};
+use aifnav_messages::{ServiceNames, Topic};
 use aifnav_perception::node::PerceptionNode;
+use aifnav_runtime::now_ns;
+use aifnav_transport::{Bus, Service, Sub, waitset};
 use anyhow::{Context, anyhow, bail, ensure};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -44,12 +51,6 @@ use iceoryx2::waitset::WaitSetRunResult;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
-use shared_types::RobotProfile;
-use shared_types::ipc::{Bus, Service, Sub, waitset};
-use shared_types::messages::{
-    Belief, Goal, Observation, Odom, PanoramaHeader, PixelEncoding, Scan, StampChain, now_ns,
-};
-use shared_types::services::{ServiceNames, Topic};
 
 /// First argument of a child process: `--child <role> <prefix>`.
 const CHILD_FLAG: &str = "--child";
@@ -656,15 +657,16 @@ fn child_perception(names: ServiceNames, real: bool) -> anyhow::Result<()> {
                 (Some(n), Some(s), Some(o)) if stamps.sensor_ns != STOP => {
                     // A rejected input goes on as an invalid observation, so that
                     // inference answers (with a rejection) and the sensor counts it.
-                    n.on_panorama(h, px, s, o)
-                        .unwrap_or_else(|_| with_stamps(&template, stamps.observed(), false))
+                    n.on_panorama(h, px, s, o, now_ns()).unwrap_or_else(|_| {
+                        with_stamps(&template, stamps.observed(now_ns()), false)
+                    })
                 }
                 (Some(_), ..) if stamps.sensor_ns != STOP => {
-                    with_stamps(&template, stamps.observed(), false)
+                    with_stamps(&template, stamps.observed(now_ns()), false)
                 }
                 _ => {
                     std::hint::black_box((h.width, px.first(), px.last()));
-                    with_stamps(&template, stamps.observed(), true)
+                    with_stamps(&template, stamps.observed(now_ns()), true)
                 }
             };
             pending.push(obs);
@@ -739,7 +741,7 @@ fn child_inference(names: ServiceNames, real: bool) -> anyhow::Result<()> {
                     odom = Some(o);
                 }
                 let rejected = Goal {
-                    stamps: obs.stamps.decided(),
+                    stamps: obs.stamps.decided(now_ns()),
                     seq: 0,
                     ..Goal::default()
                 };
@@ -752,7 +754,7 @@ fn child_inference(names: ServiceNames, real: bool) -> anyhow::Result<()> {
                     continue;
                 }
                 match (node.as_mut(), odom.as_ref()) {
-                    (Some(n), Some(od)) => match n.on_observation(&obs, od) {
+                    (Some(n), Some(od)) => match n.on_observation(&obs, od, now_ns()) {
                         Ok((goal, belief)) => {
                             goal_pub.send(goal)?;
                             belief_pub.send(belief)?;
@@ -761,7 +763,7 @@ fn child_inference(names: ServiceNames, real: bool) -> anyhow::Result<()> {
                     },
                     (Some(_), None) => goal_pub.send(rejected)?,
                     (None, _) => goal_pub.send(Goal {
-                        stamps: obs.stamps.decided(),
+                        stamps: obs.stamps.decided(now_ns()),
                         seq: obs.stamps.sensor_ns,
                         ..Goal::default()
                     })?,
@@ -870,6 +872,10 @@ fn connect(
 // Section 1: the panorama hop
 // ------------------------------------------------------------------------------------
 
+fn service_name(name: &str) -> anyhow::Result<iceoryx2::prelude::ServiceName> {
+    iceoryx2::prelude::ServiceName::new(name).map_err(|e| anyhow!("service name {name}: {e:?}"))
+}
+
 /// A publisher on the stack's panorama service that loans the slice uninitialised:
 /// what `PanoramaPub::send_with` would be without its implicit memset.
 struct UninitPanoramaPublisher {
@@ -883,7 +889,7 @@ impl UninitPanoramaPublisher {
         let names = bus.names();
         let svc = bus
             .node()
-            .service_builder(&names.data_service(Topic::Panorama))
+            .service_builder(&service_name(&names.data(Topic::Panorama))?)
             .publish_subscribe::<[u8]>()
             .user_header::<PanoramaHeader>()
             .open()
@@ -896,7 +902,7 @@ impl UninitPanoramaPublisher {
             .map_err(|e| anyhow!("creating the raw panorama publisher: {e:?}"))?;
         let event = bus
             .node()
-            .service_builder(&names.event_service(Topic::Panorama))
+            .service_builder(&service_name(&names.event(Topic::Panorama))?)
             .event()
             .open()
             .map_err(|e| anyhow!("opening the panorama event service: {e:?}"))?;
@@ -966,7 +972,7 @@ impl HopKind {
             }
             HopKind::UninitHeaderOnly => {
                 "iceoryx2 loan_slice_uninit on the same service, header and first/last byte \
-                 written: the transport cost alone (not possible through shared_types::ipc)"
+                 written: the transport cost alone (not possible through aifnav_transport)"
             }
         }
     }
@@ -993,7 +999,7 @@ fn bench_hop(o: &Options, prefix: &str) -> anyhow::Result<HopReport> {
 
     let publish = |kind: HopKind, seq: u64| -> anyhow::Result<()> {
         let header = PanoramaHeader {
-            stamps: StampChain::ingest(seq),
+            stamps: StampChain::ingest(seq, now_ns()),
             ..template
         };
         let mark = seq as u8;
@@ -1054,7 +1060,7 @@ fn bench_hop(o: &Options, prefix: &str) -> anyhow::Result<HopReport> {
         .collect();
     pano.send_with(
         PanoramaHeader {
-            stamps: StampChain::ingest(STOP),
+            stamps: StampChain::ingest(STOP, now_ns()),
             ..template
         },
         len,
@@ -1183,7 +1189,7 @@ fn bench_chain(o: &Options, prefix: &str, real: bool) -> anyhow::Result<ChainRep
     // One step: stamp, publish odom, scan and panorama; returns the stamps and the time
     // the last publish returned.
     let publish = |s: &mut Sensors, seq: u64| -> anyhow::Result<(StampChain, u64)> {
-        let stamps = StampChain::ingest(seq);
+        let stamps = StampChain::ingest(seq, now_ns());
         s.odom.stamps = stamps;
         odom_pub.send(s.odom)?;
         s.scan.stamps = stamps;

@@ -7,13 +7,13 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use aifnav_config::RobotProfile;
+use aifnav_messages::{Belief, SimStatus};
+use aifnav_messages::{ServiceNames, Topic};
+use aifnav_transport::{Bus, waitset};
 use anyhow::{Context, bail};
 use iceoryx2::prelude::CallbackProgression;
 use serde::Serialize;
-use shared_types::RobotProfile;
-use shared_types::ipc::{Bus, waitset};
-use shared_types::messages::{Belief, SimStatus};
-use shared_types::services::{ServiceNames, Topic};
 
 use crate::render::{FrameOrigin, coverage_image, map_image};
 

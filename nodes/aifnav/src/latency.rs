@@ -5,10 +5,10 @@
 
 use std::time::{Duration, Instant};
 
+use aifnav_messages::{Belief, CmdVel, Observation};
+use aifnav_messages::{ServiceNames, Topic};
+use aifnav_transport::{Bus, waitset};
 use iceoryx2::prelude::CallbackProgression;
-use shared_types::ipc::{Bus, waitset};
-use shared_types::messages::{Belief, CmdVel, Observation};
-use shared_types::services::{ServiceNames, Topic};
 
 use crate::explore::LatencyStats;
 

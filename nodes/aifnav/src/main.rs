@@ -1,6 +1,6 @@
 use clap::Parser;
 
 fn main() -> anyhow::Result<()> {
-    shared_types::node_args::init_logging();
+    aifnav_runtime::init_logging();
     aifnav::cli::run(aifnav::cli::Cli::parse())
 }

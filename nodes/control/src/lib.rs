@@ -3,7 +3,7 @@
 //!
 //! - [`planner`]: the local planner, pure logic (no I/O, no clock).
 //! - [`node`]: the process around it: validation, the goal sequence, the lock-step
-//!   protocol of `shared_types::ipc` and the iceoryx2 WaitSet loop. `src/main.rs` only
+//!   protocol of `aifnav_transport` and the iceoryx2 WaitSet loop. `src/main.rs` only
 //!   parses the command line.
 
 pub mod node;

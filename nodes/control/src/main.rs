@@ -3,6 +3,6 @@
 //! motion_result. See `aifnav_control::node` for the protocol.
 
 fn main() -> anyhow::Result<()> {
-    shared_types::node_args::init_logging();
+    aifnav_runtime::init_logging();
     aifnav_control::runner::main_with_args(std::env::args_os())
 }

@@ -5,7 +5,7 @@
 //! can drive it directly; [`ControlNode`] owns the iceoryx2 ports and routes messages
 //! through it, blocking in a WaitSet on scan and goal wake-ups.
 //!
-//! # Protocol (see `shared_types::ipc`, "The step protocol")
+//! # Protocol (see `aifnav_transport`, "The step protocol")
 //!
 //! - Every scan is answered with exactly one [`CmdVel`] carrying that scan's stamps (with
 //!   the control hop stamped), computed from the latest odometry.
@@ -29,12 +29,13 @@
 
 use std::collections::VecDeque;
 
+use aifnav_config::RobotProfile;
+use aifnav_messages::{CmdVel, Goal, MotionOutcome, MotionResult, Odom, Scan, StampChain};
+use aifnav_messages::{ServiceNames, Topic};
+use aifnav_runtime::now_ns;
+use aifnav_transport::{Bus, IpcError, Pub, Sub, waitset};
 use iceoryx2::prelude::CallbackProgression;
 use iceoryx2::waitset::WaitSetRunResult;
-use shared_types::RobotProfile;
-use shared_types::ipc::{Bus, IpcError, Pub, Sub, waitset};
-use shared_types::messages::{CmdVel, Goal, MotionOutcome, MotionResult, Odom, Scan, StampChain};
-use shared_types::services::{ServiceNames, Topic};
 
 use crate::planner::{LocalPlanner, Pose};
 
@@ -178,7 +179,7 @@ impl ControlCore {
 
     /// A goal: driven if valid and new (seq greater than any seen); a goal it replaces is
     /// dropped without a result. In lock-step the held scans are then answered.
-    pub fn on_goal(&mut self, g: &Goal, out: &mut Vec<Output>) {
+    pub fn on_goal(&mut self, g: &Goal, out: &mut Vec<Output>, now_ns: u64) {
         if let Err(e) = g.validate() {
             self.stats.rejected_goals += 1;
             tracing::warn!(count = self.stats.rejected_goals, "rejected goal: {e}");
@@ -221,13 +222,13 @@ impl ControlCore {
             let Some((scan, valid)) = self.held.pop_front() else {
                 break;
             };
-            self.answer(&scan, valid, out);
+            self.answer(&scan, valid, out, now_ns);
         }
     }
 
     /// A scan: validated (a rejected one is counted and still answered), then answered
     /// now, or held (lock-step without a goal).
-    pub fn on_scan(&mut self, scan: &Scan, out: &mut Vec<Output>) {
+    pub fn on_scan(&mut self, scan: &Scan, out: &mut Vec<Output>, now_ns: u64) {
         self.stats.scans += 1;
         self.scans_since_odom = self.scans_since_odom.saturating_add(1);
         let valid = match scan.validate() {
@@ -244,40 +245,40 @@ impl ControlCore {
             self.held.push_back((*scan, valid));
             while self.held.len() > MAX_HELD_SCANS {
                 if let Some((old, _)) = self.held.pop_front() {
-                    self.stop(&old, out);
+                    self.stop(&old, out, now_ns);
                 }
             }
             return;
         }
-        self.answer(scan, valid, out);
+        self.answer(scan, valid, out, now_ns);
     }
 
     /// Ends the run: the active goal is reported aborted; in real time a last stop.
-    pub fn shutdown(&mut self, out: &mut Vec<Output>) {
+    pub fn shutdown(&mut self, out: &mut Vec<Output>, now_ns: u64) {
         if let Some(g) = self.planner.goal().copied() {
             let pose = self.pose_for_report();
             let distance = self.planner.distance_driven();
             self.planner.cancel();
-            self.report(&g, MotionOutcome::Aborted, pose, distance, out);
+            self.report(&g, MotionOutcome::Aborted, pose, distance, out, now_ns);
         }
         if self.mode == Mode::RealTime {
             out.push(Output::Cmd(CmdVel::stop(
-                StampChain::default().controlled(),
+                StampChain::default().controlled(now_ns),
             )));
             self.stats.commands += 1;
         }
     }
 
-    fn answer(&mut self, scan: &Scan, valid: bool, out: &mut Vec<Output>) {
+    fn answer(&mut self, scan: &Scan, valid: bool, out: &mut Vec<Output>, now_ns: u64) {
         let Some(goal) = self.planner.goal().copied() else {
-            self.stop(scan, out);
+            self.stop(scan, out, now_ns);
             return;
         };
         let pose: Pose = match self.odom {
             Some(o) if self.scans_since_odom <= MAX_ODOM_AGE_SCANS => (o.x, o.y, o.yaw),
             _ if self.scans_since_odom <= MAX_ODOM_AGE_SCANS => {
                 // No odometry yet: wait (stopped) for a few scans.
-                self.stop(scan, out);
+                self.stop(scan, out, now_ns);
                 return;
             }
             _ => (f64::NAN, f64::NAN, f64::NAN),
@@ -289,17 +290,17 @@ impl ControlCore {
             self.planner.update(pose, &self.no_scan, t)
         };
         if let Some(outcome) = o.status.outcome() {
-            self.report(&goal, outcome, o.pose, o.distance, out);
+            self.report(&goal, outcome, o.pose, o.distance, out, now_ns);
             tracing::info!(seq = goal.seq, status = ?o.status, x = o.pose.0, y = o.pose.1, distance = o.distance, "motion ended");
         }
-        let cmd = CmdVel::new(scan.stamps.controlled(), o.cmd.0, o.cmd.1)
+        let cmd = CmdVel::new(scan.stamps.controlled(now_ns), o.cmd.0, o.cmd.1)
             .clamped(self.max_linear, self.max_angular);
         out.push(Output::Cmd(cmd));
         self.stats.commands += 1;
     }
 
-    fn stop(&mut self, scan: &Scan, out: &mut Vec<Output>) {
-        out.push(Output::Cmd(CmdVel::stop(scan.stamps.controlled())));
+    fn stop(&mut self, scan: &Scan, out: &mut Vec<Output>, now_ns: u64) {
+        out.push(Output::Cmd(CmdVel::stop(scan.stamps.controlled(now_ns))));
         self.stats.commands += 1;
     }
 
@@ -317,11 +318,12 @@ impl ControlCore {
         pose: Pose,
         distance: f64,
         out: &mut Vec<Output>,
+        now_ns: u64,
     ) {
         if goal.seq <= self.reported_seq {
             return;
         }
-        let r = MotionResult::for_goal(goal, outcome, pose, distance.max(0.0));
+        let r = MotionResult::for_goal(goal, outcome, pose, distance.max(0.0), now_ns);
         self.reported_seq = goal.seq;
         self.last_seq = self.last_seq.max(goal.seq);
         out.push(Output::Result(r));
@@ -433,7 +435,7 @@ impl ControlNode {
     /// publisher whose process has gone are lost to subscribers that had not read them.
     pub fn shutdown(&mut self) {
         self.out.clear();
-        self.core.shutdown(&mut self.out);
+        self.core.shutdown(&mut self.out, now_ns());
         let published = !self.out.is_empty();
         self.core.stats.ipc_errors += self.io.publish(&mut self.out);
         if published {
@@ -456,10 +458,10 @@ impl Io {
         if let Err(e) = self.odom.drain(|o| core.on_odom(&o)) {
             log(e);
         }
-        if let Err(e) = self.goal.drain(|g| core.on_goal(&g, out)) {
+        if let Err(e) = self.goal.drain(|g| core.on_goal(&g, out, now_ns())) {
             log(e);
         }
-        if let Err(e) = self.scan.drain(|s| core.on_scan(&s, out)) {
+        if let Err(e) = self.scan.drain(|s| core.on_scan(&s, out, now_ns())) {
             log(e);
         }
         core.stats.ipc_errors += errors + self.publish(out);

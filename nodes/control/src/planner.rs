@@ -76,8 +76,8 @@
 
 use std::f64::consts::{PI, TAU};
 
-use shared_types::config::{BaseParams, ControlParams, LidarParams};
-use shared_types::messages::{Goal, MessageError, MotionOutcome, Scan, wrap_angle};
+use aifnav_config::{BaseParams, ControlParams, LidarParams};
+use aifnav_messages::{Goal, MessageError, MotionOutcome, Scan, wrap_angle};
 
 /// A planar pose `(x, y, yaw)`, metres and radians.
 pub type Pose = (f64, f64, f64);

@@ -1,8 +1,8 @@
 //! The control process entry point (what `main.rs` and `aifnav node control` run).
 
 use crate::{ControlNode, Mode};
+use aifnav_config::ControlBackend;
 use clap::Parser;
-use shared_types::config::ControlBackend;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -12,7 +12,7 @@ use shared_types::config::ControlBackend;
 )]
 pub struct Args {
     #[command(flatten)]
-    pub stack: shared_types::node_args::StackArgs,
+    pub stack: aifnav_runtime::StackArgs,
     /// Answer every scan at once (zero velocity when idle) instead of lock-step.
     #[arg(long)]
     pub realtime: bool,

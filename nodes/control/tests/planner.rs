@@ -4,11 +4,11 @@ mod common;
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
+use aifnav_config::LidarParams;
+use aifnav_config::RobotProfile;
 use aifnav_control::planner::{AbortReason, BlockedReason, LocalPlanner, STAY_DWELL_S, Status};
+use aifnav_messages::{Goal, Scan, wrap_angle};
 use common::{World, integrate};
-use shared_types::RobotProfile;
-use shared_types::config::LidarParams;
-use shared_types::messages::{Goal, Scan, wrap_angle};
 
 const DT: f64 = 0.05;
 

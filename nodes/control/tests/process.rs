@@ -10,12 +10,12 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+use aifnav_config::RobotProfile;
 use aifnav_control::{ControlNode, Mode};
+use aifnav_messages::{CmdVel, Goal, MotionOutcome, MotionResult, Odom, Scan, StampChain};
+use aifnav_messages::{ServiceNames, Topic};
+use aifnav_transport::{Bus, Pub, Sub};
 use common::{World, integrate};
-use shared_types::RobotProfile;
-use shared_types::ipc::{Bus, Pub, Sub};
-use shared_types::messages::{CmdVel, Goal, MotionOutcome, MotionResult, Odom, Scan, StampChain};
-use shared_types::services::{ServiceNames, Topic};
 
 const TICK_NS: u64 = 50_000_000;
 
@@ -33,7 +33,9 @@ fn profile() -> RobotProfile {
 
 fn goal(seq: u64, x: f64, y: f64) -> Goal {
     Goal {
-        stamps: StampChain::ingest(0).observed().decided(),
+        stamps: StampChain::ingest(0, aifnav_runtime::now_ns())
+            .observed(aifnav_runtime::now_ns())
+            .decided(aifnav_runtime::now_ns()),
         seq,
         x,
         y,
@@ -86,7 +88,7 @@ impl FakeSim {
         let t = self.stamp();
         self.odom
             .send(Odom::new(
-                StampChain::ingest(t),
+                StampChain::ingest(t, aifnav_runtime::now_ns()),
                 x,
                 y,
                 yaw,
@@ -275,6 +277,7 @@ fn a_goal_that_already_has_a_motion_result_is_not_driven_again() {
             MotionOutcome::Reached,
             (1.0, 0.0, 0.0),
             1.0,
+            aifnav_runtime::now_ns(),
         ))
         .unwrap();
     sim.publish_tick();
@@ -316,7 +319,14 @@ fn a_newer_goal_aborts_the_current_one_and_bad_input_is_survived() {
     bad.ranges[3] = f32::NAN;
     sim.scan.send(bad).unwrap();
     // Odometry with NaN: rejected; the last good pose is used.
-    let mut odom = Odom::new(StampChain::ingest(sim.stamp()), 0.0, 0.0, 0.0, 0.0, 0.0);
+    let mut odom = Odom::new(
+        StampChain::ingest(sim.stamp(), aifnav_runtime::now_ns()),
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    );
     odom.x = f64::NAN;
     sim.odom.send(odom).unwrap();
     node.process_pending();

@@ -1,6 +1,6 @@
 //! Errors of the inference core, one enum per operation.
 
-use shared_types::config::ConfigError;
+use aifnav_config::ConfigError;
 
 /// Why [`crate::Model::new`] refused its parameters.
 pub type NewModelError = ConfigError;

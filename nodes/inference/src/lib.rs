@@ -13,7 +13,7 @@
 //!
 //! ```
 //! use aifnav_inference::{Model, MotionOutcome, StepInput};
-//! use shared_types::config::ModelParams;
+//! use aifnav_config::ModelParams;
 //!
 //! let params = ModelParams { n_headings: 4, ..ModelParams::default() };
 //! let mut model = Model::new(params, 7).unwrap();

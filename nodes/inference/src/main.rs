@@ -1,6 +1,6 @@
 //! `aifnav-inference`: the inference node (see `aifnav_inference::runner`).
 
 fn main() -> anyhow::Result<()> {
-    shared_types::node_args::init_logging();
+    aifnav_runtime::init_logging();
     aifnav_inference::runner::main_with_args(std::env::args_os())
 }

@@ -1,8 +1,8 @@
 //! The generative model and its one-step update (SPEC §3, §6).
 
+use aifnav_config::{ModelParams, OnGoalReached};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
-use shared_types::config::{ModelParams, OnGoalReached};
 
 use crate::action::{Action, Headings};
 use crate::belief::Belief;

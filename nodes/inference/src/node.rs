@@ -9,8 +9,8 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use shared_types::config::RobotProfile;
-use shared_types::messages::{
+use aifnav_config::RobotProfile;
+use aifnav_messages::{
     Belief as BeliefMsg, Goal as GoalMsg, MessageError, Mode as ModeMsg, MotionOutcome as Outcome,
     MotionResult, Observation, Odom,
 };
@@ -69,7 +69,7 @@ pub struct InferenceNode {
 
 impl InferenceNode {
     /// A fresh node for a robot profile.
-    pub fn new(profile: &RobotProfile, seed: u64) -> Result<Self, shared_types::ConfigError> {
+    pub fn new(profile: &RobotProfile, seed: u64) -> Result<Self, aifnav_config::ConfigError> {
         Ok(Self::with_model(
             Model::new(profile.model.clone(), seed)?,
             profile.lidar.range_max,
@@ -111,21 +111,27 @@ impl InferenceNode {
     }
 
     /// One agent step from an observation and the odometry at its capture. Returns the
-    /// goal (odometry frame) and belief to publish. A bad message is rejected, counted,
-    /// and leaves the model untouched.
+    /// goal (odometry frame) and belief to publish, their decision hop stamped at host
+    /// time `now_ns`. A bad message is rejected, counted, and leaves the model untouched.
     pub fn on_observation(
         &mut self,
         obs: &Observation,
         odom: &Odom,
+        now_ns: u64,
     ) -> Result<(GoalMsg, BeliefMsg), NodeError> {
-        let r = self.step(obs, odom);
+        let r = self.step(obs, odom, now_ns);
         if r.is_err() {
             self.stats.rejected += 1;
         }
         r
     }
 
-    fn step(&mut self, obs: &Observation, odom: &Odom) -> Result<(GoalMsg, BeliefMsg), NodeError> {
+    fn step(
+        &mut self,
+        obs: &Observation,
+        odom: &Odom,
+        now_ns: u64,
+    ) -> Result<(GoalMsg, BeliefMsg), NodeError> {
         obs.validate()?;
         odom.validate()?;
         let expected = self.model.params().n_headings;
@@ -160,7 +166,7 @@ impl InferenceNode {
         self.stats.steps += 1;
         self.goal_seq += 1;
 
-        let stamps = obs.stamps.decided();
+        let stamps = obs.stamps.decided(now_ns);
         let offset = [
             decision.target_pose[0] - decision.pose[0],
             decision.target_pose[1] - decision.pose[1],
@@ -177,7 +183,7 @@ impl InferenceNode {
             seq: self.goal_seq,
             x: here[0] + offset[0],
             y: here[1] + offset[1],
-            yaw: shared_types::messages::wrap_angle(yaw),
+            yaw: aifnav_messages::wrap_angle(yaw),
             tolerance: decision.tolerance,
             target_state: decision.target_state,
             action,
@@ -277,14 +283,14 @@ fn entropy(q: &[(u32, f64)]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared_types::messages::{MotionOutcome as Out, StampChain};
+    use aifnav_messages::{MotionOutcome as Out, StampChain};
 
     fn profile() -> RobotProfile {
         RobotProfile::builtin("turtlebot3_waffle").unwrap()
     }
 
     fn obs(id: u32, free: f32, n: usize) -> Observation {
-        Observation::new(StampChain::ingest(1), id, false, 0.9, &vec![free; n]).unwrap()
+        Observation::new(StampChain::ingest(1, 1_000), id, false, 0.9, &vec![free; n]).unwrap()
     }
 
     #[test]
@@ -292,8 +298,8 @@ mod tests {
         let p = profile();
         let n = p.model.n_headings as usize;
         let mut node = InferenceNode::new(&p, 3).unwrap();
-        let odom = Odom::new(StampChain::ingest(1), 10.0, -2.0, 0.0, 0.0, 0.0);
-        let (goal, belief) = node.on_observation(&obs(0, 8.0, n), &odom).unwrap();
+        let odom = Odom::new(StampChain::ingest(1, 1_000), 10.0, -2.0, 0.0, 0.0, 0.0);
+        let (goal, belief) = node.on_observation(&obs(0, 8.0, n), &odom, 3_000).unwrap();
         assert_eq!(goal.seq, 1);
         assert!(belief.state_count > 1);
         // The goal is expressed around the odometry pose, a spacing away.
@@ -307,10 +313,11 @@ mod tests {
             Out::Reached,
             (goal.x, goal.y, 0.0),
             d,
+            4_000,
         ))
         .unwrap();
-        let odom2 = Odom::new(StampChain::ingest(2), goal.x, goal.y, 0.0, 0.0, 0.0);
-        let (goal2, _) = node.on_observation(&obs(1, 8.0, n), &odom2).unwrap();
+        let odom2 = Odom::new(StampChain::ingest(2, 1_000), goal.x, goal.y, 0.0, 0.0, 0.0);
+        let (goal2, _) = node.on_observation(&obs(1, 8.0, n), &odom2, 3_000).unwrap();
         assert_eq!(goal2.seq, 2);
 
         let dir = tempfile::tempdir().unwrap();
@@ -326,13 +333,13 @@ mod tests {
     fn bad_messages_are_rejected_and_counted() {
         let p = profile();
         let mut node = InferenceNode::new(&p, 3).unwrap();
-        let odom = Odom::new(StampChain::ingest(1), 0.0, 0.0, 0.0, 0.0, 0.0);
+        let odom = Odom::new(StampChain::ingest(1, 1_000), 0.0, 0.0, 0.0, 0.0, 0.0);
         let wrong = obs(0, 1.0, 4);
-        let e = node.on_observation(&wrong, &odom).unwrap_err();
+        let e = node.on_observation(&wrong, &odom, 3_000).unwrap_err();
         assert!(e.to_string().contains("n_headings"), "{e}");
         let mut nan = obs(0, 1.0, p.model.n_headings as usize);
         nan.free_distance[2] = f32::NAN;
-        let e = node.on_observation(&nan, &odom).unwrap_err();
+        let e = node.on_observation(&nan, &odom, 3_000).unwrap_err();
         assert!(e.to_string().contains("free_distance"), "{e}");
         assert_eq!(node.stats().rejected, 2);
         assert_eq!(node.model().n_states(), 0);

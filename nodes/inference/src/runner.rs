@@ -4,12 +4,12 @@
 
 use std::path::PathBuf;
 
+use aifnav_messages::Topic;
+use aifnav_messages::{Belief, Goal, MotionResult, Observation, Odom};
+use aifnav_transport::{Bus, waitset};
 use anyhow::Context;
 use clap::Parser;
 use iceoryx2::prelude::CallbackProgression;
-use shared_types::ipc::{Bus, waitset};
-use shared_types::messages::{Belief, Goal, MotionResult, Observation, Odom};
-use shared_types::services::Topic;
 
 use crate::node::InferenceNode;
 
@@ -17,7 +17,7 @@ use crate::node::InferenceNode;
 #[command(name = "aifnav-inference", version, about = "aifnav inference node")]
 pub struct Args {
     #[command(flatten)]
-    pub stack: shared_types::node_args::StackArgs,
+    pub stack: aifnav_runtime::StackArgs,
     /// Checkpoint file: restored at start if it exists, written every N steps and on exit.
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
@@ -97,7 +97,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                         tracing::warn!("observation before any odometry: skipped");
                         return Ok(());
                     };
-                    match node.on_observation(&obs, &odom) {
+                    match node.on_observation(&obs, &odom, aifnav_runtime::now_ns()) {
                         Ok((goal, belief)) => {
                             // Persist before anyone sees the decision: a crash after this
                             // point loses nothing that was published.

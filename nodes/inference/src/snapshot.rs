@@ -11,9 +11,9 @@
 //! A snapshot of another version, a truncated or corrupt file, or one whose content is
 //! inconsistent is refused with a [`SnapshotError`]; nothing is partially restored.
 
+use aifnav_config::ModelParams;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
-use shared_types::config::ModelParams;
 
 use crate::action::{Action, Headings};
 use crate::belief::Belief;

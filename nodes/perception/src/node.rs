@@ -3,14 +3,14 @@
 //! read when a panorama arrives. Every input is validated; a bad one is rejected,
 //! counted and logged, and the node goes on.
 
-use clap::Parser;
-use iceoryx2::prelude::CallbackProgression;
-use shared_types::RobotProfile;
-use shared_types::ipc::{Bus, waitset};
-use shared_types::messages::{
+use aifnav_config::RobotProfile;
+use aifnav_messages::Topic;
+use aifnav_messages::{
     Belief, MessageError, Mode, Observation, Odom, PanoramaHeader, PixelEncoding, Scan,
 };
-use shared_types::services::Topic;
+use aifnav_transport::{Bus, waitset};
+use clap::Parser;
+use iceoryx2::prelude::CallbackProgression;
 
 use crate::matcher::{MatcherConfig, ViewMemory, shift_for_yaw_tolerance};
 use crate::panorama::{PanoramaConfig, PanoramaRef, PixelFormat, Preprocessor};
@@ -98,15 +98,17 @@ impl PerceptionNode {
         }
     }
 
-    /// One observation from a panorama, the latest scan and the odometry at capture.
+    /// One observation from a panorama, the latest scan and the odometry at capture; its
+    /// observation hop is stamped at host time `now_ns`.
     pub fn on_panorama(
         &mut self,
         header: &PanoramaHeader,
         pixels: &[u8],
         scan: &Scan,
         odom: &Odom,
+        now_ns: u64,
     ) -> Result<Observation, NodeError> {
-        let r = self.observe(header, pixels, scan, odom);
+        let r = self.observe(header, pixels, scan, odom, now_ns);
         if r.is_err() {
             self.stats.rejected += 1;
         }
@@ -119,6 +121,7 @@ impl PerceptionNode {
         pixels: &[u8],
         scan: &Scan,
         odom: &Odom,
+        now_ns: u64,
     ) -> Result<Observation, NodeError> {
         header.validate()?;
         header.validate_payload(pixels.len())?;
@@ -159,7 +162,7 @@ impl PerceptionNode {
         )?;
         let free: Vec<f32> = free.iter().map(|&d| d as f32).collect();
         let obs = Observation::new(
-            header.stamps.observed(),
+            header.stamps.observed(now_ns),
             m.id,
             m.is_new,
             m.best_similarity.map_or(-1.0, |s| s as f32),
@@ -178,7 +181,7 @@ impl PerceptionNode {
 #[command(name = "aifnav-perception", version, about = "aifnav perception node")]
 pub struct Args {
     #[command(flatten)]
-    pub stack: shared_types::node_args::StackArgs,
+    pub stack: aifnav_runtime::StackArgs,
 }
 
 /// Parses `argv` (program name first) and runs the node until SIGINT/SIGTERM.
@@ -234,7 +237,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     tracing::warn!("panorama before any scan and odometry: skipped");
                     return;
                 };
-                match node.on_panorama(h, px, s, o) {
+                match node.on_panorama(h, px, s, o, aifnav_runtime::now_ns()) {
                     Ok(obs) => pending.push(obs),
                     Err(e) => tracing::warn!("{e}"),
                 }
@@ -269,19 +272,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shared_types::messages::StampChain;
+    use aifnav_messages::StampChain;
 
     fn profile() -> RobotProfile {
         RobotProfile::builtin("turtlebot3_waffle").unwrap()
     }
 
     fn scan(n: usize, r: f32) -> Scan {
-        Scan::full_circle(StampChain::ingest(1), 0.1, 12.0, &vec![r; n]).unwrap()
+        Scan::full_circle(StampChain::ingest(1, 1_000), 0.1, 12.0, &vec![r; n]).unwrap()
     }
 
     fn pano(w: u32, h: u32, seed: u8) -> (PanoramaHeader, Vec<u8>) {
-        let hd =
-            PanoramaHeader::new(StampChain::ingest(5), 0.0, w, h, PixelEncoding::Rgb8).unwrap();
+        let hd = PanoramaHeader::new(StampChain::ingest(5, 1_000), 0.0, w, h, PixelEncoding::Rgb8)
+            .unwrap();
         let px = (0..(w * h * 3) as usize)
             .map(|i| {
                 ((i / 3 % w as usize) as u8)
@@ -296,11 +299,11 @@ mod tests {
     fn same_view_same_id_other_view_new_id() {
         let p = profile();
         let mut node = PerceptionNode::new(&p).unwrap();
-        let odom = Odom::new(StampChain::ingest(1), 0.0, 0.0, 0.0, 0.0, 0.0);
+        let odom = Odom::new(StampChain::ingest(1, 1_000), 0.0, 0.0, 0.0, 0.0, 0.0);
         let s = scan(360, 3.0);
         let (h, px) = pano(512, 128, 3);
-        let a = node.on_panorama(&h, &px, &s, &odom).unwrap();
-        let b = node.on_panorama(&h, &px, &s, &odom).unwrap();
+        let a = node.on_panorama(&h, &px, &s, &odom, 2_000).unwrap();
+        let b = node.on_panorama(&h, &px, &s, &odom, 2_000).unwrap();
         assert!(a.is_new() && !b.is_new());
         assert_eq!(a.observation_id, b.observation_id);
         assert!(b.best_similarity > 0.99);
@@ -308,7 +311,7 @@ mod tests {
         assert!(a.free_distances().iter().all(|&d| (d - 3.0).abs() < 1e-3));
         assert!(a.stamps.observation_ns >= a.stamps.ingest_ns);
         let (h2, px2) = pano(512, 128, 97);
-        let c = node.on_panorama(&h2, &px2, &s, &odom).unwrap();
+        let c = node.on_panorama(&h2, &px2, &s, &odom, 2_000).unwrap();
         assert!(c.is_new());
         assert_ne!(c.observation_id, a.observation_id);
     }
@@ -317,10 +320,10 @@ mod tests {
     fn a_panorama_whose_size_disagrees_with_its_header_is_rejected() {
         let p = profile();
         let mut node = PerceptionNode::new(&p).unwrap();
-        let odom = Odom::new(StampChain::ingest(1), 0.0, 0.0, 0.0, 0.0, 0.0);
+        let odom = Odom::new(StampChain::ingest(1, 1_000), 0.0, 0.0, 0.0, 0.0, 0.0);
         let (h, px) = pano(512, 128, 3);
         let e = node
-            .on_panorama(&h, &px[..px.len() - 7], &scan(360, 3.0), &odom)
+            .on_panorama(&h, &px[..px.len() - 7], &scan(360, 3.0), &odom, 2_000)
             .unwrap_err();
         let msg = e.to_string();
         assert!(
@@ -330,6 +333,9 @@ mod tests {
         assert_eq!(node.stats().rejected, 1);
         assert_eq!(node.views(), 0);
         // And the node goes on.
-        assert!(node.on_panorama(&h, &px, &scan(360, 3.0), &odom).is_ok());
+        assert!(
+            node.on_panorama(&h, &px, &scan(360, 3.0), &odom, 2_000)
+                .is_ok()
+        );
     }
 }

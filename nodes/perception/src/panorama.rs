@@ -3,7 +3,7 @@
 //!
 //! # Geometry
 //!
-//! The convention of `shared_types`' `PanoramaHeader`: the **centre** of input column `c`
+//! The convention of `aifnav_messages`' `PanoramaHeader`: the **centre** of input column `c`
 //! of a `W`-column panorama looks at azimuth `φ + 2π·c/W` (counter-clockwise,
 //! [`ColumnDirection::CounterClockwise`]), with `φ = yaw + column0_offset`: `yaw` is the
 //! direction of column 0's centre in the odometry frame, i.e. the believed robot yaw plus

@@ -10,12 +10,12 @@
 //! - `+inf` (no return) counts as `range_max`;
 //! - NaN is dropped, values below `range_min` (including `-inf` and the gateway's `0.0`
 //!   for "too close") are dropped, finite values above `range_max` are dropped (not a
-//!   valid measurement, REP 117 and `shared_types`' `Scan`);
+//!   valid measurement, REP 117 and `aifnav_messages`' `Scan`);
 //! - a sector without any valid beam counts as blocked: free distance 0.
 
 use std::f64::consts::TAU;
 
-use shared_types::config::ModelParams;
+use aifnav_config::ModelParams;
 
 use crate::error::{PerceptionError, Result};
 

@@ -1,6 +1,6 @@
 //! `aifnav-sim`: the simulator process (see `aifnav_sim::node`).
 
 fn main() -> anyhow::Result<()> {
-    shared_types::node_args::init_logging();
+    aifnav_runtime::init_logging();
     aifnav_sim::node::main_with_args(std::env::args_os())
 }

@@ -6,17 +6,17 @@ use std::path::Path;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use aifnav_config::RobotProfile;
+use aifnav_messages::{
+    CmdVel, MotionOutcome, MotionResult, Odom, PanoramaHeader, Scan, SimStatus, StampChain,
+};
+use aifnav_messages::{ServiceNames, Topic};
 use aifnav_sim::node::{
     COVERAGE_HEADER, Mode, NodeConfig, RunSummary, SimCore, StopHandle, StopReason,
     TRAJECTORY_HEADER, run,
 };
 use aifnav_sim::{Panorama, World};
-use shared_types::RobotProfile;
-use shared_types::ipc::{Bus, PanoramaSub, Pub, Sub};
-use shared_types::messages::{
-    CmdVel, MotionOutcome, MotionResult, Odom, PanoramaHeader, Scan, SimStatus, StampChain,
-};
-use shared_types::services::{ServiceNames, Topic};
+use aifnav_transport::{Bus, PanoramaSub, Pub, Sub};
 
 const TICK_NS: u64 = 50_000_000; // turtlebot3_waffle: control at 20 Hz
 const RECV: Duration = Duration::from_secs(5);
@@ -105,7 +105,11 @@ impl FakeController {
 
     fn answer(&self, scan: &Scan, linear: f64, angular: f64) {
         self.cmd
-            .send(CmdVel::new(scan.stamps.controlled(), linear, angular))
+            .send(CmdVel::new(
+                scan.stamps.controlled(aifnav_runtime::now_ns()),
+                linear,
+                angular,
+            ))
             .unwrap();
     }
 
@@ -132,7 +136,7 @@ impl FakeController {
 
     fn motion_result(&self, seq: u64) {
         let r = MotionResult {
-            stamps: StampChain::default().controlled(),
+            stamps: StampChain::default().controlled(aifnav_runtime::now_ns()),
             seq,
             outcome: MotionOutcome::Reached.code(),
             ..MotionResult::default()
@@ -415,7 +419,7 @@ fn real_time_ticks_on_the_wall_clock_and_stops_on_stale_commands() {
 fn core_without_ipc() {
     let cfg = config("core", "mini_warehouse", Mode::LockStep);
     let mut core = SimCore::new(&cfg).unwrap();
-    let m = core.sense().unwrap();
+    let m = core.sense(100).unwrap();
     assert_eq!(m.scan.stamps.sensor_ns, 0);
     assert_eq!(m.odom.stamps, m.scan.stamps);
     assert!(m.status.reachable_m2 > 10.0 && m.status.covered_m2 > 0.0);
@@ -428,7 +432,7 @@ fn core_without_ipc() {
     let mut p = Panorama::default();
     core.simulator().panorama_into(&mut p);
     assert_eq!(buf, p.data);
-    let hdr = core.panorama_header().unwrap();
+    let hdr = core.panorama_header(100).unwrap();
     hdr.validate_payload(buf.len()).unwrap();
     assert_eq!(hdr.stamps.sensor_ns, TICK_NS);
     assert!(

@@ -8,9 +8,9 @@
 //! it crossed last on its final uninterrupted walk to the goal (since the start or the
 //! last kidnapping).
 
+use aifnav_config::ModelParams;
 use aifnav_inference::{Action, Goal, Model, MotionOutcome, StepInput};
 use serde::Serialize;
-use shared_types::config::ModelParams;
 
 use super::rooms::{Condition, Layout, RED, Room, RoomsEnv};
 

@@ -5,8 +5,8 @@
 
 use std::f64::consts::TAU;
 
-use shared_types::config::LidarParams;
-use shared_types::messages::{Scan, StampChain};
+use aifnav_config::LidarParams;
+use aifnav_messages::{Scan, StampChain};
 
 #[derive(Debug, Clone, Default)]
 pub struct World {
@@ -108,7 +108,7 @@ impl World {
             })
             .collect();
         Scan::full_circle(
-            StampChain::ingest(sensor_ns),
+            StampChain::ingest(sensor_ns, aifnav_runtime::now_ns()),
             lidar.range_min as f32,
             lidar.range_max as f32,
             &ranges,

@@ -4,10 +4,10 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+use aifnav_config::RobotProfile;
+use aifnav_messages::ServiceNames;
 use anyhow::{Context, bail};
 use clap::Parser;
-use shared_types::RobotProfile;
-use shared_types::services::ServiceNames;
 
 use crate::geom::Pose2;
 use crate::lidar::LidarParams;

@@ -4,7 +4,7 @@
 
 use std::time::Instant;
 
-use shared_types::messages::{
+use aifnav_messages::{
     CmdVel as CmdVelMsg, MessageError, Odom, PanoramaHeader, PixelEncoding, Scan as ScanMsg,
     SimStatus, StampChain,
 };
@@ -147,10 +147,10 @@ impl SimCore {
     }
 
     /// Reads the sensors at the current tick (the lidar scan also updates the coverage)
-    /// and returns the tick's messages; writes a coverage row if distance or coverage
-    /// changed.
-    pub fn sense(&mut self) -> Result<TickMessages, MessageError> {
-        let stamps = StampChain::ingest(self.sim.time_ns());
+    /// and returns the tick's messages, ingested at host time `now_ns`; writes a coverage
+    /// row if distance or coverage changed.
+    pub fn sense(&mut self, now_ns: u64) -> Result<TickMessages, MessageError> {
+        let stamps = StampChain::ingest(self.sim.time_ns(), now_ns);
         self.sim.scan_into(&mut self.scan);
         // The library turns the beams by the mount yaw (its angle_min); the message is in
         // the sensor frame, beam 0 along the sensor's forward axis.
@@ -222,12 +222,12 @@ impl SimCore {
         }
     }
 
-    /// The header of a panorama captured now: stamped with the current tick, heading =
-    /// odometry yaw + camera mount yaw.
-    pub fn panorama_header(&self) -> Result<PanoramaHeader, MessageError> {
+    /// The header of a panorama captured at the current tick, ingested at host time
+    /// `now_ns`: heading = odometry yaw + camera mount yaw.
+    pub fn panorama_header(&self, now_ns: u64) -> Result<PanoramaHeader, MessageError> {
         let heading = self.sim.odometry().pose.yaw + self.camera_mount_yaw;
         PanoramaHeader::new(
-            StampChain::ingest(self.sim.time_ns()),
+            StampChain::ingest(self.sim.time_ns(), now_ns),
             heading,
             self.panorama.0,
             self.panorama.1,

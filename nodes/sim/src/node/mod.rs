@@ -1,5 +1,5 @@
 //! The simulator **process** (`aifnav-sim`): the [`Simulator`](crate::Simulator) behind
-//! iceoryx2, following the step protocol of [`shared_types::ipc`]. `main.rs` only parses
+//! iceoryx2, following the step protocol of [`aifnav_transport`]. `main.rs` only parses
 //! the command line ([`Args`]) and calls [`main_with_args`]; tests drive [`run`] in a
 //! thread, or [`SimCore`] without any IPC.
 //!
@@ -33,7 +33,7 @@
 //! SIGINT / SIGTERM wake the WaitSet (`TerminationRequest` / `Interrupt`); the node flushes
 //! its output files, writes `sim_summary.json` and returns `Ok` (exit code 0).
 //!
-//! [`StampChain`]: shared_types::messages::StampChain
+//! [`StampChain`]: aifnav_messages::StampChain
 
 mod config;
 mod core;

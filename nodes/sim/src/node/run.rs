@@ -4,12 +4,12 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
+use aifnav_messages::Topic;
+use aifnav_messages::{CmdVel as CmdVelMsg, MotionResult, Odom, Scan, SimStatus};
+use aifnav_transport::{Bus, PanoramaPub, Pub, Sub, waitset};
 use anyhow::Context;
 use iceoryx2::prelude::CallbackProgression;
 use iceoryx2::waitset::WaitSetRunResult;
-use shared_types::ipc::{Bus, PanoramaPub, Pub, Sub, waitset};
-use shared_types::messages::{CmdVel as CmdVelMsg, MotionResult, Odom, Scan, SimStatus};
-use shared_types::services::Topic;
 
 use super::config::{Mode, NodeConfig};
 use super::core::{SimCore, Throttle};
@@ -86,7 +86,10 @@ struct Node<'a> {
 impl Node<'_> {
     /// Publishes odom, scan and sim_status of the current tick.
     fn publish_tick(&mut self) -> anyhow::Result<()> {
-        let m = self.core.sense().context("building the tick's scan")?;
+        let m = self
+            .core
+            .sense(aifnav_runtime::now_ns())
+            .context("building the tick's scan")?;
         self.ports.odom.send(m.odom)?;
         self.ports.scan.send(m.scan)?;
         self.ports.status.send(m.status)?;
@@ -95,7 +98,7 @@ impl Node<'_> {
 
     /// Captures a panorama at the current pose, rendered in place in shared memory.
     fn capture(&mut self) -> anyhow::Result<()> {
-        let header = self.core.panorama_header()?;
+        let header = self.core.panorama_header(aifnav_runtime::now_ns())?;
         let len = self.core.panorama_len();
         let mut failed = None;
         let core = &self.core;

@@ -1,7 +1,7 @@
 //! `cmd_vel`: a velocity command for a differential-drive base (like `geometry_msgs/Twist`,
 //! planar).
 
-use iceoryx2::prelude::*;
+use crate::zero_copy::ZeroCopySend;
 
 use super::error::{FieldName, MessageError, check};
 use super::stamp::StampChain;

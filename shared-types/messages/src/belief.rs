@@ -1,6 +1,6 @@
 //! `belief`: what the agent believes after a step (for the gateway, monitoring, `aifnav`).
 
-use iceoryx2::prelude::*;
+use crate::zero_copy::ZeroCopySend;
 
 use super::error::{FieldName, MessageError, check};
 use super::stamp::StampChain;

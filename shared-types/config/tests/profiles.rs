@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use shared_types::{ProfileError, RobotProfile};
+use aifnav_config::{ProfileError, RobotProfile};
 
 fn shipped_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/robots")
@@ -63,9 +63,9 @@ fn profiles_round_trip_through_toml() {
     }
     let mut p = RobotProfile::default();
     p.model.expansion_gain = std::f64::consts::LN_2;
-    p.model.on_goal_reached = shared_types::config::OnGoalReached::Explore;
-    p.perception.ssim_kernel = shared_types::config::SsimKernel::Gaussian;
-    p.control.backend = shared_types::config::ControlBackend::Nav2;
+    p.model.on_goal_reached = aifnav_config::OnGoalReached::Explore;
+    p.perception.ssim_kernel = aifnav_config::SsimKernel::Gaussian;
+    p.control.backend = aifnav_config::ControlBackend::Nav2;
     p.lidar.mount_yaw = 0.1 + 0.2;
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("custom.toml");
@@ -136,7 +136,7 @@ fn out_of_range_value_names_the_key() {
         "{msg}"
     );
     match err.config_error() {
-        Some(shared_types::ConfigError::Invalid { field, .. }) => assert_eq!(field, "model.gamma"),
+        Some(aifnav_config::ConfigError::Invalid { field, .. }) => assert_eq!(field, "model.gamma"),
         None => panic!("expected an invalid value, got {err:?}"),
     }
 

@@ -1,7 +1,7 @@
 //! `sim_status`: the simulator's ground truth and run statistics, for the `aifnav`
 //! supervisor and experiments. The agent never reads it.
 
-use iceoryx2::prelude::*;
+use crate::zero_copy::ZeroCopySend;
 
 use super::error::{FieldName, MessageError, check};
 use super::stamp::StampChain;

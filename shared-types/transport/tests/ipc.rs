@@ -2,9 +2,9 @@
 
 use std::time::Duration;
 
-use shared_types::ipc::{Bus, waitset};
-use shared_types::messages::{CmdVel, PanoramaHeader, PixelEncoding, StampChain};
-use shared_types::services::{ServiceNames, Topic};
+use aifnav_messages::{CmdVel, PanoramaHeader, PixelEncoding, StampChain};
+use aifnav_messages::{ServiceNames, Topic};
+use aifnav_transport::{Bus, waitset};
 
 fn unique_prefix(tag: &str) -> ServiceNames {
     ServiceNames::new(&format!("aifnav_test_{tag}_{}/", std::process::id())).unwrap()
@@ -16,7 +16,7 @@ fn fixed_size_message_round_trip_with_wakeup() {
     let bus = Bus::new(names, "ipc_test").unwrap();
     let sub = bus.subscriber::<CmdVel>(Topic::CmdVel).unwrap();
     let publ = bus.publisher::<CmdVel>(Topic::CmdVel).unwrap();
-    publ.send(CmdVel::new(StampChain::ingest(42), 0.25, -0.5))
+    publ.send(CmdVel::new(StampChain::ingest(42, 1_000), 0.25, -0.5))
         .unwrap();
     // The waitset wakes on the notification.
     let ws = waitset().unwrap();
@@ -44,7 +44,14 @@ fn panorama_slice_travels_with_its_header() {
     let bus = Bus::new(names, "ipc_test_pano").unwrap();
     let sub = bus.panorama_subscriber().unwrap();
     let publ = bus.panorama_publisher(64 * 16 * 3).unwrap();
-    let h = PanoramaHeader::new(StampChain::ingest(7), 0.5, 64, 16, PixelEncoding::Rgb8).unwrap();
+    let h = PanoramaHeader::new(
+        StampChain::ingest(7, 1_000),
+        0.5,
+        64,
+        16,
+        PixelEncoding::Rgb8,
+    )
+    .unwrap();
     publ.send_with(h, 64 * 16 * 3, |buf| {
         for (i, b) in buf.iter_mut().enumerate() {
             *b = (i % 251) as u8;
@@ -52,8 +59,14 @@ fn panorama_slice_travels_with_its_header() {
     })
     .unwrap();
     // A larger panorama than the initial maximum still goes through.
-    let big =
-        PanoramaHeader::new(StampChain::ingest(8), 0.0, 512, 128, PixelEncoding::Rgb8).unwrap();
+    let big = PanoramaHeader::new(
+        StampChain::ingest(8, 1_000),
+        0.0,
+        512,
+        128,
+        PixelEncoding::Rgb8,
+    )
+    .unwrap();
     publ.send_with(big, 512 * 128 * 3, |buf| buf.fill(9))
         .unwrap();
     let mut seen = Vec::new();
@@ -65,4 +78,13 @@ fn panorama_slice_travels_with_its_header() {
     assert_eq!(seen[0].2, 100);
     assert_eq!(seen[1].1, 512 * 128 * 3);
     assert_eq!(seen[1].3, 9);
+}
+
+#[test]
+fn longest_prefix_makes_valid_service_names() {
+    let long = ServiceNames::new(&"x".repeat(ServiceNames::MAX_PREFIX_LEN - 1)).unwrap();
+    for t in Topic::ALL {
+        assert!(iceoryx2::prelude::ServiceName::new(&long.event(t)).is_ok());
+        assert!(iceoryx2::prelude::ServiceName::new(&long.data(t)).is_ok());
+    }
 }

@@ -1,4 +1,6 @@
-//! The payloads of every iceoryx2 service (see [`crate::services`] for their names).
+//! What crosses a process boundary in aifnav: the payload of every iceoryx2 service and
+//! the service names ([`services`]). No clock, no iceoryx2 node: only the layouts, their
+//! validation and the `ZeroCopySend` marker (from iceoryx2's small elementary crates).
 //!
 //! All payloads are `#[repr(C)]`, fixed-size, `Copy`, free of pointers, `bool`s and Rust
 //! enums (enums travel as `u32` codes with typed accessors and `TryFrom<u32>`), with
@@ -46,13 +48,13 @@ macro_rules! code_enum {
         }
 
         impl TryFrom<u32> for $name {
-            type Error = $crate::messages::MessageError;
+            type Error = $crate::MessageError;
 
             fn try_from(code: u32) -> Result<Self, Self::Error> {
                 match code {
                     $( $code => Ok($name::$variant), )+
-                    _ => Err($crate::messages::MessageError::UnknownCode {
-                        field: $crate::messages::FieldName::new($field),
+                    _ => Err($crate::MessageError::UnknownCode {
+                        field: $crate::FieldName::new($field),
                         code,
                         kind: stringify!($name),
                     }),
@@ -60,6 +62,13 @@ macro_rules! code_enum {
             }
         }
     };
+}
+
+/// The `ZeroCopySend` trait and its derive (one name in two namespaces), as the derive
+/// expects to find them.
+mod zero_copy {
+    pub use iceoryx2_bb_derive_macros::ZeroCopySend;
+    pub use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 }
 
 mod belief;
@@ -73,6 +82,8 @@ mod scan;
 mod sim_status;
 mod stamp;
 
+pub mod services;
+
 pub use belief::{Belief, Mode};
 pub use cmd_vel::CmdVel;
 pub use error::{FieldName, MessageError};
@@ -81,8 +92,9 @@ pub use observation::Observation;
 pub use odom::{Odom, OdomFrame};
 pub use panorama::{PanoramaHeader, PixelEncoding};
 pub use scan::Scan;
+pub use services::{PrefixError, ServiceNames, Topic};
 pub use sim_status::SimStatus;
-pub use stamp::{StampChain, now_ns};
+pub use stamp::StampChain;
 
 /// `a` wrapped to `(-π, π]`.
 pub fn wrap_angle(a: f64) -> f64 {
@@ -93,7 +105,7 @@ pub fn wrap_angle(a: f64) -> f64 {
 
 #[cfg(test)]
 mod tests {
-    use iceoryx2::prelude::ZeroCopySend;
+    use crate::zero_copy::ZeroCopySend;
 
     use super::*;
 

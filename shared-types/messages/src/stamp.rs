@@ -1,23 +1,19 @@
 //! Time stamps and the stamp chain every message carries.
+//!
+//! No clock is read here: every stamp takes the host time `now_ns` from its caller (a
+//! process reads `aifnav_runtime::now_ns`, a lock-step runtime its simulated clock).
 
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
-use iceoryx2::prelude::*;
-
-/// Nanoseconds since the UNIX epoch on the host's system clock (`CLOCK_REALTIME`, the clock
-/// ROS 2 stamps messages with), the clock of every hop stamp. Never 0 on a sane host.
-pub fn now_ns() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(1, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
-}
+use crate::zero_copy::ZeroCopySend;
 
 /// Where a message's data came from and when it passed each process, for per-hop latency.
 ///
 /// - `sensor_ns` is the stamp of the sensor data (scan, odometry or panorama) the message
 ///   derives from, in the *sensor's* clock: the ROS header stamp from the gateway, or the
 ///   simulated time from the simulator (lock-step runs start at 0, so 0 is a valid value).
-/// - The hop stamps are host times ([`now_ns`]) at which each process published; **0 means
+/// - The hop stamps are host times (nanoseconds since the UNIX epoch on `CLOCK_REALTIME`,
+///   the clock ROS 2 stamps messages with) at which each process published; **0 means
 ///   "this hop has not happened"**. A process copies the chain of its input and sets its own
 ///   hop: sim/gateway set `ingest_ns`, perception `observation_ns`, inference `decision_ns`
 ///   (belief and goal), control `control_ns` (motion result and cmd_vel).
@@ -49,38 +45,38 @@ fn hop(earlier: u64, later: u64) -> Option<Duration> {
 }
 
 impl StampChain {
-    /// A fresh chain for sensor data stamped `sensor_ns`, ingested now.
-    pub fn ingest(sensor_ns: u64) -> Self {
+    /// A fresh chain for sensor data stamped `sensor_ns`, ingested at host time `now_ns`.
+    pub fn ingest(sensor_ns: u64, now_ns: u64) -> Self {
         Self {
             sensor_ns,
-            ingest_ns: now_ns(),
+            ingest_ns: now_ns,
             ..Self::default()
         }
     }
 
-    /// This chain with the observation hop stamped now.
+    /// This chain with the observation hop stamped at host time `now_ns`.
     #[must_use]
-    pub fn observed(self) -> Self {
+    pub fn observed(self, now_ns: u64) -> Self {
         Self {
-            observation_ns: now_ns(),
+            observation_ns: now_ns,
             ..self
         }
     }
 
-    /// This chain with the decision hop stamped now.
+    /// This chain with the decision hop stamped at host time `now_ns`.
     #[must_use]
-    pub fn decided(self) -> Self {
+    pub fn decided(self, now_ns: u64) -> Self {
         Self {
-            decision_ns: now_ns(),
+            decision_ns: now_ns,
             ..self
         }
     }
 
-    /// This chain with the control hop stamped now.
+    /// This chain with the control hop stamped at host time `now_ns`.
     #[must_use]
-    pub fn controlled(self) -> Self {
+    pub fn controlled(self, now_ns: u64) -> Self {
         Self {
-            control_ns: now_ns(),
+            control_ns: now_ns,
             ..self
         }
     }
@@ -171,11 +167,16 @@ mod tests {
     }
 
     #[test]
-    fn builders_stamp_now() {
-        let c = StampChain::ingest(42).observed().decided().controlled();
+    fn builders_stamp_the_given_times() {
+        let c = StampChain::ingest(42, 1_000)
+            .observed(1_500)
+            .decided(2_500)
+            .controlled(4_000);
         assert_eq!(c.sensor_ns, 42);
-        assert!(c.ingest_ns > 0 && c.ingest_ns <= c.observation_ns);
-        assert!(c.observation_ns <= c.decision_ns && c.decision_ns <= c.control_ns);
-        assert!(c.total().is_some());
+        assert_eq!(
+            (c.ingest_ns, c.observation_ns, c.decision_ns, c.control_ns),
+            (1_000, 1_500, 2_500, 4_000)
+        );
+        assert_eq!(c.total(), Some(Duration::from_nanos(3_000)));
     }
 }

@@ -8,7 +8,7 @@ use super::{
     BaseParams, CameraParams, ConfigError, ControlParams, LidarParams, ModelParams,
     PerceptionParams, RosTopics, SimParams,
 };
-use crate::messages::Observation;
+use aifnav_messages::Observation;
 
 // The model's heading limit must fit an observation.
 const _: () = assert!(Observation::MAX_HEADINGS >= 64);

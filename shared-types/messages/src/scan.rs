@@ -3,7 +3,7 @@
 use std::f64::consts::TAU;
 use std::fmt;
 
-use iceoryx2::prelude::*;
+use crate::zero_copy::ZeroCopySend;
 
 use super::error::{FieldName, MessageError, check};
 use super::stamp::StampChain;

@@ -1,6 +1,6 @@
 //! `odom`: the robot's odometry (like `nav_msgs/Odometry`, planar).
 
-use iceoryx2::prelude::*;
+use crate::zero_copy::ZeroCopySend;
 
 use super::error::{FieldName, MessageError, check};
 use super::stamp::StampChain;
@@ -65,7 +65,7 @@ impl Odom {
 
     /// `yaw` wrapped to `(-π, π]`.
     pub fn yaw_normalised(&self) -> f64 {
-        crate::messages::wrap_angle(self.yaw)
+        crate::wrap_angle(self.yaw)
     }
 
     /// Every float finite, frame code known.

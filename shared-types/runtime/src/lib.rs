@@ -1,8 +1,19 @@
 //! What every node process shares: the stack arguments (service prefix, robot profile)
-//! that the `aifnav` supervisor passes to each node, and the logging set-up.
+//! that the `aifnav` supervisor passes to each node, the logging set-up, and the host
+//! clock that processes hand to their adapters.
 
-use crate::config::{ProfileError, RobotProfile};
-use crate::services::{PrefixError, ServiceNames};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use aifnav_config::{ProfileError, RobotProfile};
+use aifnav_messages::{PrefixError, ServiceNames};
+
+/// Nanoseconds since the UNIX epoch on the host's system clock (`CLOCK_REALTIME`, the clock
+/// ROS 2 stamps messages with), the clock of every hop stamp. Never 0 on a sane host.
+pub fn now_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(1, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
+}
 
 /// `--prefix` and `--robot`, flattened into each node's command line.
 #[derive(Debug, Clone, PartialEq, Eq, clap::Args)]

@@ -1,13 +1,13 @@
 //! `goal` (inference -> control) and `motion_result` (control -> inference).
 
-use iceoryx2::prelude::*;
+use crate::zero_copy::ZeroCopySend;
 
 use super::error::{FieldName, MessageError, check};
 use super::stamp::StampChain;
 
 /// Where inference wants the robot to go next: the pose of the chosen next state.
 ///
-/// Poses are in the **odometry frame** (the frame of [`crate::messages::Odom`]): inference
+/// Poses are in the **odometry frame** (the frame of [`crate::Odom`]): inference
 /// converts from its believed frame, so control can drive on raw odometry.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -128,15 +128,17 @@ const _: () = assert!(size_of::<MotionResult>() == 88);
 const _: () = assert!(align_of::<MotionResult>() == 8);
 
 impl MotionResult {
-    /// The result of the motion towards `goal`, ending at a pose; stamps the control hop.
+    /// The result of the motion towards `goal`, ending at a pose; stamps the control hop
+    /// at host time `now_ns`.
     pub fn for_goal(
         goal: &Goal,
         outcome: MotionOutcome,
         (x, y, yaw): (f64, f64, f64),
         distance: f64,
+        now_ns: u64,
     ) -> Self {
         Self {
-            stamps: goal.stamps.controlled(),
+            stamps: goal.stamps.controlled(now_ns),
             seq: goal.seq,
             x,
             y,
@@ -227,11 +229,11 @@ mod tests {
     #[test]
     fn motion_result() {
         let g = goal();
-        let r = MotionResult::for_goal(&g, MotionOutcome::Blocked, (1.0, 0.5, 0.1), 1.2);
+        let r = MotionResult::for_goal(&g, MotionOutcome::Blocked, (1.0, 0.5, 0.1), 1.2, 7);
         r.validate().unwrap();
         assert_eq!(r.seq, 3);
         assert_eq!(r.outcome().unwrap(), MotionOutcome::Blocked);
-        assert!(r.stamps.control_ns > 0);
+        assert_eq!(r.stamps.control_ns, 7);
         let e = MotionResult { outcome: 0, ..r }.validate().unwrap_err();
         assert!(
             matches!(

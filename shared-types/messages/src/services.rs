@@ -6,29 +6,27 @@
 
 use std::fmt;
 
-use iceoryx2::prelude::ServiceName;
-
 /// The topics of the stack, one per pub/sub service.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Topic {
-    /// [`crate::messages::Scan`], sim/gateway -> perception, control.
+    /// [`crate::Scan`], sim/gateway -> perception, control.
     Scan,
-    /// [`crate::messages::Odom`], sim/gateway -> inference, control.
+    /// [`crate::Odom`], sim/gateway -> inference, control.
     Odom,
-    /// `[u8]` pixels with a [`crate::messages::PanoramaHeader`] user header, sim/gateway ->
+    /// `[u8]` pixels with a [`crate::PanoramaHeader`] user header, sim/gateway ->
     /// perception.
     Panorama,
-    /// [`crate::messages::Observation`], perception -> inference.
+    /// [`crate::Observation`], perception -> inference.
     Observation,
-    /// [`crate::messages::Belief`], inference -> gateway, monitoring, `aifnav`.
+    /// [`crate::Belief`], inference -> gateway, monitoring, `aifnav`.
     Belief,
-    /// [`crate::messages::Goal`], inference -> control.
+    /// [`crate::Goal`], inference -> control.
     Goal,
-    /// [`crate::messages::MotionResult`], control -> inference.
+    /// [`crate::MotionResult`], control -> inference.
     MotionResult,
-    /// [`crate::messages::CmdVel`], control -> sim/gateway.
+    /// [`crate::CmdVel`], control -> sim/gateway.
     CmdVel,
-    /// [`crate::messages::SimStatus`], sim -> `aifnav` (ground truth and run statistics;
+    /// [`crate::SimStatus`], sim -> `aifnav` (ground truth and run statistics;
     /// never read by the agent).
     SimStatus,
 }
@@ -148,21 +146,6 @@ impl ServiceNames {
     pub fn event(&self, topic: Topic) -> String {
         format!("{}{}{EVENT_SUFFIX}", self.prefix, topic.as_str())
     }
-
-    /// [`ServiceNames::data`] as an iceoryx2 [`ServiceName`].
-    pub fn data_service(&self, topic: Topic) -> ServiceName {
-        Self::service_name(&self.data(topic))
-    }
-
-    /// [`ServiceNames::event`] as an iceoryx2 [`ServiceName`].
-    pub fn event_service(&self, topic: Topic) -> ServiceName {
-        Self::service_name(&self.event(topic))
-    }
-
-    fn service_name(name: &str) -> ServiceName {
-        // The prefix is validated non-empty, short enough and not `iox2://`.
-        ServiceName::new(name).expect("validated prefix always yields a valid service name")
-    }
 }
 
 impl Default for ServiceNames {
@@ -184,11 +167,8 @@ mod tests {
         assert_eq!(n.data(Topic::Scan), "aifnav/scan");
         assert_eq!(n.event(Topic::Scan), "aifnav/scan/event");
         assert_eq!(n.data(Topic::MotionResult), "aifnav/motion_result");
-        assert_eq!(
-            n.event_service(Topic::CmdVel).as_str(),
-            "aifnav/cmd_vel/event"
-        );
-        assert_eq!(n.data_service(Topic::Panorama).as_str(), "aifnav/panorama");
+        assert_eq!(n.event(Topic::CmdVel), "aifnav/cmd_vel/event");
+        assert_eq!(n.data(Topic::Panorama), "aifnav/panorama");
     }
 
     #[test]
@@ -232,10 +212,11 @@ mod tests {
             ServiceNames::new(&"x".repeat(300)),
             Err(PrefixError::TooLong { len: 301, .. })
         ));
-        // The longest prefix still makes valid iceoryx2 names.
+        // The longest prefix still fits iceoryx2's 255-byte names (the transport's tests
+        // open services under it).
         let long = ServiceNames::new(&"x".repeat(ServiceNames::MAX_PREFIX_LEN - 1)).unwrap();
         for t in Topic::ALL {
-            assert!(ServiceName::new(&long.event(t)).is_ok());
+            assert!(long.event(t).len() <= 255);
         }
     }
 }

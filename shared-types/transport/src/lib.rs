@@ -8,14 +8,14 @@
 //!
 //! # The step protocol
 //!
-//! One agent step: control reports a [`MotionResult`](crate::messages::MotionResult)
+//! One agent step: control reports a [`MotionResult`](aifnav_messages::MotionResult)
 //! (or the stack starts); the simulator (or gateway) captures a panorama at once and
 //! publishes it; perception turns it, with the latest scan and odometry, into an
 //! observation; inference publishes the next goal; control drives to it.
 //!
 //! **Lock-step simulated time** (the simulator's default for experiments): the simulator
 //! publishes odom and then scan at every control tick, stamped with the simulated time
-//! (`stamps.sensor_ns`), and waits for the [`CmdVel`](crate::messages::CmdVel) whose
+//! (`stamps.sensor_ns`), and waits for the [`CmdVel`](aifnav_messages::CmdVel) whose
 //! `stamps.sensor_ns` equals that tick's before it integrates the tick. Control answers
 //! every scan with exactly one command carrying the scan's stamps; while it has no goal
 //! to drive to it holds its answer until one arrives, so no simulated time passes while
@@ -31,8 +31,8 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
-use crate::messages::PanoramaHeader;
-use crate::services::{ServiceNames, Topic};
+use aifnav_messages::PanoramaHeader;
+use aifnav_messages::{ServiceNames, Topic};
 
 /// The iceoryx2 service flavour used between processes.
 pub type Service = ipc::Service;

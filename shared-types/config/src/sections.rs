@@ -7,7 +7,7 @@ use std::f64::consts::TAU;
 use serde::{Deserialize, Serialize};
 
 use super::{ConfigError, check};
-use crate::messages::{PanoramaHeader, Scan};
+use aifnav_messages::{PanoramaHeader, Scan};
 
 /// The SSIM window shape.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
