@@ -14,9 +14,9 @@
 //! enter the closed room B). Route 2 again means it had not learnt that B also closes
 //! Route 2; Route 3 directly is the insight.
 
+use aifnav_config::ModelParams;
 use aifnav_inference::{Action, Goal, Model, MotionOutcome, StepInput};
 use serde::Serialize;
-use shared_types::config::ModelParams;
 
 use super::rooms::{Condition, Layout, RED, Room, RoomsEnv};
 
