@@ -209,7 +209,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
 
 fn run_install_units(a: InstallUnitsArgs) -> anyhow::Result<()> {
     // The profile must load now, not when systemd first starts a node.
-    shared_types::RobotProfile::resolve(&a.robot)
+    aifnav_config::RobotProfile::resolve(&a.robot)
         .with_context(|| format!("--robot {}", a.robot))?;
     let exe = match a.exe {
         Some(e) => e,
