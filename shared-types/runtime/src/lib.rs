@@ -1,6 +1,9 @@
 //! What every node process shares: the stack arguments (service prefix, robot profile)
 //! that the `aifnav` supervisor passes to each node, the logging set-up, and the host
-//! clock that processes hand to their adapters.
+//! clock that processes hand to their adapters, and the line to a service manager
+//! ([`readiness`]: systemd readiness and watchdog).
+
+pub mod readiness;
 
 use std::time::{SystemTime, UNIX_EPOCH};
 

@@ -1,0 +1,127 @@
+//! A node started by a service manager: it says READY=1 once its ports are open, feeds the
+//! watchdog from its loop while idle, stops feeding when its loop stops turning (here: the
+//! process is frozen with SIGSTOP, as a deadlock would freeze it), and says STOPPING=1 on
+//! SIGTERM. The test plays systemd: it listens on the NOTIFY_SOCKET it hands the node.
+
+use std::os::unix::net::UnixDatagram;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const WATCHDOG: Duration = Duration::from_millis(400);
+
+struct Node(Child);
+
+impl Drop for Node {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn signal(child: &Child, sig: libc::c_int) {
+    // SAFETY: kill(2) on the PID of a child this test owns; no memory is touched.
+    unsafe {
+        libc::kill(child.id() as libc::pid_t, sig);
+    }
+}
+
+/// Datagrams received until `deadline`, each with its arrival time.
+fn receive_until(sock: &UnixDatagram, deadline: Instant) -> Vec<(Instant, String)> {
+    let mut v = Vec::new();
+    let mut buf = [0u8; 4096];
+    loop {
+        let now = Instant::now();
+        if now >= deadline {
+            return v;
+        }
+        sock.set_read_timeout(Some(deadline - now)).unwrap();
+        match sock.recv(&mut buf) {
+            Ok(n) => v.push((
+                Instant::now(),
+                String::from_utf8_lossy(&buf[..n]).into_owned(),
+            )),
+            Err(e)
+                if e.kind() == std::io::ErrorKind::WouldBlock
+                    || e.kind() == std::io::ErrorKind::TimedOut =>
+            {
+                return v;
+            }
+            Err(e) => panic!("notify socket: {e}"),
+        }
+    }
+}
+
+fn has(msgs: &[(Instant, String)], line: &str) -> bool {
+    msgs.iter().any(|(_, m)| m.lines().any(|l| l == line))
+}
+
+#[test]
+fn node_reports_ready_feeds_the_watchdog_and_a_frozen_node_is_detected() {
+    let dir = tempfile::tempdir().unwrap();
+    let sock_path = dir.path().join("notify.sock");
+    let sock = UnixDatagram::bind(&sock_path).unwrap();
+    let prefix = format!("aifnav_readiness_{}/", std::process::id());
+    let node = Node(
+        Command::new(env!("CARGO_BIN_EXE_aifnav"))
+            .args(["node", "control", "--prefix", &prefix])
+            .env("NOTIFY_SOCKET", &sock_path)
+            .env("WATCHDOG_USEC", WATCHDOG.as_micros().to_string())
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+
+    // Ready within a generous start-up time, then fed while idle (no goal, no sensor).
+    let start = wait_for(&sock, "READY=1", Duration::from_secs(30));
+    assert!(has(&start, "READY=1"), "no READY=1 from the node: {start:?}");
+    let msgs = receive_until(&sock, Instant::now() + 4 * WATCHDOG);
+    let feeds: Vec<Instant> = msgs
+        .iter()
+        .filter(|(_, m)| m.lines().any(|l| l == "WATCHDOG=1"))
+        .map(|(t, _)| *t)
+        .collect();
+    assert!(
+        feeds.len() >= 3,
+        "an idle node feeds the watchdog at least every half period: {msgs:?}"
+    );
+
+    // Frozen: nothing comes for several periods: the watchdog would fire.
+    signal(&node.0, libc::SIGSTOP);
+    let _ = receive_until(&sock, Instant::now() + WATCHDOG / 4); // in flight
+    let frozen = receive_until(&sock, Instant::now() + 3 * WATCHDOG);
+    assert!(
+        !has(&frozen, "WATCHDOG=1"),
+        "a frozen node must not feed the watchdog: {frozen:?}"
+    );
+    // Thawed, it feeds again; on SIGTERM it says it is stopping.
+    signal(&node.0, libc::SIGCONT);
+    let thawed = receive_until(&sock, Instant::now() + 3 * WATCHDOG);
+    assert!(has(&thawed, "WATCHDOG=1"), "fed again after SIGCONT: {thawed:?}");
+    signal(&node.0, libc::SIGTERM);
+    let bye = wait_for(&sock, "STOPPING=1", Duration::from_secs(10));
+    assert!(has(&bye, "STOPPING=1"), "STOPPING=1 on SIGTERM: {bye:?}");
+}
+
+/// Datagrams until one holds `line`, or `timeout` passes.
+fn wait_for(sock: &UnixDatagram, line: &str, timeout: Duration) -> Vec<(Instant, String)> {
+    let deadline = Instant::now() + timeout;
+    let mut v = Vec::new();
+    let mut buf = [0u8; 4096];
+    while Instant::now() < deadline {
+        sock.set_read_timeout(Some(deadline - Instant::now())).unwrap();
+        match sock.recv(&mut buf) {
+            Ok(n) => {
+                let m = String::from_utf8_lossy(&buf[..n]).into_owned();
+                let done = m.lines().any(|l| l == line);
+                v.push((Instant::now(), m));
+                if done {
+                    break;
+                }
+            }
+            Err(_) => break,
+        }
+    }
+    v
+}
