@@ -1,0 +1,105 @@
+//! The ROS 2 side of the gateway: message types and their wire format.
+//!
+//! - [`msg`]: every type whose wire format Humble and Jazzy share, written once;
+//! - [`humble`] / [`jazzy`]: what differs (nav2's `NavigateToPose` result);
+//! - [`NavigateToPoseResult`]: either distro's result, for code that serves both;
+//! - [`Distro`]: which of the two the gateway speaks; [`Distro::DEFAULT`] follows the Cargo
+//!   feature (`jazzy`, the default, or `humble`), a profile may choose the other at run
+//!   time. Every type of both distros is compiled in every build.
+//! - [`cdr`]: the exact bytes a type has on the wire.
+//!
+//! What cannot be chosen at run time is ros2-client's Gid format (24 bytes up to Humble,
+//! 16 from Iron on), which its own `humble`/`jazzy` features fix at compile time; the
+//! gateway's features forward to them. [`Distro::matches_gid_build`] tells whether a
+//! run-time choice agrees with the build.
+
+pub mod cdr;
+mod fixed;
+pub mod humble;
+pub mod jazzy;
+pub mod msg;
+
+use serde::{Deserialize, Serialize};
+
+/// A ROS 2 distribution the gateway can speak.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Distro {
+    /// ROS 2 Humble Hawksbill (LTS, 2022).
+    Humble,
+    /// ROS 2 Jazzy Jalisco (LTS, 2024).
+    Jazzy,
+}
+
+impl Distro {
+    /// The distro of this build: `Jazzy` when the `jazzy` feature is on (the default, and
+    /// also when both are on, as ros2-client's feature chain then builds for Jazzy),
+    /// `Humble` with only `humble`.
+    pub const DEFAULT: Distro = if cfg!(feature = "jazzy") || !cfg!(feature = "humble") {
+        Distro::Jazzy
+    } else {
+        Distro::Humble
+    };
+
+    /// Both distros.
+    pub const ALL: [Distro; 2] = [Distro::Humble, Distro::Jazzy];
+
+    /// The lower-case name (`ROS_DISTRO`'s value).
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Distro::Humble => "humble",
+            Distro::Jazzy => "jazzy",
+        }
+    }
+
+    /// Whether ros2-client was built with this distro's Gid format (Humble: 24 bytes,
+    /// Jazzy: 16). When not, topics still work but ROS tools do not list the gateway's
+    /// node and services may not match.
+    pub fn matches_gid_build(self) -> bool {
+        let built = ros2_client::COMPILED_ROS_DISTRO;
+        match self {
+            Distro::Humble => built < ros2_client::RosDistro::Iron,
+            Distro::Jazzy => built >= ros2_client::RosDistro::Iron,
+        }
+    }
+}
+
+impl Default for Distro {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+impl std::fmt::Display for Distro {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A `NavigateToPose` result of either distro.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum NavigateToPoseResult {
+    /// Humble's (empty) result.
+    Humble(humble::NavigateToPoseResult),
+    /// Jazzy's result with error code and message.
+    Jazzy(jazzy::NavigateToPoseResult),
+}
+
+impl NavigateToPoseResult {
+    /// The distro the result is from.
+    pub fn distro(&self) -> Distro {
+        match self {
+            Self::Humble(_) => Distro::Humble,
+            Self::Jazzy(_) => Distro::Jazzy,
+        }
+    }
+
+    /// Nav2's error code and message, when the distro has them and the code is not `NONE`.
+    pub fn error(&self) -> Option<(u16, &str)> {
+        match self {
+            Self::Humble(_) => None,
+            Self::Jazzy(r) if r.error_code == jazzy::NavigateToPoseResult::NONE => None,
+            Self::Jazzy(r) => Some((r.error_code, r.error_msg.as_str())),
+        }
+    }
+}
