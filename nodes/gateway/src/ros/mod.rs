@@ -22,7 +22,7 @@ pub mod msg;
 use serde::{Deserialize, Serialize};
 
 /// A ROS 2 distribution the gateway can speak.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Distro {
     /// ROS 2 Humble Hawksbill (LTS, 2022).
