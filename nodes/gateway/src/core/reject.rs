@@ -341,3 +341,42 @@ pub(crate) mod check {
         Ok(q.yaw())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn counters_log_once_per_kind() {
+        let mut c = RejectionCounters::default();
+        let nan = Rejection::NotFinite {
+            field: FieldName::new("LaserScan.angle_min"),
+            value: f64::NAN,
+        };
+        let enc = Rejection::UnknownEncoding {
+            field: FieldName::new("Image.encoding"),
+            value: "yuv".into(),
+        };
+        assert!(c.record(&nan));
+        assert!(!c.record(&nan));
+        assert!(c.record(&enc));
+        assert!(!c.record(&nan));
+        assert_eq!(c.count(RejectKind::NotFinite), 3);
+        assert_eq!(c.count(RejectKind::UnknownEncoding), 1);
+        assert_eq!(c.count(RejectKind::RangeOrder), 0);
+        assert_eq!(c.total(), 4);
+        assert_eq!(
+            c.nonzero().collect::<Vec<_>>(),
+            vec![(RejectKind::NotFinite, 3), (RejectKind::UnknownEncoding, 1)]
+        );
+        assert_eq!(nan.field(), FieldName::new("LaserScan.angle_min"));
+        assert_eq!(enc.kind().name(), "unknown_encoding");
+        // Every kind has its own counter slot.
+        let names: std::collections::HashSet<_> =
+            RejectKind::ALL.iter().map(|k| k.name()).collect();
+        assert_eq!(names.len(), RejectKind::ALL.len());
+        for (i, k) in RejectKind::ALL.iter().enumerate() {
+            assert_eq!(k.index(), i);
+        }
+    }
+}

@@ -103,3 +103,44 @@ impl NavigateToPoseResult {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_distro_follows_the_features_and_the_gid_build() {
+        let want = if cfg!(feature = "jazzy") || !cfg!(feature = "humble") {
+            Distro::Jazzy
+        } else {
+            Distro::Humble
+        };
+        assert_eq!(Distro::DEFAULT, want);
+        assert!(Distro::DEFAULT.matches_gid_build());
+        let other = if want == Distro::Jazzy {
+            Distro::Humble
+        } else {
+            Distro::Jazzy
+        };
+        assert!(!other.matches_gid_build());
+        let gid_len = ros2_client::gid::GID_LENGTH;
+        assert_eq!(gid_len, if want == Distro::Jazzy { 16 } else { 24 });
+    }
+
+    #[test]
+    fn distro_names_and_results() {
+        for d in Distro::ALL {
+            let json = format!("\"{d}\"");
+            assert_eq!(serde_json::from_str::<Distro>(&json).unwrap(), d);
+        }
+        let ok = NavigateToPoseResult::Jazzy(jazzy::NavigateToPoseResult::default());
+        assert_eq!(ok.error(), None);
+        let failed = NavigateToPoseResult::Jazzy(jazzy::NavigateToPoseResult {
+            error_code: 102,
+            error_msg: "no path".into(),
+        });
+        assert_eq!(failed.error(), Some((102, "no path")));
+        let humble = NavigateToPoseResult::Humble(humble::NavigateToPoseResult::default());
+        assert_eq!((humble.error(), humble.distro()), (None, Distro::Humble));
+    }
+}
