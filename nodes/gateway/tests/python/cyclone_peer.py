@@ -1,20 +1,27 @@
 #!/usr/bin/env python3
-"""A ROS 2 robot played by Eclipse Cyclone DDS (PyPI cyclonedds): publishes ROS messages
-under ROS 2's DDS naming (topic rt/<name>, type <pkg>::msg::dds_::<Type>_) for the
-gateway's interop tests (tests/cyclone_interop.rs).
+"""A ROS 2 robot played by Eclipse Cyclone DDS (PyPI cyclonedds) for the gateway's interop
+tests (tests/cyclone_interop.rs). It speaks ROS 2's DDS naming: topic rt/<name>, type
+<pkg>::msg::dds_::<Type>_, plain CDR.
 
-    cyclone_peer.py publish-scan --domain 7 --topic rt/scan --value '<LaserScan as JSON>'
+    cyclone_peer.py publish --domain 7 --sample scan='<LaserScan JSON>' --sample odom='...'
+        Publishes each sample (in order, per topic) once a reader has matched its topic
+        (DDS drops what is written before), waits for the readers' acknowledgements, prints
+        "acked", then stays until its stdin closes.
+    cyclone_peer.py subscribe --domain 7 --topic cmd_vel --count 1
+        Reads COUNT samples and prints each as one JSON line.
 
-Waits until a reader has matched (DDS drops what is written before), writes the sample
-(reliable), waits for the reader's acknowledgement, prints "acked" and then stays until
-its stdin closes, so the reader's side decides when the run is over. Exits 2 when nothing
-matches before the deadline.
+Topics: scan (sensor_msgs/LaserScan on rt/scan), odom (nav_msgs/Odometry on rt/odom),
+image (sensor_msgs/Image on rt/camera/image_raw), cmd_vel (geometry_msgs/Twist on
+rt/cmd_vel), markers (visualization_msgs/MarkerArray on rt/aifnav/map_markers,
+transient-local). Exits 2 when nothing matches or arrives before the deadline.
 """
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
+import typing
 from dataclasses import dataclass
 
 import cyclonedds.idl.types as t
@@ -22,24 +29,89 @@ from cyclonedds.core import Policy, Qos
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.idl import IdlStruct
 from cyclonedds.pub import DataWriter
+from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
 
+def ros(pkg, name):
+    return f"{pkg}::msg::dds_::{name}_"
+
+
 @dataclass
-class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
+class Time(IdlStruct, typename=ros("builtin_interfaces", "Time")):
     sec: t.int32
     nanosec: t.uint32
 
 
 @dataclass
-class Header(IdlStruct, typename="std_msgs::msg::dds_::Header_"):
+class Duration(IdlStruct, typename=ros("builtin_interfaces", "Duration")):
+    sec: t.int32
+    nanosec: t.uint32
+
+
+@dataclass
+class Header(IdlStruct, typename=ros("std_msgs", "Header")):
     stamp: Time
     frame_id: str
 
 
 @dataclass
-class LaserScan(IdlStruct, typename="sensor_msgs::msg::dds_::LaserScan_"):
+class ColorRGBA(IdlStruct, typename=ros("std_msgs", "ColorRGBA")):
+    r: t.float32
+    g: t.float32
+    b: t.float32
+    a: t.float32
+
+
+@dataclass
+class Point(IdlStruct, typename=ros("geometry_msgs", "Point")):
+    x: t.float64
+    y: t.float64
+    z: t.float64
+
+
+@dataclass
+class Vector3(IdlStruct, typename=ros("geometry_msgs", "Vector3")):
+    x: t.float64
+    y: t.float64
+    z: t.float64
+
+
+@dataclass
+class Quaternion(IdlStruct, typename=ros("geometry_msgs", "Quaternion")):
+    x: t.float64
+    y: t.float64
+    z: t.float64
+    w: t.float64
+
+
+@dataclass
+class Pose(IdlStruct, typename=ros("geometry_msgs", "Pose")):
+    position: Point
+    orientation: Quaternion
+
+
+@dataclass
+class PoseWithCovariance(IdlStruct, typename=ros("geometry_msgs", "PoseWithCovariance")):
+    pose: Pose
+    covariance: t.array[t.float64, 36]
+
+
+@dataclass
+class Twist(IdlStruct, typename=ros("geometry_msgs", "Twist")):
+    linear: Vector3
+    angular: Vector3
+
+
+@dataclass
+class TwistWithCovariance(IdlStruct, typename=ros("geometry_msgs", "TwistWithCovariance")):
+    twist: Twist
+    covariance: t.array[t.float64, 36]
+
+
+@dataclass
+class LaserScan(IdlStruct, typename=ros("sensor_msgs", "LaserScan")):
     header: Header
     angle_min: t.float32
     angle_max: t.float32
@@ -52,47 +124,181 @@ class LaserScan(IdlStruct, typename="sensor_msgs::msg::dds_::LaserScan_"):
     intensities: t.sequence[t.float32]
 
 
-def laser_scan(v):
-    h = v["header"]
-    return LaserScan(
-        header=Header(stamp=Time(**h["stamp"]), frame_id=h["frame_id"]),
-        **{k: v[k] for k in ("angle_min", "angle_max", "angle_increment", "time_increment",
-                             "scan_time", "range_min", "range_max", "ranges", "intensities")},
+@dataclass
+class Image(IdlStruct, typename=ros("sensor_msgs", "Image")):
+    header: Header
+    height: t.uint32
+    width: t.uint32
+    encoding: str
+    is_bigendian: t.uint8
+    step: t.uint32
+    data: t.sequence[t.uint8]
+
+
+@dataclass
+class CompressedImage(IdlStruct, typename=ros("sensor_msgs", "CompressedImage")):
+    header: Header
+    format: str
+    data: t.sequence[t.uint8]
+
+
+@dataclass
+class Odometry(IdlStruct, typename=ros("nav_msgs", "Odometry")):
+    header: Header
+    child_frame_id: str
+    pose: PoseWithCovariance
+    twist: TwistWithCovariance
+
+
+@dataclass
+class UVCoordinate(IdlStruct, typename=ros("visualization_msgs", "UVCoordinate")):
+    u: t.float32
+    v: t.float32
+
+
+@dataclass
+class MeshFile(IdlStruct, typename=ros("visualization_msgs", "MeshFile")):
+    filename: str
+    data: t.sequence[t.uint8]
+
+
+@dataclass
+class Marker(IdlStruct, typename=ros("visualization_msgs", "Marker")):
+    header: Header
+    ns: str
+    id: t.int32
+    type: t.int32
+    action: t.int32
+    pose: Pose
+    scale: Vector3
+    color: ColorRGBA
+    lifetime: Duration
+    frame_locked: bool
+    points: t.sequence[Point]
+    colors: t.sequence[ColorRGBA]
+    texture_resource: str
+    texture: CompressedImage
+    uv_coordinates: t.sequence[UVCoordinate]
+    text: str
+    mesh_resource: str
+    mesh_file: MeshFile
+    mesh_use_embedded_materials: bool
+
+
+@dataclass
+class MarkerArray(IdlStruct, typename=ros("visualization_msgs", "MarkerArray")):
+    markers: t.sequence[Marker]
+
+
+# name -> (DDS topic, type, transient-local)
+TOPICS = {
+    "scan": ("rt/scan", LaserScan, False),
+    "odom": ("rt/odom", Odometry, False),
+    "image": ("rt/camera/image_raw", Image, False),
+    "cmd_vel": ("rt/cmd_vel", Twist, False),
+    "markers": ("rt/aifnav/map_markers", MarkerArray, True),
+}
+
+
+def struct_of(hint):
+    """The IdlStruct class a field holds (directly or as sequence elements), or None."""
+    if isinstance(hint, type) and issubclass(hint, IdlStruct):
+        return hint
+    for arg in typing.get_args(hint):
+        found = struct_of(arg)
+        if found is not None:
+            return found
+        sub = getattr(arg, "subtype", None)
+        if sub is not None:
+            found = struct_of(sub)
+            if found is not None:
+                return found
+    return None
+
+
+def build(cls, value):
+    """An instance of `cls` from its JSON form (the gateway's serde field names)."""
+    hints = typing.get_type_hints(cls, include_extras=True)
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        v = value[f.name]
+        inner = struct_of(hints[f.name])
+        if inner is not None:
+            v = [build(inner, x) for x in v] if isinstance(v, list) else build(inner, v)
+        kwargs[f.name] = v
+    return cls(**kwargs)
+
+
+def qos(transient):
+    return Qos(
+        Policy.Reliability.Reliable(duration(seconds=1)),
+        Policy.History.KeepLast(10),
+        Policy.Durability.TransientLocal if transient else Policy.Durability.Volatile,
     )
 
 
-def wait_matched(writer, deadline_s):
-    end = time.monotonic() + deadline_s
-    while time.monotonic() < end:
-        if writer.get_publication_matched_status().current_count > 0:
-            return True
-        time.sleep(0.01)
-    return False
+def publish(participant, samples, deadline):
+    writers = {}
+    for name, _ in samples:
+        if name not in writers:
+            dds_topic, cls, transient = TOPICS[name]
+            topic = Topic(participant, dds_topic, cls, qos=qos(transient))
+            writers[name] = (DataWriter(participant, topic, qos=qos(transient)), cls)
+    end = time.monotonic() + deadline
+    for name, (w, _) in writers.items():
+        while w.get_publication_matched_status().current_count == 0:
+            if time.monotonic() > end:
+                print(f"no reader matched {TOPICS[name][0]} within {deadline} s", file=sys.stderr)
+                return 2
+            time.sleep(0.01)
+    print("matched", flush=True)
+    for name, value in samples:
+        w, cls = writers[name]
+        w.write(build(cls, value))
+    for w, _ in writers.values():
+        w.wait_for_acks(duration(seconds=deadline))
+    print("acked", flush=True)
+    sys.stdin.read()
+    return 0
+
+
+def subscribe(participant, name, count, deadline):
+    dds_topic, cls, transient = TOPICS[name]
+    topic = Topic(participant, dds_topic, cls, qos=qos(transient))
+    reader = DataReader(participant, topic, qos=qos(transient))
+    print("ready", flush=True)
+    end = time.monotonic() + deadline
+    got = 0
+    while got < count:
+        for sample in reader.take(N=count - got):
+            print(json.dumps(dataclasses.asdict(sample)), flush=True)
+            got += 1
+        if got < count:
+            if time.monotonic() > end:
+                print(f"only {got} of {count} samples on {dds_topic} within {deadline} s",
+                      file=sys.stderr)
+                return 2
+            time.sleep(0.01)
+    return 0
 
 
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("command", choices=["publish-scan"])
+    p.add_argument("command", choices=["publish", "subscribe"])
     p.add_argument("--domain", type=int, default=0)
-    p.add_argument("--topic", default="rt/scan")
-    p.add_argument("--value", required=True, help="the message as JSON")
-    p.add_argument("--deadline", type=float, default=30.0, help="seconds to wait for a match")
+    p.add_argument("--sample", action="append", default=[], help="TOPIC=JSON (publish)")
+    p.add_argument("--topic", help="topic to read (subscribe)")
+    p.add_argument("--count", type=int, default=1)
+    p.add_argument("--deadline", type=float, default=30.0, help="seconds")
     a = p.parse_args()
-
     participant = DomainParticipant(a.domain)
-    qos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.History.KeepLast(10),
-              Policy.Durability.Volatile)
-    topic = Topic(participant, a.topic, LaserScan, qos=qos)
-    writer = DataWriter(participant, topic, qos=qos)
-    if not wait_matched(writer, a.deadline):
-        print(f"no reader matched {a.topic} within {a.deadline} s", file=sys.stderr)
-        return 2
-    print("matched", flush=True)
-    writer.write(laser_scan(json.loads(a.value)))
-    writer.wait_for_acks(duration(seconds=a.deadline))
-    print("acked", flush=True)
-    sys.stdin.read()
-    return 0
+    if a.command == "publish":
+        samples = []
+        for s in a.sample:
+            name, _, value = s.partition("=")
+            samples.append((name, json.loads(value)))
+        return publish(participant, samples, a.deadline)
+    return subscribe(participant, a.topic, a.count, a.deadline)
 
 
 if __name__ == "__main__":
