@@ -2,7 +2,9 @@
 //! independent serializer rosbags (`fixtures/make_cdr_fixtures.py`, pinned in
 //! `fixtures/requirements.txt`): the JSON value of each fixture is read into the gateway's
 //! struct, serialized as ros2-client sends it, and compared byte for byte with the
-//! fixture; the fixture is also decoded and compared with the value.
+//! fixture; the fixture is also decoded and compared with the value. The same is done for
+//! the NavigateToPose service and feedback types as ros2-client's action structs carry the
+//! gateway's types (`SendGoalRequest<G>`, `GetResultResponse<R>`, …).
 
 use std::collections::BTreeSet;
 use std::fmt::Debug;
@@ -28,6 +30,8 @@ struct Entry {
     ros_type: String,
     bytes: Vec<u8>,
     value: serde_json::Value,
+    /// A service/topic type behind the action, carried by ros2-client's own structs.
+    action_wrapper: bool,
 }
 
 fn entries() -> Vec<Entry> {
@@ -51,6 +55,7 @@ fn entries() -> Vec<Entry> {
                 ros_type: f["type"].as_str().expect("type").to_owned(),
                 bytes,
                 value: f["value"].clone(),
+                action_wrapper: f["action_wrapper"].as_bool().unwrap_or(false),
             }
         })
         .collect()
@@ -140,7 +145,7 @@ fn every_type_matches_rosbags_for_both_distros() {
     let entries = entries();
     let mut failures = Vec::new();
     let mut seen = BTreeSet::new();
-    for e in &entries {
+    for e in entries.iter().filter(|e| !e.action_wrapper) {
         match check_entry(e) {
             Some(Ok(())) => {}
             Some(Err(why)) => failures.push(format!("{} {}: {why}", e.distro, e.ros_type)),
@@ -163,7 +168,7 @@ fn every_type_matches_rosbags_for_both_distros() {
 }
 
 #[test]
-fn the_distros_differ_only_in_the_nav2_result() {
+fn the_distros_differ_only_in_the_nav2_result_and_what_carries_it() {
     let entries = entries();
     let get = |d: Distro, t: &str| {
         entries
@@ -177,8 +182,70 @@ fn the_distros_differ_only_in_the_nav2_result() {
             assert_ne!(humble, e.bytes);
             // Humble: the encapsulation header and std_msgs/Empty's one byte.
             assert_eq!(humble, [0, 1, 0, 0, 0]);
+        } else if e.ros_type == "nav2_msgs/action/NavigateToPose_GetResult_Response" {
+            assert_ne!(humble, e.bytes);
+            // Humble: the header, the status (ABORTED) and the empty result's byte.
+            assert_eq!(humble, [0, 1, 0, 0, 6, 0]);
         } else {
             assert_eq!(humble, e.bytes, "{}", e.ros_type);
         }
     }
+}
+
+/// Bytes of a ros2-client struct built from the fixture's JSON value, and the fixture
+/// decoded and encoded again (these structs have no `PartialEq`).
+fn check_wrapper<T: Serialize + DeserializeOwned + 'static>(e: &Entry) -> Result<(), String> {
+    let value: T = serde_json::from_value(e.value.clone())
+        .map_err(|err| format!("the JSON value does not fit the struct: {err}"))?;
+    let ours = to_payload(&value).map_err(|err| format!("encode: {err}"))?;
+    if ours != e.bytes {
+        return Err(format!(
+            "bytes differ:\n ours:    {ours:02x?}\n rosbags: {:02x?}",
+            e.bytes
+        ));
+    }
+    let back: T = from_payload(&e.bytes).map_err(|err| format!("decode: {err}"))?;
+    let again = to_payload(&back).map_err(|err| format!("re-encode: {err}"))?;
+    if again != e.bytes {
+        return Err("decoding and encoding again changes the bytes".into());
+    }
+    Ok(())
+}
+
+/// What goes to and comes from Nav2: ros2-client's action structs around the gateway's
+/// NavigateToPose types, per distro (the result inside GetResult differs).
+#[test]
+fn ros2_client_action_structs_match_rosbags() {
+    use ros2_client::action::{
+        FeedbackMessage, GetResultRequest, GetResultResponse, SendGoalRequest, SendGoalResponse,
+    };
+    let entries = entries();
+    let mut failures = Vec::new();
+    let mut checked = 0;
+    for e in entries.iter().filter(|e| e.action_wrapper) {
+        let name = e.ros_type.strip_prefix("nav2_msgs/action/NavigateToPose_");
+        let r = match (name, e.distro) {
+            (Some("SendGoal_Request"), _) => {
+                check_wrapper::<SendGoalRequest<nav2::NavigateToPoseGoal>>(e)
+            }
+            (Some("SendGoal_Response"), _) => check_wrapper::<SendGoalResponse>(e),
+            (Some("GetResult_Request"), _) => check_wrapper::<GetResultRequest>(e),
+            (Some("GetResult_Response"), Distro::Humble) => {
+                check_wrapper::<GetResultResponse<humble::NavigateToPoseResult>>(e)
+            }
+            (Some("GetResult_Response"), Distro::Jazzy) => {
+                check_wrapper::<GetResultResponse<jazzy::NavigateToPoseResult>>(e)
+            }
+            (Some("FeedbackMessage"), _) => {
+                check_wrapper::<FeedbackMessage<nav2::NavigateToPoseFeedback>>(e)
+            }
+            _ => Err("no Rust type".into()),
+        };
+        if let Err(why) = r {
+            failures.push(format!("{} {}: {why}", e.distro, e.ros_type));
+        }
+        checked += 1;
+    }
+    assert_eq!(checked, 10, "5 action structs for each distro");
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
