@@ -47,6 +47,7 @@ pub struct Image {
     /// Bytes a row.
     pub step: u32,
     /// Pixels, `step * height` bytes.
+    #[serde(with = "crate::ros::bytes")]
     pub data: Vec<u8>,
 }
 ros_message!(Image, "sensor_msgs", "msg", "Image");
@@ -59,6 +60,7 @@ pub struct CompressedImage {
     /// `jpeg`, `png`, …
     pub format: String,
     /// Compressed bytes.
+    #[serde(with = "crate::ros::bytes")]
     pub data: Vec<u8>,
 }
 ros_message!(CompressedImage, "sensor_msgs", "msg", "CompressedImage");

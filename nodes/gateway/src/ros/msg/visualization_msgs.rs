@@ -28,6 +28,7 @@ pub struct MeshFile {
     /// File name (with extension).
     pub filename: String,
     /// File contents.
+    #[serde(with = "crate::ros::bytes")]
     pub data: Vec<u8>,
 }
 ros_message!(MeshFile, "visualization_msgs", "msg", "MeshFile");
