@@ -4,7 +4,8 @@
 //! [`Nav2Tracker`] is the bookkeeping between the two, without the action client itself:
 //! a new goal cancels the one it replaces (whose later CANCELED result is then dropped:
 //! canceled by us, not evidence); SUCCEEDED becomes `Reached`, ABORTED `Blocked`, any other
-//! end (canceled by someone else, unknown) `Aborted`. A STAY goal cancels the active goal
+//! end (canceled by someone else, unknown, or a success carrying a Nav2 error code)
+//! `Aborted`; the caller logs the error code and message of a Jazzy result. A STAY goal cancels the active goal
 //! and is reported `Reached` after holding still for the dwell time, as the built-in
 //! controller does. The tracker sums the distance driven from odometry.
 
@@ -188,8 +189,6 @@ impl Nav2Tracker {
         result: &NavigateToPoseResult,
         now_ns: u64,
     ) -> Option<MotionResult> {
-        // A Jazzy error code explains an abort; it does not change the outcome.
-        let _ = result.error();
         if let Some(i) = self.canceled.iter().position(|&s| s == seq) {
             self.canceled.remove(i);
             return None;
@@ -198,6 +197,9 @@ impl Nav2Tracker {
             return None;
         }
         let outcome = match status {
+            // A success that carries a Nav2 error code (Jazzy) contradicts itself: not
+            // evidence either way.
+            GoalStatus::STATUS_SUCCEEDED if result.error().is_some() => MotionOutcome::Aborted,
             GoalStatus::STATUS_SUCCEEDED => MotionOutcome::Reached,
             GoalStatus::STATUS_ABORTED => MotionOutcome::Blocked,
             _ => MotionOutcome::Aborted,
@@ -340,6 +342,21 @@ mod tests {
             .on_result(3, GoalStatus::STATUS_CANCELED, &jazzy_ok(), 600)
             .unwrap();
         assert_eq!(r.outcome().unwrap(), MotionOutcome::Aborted);
+
+        t.on_goal(&goal(5, 0.0), 650).unwrap();
+        let contradictory = NavigateToPoseResult::Jazzy(jazzy::NavigateToPoseResult {
+            error_code: 102,
+            error_msg: "no path".into(),
+        });
+        let r = t
+            .on_result(5, GoalStatus::STATUS_SUCCEEDED, &contradictory, 660)
+            .unwrap();
+        assert_eq!(r.outcome().unwrap(), MotionOutcome::Aborted);
+        t.on_goal(&goal(6, 0.0), 670).unwrap();
+        let r = t
+            .on_result(6, GoalStatus::STATUS_ABORTED, &contradictory, 680)
+            .unwrap();
+        assert_eq!(r.outcome().unwrap(), MotionOutcome::Blocked);
 
         t.on_goal(&goal(4, 0.0), 700).unwrap();
         assert_eq!(

@@ -131,6 +131,25 @@ mod tests {
     }
 
     #[test]
+    fn type_names() {
+        use msg::RosMessage;
+        use msg::action_msgs::CancelGoalRequest;
+        use msg::sensor_msgs::LaserScan;
+        assert_eq!(LaserScan::ros_type(), "sensor_msgs/msg/LaserScan");
+        assert_eq!(LaserScan::dds_type(), "sensor_msgs::msg::dds_::LaserScan_");
+        let theirs = ros2_client::MessageTypeName::new(LaserScan::PACKAGE, LaserScan::NAME);
+        assert_eq!(theirs.dds_msg_type(), LaserScan::dds_type());
+        assert_eq!(
+            CancelGoalRequest::dds_type(),
+            "action_msgs::srv::dds_::CancelGoal_Request_"
+        );
+        assert_eq!(
+            jazzy::NavigateToPoseResult::ros_type(),
+            humble::NavigateToPoseResult::ros_type()
+        );
+    }
+
+    #[test]
     fn distro_names_and_results() {
         for d in Distro::ALL {
             let json = format!("\"{d}\"");
