@@ -15,6 +15,9 @@ code_enum! {
         /// Lost (kidnapped, or the map no longer explains what it sees): relocalising,
         /// learning stopped.
         Lost = 3,
+        /// Exploration is complete: nothing reachable is left worth visiting; the agent
+        /// holds its position.
+        Complete = 4,
     }
 }
 
