@@ -1,0 +1,178 @@
+//! The frontier process loop: [`FrontierNode`] behind iceoryx2. Subscribes scan, odom,
+//! observation and motion_result; publishes goal and belief (the topics of the inference
+//! node, so it runs in its place).
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Parser;
+use iceoryx2::prelude::CallbackProgression;
+use shared_types::ipc::{Bus, waitset};
+use shared_types::messages::{Belief, Goal, MotionResult, Observation, Odom, Scan, now_ns};
+use shared_types::services::Topic;
+
+use crate::adapter::{FrontierNode, StepTrigger};
+use crate::core::{Decision, FrontierParams, StepReport};
+
+/// What triggers a step (`--step-on`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum StepOn {
+    /// Each observation from perception (the stack's step clock).
+    Observation,
+    /// The motion result of the current goal (a stack without perception).
+    MotionResult,
+}
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "aifnav-frontier",
+    version,
+    about = "aifnav frontier explorer node (Yamauchi 1997)"
+)]
+pub struct Args {
+    #[command(flatten)]
+    pub stack: shared_types::node_args::StackArgs,
+    /// TOML file with a `[frontier]` table overriding the explorer's defaults.
+    #[arg(long)]
+    pub frontier_config: Option<PathBuf>,
+    /// What triggers a step.
+    #[arg(long, value_enum, default_value_t = StepOn::Observation)]
+    pub step_on: StepOn,
+}
+
+/// Parses `argv` (program name first) and runs the node until SIGINT/SIGTERM.
+pub fn main_with_args<I, T>(argv: I) -> anyhow::Result<()>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    run(Args::parse_from(argv))
+}
+
+fn log_step(r: &StepReport, goal: &Goal) {
+    let c = r.counts;
+    match r.decision {
+        Decision::Move(mv) => tracing::info!(
+            step = r.step,
+            seq = goal.seq,
+            waypoint = ?(goal.x, goal.y),
+            target = ?mv.target,
+            target_id = mv.target_id,
+            path_m = mv.path_length,
+            switch = ?r.switch,
+            reachable = c.reachable,
+            too_small = c.too_small,
+            unreachable = c.unreachable,
+            set_aside = c.set_aside,
+            free_m2 = r.free_area,
+            "frontier step"
+        ),
+        Decision::Wait(why) => tracing::info!(step = r.step, ?why, "frontier step: waiting"),
+        Decision::Complete => tracing::info!(
+            step = r.step,
+            frontiers = c.total,
+            too_small = c.too_small,
+            unreachable = c.unreachable,
+            set_aside = c.set_aside,
+            free_m2 = r.free_area,
+            "exploration complete: no reachable frontier of the minimum size is left"
+        ),
+    }
+}
+
+/// Runs the node until SIGINT/SIGTERM.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let (names, profile) = args.stack.resolve()?;
+    let params = match &args.frontier_config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("--frontier-config {}", p.display()))?;
+            FrontierParams::from_toml(&text)
+                .with_context(|| format!("--frontier-config {}", p.display()))?
+        }
+        None => FrontierParams::default(),
+    };
+    let trigger = match args.step_on {
+        StepOn::Observation => StepTrigger::Observation,
+        StepOn::MotionResult => StepTrigger::MotionResult,
+    };
+    let mut node = FrontierNode::new(&profile, params, trigger)?;
+    let bus = Bus::new(names, "frontier")?;
+    let scan_sub = bus.subscriber::<Scan>(Topic::Scan)?;
+    let odom_sub = bus.subscriber::<Odom>(Topic::Odom)?;
+    let obs_sub = bus.subscriber::<Observation>(Topic::Observation)?;
+    let motion_sub = bus.subscriber::<MotionResult>(Topic::MotionResult)?;
+    let goal_pub = bus.publisher::<Goal>(Topic::Goal)?;
+    let belief_pub = bus.publisher::<Belief>(Topic::Belief)?;
+    let ws = waitset()?;
+    let _scan_guard = ws.attach_notification(scan_sub.listener())?;
+    let _obs_guard = ws.attach_notification(obs_sub.listener())?;
+    let _motion_guard = ws.attach_notification(motion_sub.listener())?;
+    tracing::info!(
+        pid = std::process::id(),
+        prefix = %args.stack.prefix,
+        robot = %profile.name,
+        step_on = ?args.step_on,
+        "frontier node ready"
+    );
+
+    let mut failure: Option<anyhow::Error> = None;
+    let result = ws.wait_and_process(|_id| {
+        // Whatever woke us, everything pending is handled in causal order: odometry, then
+        // the scans it locates, then motion results, then observations (a step sees every
+        // scan and result published before its trigger).
+        let mut run = || -> anyhow::Result<()> {
+            odom_sub.drain(|o| {
+                if let Err(e) = node.on_odom(&o) {
+                    tracing::warn!("{e}");
+                }
+            })?;
+            let mut out = Vec::new();
+            scan_sub.drain(|s| match node.on_scan(&s, now_ns()) {
+                Ok((_, Some(step))) => out.push((step, node.last_report().copied())),
+                Ok(_) => {}
+                Err(e) => tracing::warn!("{e}"),
+            })?;
+            motion_sub.drain(|m| match node.on_motion_result(&m, now_ns()) {
+                Ok(Some(step)) => out.push((step, node.last_report().copied())),
+                Ok(None) => {}
+                Err(e) => tracing::warn!("{e}"),
+            })?;
+            // Several observations at once are captures of the same moment: only the
+            // newest is a step.
+            if let Some(obs) = obs_sub.latest()? {
+                match node.on_observation(&obs, now_ns()) {
+                    Ok(Some(step)) => out.push((step, node.last_report().copied())),
+                    Ok(None) => {}
+                    Err(e) => tracing::warn!("{e}"),
+                }
+            }
+            for (step, report) in out {
+                if let Some(r) = report {
+                    log_step(&r, &step.0);
+                }
+                goal_pub.send(step.0)?;
+                belief_pub.send(step.1)?;
+            }
+            Ok(())
+        };
+        match run() {
+            Ok(()) => CallbackProgression::Continue,
+            Err(e) => {
+                failure = Some(e);
+                CallbackProgression::Stop
+            }
+        }
+    });
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    let r = result.map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+    tracing::info!(
+        ?r,
+        steps = node.stats().steps,
+        scans = node.stats().scans,
+        "frontier node stopped"
+    );
+    Ok(())
+}
