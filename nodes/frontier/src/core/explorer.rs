@@ -573,3 +573,176 @@ impl Explorer {
 fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
     (a.0 - b.0).hypot(a.1 - b.1)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn robot() -> RobotGeometry {
+        RobotGeometry {
+            radius: 0.2,
+            safety_distance: 0.05,
+            lidar_x: 0.0,
+            lidar_yaw: 0.0,
+            n_headings: 12,
+        }
+    }
+
+    /// A scan from `pose` of a world of walls given by `range(angle)` (odometry frame).
+    fn scan_of(ex: &mut Explorer, pose: Pose, range: impl Fn(f64) -> f32) {
+        let n = 720;
+        let inc = std::f64::consts::TAU / n as f64;
+        let ranges: Vec<f32> = (0..n).map(|i| range(pose.yaw + i as f64 * inc)).collect();
+        let view = ScanView {
+            ranges: &ranges,
+            angle_min: 0.0,
+            angle_increment: inc,
+            range_min: 0.1,
+            range_max: 3.5,
+        };
+        ex.integrate_scan(&view, pose).unwrap();
+    }
+
+    /// Range to the walls of a corridor `|y| <= 0.6` open at both ends, from `(x, 0)`.
+    fn corridor(x: f64) -> impl Fn(f64) -> f32 {
+        move |a: f64| {
+            let (s, c) = a.sin_cos();
+            let to_wall = if s.abs() < 1e-9 {
+                f64::INFINITY
+            } else {
+                0.6 / s.abs()
+            };
+            // The corridor is 40 m long: its ends are out of range.
+            let to_end = if c.abs() < 1e-9 {
+                f64::INFINITY
+            } else if c > 0.0 {
+                (20.0 - x) / c
+            } else {
+                (-20.0 - x) / c
+            };
+            let r = to_wall.min(to_end);
+            if r > 3.5 { f32::INFINITY } else { r as f32 }
+        }
+    }
+
+    fn target(r: &StepReport) -> Move {
+        match r.decision {
+            Decision::Move(m) => m,
+            d => panic!("expected a move, got {d:?}"),
+        }
+    }
+
+    #[test]
+    fn waits_without_a_map_and_refuses_a_bad_pose() {
+        let mut ex = Explorer::new(FrontierParams::default(), robot()).unwrap();
+        let r = ex.step(Pose::default(), None).unwrap();
+        assert_eq!(r.decision, Decision::Wait(WaitReason::NoMap));
+        let e = ex
+            .step(Pose::new(0.0, f64::INFINITY, 0.0), None)
+            .unwrap_err();
+        assert!(e.to_string().contains("pose.y = inf"), "{e}");
+    }
+
+    #[test]
+    fn a_goal_radius_inside_the_inflation_is_refused() {
+        let p = FrontierParams {
+            goal_radius: 0.2,
+            ..FrontierParams::default()
+        };
+        let e = Explorer::new(p, robot()).unwrap_err();
+        assert!(matches!(e, NewExplorerError::GoalRadius { .. }), "{e}");
+    }
+
+    #[test]
+    fn a_closed_room_seen_whole_is_complete() {
+        let mut ex = Explorer::new(FrontierParams::default(), robot()).unwrap();
+        // A round room of radius 1.5 m.
+        scan_of(&mut ex, Pose::default(), |_| 1.5);
+        scan_of(&mut ex, Pose::new(0.3, 0.2, 1.0), |a| {
+            // The same wall seen from (0.3, 0.2): solve |p + r·u| = 1.5.
+            let (s, c) = a.sin_cos();
+            let b = 0.3 * c + 0.2 * s;
+            let r = -b + (b * b - (0.13 - 2.25)).sqrt();
+            r as f32
+        });
+        let r = ex.step(Pose::default(), None).unwrap();
+        assert_eq!(r.decision, Decision::Complete, "{r:?}");
+        assert_eq!(r.counts.reachable, 0);
+        assert!(r.free_area > 5.0, "{}", r.free_area);
+    }
+
+    #[test]
+    fn commits_to_one_end_of_a_corridor_sets_it_aside_when_blocked_and_turns_round() {
+        let p = FrontierParams::default();
+        let mut ex = Explorer::new(p.clone(), robot()).unwrap();
+        let here = Pose::default();
+        scan_of(&mut ex, here, corridor(0.0));
+        let r1 = ex.step(here, None).unwrap();
+        let m1 = target(&r1);
+        assert_eq!(r1.switch, Some(SwitchReason::First));
+        assert!(r1.counts.reachable >= 2, "{:?}", r1.counts);
+        assert!(m1.waypoint.0.hypot(m1.waypoint.1) <= p.waypoint_spacing + 1e-9);
+        let side = m1.target.0.signum();
+        assert!(m1.target.0.abs() > 2.0, "{m1:?}");
+        // A little towards the other end: the other frontier is now a bit cheaper, by less
+        // than the hysteresis: the commitment holds.
+        let moved = Pose::new(-side * 0.3, 0.0, 0.0);
+        scan_of(&mut ex, moved, corridor(moved.x));
+        let r2 = ex.step(moved, Some(MotionReport::Reached)).unwrap();
+        let m2 = target(&r2);
+        assert_eq!(m2.target_id, m1.target_id, "{r2:?}");
+        assert_eq!(r2.switch, None);
+        assert_eq!(m2.target.0.signum(), side);
+        // Blocked on the way: that end is set aside and the robot turns round.
+        let r3 = ex.step(moved, Some(MotionReport::Blocked)).unwrap();
+        let m3 = target(&r3);
+        assert_ne!(m3.target_id, m1.target_id);
+        assert_eq!(m3.target.0.signum(), -side, "{r3:?}");
+        assert_eq!(r3.switch, Some(SwitchReason::SetAside));
+        assert_eq!(r3.counts.set_aside, 1, "{:?}", r3.counts);
+        assert_eq!(ex.stats().set_aside, 1);
+    }
+
+    #[test]
+    fn the_last_frontier_is_retried_before_exploration_is_declared_complete() {
+        let p = FrontierParams::default();
+        let mut ex = Explorer::new(p.clone(), robot()).unwrap();
+        // A dead-end corridor: walls at |y| = 0.6 and at x = -1; open towards +x.
+        let dead_end = |a: f64| {
+            let r = corridor(0.0)(a);
+            let c = a.cos();
+            if c < -1e-9 {
+                let to_end = -1.0 / c;
+                if f64::from(r) > to_end {
+                    to_end as f32
+                } else {
+                    r
+                }
+            } else {
+                r
+            }
+        };
+        scan_of(&mut ex, Pose::default(), dead_end);
+        let mut blocked = 0;
+        let mut motion = None;
+        for _ in 0..20 {
+            let r = ex.step(Pose::default(), motion).unwrap();
+            match r.decision {
+                Decision::Move(m) => {
+                    assert!(m.target.0 > 0.0);
+                    blocked += 1;
+                    motion = Some(MotionReport::Blocked);
+                }
+                Decision::Complete => {
+                    assert_eq!(r.counts.reachable, 0);
+                    assert!(r.counts.set_aside >= 1, "{:?}", r.counts);
+                    break;
+                }
+                Decision::Wait(w) => panic!("{w:?}"),
+            }
+        }
+        // Tried, then retried (backoff waived: nothing else is left) up to max_attempts.
+        assert_eq!(blocked, p.max_attempts, "{:?}", ex.stats());
+        assert_eq!(ex.stats().retries, u64::from(p.max_attempts - 1));
+    }
+}
