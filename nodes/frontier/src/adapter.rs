@@ -16,8 +16,8 @@
 use std::collections::VecDeque;
 use std::f64::consts::TAU;
 
-use shared_types::config::RobotProfile;
-use shared_types::messages::{
+use aifnav_config::RobotProfile;
+use aifnav_messages::{
     Belief, Goal, MessageError, Mode, MotionOutcome, MotionResult, Observation, Odom, OdomFrame,
     Scan, StampChain, wrap_angle,
 };

@@ -1,6 +1,6 @@
 //! `aifnav-frontier`: the frontier explorer node (see `aifnav_frontier::process`).
 
 fn main() -> anyhow::Result<()> {
-    shared_types::node_args::init_logging();
+    aifnav_runtime::init_logging();
     aifnav_frontier::process::main_with_args(std::env::args_os())
 }

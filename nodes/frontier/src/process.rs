@@ -4,12 +4,12 @@
 
 use std::path::PathBuf;
 
+use aifnav_messages::{Belief, Goal, MotionResult, Observation, Odom, Scan, Topic};
+use aifnav_runtime::now_ns;
+use aifnav_transport::{Bus, waitset};
 use anyhow::Context;
 use clap::Parser;
 use iceoryx2::prelude::CallbackProgression;
-use shared_types::ipc::{Bus, waitset};
-use shared_types::messages::{Belief, Goal, MotionResult, Observation, Odom, Scan, now_ns};
-use shared_types::services::Topic;
 
 use crate::adapter::{FrontierNode, StepTrigger};
 use crate::core::{Decision, FrontierParams, StepReport};
@@ -31,7 +31,7 @@ pub enum StepOn {
 )]
 pub struct Args {
     #[command(flatten)]
-    pub stack: shared_types::node_args::StackArgs,
+    pub stack: aifnav_runtime::StackArgs,
     /// TOML file with a `[frontier]` table overriding the explorer's defaults.
     #[arg(long)]
     pub frontier_config: Option<PathBuf>,

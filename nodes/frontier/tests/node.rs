@@ -4,16 +4,16 @@
 
 mod common;
 
+use aifnav_config::RobotProfile;
 use aifnav_frontier::core::{Cell, FrontierParams};
 use aifnav_frontier::{FrontierNode, NodeError, StepTrigger};
+use aifnav_messages::{
+    Belief, Goal, Mode, MotionOutcome, MotionResult, Observation, Odom, OdomFrame, Scan, StampChain,
+};
 use aifnav_sim::coverage::cspace;
 use aifnav_sim::{CellState, Coverage, OccupancyGrid, Pose2, World};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use shared_types::config::RobotProfile;
-use shared_types::messages::{
-    Belief, Goal, Mode, MotionOutcome, MotionResult, Observation, Odom, OdomFrame, Scan, StampChain,
-};
 
 fn stamps(t_ns: u64) -> StampChain {
     StampChain {
@@ -158,6 +158,7 @@ fn explores_through_messages_and_reports_complete() {
             MotionOutcome::Reached,
             (goal.x, goal.y, goal.yaw),
             ahead,
+            43,
         );
         assert!(node.on_motion_result(&done, 43).unwrap().is_none());
     }
@@ -250,10 +251,10 @@ fn with_the_motion_result_trigger_results_step_and_observations_do_not() {
     assert!(node.on_observation(&observation(0), 1).unwrap().is_none());
     let stale = MotionResult {
         seq: 9,
-        ..MotionResult::for_goal(&goal, MotionOutcome::Reached, (0.0, 0.0, 0.0), 0.0)
+        ..MotionResult::for_goal(&goal, MotionOutcome::Reached, (0.0, 0.0, 0.0), 0.0, 2)
     };
     assert!(node.on_motion_result(&stale, 2).unwrap().is_none());
-    let done = MotionResult::for_goal(&goal, MotionOutcome::Blocked, (0.0, 0.0, 0.0), 0.0);
+    let done = MotionResult::for_goal(&goal, MotionOutcome::Blocked, (0.0, 0.0, 0.0), 0.0, 3);
     let (next, _) = node.on_motion_result(&done, 3).unwrap().expect("a step");
     assert_eq!(next.seq, 2);
     assert_eq!(next.stamps.decision_ns, 3);

@@ -8,10 +8,10 @@ use std::process::{Child, Command, Stdio};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+use aifnav_messages::{Belief, Goal, Mode, Observation, Odom, Scan, StampChain};
+use aifnav_messages::{ServiceNames, Topic};
 use aifnav_sim::{CellState, OccupancyGrid, Pose2};
-use shared_types::ipc::Bus;
-use shared_types::messages::{Belief, Goal, Mode, Observation, Odom, Scan, StampChain};
-use shared_types::services::{ServiceNames, Topic};
+use aifnav_transport::Bus;
 
 struct Proc {
     child: Child,
@@ -100,7 +100,7 @@ fn binary_answers_an_observation_with_a_goal_and_exits_on_sigterm() {
             }
         }
     }
-    let mut profile = shared_types::RobotProfile::builtin("turtlebot3_lds").unwrap();
+    let mut profile = aifnav_config::RobotProfile::builtin("turtlebot3_lds").unwrap();
     profile.lidar.noise_std = 0.0;
     let lidar = common::lidar(&profile);
     let mut s = aifnav_sim::Scan::default();

@@ -3,8 +3,8 @@
 
 use std::f64::consts::TAU;
 
+use aifnav_config::RobotProfile;
 use serde::{Deserialize, Serialize};
-use shared_types::config::RobotProfile;
 
 /// A parameter out of its valid range.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

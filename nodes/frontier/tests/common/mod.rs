@@ -7,6 +7,7 @@
 
 use std::collections::VecDeque;
 
+use aifnav_config::RobotProfile;
 use aifnav_frontier::core::{
     Cell, Decision, Explorer, FrontierCounts, FrontierParams, MotionReport, Pose, RobotGeometry,
     ScanView, SwitchReason,
@@ -15,7 +16,6 @@ use aifnav_sim::coverage::cspace;
 use aifnav_sim::{Coverage, Lidar, LidarParams, OccupancyGrid, Pose2, Scan, World};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use shared_types::config::RobotProfile;
 
 /// Spacing of the scans taken along a segment, metres (the stack scans at 5 Hz while
 /// driving at 0.26 m/s: every 5 cm; this is coarser, and so harder on the explorer).
