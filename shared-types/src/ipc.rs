@@ -190,6 +190,8 @@ impl Bus {
             name,
             publisher,
             notifier,
+            svc,
+            esvc,
         })
     }
 
@@ -261,6 +263,8 @@ impl Bus {
             name,
             publisher,
             notifier,
+            svc,
+            esvc,
         })
     }
 
@@ -297,6 +301,8 @@ pub struct Pub<T: Debug + ZeroCopySend + 'static> {
     name: String,
     publisher: Publisher<Service, T, ()>,
     notifier: Notifier<Service>,
+    svc: PubSubFactory<T, ()>,
+    esvc: EventFactory,
 }
 
 impl<T: Debug + Copy + ZeroCopySend + 'static> Pub<T> {
@@ -316,6 +322,11 @@ impl<T: Debug + Copy + ZeroCopySend + 'static> Pub<T> {
 
     pub fn service(&self) -> &str {
         &self.name
+    }
+
+    /// Who would receive a send now (see [`Connections`]).
+    pub fn connections(&self) -> Connections {
+        Connections::of(self.svc.dynamic_config(), self.esvc.dynamic_config())
     }
 
     fn send_error(&self, e: impl Debug) -> IpcError {
@@ -406,9 +417,54 @@ pub struct PanoramaPub {
     name: String,
     publisher: Publisher<Service, [u8], PanoramaHeader>,
     notifier: Notifier<Service>,
+    svc: PubSubFactory<[u8], PanoramaHeader>,
+    esvc: EventFactory,
+}
+
+/// The ports on the other side of a topic: the subscribers a send reaches and the
+/// listeners its wake-up reaches (a node creates each subscriber's listener right after
+/// it). Lock-step start-up waits for the expected counts before the first publish.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Connections {
+    /// Ids of the connected subscribers, sorted.
+    pub subscribers: Vec<u128>,
+    /// Number of event listeners.
+    pub listeners: usize,
+}
+
+impl Connections {
+    fn of(
+        data: &iceoryx2::service::dynamic_config::publish_subscribe::DynamicConfig<
+            <Service as iceoryx2::service::Service>::Bag,
+        >,
+        event: &iceoryx2::service::dynamic_config::event::DynamicConfig<
+            <Service as iceoryx2::service::Service>::Bag,
+        >,
+    ) -> Self {
+        let mut subscribers = Vec::new();
+        data.list_subscribers(|d| {
+            subscribers.push(d.subscriber_id.value());
+            CallbackProgression::Continue
+        });
+        subscribers.sort_unstable();
+        Self {
+            subscribers,
+            listeners: event.number_of_listeners(),
+        }
+    }
+
+    /// Whether at least `n` subscribers and `n` listeners are connected.
+    pub fn at_least(&self, n: usize) -> bool {
+        self.subscribers.len() >= n && self.listeners >= n
+    }
 }
 
 impl PanoramaPub {
+    /// Who would receive a send now (see [`Connections`]).
+    pub fn connections(&self) -> Connections {
+        Connections::of(self.svc.dynamic_config(), self.esvc.dynamic_config())
+    }
+
     /// Loans `len` bytes in shared memory, lets `fill` write the pixels in place (the
     /// buffer is not cleared first: `fill` writes every byte), and sends them with
     /// `header`.

@@ -28,6 +28,9 @@ pub enum Command {
     Explore(ExploreArgs),
     /// Attach to a running stack and print the latency of each hop, live.
     Latency(LatencyArgs),
+    /// Re-run a recording (`run.mcap` of `explore --in-process`) on fresh nodes and check
+    /// that every node produces the recorded outputs, input by input.
+    Replay(ReplayArgs),
     /// Run one node of the stack in this process (what `explore` spawns).
     #[command(hide = true)]
     Node {
@@ -142,6 +145,19 @@ pub struct ExploreArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Run the nodes in this process on the simulated clock (lock-step, deterministic)
+    /// instead of as processes, and record every node input in `run.mcap`.
+    #[arg(long, conflicts_with_all = ["realtime", "prefix"])]
+    pub in_process: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The recording (`run.mcap`).
+    pub file: PathBuf,
+    /// Stop after this input (its index, as a divergence report names it).
+    #[arg(long, value_name = "N")]
+    pub until_step: Option<u64>,
 }
 
 #[derive(Debug, Args)]
@@ -175,6 +191,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Explore(a) => run_explore(a),
         Command::Latency(a) => crate::latency::run(&a.prefix, a.duration, a.every),
+        Command::Replay(a) => run_replay(a),
         Command::Node { name, args } => run_node(&name, args),
         Command::Experiment(Experiment::Tolman(a)) => run_tolman(a),
         Command::Bench(Bench::Step(a)) => run_bench_step(a),
@@ -218,7 +235,11 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
         sim_args,
         exe: None,
     };
-    let s = crate::explore::run(&cfg)?;
+    let s = if a.in_process {
+        crate::explore::run_in_process(&cfg)?
+    } else {
+        crate::explore::run(&cfg)?
+    };
     println!(
         "explored {} with {}: {} steps, {:.1} m driven, {:.1} of {:.1} m² seen ({:.1}%), {} states ({} visited), {} observations, {} collisions, {} restarts; stopped on {}",
         s.world,
@@ -241,6 +262,22 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
     );
     println!("results in {}", a.out.display());
     Ok(())
+}
+
+fn run_replay(a: ReplayArgs) -> anyhow::Result<()> {
+    use aifnav_launch::replay::{ReplayOptions, ReplayOutcome, replay};
+    let outcome = replay(
+        &a.file,
+        ReplayOptions {
+            until_step: a.until_step,
+        },
+    )
+    .with_context(|| format!("cannot replay {}", a.file.display()))?;
+    println!("{outcome}");
+    match outcome {
+        ReplayOutcome::Identical { .. } => Ok(()),
+        ReplayOutcome::Diverged(_) => anyhow::bail!("the replay diverged from the recording"),
+    }
 }
 
 /// Runs one node in this process (the multi-call entry `explore` spawns).

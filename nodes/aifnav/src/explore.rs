@@ -1,6 +1,7 @@
 //! `aifnav explore`: launches the simulator, perception, inference and control as separate
 //! OS processes over iceoryx2, supervises them (a crashed node is restarted; inference
-//! resumes from its checkpoint), shows progress, and writes the run's results.
+//! resumes from its checkpoint), shows progress, and writes the run's results; or, with
+//! [`run_in_process`], runs the same nodes in this process (`aifnav_launch::lockstep`).
 
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
@@ -181,10 +182,6 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         v
     };
     let mut sim_extra: Vec<OsString> = vec![
-        // Re-send the tick and re-capture after 2 s without an answer: a node that
-        // started late or was restarted sees no history until the next send.
-        "--wait-timeout".into(),
-        "2".into(),
         "--world".into(),
         cfg.world.clone().into(),
         "--seed".into(),
@@ -197,7 +194,14 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         sim_extra.push(format!("{x},{y},{yaw}").into());
     }
     if cfg.realtime {
-        sim_extra.push("--realtime".into());
+        // Re-send the tick and re-capture after 2 s without an answer: a node that
+        // started late or was restarted sees no history until the next send.
+        sim_extra.extend(["--wait-timeout".into(), "2".into(), "--realtime".into()]);
+    } else {
+        // Lock-step is deterministic: the simulator publishes nothing before perception,
+        // inference and control are connected (no start-up capture is lost, so no timeout
+        // re-send), and it ends the run itself at a tick the protocol fixes.
+        sim_extra.extend(lockstep_sim_args(cfg));
     }
     sim_extra.extend(cfg.sim_args.iter().cloned());
     let mut control_extra: Vec<OsString> = Vec::new();
@@ -250,6 +254,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     };
 
     let started = Instant::now();
+    let mut sim_finished = false;
     let mut summary = Summary {
         world: world.name.clone(),
         robot: profile.name.clone(),
@@ -292,6 +297,11 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
             // Supervision: restart what died.
             for p in &mut procs {
                 if let Ok(Some(code)) = p.child.try_wait() {
+                    if !cfg.realtime && p.name == "sim" && code.success() {
+                        // Lock-step: the simulator applied the stop rules and finished.
+                        sim_finished = true;
+                        return CallbackProgression::Stop;
+                    }
                     p.restarts += 1;
                     summary.restarts += 1;
                     tracing::warn!(node = p.name, %code, restarts = p.restarts, "node exited; restarting");
@@ -320,7 +330,10 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
                 100.0 * status.coverage(),
                 summary.states
             ));
-            let reason = if summary.steps >= cfg.max_steps {
+            let reason = if !cfg.realtime {
+                // Lock-step: the simulator decides when the run ends (see above).
+                (started.elapsed() >= cfg.timeout).then_some("timeout")
+            } else if summary.steps >= cfg.max_steps {
                 Some("max_steps")
             } else if status.distance >= cfg.max_distance {
                 Some("max_distance")
@@ -355,10 +368,70 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     if let Err(e) = result {
         bail!("supervisor waitset failed: {e:?}");
     }
+    if sim_finished {
+        summary.stop_reason = String::new();
+    }
     summary.wall_time_s = started.elapsed().as_secs_f64();
     summary.latency_observation = LatencyStats::from_ns(lat_obs);
     summary.latency_decision = LatencyStats::from_ns(lat_dec);
     summary.latency_sensor_to_goal = LatencyStats::from_ns(lat_all);
+    write_results(cfg, &world, &profile, &checkpoint, &mut summary)?;
+    Ok(summary)
+}
+
+/// Runs one exploration with the nodes in this process on the simulated clock
+/// (`aifnav_launch::lockstep`), recording every node input in `run.mcap`, and writes the
+/// same results as [`run`]. Lock-step only; `timeout` and `progress` do not apply (no
+/// wall clock decides anything), and of the simulator arguments only `--scenario FILE`.
+pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
+    anyhow::ensure!(!cfg.realtime, "--in-process runs in lock-step only");
+    let profile = RobotProfile::resolve(&cfg.robot)?;
+    let world = aifnav_sim::World::resolve(&cfg.world)
+        .with_context(|| format!("cannot load world {}", cfg.world))?;
+    let mut scenario = None;
+    let mut args = cfg.sim_args.iter();
+    while let Some(a) = args.next() {
+        match (a.to_str(), args.next()) {
+            (Some("--scenario"), Some(path)) => {
+                let path = Path::new(path);
+                scenario = Some(
+                    std::fs::read_to_string(path)
+                        .with_context(|| format!("cannot read scenario {}", path.display()))?,
+                );
+            }
+            _ => bail!("--in-process: unsupported simulator argument {a:?}"),
+        }
+    }
+    std::fs::create_dir_all(&cfg.out)
+        .with_context(|| format!("cannot create {}", cfg.out.display()))?;
+    let spec = aifnav_launch::lockstep::RunSpec {
+        world: cfg.world.clone(),
+        robot: cfg.robot.clone(),
+        start: cfg.start,
+        seed: cfg.seed,
+        scenario,
+        max_steps: cfg.max_steps,
+        max_distance: cfg.max_distance,
+        stop_coverage: cfg.stop_coverage,
+    };
+    let started = Instant::now();
+    let r = aifnav_launch::lockstep::run(&spec, &cfg.out, true)?;
+    let mut summary = Summary {
+        world: world.name.clone(),
+        robot: profile.name.clone(),
+        seed: cfg.seed,
+        steps: r.steps,
+        states: r.states,
+        observations: r.observations,
+        state_count_drops: r.state_count_drops,
+        stop_reason: r.stop_reason,
+        latency_observation: LatencyStats::from_ns(r.latency_observation_ns),
+        latency_decision: LatencyStats::from_ns(r.latency_decision_ns),
+        latency_sensor_to_goal: LatencyStats::from_ns(r.latency_sensor_to_goal_ns),
+        ..Summary::default()
+    };
+    summary.wall_time_s = started.elapsed().as_secs_f64();
+    let checkpoint = cfg.out.join(aifnav_launch::lockstep::CHECKPOINT_FILE);
     write_results(cfg, &world, &profile, &checkpoint, &mut summary)?;
     Ok(summary)
 }
@@ -372,6 +445,24 @@ struct SimSummary {
     reachable_m2: f64,
     collisions: u32,
     odom_origin: [f64; 3],
+    #[serde(default)]
+    stop_reason: String,
+}
+
+/// The simulator arguments of a lock-step run: the readiness handshake (perception,
+/// inference and control subscribe odometry; perception and control the scan; perception
+/// the panorama) and the stop rules.
+pub fn lockstep_sim_args(cfg: &ExploreConfig) -> Vec<OsString> {
+    vec![
+        "--await-subscribers".into(),
+        "odom=3,scan=2,panorama=1".into(),
+        "--max-steps".into(),
+        cfg.max_steps.to_string().into(),
+        "--max-distance".into(),
+        cfg.max_distance.to_string().into(),
+        "--stop-coverage".into(),
+        cfg.stop_coverage.to_string().into(),
+    ]
 }
 
 fn read_csv_pairs(path: &Path, a: &str, b: &str) -> anyhow::Result<Vec<(f64, f64)>> {
@@ -418,6 +509,9 @@ fn write_results(
     };
     summary.collisions = sim.collisions;
     summary.sim_time_s = sim.sim_time_s;
+    if summary.stop_reason.is_empty() {
+        summary.stop_reason = sim.stop_reason;
+    }
 
     let node =
         aifnav_inference::node::InferenceNode::load_checkpoint(checkpoint, profile.lidar.range_max)

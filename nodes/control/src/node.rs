@@ -33,7 +33,9 @@ use iceoryx2::prelude::CallbackProgression;
 use iceoryx2::waitset::WaitSetRunResult;
 use shared_types::RobotProfile;
 use shared_types::ipc::{Bus, IpcError, Pub, Sub, waitset};
-use shared_types::messages::{CmdVel, Goal, MotionOutcome, MotionResult, Odom, Scan, StampChain};
+use shared_types::messages::{
+    CmdVel, Goal, MotionOutcome, MotionResult, Odom, Scan, StampChain, now_ns,
+};
 use shared_types::services::{ServiceNames, Topic};
 
 use crate::planner::{LocalPlanner, Pose};
@@ -179,6 +181,11 @@ impl ControlCore {
     /// A goal: driven if valid and new (seq greater than any seen); a goal it replaces is
     /// dropped without a result. In lock-step the held scans are then answered.
     pub fn on_goal(&mut self, g: &Goal, out: &mut Vec<Output>) {
+        self.on_goal_at(g, now_ns(), out);
+    }
+
+    /// [`Self::on_goal`] with the control hop of the answers stamped `now_ns`.
+    pub fn on_goal_at(&mut self, g: &Goal, now_ns: u64, out: &mut Vec<Output>) {
         if let Err(e) = g.validate() {
             self.stats.rejected_goals += 1;
             tracing::warn!(count = self.stats.rejected_goals, "rejected goal: {e}");
@@ -221,13 +228,18 @@ impl ControlCore {
             let Some((scan, valid)) = self.held.pop_front() else {
                 break;
             };
-            self.answer(&scan, valid, out);
+            self.answer(&scan, valid, now_ns, out);
         }
     }
 
     /// A scan: validated (a rejected one is counted and still answered), then answered
     /// now, or held (lock-step without a goal).
     pub fn on_scan(&mut self, scan: &Scan, out: &mut Vec<Output>) {
+        self.on_scan_at(scan, now_ns(), out);
+    }
+
+    /// [`Self::on_scan`] with the control hop of the answers stamped `now_ns`.
+    pub fn on_scan_at(&mut self, scan: &Scan, now_ns: u64, out: &mut Vec<Output>) {
         self.stats.scans += 1;
         self.scans_since_odom = self.scans_since_odom.saturating_add(1);
         let valid = match scan.validate() {
@@ -244,12 +256,12 @@ impl ControlCore {
             self.held.push_back((*scan, valid));
             while self.held.len() > MAX_HELD_SCANS {
                 if let Some((old, _)) = self.held.pop_front() {
-                    self.stop(&old, out);
+                    self.stop(&old, now_ns, out);
                 }
             }
             return;
         }
-        self.answer(scan, valid, out);
+        self.answer(scan, valid, now_ns, out);
     }
 
     /// Ends the run: the active goal is reported aborted; in real time a last stop.
@@ -258,7 +270,7 @@ impl ControlCore {
             let pose = self.pose_for_report();
             let distance = self.planner.distance_driven();
             self.planner.cancel();
-            self.report(&g, MotionOutcome::Aborted, pose, distance, out);
+            self.report(&g, MotionOutcome::Aborted, pose, distance, now_ns(), out);
         }
         if self.mode == Mode::RealTime {
             out.push(Output::Cmd(CmdVel::stop(
@@ -268,16 +280,16 @@ impl ControlCore {
         }
     }
 
-    fn answer(&mut self, scan: &Scan, valid: bool, out: &mut Vec<Output>) {
+    fn answer(&mut self, scan: &Scan, valid: bool, now_ns: u64, out: &mut Vec<Output>) {
         let Some(goal) = self.planner.goal().copied() else {
-            self.stop(scan, out);
+            self.stop(scan, now_ns, out);
             return;
         };
         let pose: Pose = match self.odom {
             Some(o) if self.scans_since_odom <= MAX_ODOM_AGE_SCANS => (o.x, o.y, o.yaw),
             _ if self.scans_since_odom <= MAX_ODOM_AGE_SCANS => {
                 // No odometry yet: wait (stopped) for a few scans.
-                self.stop(scan, out);
+                self.stop(scan, now_ns, out);
                 return;
             }
             _ => (f64::NAN, f64::NAN, f64::NAN),
@@ -289,17 +301,17 @@ impl ControlCore {
             self.planner.update(pose, &self.no_scan, t)
         };
         if let Some(outcome) = o.status.outcome() {
-            self.report(&goal, outcome, o.pose, o.distance, out);
+            self.report(&goal, outcome, o.pose, o.distance, now_ns, out);
             tracing::info!(seq = goal.seq, status = ?o.status, x = o.pose.0, y = o.pose.1, distance = o.distance, "motion ended");
         }
-        let cmd = CmdVel::new(scan.stamps.controlled(), o.cmd.0, o.cmd.1)
+        let cmd = CmdVel::new(scan.stamps.controlled_at(now_ns), o.cmd.0, o.cmd.1)
             .clamped(self.max_linear, self.max_angular);
         out.push(Output::Cmd(cmd));
         self.stats.commands += 1;
     }
 
-    fn stop(&mut self, scan: &Scan, out: &mut Vec<Output>) {
-        out.push(Output::Cmd(CmdVel::stop(scan.stamps.controlled())));
+    fn stop(&mut self, scan: &Scan, now_ns: u64, out: &mut Vec<Output>) {
+        out.push(Output::Cmd(CmdVel::stop(scan.stamps.controlled_at(now_ns))));
         self.stats.commands += 1;
     }
 
@@ -316,12 +328,14 @@ impl ControlCore {
         outcome: MotionOutcome,
         pose: Pose,
         distance: f64,
+        now_ns: u64,
         out: &mut Vec<Output>,
     ) {
         if goal.seq <= self.reported_seq {
             return;
         }
-        let r = MotionResult::for_goal(goal, outcome, pose, distance.max(0.0));
+        let mut r = MotionResult::for_goal(goal, outcome, pose, distance.max(0.0));
+        r.stamps = goal.stamps.controlled_at(now_ns);
         self.reported_seq = goal.seq;
         self.last_seq = self.last_seq.max(goal.seq);
         out.push(Output::Result(r));

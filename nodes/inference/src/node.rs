@@ -118,14 +118,29 @@ impl InferenceNode {
         obs: &Observation,
         odom: &Odom,
     ) -> Result<(GoalMsg, BeliefMsg), NodeError> {
-        let r = self.step(obs, odom);
+        self.on_observation_at(obs, odom, shared_types::messages::now_ns())
+    }
+
+    /// [`Self::on_observation`] with the decision hop stamped `now_ns`.
+    pub fn on_observation_at(
+        &mut self,
+        obs: &Observation,
+        odom: &Odom,
+        now_ns: u64,
+    ) -> Result<(GoalMsg, BeliefMsg), NodeError> {
+        let r = self.step(obs, odom, now_ns);
         if r.is_err() {
             self.stats.rejected += 1;
         }
         r
     }
 
-    fn step(&mut self, obs: &Observation, odom: &Odom) -> Result<(GoalMsg, BeliefMsg), NodeError> {
+    fn step(
+        &mut self,
+        obs: &Observation,
+        odom: &Odom,
+        now_ns: u64,
+    ) -> Result<(GoalMsg, BeliefMsg), NodeError> {
         obs.validate()?;
         odom.validate()?;
         let expected = self.model.params().n_headings;
@@ -160,7 +175,7 @@ impl InferenceNode {
         self.stats.steps += 1;
         self.goal_seq += 1;
 
-        let stamps = obs.stamps.decided();
+        let stamps = obs.stamps.decided_at(now_ns);
         let offset = [
             decision.target_pose[0] - decision.pose[0],
             decision.target_pose[1] - decision.pose[1],
@@ -264,6 +279,40 @@ impl InferenceNode {
         node.goal_seq = goal_seq;
         node.last_odom = (x.is_finite() && y.is_finite()).then_some([x, y]);
         Ok(node)
+    }
+}
+
+/// The last few odometry messages, to pair an observation with the odometry of its capture.
+///
+/// An observation carries the stamp (`sensor_ns`) of the panorama it was made from; the
+/// simulator publishes that tick's odometry before the capture and, in lock-step, at most
+/// one more tick before it waits for the next goal. Pairing by stamp makes the step the
+/// same whichever of the two has arrived when the observation is handled.
+#[derive(Debug, Clone, Default)]
+pub struct OdomHistory {
+    recent: std::collections::VecDeque<Odom>,
+}
+
+impl OdomHistory {
+    /// Odometry messages kept.
+    pub const DEPTH: usize = 8;
+
+    /// Keeps `o` (the oldest kept one is dropped beyond [`Self::DEPTH`]).
+    pub fn push(&mut self, o: Odom) {
+        if self.recent.len() == Self::DEPTH {
+            self.recent.pop_front();
+        }
+        self.recent.push_back(o);
+    }
+
+    /// The odometry stamped `sensor_ns` if it is kept, else the newest.
+    pub fn at(&self, sensor_ns: u64) -> Option<Odom> {
+        self.recent
+            .iter()
+            .rev()
+            .find(|o| o.stamps.sensor_ns == sensor_ns)
+            .or(self.recent.back())
+            .copied()
     }
 }
 

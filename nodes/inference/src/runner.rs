@@ -11,7 +11,7 @@ use shared_types::ipc::{Bus, waitset};
 use shared_types::messages::{Belief, Goal, MotionResult, Observation, Odom};
 use shared_types::services::Topic;
 
-use crate::node::InferenceNode;
+use crate::node::{InferenceNode, OdomHistory};
 
 #[derive(Debug, Parser)]
 #[command(name = "aifnav-inference", version, about = "aifnav inference node")]
@@ -66,7 +66,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let motion_guard = ws.attach_notification(motion_sub.listener())?;
     tracing::info!(pid = std::process::id(), prefix = %args.stack.prefix, robot = %profile.name, "inference node ready");
 
-    let mut latest_odom: Option<Odom> = None;
+    let mut odoms = OdomHistory::default();
     let mut failure: Option<anyhow::Error> = None;
     let mut last_checkpoint = node.stats().steps;
     let result = ws.wait_and_process(|id| {
@@ -90,10 +90,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                             tracing::warn!("{e}");
                         }
                     })?;
-                    if let Some(o) = odom_sub.latest()? {
-                        latest_odom = Some(o);
-                    }
-                    let Some(odom) = latest_odom else {
+                    odom_sub.drain(|o| odoms.push(o))?;
+                    // The odometry of the capture (see `OdomHistory`).
+                    let Some(odom) = odoms.at(obs.stamps.sensor_ns) else {
                         tracing::warn!("observation before any odometry: skipped");
                         return Ok(());
                     };

@@ -1,4 +1,5 @@
-//! The perception **process**: panorama (zero-copy slice) + latest scan + odometry ->
+//! The perception **process**: panorama (zero-copy slice) + the scan and odometry of its
+//! capture tick ([`CaptureInputs`]) ->
 //! [`Observation`]. Blocks on panorama and belief wake-ups; the scan and odometry are
 //! read when a panorama arrives. Every input is validated; a bad one is rejected,
 //! counted and logged, and the node goes on.
@@ -98,7 +99,7 @@ impl PerceptionNode {
         }
     }
 
-    /// One observation from a panorama, the latest scan and the odometry at capture.
+    /// One observation from a panorama and the scan and odometry at its capture.
     pub fn on_panorama(
         &mut self,
         header: &PanoramaHeader,
@@ -106,7 +107,19 @@ impl PerceptionNode {
         scan: &Scan,
         odom: &Odom,
     ) -> Result<Observation, NodeError> {
-        let r = self.observe(header, pixels, scan, odom);
+        self.on_panorama_at(header, pixels, scan, odom, shared_types::messages::now_ns())
+    }
+
+    /// [`Self::on_panorama`] with the observation hop stamped `now_ns`.
+    pub fn on_panorama_at(
+        &mut self,
+        header: &PanoramaHeader,
+        pixels: &[u8],
+        scan: &Scan,
+        odom: &Odom,
+        now_ns: u64,
+    ) -> Result<Observation, NodeError> {
+        let r = self.observe(header, pixels, scan, odom, now_ns);
         if r.is_err() {
             self.stats.rejected += 1;
         }
@@ -119,6 +132,7 @@ impl PerceptionNode {
         pixels: &[u8],
         scan: &Scan,
         odom: &Odom,
+        now_ns: u64,
     ) -> Result<Observation, NodeError> {
         header.validate()?;
         header.validate_payload(pixels.len())?;
@@ -159,7 +173,7 @@ impl PerceptionNode {
         )?;
         let free: Vec<f32> = free.iter().map(|&d| d as f32).collect();
         let obs = Observation::new(
-            header.stamps.observed(),
+            header.stamps.observed_at(now_ns),
             m.id,
             m.is_new,
             m.best_similarity.map_or(-1.0, |s| s as f32),
@@ -170,6 +184,59 @@ impl PerceptionNode {
             self.stats.new_views += 1;
         }
         Ok(obs)
+    }
+}
+
+/// The last few valid scans and odometry messages, to pair a panorama with the scan and
+/// odometry of its capture tick.
+///
+/// A panorama carries the stamp (`sensor_ns`) of the tick it was captured at; the
+/// simulator publishes that tick's scan and odometry before the capture, and in lock-step
+/// may publish the next tick right after it. Pairing by stamp makes the observation the
+/// same whichever has arrived when the panorama is handled; without a match (real time,
+/// a gateway) the newest are used.
+#[derive(Debug, Clone, Default)]
+pub struct CaptureInputs {
+    scans: std::collections::VecDeque<Scan>,
+    odoms: std::collections::VecDeque<Odom>,
+}
+
+impl CaptureInputs {
+    /// Messages of each kind kept.
+    pub const DEPTH: usize = 4;
+
+    /// Keeps a scan (validated by the caller).
+    pub fn push_scan(&mut self, s: Scan) {
+        if self.scans.len() == Self::DEPTH {
+            self.scans.pop_front();
+        }
+        self.scans.push_back(s);
+    }
+
+    /// Keeps an odometry message (validated by the caller).
+    pub fn push_odom(&mut self, o: Odom) {
+        if self.odoms.len() == Self::DEPTH {
+            self.odoms.pop_front();
+        }
+        self.odoms.push_back(o);
+    }
+
+    /// The scan and odometry stamped `sensor_ns` (each the newest if none matches), or
+    /// `None` before any of either.
+    pub fn at(&self, sensor_ns: u64) -> Option<(&Scan, &Odom)> {
+        let scan = self
+            .scans
+            .iter()
+            .rev()
+            .find(|s| s.stamps.sensor_ns == sensor_ns)
+            .or(self.scans.back())?;
+        let odom = self
+            .odoms
+            .iter()
+            .rev()
+            .find(|o| o.stamps.sensor_ns == sensor_ns)
+            .or(self.odoms.back())?;
+        Some((scan, odom))
     }
 }
 
@@ -208,7 +275,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let scan_guard = ws.attach_notification(scan_sub.listener())?;
     let odom_guard = ws.attach_notification(odom_sub.listener())?;
     tracing::info!(pid = std::process::id(), prefix = %args.stack.prefix, robot = %profile.name, "perception node ready");
-    let (mut scan, mut odom): (Option<Scan>, Option<Odom>) = (None, None);
+    let mut inputs = CaptureInputs::default();
     let mut failure = None;
     let r = ws.wait_and_process(|id| {
         if id.has_event_from(&belief_guard) {
@@ -216,21 +283,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         if id.has_event_from(&scan_guard) || id.has_event_from(&pano_guard) {
             let _ = scan_sub.drain(|s| match s.validate() {
-                Ok(()) => scan = Some(s),
+                Ok(()) => inputs.push_scan(s),
                 Err(e) => node.reject(&format!("scan: {e}")),
             });
         }
         if id.has_event_from(&odom_guard) || id.has_event_from(&pano_guard) {
             let _ = odom_sub.drain(|o| match o.validate() {
-                Ok(()) => odom = Some(o),
+                Ok(()) => inputs.push_odom(o),
                 Err(e) => node.reject(&format!("odom: {e}")),
             });
         }
         if id.has_event_from(&pano_guard) {
             let mut pending = Vec::new();
             if let Err(e) = pano_sub.drain(|h, px| {
-                // The scan and odometry at the capture: the newest valid ones.
-                let (Some(s), Some(o)) = (scan.as_ref(), odom.as_ref()) else {
+                // The scan and odometry of the capture tick (see `CaptureInputs`).
+                let Some((s, o)) = inputs.at(h.stamps.sensor_ns) else {
                     tracing::warn!("panorama before any scan and odometry: skipped");
                     return;
                 };

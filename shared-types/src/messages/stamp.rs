@@ -51,9 +51,14 @@ fn hop(earlier: u64, later: u64) -> Option<Duration> {
 impl StampChain {
     /// A fresh chain for sensor data stamped `sensor_ns`, ingested now.
     pub fn ingest(sensor_ns: u64) -> Self {
+        Self::ingest_at(sensor_ns, now_ns())
+    }
+
+    /// A fresh chain for sensor data stamped `sensor_ns`, ingested at host time `now_ns`.
+    pub fn ingest_at(sensor_ns: u64, now_ns: u64) -> Self {
         Self {
             sensor_ns,
-            ingest_ns: now_ns(),
+            ingest_ns: now_ns,
             ..Self::default()
         }
     }
@@ -61,8 +66,14 @@ impl StampChain {
     /// This chain with the observation hop stamped now.
     #[must_use]
     pub fn observed(self) -> Self {
+        self.observed_at(now_ns())
+    }
+
+    /// This chain with the observation hop stamped `now_ns`.
+    #[must_use]
+    pub fn observed_at(self, now_ns: u64) -> Self {
         Self {
-            observation_ns: now_ns(),
+            observation_ns: now_ns,
             ..self
         }
     }
@@ -70,8 +81,14 @@ impl StampChain {
     /// This chain with the decision hop stamped now.
     #[must_use]
     pub fn decided(self) -> Self {
+        self.decided_at(now_ns())
+    }
+
+    /// This chain with the decision hop stamped `now_ns`.
+    #[must_use]
+    pub fn decided_at(self, now_ns: u64) -> Self {
         Self {
-            decision_ns: now_ns(),
+            decision_ns: now_ns,
             ..self
         }
     }
@@ -79,8 +96,14 @@ impl StampChain {
     /// This chain with the control hop stamped now.
     #[must_use]
     pub fn controlled(self) -> Self {
+        self.controlled_at(now_ns())
+    }
+
+    /// This chain with the control hop stamped `now_ns`.
+    #[must_use]
+    pub fn controlled_at(self, now_ns: u64) -> Self {
         Self {
-            control_ns: now_ns(),
+            control_ns: now_ns,
             ..self
         }
     }

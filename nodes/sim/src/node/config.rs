@@ -9,6 +9,7 @@ use clap::Parser;
 use shared_types::RobotProfile;
 use shared_types::services::ServiceNames;
 
+use super::core::StopRules;
 use crate::geom::Pose2;
 use crate::lidar::LidarParams;
 use crate::odometry::OdometryParams;
@@ -54,9 +55,61 @@ pub struct Args {
     #[arg(long, value_name = "S", value_parser = parse_non_negative)]
     pub max_sim_time: Option<f64>,
     /// Wall-clock seconds without an answer after which lock-step logs that nobody
-    /// answers (it keeps waiting).
+    /// answers (it keeps waiting). Without `--await-subscribers` it also re-sends the tick
+    /// and re-captures then.
     #[arg(long, value_name = "S", default_value_t = 5.0, value_parser = parse_positive)]
     pub wait_timeout: f64,
+    /// Lock-step readiness handshake: publish nothing until every listed topic has at
+    /// least that many subscribers (and wake-up listeners), e.g.
+    /// `odom=3,scan=2,panorama=1`; afterwards a tick is re-sent and re-captured only
+    /// when a new subscriber connects (a restarted node), never on a timeout.
+    #[arg(long, value_name = "TOPIC=N,...", value_parser = parse_await)]
+    pub await_subscribers: Option<AwaitSubscribers>,
+    /// Lock-step: end the run once the motion of goal N has ended.
+    #[arg(long, value_name = "N")]
+    pub max_steps: Option<u64>,
+    /// Lock-step: end the run once this distance has been driven, metres.
+    #[arg(long, value_name = "M", value_parser = parse_positive)]
+    pub max_distance: Option<f64>,
+    /// Lock-step: end the run once this share of the reachable floor has been seen.
+    #[arg(long, value_name = "F", value_parser = parse_positive)]
+    pub stop_coverage: Option<f64>,
+}
+
+/// Minimum subscribers per published topic before the first publish (see
+/// `--await-subscribers`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct AwaitSubscribers {
+    pub odom: usize,
+    pub scan: usize,
+    pub sim_status: usize,
+    pub panorama: usize,
+}
+
+/// Parses `topic=n,...` over the simulator's topics (odom, scan, sim_status, panorama).
+pub fn parse_await(s: &str) -> Result<AwaitSubscribers, String> {
+    let mut a = AwaitSubscribers::default();
+    for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let (topic, n) = part
+            .split_once('=')
+            .ok_or_else(|| format!("await-subscribers {part:?}: expected TOPIC=N"))?;
+        let n: usize = n
+            .trim()
+            .parse()
+            .map_err(|_| format!("await-subscribers {part:?}: {n:?} is not a count"))?;
+        match topic.trim() {
+            "odom" => a.odom = n,
+            "scan" => a.scan = n,
+            "sim_status" => a.sim_status = n,
+            "panorama" => a.panorama = n,
+            other => {
+                return Err(format!(
+                    "await-subscribers {part:?}: unknown topic {other:?} (odom, scan, sim_status, panorama)"
+                ));
+            }
+        }
+    }
+    Ok(a)
 }
 
 /// Parses `x,y,yaw` (three finite numbers).
@@ -133,8 +186,13 @@ pub struct NodeConfig {
     pub out_dir: Option<PathBuf>,
     /// Stop after this much simulated time, seconds.
     pub max_sim_time: Option<f64>,
-    /// Lock-step: log "nobody answers" after this long without the answer.
+    /// Lock-step: log "nobody answers" after this long without the answer (and, without
+    /// `await_subscribers`, re-send the tick and re-capture).
     pub wait_timeout: Duration,
+    /// Lock-step readiness handshake (see [`AwaitSubscribers`]).
+    pub await_subscribers: Option<AwaitSubscribers>,
+    /// When a lock-step run ends by itself.
+    pub stop_rules: StopRules,
     /// Real time: a command older than this is replaced by a stop.
     pub command_timeout: Duration,
 }
@@ -169,6 +227,8 @@ impl NodeConfig {
             out_dir: None,
             max_sim_time: None,
             wait_timeout: Duration::from_secs(5),
+            await_subscribers: None,
+            stop_rules: StopRules::default(),
             command_timeout: Duration::from_millis(500),
         })
     }
@@ -194,6 +254,12 @@ impl NodeConfig {
         cfg.out_dir = args.out.clone();
         cfg.max_sim_time = args.max_sim_time;
         cfg.wait_timeout = Duration::from_secs_f64(args.wait_timeout);
+        cfg.await_subscribers = args.await_subscribers;
+        cfg.stop_rules = StopRules {
+            max_steps: args.max_steps,
+            max_distance: args.max_distance,
+            stop_coverage: args.stop_coverage,
+        };
         Ok(cfg)
     }
 
@@ -345,6 +411,23 @@ mod tests {
         assert_eq!(a.max_sim_time, Some(3.0));
         assert!(Args::try_parse_from(["aifnav-sim", "--max-sim-time", "-1"]).is_err());
         assert!(Args::try_parse_from(["aifnav-sim", "--start", "1,2"]).is_err());
+        let a = Args::parse_from([
+            "aifnav-sim",
+            "--await-subscribers",
+            "odom=3, scan=2,panorama=1",
+        ]);
+        assert_eq!(
+            a.await_subscribers,
+            Some(AwaitSubscribers {
+                odom: 3,
+                scan: 2,
+                sim_status: 0,
+                panorama: 1
+            })
+        );
+        let e = parse_await("odom=3,goal=1").unwrap_err();
+        assert!(e.contains("goal"), "{e}");
+        assert!(parse_await("odom=x").unwrap_err().contains("\"x\""));
     }
 
     #[test]

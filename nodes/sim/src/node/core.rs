@@ -50,6 +50,21 @@ impl Throttle {
     }
 }
 
+/// When a lock-step run ends by itself. Each rule is checked at a point of the protocol,
+/// never on the wall clock, so the same run always ends at the same tick: the distance and
+/// the coverage after every tick's sensing ([`SimCore::stop_after_tick`]), the step count
+/// when a motion result with a new sequence number arrives ([`SimCore::stop_at_step`]),
+/// instead of capturing the next step's panorama.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StopRules {
+    /// Stop once the motion of goal `max_steps` has ended.
+    pub max_steps: Option<u64>,
+    /// Stop once the ground-truth distance driven reaches this, metres.
+    pub max_distance: Option<f64>,
+    /// Stop once this share of the reachable floor has been seen.
+    pub stop_coverage: Option<f64>,
+}
+
 /// The simulator with its control-tick clock and bookkeeping.
 pub struct SimCore {
     sim: Simulator,
@@ -69,6 +84,7 @@ pub struct SimCore {
     world: String,
     robot: String,
     mode: String,
+    stop_reason: String,
 }
 
 impl SimCore {
@@ -103,6 +119,7 @@ impl SimCore {
             world: cfg.world.name.clone(),
             robot: cfg.profile.name.clone(),
             mode: cfg.mode.as_str().to_owned(),
+            stop_reason: String::new(),
         };
         core.record_trajectory();
         Ok(core)
@@ -150,7 +167,12 @@ impl SimCore {
     /// and returns the tick's messages; writes a coverage row if distance or coverage
     /// changed.
     pub fn sense(&mut self) -> Result<TickMessages, MessageError> {
-        let stamps = StampChain::ingest(self.sim.time_ns());
+        self.sense_at(shared_types::messages::now_ns())
+    }
+
+    /// [`Self::sense`] with the ingest hop stamped `now_ns`.
+    pub fn sense_at(&mut self, now_ns: u64) -> Result<TickMessages, MessageError> {
+        let stamps = StampChain::ingest_at(self.sim.time_ns(), now_ns);
         self.sim.scan_into(&mut self.scan);
         // The library turns the beams by the mount yaw (its angle_min); the message is in
         // the sensor frame, beam 0 along the sensor's forward axis.
@@ -225,9 +247,14 @@ impl SimCore {
     /// The header of a panorama captured now: stamped with the current tick, heading =
     /// odometry yaw + camera mount yaw.
     pub fn panorama_header(&self) -> Result<PanoramaHeader, MessageError> {
+        self.panorama_header_at(shared_types::messages::now_ns())
+    }
+
+    /// [`Self::panorama_header`] with the ingest hop stamped `now_ns`.
+    pub fn panorama_header_at(&self, now_ns: u64) -> Result<PanoramaHeader, MessageError> {
         let heading = self.sim.odometry().pose.yaw + self.camera_mount_yaw;
         PanoramaHeader::new(
-            StampChain::ingest(self.sim.time_ns()),
+            StampChain::ingest_at(self.sim.time_ns(), now_ns),
             heading,
             self.panorama.0,
             self.panorama.1,
@@ -241,6 +268,38 @@ impl SimCore {
         self.sim
             .panorama_into_slice(self.camera_mount_yaw, buf)
             .map(|_| ())
+    }
+
+    /// The rule that ends the run after this tick's sensing, if any: `max_distance` or
+    /// `coverage`.
+    pub fn stop_after_tick(&self, rules: &StopRules) -> Option<&'static str> {
+        let cov = self.sim.coverage();
+        if rules
+            .max_distance
+            .is_some_and(|d| self.sim.distance_travelled() >= d)
+        {
+            Some("max_distance")
+        } else if rules
+            .stop_coverage
+            .is_some_and(|c| cov.reachable_m2 > 0.0 && cov.fraction() >= c)
+        {
+            Some("coverage")
+        } else {
+            None
+        }
+    }
+
+    /// `max_steps` if the motion of goal `seq` ends the run.
+    pub fn stop_at_step(rules: &StopRules, seq: u64) -> Option<&'static str> {
+        rules
+            .max_steps
+            .is_some_and(|n| seq >= n)
+            .then_some("max_steps")
+    }
+
+    /// Records why the run ended (written into `sim_summary.json`).
+    pub fn set_stop_reason(&mut self, reason: &str) {
+        reason.clone_into(&mut self.stop_reason);
     }
 
     /// Counts a published capture.
@@ -269,6 +328,7 @@ impl SimCore {
             mode: self.mode.clone(),
             seed,
             rejected_cmd_vel: self.rejected_cmd.count(),
+            stop_reason: self.stop_reason.clone(),
         }
     }
 

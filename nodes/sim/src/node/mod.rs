@@ -19,6 +19,10 @@
 //! tick n's arrives (others are stale and dropped), capturing panoramas on motion results
 //! meanwhile; integrate one tick with it; repeat. Simulated time never advances without
 //! the answer; after `wait_timeout` of wall clock without one it logs and keeps waiting.
+//! With `--await-subscribers` nothing is published before the expected subscribers are
+//! connected, and a tick is re-sent (re-captured) only when a new subscriber connects, so
+//! no wall-clock timeout decides anything; `--max-steps`, `--max-distance` and
+//! `--stop-coverage` end the run at a tick fixed by the protocol ([`StopRules`]).
 //!
 //! # Real time (`--realtime`)
 //! A WaitSet interval ticks on the wall clock; each tick integrates the latest valid
@@ -41,10 +45,10 @@ mod output;
 mod run;
 
 pub use config::{
-    Args, MIN_TRAJECTORY_HZ, Mode, NodeConfig, has_camera_section, load_scenario, parse_pose,
-    parse_scenario, sim_params,
+    Args, AwaitSubscribers, MIN_TRAJECTORY_HZ, Mode, NodeConfig, has_camera_section, load_scenario,
+    parse_await, parse_pose, parse_scenario, sim_params,
 };
-pub use core::{SimCore, Throttle, TickMessages};
+pub use core::{SimCore, StopRules, Throttle, TickMessages};
 pub use output::{
     COVERAGE_FILE, COVERAGE_HEADER, OutputFiles, SUMMARY_FILE, Summary, TRAJECTORY_FILE,
     TRAJECTORY_HEADER,

@@ -61,6 +61,9 @@ pub struct Summary {
     pub seed: u64,
     /// `CmdVel`s rejected by validation (treated as stop).
     pub rejected_cmd_vel: u64,
+    /// Why the run ended: a stop rule (`max_steps`, `max_distance`, `coverage`),
+    /// `max_sim_time`, `signal` or `requested`; empty if it did not end cleanly.
+    pub stop_reason: String,
 }
 
 /// The open output files.

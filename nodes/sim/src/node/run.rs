@@ -11,7 +11,7 @@ use shared_types::ipc::{Bus, PanoramaPub, Pub, Sub, waitset};
 use shared_types::messages::{CmdVel as CmdVelMsg, MotionResult, Odom, Scan, SimStatus};
 use shared_types::services::Topic;
 
-use super::config::{Mode, NodeConfig};
+use super::config::{AwaitSubscribers, Mode, NodeConfig};
 use super::core::{SimCore, Throttle};
 use crate::robot::CmdVel;
 
@@ -24,6 +24,21 @@ pub enum StopReason {
     MaxSimTime,
     /// The caller's stop flag was set (tests, embedding).
     Requested,
+    /// A lock-step stop rule ([`super::StopRules`]): `max_steps`, `max_distance` or
+    /// `coverage`.
+    Rule(&'static str),
+}
+
+impl StopReason {
+    /// The name written into `sim_summary.json`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            StopReason::Signal => "signal",
+            StopReason::MaxSimTime => "max_sim_time",
+            StopReason::Requested => "requested",
+            StopReason::Rule(r) => r,
+        }
+    }
 }
 
 /// What a run did.
@@ -119,8 +134,9 @@ impl Node<'_> {
         Ok(())
     }
 
-    /// Drains motion results; captures once if any carries a new sequence number.
-    fn handle_motion_results(&mut self) -> anyhow::Result<()> {
+    /// Drains motion results; captures once if any carries a new sequence number, unless
+    /// that step ends the run (`max_steps`), which is returned.
+    fn handle_motion_results(&mut self) -> anyhow::Result<Option<StopReason>> {
         let mut new = false;
         let last = &mut self.last_motion_seq;
         let rejected = &mut self.rejected_motion;
@@ -138,9 +154,34 @@ impl Node<'_> {
             }
         })?;
         if new {
+            if let Some(r) = self
+                .last_motion_seq
+                .and_then(|seq| SimCore::stop_at_step(&self.cfg.stop_rules, seq))
+            {
+                return Ok(Some(StopReason::Rule(r)));
+            }
             self.capture()?;
         }
-        Ok(())
+        Ok(None)
+    }
+
+    /// Who is connected to each published topic: `None` while fewer than
+    /// `cfg.await_subscribers` are; otherwise the subscriber ids of the awaited topics (to
+    /// notice a new one).
+    fn connected(&self, want: &AwaitSubscribers) -> Option<Vec<u128>> {
+        let p = self.ports;
+        let all = [
+            (p.odom.connections(), want.odom),
+            (p.scan.connections(), want.scan),
+            (p.status.connections(), want.sim_status),
+            (p.panorama.connections(), want.panorama),
+        ];
+        all.iter().all(|(c, n)| c.at_least(*n)).then(|| {
+            all.into_iter()
+                .filter(|(_, n)| *n > 0)
+                .flat_map(|(c, _)| c.subscribers)
+                .collect()
+        })
     }
 
     fn summary(&self, stop: StopReason) -> RunSummary {
@@ -220,6 +261,9 @@ pub fn run(cfg: &NodeConfig, stop: Option<&StopHandle>) -> anyhow::Result<RunSum
         Mode::LockStep => lock_step(&mut node, stop),
         Mode::RealTime => real_time(&mut node, stop),
     };
+    if let Ok(r) = &result {
+        node.core.set_stop_reason(r.as_str());
+    }
     // Whatever happened, keep what was recorded.
     let finished = node.core.finish(cfg.seed);
     let stop = result?;
@@ -237,8 +281,8 @@ pub fn run(cfg: &NodeConfig, stop: Option<&StopHandle>) -> anyhow::Result<RunSum
     Ok(s)
 }
 
-/// Lock-step: publish tick n, wait for its answer (capturing on motion results
-/// meanwhile), integrate, repeat.
+/// Lock-step: (optionally) wait for the expected subscribers, publish tick n, wait for
+/// its answer (capturing on motion results meanwhile), integrate, repeat.
 fn lock_step(node: &mut Node<'_>, stop: Option<&StopHandle>) -> anyhow::Result<StopReason> {
     let ws = waitset()?;
     let _cmd_guard = ws.attach_notification(node.ports.cmd.listener())?;
@@ -249,11 +293,44 @@ fn lock_step(node: &mut Node<'_>, stop: Option<&StopHandle>) -> anyhow::Result<S
     ) {
         return Ok(StopReason::Signal);
     }
-    let slice = if stop.is_some() {
+    let slice = if stop.is_some() || node.cfg.await_subscribers.is_some() {
         node.cfg.wait_timeout.min(Duration::from_millis(50))
     } else {
         node.cfg.wait_timeout
     };
+    let want = node.cfg.await_subscribers;
+    // The readiness handshake: nothing is published before every expected subscriber can
+    // receive it (iceoryx2 delivers history to a late subscriber only on the next send).
+    let mut seen = Vec::new();
+    if let Some(want) = &want {
+        let since = Instant::now();
+        let mut last_log = since;
+        loop {
+            if let Some(ids) = node.connected(want) {
+                seen = ids;
+                break;
+            }
+            if stop.is_some_and(StopHandle::is_stopped) {
+                return Ok(StopReason::Requested);
+            }
+            if is_signal(
+                ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, slice)?,
+            ) {
+                return Ok(StopReason::Signal);
+            }
+            if last_log.elapsed() >= node.cfg.wait_timeout {
+                last_log = Instant::now();
+                tracing::warn!(
+                    waited_s = since.elapsed().as_secs_f64(),
+                    "waiting for the stack's subscribers before the first tick"
+                );
+            }
+        }
+        tracing::info!(
+            waited_s = since.elapsed().as_secs_f64(),
+            "every expected subscriber is connected"
+        );
+    }
     node.publish_tick()?;
     node.capture()?;
     loop {
@@ -272,7 +349,9 @@ fn lock_step(node: &mut Node<'_>, stop: Option<&StopHandle>) -> anyhow::Result<S
             if is_signal(r) {
                 return Ok(StopReason::Signal);
             }
-            node.handle_motion_results()?;
+            if let Some(r) = node.handle_motion_results()? {
+                return Ok(r);
+            }
             let mut answer = None;
             let stale = &mut node.stale_cmd;
             node.ports.cmd.drain(|c| {
@@ -289,18 +368,41 @@ fn lock_step(node: &mut Node<'_>, stop: Option<&StopHandle>) -> anyhow::Result<S
             })?;
             if let Some(a) = answer {
                 // A result sent just before the answer is captured at this tick's pose.
-                node.handle_motion_results()?;
+                if let Some(r) = node.handle_motion_results()? {
+                    return Ok(r);
+                }
                 break a;
             }
+            let mut resend = match &want {
+                // A subscriber that was not there before (a restarted node) has seen
+                // nothing of this tick: send it again once everyone is connected.
+                Some(want) => match node.connected(want) {
+                    Some(ids) if ids.iter().any(|id| !seen.contains(id)) => {
+                        tracing::warn!(
+                            tick = node.core.ticks(),
+                            "a new subscriber connected: re-sending the tick and re-capturing"
+                        );
+                        seen = ids;
+                        true
+                    }
+                    _ => false,
+                },
+                None => false,
+            };
             if last_log.elapsed() >= node.cfg.wait_timeout {
                 last_log = Instant::now();
                 tracing::warn!(
                     tick = node.core.ticks(),
                     stamp_ns = stamp,
                     waited_s = since.elapsed().as_secs_f64(),
-                    "no cmd_vel answers this tick's scan yet: re-sending the tick and \
-                     re-capturing (a restarted node sees no history until the next send)"
+                    resend = want.is_none(),
+                    "no cmd_vel answers this tick's scan yet"
                 );
+                // Without the handshake (a simulator on its own, tests) the timeout
+                // re-sends, as a node that started late sees nothing before the next send.
+                resend |= want.is_none();
+            }
+            if resend {
                 // Simulated time does not move: the same tick, sensed again.
                 node.publish_tick()?;
                 node.capture()?;
@@ -309,6 +411,9 @@ fn lock_step(node: &mut Node<'_>, stop: Option<&StopHandle>) -> anyhow::Result<S
         let cmd = node.core.accept_command(&answer);
         node.core.integrate(cmd);
         node.publish_tick()?;
+        if let Some(r) = node.core.stop_after_tick(&node.cfg.stop_rules) {
+            return Ok(StopReason::Rule(r));
+        }
     }
 }
 

@@ -1,0 +1,14 @@
+//! How an aifnav stack is run.
+//!
+//! - [`lockstep`]: the in-process lock-step runtime: the simulator, perception, inference
+//!   and control adapters wired in one thread on the simulated clock, delivering each
+//!   message as the processes' lock-step protocol does (`aifnav explore --in-process`).
+//! - [`record`]: every adapter input of such a run, with digests of the outputs, as MCAP.
+//! - [`replay`]: re-runs a recording on fresh adapters and checks it bit for bit
+//!   (`aifnav replay FILE`).
+
+#![forbid(unsafe_code)]
+
+pub mod lockstep;
+pub mod record;
+pub mod replay;

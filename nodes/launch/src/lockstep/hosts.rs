@@ -1,0 +1,326 @@
+//! The four node adapters of a run, each behind the glue its process loop puts around it
+//! (`nodes/*/src/node.rs`, `runner.rs`, `nodes/sim/src/node/run.rs`), without IPC: one
+//! delivered [`Message`] in, the messages that process would publish out, in order.
+//!
+//! - **sim** ([`SimCore`]): `start` publishes tick 0 (odom, scan, sim_status) and captures;
+//!   a `motion_result` with a new seq captures (or ends the run: `max_steps`); the
+//!   `cmd_vel` stamped with the current tick integrates it and publishes the next tick
+//!   (others are stale and dropped); then `max_distance` / `coverage` / `max_sim_time`.
+//! - **perception** ([`PerceptionNode`]): keeps valid scans and odometry
+//!   ([`CaptureInputs`]), follows the belief's mode, turns a panorama into an observation
+//!   with the scan and odometry of its capture tick.
+//! - **inference** ([`InferenceNode`]): records motion results, keeps odometry
+//!   ([`OdomHistory`]), turns an observation into a goal and a belief.
+//! - **control** ([`ControlCore`], lock-step): motion results, odometry, goals and scans,
+//!   its outputs (motion results and commands) in the order it made them.
+//!
+//! Hop stamps come from the caller's `now_ns` (simulated time), never the wall clock.
+
+use aifnav_control::{ControlCore, Mode as ControlMode, Output};
+use aifnav_inference::node::{InferenceNode, OdomHistory};
+use aifnav_perception::node::{CaptureInputs, PerceptionNode};
+use aifnav_sim::node::{NodeConfig, SimCore, StopRules};
+use shared_types::RobotProfile;
+
+use super::message::{Message, Target};
+
+/// Why the adapters could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum BuildError {
+    /// The simulator refused its configuration or could not create its output files.
+    #[error("simulator: {0:#}")]
+    Sim(#[source] anyhow::Error),
+    /// Perception refused the robot profile.
+    #[error("perception: {0}")]
+    Perception(#[source] aifnav_perception::PerceptionError),
+    /// Inference refused the robot profile.
+    #[error("inference: {0}")]
+    Inference(#[source] shared_types::ConfigError),
+}
+
+/// A run's simulator behind the lock-step loop of its process.
+pub struct SimHost {
+    core: SimCore,
+    rules: StopRules,
+    max_sim_time: Option<f64>,
+    last_motion_seq: Option<u64>,
+    stopped: Option<&'static str>,
+}
+
+impl SimHost {
+    fn new(cfg: &NodeConfig) -> Result<Self, BuildError> {
+        Ok(Self {
+            core: SimCore::new(cfg).map_err(BuildError::Sim)?,
+            rules: cfg.stop_rules,
+            max_sim_time: cfg.max_sim_time,
+            last_motion_seq: None,
+            stopped: None,
+        })
+    }
+
+    pub fn core(&self) -> &SimCore {
+        &self.core
+    }
+
+    pub fn core_mut(&mut self) -> &mut SimCore {
+        &mut self.core
+    }
+
+    /// Why the run ended, once it has.
+    pub fn stopped(&self) -> Option<&'static str> {
+        self.stopped
+    }
+
+    fn publish_tick(&mut self, now_ns: u64, out: &mut Vec<Message>) {
+        match self.core.sense_at(now_ns) {
+            Ok(m) => {
+                out.push(Message::Odom(m.odom));
+                out.push(Message::Scan(Box::new(m.scan)));
+                out.push(Message::SimStatus(m.status));
+            }
+            // The process fails the run here too (`building the tick's scan`).
+            Err(e) => {
+                tracing::error!("building the tick's scan: {e}");
+                self.stopped = Some("error");
+            }
+        }
+    }
+
+    fn capture(&mut self, now_ns: u64, out: &mut Vec<Message>) {
+        let header = match self.core.panorama_header_at(now_ns) {
+            Ok(h) => h,
+            Err(e) => {
+                tracing::error!("panorama header: {e}");
+                self.stopped = Some("error");
+                return;
+            }
+        };
+        let mut px = vec![0; self.core.panorama_len()];
+        match self.core.render_panorama(&mut px) {
+            Ok(()) => self.core.count_capture(),
+            Err(e) => tracing::error!("panorama not rendered: {e}"),
+        }
+        out.push(Message::Panorama(header, px));
+    }
+
+    fn handle(&mut self, m: &Message, now_ns: u64, out: &mut Vec<Message>) {
+        if self.stopped.is_some() {
+            return;
+        }
+        match m {
+            Message::Start => {
+                self.publish_tick(now_ns, out);
+                self.capture(now_ns, out);
+            }
+            Message::MotionResult(r) => match r.validate() {
+                Ok(()) if self.last_motion_seq != Some(r.seq) => {
+                    self.last_motion_seq = Some(r.seq);
+                    match SimCore::stop_at_step(&self.rules, r.seq) {
+                        Some(why) => self.stopped = Some(why),
+                        None => self.capture(now_ns, out),
+                    }
+                }
+                Ok(()) => {}
+                Err(e) => tracing::warn!("rejected motion_result: {e}"),
+            },
+            Message::CmdVel(c) if c.stamps.sensor_ns == self.core.stamp_ns() => {
+                let cmd = self.core.accept_command(c);
+                self.core.integrate(cmd);
+                self.publish_tick(now_ns_after(&self.core), out);
+                if let Some(why) = self.core.stop_after_tick(&self.rules) {
+                    self.stopped = Some(why);
+                } else if self.core.reached(self.max_sim_time) {
+                    self.stopped = Some("max_sim_time");
+                }
+            }
+            Message::CmdVel(c) => tracing::debug!(
+                got = c.stamps.sensor_ns,
+                waiting_for = self.core.stamp_ns(),
+                "cmd_vel for another tick ignored"
+            ),
+            other => tracing::warn!(kind = other.kind(), "the simulator does not read this"),
+        }
+    }
+}
+
+/// The simulated host clock at the current tick, ns (see [`HOP_CLOCK_OFFSET_NS`]).
+pub fn now_ns_after(core: &SimCore) -> u64 {
+    core.stamp_ns() + HOP_CLOCK_OFFSET_NS
+}
+
+/// In-process hop stamps are simulated time plus this, so that the hops of time 0 are set
+/// (a hop stamp of 0 means "not happened").
+pub const HOP_CLOCK_OFFSET_NS: u64 = 1;
+
+/// Perception behind its process loop.
+pub struct PerceptionHost {
+    node: PerceptionNode,
+    inputs: CaptureInputs,
+}
+
+impl PerceptionHost {
+    pub fn node(&self) -> &PerceptionNode {
+        &self.node
+    }
+
+    fn handle(&mut self, m: &Message, now_ns: u64, out: &mut Vec<Message>) {
+        match m {
+            Message::Belief(b) => self.node.on_belief(b),
+            Message::Scan(s) => match s.validate() {
+                Ok(()) => self.inputs.push_scan(**s),
+                Err(e) => self.node.reject(&format!("scan: {e}")),
+            },
+            Message::Odom(o) => match o.validate() {
+                Ok(()) => self.inputs.push_odom(*o),
+                Err(e) => self.node.reject(&format!("odom: {e}")),
+            },
+            Message::Panorama(h, px) => {
+                let Some((s, o)) = self.inputs.at(h.stamps.sensor_ns) else {
+                    tracing::warn!("panorama before any scan and odometry: skipped");
+                    return;
+                };
+                match self.node.on_panorama_at(h, px, s, o, now_ns) {
+                    Ok(obs) => out.push(Message::Observation(obs)),
+                    Err(e) => tracing::warn!("{e}"),
+                }
+            }
+            other => tracing::warn!(kind = other.kind(), "perception does not read this"),
+        }
+    }
+}
+
+/// Inference behind its process loop.
+pub struct InferenceHost {
+    node: InferenceNode,
+    odoms: OdomHistory,
+}
+
+impl InferenceHost {
+    pub fn node(&self) -> &InferenceNode {
+        &self.node
+    }
+
+    pub fn node_mut(&mut self) -> &mut InferenceNode {
+        &mut self.node
+    }
+
+    fn handle(&mut self, m: &Message, now_ns: u64, out: &mut Vec<Message>) {
+        match m {
+            Message::MotionResult(r) => {
+                if let Err(e) = self.node.on_motion_result(r) {
+                    tracing::warn!("{e}");
+                }
+            }
+            Message::Odom(o) => self.odoms.push(*o),
+            Message::Observation(obs) => {
+                let Some(odom) = self.odoms.at(obs.stamps.sensor_ns) else {
+                    tracing::warn!("observation before any odometry: skipped");
+                    return;
+                };
+                match self.node.on_observation_at(obs, &odom, now_ns) {
+                    Ok((goal, belief)) => {
+                        out.push(Message::Goal(goal));
+                        out.push(Message::Belief(belief));
+                    }
+                    Err(e) => tracing::warn!("{e}"),
+                }
+            }
+            other => tracing::warn!(kind = other.kind(), "inference does not read this"),
+        }
+    }
+}
+
+/// Control (lock-step) behind its process loop.
+pub struct ControlHost {
+    core: ControlCore,
+    outputs: Vec<Output>,
+}
+
+impl ControlHost {
+    pub fn core(&self) -> &ControlCore {
+        &self.core
+    }
+
+    fn handle(&mut self, m: &Message, now_ns: u64, out: &mut Vec<Message>) {
+        self.outputs.clear();
+        match m {
+            Message::MotionResult(r) => self.core.on_motion_result(r),
+            Message::Odom(o) => self.core.on_odom(o),
+            Message::Goal(g) => self.core.on_goal_at(g, now_ns, &mut self.outputs),
+            Message::Scan(s) => self.core.on_scan_at(s, now_ns, &mut self.outputs),
+            other => tracing::warn!(kind = other.kind(), "control does not read this"),
+        }
+        out.extend(self.outputs.drain(..).map(|o| match o {
+            Output::Cmd(c) => Message::CmdVel(c),
+            Output::Result(r) => Message::MotionResult(r),
+        }));
+    }
+}
+
+/// The four adapters of one run.
+pub struct Hosts {
+    pub sim: SimHost,
+    pub perception: PerceptionHost,
+    pub inference: InferenceHost,
+    pub control: ControlHost,
+}
+
+impl Hosts {
+    /// Fresh adapters: the simulator from `sim` (its output files, if any, are created),
+    /// the others from its robot profile; the planner seeded with `sim.seed`.
+    pub fn new(sim: &NodeConfig) -> Result<Self, BuildError> {
+        let profile: &RobotProfile = &sim.profile;
+        Ok(Self {
+            sim: SimHost::new(sim)?,
+            perception: PerceptionHost {
+                node: PerceptionNode::new(profile).map_err(BuildError::Perception)?,
+                inputs: CaptureInputs::default(),
+            },
+            inference: InferenceHost {
+                node: InferenceNode::new(profile, sim.seed).map_err(BuildError::Inference)?,
+                odoms: OdomHistory::default(),
+            },
+            control: ControlHost {
+                core: ControlCore::new(profile, ControlMode::LockStep),
+                outputs: Vec::new(),
+            },
+        })
+    }
+
+    /// Delivers `m` to `target` at simulated host time `now_ns`; returns what it publishes,
+    /// in order.
+    pub fn deliver(&mut self, target: Target, m: &Message, now_ns: u64) -> Vec<Message> {
+        let mut out = Vec::new();
+        match target {
+            Target::Sim => self.sim.handle(m, now_ns, &mut out),
+            Target::Perception => self.perception.handle(m, now_ns, &mut out),
+            Target::Inference => self.inference.handle(m, now_ns, &mut out),
+            Target::Control => self.control.handle(m, now_ns, &mut out),
+        }
+        out
+    }
+
+    /// The simulated host clock now (see [`HOP_CLOCK_OFFSET_NS`]).
+    pub fn now_ns(&self) -> u64 {
+        now_ns_after(&self.sim.core)
+    }
+}
+
+/// Who reads a published message, in a fixed order (the processes' subscriptions):
+/// odom → perception, inference, control; scan → perception, control; panorama →
+/// perception; observation → inference; goal → control; belief → perception; motion_result
+/// → sim, inference, control; cmd_vel → sim. `sim_status` and `start` go to no adapter.
+pub fn subscribers(m: &Message) -> &'static [Target] {
+    use Target::*;
+    match m {
+        Message::Odom(_) => &[Perception, Inference, Control],
+        Message::Scan(_) => &[Perception, Control],
+        Message::Panorama(..) => &[Perception],
+        Message::Observation(_) => &[Inference],
+        Message::Goal(_) => &[Control],
+        Message::Belief(_) => &[Perception],
+        Message::MotionResult(_) => &[Sim, Inference, Control],
+        Message::CmdVel(_) => &[Sim],
+        Message::SimStatus(_) | Message::Start => &[],
+    }
+}

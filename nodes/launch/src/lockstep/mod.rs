@@ -1,0 +1,332 @@
+//! The in-process lock-step runtime: the simulator, perception, inference and control
+//! adapters ([`hosts`]) wired in one thread, on the simulated clock.
+//!
+//! # Delivery
+//! Every published message goes into one first-in first-out queue, once per subscriber
+//! ([`hosts::subscribers`]); the runtime delivers the queue's head, queues what that
+//! adapter publishes, and repeats. So each adapter sees its inputs in publication order,
+//! which is the order its process drains them in lock-step:
+//!
+//! 1. `start`: the simulator publishes tick 0 (odom, scan, sim_status) and captures.
+//! 2. Control holds the scan while it has no goal; perception pairs the panorama with the
+//!    scan and odometry of its tick and publishes an observation; inference pairs it with
+//!    the odometry of that tick and publishes a goal, then a belief.
+//! 3. Control answers the held scan (and every later one) with a `cmd_vel` carrying its
+//!    stamp; the simulator integrates the tick and publishes the next.
+//! 4. When the motion ends, control publishes the motion result, then the command of the
+//!    same scan; the simulator captures at that tick's pose, then integrates: step 2 again.
+//!
+//! The outcome does not depend on how the processes' wake-ups interleave (the processes
+//! pair by stamp where a later message could overtake), so this one order gives the
+//! multi-process trajectory. The run ends when the simulator's [`StopRules`] say so (or
+//! `max_sim_time`); what is still queued for the other adapters is then delivered (as
+//! their processes would still handle it), nothing more for the simulator.
+//!
+//! # Clock
+//! Time is the simulator's: hop stamps are the simulated time of the current tick
+//! ([`hosts::HOP_CLOCK_OFFSET_NS`]); nothing reads the wall clock to decide anything.
+//!
+//! # Recording
+//! With a [`Recorder`], every delivery (adapter, message, simulated time) and the digests
+//! of what the adapter published in answer are written, so [`crate::replay`] can check a
+//! later run input by input.
+
+pub mod hosts;
+pub mod message;
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+
+use aifnav_sim::node::{Mode, NodeConfig, StopRules, has_camera_section, parse_scenario};
+use aifnav_sim::{Pose2, World};
+use serde::{Deserialize, Serialize};
+use shared_types::RobotProfile;
+use shared_types::messages::Belief;
+use shared_types::services::ServiceNames;
+
+use crate::record::{RecordError, Recorder};
+pub use hosts::{BuildError, Hosts, subscribers};
+pub use message::{DecodeError, Message, Target};
+
+/// The checkpoint of the inference model written at the end of a run.
+pub const CHECKPOINT_FILE: &str = "model.ckpt";
+
+/// Everything that decides a run: enough to build fresh adapters for it again (the
+/// recording keeps it, so a replay needs nothing else).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSpec {
+    /// A shipped world or a Nav2 map YAML path.
+    pub world: String,
+    /// A shipped robot profile or a `.toml` path.
+    pub robot: String,
+    /// Start pose in the map frame `[x, y, yaw]`; the world's own when `None`.
+    pub start: Option<[f64; 3]>,
+    /// Seed of the simulator and the planner.
+    pub seed: u64,
+    /// The scenario's YAML text (timed obstacle and teleport events), if any.
+    pub scenario: Option<String>,
+    /// End after the motion of this goal.
+    pub max_steps: u64,
+    /// End once this distance has been driven, metres.
+    pub max_distance: f64,
+    /// End once this share of the reachable floor has been seen.
+    pub stop_coverage: f64,
+}
+
+/// Why a [`RunSpec`] does not describe a run.
+#[derive(Debug, thiserror::Error)]
+pub enum SpecError {
+    /// The robot profile cannot be loaded.
+    #[error("robot {robot}: {source}")]
+    Robot {
+        robot: String,
+        #[source]
+        source: Box<shared_types::ProfileError>,
+    },
+    /// The world cannot be loaded.
+    #[error("world {world}: {source}")]
+    World {
+        world: String,
+        #[source]
+        source: Box<aifnav_sim::MapError>,
+    },
+    /// A start pose component is not finite.
+    #[error("start = {0:?}: every component must be finite")]
+    Start([f64; 3]),
+    /// The scenario is not a valid event list.
+    #[error("scenario: {0:#}")]
+    Scenario(#[source] anyhow::Error),
+    /// The profile does not map onto the simulator's parameters.
+    #[error("simulator configuration: {0:#}")]
+    Sim(#[source] anyhow::Error),
+    /// A stop rule is out of range.
+    #[error("{field} = {value}: {expected}")]
+    Rule {
+        field: &'static str,
+        value: f64,
+        expected: &'static str,
+    },
+}
+
+impl RunSpec {
+    /// The simulator's configuration for this run (lock-step, the stop rules applied),
+    /// writing its files into `out_dir` if given.
+    pub fn node_config(&self, out_dir: Option<&Path>) -> Result<NodeConfig, SpecError> {
+        if !(self.max_distance > 0.0 && self.max_distance.is_finite()) {
+            return Err(SpecError::Rule {
+                field: "max_distance",
+                value: self.max_distance,
+                expected: "a positive number of metres",
+            });
+        }
+        if !(self.stop_coverage > 0.0 && self.stop_coverage.is_finite()) {
+            return Err(SpecError::Rule {
+                field: "stop_coverage",
+                value: self.stop_coverage,
+                expected: "a positive share of the floor",
+            });
+        }
+        let profile = RobotProfile::resolve(&self.robot).map_err(|e| SpecError::Robot {
+            robot: self.robot.clone(),
+            source: Box::new(e),
+        })?;
+        let mut world = World::resolve(&self.world).map_err(|e| SpecError::World {
+            world: self.world.clone(),
+            source: Box::new(e),
+        })?;
+        if let Some(s @ [x, y, yaw]) = self.start {
+            if !s.iter().all(|v| v.is_finite()) {
+                return Err(SpecError::Start(s));
+            }
+            world = world.with_start(Pose2::new(x, y, yaw));
+        }
+        let mut cfg = NodeConfig::new(
+            ServiceNames::default(),
+            world,
+            profile,
+            has_camera_section(&self.robot),
+            self.seed,
+            Mode::LockStep,
+        )
+        .map_err(SpecError::Sim)?;
+        if let Some(text) = &self.scenario {
+            cfg.scenario = parse_scenario(text).map_err(SpecError::Scenario)?;
+        }
+        cfg.out_dir = out_dir.map(Path::to_path_buf);
+        cfg.stop_rules = StopRules {
+            max_steps: Some(self.max_steps),
+            max_distance: Some(self.max_distance),
+            stop_coverage: Some(self.stop_coverage),
+        };
+        Ok(cfg)
+    }
+}
+
+/// Why an in-process run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The specification is invalid.
+    #[error(transparent)]
+    Spec(#[from] SpecError),
+    /// The adapters could not be built.
+    #[error(transparent)]
+    Build(#[from] BuildError),
+    /// Writing the recording failed.
+    #[error(transparent)]
+    Record(#[from] RecordError),
+    /// No message is in flight but the run has not ended: the protocol stalled.
+    #[error("the run stalled after {inputs} inputs at t = {sim_time_s} s: no message in flight")]
+    Stalled { inputs: u64, sim_time_s: f64 },
+    /// Writing the simulator's files or the checkpoint failed.
+    #[error("writing the results: {0}")]
+    Output(#[source] std::io::Error),
+    /// Writing the inference checkpoint failed.
+    #[error("writing the checkpoint: {0}")]
+    Checkpoint(#[source] aifnav_inference::node::NodeError),
+}
+
+/// What a run did, as the supervisor would have seen it on the belief topic.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RunReport {
+    /// Messages delivered to adapters.
+    pub inputs: u64,
+    /// Agent steps (the highest belief step).
+    pub steps: u64,
+    pub states: u32,
+    pub observations: u32,
+    /// Times the belief's state count went down.
+    pub state_count_drops: u32,
+    /// Which rule ended the run (`max_steps`, `max_distance`, `coverage`, `max_sim_time`).
+    pub stop_reason: String,
+    /// Per belief, in simulated ns: capture to observation, observation to decision,
+    /// capture to decision.
+    pub latency_observation_ns: Vec<u64>,
+    pub latency_decision_ns: Vec<u64>,
+    pub latency_sensor_to_goal_ns: Vec<u64>,
+    /// The recording, if one was written.
+    pub recording: Option<PathBuf>,
+}
+
+impl RunReport {
+    fn on_belief(&mut self, b: &Belief) {
+        self.steps = self.steps.max(b.step);
+        if b.state_count < self.states {
+            self.state_count_drops += 1;
+        }
+        self.states = b.state_count;
+        self.observations = b.observation_count;
+        if let Some(d) = b.stamps.ingest_to_observation() {
+            self.latency_observation_ns.push(d.as_nanos() as u64);
+        }
+        if let Some(d) = b.stamps.observation_to_decision() {
+            self.latency_decision_ns.push(d.as_nanos() as u64);
+        }
+        if let Some(d) = b.stamps.ingest_to_decision() {
+            self.latency_sensor_to_goal_ns.push(d.as_nanos() as u64);
+        }
+    }
+}
+
+/// The runtime: the adapters, the queue of deliveries, the recorder.
+pub struct Runtime {
+    hosts: Hosts,
+    queue: VecDeque<(Target, Message)>,
+    recorder: Option<Recorder>,
+    report: RunReport,
+}
+
+impl Runtime {
+    /// A runtime over fresh adapters.
+    pub fn new(hosts: Hosts, recorder: Option<Recorder>) -> Self {
+        Self {
+            hosts,
+            queue: VecDeque::new(),
+            recorder,
+            report: RunReport::default(),
+        }
+    }
+
+    pub fn hosts(&self) -> &Hosts {
+        &self.hosts
+    }
+
+    /// Delivers one message and queues what the adapter publishes.
+    fn deliver(&mut self, target: Target, m: &Message) -> Result<(), RecordError> {
+        let now = self.hosts.now_ns();
+        let out = self.hosts.deliver(target, m, now);
+        if let Some(r) = &mut self.recorder {
+            r.input(self.report.inputs, target, m, now, &out)?;
+        }
+        self.report.inputs += 1;
+        for o in out {
+            if let Message::Belief(b) = &o {
+                self.report.on_belief(b);
+            }
+            for &t in subscribers(&o) {
+                self.queue.push_back((t, o.clone()));
+            }
+        }
+        Ok(())
+    }
+
+    /// Runs from the start until the simulator's stop rules end the run, then delivers
+    /// what is still queued for the other adapters.
+    pub fn run(&mut self) -> Result<&'static str, RunError> {
+        self.deliver(Target::Sim, &Message::Start)?;
+        let reason = loop {
+            if let Some(why) = self.hosts.sim.stopped() {
+                break why;
+            }
+            let Some((t, m)) = self.queue.pop_front() else {
+                return Err(RunError::Stalled {
+                    inputs: self.report.inputs,
+                    sim_time_s: self.hosts.sim.core().sim_time(),
+                });
+            };
+            self.deliver(t, &m)?;
+        };
+        while let Some((t, m)) = self.queue.pop_front() {
+            if t != Target::Sim {
+                self.deliver(t, &m)?;
+            }
+        }
+        self.report.stop_reason = reason.to_owned();
+        Ok(reason)
+    }
+
+    /// Ends the run: the simulator's files (trajectory, coverage, `sim_summary.json`) and
+    /// the checkpoint into `out`, the recording closed.
+    pub fn finish(mut self, out: &Path, seed: u64) -> Result<RunReport, RunError> {
+        let reason = self.report.stop_reason.clone();
+        let core = self.hosts.sim.core_mut();
+        core.set_stop_reason(&reason);
+        core.finish(seed).map_err(RunError::Output)?;
+        self.hosts
+            .inference
+            .node_mut()
+            .save_checkpoint(&out.join(CHECKPOINT_FILE))
+            .map_err(RunError::Checkpoint)?;
+        if let Some(r) = self.recorder.take() {
+            self.report.recording = Some(r.finish(self.report.inputs, &reason)?);
+        }
+        Ok(self.report)
+    }
+}
+
+/// Runs `spec` in this process, writing the simulator's files and the checkpoint into
+/// `out` and, if `record`, the recording ([`crate::record::RECORDING_FILE`]).
+pub fn run(spec: &RunSpec, out: &Path, record: bool) -> Result<RunReport, RunError> {
+    let cfg = spec.node_config(Some(out))?;
+    let hosts = Hosts::new(&cfg)?;
+    let recorder = if record {
+        Some(Recorder::create(
+            &out.join(crate::record::RECORDING_FILE),
+            spec,
+        )?)
+    } else {
+        None
+    };
+    let mut rt = Runtime::new(hosts, recorder);
+    rt.run()?;
+    rt.finish(out, spec.seed)
+}

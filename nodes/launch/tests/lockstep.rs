@@ -1,0 +1,169 @@
+//! The in-process lock-step runtime: the same seed gives the same run, a recording replays
+//! bit for bit, and a damaged recording is refused. Short runs on the mini warehouse.
+
+use std::path::Path;
+
+use aifnav_launch::lockstep::{Hosts, RunSpec, Runtime, Target, run};
+use aifnav_launch::record::{RECORDING_FILE, Recorder};
+use aifnav_launch::replay::{ReplayError, ReplayOptions, ReplayOutcome, replay};
+
+fn spec(seed: u64, steps: u64) -> RunSpec {
+    RunSpec {
+        world: "mini_warehouse".into(),
+        robot: "turtlebot3_lds".into(),
+        start: None,
+        seed,
+        scenario: None,
+        max_steps: steps,
+        max_distance: 400.0,
+        stop_coverage: 1.01,
+    }
+}
+
+fn read(dir: &Path, name: &str) -> String {
+    std::fs::read_to_string(dir.join(name)).unwrap()
+}
+
+/// `summary.json` of the CLI's in-process run, without the wall-clock time.
+fn summary_without_wall_time(dir: &Path) -> serde_json::Value {
+    let mut v: serde_json::Value = serde_json::from_str(&read(dir, "summary.json")).unwrap();
+    let wall = v.as_object_mut().unwrap().remove("wall_time_s");
+    assert!(wall.is_some(), "summary.json has no wall_time_s: {v}");
+    v
+}
+
+fn explore_config(dir: &Path, seed: u64, steps: u64) -> aifnav::explore::ExploreConfig {
+    aifnav::explore::ExploreConfig {
+        world: "mini_warehouse".into(),
+        robot: "turtlebot3_lds".into(),
+        start: None,
+        max_distance: 400.0,
+        max_steps: steps,
+        stop_coverage: 1.01,
+        seed,
+        out: dir.to_path_buf(),
+        realtime: false,
+        timeout: std::time::Duration::from_secs(100),
+        prefix: None,
+        progress: false,
+        sim_args: Vec::new(),
+        exe: None,
+    }
+}
+
+#[test]
+fn the_same_seed_gives_byte_identical_trajectory_and_summary() {
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let sa = aifnav::explore::run_in_process(&explore_config(a.path(), 5, 12)).unwrap();
+    let sb = aifnav::explore::run_in_process(&explore_config(b.path(), 5, 12)).unwrap();
+    assert_eq!(sa.steps, 12, "{sa:?}");
+    assert_eq!(sa.stop_reason, "max_steps");
+    assert_eq!((sb.steps, sb.states), (sa.steps, sa.states));
+    assert!(sa.distance_m > 1.0, "the robot hardly moved: {sa:?}");
+    let traj = read(a.path(), "trajectory.csv");
+    assert!(traj.lines().count() > 50, "{traj}");
+    assert_eq!(traj, read(b.path(), "trajectory.csv"));
+    assert_eq!(
+        read(a.path(), "coverage.csv"),
+        read(b.path(), "coverage.csv")
+    );
+    assert_eq!(
+        read(a.path(), "sim_summary.json"),
+        read(b.path(), "sim_summary.json")
+    );
+    assert_eq!(
+        summary_without_wall_time(a.path()),
+        summary_without_wall_time(b.path())
+    );
+    for f in ["map.png", "coverage.png", "model.ckpt", RECORDING_FILE] {
+        assert!(a.path().join(f).is_file(), "{f} missing");
+    }
+    // Another seed is another run (the comparison can fail).
+    let c = tempfile::tempdir().unwrap();
+    aifnav::explore::run_in_process(&explore_config(c.path(), 6, 12)).unwrap();
+    assert_ne!(traj, read(c.path(), "trajectory.csv"));
+}
+
+#[test]
+fn a_recording_replays_bit_for_bit_and_can_stop_at_a_step() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = run(&spec(2, 8), dir.path(), true).unwrap();
+    let file = report.recording.clone().unwrap();
+    assert!(report.inputs > 100, "{report:?}");
+    let outcome = replay(&file, ReplayOptions::default()).unwrap();
+    assert_eq!(
+        outcome,
+        ReplayOutcome::Identical {
+            inputs: report.inputs,
+            recorded: report.inputs
+        }
+    );
+    assert_eq!(
+        outcome.to_string(),
+        format!("replayed {} inputs bit for bit", report.inputs)
+    );
+    let part = replay(
+        &file,
+        ReplayOptions {
+            until_step: Some(40),
+        },
+    )
+    .unwrap();
+    assert_eq!(
+        part,
+        ReplayOutcome::Identical {
+            inputs: 41,
+            recorded: report.inputs
+        }
+    );
+}
+
+#[test]
+fn a_replay_that_differs_names_the_step_adapter_and_message() {
+    // Inputs and outputs of a seed-2 run, filed under seed 3: the fresh simulator's lidar
+    // noise differs from the first tick on.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join(RECORDING_FILE);
+    let cfg = spec(2, 3).node_config(Some(dir.path())).unwrap();
+    let recorder = Recorder::create(&path, &spec(3, 3)).unwrap();
+    let mut rt = Runtime::new(Hosts::new(&cfg).unwrap(), Some(recorder));
+    rt.run().unwrap();
+    rt.finish(dir.path(), 2).unwrap();
+    match replay(&path, ReplayOptions::default()).unwrap() {
+        ReplayOutcome::Diverged(d) => {
+            assert_eq!((d.step, d.adapter, d.input), (0, Target::Sim, "start"));
+            assert!(d.detail.contains("scan"), "{d}");
+        }
+        other => panic!("expected a divergence, got {other}"),
+    }
+}
+
+#[test]
+fn corrupted_and_truncated_recordings_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = run(&spec(2, 3), dir.path(), true)
+        .unwrap()
+        .recording
+        .unwrap();
+    let bytes = std::fs::read(&file).unwrap();
+
+    let truncated = dir.path().join("truncated.mcap");
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+    let e = replay(&truncated, ReplayOptions::default()).unwrap_err();
+    assert!(matches!(e, ReplayError::Incomplete { .. }), "{e}");
+    assert!(e.to_string().contains("truncated.mcap"), "{e}");
+
+    let mut flipped = bytes.clone();
+    let mid = flipped.len() / 2;
+    flipped[mid] ^= 0x5a;
+    let corrupted = dir.path().join("corrupted.mcap");
+    std::fs::write(&corrupted, &flipped).unwrap();
+    let e = replay(&corrupted, ReplayOptions::default()).unwrap_err();
+    assert!(matches!(e, ReplayError::Corrupt { .. }), "{e}");
+    assert!(e.to_string().contains("corrupted"), "{e}");
+
+    let text = dir.path().join("text.mcap");
+    std::fs::write(&text, "not a recording").unwrap();
+    let e = replay(&text, ReplayOptions::default()).unwrap_err();
+    assert!(matches!(e, ReplayError::Incomplete { .. }), "{e}");
+}

@@ -1,0 +1,75 @@
+//! The in-process runtime against the multi-process stack (`aifnav explore`, four OS
+//! processes over iceoryx2): the same seed gives the same trajectory, byte for byte, and
+//! the multi-process lock-step gives it every time.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use aifnav::explore::{ExploreConfig, run, run_in_process};
+
+/// The `aifnav` binary next to this test (target/<profile>/aifnav).
+fn aifnav_exe() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let bin = exe.parent().and_then(Path::parent).unwrap().join("aifnav");
+    assert!(
+        bin.exists(),
+        "{} not found: build it with `cargo build --release -p aifnav`",
+        bin.display()
+    );
+    bin
+}
+
+fn config(out: &Path, tag: &str) -> ExploreConfig {
+    ExploreConfig {
+        world: "mini_warehouse".into(),
+        robot: "turtlebot3_lds".into(),
+        start: None,
+        max_distance: 400.0,
+        max_steps: 15,
+        stop_coverage: 1.01,
+        seed: 4,
+        out: out.to_path_buf(),
+        realtime: false,
+        timeout: Duration::from_secs(100),
+        prefix: Some(format!("aifnav_launch_{tag}_{}/", std::process::id())),
+        progress: false,
+        sim_args: Vec::new(),
+        exe: Some(aifnav_exe()),
+    }
+}
+
+fn read(dir: &Path, name: &str) -> String {
+    std::fs::read_to_string(dir.join(name)).unwrap()
+}
+
+#[test]
+fn in_process_and_multi_process_runs_give_the_same_trajectory() {
+    let inproc = tempfile::tempdir().unwrap();
+    let s = run_in_process(&config(inproc.path(), "in")).unwrap();
+    assert_eq!(s.stop_reason, "max_steps", "{s:?}");
+    let trajectory = read(inproc.path(), "trajectory.csv");
+    assert!(trajectory.lines().count() > 50, "{trajectory}");
+    for i in 0..2 {
+        let multi = tempfile::tempdir().unwrap();
+        let m = run(&config(multi.path(), &format!("multi{i}"))).unwrap();
+        assert_eq!(m.restarts, 0, "{m:?}");
+        assert_eq!(m.stop_reason, "max_steps", "{m:?}");
+        assert_eq!(
+            read(multi.path(), "trajectory.csv"),
+            trajectory,
+            "multi-process run {i} differs from the in-process run"
+        );
+        assert_eq!(
+            read(multi.path(), "coverage.csv"),
+            read(inproc.path(), "coverage.csv")
+        );
+        assert_eq!(
+            read(multi.path(), "sim_summary.json"),
+            read(inproc.path(), "sim_summary.json")
+        );
+        assert_eq!(
+            (m.steps, m.states, m.observations),
+            (s.steps, s.states, s.observations)
+        );
+    }
+}
