@@ -454,7 +454,9 @@ mod tests {
             Message::Odom(Odom::new(stamps(), 1.0, -2.0, 0.3, 0.1, -0.2)),
             Message::Scan(Box::new(scan)),
             Message::Panorama(h, (0..24).collect()),
-            Message::Observation(Observation::new(stamps(), 7, true, 0.5, &[1.0, 2.0]).unwrap()),
+            Message::Observation(
+                Observation::new(stamps(), 7, true, 0.5, &[1.0, 2.0, 3.0, 4.0]).unwrap(),
+            ),
             Message::Belief(Belief::default()),
             Message::CmdVel(CmdVel::new(stamps(), 0.2, -0.1)),
             Message::SimStatus(SimStatus::default()),
