@@ -273,6 +273,40 @@ impl InferenceNode {
     }
 }
 
+/// The last few odometry messages, to pair an observation with the odometry of its capture.
+///
+/// An observation carries the stamp (`sensor_ns`) of the panorama it was made from; the
+/// simulator publishes that tick's odometry before the capture and, in lock-step, at most
+/// one more tick before it waits for the next goal. Pairing by stamp makes the step the
+/// same whichever of the two has arrived when the observation is handled.
+#[derive(Debug, Clone, Default)]
+pub struct OdomHistory {
+    recent: std::collections::VecDeque<Odom>,
+}
+
+impl OdomHistory {
+    /// Odometry messages kept.
+    pub const DEPTH: usize = 8;
+
+    /// Keeps `o` (the oldest kept one is dropped beyond [`Self::DEPTH`]).
+    pub fn push(&mut self, o: Odom) {
+        if self.recent.len() == Self::DEPTH {
+            self.recent.pop_front();
+        }
+        self.recent.push_back(o);
+    }
+
+    /// The odometry stamped `sensor_ns` if it is kept, else the newest.
+    pub fn at(&self, sensor_ns: u64) -> Option<Odom> {
+        self.recent
+            .iter()
+            .rev()
+            .find(|o| o.stamps.sensor_ns == sensor_ns)
+            .or(self.recent.back())
+            .copied()
+    }
+}
+
 fn entropy(q: &[(u32, f64)]) -> f64 {
     -q.iter()
         .filter(|e| e.1 > 0.0)
