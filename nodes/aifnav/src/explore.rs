@@ -516,6 +516,9 @@ fn write_results(
     let node =
         aifnav_inference::node::InferenceNode::load_checkpoint(checkpoint, profile.lidar.range_max)
             .context("cannot read the inference checkpoint")?;
+    // Steps over the whole run: a restarted inference counts its beliefs from 1 again,
+    // its goal sequence goes on from the checkpoint.
+    summary.steps = summary.steps.max(node.goal_seq());
     let model = node.model();
     summary.states = model.n_states() as u32;
     summary.visited_states = model.n_visited();
