@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use aifnav_config::{ProfileError, RobotProfile};
 
 fn shipped_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/robots")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/robots")
 }
 
 #[test]
