@@ -612,6 +612,8 @@ fn child_perception(names: ServiceNames, real: bool) -> anyhow::Result<()> {
         false,
         1.0,
         &vec![1.0; profile.model.n_headings as usize],
+        (0.0, 0.0, 0.0),
+        profile.lidar.range_max,
     )?;
     let bus = Bus::new(names, "bench_perception")?;
     let pano_sub = bus.panorama_subscriber()?;
@@ -704,7 +706,7 @@ fn with_stamps(template: &Observation, stamps: StampChain, valid: bool) -> Obser
     o
 }
 
-/// Inference: on each Observation, the latest odometry, then a Goal: the real node's
+/// Inference: on each Observation (carrying its odometry), a Goal: the real node's
 /// (and its Belief), or one built right away (pass-through). A rejected step answers
 /// with `seq = 0`.
 fn child_inference(names: ServiceNames, real: bool) -> anyhow::Result<()> {
@@ -716,14 +718,12 @@ fn child_inference(names: ServiceNames, real: bool) -> anyhow::Result<()> {
     };
     let bus = Bus::new(names, "bench_inference")?;
     let obs_sub = bus.subscriber::<Observation>(Topic::Observation)?;
-    let odom_sub = bus.subscriber::<Odom>(Topic::Odom)?;
     let goal_pub = bus.publisher::<Goal>(Topic::Goal)?;
     let belief_pub = bus.publisher::<Belief>(Topic::Belief)?;
     let ws = waitset()?;
     let obs_g = ws.attach_notification(obs_sub.listener())?;
     let tick = ws.attach_interval(PARENT_CHECK)?;
     let parent = ParentWatch::new();
-    let mut odom: Option<Odom> = None;
     let mut pending: Vec<Observation> = Vec::with_capacity(8);
     let mut failure: Option<anyhow::Error> = None;
     let r = ws.wait_and_process(|id| {
@@ -737,9 +737,6 @@ fn child_inference(names: ServiceNames, real: bool) -> anyhow::Result<()> {
             obs_sub.drain(|o| pending.push(o))?;
             let mut stop = false;
             for obs in pending.drain(..) {
-                if let Some(o) = odom_sub.latest()? {
-                    odom = Some(o);
-                }
                 let rejected = Goal {
                     stamps: obs.stamps.decided(now_ns()),
                     seq: 0,
@@ -753,16 +750,15 @@ fn child_inference(names: ServiceNames, real: bool) -> anyhow::Result<()> {
                     stop = true;
                     continue;
                 }
-                match (node.as_mut(), odom.as_ref()) {
-                    (Some(n), Some(od)) => match n.on_observation(&obs, od, now_ns()) {
+                match node.as_mut() {
+                    Some(n) => match n.on_observation(&obs, now_ns()) {
                         Ok((goal, belief)) => {
                             goal_pub.send(goal)?;
                             belief_pub.send(belief)?;
                         }
                         Err(_) => goal_pub.send(rejected)?,
                     },
-                    (Some(_), None) => goal_pub.send(rejected)?,
-                    (None, _) => goal_pub.send(Goal {
+                    None => goal_pub.send(Goal {
                         stamps: obs.stamps.decided(now_ns()),
                         seq: obs.stamps.sensor_ns,
                         ..Goal::default()

@@ -359,7 +359,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     summary.latency_observation = LatencyStats::from_ns(lat_obs);
     summary.latency_decision = LatencyStats::from_ns(lat_dec);
     summary.latency_sensor_to_goal = LatencyStats::from_ns(lat_all);
-    write_results(cfg, &world, &profile, &checkpoint, &mut summary)?;
+    write_results(cfg, &world, &checkpoint, &mut summary)?;
     Ok(summary)
 }
 
@@ -398,7 +398,6 @@ fn read_csv_pairs(path: &Path, a: &str, b: &str) -> anyhow::Result<Vec<(f64, f64
 fn write_results(
     cfg: &ExploreConfig,
     world: &aifnav_sim::World,
-    profile: &RobotProfile,
     checkpoint: &Path,
     summary: &mut Summary,
 ) -> anyhow::Result<()> {
@@ -419,9 +418,8 @@ fn write_results(
     summary.collisions = sim.collisions;
     summary.sim_time_s = sim.sim_time_s;
 
-    let node =
-        aifnav_inference::node::InferenceNode::load_checkpoint(checkpoint, profile.lidar.range_max)
-            .context("cannot read the inference checkpoint")?;
+    let node = aifnav_inference::node::InferenceNode::load_checkpoint(checkpoint)
+        .context("cannot read the inference checkpoint")?;
     let model = node.model();
     summary.states = model.n_states() as u32;
     summary.visited_states = model.n_visited();

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use aifnav_config::RobotProfile;
 use aifnav_messages::{
     Belief as BeliefMsg, Goal as GoalMsg, MessageError, Mode as ModeMsg, MotionOutcome as Outcome,
-    MotionResult, Observation, Odom,
+    MotionResult, Observation,
 };
 
 use crate::{Action, Mode, Model, MotionOutcome, SnapshotError, StepError, StepInput};
@@ -59,7 +59,6 @@ pub struct NodeStats {
 /// The inference node's state between messages.
 pub struct InferenceNode {
     model: Model,
-    sensor_range: f64,
     goal_seq: u64,
     /// Odometry (x, y) at the previous step's capture.
     last_odom: Option<[f64; 2]>,
@@ -70,16 +69,13 @@ pub struct InferenceNode {
 impl InferenceNode {
     /// A fresh node for a robot profile.
     pub fn new(profile: &RobotProfile, seed: u64) -> Result<Self, aifnav_config::ConfigError> {
-        Ok(Self::with_model(
-            Model::new(profile.model.clone(), seed)?,
-            profile.lidar.range_max,
-        ))
+        Ok(Self::with_model(Model::new(profile.model.clone(), seed)?))
     }
 
-    pub fn with_model(model: Model, sensor_range: f64) -> Self {
+    /// A node around an existing model (the sensor range comes with each observation).
+    pub fn with_model(model: Model) -> Self {
         Self {
             model,
-            sensor_range,
             goal_seq: 0,
             last_odom: None,
             latest_motion: None,
@@ -110,30 +106,25 @@ impl InferenceNode {
         Ok(())
     }
 
-    /// One agent step from an observation and the odometry at its capture. Returns the
-    /// goal (odometry frame) and belief to publish, their decision hop stamped at host
-    /// time `now_ns`. A bad message is rejected, counted, and leaves the model untouched.
+    /// One agent step from an observation (which carries the odometry pose at its capture
+    /// and the sensor range). Returns the goal (odometry frame) and belief to publish,
+    /// their decision hop stamped at host time `now_ns`. A bad message is rejected,
+    /// counted, and leaves the model untouched.
     pub fn on_observation(
         &mut self,
         obs: &Observation,
-        odom: &Odom,
         now_ns: u64,
     ) -> Result<(GoalMsg, BeliefMsg), NodeError> {
-        let r = self.step(obs, odom, now_ns);
+        let r = self.step(obs, now_ns);
         if r.is_err() {
             self.stats.rejected += 1;
         }
         r
     }
 
-    fn step(
-        &mut self,
-        obs: &Observation,
-        odom: &Odom,
-        now_ns: u64,
-    ) -> Result<(GoalMsg, BeliefMsg), NodeError> {
+    fn step(&mut self, obs: &Observation, now_ns: u64) -> Result<(GoalMsg, BeliefMsg), NodeError> {
         obs.validate()?;
-        odom.validate()?;
+        let (odom_x, odom_y, odom_yaw) = obs.odom_pose();
         let expected = self.model.params().n_headings;
         if obs.n_headings != expected {
             return Err(NodeError::Headings {
@@ -149,7 +140,7 @@ impl InferenceNode {
             },
             _ => MotionOutcome::None,
         };
-        let here = [odom.x, odom.y];
+        let here = [odom_x, odom_y];
         let delta = match self.last_odom {
             Some(p) => [here[0] - p[0], here[1] - p[1]],
             None => [0.0, 0.0],
@@ -158,7 +149,7 @@ impl InferenceNode {
         let decision = self.model.update(&StepInput {
             observation: obs.observation_id,
             free_distance: &free,
-            sensor_range: self.sensor_range,
+            sensor_range: obs.sensor_range,
             odometry_delta: delta,
             motion,
         })?;
@@ -176,7 +167,7 @@ impl InferenceNode {
                 u32::from(k),
                 k as f64 * std::f64::consts::TAU / f64::from(expected),
             ),
-            Action::Stay => (GoalMsg::STAY, odom.yaw),
+            Action::Stay => (GoalMsg::STAY, odom_yaw),
         };
         let goal = GoalMsg {
             stamps,
@@ -193,7 +184,7 @@ impl InferenceNode {
             step: self.stats.steps,
             x: decision.pose[0],
             y: decision.pose[1],
-            yaw: odom.yaw,
+            yaw: odom_yaw,
             state: decision.state,
             probability: decision.confidence as f32,
             state_count: self.model.n_states() as u32,
@@ -247,7 +238,7 @@ impl InferenceNode {
     }
 
     /// Restores a node from a checkpoint written by [`Self::save_checkpoint`].
-    pub fn load_checkpoint(path: &Path, sensor_range: f64) -> Result<Self, NodeError> {
+    pub fn load_checkpoint(path: &Path) -> Result<Self, NodeError> {
         let bytes = std::fs::read(path).map_err(|source| NodeError::Io {
             path: path.to_path_buf(),
             source,
@@ -266,7 +257,7 @@ impl InferenceNode {
             path: path.to_path_buf(),
             source,
         })?;
-        let mut node = Self::with_model(model, sensor_range);
+        let mut node = Self::with_model(model);
         node.goal_seq = goal_seq;
         node.last_odom = (x.is_finite() && y.is_finite()).then_some([x, y]);
         Ok(node)
@@ -289,8 +280,10 @@ mod tests {
         RobotProfile::builtin("turtlebot3_waffle").unwrap()
     }
 
-    fn obs(id: u32, free: f32, n: usize) -> Observation {
-        Observation::new(StampChain::ingest(1, 1_000), id, false, 0.9, &vec![free; n]).unwrap()
+    /// An observation captured at odometry pose `(x, y, 0)` with a 12 m sensor.
+    fn obs(id: u32, free: f32, n: usize, (x, y): (f64, f64)) -> Observation {
+        let stamps = StampChain::ingest(1, 1_000);
+        Observation::new(stamps, id, false, 0.9, &vec![free; n], (x, y, 0.0), 12.0).unwrap()
     }
 
     #[test]
@@ -298,8 +291,9 @@ mod tests {
         let p = profile();
         let n = p.model.n_headings as usize;
         let mut node = InferenceNode::new(&p, 3).unwrap();
-        let odom = Odom::new(StampChain::ingest(1, 1_000), 10.0, -2.0, 0.0, 0.0, 0.0);
-        let (goal, belief) = node.on_observation(&obs(0, 8.0, n), &odom, 3_000).unwrap();
+        let (goal, belief) = node
+            .on_observation(&obs(0, 8.0, n, (10.0, -2.0)), 3_000)
+            .unwrap();
         assert_eq!(goal.seq, 1);
         assert!(belief.state_count > 1);
         // The goal is expressed around the odometry pose, a spacing away.
@@ -316,14 +310,15 @@ mod tests {
             4_000,
         ))
         .unwrap();
-        let odom2 = Odom::new(StampChain::ingest(2, 1_000), goal.x, goal.y, 0.0, 0.0, 0.0);
-        let (goal2, _) = node.on_observation(&obs(1, 8.0, n), &odom2, 3_000).unwrap();
+        let (goal2, _) = node
+            .on_observation(&obs(1, 8.0, n, (goal.x, goal.y)), 3_000)
+            .unwrap();
         assert_eq!(goal2.seq, 2);
 
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("model.ckpt");
         node.save_checkpoint(&path).unwrap();
-        let restored = InferenceNode::load_checkpoint(&path, p.lidar.range_max).unwrap();
+        let restored = InferenceNode::load_checkpoint(&path).unwrap();
         assert_eq!(restored.goal_seq(), 2);
         assert_eq!(restored.model().snapshot(), node.model().snapshot());
         assert!(!path.with_extension("tmp").exists());
@@ -333,20 +328,23 @@ mod tests {
     fn bad_messages_are_rejected_and_counted() {
         let p = profile();
         let mut node = InferenceNode::new(&p, 3).unwrap();
-        let odom = Odom::new(StampChain::ingest(1, 1_000), 0.0, 0.0, 0.0, 0.0, 0.0);
-        let wrong = obs(0, 1.0, 4);
-        let e = node.on_observation(&wrong, &odom, 3_000).unwrap_err();
+        let wrong = obs(0, 1.0, 4, (0.0, 0.0));
+        let e = node.on_observation(&wrong, 3_000).unwrap_err();
         assert!(e.to_string().contains("n_headings"), "{e}");
-        let mut nan = obs(0, 1.0, p.model.n_headings as usize);
+        let mut nan = obs(0, 1.0, p.model.n_headings as usize, (0.0, 0.0));
         nan.free_distance[2] = f32::NAN;
-        let e = node.on_observation(&nan, &odom, 3_000).unwrap_err();
+        let e = node.on_observation(&nan, 3_000).unwrap_err();
         assert!(e.to_string().contains("free_distance"), "{e}");
-        assert_eq!(node.stats().rejected, 2);
+        let mut no_range = obs(0, 1.0, p.model.n_headings as usize, (0.0, 0.0));
+        no_range.sensor_range = 0.0;
+        let e = node.on_observation(&no_range, 3_000).unwrap_err();
+        assert!(e.to_string().contains("sensor_range"), "{e}");
+        assert_eq!(node.stats().rejected, 3);
         assert_eq!(node.model().n_states(), 0);
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("junk.ckpt");
         std::fs::write(&path, b"definitely not a checkpoint, just text").unwrap();
-        let e = InferenceNode::load_checkpoint(&path, 12.0).err().unwrap();
+        let e = InferenceNode::load_checkpoint(&path).err().unwrap();
         assert!(e.to_string().contains("junk.ckpt"), "{e}");
     }
 }

@@ -1,11 +1,11 @@
-//! The inference process loop: the core behind iceoryx2. Subscribes observation, odom
-//! and motion_result; publishes goal and belief; checkpoints its model every N steps and
+//! The inference process loop: the core behind iceoryx2. Subscribes observation (which
+//! carries the odometry at its capture) and motion_result; publishes goal and belief; checkpoints its model every N steps and
 //! on shutdown, and resumes from the checkpoint at start.
 
 use std::path::PathBuf;
 
 use aifnav_messages::Topic;
-use aifnav_messages::{Belief, Goal, MotionResult, Observation, Odom};
+use aifnav_messages::{Belief, Goal, MotionResult, Observation};
 use aifnav_transport::{Bus, waitset};
 use anyhow::Context;
 use clap::Parser;
@@ -44,7 +44,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let (names, profile) = args.stack.resolve()?;
     let mut node = match &args.checkpoint {
         Some(p) if p.exists() => {
-            let n = InferenceNode::load_checkpoint(p, profile.lidar.range_max)?;
+            let n = InferenceNode::load_checkpoint(p)?;
             tracing::info!(
                 path = %p.display(),
                 states = n.model().n_states(),
@@ -57,7 +57,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let bus = Bus::new(names, "inference")?;
     let obs_sub = bus.subscriber::<Observation>(Topic::Observation)?;
-    let odom_sub = bus.subscriber::<Odom>(Topic::Odom)?;
     let motion_sub = bus.subscriber::<MotionResult>(Topic::MotionResult)?;
     let goal_pub = bus.publisher::<Goal>(Topic::Goal)?;
     let belief_pub = bus.publisher::<Belief>(Topic::Belief)?;
@@ -66,7 +65,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let motion_guard = ws.attach_notification(motion_sub.listener())?;
     tracing::info!(pid = std::process::id(), prefix = %args.stack.prefix, robot = %profile.name, "inference node ready");
 
-    let mut latest_odom: Option<Odom> = None;
     let mut failure: Option<anyhow::Error> = None;
     let mut last_checkpoint = node.stats().steps;
     let result = ws.wait_and_process(|id| {
@@ -84,20 +82,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 let mut newest = None;
                 obs_sub.drain(|o| newest = Some(o))?;
                 if let Some(obs) = newest {
-                    // Motion results and odometry up to the capture come first.
+                    // Motion results up to the capture come first.
                     motion_sub.drain(|m| {
                         if let Err(e) = node.on_motion_result(&m) {
                             tracing::warn!("{e}");
                         }
                     })?;
-                    if let Some(o) = odom_sub.latest()? {
-                        latest_odom = Some(o);
-                    }
-                    let Some(odom) = latest_odom else {
-                        tracing::warn!("observation before any odometry: skipped");
-                        return Ok(());
-                    };
-                    match node.on_observation(&obs, &odom, aifnav_runtime::now_ns()) {
+                    match node.on_observation(&obs, aifnav_runtime::now_ns()) {
                         Ok((goal, belief)) => {
                             // Persist before anyone sees the decision: a crash after this
                             // point loses nothing that was published.

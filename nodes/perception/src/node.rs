@@ -167,6 +167,8 @@ impl PerceptionNode {
             m.is_new,
             m.best_similarity.map_or(-1.0, |s| s as f32),
             &free,
+            (odom.x, odom.y, odom.yaw),
+            f64::from(scan.range_max),
         )?;
         self.stats.observations += 1;
         if m.is_new {

@@ -28,6 +28,22 @@ pub enum SimError {
     },
 }
 
+/// A profile section's error (`section.field = value: reason`) as the simulator's.
+impl From<aifnav_config::ConfigError> for SimError {
+    fn from(e: aifnav_config::ConfigError) -> Self {
+        let aifnav_config::ConfigError::Invalid {
+            field,
+            value,
+            reason,
+        } = e;
+        SimError::InvalidParam {
+            field,
+            value,
+            reason,
+        }
+    }
+}
+
 impl SimError {
     pub fn param(
         field: impl Into<String>,

@@ -4,17 +4,18 @@
 //! A ray stops at the first cell that is not free (occupied, unknown, or outside the grid)
 //! or at the first box face, whichever is nearer. Distances are exact for the grid geometry
 //! (the ray's entry point into the blocking cell), not quantised to cells.
+//!
+//! The lidar's parameters are the robot profile's `[lidar]` section ([`LidarParams`]):
+//! beam 0 looks along `mount_yaw` from the robot's heading; `mount_x` and `rate_hz` are not
+//! simulated (the sensor sits at the base centre and scans on every control tick).
 
 use crate::error::SimError;
 use crate::geom::{BoxHit, BoxObstacle, Pose2};
 use crate::map::{CellState, OccupancyGrid};
+pub use aifnav_config::LidarParams;
 use rand::Rng;
 use rand_distr::StandardNormal;
-use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
-
-/// Capacity of the `scan` message: the most beams a scan may have.
-pub const MAX_BEAMS: usize = 2048;
 
 /// Which family of grid lines a ray crossed to enter the blocking cell.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -221,98 +222,9 @@ pub fn cast<F: FnMut(usize)>(
     }
 }
 
-fn default_beams() -> usize {
-    360
-}
-fn default_range_min() -> f64 {
-    0.12
-}
-fn default_range_max() -> f64 {
-    12.0
-}
-fn default_noise() -> f64 {
-    0.01
-}
-
-/// Lidar parameters.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LidarParams {
-    /// Beams per 360° revolution (1..=2048).
-    #[serde(default = "default_beams")]
-    pub beams: usize,
-    /// Metres; a true range below this reads `0.0` ("too close": below `range_min`, so
-    /// an invalid reading to ignore, as the `scan` message expects).
-    #[serde(default = "default_range_min")]
-    pub range_min: f64,
-    /// Metres; no return within this reads `+inf`.
-    #[serde(default = "default_range_max")]
-    pub range_max: f64,
-    /// Standard deviation of the Gaussian range noise, metres.
-    #[serde(default = "default_noise")]
-    pub noise_std: f64,
-    /// Angle of beam 0 relative to the robot's heading, radians (CCW). Beam `i` looks at
-    /// `angle_min + i · 2π / beams`.
-    #[serde(default)]
-    pub angle_min: f64,
-}
-
-impl Default for LidarParams {
-    fn default() -> Self {
-        LidarParams {
-            beams: default_beams(),
-            range_min: default_range_min(),
-            range_max: default_range_max(),
-            noise_std: default_noise(),
-            angle_min: 0.0,
-        }
-    }
-}
-
-impl LidarParams {
-    pub fn validate(&self) -> Result<(), SimError> {
-        if !(1..=MAX_BEAMS).contains(&self.beams) {
-            return Err(SimError::param(
-                "lidar.beams",
-                self.beams,
-                format!("must be between 1 and {MAX_BEAMS}"),
-            ));
-        }
-        if !(self.range_min.is_finite() && self.range_min >= 0.0) {
-            return Err(SimError::param(
-                "lidar.range_min",
-                self.range_min,
-                "must be >= 0",
-            ));
-        }
-        if !(self.range_max.is_finite() && self.range_max > self.range_min) {
-            return Err(SimError::param(
-                "lidar.range_max",
-                self.range_max,
-                "must be finite and > lidar.range_min",
-            ));
-        }
-        if !(self.noise_std.is_finite() && self.noise_std >= 0.0) {
-            return Err(SimError::param(
-                "lidar.noise_std",
-                self.noise_std,
-                "must be >= 0",
-            ));
-        }
-        if !self.angle_min.is_finite() {
-            return Err(SimError::param(
-                "lidar.angle_min",
-                self.angle_min,
-                "must be finite",
-            ));
-        }
-        Ok(())
-    }
-
-    /// Angle between consecutive beams, radians.
-    pub fn angle_increment(&self) -> f64 {
-        TAU / self.beams as f64
-    }
+/// Angle between consecutive beams of `p`, radians.
+fn angle_increment(p: &LidarParams) -> f64 {
+    TAU / f64::from(p.beams)
 }
 
 /// One lidar scan in the layout of `sensor_msgs/LaserScan`: beam `i` looks at
@@ -349,10 +261,10 @@ pub struct Lidar {
 impl Lidar {
     pub fn new(params: LidarParams) -> Result<Self, SimError> {
         params.validate()?;
-        let inc = params.angle_increment();
+        let inc = angle_increment(&params);
         let dirs = (0..params.beams)
             .map(|i| {
-                let a = params.angle_min + inc * i as f64;
+                let a = params.mount_yaw + inc * f64::from(i);
                 (a.cos(), a.sin())
             })
             .collect();
@@ -375,8 +287,8 @@ impl Lidar {
         out: &mut Scan,
     ) {
         let p = &self.params;
-        out.angle_min = p.angle_min as f32;
-        out.angle_increment = p.angle_increment() as f32;
+        out.angle_min = p.mount_yaw as f32;
+        out.angle_increment = angle_increment(p) as f32;
         out.range_min = p.range_min as f32;
         out.range_max = p.range_max as f32;
         out.ranges.clear();

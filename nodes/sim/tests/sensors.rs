@@ -125,6 +125,7 @@ fn lidar_sees_boxes_and_respects_range_limits() {
 #[test]
 fn lidar_noise_is_gaussian_and_seeded() {
     let mut p = SimParams::default();
+    p.lidar.range_max = 12.0;
     p.lidar.noise_std = 0.05;
     p.lidar.beams = 720;
     let w = room_world(8.0, 6.0, Pose2::new(4.0, 3.0, 0.0));

@@ -319,7 +319,8 @@ fn events_and_params_deserialize() {
         serde_yaml_ng::from_str("rate_hz: 50\nlidar: {beams: 720}\nrobot: {radius: 0.3}\n")
             .unwrap();
     assert_eq!(p.lidar.beams, 720);
-    assert_eq!(p.lidar.range_max, 12.0);
+    // Unset lidar fields take the robot profile's defaults (the one set of lidar defaults).
+    assert_eq!(p.lidar.range_max, 3.5);
     assert_eq!(p.robot.radius, 0.3);
     assert_eq!(p.panorama, Default::default());
     assert!(

@@ -134,7 +134,7 @@ mod tests {
         assert_eq!(size_of::<Scan>(), 8256);
         assert_eq!(size_of::<Odom>(), 88);
         assert_eq!(size_of::<PanoramaHeader>(), 64);
-        assert_eq!(size_of::<Observation>(), 312);
+        assert_eq!(size_of::<Observation>(), 344);
         assert_eq!(size_of::<Belief>(), 176);
         assert_eq!(size_of::<Goal>(), 88);
         assert_eq!(size_of::<MotionResult>(), 88);

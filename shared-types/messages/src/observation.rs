@@ -1,4 +1,6 @@
-//! `observation`: what perception made of one panorama + scan.
+//! `observation`: what perception made of one panorama + scan, with what it used (the
+//! odometry pose at capture and the sensor range), so inference never pairs it with a
+//! later odometry message or reads the range from elsewhere.
 
 use std::f64::consts::TAU;
 
@@ -28,10 +30,18 @@ pub struct Observation {
     /// Free distance from the robot centre in heading `k`, metres, finite, `>= 0`
     /// (0 = blocked, or no valid beam in the sector); entries from `n_headings` on unused.
     pub free_distance: [f32; Observation::MAX_HEADINGS],
+    /// Odometry pose at capture (odometry frame): x, metres.
+    pub odom_x: f64,
+    /// Odometry pose at capture: y, metres.
+    pub odom_y: f64,
+    /// Odometry pose at capture: yaw, radians.
+    pub odom_yaw: f64,
+    /// Longest valid range of the scan the free distances come from, metres (finite, > 0).
+    pub sensor_range: f64,
 }
 
-const _: () = assert!(size_of::<Observation>() == 40 + 16 + 4 * Observation::MAX_HEADINGS);
-const _: () = assert!(size_of::<Observation>() == 312);
+const _: () = assert!(size_of::<Observation>() == 40 + 16 + 4 * Observation::MAX_HEADINGS + 4 * 8);
+const _: () = assert!(size_of::<Observation>() == 344);
 const _: () = assert!(align_of::<Observation>() == 8);
 
 impl Observation {
@@ -42,13 +52,16 @@ impl Observation {
     /// Every flag this version knows.
     pub const KNOWN_FLAGS: u32 = Self::FLAG_NEW_VIEW;
 
-    /// A validated observation; `free_distance.len()` is the number of headings.
+    /// A validated observation; `free_distance.len()` is the number of headings,
+    /// `(x, y, yaw)` the odometry pose at capture, `sensor_range` the scan's range.
     pub fn new(
         stamps: StampChain,
         observation_id: u32,
         is_new: bool,
         best_similarity: f32,
         free_distance: &[f32],
+        (odom_x, odom_y, odom_yaw): (f64, f64, f64),
+        sensor_range: f64,
     ) -> Result<Self, MessageError> {
         check::capacity(
             FieldName::new("Observation.n_headings"),
@@ -62,6 +75,10 @@ impl Observation {
             best_similarity,
             n_headings: free_distance.len() as u32,
             free_distance: [0.0; Self::MAX_HEADINGS],
+            odom_x,
+            odom_y,
+            odom_yaw,
+            sensor_range,
         };
         o.set_new(is_new);
         o.free_distance[..free_distance.len()].copy_from_slice(free_distance);
@@ -93,7 +110,12 @@ impl Observation {
         k as f64 * TAU / f64::from(self.n_headings.max(1))
     }
 
-    /// Checks headings, distances, similarity and flags.
+    /// The odometry pose at capture, `(x, y, yaw)`.
+    pub fn odom_pose(&self) -> (f64, f64, f64) {
+        (self.odom_x, self.odom_y, self.odom_yaw)
+    }
+
+    /// Checks headings, distances, similarity, flags, the pose and the sensor range.
     pub fn validate(&self) -> Result<(), MessageError> {
         let f = FieldName::new;
         let n = self.n_headings as usize;
@@ -116,12 +138,17 @@ impl Observation {
         for (k, &d) in self.free_distances().iter().enumerate() {
             check::non_negative(FieldName::at("Observation.free_distance", k), d.into())?;
         }
+        check::finite(f("Observation.odom_x"), self.odom_x)?;
+        check::finite(f("Observation.odom_y"), self.odom_y)?;
+        check::finite(f("Observation.odom_yaw"), self.odom_yaw)?;
+        check::positive(f("Observation.sensor_range"), self.sensor_range)?;
         Ok(())
     }
 }
 
 impl Default for Observation {
-    /// Observation 0 with no headings (does not validate until they are set).
+    /// Observation 0 with no headings and no sensor range (does not validate until they
+    /// are set).
     fn default() -> Self {
         Self {
             stamps: StampChain::default(),
@@ -130,6 +157,10 @@ impl Default for Observation {
             best_similarity: -1.0,
             n_headings: 0,
             free_distance: [0.0; Self::MAX_HEADINGS],
+            odom_x: 0.0,
+            odom_y: 0.0,
+            odom_yaw: 0.0,
+            sensor_range: 0.0,
         }
     }
 }
@@ -138,9 +169,12 @@ impl Default for Observation {
 mod tests {
     use super::*;
 
+    const POSE: (f64, f64, f64) = (1.0, -2.0, 0.5);
+
     #[test]
     fn valid_observation() {
-        let o = Observation::new(StampChain::default(), 3, true, 0.42, &[1.0; 12]).unwrap();
+        let o =
+            Observation::new(StampChain::default(), 3, true, 0.42, &[1.0; 12], POSE, 3.5).unwrap();
         assert!(o.is_new());
         assert_eq!(o.free_distances().len(), 12);
         assert!((o.heading_angle(3) - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
@@ -148,6 +182,8 @@ mod tests {
         o2.set_new(false);
         assert!(!o2.is_new());
         o2.validate().unwrap();
+        assert_eq!(o2.odom_pose(), POSE);
+        assert_eq!(o2.sensor_range, 3.5);
     }
 
     #[test]
@@ -155,24 +191,29 @@ mod tests {
         let st = StampChain::default();
         let mut d = [1.0f32; 12];
         d[5] = f32::NAN;
-        let e = Observation::new(st, 0, false, 0.5, &d).unwrap_err();
+        let e = Observation::new(st, 0, false, 0.5, &d, POSE, 3.5).unwrap_err();
         assert!(
             e.to_string().contains("Observation.free_distance[5] = NaN"),
             "{e}"
         );
         d[5] = f32::INFINITY;
-        let e = Observation::new(st, 0, false, 0.5, &d).unwrap_err();
+        let e = Observation::new(st, 0, false, 0.5, &d, POSE, 3.5).unwrap_err();
         assert_eq!(e.field(), FieldName::at("Observation.free_distance", 5));
-        let e = Observation::new(st, 0, false, 0.5, &[1.0; 7]).unwrap_err();
+        let e = Observation::new(st, 0, false, 0.5, &[1.0; 7], POSE, 3.5).unwrap_err();
         assert_eq!(e.field(), FieldName::new("Observation.n_headings"));
-        let e = Observation::new(st, 0, false, 0.5, &[1.0; 66]).unwrap_err();
+        let e = Observation::new(st, 0, false, 0.5, &[1.0; 66], POSE, 3.5).unwrap_err();
         assert!(matches!(e, MessageError::OverCapacity { .. }), "{e}");
-        let e = Observation::new(st, 0, false, 1.5, &[1.0; 12]).unwrap_err();
+        let e = Observation::new(st, 0, false, 1.5, &[1.0; 12], POSE, 3.5).unwrap_err();
         assert!(
             e.to_string().contains("Observation.best_similarity = 1.5"),
             "{e}"
         );
-        let mut o = Observation::new(st, 0, false, 0.5, &[1.0; 12]).unwrap();
+        let e = Observation::new(st, 0, false, 0.5, &[1.0; 12], POSE, 0.0).unwrap_err();
+        assert_eq!(e.field(), FieldName::new("Observation.sensor_range"));
+        let e =
+            Observation::new(st, 0, false, 0.5, &[1.0; 12], (f64::NAN, 0.0, 0.0), 3.5).unwrap_err();
+        assert_eq!(e.field(), FieldName::new("Observation.odom_x"));
+        let mut o = Observation::new(st, 0, false, 0.5, &[1.0; 12], POSE, 3.5).unwrap();
         o.flags = 0x10;
         let e = o.validate().unwrap_err();
         assert!(

@@ -10,7 +10,6 @@ use anyhow::{Context, bail};
 use clap::Parser;
 
 use crate::geom::Pose2;
-use crate::lidar::LidarParams;
 use crate::odometry::OdometryParams;
 use crate::panorama::PanoramaParams;
 use crate::robot::RobotParams;
@@ -241,14 +240,7 @@ pub fn sim_params(profile: &RobotProfile, camera_section: bool) -> (SimParams, u
         max_angular_accel: b.max_angular_accel,
         ..RobotParams::default()
     };
-    let l = &profile.lidar;
-    let lidar = LidarParams {
-        beams: l.beams as usize,
-        range_min: l.range_min,
-        range_max: l.range_max,
-        noise_std: l.noise_std,
-        angle_min: l.mount_yaw,
-    };
+    let lidar = profile.lidar.clone();
     let odometry = OdometryParams {
         trans_noise: profile.sim.odom_noise_per_m,
         rot_noise: profile.sim.odom_noise_per_rad,
@@ -360,7 +352,7 @@ mod tests {
         let mut turned = p.clone();
         turned.lidar.mount_yaw = 0.5;
         turned.camera.mount_yaw = -0.25;
-        assert_eq!(sim_params(&turned, true).0.lidar.angle_min, 0.5);
+        assert_eq!(sim_params(&turned, true).0.lidar.mount_yaw, 0.5);
         assert_eq!(sp.robot.radius, 0.22);
         assert_eq!(sp.robot.max_linear, 0.26);
         assert_eq!(sp.odometry.trans_noise, 0.02);

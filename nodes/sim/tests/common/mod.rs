@@ -31,9 +31,10 @@ pub fn room_world(w: f64, h: f64, start: Pose2) -> World {
     World::from_grid("room", room(w, h, 0.0), start)
 }
 
-/// Default parameters without any noise.
+/// Default parameters without any noise, with a 12 m lidar (rooms up to 12 m across).
 pub fn exact_params() -> SimParams {
     let mut p = SimParams::default();
+    p.lidar.range_max = 12.0;
     p.lidar.noise_std = 0.0;
     p.odometry = OdometryParams::perfect();
     p
