@@ -375,7 +375,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     summary.latency_observation = LatencyStats::from_ns(lat_obs);
     summary.latency_decision = LatencyStats::from_ns(lat_dec);
     summary.latency_sensor_to_goal = LatencyStats::from_ns(lat_all);
-    write_results(cfg, &world, &profile, &checkpoint, &mut summary)?;
+    write_results(cfg, &world, &checkpoint, &mut summary)?;
     Ok(summary)
 }
 
@@ -432,7 +432,7 @@ pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     };
     summary.wall_time_s = started.elapsed().as_secs_f64();
     let checkpoint = cfg.out.join(aifnav_launch::lockstep::CHECKPOINT_FILE);
-    write_results(cfg, &world, &profile, &checkpoint, &mut summary)?;
+    write_results(cfg, &world, &checkpoint, &mut summary)?;
     Ok(summary)
 }
 
@@ -489,7 +489,6 @@ fn read_csv_pairs(path: &Path, a: &str, b: &str) -> anyhow::Result<Vec<(f64, f64
 fn write_results(
     cfg: &ExploreConfig,
     world: &aifnav_sim::World,
-    profile: &RobotProfile,
     checkpoint: &Path,
     summary: &mut Summary,
 ) -> anyhow::Result<()> {
@@ -513,9 +512,8 @@ fn write_results(
         summary.stop_reason = sim.stop_reason;
     }
 
-    let node =
-        aifnav_inference::node::InferenceNode::load_checkpoint(checkpoint, profile.lidar.range_max)
-            .context("cannot read the inference checkpoint")?;
+    let node = aifnav_inference::node::InferenceNode::load_checkpoint(checkpoint)
+        .context("cannot read the inference checkpoint")?;
     // Steps over the whole run: a restarted inference counts its beliefs from 1 again,
     // its goal sequence goes on from the checkpoint.
     summary.steps = summary.steps.max(node.goal_seq());

@@ -75,7 +75,10 @@ fn node_reports_ready_feeds_the_watchdog_and_a_frozen_node_is_detected() {
 
     // Ready within a generous start-up time, then fed while idle (no goal, no sensor).
     let start = wait_for(&sock, "READY=1", Duration::from_secs(30));
-    assert!(has(&start, "READY=1"), "no READY=1 from the node: {start:?}");
+    assert!(
+        has(&start, "READY=1"),
+        "no READY=1 from the node: {start:?}"
+    );
     let msgs = receive_until(&sock, Instant::now() + 4 * WATCHDOG);
     let feeds: Vec<Instant> = msgs
         .iter()
@@ -98,7 +101,10 @@ fn node_reports_ready_feeds_the_watchdog_and_a_frozen_node_is_detected() {
     // Thawed, it feeds again; on SIGTERM it says it is stopping.
     signal(&node.0, libc::SIGCONT);
     let thawed = receive_until(&sock, Instant::now() + 3 * WATCHDOG);
-    assert!(has(&thawed, "WATCHDOG=1"), "fed again after SIGCONT: {thawed:?}");
+    assert!(
+        has(&thawed, "WATCHDOG=1"),
+        "fed again after SIGCONT: {thawed:?}"
+    );
     signal(&node.0, libc::SIGTERM);
     let bye = wait_for(&sock, "STOPPING=1", Duration::from_secs(10));
     assert!(has(&bye, "STOPPING=1"), "STOPPING=1 on SIGTERM: {bye:?}");
@@ -110,7 +116,8 @@ fn wait_for(sock: &UnixDatagram, line: &str, timeout: Duration) -> Vec<(Instant,
     let mut v = Vec::new();
     let mut buf = [0u8; 4096];
     while Instant::now() < deadline {
-        sock.set_read_timeout(Some(deadline - Instant::now())).unwrap();
+        sock.set_read_timeout(Some(deadline - Instant::now()))
+            .unwrap();
         match sock.recv(&mut buf) {
             Ok(n) => {
                 let m = String::from_utf8_lossy(&buf[..n]).into_owned();

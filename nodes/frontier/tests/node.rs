@@ -31,7 +31,16 @@ fn profile() -> RobotProfile {
 }
 
 fn observation(t_ns: u64) -> Observation {
-    Observation::new(stamps(t_ns), 0, false, 0.5, &[1.0; 12]).unwrap()
+    Observation::new(
+        stamps(t_ns),
+        0,
+        false,
+        0.5,
+        &[1.0; 12],
+        (0.0, 0.0, 0.0),
+        12.0,
+    )
+    .unwrap()
 }
 
 fn scan_along_x(t_ns: u64, range: f32) -> Scan {

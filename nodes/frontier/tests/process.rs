@@ -125,7 +125,7 @@ fn binary_answers_an_observation_with_a_goal_and_exits_on_sigterm() {
     .unwrap();
     scan_pub.send(scan).unwrap();
     obs_pub
-        .send(Observation::new(stamps, 0, true, -1.0, &[1.0; 12]).unwrap())
+        .send(Observation::new(stamps, 0, true, -1.0, &[1.0; 12], (0.0, 0.0, 0.0), 12.0).unwrap())
         .unwrap();
 
     let goal = goal_sub

@@ -19,8 +19,8 @@ use aifnav_gateway::ros::msg::geometry_msgs::Quaternion;
 use aifnav_gateway::ros::msg::nav_msgs::Odometry;
 use aifnav_gateway::ros::msg::sensor_msgs::{Image, LaserScan};
 use aifnav_gateway::ros::msg::std_msgs::Header;
-use proptest::prelude::*;
 use aifnav_messages::{Belief, CmdVel, Goal, StampChain};
+use proptest::prelude::*;
 
 /// Floats that are often sensible and sometimes anything (NaN, ±inf, huge, subnormal).
 fn f32s(lo: f32, hi: f32) -> impl Strategy<Value = f32> {

@@ -13,7 +13,7 @@ use aifnav_frontier::core::{
     ScanView, SwitchReason,
 };
 use aifnav_sim::coverage::cspace;
-use aifnav_sim::{Coverage, Lidar, LidarParams, OccupancyGrid, Pose2, Scan, World};
+use aifnav_sim::{Coverage, Lidar, OccupancyGrid, Pose2, Scan, World};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -82,14 +82,7 @@ impl RunResult {
 /// The lidar of a profile, in the simulator (beams at the base centre, as the simulator
 /// has them: `mount_x` is not simulated).
 pub fn lidar(profile: &RobotProfile) -> Lidar {
-    Lidar::new(LidarParams {
-        beams: profile.lidar.beams as usize,
-        range_min: profile.lidar.range_min,
-        range_max: profile.lidar.range_max,
-        noise_std: profile.lidar.noise_std,
-        angle_min: profile.lidar.mount_yaw,
-    })
-    .expect("valid lidar")
+    Lidar::new(profile.lidar.clone()).expect("valid lidar")
 }
 
 /// The robot geometry the explorer gets: the profile's, with the lidar at the base centre

@@ -4,8 +4,8 @@
 //! a configured standard deviation, widened as the belief's probability falls
 //! (`std / sqrt(max(p, 0.01))`) on x, y and yaw, zero elsewhere.
 
-use serde::{Deserialize, Serialize};
 use aifnav_messages::{Belief, FieldName};
+use serde::{Deserialize, Serialize};
 
 use super::reject::{Rejection, check};
 use crate::ros::msg::builtin_interfaces::Time;

@@ -1,8 +1,8 @@
 //! The stack's [`CmdVel`] → `geometry_msgs/Twist`, or `TwistStamped` (as Jazzy's Nav2
 //! uses).
 
-use serde::{Deserialize, Serialize};
 use aifnav_messages::{CmdVel, FieldName};
+use serde::{Deserialize, Serialize};
 
 use super::reject::{Rejection, check};
 use crate::ros::msg::builtin_interfaces::Time;

@@ -13,8 +13,8 @@
 
 use std::collections::HashMap;
 
-use serde::{Deserialize, Serialize};
 use aifnav_messages::FieldName;
+use serde::{Deserialize, Serialize};
 
 use super::reject::{Rejection, check};
 use crate::ros::msg::builtin_interfaces::Time;

@@ -11,8 +11,8 @@
 
 use std::collections::VecDeque;
 
-use serde::{Deserialize, Serialize};
 use aifnav_messages::{FieldName, Goal, MotionOutcome, MotionResult, Odom};
+use serde::{Deserialize, Serialize};
 
 use super::reject::Rejection;
 use crate::ros::NavigateToPoseResult;

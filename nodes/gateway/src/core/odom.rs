@@ -3,8 +3,8 @@
 //! The pose's yaw comes from its quaternion (roll and pitch are dropped); the velocities
 //! are the twist's `linear.x` and `angular.z` in the child (base) frame.
 
-use serde::{Deserialize, Serialize};
 use aifnav_messages::{FieldName, Odom, StampChain};
+use serde::{Deserialize, Serialize};
 
 use super::reject::{Rejection, check};
 use crate::ros::msg::nav_msgs::Odometry;

@@ -13,8 +13,8 @@
 
 use std::f64::consts::{PI, TAU};
 
-use serde::{Deserialize, Serialize};
 use aifnav_messages::{FieldName, PanoramaHeader, PixelEncoding, StampChain, wrap_angle};
+use serde::{Deserialize, Serialize};
 
 use super::reject::{Rejection, check};
 use crate::ros::msg::sensor_msgs::Image;

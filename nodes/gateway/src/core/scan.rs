@@ -6,8 +6,8 @@
 //! malformed and rejects the scan. A scan that sweeps clockwise (negative increment with
 //! `angle_max < angle_min`) is reversed into the stack's counter-clockwise order.
 
-use serde::{Deserialize, Serialize};
 use aifnav_messages::{FieldName, Scan, StampChain};
+use serde::{Deserialize, Serialize};
 
 use super::reject::{Rejection, check};
 use crate::ros::msg::sensor_msgs::LaserScan;

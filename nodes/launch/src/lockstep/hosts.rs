@@ -9,18 +9,18 @@
 //! - **perception** ([`PerceptionNode`]): keeps valid scans and odometry
 //!   ([`CaptureInputs`]), follows the belief's mode, turns a panorama into an observation
 //!   with the scan and odometry of its capture tick.
-//! - **inference** ([`InferenceNode`]): records motion results, keeps odometry
-//!   ([`OdomHistory`]), turns an observation into a goal and a belief.
+//! - **inference** ([`InferenceNode`]): records motion results, turns an observation
+//!   (which carries the odometry of its capture) into a goal and a belief.
 //! - **control** ([`ControlCore`], lock-step): motion results, odometry, goals and scans,
 //!   its outputs (motion results and commands) in the order it made them.
 //!
 //! Hop stamps come from the caller's `now_ns` (simulated time), never the wall clock.
 
+use aifnav_config::RobotProfile;
 use aifnav_control::{ControlCore, Mode as ControlMode, Output};
-use aifnav_inference::node::{InferenceNode, OdomHistory};
+use aifnav_inference::node::InferenceNode;
 use aifnav_perception::node::{CaptureInputs, PerceptionNode};
 use aifnav_sim::node::{NodeConfig, SimCore, StopRules};
-use aifnav_config::RobotProfile;
 
 use super::message::{Message, Target};
 
@@ -192,7 +192,6 @@ impl PerceptionHost {
 /// Inference behind its process loop.
 pub struct InferenceHost {
     node: InferenceNode,
-    odoms: OdomHistory,
 }
 
 impl InferenceHost {
@@ -211,13 +210,9 @@ impl InferenceHost {
                     tracing::warn!("{e}");
                 }
             }
-            Message::Odom(o) => self.odoms.push(*o),
             Message::Observation(obs) => {
-                let Some(odom) = self.odoms.at(obs.stamps.sensor_ns) else {
-                    tracing::warn!("observation before any odometry: skipped");
-                    return;
-                };
-                match self.node.on_observation(obs, &odom, now_ns) {
+                // The observation carries the odometry of its capture.
+                match self.node.on_observation(obs, now_ns) {
                     Ok((goal, belief)) => {
                         out.push(Message::Goal(goal));
                         out.push(Message::Belief(belief));
@@ -278,7 +273,6 @@ impl Hosts {
             },
             inference: InferenceHost {
                 node: InferenceNode::new(profile, sim.seed).map_err(BuildError::Inference)?,
-                odoms: OdomHistory::default(),
             },
             control: ControlHost {
                 core: ControlCore::new(profile, ControlMode::LockStep),
@@ -313,7 +307,7 @@ impl Hosts {
 pub fn subscribers(m: &Message) -> &'static [Target] {
     use Target::*;
     match m {
-        Message::Odom(_) => &[Perception, Inference, Control],
+        Message::Odom(_) => &[Perception, Control],
         Message::Scan(_) => &[Perception, Control],
         Message::Panorama(..) => &[Perception],
         Message::Observation(_) => &[Inference],

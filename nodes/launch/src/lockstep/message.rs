@@ -220,6 +220,10 @@ codec_struct!(Observation {
     best_similarity: f32,
     n_headings: u32,
     free_distance: [f32; Observation::MAX_HEADINGS],
+    odom_x: f64,
+    odom_y: f64,
+    odom_yaw: f64,
+    sensor_range: f64,
 });
 codec_struct!(Belief {
     stamps: StampChain,
@@ -455,7 +459,16 @@ mod tests {
             Message::Scan(Box::new(scan)),
             Message::Panorama(h, (0..24).collect()),
             Message::Observation(
-                Observation::new(stamps(), 7, true, 0.5, &[1.0, 2.0, 3.0, 4.0]).unwrap(),
+                Observation::new(
+                    stamps(),
+                    7,
+                    true,
+                    0.5,
+                    &[1.0, 2.0, 3.0, 4.0],
+                    (1.0, -2.0, 0.3),
+                    3.5,
+                )
+                .unwrap(),
             ),
             Message::Belief(Belief::default()),
             Message::CmdVel(CmdVel::new(stamps(), 0.2, -0.1)),

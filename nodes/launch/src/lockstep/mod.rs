@@ -37,12 +37,12 @@ pub mod message;
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 
-use aifnav_sim::node::{Mode, NodeConfig, StopRules, has_camera_section, parse_scenario};
-use aifnav_sim::{Pose2, World};
-use serde::{Deserialize, Serialize};
 use aifnav_config::RobotProfile;
 use aifnav_messages::Belief;
 use aifnav_messages::services::ServiceNames;
+use aifnav_sim::node::{Mode, NodeConfig, StopRules, has_camera_section, parse_scenario};
+use aifnav_sim::{Pose2, World};
+use serde::{Deserialize, Serialize};
 
 use crate::record::{RecordError, Recorder};
 pub use hosts::{BuildError, Hosts, subscribers};
