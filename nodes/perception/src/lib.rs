@@ -7,6 +7,8 @@
 //! - [`panorama`]: RGB8/Mono8 panorama → grayscale working image, rotated to a common
 //!   heading.
 //! - [`matcher`]: [`ViewMemory`], local-first matching of views to observation ids.
+//! - [`index`]: [`GlobalIndex`], shift-invariant view descriptors and the bounded
+//!   candidate search of the matcher's global pass.
 //! - [`sectors`]: per-heading free distances from a laser scan.
 //!
 //! Conventions: angles in radians, counter-clockwise, 0 = +x of the odometry frame;
@@ -14,6 +16,7 @@
 
 pub mod error;
 pub mod gray;
+pub mod index;
 pub mod matcher;
 pub mod node;
 pub mod panorama;
@@ -22,7 +25,10 @@ pub mod ssim;
 
 pub use error::{PerceptionError, Result};
 pub use gray::GrayImage;
-pub use matcher::{MatchResult, MatchStats, MatcherConfig, ViewId, ViewMemory};
+pub use index::{Describer, GlobalIndex};
+pub use matcher::{
+    GlobalSearch, Lookup, MatchResult, MatchStats, MatcherConfig, ViewId, ViewMemory,
+};
 pub use panorama::{ColumnDirection, PanoramaConfig, PanoramaRef, PixelFormat, Preprocessor};
 pub use sectors::{LaserScanRef, SectorComputer, SectorConfig};
 pub use ssim::{PreparedView, ShiftMatch, SsimParams, SsimScratch, best_shift_ssim, ssim};

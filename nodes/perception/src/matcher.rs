@@ -6,13 +6,19 @@
 //!
 //! 1. **local**: the views stored within `local_radius` of the predicted position,
 //!    found through a uniform grid (cell = `local_radius`), nearest first;
-//! 2. **global**: all the other views, only when the agent is lost or no local view
-//!    reaches `match_threshold` (the latter can be turned off: `global_fallback`). They are tried in the order of their global mean/std
-//!    distance to the query (a cheap statistic), so that a good match is usually met
-//!    early and raises the bar for the others.
+//! 2. **global**: the other views, only when the agent is lost or no local view
+//!    reaches `match_threshold` (the latter can be turned off: `global_fallback`).
+//!    [`GlobalSearch::Indexed`] (default) compares only the `candidates` views nearest
+//!    to the query in the [`GlobalIndex`] of shift-invariant descriptors
+//!    ([`crate::index`]), nearest first: a view that matches nothing costs that many SSIMs
+//!    plus a scan of the descriptors. [`GlobalSearch::Exhaustive`] compares all of
+//!    them, in the order of their global mean/std distance to the query (a cheap
+//!    statistic), so that a good match is usually met early and raises the bar for the
+//!    others.
 //!
 //! The best score `>= match_threshold` gives that id; otherwise the view gets the next
-//! id (0, 1, 2, … in order of creation) and is stored. In the common case (not lost, a
+//! id (0, 1, 2, … in order of creation) and is stored ([`ViewMemory::lookup`] does the
+//! same search without storing). In the common case (not lost, a
 //! view of this place is stored nearby) the cost depends on the number of views near the
 //! predicted pose, not on the size of the memory.
 //!
@@ -25,6 +31,7 @@ use rustc_hash::FxHashMap;
 
 use crate::error::{PerceptionError, Result};
 use crate::gray::GrayImage;
+use crate::index::{Describer, GlobalIndex};
 use crate::ssim::{PreparedView, ShiftMatch, SsimParams, SsimScratch};
 
 /// A discrete visual observation id.
@@ -47,8 +54,29 @@ pub struct MatcherConfig {
     /// reveals a kidnapping). Off: the global pass runs only when `lost`, and a new place
     /// costs only its local comparisons.
     pub global_fallback: bool,
+    /// How the global pass picks the views it compares (default
+    /// [`GlobalSearch::Indexed`] with [`DEFAULT_GLOBAL_CANDIDATES`]).
+    pub global: GlobalSearch,
     /// SSIM constants (default [`SsimParams::U8`]).
     pub ssim: SsimParams,
+}
+
+/// Candidates of the global pass by default. The recall test (`tests/global_index.rs`)
+/// finds the exhaustive search's answer on every query of its photograph set from 8
+/// candidates and of its rendered-panorama set from 32 (the misses below that are
+/// look-alikes scoring just above `match_threshold`); 64 doubles that margin. A candidate
+/// that cannot reach the bar is abandoned early by the exact pruning, so most cost far
+/// less than a full SSIM shift search.
+pub const DEFAULT_GLOBAL_CANDIDATES: usize = 64;
+
+/// The views the global pass compares by SSIM.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GlobalSearch {
+    /// Every view not compared by the local pass (cost grows with the memory).
+    Exhaustive,
+    /// The `candidates` views nearest to the query's descriptor in the global index
+    /// (≥ 1): bounded SSIM cost.
+    Indexed { candidates: usize },
 }
 
 impl Default for MatcherConfig {
@@ -59,6 +87,9 @@ impl Default for MatcherConfig {
             max_shift: 8,
             prune: true,
             global_fallback: true,
+            global: GlobalSearch::Indexed {
+                candidates: DEFAULT_GLOBAL_CANDIDATES,
+            },
             ssim: SsimParams::U8,
         }
     }
@@ -68,6 +99,17 @@ impl Default for MatcherConfig {
 /// turn (rounded up).
 pub fn shift_for_yaw_tolerance(yaw_tolerance: f64, width: usize) -> usize {
     (yaw_tolerance.abs() * width as f64 / std::f64::consts::TAU).ceil() as usize
+}
+
+fn check_global(global: GlobalSearch) -> Result<()> {
+    if global == (GlobalSearch::Indexed { candidates: 0 }) {
+        return Err(PerceptionError::param(
+            "global.candidates",
+            0,
+            "must be >= 1",
+        ));
+    }
+    Ok(())
 }
 
 /// Work done by one match.
@@ -83,6 +125,18 @@ pub struct MatchStats {
     pub pruned: usize,
     /// SSIM windows evaluated, all shifts and views together.
     pub windows: u64,
+}
+
+/// Outcome of [`ViewMemory::lookup`]: the best stored view, without storing anything.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lookup {
+    /// The matched view (best score `>= match_threshold`), `None` if no view matches.
+    pub id: Option<ViewId>,
+    /// As [`MatchResult::best_similarity`].
+    pub best_similarity: Option<f64>,
+    /// As [`MatchResult::shift`].
+    pub shift: i32,
+    pub stats: MatchStats,
 }
 
 /// Outcome of [`ViewMemory::match_view`] / [`ViewMemory::register_goal`].
@@ -113,7 +167,9 @@ struct Stored {
 
 type Cell = (i64, i64);
 
-/// All stored views, their ids and positions, and the spatial index over them.
+/// All stored views, their ids and positions, the spatial index over them and the global
+/// descriptor index (kept apart from the images: it holds
+/// [`ViewMemory::index_bytes_per_view`] bytes per view).
 #[derive(Clone)]
 pub struct ViewMemory {
     cfg: MatcherConfig,
@@ -122,6 +178,12 @@ pub struct ViewMemory {
     /// Index = id.
     views: Vec<Stored>,
     grid: FxHashMap<Cell, Vec<ViewId>>,
+    /// Descriptor of every view, index = id.
+    index: GlobalIndex,
+    describer: Describer,
+    /// The query's descriptor, and the global candidates (distance, id).
+    descriptor: Vec<u8>,
+    candidates: Vec<(u32, ViewId)>,
     scratch: SsimScratch,
     query: PreparedView,
     /// Reused buffers: local candidates (distance², id), global order (key, id), and
@@ -160,14 +222,20 @@ impl ViewMemory {
                 "must be finite and > 0",
             ));
         }
+        check_global(cfg.global)?;
         // Validates the size against the SSIM window.
         PreparedView::new(&GrayImage::filled(width, height, 0)?)?;
+        let describer = Describer::new(width, height)?;
         Ok(Self {
             cfg,
             width,
             height,
             views: Vec::new(),
             grid: FxHashMap::default(),
+            index: GlobalIndex::new(describer.len())?,
+            describer,
+            descriptor: Vec::new(),
+            candidates: Vec::new(),
             scratch: SsimScratch::new(cfg.ssim)?,
             query: PreparedView::default(),
             local: Vec::new(),
@@ -186,6 +254,17 @@ impl ViewMemory {
     }
     pub fn is_empty(&self) -> bool {
         self.views.is_empty()
+    }
+    /// Changes how the global pass picks its views (e.g. to compare with the exhaustive
+    /// search); the index is kept in both modes.
+    pub fn set_global_search(&mut self, global: GlobalSearch) -> Result<()> {
+        check_global(global)?;
+        self.cfg.global = global;
+        Ok(())
+    }
+    /// Bytes of the global index per stored view (its descriptor).
+    pub fn index_bytes_per_view(&self) -> usize {
+        self.index.bytes_per_view()
     }
     /// The stored view of `id`.
     pub fn view(&self, id: ViewId) -> Option<&GrayImage> {
@@ -215,6 +294,29 @@ impl ViewMemory {
             ));
         }
         self.match_impl(view, (!lost).then_some(predicted_pose))
+    }
+
+    /// The search of [`ViewMemory::match_view`] without its effects: which stored view
+    /// `view` matches, from `predicted_pose` (`None`: as if lost, every view is
+    /// considered). Nothing is stored and no position is assigned.
+    pub fn lookup(&mut self, view: &GrayImage, predicted_pose: Option<[f64; 2]>) -> Result<Lookup> {
+        if let Some(p) = predicted_pose
+            && !(p[0].is_finite() && p[1].is_finite())
+        {
+            return Err(PerceptionError::param(
+                "predicted_pose",
+                format!("{p:?}"),
+                "must be finite",
+            ));
+        }
+        let (best, stats) = self.search(view, predicted_pose)?;
+        let threshold = self.cfg.match_threshold;
+        Ok(Lookup {
+            id: best.filter(|(m, _)| m.score >= threshold).map(|(_, id)| id),
+            best_similarity: best.map(|(m, _)| m.score),
+            shift: best.map_or(0, |(m, _)| m.shift),
+            stats,
+        })
     }
 
     /// Registers a goal view (a panorama given by the user, preprocessed to the working
@@ -259,6 +361,14 @@ impl ViewMemory {
 
     fn store(&mut self, view: &GrayImage, pose: Option<[f64; 2]>) -> ViewId {
         let id = ViewId::try_from(self.views.len()).expect("fewer than 2^32 views");
+        self.describer
+            .describe(view, &mut self.descriptor)
+            .expect("sizes checked on entry");
+        let index_id = self
+            .index
+            .push(&self.descriptor)
+            .expect("descriptor of the index's length");
+        debug_assert_eq!(index_id, id);
         let (mean, std) = view.mean_std();
         self.views.push(Stored {
             image: view.clone(),
@@ -302,7 +412,12 @@ impl ViewMemory {
         }
     }
 
-    fn match_impl(&mut self, view: &GrayImage, pose: Option<[f64; 2]>) -> Result<MatchResult> {
+    /// The best view compared (local pass, then global pass if needed) and the work done.
+    fn search(
+        &mut self,
+        view: &GrayImage,
+        pose: Option<[f64; 2]>,
+    ) -> Result<(Option<(ShiftMatch, ViewId)>, MatchStats)> {
         self.check_size(view)?;
         self.query.prepare(view)?;
         self.generation = self.generation.wrapping_add(1);
@@ -350,24 +465,48 @@ impl ViewMemory {
         let no_local_match = best.is_none_or(|(b, _)| b.score < threshold);
         if no_local_match && (pose.is_none() || self.cfg.global_fallback) {
             stats.global_search = true;
-            let (qm, qs) = self.query.mean_std();
-            let (qm, qs) = (qm as f32, qs as f32);
-            let mut order = std::mem::take(&mut self.order);
-            order.clear();
-            order.extend(
-                self.views
-                    .iter()
-                    .enumerate()
-                    .filter(|&(i, _)| self.mark[i] != generation)
-                    .map(|(i, s)| ((s.mean - qm).abs() + (s.std - qs).abs(), i as ViewId)),
-            );
-            order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-            for &(_, id) in &order {
-                self.compare(id, &mut best, &mut stats);
+            match self.cfg.global {
+                GlobalSearch::Exhaustive => {
+                    let (qm, qs) = self.query.mean_std();
+                    let (qm, qs) = (qm as f32, qs as f32);
+                    let mut order = std::mem::take(&mut self.order);
+                    order.clear();
+                    order.extend(
+                        self.views
+                            .iter()
+                            .enumerate()
+                            .filter(|&(i, _)| self.mark[i] != generation)
+                            .map(|(i, s)| ((s.mean - qm).abs() + (s.std - qs).abs(), i as ViewId)),
+                    );
+                    order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                    for &(_, id) in &order {
+                        self.compare(id, &mut best, &mut stats);
+                    }
+                    self.order = order;
+                }
+                GlobalSearch::Indexed { candidates } => {
+                    self.describer.describe(view, &mut self.descriptor)?;
+                    let mut cands = std::mem::take(&mut self.candidates);
+                    let mark = &self.mark;
+                    self.index.nearest(
+                        &self.descriptor,
+                        candidates,
+                        |id| mark[id as usize] == generation,
+                        &mut cands,
+                    )?;
+                    for &(_, id) in &cands {
+                        self.compare(id, &mut best, &mut stats);
+                    }
+                    self.candidates = cands;
+                }
             }
-            self.order = order;
         }
+        Ok((best, stats))
+    }
 
+    fn match_impl(&mut self, view: &GrayImage, pose: Option<[f64; 2]>) -> Result<MatchResult> {
+        let (best, stats) = self.search(view, pose)?;
+        let threshold = self.cfg.match_threshold;
         let best_similarity = best.map(|(m, _)| m.score);
         Ok(match best {
             Some((m, id)) if m.score >= threshold => {
@@ -470,15 +609,40 @@ mod tests {
         // Within 1.5 m of (12.3, 7.2): at most the 3×3 block plus a few.
         assert!(r.stats.local_candidates <= 12, "{:?}", r.stats);
         assert_eq!(r.stats.comparisons, r.stats.local_candidates);
-        // The same match when lost needs the global pass, over everything.
+        // The same match when lost needs the global pass: through the index, over the
+        // default number of candidates only.
         let r = m.match_view(&q, [12.3, 7.2], true).unwrap();
         assert_eq!(r.id, ids[target as usize]);
         assert!(r.stats.global_search);
         assert_eq!(r.stats.local_candidates, 0);
+        assert_eq!(r.stats.comparisons, DEFAULT_GLOBAL_CANDIDATES);
+        // Exhaustive: over everything.
+        m.set_global_search(GlobalSearch::Exhaustive).unwrap();
+        let r = m.match_view(&q, [12.3, 7.2], true).unwrap();
+        assert_eq!(r.id, ids[target as usize]);
+        assert_eq!(r.stats.comparisons, 400);
         // Pruning: most of the 400 comparisons are abandoned early.
         assert!(r.stats.pruned > 300, "{:?}", r.stats);
         let full = 400 * 17 * ((W - 6) * (H - 6)) as u64;
         assert!(r.stats.windows < full / 3, "{:?}", r.stats);
+        assert!(
+            m.set_global_search(GlobalSearch::Indexed { candidates: 0 })
+                .is_err()
+        );
+    }
+
+    #[test]
+    fn lookup_matches_without_storing() {
+        let mut m = memory();
+        let a = noise(1);
+        m.match_view(&a, [0.0, 0.0], false).unwrap();
+        let l = m.lookup(&perturbed(&a, 2), None).unwrap();
+        assert_eq!((l.id, l.stats.global_search), (Some(0), true));
+        let l = m.lookup(&noise(9), Some([0.0, 0.0])).unwrap();
+        assert_eq!(l.id, None);
+        assert_eq!(m.len(), 1);
+        assert!(m.lookup(&a, Some([f64::INFINITY, 0.0])).is_err());
+        assert_eq!(m.index_bytes_per_view(), 16 * 8);
     }
 
     #[test]
