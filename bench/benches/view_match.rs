@@ -6,7 +6,9 @@
 //!   `GlobalSearch::Indexed` (descriptor of the query, scan of N descriptors, top-K, K
 //!   SSIM shift searches with exact pruning);
 //! - `view_match/exhaustive/N`: the same lookup with `GlobalSearch::Exhaustive` (every
-//!   view by SSIM, ordered by mean/std, pruning on);
+//!   view by SSIM, ordered by mean/std, pruning on), for N ≤ 10,000 only: it grows
+//!   linearly (about 2 ms a view on these panoramas), so 100,000 would take minutes per
+//!   lookup;
 //! - `index/scan_N`: `GlobalIndex::nearest` alone (the scan and the top-K);
 //! - `index/describe`: one descriptor of a 256×64 view.
 //!
@@ -186,6 +188,9 @@ fn bench_view_match(c: &mut Criterion) {
             ("indexed", MatcherConfig::default().global),
             ("exhaustive", GlobalSearch::Exhaustive),
         ] {
+            if global == GlobalSearch::Exhaustive && n > 10_000 {
+                continue;
+            }
             memory.set_global_search(global).expect("valid mode");
             let r = memory.lookup(&query, None).expect("lookup");
             assert_eq!(r.id, None, "the query must match no stored view");

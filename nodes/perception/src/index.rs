@@ -330,7 +330,7 @@ mod tests {
         assert_eq!(ix.len(), 200);
         assert_eq!(ix.descriptor(7), Some(descs[7].as_slice()));
         let q = &descs[42];
-        let skip = |id: IndexId| id % 5 == 0;
+        let skip = |id: IndexId| id.is_multiple_of(5);
         let mut all: Vec<(u32, IndexId)> = descs
             .iter()
             .enumerate()

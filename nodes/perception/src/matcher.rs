@@ -61,13 +61,13 @@ pub struct MatcherConfig {
     pub ssim: SsimParams,
 }
 
-/// Candidates of the global pass by default. The recall test (`tests/global_index.rs`)
-/// finds the exhaustive search's answer on every query of its photograph set from 8
-/// candidates and of its rendered-panorama set from 32 (the misses below that are
-/// look-alikes scoring just above `match_threshold`); 64 doubles that margin. A candidate
-/// that cannot reach the bar is abandoned early by the exact pruning, so most cost far
-/// less than a full SSIM shift search.
-pub const DEFAULT_GLOBAL_CANDIDATES: usize = 64;
+/// Candidates of the global pass by default. Each costs one SSIM shift search (on
+/// rendered panoramas the pruning rarely stops one early: flat floor and wall regions keep
+/// the score near the threshold), so K bounds the cost of an unmatched view. The recall
+/// test (`tests/global_index.rs`) finds the exhaustive search's answer on every query of
+/// its photograph set from 8 candidates and of its rendered-panorama set from 32; at 16 it
+/// misses 1 of 858 rendered lookups, a look-alike scoring just above `match_threshold`.
+pub const DEFAULT_GLOBAL_CANDIDATES: usize = 16;
 
 /// The views the global pass compares by SSIM.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
