@@ -41,6 +41,7 @@ fn config(tag: &str, world: &str, robot: &str, out: &Path) -> ExploreConfig {
         progress: false,
         sim_args: Vec::new(),
         exe: Some(aifnav_exe()),
+        planner: Default::default(),
     }
 }
 
@@ -323,4 +324,32 @@ fn bad_worlds_and_profiles_get_errors_naming_the_problem() {
     assert!(e.contains("occupied_thresh"), "{e}");
     let e = explore(&["--robot", d.join("robot.toml").to_str().unwrap()]);
     assert!(e.contains("extra") && e.contains("robot.toml"), "{e}");
+}
+
+/// The yardstick: `aifnav explore --planner frontier` on the house (furnished rooms behind
+/// doors) explores through the same simulator, perception step clock and control, and
+/// stops on its own verdict (no reachable frontier left) without collision.
+#[test]
+fn frontier_planner_explores_the_house_and_says_when_it_is_done() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = config("frontier", "house", "turtlebot3_lds", dir.path());
+    cfg.planner = aifnav::explore::Planner::Frontier;
+    cfg.max_steps = 400;
+    cfg.stop_coverage = 1.0;
+    let s: Summary = run(&cfg).unwrap();
+    assert_eq!(s.restarts, 0, "{s:?}");
+    assert_eq!(s.collisions, 0, "{s:?}");
+    assert_eq!(s.stop_reason, "complete", "{s:?}");
+    assert!(s.coverage >= 0.90, "coverage {:.3} ({s:?})", s.coverage);
+    let world = World::resolve("house").unwrap();
+    let traj = trajectory(dir.path());
+    let profile = aifnav_config::RobotProfile::resolve("turtlebot3_lds").unwrap();
+    assert_no_collision(&world, &traj, profile.base.radius);
+    // The independent estimate agrees with the simulator's figure.
+    let seen = seen_area(&world, &traj, 3.5);
+    assert!(
+        seen >= 0.85 * s.reachable_m2,
+        "independently seen {seen:.1} m² of {:.1} m² ({s:?})",
+        s.reachable_m2
+    );
 }

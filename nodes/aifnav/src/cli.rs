@@ -174,6 +174,17 @@ pub struct ExploreArgs {
     /// instead of as processes, and record every node input in `run.mcap`.
     #[arg(long, conflicts_with_all = ["realtime", "prefix"])]
     pub in_process: bool,
+    /// Who decides where to go: `aif` (the active-inference agent) or `frontier`
+    /// (Yamauchi's frontier explorer, the yardstick; same simulator and control).
+    #[arg(long, value_enum, default_value_t = PlannerArg::Aif)]
+    pub planner: PlannerArg,
+}
+
+/// `--planner`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PlannerArg {
+    Aif,
+    Frontier,
 }
 
 #[derive(Debug, Args)]
@@ -295,6 +306,10 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
         progress: !a.quiet,
         sim_args,
         exe: None,
+        planner: match a.planner {
+            PlannerArg::Aif => crate::explore::Planner::Aif,
+            PlannerArg::Frontier => crate::explore::Planner::Frontier,
+        },
     };
     let s = if a.in_process {
         crate::explore::run_in_process(&cfg)?
@@ -346,11 +361,12 @@ fn run_node(name: &str, args: Vec<std::ffi::OsString>) -> anyhow::Result<()> {
     let argv = std::iter::once(std::ffi::OsString::from(format!("aifnav-{name}"))).chain(args);
     match name {
         "inference" => aifnav_inference::runner::main_with_args(argv),
+        "frontier" => aifnav_frontier::process::main_with_args(argv),
         "sim" => aifnav_sim::node::main_with_args(argv),
         "perception" => aifnav_perception::node::main_with_args(argv),
         "control" => aifnav_control::runner::main_with_args(argv),
         other => {
-            anyhow::bail!("unknown node `{other}` (expected sim, perception, inference or control)")
+            anyhow::bail!("unknown node `{other}` (expected sim, perception, inference, frontier or control)")
         }
     }
 }

@@ -42,6 +42,34 @@ pub struct ExploreConfig {
     /// The `aifnav` executable whose `node` subcommand runs each node; this process's
     /// own executable when `None`.
     pub exe: Option<PathBuf>,
+    /// Who decides where to go next.
+    pub planner: Planner,
+}
+
+/// Who decides where to go next: the active-inference agent, or the frontier explorer
+/// that serves as its yardstick (same simulator, perception step clock and control).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Planner {
+    /// The active-inference agent (node `inference`).
+    #[default]
+    Aif,
+    /// Yamauchi's frontier exploration on an occupancy grid (node `frontier`).
+    Frontier,
+}
+
+impl Planner {
+    /// The node that plays the planner.
+    pub fn node(self) -> &'static str {
+        match self {
+            Planner::Aif => "inference",
+            Planner::Frontier => "frontier",
+        }
+    }
+
+    /// The nodes of a run, in start order.
+    fn nodes(self) -> [&'static str; 4] {
+        ["sim", "perception", self.node(), "control"]
+    }
 }
 
 /// Latency statistics of one hop, milliseconds.
@@ -98,8 +126,6 @@ pub struct Summary {
     pub latency_sensor_to_goal: LatencyStats,
 }
 
-/// The nodes, in start order.
-const NODES: [&str; 4] = ["sim", "perception", "inference", "control"];
 
 struct NodeProc {
     name: &'static str,
@@ -158,7 +184,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     let checkpoint = out.join("model.ckpt");
     // A new run starts from an empty map and fresh logs (a restarted node appends).
     let _ = std::fs::remove_file(&checkpoint);
-    for name in NODES {
+    for name in cfg.planner.nodes() {
         let _ = std::fs::remove_file(logs.join(format!("{name}.log")));
     }
     let prefix = cfg
@@ -218,6 +244,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
                 cfg.seed.to_string().into(),
             ]),
             "control" => common(&control_extra),
+            // The frontier explorer keeps no checkpoint and draws no random numbers.
             _ => common(&[]),
         }
     };
@@ -228,7 +255,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     let belief_sub = bus.subscriber::<Belief>(Topic::Belief)?;
 
     let mut procs = Vec::new();
-    for name in NODES {
+    for name in cfg.planner.nodes() {
         let args = args_of(name);
         let child = spawn(&exe, name, &args, &logs)?;
         procs.push(NodeProc {
@@ -265,6 +292,8 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     let mut last_states = 0u32;
     let (mut lat_obs, mut lat_dec, mut lat_all) = (Vec::new(), Vec::new(), Vec::new());
     let mut failure: Option<anyhow::Error> = None;
+    // The planner's own verdict: nothing reachable is left to explore.
+    let mut planner_complete = false;
 
     let ws = waitset()?;
     let belief_guard = ws.attach_notification(belief_sub.listener())?;
@@ -273,6 +302,9 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         if id.has_event_from(&belief_guard) {
             let _ = belief_sub.drain(|b| {
                 summary.steps = summary.steps.max(b.step);
+                if b.mode == aifnav_messages::Mode::Complete as u32 {
+                    planner_complete = true;
+                }
                 if b.state_count < last_states {
                     summary.state_count_drops += 1;
                 }
@@ -330,7 +362,9 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
                 100.0 * status.coverage(),
                 summary.states
             ));
-            let reason = if !cfg.realtime {
+            let reason = if planner_complete {
+                Some("complete")
+            } else if !cfg.realtime {
                 // Lock-step: the simulator decides when the run ends (see above).
                 (started.elapsed() >= cfg.timeout).then_some("timeout")
             } else if summary.steps >= cfg.max_steps {
@@ -357,7 +391,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     }
     // Stop control first (no more motion), then the rest; inference writes its final
     // checkpoint and the simulator flushes its files on SIGTERM.
-    for name in ["control", "perception", "inference", "sim"] {
+    for name in ["control", "perception", cfg.planner.node(), "sim"] {
         if let Some(p) = procs.iter_mut().find(|p| p.name == name) {
             terminate(p, Duration::from_secs(10));
         }
@@ -385,6 +419,11 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
 /// wall clock decides anything), and of the simulator arguments only `--scenario FILE`.
 pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     anyhow::ensure!(!cfg.realtime, "--in-process runs in lock-step only");
+    anyhow::ensure!(
+        cfg.planner == Planner::Aif,
+        "--in-process runs the active-inference planner only (the frontier explorer is not \
+         wired into the in-process runtime yet): drop --in-process"
+    );
     let profile = RobotProfile::resolve(&cfg.robot)?;
     let world = aifnav_sim::World::resolve(&cfg.world)
         .with_context(|| format!("cannot load world {}", cfg.world))?;
@@ -453,9 +492,14 @@ struct SimSummary {
 /// inference and control subscribe odometry; perception and control the scan; perception
 /// the panorama) and the stop rules.
 pub fn lockstep_sim_args(cfg: &ExploreConfig) -> Vec<OsString> {
+    // The frontier explorer also reads every scan (it builds its grid from them).
+    let subscribers = match cfg.planner {
+        Planner::Aif => "odom=3,scan=2,panorama=1",
+        Planner::Frontier => "odom=3,scan=3,panorama=1",
+    };
     vec![
         "--await-subscribers".into(),
-        "odom=3,scan=2,panorama=1".into(),
+        subscribers.into(),
         "--max-steps".into(),
         cfg.max_steps.to_string().into(),
         "--max-distance".into(),
@@ -512,15 +556,24 @@ fn write_results(
         summary.stop_reason = sim.stop_reason;
     }
 
-    let node = aifnav_inference::node::InferenceNode::load_checkpoint(checkpoint)
-        .context("cannot read the inference checkpoint")?;
+    // The frontier explorer has no cognitive map: map.png shows its trajectory only.
+    let node = match cfg.planner {
+        Planner::Aif => aifnav_inference::node::InferenceNode::load_checkpoint(checkpoint)
+            .context("cannot read the inference checkpoint")?,
+        Planner::Frontier => aifnav_inference::node::InferenceNode::new(
+            &RobotProfile::resolve(&cfg.robot)?,
+            cfg.seed,
+        )?,
+    };
     // Steps over the whole run: a restarted inference counts its beliefs from 1 again,
     // its goal sequence goes on from the checkpoint.
     summary.steps = summary.steps.max(node.goal_seq());
     let model = node.model();
-    summary.states = model.n_states() as u32;
-    summary.visited_states = model.n_visited();
-    summary.observations = model.n_observations();
+    if cfg.planner == Planner::Aif {
+        summary.states = model.n_states() as u32;
+        summary.visited_states = model.n_visited();
+        summary.observations = model.n_observations();
+    }
 
     let trajectory = read_csv_pairs(&out.join("trajectory.csv"), "x", "y")?;
     let [x, y, yaw] = sim.odom_origin;

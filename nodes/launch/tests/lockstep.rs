@@ -48,6 +48,7 @@ fn explore_config(dir: &Path, seed: u64, steps: u64) -> aifnav::explore::Explore
         progress: false,
         sim_args: Vec::new(),
         exe: None,
+        planner: Default::default(),
     }
 }
 

@@ -35,6 +35,7 @@ fn config(out: &Path, tag: &str) -> ExploreConfig {
         progress: false,
         sim_args: Vec::new(),
         exe: Some(aifnav_exe()),
+        planner: Default::default(),
     }
 }
 
