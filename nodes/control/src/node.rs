@@ -412,12 +412,24 @@ impl ControlNode {
             let _results = ws
                 .attach_notification(io.results_in.listener())
                 .map_err(wait_err)?;
+            // A service manager (systemd) is told the node is up and is fed its watchdog
+            // on every turn of the loop; the interval wakes an idle loop in time.
+            let mut manager = aifnav_runtime::readiness::ServiceManager::from_env("control");
+            let _watchdog = manager
+                .feed_interval()
+                .map(|i| ws.attach_interval(i))
+                .transpose()
+                .map_err(wait_err)?;
+            manager.ready("driving to goals");
             // Whatever arrived before the attachments.
             io.process(core, out);
-            ws.wait_and_process(|_| {
+            let r = ws.wait_and_process(|_| {
+                manager.feed();
                 io.process(core, out);
                 CallbackProgression::Continue
-            })
+            });
+            manager.stopping();
+            r
         };
         self.shutdown();
         match result {

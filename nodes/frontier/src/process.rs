@@ -108,6 +108,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let _scan_guard = ws.attach_notification(scan_sub.listener())?;
     let _obs_guard = ws.attach_notification(obs_sub.listener())?;
     let _motion_guard = ws.attach_notification(motion_sub.listener())?;
+    let mut manager = aifnav_runtime::readiness::ServiceManager::from_env("frontier");
+    let _watchdog = manager
+        .feed_interval()
+        .map(|i| ws.attach_interval(i))
+        .transpose()?;
+    manager.ready("exploring frontiers");
     tracing::info!(
         pid = std::process::id(),
         prefix = %args.stack.prefix,
@@ -118,6 +124,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     let mut failure: Option<anyhow::Error> = None;
     let result = ws.wait_and_process(|_id| {
+        manager.feed();
         // Whatever woke us, everything pending is handled in causal order: odometry, then
         // the scans it locates, then motion results, then observations (a step sees every
         // scan and result published before its trigger).

@@ -63,11 +63,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let ws = waitset()?;
     let obs_guard = ws.attach_notification(obs_sub.listener())?;
     let motion_guard = ws.attach_notification(motion_sub.listener())?;
+    let mut manager = aifnav_runtime::readiness::ServiceManager::from_env("inference");
+    let _watchdog = manager
+        .feed_interval()
+        .map(|i| ws.attach_interval(i))
+        .transpose()?;
+    manager.ready("inferring and planning");
     tracing::info!(pid = std::process::id(), prefix = %args.stack.prefix, robot = %profile.name, "inference node ready");
 
     let mut failure: Option<anyhow::Error> = None;
     let mut last_checkpoint = node.stats().steps;
     let result = ws.wait_and_process(|id| {
+        manager.feed();
         let mut run = || -> anyhow::Result<()> {
             if id.has_event_from(&motion_guard) {
                 motion_sub.drain(|m| {

@@ -266,10 +266,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // kept), so a bad message is always noticed even if no panorama follows it.
     let scan_guard = ws.attach_notification(scan_sub.listener())?;
     let odom_guard = ws.attach_notification(odom_sub.listener())?;
+    let mut manager = aifnav_runtime::readiness::ServiceManager::from_env("perception");
+    let _watchdog = manager
+        .feed_interval()
+        .map(|i| ws.attach_interval(i))
+        .transpose()?;
+    manager.ready("matching views");
     tracing::info!(pid = std::process::id(), prefix = %args.stack.prefix, robot = %profile.name, "perception node ready");
     let mut inputs = CaptureInputs::default();
     let mut failure = None;
     let r = ws.wait_and_process(|id| {
+        manager.feed();
         if id.has_event_from(&belief_guard) {
             let _ = belief_sub.drain(|b| node.on_belief(&b));
         }
