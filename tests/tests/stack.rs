@@ -31,8 +31,9 @@ fn config(tag: &str, world: &str, robot: &str, out: &Path) -> ExploreConfig {
         robot: robot.into(),
         start: None,
         max_distance: 400.0,
-        max_steps: 150,
-        stop_coverage: 0.97,
+        max_steps: Some(150),
+        stop_coverage: None,
+        stop_on_complete: true,
         seed: 3,
         out: out.to_path_buf(),
         realtime: false,
@@ -168,9 +169,9 @@ fn pids_matching(needles: &[&str]) -> Vec<i32> {
 fn inference_killed_mid_run_is_restarted_and_nothing_is_lost() {
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = config("kill", "mini_warehouse", "turtlebot3_lds", dir.path());
-    cfg.max_steps = 150;
-    // Never stop on coverage: the run must last well past the kill.
-    cfg.stop_coverage = 1.01;
+    cfg.max_steps = Some(150);
+    // Never stop on the verdict: the run must last well past the kill.
+    cfg.stop_on_complete = false;
     let pfx = cfg.prefix.clone().unwrap();
     let runner = std::thread::spawn(move || run(&cfg));
     // Watch the beliefs; after 20 steps, SIGKILL the inference process.
@@ -214,8 +215,8 @@ fn inference_killed_mid_run_is_restarted_and_nothing_is_lost() {
 fn malformed_messages_are_rejected_and_no_node_crashes() {
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = config("bad", "mini_warehouse", "turtlebot3_lds", dir.path());
-    cfg.max_steps = 80;
-    cfg.stop_coverage = 1.01;
+    cfg.max_steps = Some(80);
+    cfg.stop_on_complete = false;
     let pfx = cfg.prefix.clone().unwrap();
     let runner = std::thread::spawn(move || run(&cfg));
     let bus = Bus::new(ServiceNames::new(&pfx).unwrap(), "rogue").unwrap();

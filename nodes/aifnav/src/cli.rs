@@ -109,18 +109,22 @@ pub struct ExploreArgs {
     /// A shipped robot profile (turtlebot3_waffle, turtlebot3_lds, rosbot_xl) or a .toml.
     #[arg(long, default_value = "turtlebot3_waffle")]
     pub robot: String,
-    /// Start pose in the map frame, `x,y,yaw` (metres, radians); default: the world's.
-    #[arg(long, value_parser = parse_pose)]
+    /// Start pose in the map frame, `x,y[,yaw]` (metres, radians; yaw 0 when left out),
+    /// e.g. `--start -7.7,-2.8`; default: the world's. Refused at once when the robot
+    /// does not fit there.
+    #[arg(long, value_parser = parse_pose, allow_hyphen_values = true)]
     pub start: Option<[f64; 3]>,
     /// Stop after driving this far, metres.
     #[arg(long, default_value_t = 400.0)]
     pub max_distance: f64,
-    /// Stop after this many agent steps.
-    #[arg(long, default_value_t = 300)]
-    pub max_steps: u64,
-    /// Stop once this share of the reachable floor has been seen.
-    #[arg(long, default_value_t = 0.99)]
-    pub stop_coverage: f64,
+    /// Stop after this many agent steps (default: max(300, 4 · reachable floor /
+    /// spacing²), see `explore::step_limit`).
+    #[arg(long)]
+    pub max_steps: Option<u64>,
+    /// Also stop once this share of the ground-truth reachable floor has been seen
+    /// (default: stop on the agent's own verdict only).
+    #[arg(long)]
+    pub stop_coverage: Option<f64>,
     /// Seed of the simulator and the planner.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -157,16 +161,20 @@ pub struct LatencyArgs {
     pub every: f64,
 }
 
-/// Parses `x,y,yaw`.
+/// Parses `x,y,yaw` or `x,y` (yaw 0).
 pub fn parse_pose(s: &str) -> Result<[f64; 3], String> {
     let v: Vec<f64> = s
         .split(',')
         .map(|p| p.trim().parse::<f64>())
         .collect::<Result<_, _>>()
-        .map_err(|e| format!("`{s}`: {e} (expected x,y,yaw)"))?;
+        .map_err(|e| format!("`{s}`: {e} (expected x,y[,yaw])"))?;
     match v.as_slice() {
-        [x, y, yaw] if v.iter().all(|f| f.is_finite()) => Ok([*x, *y, *yaw]),
-        _ => Err(format!("`{s}`: expected three finite numbers x,y,yaw")),
+        _ if !v.iter().all(|f| f.is_finite()) => {
+            Err(format!("`{s}`: expected finite numbers x,y[,yaw]"))
+        }
+        [x, y] => Ok([*x, *y, 0.0]),
+        [x, y, yaw] => Ok([*x, *y, *yaw]),
+        _ => Err(format!("`{s}`: expected two or three numbers x,y[,yaw]")),
     }
 }
 
@@ -192,11 +200,13 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
         "--timeout {}: must be a positive number of seconds",
         a.timeout
     );
-    anyhow::ensure!(
-        a.stop_coverage > 0.0 && a.stop_coverage <= 1.0,
-        "--stop-coverage {}: must be in (0, 1]",
-        a.stop_coverage
-    );
+    if let Some(c) = a.stop_coverage {
+        anyhow::ensure!(
+            c > 0.0 && c <= 1.0,
+            "--stop-coverage {c}: must be in (0, 1]"
+        );
+    }
+    anyhow::ensure!(a.max_steps != Some(0), "--max-steps 0: must be at least 1");
     let mut sim_args = Vec::new();
     if let Some(s) = &a.scenario {
         sim_args.push("--scenario".into());
@@ -209,6 +219,7 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
         max_distance: a.max_distance,
         max_steps: a.max_steps,
         stop_coverage: a.stop_coverage,
+        stop_on_complete: true,
         seed: a.seed,
         out: a.out.clone(),
         realtime: a.realtime,
@@ -220,7 +231,7 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
     };
     let s = crate::explore::run(&cfg)?;
     println!(
-        "explored {} with {}: {} steps, {:.1} m driven, {:.1} of {:.1} m² seen ({:.1}%), {} states ({} visited), {} observations, {} collisions, {} restarts; stopped on {}",
+        "explored {} with {}: {} steps, {:.1} m driven, {:.1} of {:.1} m² seen ({:.1}%), {} states ({} visited), {} observations, {} collisions, {} restarts; verdict {}{}",
         s.world,
         s.robot,
         s.steps,
@@ -233,7 +244,9 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
         s.observations,
         s.collisions,
         s.restarts,
-        s.stop_reason
+        s.verdict,
+        s.complete_at_step
+            .map_or(String::new(), |k| format!(" at step {k}"))
     );
     println!(
         "decision latency (observation -> goal): p50 {:.2} ms, p99 {:.2} ms; sensor -> goal p50 {:.2} ms",

@@ -25,9 +25,14 @@ pub struct ExploreConfig {
     /// Start pose in the map frame; the world's own start when `None`.
     pub start: Option<[f64; 3]>,
     pub max_distance: f64,
-    pub max_steps: u64,
-    /// Stop once this share of the reachable floor has been seen.
-    pub stop_coverage: f64,
+    /// Step limit; [`step_limit`] of the map's reachable floor when `None`.
+    pub max_steps: Option<u64>,
+    /// Stop once this share of the reachable floor has been seen (ground truth, for
+    /// tests and demos); `None`: stop on the agent's own verdict only.
+    pub stop_coverage: Option<f64>,
+    /// Stop when the agent declares exploration complete (the default; off for runs
+    /// that must last a given number of steps).
+    pub stop_on_complete: bool,
     pub seed: u64,
     pub out: PathBuf,
     pub realtime: bool,
@@ -89,6 +94,14 @@ pub struct Summary {
     pub sim_time_s: f64,
     pub wall_time_s: f64,
     pub stop_reason: String,
+    /// `complete` (the agent's own verdict: nothing reachable is worth exploring),
+    /// `step_limit`, `distance_limit`, `coverage` (`stop_coverage` reached), `timeout` or
+    /// `interrupted`.
+    pub verdict: String,
+    /// The step at which the agent first declared exploration complete.
+    pub complete_at_step: Option<u64>,
+    /// The step limit of the run.
+    pub max_steps: u64,
     /// Panorama capture to observation (perception).
     pub latency_observation: LatencyStats,
     /// Observation to decision (inference, including the model's compute).
@@ -146,11 +159,117 @@ fn terminate(p: &mut NodeProc, grace: Duration) {
     let _ = p.child.wait();
 }
 
+/// Steps per state-sized cell of reachable floor in [`step_limit`].
+pub const STEPS_PER_CELL: f64 = 4.0;
+/// The smallest step limit of [`step_limit`].
+pub const MIN_STEP_LIMIT: u64 = 300;
+
+/// The default step limit: `max(300, ⌈4 · A / spacing²⌉)` for `A` m² of floor reachable
+/// from the start, with `spacing` the distance between neighbouring states: a map
+/// holds about `A / spacing²` states and each is worth a few steps (reaching it, and the
+/// way back past it).
+pub fn step_limit(reachable_m2: f64, spacing: f64) -> u64 {
+    let cells = reachable_m2 / (spacing * spacing);
+    ((STEPS_PER_CELL * cells).ceil() as u64).max(MIN_STEP_LIMIT)
+}
+
+/// A start pose the robot cannot be placed at.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StartError {
+    /// The pose lies outside the map.
+    #[error(
+        "start pose ({:.2}, {:.2}) is outside the map; the nearest free pose is {}",
+        pose[0], pose[1], fmt_pose(nearest)
+    )]
+    OutsideMap {
+        pose: [f64; 3],
+        nearest: Option<[f64; 2]>,
+    },
+    /// The robot's footprint (radius `radius`) at the pose overlaps an obstacle or
+    /// unknown space.
+    #[error(
+        "start pose ({:.2}, {:.2}) is not free: a robot of radius {radius} m there overlaps an obstacle or unknown space; the nearest free pose is {}",
+        pose[0], pose[1], fmt_pose(nearest)
+    )]
+    NotFree {
+        pose: [f64; 3],
+        radius: f64,
+        nearest: Option<[f64; 2]>,
+    },
+}
+
+fn fmt_pose(p: &Option<[f64; 2]>) -> String {
+    match p {
+        Some([x, y]) => format!("{x:.2},{y:.2}"),
+        None => "none (the map has no free place for the robot)".into(),
+    }
+}
+
+/// Checks that a robot of radius `radius` fits at `pose` (map frame) on `grid`.
+pub fn check_start(
+    grid: &aifnav_sim::OccupancyGrid,
+    pose: [f64; 3],
+    radius: f64,
+) -> Result<(), StartError> {
+    let inside = grid.world_to_cell(pose[0], pose[1]).is_some();
+    if inside && aifnav_sim::robot::footprint_free(grid, &[], &[], pose[0], pose[1], radius) {
+        return Ok(());
+    }
+    let nearest = nearest_free(grid, pose[0], pose[1], radius);
+    Err(if inside {
+        StartError::NotFree {
+            pose,
+            radius,
+            nearest,
+        }
+    } else {
+        StartError::OutsideMap { pose, nearest }
+    })
+}
+
+/// The centre of the grid cell nearest to `(x, y)` where a robot of radius `radius` fits.
+pub fn nearest_free(
+    grid: &aifnav_sim::OccupancyGrid,
+    x: f64,
+    y: f64,
+    radius: f64,
+) -> Option<[f64; 2]> {
+    let mut best: Option<([f64; 2], f64)> = None;
+    for iy in 0..grid.height() {
+        for ix in 0..grid.width() {
+            if grid.cells()[grid.index(ix, iy)] != aifnav_sim::CellState::Free {
+                continue;
+            }
+            let (cx, cy) = grid.cell_center(ix, iy);
+            let d2 = (cx - x).powi(2) + (cy - y).powi(2);
+            if best.is_some_and(|b| b.1 <= d2) {
+                continue;
+            }
+            if aifnav_sim::robot::footprint_free(grid, &[], &[], cx, cy, radius) {
+                best = Some(([cx, cy], d2));
+            }
+        }
+    }
+    best.map(|b| b.0)
+}
+
 /// Runs one exploration and writes its results into `cfg.out`.
 pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     let profile = RobotProfile::resolve(&cfg.robot)?;
     let world = aifnav_sim::World::resolve(&cfg.world)
         .with_context(|| format!("cannot load world {}", cfg.world))?;
+    // Refuse an impossible start before any node runs.
+    let start = cfg
+        .start
+        .unwrap_or([world.start.x, world.start.y, world.start.yaw]);
+    check_start(&world.grid, start, profile.base.radius)?;
+    let reachable_m2 =
+        aifnav_sim::Coverage::new(&world.grid, start[0], start[1], profile.base.radius)
+            .stats()
+            .reachable_m2;
+    let max_steps = cfg
+        .max_steps
+        .unwrap_or_else(|| step_limit(reachable_m2, profile.model.spacing()));
     let out = &cfg.out;
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
@@ -236,7 +355,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     }
 
     let bar = if cfg.progress {
-        let b = indicatif::ProgressBar::new(cfg.max_steps);
+        let b = indicatif::ProgressBar::new(max_steps);
         b.set_style(
             indicatif::ProgressStyle::with_template(
                 "{elapsed_precise} [{bar:30}] step {pos}/{len}  {msg}",
@@ -254,6 +373,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         world: world.name.clone(),
         robot: profile.name.clone(),
         seed: cfg.seed,
+        max_steps,
         ..Summary::default()
     };
     let mut status = SimStatus::default();
@@ -274,6 +394,12 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
                 last_states = b.state_count;
                 summary.states = b.state_count;
                 summary.observations = b.observation_count;
+                if b.exploration_complete()
+                    && b.mode() == Ok(shared_types::messages::Mode::Explore)
+                    && summary.complete_at_step.is_none()
+                {
+                    summary.complete_at_step = Some(b.step);
+                }
                 if let Some(d) = b.stamps.ingest_to_observation() {
                     lat_obs.push(d.as_nanos() as u64);
                 }
@@ -313,18 +439,28 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
                     }
                 }
             }
-            bar.set_position(summary.steps.min(cfg.max_steps));
+            bar.set_position(summary.steps.min(max_steps));
             bar.set_message(format!(
-                "distance {:.1} m  coverage {:.0}%  states {}",
+                "distance {:.1} m  coverage {:.0}%  states {}  {}",
                 status.distance,
                 100.0 * status.coverage(),
-                summary.states
+                summary.states,
+                if summary.complete_at_step.is_some() {
+                    "complete"
+                } else {
+                    "exploring"
+                }
             ));
-            let reason = if summary.steps >= cfg.max_steps {
-                Some("max_steps")
+            let reason = if cfg.stop_on_complete && summary.complete_at_step.is_some() {
+                Some("complete")
+            } else if summary.steps >= max_steps {
+                Some("step_limit")
             } else if status.distance >= cfg.max_distance {
-                Some("max_distance")
-            } else if status.reachable_m2 > 0.0 && status.coverage() >= cfg.stop_coverage {
+                Some("distance_limit")
+            } else if cfg
+                .stop_coverage
+                .is_some_and(|c| status.reachable_m2 > 0.0 && status.coverage() >= c)
+            {
                 Some("coverage")
             } else if started.elapsed() >= cfg.timeout {
                 Some("timeout")
@@ -342,6 +478,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     if summary.stop_reason.is_empty() {
         summary.stop_reason = "interrupted".into();
     }
+    summary.verdict = summary.stop_reason.clone();
     // Stop control first (no more motion), then the rest; inference writes its final
     // checkpoint and the simulator flushes its files on SIGTERM.
     for name in ["control", "perception", "inference", "sim"] {

@@ -68,12 +68,57 @@ fn bad_arguments_get_clear_errors() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("line 2, column 2"), "{err}");
 
+    let out = aifnav().args(["explore", "--start", "1"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("x,y[,yaw]"));
+
+    // A start with a leading minus is a value, not an unknown flag; outside the house it
+    // is refused at once, naming the pose and the nearest free one, and no node runs.
+    let dir = tempfile::tempdir().unwrap();
     let out = aifnav()
-        .args(["explore", "--start", "1,2"])
+        .args([
+            "explore",
+            "--world",
+            "house",
+            "--quiet",
+            "--start",
+            "-7.7,-2.8",
+        ])
+        .arg("--out")
+        .arg(dir.path())
         .output()
         .unwrap();
     assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("x,y,yaw"));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("start pose (-7.70, -2.80) is outside the map")
+            && err.contains("nearest free pose is 0.2"),
+        "{err}"
+    );
+    assert!(
+        !dir.path().join("logs/sim.log").exists(),
+        "a node was started"
+    );
+    // Inside a wall (the house's wall at y = 4.0..4.15): refused the same way.
+    let out = aifnav()
+        .args([
+            "explore",
+            "--world",
+            "house",
+            "--quiet",
+            "--start",
+            "5.0,4.07,1.57",
+        ])
+        .arg("--out")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("start pose (5.00, 4.07) is not free") && err.contains("nearest free pose"),
+        "{err}"
+    );
 
     let out = aifnav()
         .args(["explore", "--world", "atlantis"])

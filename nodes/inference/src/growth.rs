@@ -36,7 +36,7 @@ impl Model {
         let margin = spacing / 2.0;
         let mut n = 0;
         for k in 0..self.trans.len() {
-            let free = input.free_distance[k].min(input.sensor_range);
+            let free = heading_free(input, k, self.trans.len()).min(input.sensor_range);
             // Follow the map's likely passage in this heading (P ≥ 0.8 per hop).
             let (mut cur, mut hops) = (s, 0usize);
             while hops < self.params.node_lookahead as usize {
@@ -92,8 +92,33 @@ impl Model {
         }
     }
 
+    /// The freest bearing of heading `k`'s sector: its unit vector and free distance
+    /// (the heading's own direction when several are equally free).
+    fn freest_bearing(&self, input: &StepInput, k: usize) -> (Vector2<f64>, f64) {
+        let n = self.headings.len();
+        let m = input.free_distance.len() / n;
+        let nb = (n * m) as i64;
+        let mut best = (0i64, f64::NEG_INFINITY);
+        // 0, −1, +1, −2, +2, …: a strict improvement is needed to leave the centre.
+        for step in 0..m as i64 {
+            let o = if step % 2 == 1 {
+                -(step + 1) / 2
+            } else {
+                step / 2
+            };
+            let i = ((k * m) as i64 + o).rem_euclid(nb) as usize;
+            let d = input.free_distance[i];
+            if d > best.1 {
+                best = (o, d);
+            }
+        }
+        let angle = ((k * m) as i64 + best.0) as f64 * std::f64::consts::TAU / nb as f64;
+        (Vector2::new(angle.cos(), angle.sin()), best.1)
+    }
+
     /// Grows the map around state `s` from the step's free distances; returns the number
-    /// of states created.
+    /// of states created. Heading `k`'s candidates lie along the freest bearing of its
+    /// sector.
     pub(crate) fn grow(&mut self, s: StateId, input: &StepInput) -> u32 {
         let spacing = self.params.spacing();
         let r = self.params.influence_radius;
@@ -105,6 +130,8 @@ impl Model {
         // creation budget goes to the nearest places whatever their heading.
         let n = self.headings.len();
         let mut chain: Vec<Option<StateId>> = vec![Some(s); n];
+        let bearings: Vec<(Vector2<f64>, f64)> =
+            (0..n).map(|k| self.freest_bearing(input, k)).collect();
         for j in 1..=lookahead {
             let dist = j as f64 * spacing;
             if dist > input.sensor_range {
@@ -117,8 +144,9 @@ impl Model {
                     *link = None;
                     continue;
                 }
-                let free = input.free_distance[k].min(input.sensor_range);
-                let c: Vector2<f64> = origin + self.headings.unit(k) * dist;
+                let (unit, free) = bearings[k];
+                let free = free.min(input.sensor_range);
+                let c: Vector2<f64> = origin + unit * dist;
                 // The state covering the candidate place, if it lies in this heading's
                 // sector as seen from `from`; a place covered by `from` itself or by a
                 // state of another heading is not this heading's to map.
@@ -164,7 +192,15 @@ impl Model {
         }
         created
     }
+}
 
+/// The free distance along heading `k`'s own direction (bearing `k·m` of `n·m`).
+pub(crate) fn heading_free(input: &StepInput, k: usize, n: usize) -> f64 {
+    let m = input.free_distance.len() / n;
+    input.free_distance[k * m]
+}
+
+impl Model {
     /// Lidar evidence that the way `from` → `to` in heading `k` is free, on the edge and
     /// on its reverse.
     fn predicted_free(&mut self, from: StateId, k: usize, to: StateId) {

@@ -52,5 +52,5 @@ pub use model::{
     Decision, Goal, MAX_OBSERVATION_ID, Mode, Model, ModelStats, MotionOutcome, StateId,
     StateStatus, StepInput,
 };
-pub use planner::PlanChild;
+pub use planner::{ExplorationStatus, PlanChild};
 pub use snapshot::SNAPSHOT_VERSION;

@@ -82,7 +82,9 @@ impl Goal {
 pub struct StepInput<'a> {
     /// Visual id from perception.
     pub observation: u32,
-    /// Free distance per heading (metres, `n_headings` values, odometry frame).
+    /// Free distance per bearing (metres, odometry frame): `n_headings · m` values for an
+    /// odd `m`, bearing `i` at `i·2π/(n_headings·m)`; heading `k`'s own direction is
+    /// bearing `k·m` and its sector holds bearings `k·m − m/2 ..= k·m + m/2`.
     pub free_distance: &'a [f64],
     /// Range up to which the free distances are meaningful (the lidar's range_max).
     pub sensor_range: f64,
@@ -113,6 +115,8 @@ pub struct Decision {
     pub surprise: f64,
     /// States created in this step.
     pub new_states: u32,
+    /// The agent's own verdict on exploration (after this step's growth).
+    pub exploration: crate::planner::ExplorationStatus,
 }
 
 /// Relocalisation bookkeeping while lost.
@@ -250,6 +254,10 @@ impl Model {
     }
     pub fn goal(&self) -> Option<Goal> {
         self.goal
+    }
+    /// The agent's own verdict on exploration from its current belief and map.
+    pub fn exploration_status(&self) -> crate::planner::ExplorationStatus {
+        crate::planner::exploration_status(self)
     }
     /// The root actions of the last plan (empty when the last decision needed none).
     pub fn last_plan(&self) -> &[crate::planner::PlanChild] {
@@ -397,11 +405,12 @@ impl Model {
                 "observation id out of range",
             ));
         }
-        if input.free_distance.len() != self.params.n_headings as usize {
+        let (len, n) = (input.free_distance.len(), self.params.n_headings as usize);
+        if len == 0 || !len.is_multiple_of(n) || (len / n).is_multiple_of(2) {
             return Err(bad(
                 "free_distance",
-                format!("{} values", input.free_distance.len()),
-                "must hold one value per heading",
+                format!("{len} values"),
+                "must hold an odd number of values per heading",
             ));
         }
         if let Some(d) = input.free_distance.iter().find(|d| d.is_nan() || **d < 0.0) {
@@ -848,6 +857,7 @@ impl Model {
             pose: [self.pose.x, self.pose.y],
             surprise,
             new_states: created,
+            exploration: crate::planner::exploration_status(self),
         }
     }
 

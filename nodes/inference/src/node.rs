@@ -26,7 +26,9 @@ pub enum NodeError {
     #[error("rejected message: {0}")]
     Message(#[from] MessageError),
     /// The observation's heading count differs from the model's.
-    #[error("Observation.n_headings = {found}: the model uses {expected} headings")]
+    #[error(
+        "Observation.n_headings = {found}: the model uses {expected} headings (an odd multiple of them is expected)"
+    )]
     Headings { found: u32, expected: u32 },
     /// The core refused the step.
     #[error("rejected step: {0}")]
@@ -128,8 +130,10 @@ impl InferenceNode {
     fn step(&mut self, obs: &Observation, odom: &Odom) -> Result<(GoalMsg, BeliefMsg), NodeError> {
         obs.validate()?;
         odom.validate()?;
+        // One free distance per heading, or an odd number of bearings per heading.
         let expected = self.model.params().n_headings;
-        if obs.n_headings != expected {
+        let per = obs.n_headings / expected;
+        if obs.n_headings != per * expected || per.is_multiple_of(2) {
             return Err(NodeError::Headings {
                 found: obs.n_headings,
                 expected,
@@ -202,6 +206,7 @@ impl InferenceNode {
             Mode::Lost => ModeMsg::Lost,
         });
         belief.set_goal_reached(decision.goal_reached);
+        belief.set_exploration_complete(decision.exploration.complete);
         belief.set_top(
             self.model
                 .belief()

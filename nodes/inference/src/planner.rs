@@ -9,6 +9,18 @@
 //! counts each place's reward once, so back-and-forth loops earn nothing (a preferred place
 //! counts its utility for every step spent there).
 //!
+//! The value estimate covers the whole part of the map connected to the belief (up to
+//! `MAX_REGION` states), not only `lookahead` transitions: an imagined state twenty
+//! transitions away keeps its discounted value `γ²⁰·R` instead of nothing, so an agent
+//! that has mapped its surroundings still heads for the unexplored room at the far end.
+//!
+//! [`exploration_status`] is the agent's own verdict on exploration: the best expected
+//! free energy `G(s) = collision(path to s) − R(s)` over the imagined states reachable
+//! from the belief; exploration is complete when no reachable imagined state has
+//! `G < 0`.
+//!
+//! STAY earns the goal utility of where the agent is, never the novelty again.
+//!
 //! Selection is UCB1 on values normalised over the tree; the decision is the first action
 //! of the best path found (ties by visits). Steps into a state already on the path are
 //! allowed but earn no reward for it and pay `revisit_penalty`. Deterministic given the
@@ -332,9 +344,13 @@ impl Context<'_> {
         }
         let mut gain = 0.0;
         for &(s, w) in next {
-            let on_path = path.contains(&s);
-            // Rewards are earned once per path; STAY keeps earning where it is (a goal).
-            if !on_path || a == Action::Stay {
+            // Rewards are earned once per path. STAY keeps earning the goal utility where
+            // it is, but not the novelty: staying adds no new view of a new place (the
+            // tree does not consume novelty, so re-earning it every step would make
+            // parking beside a known place worth more than driving to an imagined one).
+            if a == Action::Stay {
+                gain += w * utility(m, s);
+            } else if !path.contains(&s) {
                 gain += w * self.state_reward(s);
             }
         }
@@ -369,7 +385,7 @@ impl Context<'_> {
             }
         }
         let mut frontier = 0;
-        for _ in 0..depth {
+        loop {
             let end = region.len();
             for i in frontier..end {
                 let s = region[i];
@@ -415,7 +431,8 @@ impl Context<'_> {
             })
             .collect();
         let mut v = vec![0.0f64; region.len()];
-        for _ in 0..depth {
+        // Until convergence (a value travels one transition per sweep at worst).
+        for _ in 0..region.len().max(depth) {
             let mut changed = false;
             for i in (0..region.len()).rev() {
                 let mut best = v[i];
@@ -472,4 +489,85 @@ pub(crate) fn utility(m: &Model, s: StateId) -> f64 {
         u += (log_odds + 2.0 - d2 / (2.0 * r * r)).max(0.0);
     }
     p.utility_weight * u
+}
+
+/// The agent's own verdict on exploration, with its terms.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ExplorationStatus {
+    /// Imagined states reachable from the most likely state (by edges whose expected
+    /// collision is finite).
+    pub reachable_imagined: u32,
+    /// The reachable imagined state of lowest `G`, if any.
+    pub best_state: Option<StateId>,
+    /// Its `G = collision − information`, nats (`+inf` when there is none).
+    pub best_g: f64,
+    /// Expected collision along the cheapest way there: `Σ −ln(1 − P(c | u, a))` over its
+    /// transitions (the planner's collision term), nats.
+    pub collision: f64,
+    /// Its information value `R(s)` (the planner's parameter information gain, plus the
+    /// goal utility), nats.
+    pub information: f64,
+    /// No reachable imagined state is worth its expected free energy (`best_g ≥ 0`), and
+    /// the agent is not lost.
+    pub complete: bool,
+}
+
+/// Dijkstra from the most likely state over the strongest exit of every heading, edge
+/// cost the expected collision of that action; every imagined state reached is scored
+/// `G(s) = cost(s) − R(s)`.
+pub(crate) fn exploration_status(m: &Model) -> ExplorationStatus {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+    let mut out = ExplorationStatus {
+        reachable_imagined: 0,
+        best_state: None,
+        best_g: f64::INFINITY,
+        collision: f64::INFINITY,
+        information: 0.0,
+        complete: false,
+    };
+    let Some((start, _)) = m.belief.argmax() else {
+        out.complete = m.lost.is_none();
+        return out;
+    };
+    let mut dist: FxHashMap<StateId, f64> = FxHashMap::default();
+    // Costs are >= 0: order by their bits (a non-negative f64 orders like its bits).
+    let mut heap = BinaryHeap::new();
+    dist.insert(start, 0.0);
+    heap.push(Reverse((0.0f64.to_bits(), start)));
+    while let Some(Reverse((bits, u))) = heap.pop() {
+        let d = f64::from_bits(bits);
+        if dist.get(&u).is_some_and(|&best| d > best) {
+            continue;
+        }
+        // The agent's own place is where it is, not a destination (it may believe it
+        // stands on a state it has not marked visited yet).
+        if u != start && !m.visited[u as usize] {
+            out.reachable_imagined += 1;
+            let r = state_reward(m, u);
+            let g = d - r;
+            if g < out.best_g {
+                (out.best_state, out.best_g, out.collision, out.information) = (Some(u), g, d, r);
+            }
+            // An imagined state is a destination: the way on is not known yet.
+            continue;
+        }
+        for t in &m.trans {
+            let mut best: Option<(StateId, f64)> = None;
+            t.for_each_successor(u, |to, p| {
+                if to != u && best.is_none_or(|b| p > b.1) {
+                    best = Some((to, p));
+                }
+            });
+            let Some((to, _)) = best else { continue };
+            let cost = -(1.0 - t.prob(u, u).min(MAX_P_COLLISION)).ln();
+            let nd = d + cost;
+            if dist.get(&to).is_none_or(|&old| nd < old) {
+                dist.insert(to, nd);
+                heap.push(Reverse((nd.to_bits(), to)));
+            }
+        }
+    }
+    out.complete = m.lost.is_none() && out.best_g >= 0.0;
+    out
 }

@@ -304,7 +304,7 @@ mod tests {
         assert!(a.is_new() && !b.is_new());
         assert_eq!(a.observation_id, b.observation_id);
         assert!(b.best_similarity > 0.99);
-        assert_eq!(a.n_headings, p.model.n_headings);
+        assert_eq!(a.n_headings as usize, p.model.n_bearings());
         assert!(a.free_distances().iter().all(|&d| (d - 3.0).abs() < 1e-3));
         assert!(a.stamps.observation_ns >= a.stamps.ingest_ns);
         let (h2, px2) = pano(512, 128, 97);

@@ -12,6 +12,20 @@
 //!   for "too close") are dropped, finite values above `range_max` are dropped (not a
 //!   valid measurement, REP 117 and `shared_types`' `Scan`);
 //! - a sector without any valid beam counts as blocked: free distance 0.
+//!
+//! **Corridor clearance** (what the perception node uses, [`SectorConfig::from_model`]):
+//! with `corridor_half_width > 0` the free distance along a bearing is instead how far a
+//! disc of that radius (the robot) can move straight along it before it touches a return:
+//! for a beam at angle `δ` off the bearing with range `r`, lateral offset `ℓ = r·sin δ`
+//! and along-track `a = r·cos δ`, the disc touches it after `a − √(h² − ℓ²)` when
+//! `|ℓ| < h` and `a > 0`; the free distance is `h` plus the minimum of that over all
+//! valid beams (so it is measured from the robot centre, like a range)
+//! (`+inf` counts as a return at `range_max`), capped at `range_max`, and 0 when no valid
+//! beam lies within ±90° of the bearing. A 30° sector's low percentile shrinks a doorway
+//! or a corridor narrower than the sector at that distance to the distance of its walls;
+//! the corridor does not. With `bearings_per_heading = m` (odd) the output holds `n·m`
+//! bearings, bearing `i` at `i·2π/(n·m)`: heading `k`'s own direction is bearing `k·m`
+//! and its sector holds bearings `k·m − m/2 ..= k·m + m/2`.
 
 use std::f64::consts::TAU;
 
@@ -40,6 +54,12 @@ pub struct SectorConfig {
     pub percentile: f64,
     /// Yaw of the sensor relative to the robot's heading, radians (default 0).
     pub mount_yaw: f64,
+    /// Bearings per heading (odd, default 1): the output holds `n_headings ·
+    /// bearings_per_heading` values.
+    pub bearings_per_heading: usize,
+    /// Half-width of the corridor, metres: 0 (default) for the sector percentile, > 0 for
+    /// the corridor clearance of a disc of this radius.
+    pub corridor_half_width: f64,
 }
 
 impl Default for SectorConfig {
@@ -48,18 +68,28 @@ impl Default for SectorConfig {
             n_headings: 12,
             percentile: 0.1,
             mount_yaw: 0.0,
+            bearings_per_heading: 1,
+            corridor_half_width: 0.0,
         }
     }
 }
 
 impl SectorConfig {
-    /// `n_headings` and `percentile` from the model parameters (`sector_percentile`).
+    /// `n_headings`, `percentile` (`sector_percentile`), `bearings_per_heading` and the
+    /// corridor (half-width `robot_radius`) from the model parameters.
     pub fn from_model(model: &ModelParams, mount_yaw: f64) -> Self {
         Self {
             n_headings: model.n_headings as usize,
             percentile: model.sector_percentile,
             mount_yaw,
+            bearings_per_heading: model.bearings_per_heading as usize,
+            corridor_half_width: model.robot_radius,
         }
+    }
+
+    /// Number of output values: `n_headings · bearings_per_heading`.
+    pub fn n_bearings(&self) -> usize {
+        self.n_headings * self.bearings_per_heading
     }
 
     fn validate(&self) -> Result<()> {
@@ -75,6 +105,20 @@ impl SectorConfig {
                 "percentile",
                 self.percentile,
                 "must be a fraction in [0, 1]",
+            ));
+        }
+        if self.bearings_per_heading == 0 || self.bearings_per_heading.is_multiple_of(2) {
+            return Err(PerceptionError::param(
+                "bearings_per_heading",
+                self.bearings_per_heading,
+                "must be odd",
+            ));
+        }
+        if !(self.corridor_half_width.is_finite() && self.corridor_half_width >= 0.0) {
+            return Err(PerceptionError::param(
+                "corridor_half_width",
+                self.corridor_half_width,
+                "must be finite and >= 0",
             ));
         }
         if !self.mount_yaw.is_finite() {
@@ -127,8 +171,8 @@ impl SectorComputer {
         cfg.validate()?;
         Ok(Self {
             cfg,
-            buckets: vec![Vec::new(); cfg.n_headings],
-            out: vec![0.0; cfg.n_headings],
+            buckets: vec![Vec::new(); cfg.n_bearings()],
+            out: vec![0.0; cfg.n_bearings()],
         })
     }
 
@@ -136,8 +180,9 @@ impl SectorComputer {
         &self.cfg
     }
 
-    /// Free distance (metres) per heading `k = 0..n_headings` for a scan taken at robot
-    /// yaw `robot_yaw` (radians, odometry frame).
+    /// Free distance (metres) per bearing `i = 0..n_bearings()` (per heading when
+    /// `bearings_per_heading = 1`) for a scan taken at robot yaw `robot_yaw` (radians,
+    /// odometry frame).
     pub fn compute(&mut self, scan: &LaserScanRef<'_>, robot_yaw: f64) -> Result<&[f64]> {
         validate_scan(scan)?;
         if !robot_yaw.is_finite() {
@@ -147,12 +192,16 @@ impl SectorComputer {
                 "must be finite",
             ));
         }
-        let n = self.cfg.n_headings;
+        let n = self.cfg.n_bearings();
+        let base = robot_yaw + self.cfg.mount_yaw + f64::from(scan.angle_min);
+        let inc = f64::from(scan.angle_increment);
+        if self.cfg.corridor_half_width > 0.0 {
+            self.corridor(scan, base, inc);
+            return Ok(&self.out);
+        }
         for b in &mut self.buckets {
             b.clear();
         }
-        let base = robot_yaw + self.cfg.mount_yaw + f64::from(scan.angle_min);
-        let inc = f64::from(scan.angle_increment);
         for (i, &r) in scan.ranges.iter().enumerate() {
             let r = if r == f32::INFINITY {
                 scan.range_max // no return: free up to at least range_max
@@ -168,6 +217,50 @@ impl SectorComputer {
             *o = percentile(b, self.cfg.percentile).unwrap_or(0.0);
         }
         Ok(&self.out)
+    }
+}
+
+impl SectorComputer {
+    /// Corridor clearance along every bearing (see the module doc).
+    fn corridor(&mut self, scan: &LaserScanRef<'_>, base: f64, inc: f64) {
+        let h = self.cfg.corridor_half_width;
+        let range_max = f64::from(scan.range_max);
+        let n = self.out.len();
+        let step = TAU / n as f64;
+        let mut any = vec![false; n];
+        self.out.fill(range_max);
+        for (i, &r) in scan.ranges.iter().enumerate() {
+            let r = if r == f32::INFINITY {
+                range_max
+            } else if r >= scan.range_min && r <= scan.range_max {
+                f64::from(r)
+            } else {
+                continue;
+            };
+            let alpha = base + i as f64 * inc;
+            for (b, out) in self.out.iter_mut().enumerate() {
+                let delta = alpha - b as f64 * step;
+                let (sd, cd) = delta.sin_cos();
+                if cd > 0.0 {
+                    any[b] = true;
+                }
+                let lateral = r * sd;
+                let along = r * cd;
+                if along > 0.0 && lateral.abs() < h {
+                    // Reported from the robot centre to the obstacle, like a beam's range:
+                    // the disc's travel plus its radius.
+                    let touch = (along - (h * h - lateral * lateral).sqrt()).max(0.0) + h;
+                    if touch < *out {
+                        *out = touch;
+                    }
+                }
+            }
+        }
+        for (o, a) in self.out.iter_mut().zip(any) {
+            if !a {
+                *o = 0.0;
+            }
+        }
     }
 }
 
@@ -374,6 +467,67 @@ mod tests {
         assert_eq!(f[0], 3.0);
         // Headings behind the sensor got no beam: blocked.
         assert_eq!(f[6], 0.0);
+    }
+
+    /// Ranges (one beam per degree, as [`scan`]) from the origin in a room: a wall along
+    /// y = 1 with a doorway at x in [0.8, 1.5], a far wall at y = 5, a circle of 4 m behind.
+    fn doorway() -> Vec<f32> {
+        (0..360)
+            .map(|d| {
+                let a = (d as f64 + 0.5).to_radians();
+                let (s, c) = a.sin_cos();
+                if s <= 0.0 {
+                    return 4.0;
+                }
+                let x = c / s;
+                let r = if (0.8..=1.5).contains(&x) {
+                    5.0 / s
+                } else {
+                    1.0 / s
+                };
+                r.min(10.0) as f32
+            })
+            .collect()
+    }
+
+    #[test]
+    fn corridor_passes_a_doorway_at_an_odd_angle_the_sector_percentile_misses() {
+        let r = doorway();
+        // The 30° sector around heading 1 sees mostly the wall: its percentile is short.
+        let sectors = free_distances(&scan(&r), 0.0, cfg()).unwrap();
+        assert!(sectors[1] < 2.0, "{sectors:?}");
+        let corridor = SectorConfig {
+            bearings_per_heading: 5,
+            corridor_half_width: 0.2,
+            ..cfg()
+        };
+        let f = free_distances(&scan(&r), 0.0, corridor).unwrap();
+        assert_eq!(f.len(), 60);
+        // Bearing 7 (42°, in heading 1's sector) goes through the doorway to the far wall
+        // (5 / sin 42° = 7.5 m, less where the corridor grazes the frame).
+        assert!(f[7] > 5.0, "{f:?}");
+        // Heading 1's own direction (30°) and 90° hit the wall at y = 1.
+        assert!(f[5] < 2.1 && f[15] < 1.01, "{f:?}");
+        // A disc of radius 0.2 cannot pass a doorway narrower than 0.4 m.
+        let narrow: Vec<f32> = (0..360)
+            .map(|d| {
+                let a = (d as f64 + 0.5).to_radians();
+                let (s, c) = a.sin_cos();
+                if s <= 0.0 {
+                    return 4.0;
+                }
+                let x = c / s;
+                (if (1.0..=1.3).contains(&x) {
+                    5.0 / s
+                } else {
+                    1.0 / s
+                })
+                .min(10.0) as f32
+            })
+            .collect();
+        let f = free_distances(&scan(&narrow), 0.0, corridor).unwrap();
+        // Every bearing from 30° to 150° stops at the wall.
+        assert!(f[5..=25].iter().all(|&d| d < 2.0), "{f:?}");
     }
 
     #[test]

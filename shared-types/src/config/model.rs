@@ -115,8 +115,14 @@ pub struct ModelParams {
     pub collision_tau: f64,
     /// Information gain of adding a state in unmapped space, nats.
     pub expansion_gain: f64,
-    /// Low percentile of a sector's ranges used as its free distance.
+    /// Low percentile of a sector's ranges used as its free distance (perception uses
+    /// it only for a point robot, `robot_radius = 0`; otherwise the corridor clearance of
+    /// a disc of `robot_radius`).
     pub sector_percentile: f64,
+    /// Bearings per heading the lidar's free distance is measured along (odd): growth
+    /// places a heading's candidates along the freest bearing of its sector, so a
+    /// doorway at an angle between two headings is still entered.
+    pub bearings_per_heading: u32,
     /// What happens once a goal is reached.
     pub on_goal_reached: OnGoalReached,
     /// Headings in which the lidar must contradict the map at the predicted state (a
@@ -157,6 +163,7 @@ impl Default for ModelParams {
             collision_tau: 0.1,
             expansion_gain: std::f64::consts::LN_2,
             sector_percentile: 0.1,
+            bearings_per_heading: 5,
             on_goal_reached: OnGoalReached::Stay,
             lidar_contradictions_lost: 3,
             lidar_contradiction_cost: std::f64::consts::LN_10,
@@ -168,6 +175,11 @@ impl ModelParams {
     /// Distance between neighbouring states: `influence_radius + robot_radius`.
     pub fn spacing(&self) -> f64 {
         self.influence_radius + self.robot_radius
+    }
+
+    /// Free distances per observation: `n_headings · bearings_per_heading`.
+    pub fn n_bearings(&self) -> usize {
+        (self.n_headings * self.bearings_per_heading) as usize
     }
 
     /// Checks every field; the error names the field (as `model.<field>`) and the value.
@@ -228,6 +240,14 @@ impl ModelParams {
         check::positive("model.collision_tau", self.collision_tau)?;
         check::positive("model.expansion_gain", self.expansion_gain)?;
         check::open_unit("model.sector_percentile", self.sector_percentile)?;
+        let m = self.bearings_per_heading;
+        if m == 0 || m.is_multiple_of(2) || n * m > 64 {
+            return Err(ConfigError::invalid(
+                "model.bearings_per_heading",
+                m,
+                "must be odd and n_headings * bearings_per_heading at most 64",
+            ));
+        }
         check::non_negative(
             "model.lidar_contradiction_cost",
             self.lidar_contradiction_cost,

@@ -70,8 +70,11 @@ impl Belief {
     pub const NO_STATE: u32 = u32::MAX;
     /// The goal is reached (the agent stays or goes back to exploring, as configured).
     pub const FLAG_GOAL_REACHED: u32 = 1;
+    /// The agent's own verdict: no reachable imagined state is worth its expected free
+    /// energy (exploration is complete).
+    pub const FLAG_EXPLORATION_COMPLETE: u32 = 2;
     /// Every flag this version knows.
-    pub const KNOWN_FLAGS: u32 = Self::FLAG_GOAL_REACHED;
+    pub const KNOWN_FLAGS: u32 = Self::FLAG_GOAL_REACHED | Self::FLAG_EXPLORATION_COMPLETE;
 
     /// The mode, if its code is known.
     pub fn mode(&self) -> Result<Mode, MessageError> {
@@ -94,6 +97,20 @@ impl Belief {
             self.flags |= Self::FLAG_GOAL_REACHED;
         } else {
             self.flags &= !Self::FLAG_GOAL_REACHED;
+        }
+    }
+
+    /// Whether [`Belief::FLAG_EXPLORATION_COMPLETE`] is set.
+    pub fn exploration_complete(&self) -> bool {
+        self.flags & Self::FLAG_EXPLORATION_COMPLETE != 0
+    }
+
+    /// Sets or clears [`Belief::FLAG_EXPLORATION_COMPLETE`].
+    pub fn set_exploration_complete(&mut self, complete: bool) {
+        if complete {
+            self.flags |= Self::FLAG_EXPLORATION_COMPLETE;
+        } else {
+            self.flags &= !Self::FLAG_EXPLORATION_COMPLETE;
         }
     }
 
@@ -251,7 +268,11 @@ mod tests {
         assert_eq!(b.mode().unwrap(), Mode::Lost);
         b.set_goal_reached(true);
         assert!(b.goal_reached());
+        b.set_exploration_complete(true);
+        assert!(b.exploration_complete() && b.goal_reached());
         b.validate().unwrap();
+        b.set_exploration_complete(false);
+        assert!(!b.exploration_complete() && b.goal_reached());
         b.mode = 0;
         let e = b.validate().unwrap_err();
         assert!(
@@ -259,7 +280,7 @@ mod tests {
             "{e}"
         );
         b.mode = 2;
-        b.flags = 6;
+        b.flags = 5;
         assert!(matches!(
             b.validate(),
             Err(MessageError::UnknownFlags { .. })
