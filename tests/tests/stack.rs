@@ -318,3 +318,51 @@ fn bad_worlds_and_profiles_get_errors_naming_the_problem() {
     let e = explore(&["--robot", d.join("robot.toml").to_str().unwrap()]);
     assert!(e.contains("extra") && e.contains("robot.toml"), "{e}");
 }
+
+/// Exploration that finishes on the agent's own verdict: from seeded starts, the house
+/// and the warehouse are explored to at least 90 % of the reachable floor, the agent
+/// declares exploration complete (no reachable imagined state worth its expected free
+/// energy) before the step limit, and nothing is hit. An agent that parks (STAY) beside
+/// known places or never proposes states through doorways ends on the step limit or
+/// below 90 %.
+#[test]
+#[ignore = "target not yet met reliably: runs are not reproducible and some end on the step limit at 97-100 % coverage (see the explorefix report)"]
+fn house_and_warehouse_are_explored_to_a_complete_verdict() {
+    for (world, seed, start) in [
+        ("house", 2, None),
+        ("house", 5, Some([8.5, 3.2, 1.57])),
+        ("warehouse", 1, None),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = config(
+            &format!("done_{world}_{seed}"),
+            world,
+            "turtlebot3_waffle",
+            dir.path(),
+        );
+        cfg.seed = seed;
+        cfg.start = start;
+        cfg.max_steps = None;
+        let s: Summary = run(&cfg).unwrap();
+        assert_eq!(s.verdict, "complete", "{world} seed {seed}: {s:?}");
+        assert!(
+            s.complete_at_step.is_some_and(|k| k < s.max_steps),
+            "{world} seed {seed}: {s:?}"
+        );
+        assert!(
+            s.coverage >= 0.90,
+            "{world} seed {seed}: coverage {:.3}",
+            s.coverage
+        );
+        assert_eq!(s.collisions, 0, "{world} seed {seed}: {s:?}");
+        let w = World::resolve(world).unwrap();
+        let profile = shared_types::RobotProfile::resolve("turtlebot3_waffle").unwrap();
+        assert_no_collision(&w, &trajectory(dir.path()), profile.base.radius);
+        let summary: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.path().join("summary.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(summary["verdict"], "complete");
+        assert!(summary["complete_at_step"].is_u64());
+    }
+}
