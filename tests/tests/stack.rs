@@ -31,8 +31,9 @@ fn config(tag: &str, world: &str, robot: &str, out: &Path) -> ExploreConfig {
         robot: robot.into(),
         start: None,
         max_distance: 400.0,
-        max_steps: 150,
-        stop_coverage: 0.97,
+        max_steps: Some(150),
+        stop_coverage: None,
+        stop_on_complete: true,
         seed: 3,
         out: out.to_path_buf(),
         realtime: false,
@@ -169,9 +170,9 @@ fn pids_matching(needles: &[&str]) -> Vec<i32> {
 fn inference_killed_mid_run_is_restarted_and_nothing_is_lost() {
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = config("kill", "mini_warehouse", "turtlebot3_lds", dir.path());
-    cfg.max_steps = 150;
-    // Never stop on coverage: the run must last well past the kill.
-    cfg.stop_coverage = 1.01;
+    cfg.max_steps = Some(150);
+    // Never stop on the verdict: the run must last well past the kill.
+    cfg.stop_on_complete = false;
     let pfx = cfg.prefix.clone().unwrap();
     let runner = std::thread::spawn(move || run(&cfg));
     // Watch the beliefs; after 20 steps, SIGKILL the inference process.
@@ -215,8 +216,8 @@ fn inference_killed_mid_run_is_restarted_and_nothing_is_lost() {
 fn malformed_messages_are_rejected_and_no_node_crashes() {
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = config("bad", "mini_warehouse", "turtlebot3_lds", dir.path());
-    cfg.max_steps = 80;
-    cfg.stop_coverage = 1.01;
+    cfg.max_steps = Some(80);
+    cfg.stop_on_complete = false;
     let pfx = cfg.prefix.clone().unwrap();
     let runner = std::thread::spawn(move || run(&cfg));
     let bus = Bus::new(ServiceNames::new(&pfx).unwrap(), "rogue").unwrap();
@@ -334,8 +335,8 @@ fn frontier_planner_explores_the_house_and_says_when_it_is_done() {
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = config("frontier", "house", "turtlebot3_lds", dir.path());
     cfg.planner = aifnav::explore::Planner::Frontier;
-    cfg.max_steps = 400;
-    cfg.stop_coverage = 1.0;
+    cfg.max_steps = Some(400);
+    cfg.stop_coverage = None;
     let s: Summary = run(&cfg).unwrap();
     assert_eq!(s.restarts, 0, "{s:?}");
     assert_eq!(s.collisions, 0, "{s:?}");
@@ -352,4 +353,52 @@ fn frontier_planner_explores_the_house_and_says_when_it_is_done() {
         "independently seen {seen:.1} m² of {:.1} m² ({s:?})",
         s.reachable_m2
     );
+}
+
+/// Exploration that finishes on the agent's own verdict: from seeded starts, the house
+/// and the warehouse are explored to at least 90 % of the reachable floor, the agent
+/// declares exploration complete (no reachable imagined state worth its expected free
+/// energy) before the step limit, and nothing is hit. An agent that parks (STAY) beside
+/// known places or never proposes states through doorways ends on the step limit or
+/// below 90 %.
+#[test]
+#[ignore = "target not yet met reliably: runs are not reproducible and some end on the step limit at 97-100 % coverage (see the explorefix report)"]
+fn house_and_warehouse_are_explored_to_a_complete_verdict() {
+    for (world, seed, start) in [
+        ("house", 2, None),
+        ("house", 5, Some([8.5, 3.2, 1.57])),
+        ("warehouse", 1, None),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = config(
+            &format!("done_{world}_{seed}"),
+            world,
+            "turtlebot3_waffle",
+            dir.path(),
+        );
+        cfg.seed = seed;
+        cfg.start = start;
+        cfg.max_steps = None;
+        let s: Summary = run(&cfg).unwrap();
+        assert_eq!(s.verdict, "complete", "{world} seed {seed}: {s:?}");
+        assert!(
+            s.complete_at_step.is_some_and(|k| k < s.max_steps),
+            "{world} seed {seed}: {s:?}"
+        );
+        assert!(
+            s.coverage >= 0.90,
+            "{world} seed {seed}: coverage {:.3}",
+            s.coverage
+        );
+        assert_eq!(s.collisions, 0, "{world} seed {seed}: {s:?}");
+        let w = World::resolve(world).unwrap();
+        let profile = aifnav_config::RobotProfile::resolve("turtlebot3_waffle").unwrap();
+        assert_no_collision(&w, &trajectory(dir.path()), profile.base.radius);
+        let summary: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.path().join("summary.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(summary["verdict"], "complete");
+        assert!(summary["complete_at_step"].is_u64());
+    }
 }

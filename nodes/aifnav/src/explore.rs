@@ -26,9 +26,14 @@ pub struct ExploreConfig {
     /// Start pose in the map frame; the world's own start when `None`.
     pub start: Option<[f64; 3]>,
     pub max_distance: f64,
-    pub max_steps: u64,
-    /// Stop once this share of the reachable floor has been seen.
-    pub stop_coverage: f64,
+    /// Step limit; [`step_limit`] of the map's reachable floor when `None`.
+    pub max_steps: Option<u64>,
+    /// Stop once this share of the reachable floor has been seen (ground truth, for
+    /// tests and demos); `None`: stop on the agent's own verdict only.
+    pub stop_coverage: Option<f64>,
+    /// Stop when the agent declares exploration complete (the default; off for runs
+    /// that must last a given number of steps).
+    pub stop_on_complete: bool,
     pub seed: u64,
     pub out: PathBuf,
     pub realtime: bool,
@@ -118,6 +123,14 @@ pub struct Summary {
     pub sim_time_s: f64,
     pub wall_time_s: f64,
     pub stop_reason: String,
+    /// `complete` (the agent's own verdict: nothing reachable is worth exploring),
+    /// `step_limit`, `distance_limit`, `coverage` (`stop_coverage` reached), `timeout` or
+    /// `interrupted`.
+    pub verdict: String,
+    /// The step at which the agent first declared exploration complete.
+    pub complete_at_step: Option<u64>,
+    /// The step limit of the run.
+    pub max_steps: u64,
     /// Panorama capture to observation (perception).
     pub latency_observation: LatencyStats,
     /// Observation to decision (inference, including the model's compute).
@@ -125,7 +138,6 @@ pub struct Summary {
     /// Panorama capture to decision: the whole chain from sensor to goal.
     pub latency_sensor_to_goal: LatencyStats,
 }
-
 
 struct NodeProc {
     name: &'static str,
@@ -173,11 +185,117 @@ fn terminate(p: &mut NodeProc, grace: Duration) {
     let _ = p.child.wait();
 }
 
+/// Steps per state-sized cell of reachable floor in [`step_limit`].
+pub const STEPS_PER_CELL: f64 = 4.0;
+/// The smallest step limit of [`step_limit`].
+pub const MIN_STEP_LIMIT: u64 = 300;
+
+/// The default step limit: `max(300, ⌈4 · A / spacing²⌉)` for `A` m² of floor reachable
+/// from the start, with `spacing` the distance between neighbouring states: a map
+/// holds about `A / spacing²` states and each is worth a few steps (reaching it, and the
+/// way back past it).
+pub fn step_limit(reachable_m2: f64, spacing: f64) -> u64 {
+    let cells = reachable_m2 / (spacing * spacing);
+    ((STEPS_PER_CELL * cells).ceil() as u64).max(MIN_STEP_LIMIT)
+}
+
+/// A start pose the robot cannot be placed at.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StartError {
+    /// The pose lies outside the map.
+    #[error(
+        "start pose ({:.2}, {:.2}) is outside the map; the nearest free pose is {}",
+        pose[0], pose[1], fmt_pose(nearest)
+    )]
+    OutsideMap {
+        pose: [f64; 3],
+        nearest: Option<[f64; 2]>,
+    },
+    /// The robot's footprint (radius `radius`) at the pose overlaps an obstacle or
+    /// unknown space.
+    #[error(
+        "start pose ({:.2}, {:.2}) is not free: a robot of radius {radius} m there overlaps an obstacle or unknown space; the nearest free pose is {}",
+        pose[0], pose[1], fmt_pose(nearest)
+    )]
+    NotFree {
+        pose: [f64; 3],
+        radius: f64,
+        nearest: Option<[f64; 2]>,
+    },
+}
+
+fn fmt_pose(p: &Option<[f64; 2]>) -> String {
+    match p {
+        Some([x, y]) => format!("{x:.2},{y:.2}"),
+        None => "none (the map has no free place for the robot)".into(),
+    }
+}
+
+/// Checks that a robot of radius `radius` fits at `pose` (map frame) on `grid`.
+pub fn check_start(
+    grid: &aifnav_sim::OccupancyGrid,
+    pose: [f64; 3],
+    radius: f64,
+) -> Result<(), StartError> {
+    let inside = grid.world_to_cell(pose[0], pose[1]).is_some();
+    if inside && aifnav_sim::robot::footprint_free(grid, &[], &[], pose[0], pose[1], radius) {
+        return Ok(());
+    }
+    let nearest = nearest_free(grid, pose[0], pose[1], radius);
+    Err(if inside {
+        StartError::NotFree {
+            pose,
+            radius,
+            nearest,
+        }
+    } else {
+        StartError::OutsideMap { pose, nearest }
+    })
+}
+
+/// The centre of the grid cell nearest to `(x, y)` where a robot of radius `radius` fits.
+pub fn nearest_free(
+    grid: &aifnav_sim::OccupancyGrid,
+    x: f64,
+    y: f64,
+    radius: f64,
+) -> Option<[f64; 2]> {
+    let mut best: Option<([f64; 2], f64)> = None;
+    for iy in 0..grid.height() {
+        for ix in 0..grid.width() {
+            if grid.cells()[grid.index(ix, iy)] != aifnav_sim::CellState::Free {
+                continue;
+            }
+            let (cx, cy) = grid.cell_center(ix, iy);
+            let d2 = (cx - x).powi(2) + (cy - y).powi(2);
+            if best.is_some_and(|b| b.1 <= d2) {
+                continue;
+            }
+            if aifnav_sim::robot::footprint_free(grid, &[], &[], cx, cy, radius) {
+                best = Some(([cx, cy], d2));
+            }
+        }
+    }
+    best.map(|b| b.0)
+}
+
 /// Runs one exploration and writes its results into `cfg.out`.
 pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     let profile = RobotProfile::resolve(&cfg.robot)?;
     let world = aifnav_sim::World::resolve(&cfg.world)
         .with_context(|| format!("cannot load world {}", cfg.world))?;
+    // Refuse an impossible start before any node runs.
+    let start = cfg
+        .start
+        .unwrap_or([world.start.x, world.start.y, world.start.yaw]);
+    check_start(&world.grid, start, profile.base.radius)?;
+    let reachable_m2 =
+        aifnav_sim::Coverage::new(&world.grid, start[0], start[1], profile.base.radius)
+            .stats()
+            .reachable_m2;
+    let max_steps = cfg
+        .max_steps
+        .unwrap_or_else(|| step_limit(reachable_m2, profile.model.spacing()));
     let out = &cfg.out;
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
@@ -227,7 +345,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         // Lock-step is deterministic: the simulator publishes nothing before perception,
         // inference and control are connected (no start-up capture is lost, so no timeout
         // re-send), and it ends the run itself at a tick the protocol fixes.
-        sim_extra.extend(lockstep_sim_args(cfg));
+        sim_extra.extend(lockstep_sim_args(cfg, max_steps));
     }
     sim_extra.extend(cfg.sim_args.iter().cloned());
     let mut control_extra: Vec<OsString> = Vec::new();
@@ -267,7 +385,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     }
 
     let bar = if cfg.progress {
-        let b = indicatif::ProgressBar::new(cfg.max_steps);
+        let b = indicatif::ProgressBar::new(max_steps);
         b.set_style(
             indicatif::ProgressStyle::with_template(
                 "{elapsed_precise} [{bar:30}] step {pos}/{len}  {msg}",
@@ -286,6 +404,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         world: world.name.clone(),
         robot: profile.name.clone(),
         seed: cfg.seed,
+        max_steps,
         ..Summary::default()
     };
     let mut status = SimStatus::default();
@@ -311,6 +430,12 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
                 last_states = b.state_count;
                 summary.states = b.state_count;
                 summary.observations = b.observation_count;
+                if b.exploration_complete()
+                    && b.mode() == Ok(aifnav_messages::Mode::Explore)
+                    && summary.complete_at_step.is_none()
+                {
+                    summary.complete_at_step = Some(b.step);
+                }
                 if let Some(d) = b.stamps.ingest_to_observation() {
                     lat_obs.push(d.as_nanos() as u64);
                 }
@@ -355,23 +480,33 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
                     }
                 }
             }
-            bar.set_position(summary.steps.min(cfg.max_steps));
+            bar.set_position(summary.steps.min(max_steps));
             bar.set_message(format!(
-                "distance {:.1} m  coverage {:.0}%  states {}",
+                "distance {:.1} m  coverage {:.0}%  states {}  {}",
                 status.distance,
                 100.0 * status.coverage(),
-                summary.states
+                summary.states,
+                if summary.complete_at_step.is_some() {
+                    "complete"
+                } else {
+                    "exploring"
+                }
             ));
-            let reason = if planner_complete {
+            let reason = if planner_complete
+                || (cfg.stop_on_complete && summary.complete_at_step.is_some())
+            {
                 Some("complete")
             } else if !cfg.realtime {
-                // Lock-step: the simulator decides when the run ends (see above).
+                // Lock-step: the simulator applies the limits itself (see above).
                 (started.elapsed() >= cfg.timeout).then_some("timeout")
-            } else if summary.steps >= cfg.max_steps {
-                Some("max_steps")
+            } else if summary.steps >= max_steps {
+                Some("step_limit")
             } else if status.distance >= cfg.max_distance {
-                Some("max_distance")
-            } else if status.reachable_m2 > 0.0 && status.coverage() >= cfg.stop_coverage {
+                Some("distance_limit")
+            } else if cfg
+                .stop_coverage
+                .is_some_and(|c| status.reachable_m2 > 0.0 && status.coverage() >= c)
+            {
                 Some("coverage")
             } else if started.elapsed() >= cfg.timeout {
                 Some("timeout")
@@ -389,6 +524,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     if summary.stop_reason.is_empty() {
         summary.stop_reason = "interrupted".into();
     }
+    summary.verdict = summary.stop_reason.clone();
     // Stop control first (no more motion), then the rest; inference writes its final
     // checkpoint and the simulator flushes its files on SIGTERM.
     for name in ["control", "perception", cfg.planner.node(), "sim"] {
@@ -449,7 +585,16 @@ pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         start: cfg.start,
         seed: cfg.seed,
         scenario,
-        max_steps: cfg.max_steps,
+        max_steps: cfg.max_steps.unwrap_or_else(|| {
+            let start = cfg
+                .start
+                .unwrap_or([world.start.x, world.start.y, world.start.yaw]);
+            let reachable =
+                aifnav_sim::Coverage::new(&world.grid, start[0], start[1], profile.base.radius)
+                    .stats()
+                    .reachable_m2;
+            step_limit(reachable, profile.model.spacing())
+        }),
         max_distance: cfg.max_distance,
         stop_coverage: cfg.stop_coverage,
     };
@@ -488,25 +633,26 @@ struct SimSummary {
     stop_reason: String,
 }
 
-/// The simulator arguments of a lock-step run: the readiness handshake (perception,
-/// inference and control subscribe odometry; perception and control the scan; perception
-/// the panorama) and the stop rules.
-pub fn lockstep_sim_args(cfg: &ExploreConfig) -> Vec<OsString> {
-    // The frontier explorer also reads every scan (it builds its grid from them).
+/// The simulator arguments of a lock-step run: the readiness handshake (perception and
+/// control subscribe odometry and the scan, the frontier explorer both as well; perception
+/// the panorama; inference reads the odometry carried by the observation) and the limits.
+pub fn lockstep_sim_args(cfg: &ExploreConfig, max_steps: u64) -> Vec<OsString> {
     let subscribers = match cfg.planner {
-        Planner::Aif => "odom=3,scan=2,panorama=1",
+        Planner::Aif => "odom=2,scan=2,panorama=1",
         Planner::Frontier => "odom=3,scan=3,panorama=1",
     };
-    vec![
+    let mut v: Vec<OsString> = vec![
         "--await-subscribers".into(),
         subscribers.into(),
         "--max-steps".into(),
-        cfg.max_steps.to_string().into(),
+        max_steps.to_string().into(),
         "--max-distance".into(),
         cfg.max_distance.to_string().into(),
-        "--stop-coverage".into(),
-        cfg.stop_coverage.to_string().into(),
-    ]
+    ];
+    if let Some(c) = cfg.stop_coverage {
+        v.extend(["--stop-coverage".into(), c.to_string().into()]);
+    }
+    v
 }
 
 fn read_csv_pairs(path: &Path, a: &str, b: &str) -> anyhow::Result<Vec<(f64, f64)>> {

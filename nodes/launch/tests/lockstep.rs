@@ -16,7 +16,7 @@ fn spec(seed: u64, steps: u64) -> RunSpec {
         scenario: None,
         max_steps: steps,
         max_distance: 400.0,
-        stop_coverage: 1.01,
+        stop_coverage: None,
     }
 }
 
@@ -38,8 +38,9 @@ fn explore_config(dir: &Path, seed: u64, steps: u64) -> aifnav::explore::Explore
         robot: "turtlebot3_lds".into(),
         start: None,
         max_distance: 400.0,
-        max_steps: steps,
-        stop_coverage: 1.01,
+        max_steps: Some(steps),
+        stop_coverage: None,
+        stop_on_complete: false,
         seed,
         out: dir.to_path_buf(),
         realtime: false,

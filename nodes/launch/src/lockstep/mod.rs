@@ -70,7 +70,7 @@ pub struct RunSpec {
     /// End once this distance has been driven, metres.
     pub max_distance: f64,
     /// End once this share of the reachable floor has been seen.
-    pub stop_coverage: f64,
+    pub stop_coverage: Option<f64>,
 }
 
 /// Why a [`RunSpec`] does not describe a run.
@@ -119,10 +119,12 @@ impl RunSpec {
                 expected: "a positive number of metres",
             });
         }
-        if !(self.stop_coverage > 0.0 && self.stop_coverage.is_finite()) {
+        if let Some(c) = self.stop_coverage
+            && !(c > 0.0 && c.is_finite())
+        {
             return Err(SpecError::Rule {
                 field: "stop_coverage",
-                value: self.stop_coverage,
+                value: c,
                 expected: "a positive share of the floor",
             });
         }
@@ -156,7 +158,7 @@ impl RunSpec {
         cfg.stop_rules = StopRules {
             max_steps: Some(self.max_steps),
             max_distance: Some(self.max_distance),
-            stop_coverage: Some(self.stop_coverage),
+            stop_coverage: self.stop_coverage,
         };
         Ok(cfg)
     }
