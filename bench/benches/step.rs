@@ -11,8 +11,10 @@
 use std::hint::black_box;
 use std::time::Duration;
 
-use aifnav_bench::{PreparedStep, planning_free_params, prepare_step, warehouse_params};
 use aifnav_config::ModelParams;
+use aifnav_experiments::step::{
+    PreparedStep, planning_free_params, prepare_step, warehouse_params,
+};
 use criterion::{BatchSize, BenchmarkId, Criterion, criterion_group, criterion_main};
 
 const SIZES: [usize; 4] = [100, 1_000, 10_000, 100_000];

@@ -6,8 +6,8 @@
 //! displacement of the move it decided at the previous step; the move it decides now is
 //! executed in the environment right away.
 
-use aifnav::experiments::rooms::{Condition, Layout, RoomsEnv};
 use aifnav_config::ModelParams;
+use aifnav_experiments::rooms::{Condition, Layout, RoomsEnv};
 use aifnav_inference::{Action, Decision, Model, MotionOutcome, StepInput};
 
 /// Sensor range of the rooms "lidar", rooms (as in the Tolman protocol).

@@ -15,9 +15,9 @@
 //! the planner retry the door; the agent still decides every move itself and the
 //! environment reports what really happened. No input is hand-made.
 
-use aifnav::experiments::rooms::{Condition, Layout, RED};
-use aifnav::experiments::tolman::maze_params;
 use aifnav_config::ModelParams;
+use aifnav_experiments::rooms::{Condition, Layout, RED};
+use aifnav_experiments::tolman::maze_params;
 use aifnav_inference::{Action, Goal};
 use aifnav_tests::{Agent, StepRecord, room_pose, state_near, trace};
 

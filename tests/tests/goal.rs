@@ -4,8 +4,8 @@
 
 use std::collections::BTreeSet;
 
-use aifnav::experiments::rooms::{Condition, RED};
-use aifnav::experiments::tolman::maze_params;
+use aifnav_experiments::rooms::{Condition, RED};
+use aifnav_experiments::tolman::maze_params;
 use aifnav_inference::{Action, Goal, Mode};
 use aifnav_tests::{Agent, StepRecord, open_grid, room_pose, run_steps, trace};
 

@@ -6,8 +6,8 @@
 
 use std::collections::BTreeSet;
 
-use aifnav::experiments::rooms::{Layout, RoomsEnv};
-use aifnav::experiments::tolman::maze_params;
+use aifnav_experiments::rooms::{Layout, RoomsEnv};
+use aifnav_experiments::tolman::maze_params;
 use aifnav_inference::Mode;
 use aifnav_tests::{Agent, Learnt, StepRecord, open_grid, room_pose, run_steps, trace};
 
@@ -30,7 +30,7 @@ fn explored_grid() -> (Agent, BTreeSet<Cell>) {
     let layout = open_grid(7);
     let mut agent = Agent::new(
         &layout,
-        aifnav::experiments::rooms::Condition::None,
+        aifnav_experiments::rooms::Condition::None,
         maze_params(),
         SEED,
     );

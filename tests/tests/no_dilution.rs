@@ -2,9 +2,9 @@
 //! unrelated states are added to the map afterwards (the prototype's dense prior made an
 //! edge learnt to 0.8 fall below 0.3 at 1000 states).
 
-use aifnav::experiments::rooms::{Condition, Layout, RED};
-use aifnav::experiments::tolman::maze_params;
 use aifnav_config::ModelParams;
+use aifnav_experiments::rooms::{Condition, Layout, RED};
+use aifnav_experiments::tolman::maze_params;
 use aifnav_inference::{Action, Goal, Model, StateStatus};
 use aifnav_tests::{Agent, Learnt, room_pose, state_near, trace};
 

@@ -2,9 +2,9 @@
 //! same next decisions — and damaged bytes are refused with the right error, never a
 //! panic.
 
-use aifnav::experiments::rooms::Condition;
-use aifnav::experiments::tolman::maze_params;
 use aifnav_config::ModelParams;
+use aifnav_experiments::rooms::Condition;
+use aifnav_experiments::tolman::maze_params;
 use aifnav_inference::{Goal, Model, MotionOutcome, SNAPSHOT_VERSION, SnapshotError, StepInput};
 use aifnav_tests::{Agent, open_grid, run_steps};
 use proptest::prelude::*;

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use aifnav::explore::{ExploreConfig, Summary, run};
+use aifnav_launch::supervisor::{ExploreConfig, Summary, run};
 use aifnav_messages::{Belief, PanoramaHeader, PixelEncoding, Scan, StampChain};
 use aifnav_messages::{ServiceNames, Topic};
 use aifnav_sim::World;

@@ -1,9 +1,9 @@
 //! The Tolman & Honzik detour experiment (SPEC §10) at reduced size: the dominant route
 //! per condition, determinism, the `--json` shape, and a second layout.
 
-use aifnav::cli::TOLMAN_LAYOUT;
-use aifnav::experiments::rooms::{Condition, Layout};
-use aifnav::experiments::tolman::{self, RouteCounts, TolmanConfig, TolmanResult};
+use aifnav_experiments::rooms::{Condition, Layout};
+use aifnav_experiments::tolman::TOLMAN_LAYOUT;
+use aifnav_experiments::tolman::{self, RouteCounts, TolmanConfig, TolmanResult};
 
 const AGENTS: usize = 4;
 const RUNS: usize = 6;

@@ -5,10 +5,10 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 
-use crate::experiments::{rooms::Layout, tolman};
+use aifnav_experiments::{rooms::Layout, tolman};
 
 /// The classic Tolman & Honzik layout, shipped in `configs/mazes/tolman.txt`.
-pub const TOLMAN_LAYOUT: &str = include_str!("../../../configs/mazes/tolman.txt");
+pub use aifnav_experiments::tolman::TOLMAN_LAYOUT;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -202,7 +202,7 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
         sim_args.push("--scenario".into());
         sim_args.push(s.clone().into_os_string());
     }
-    let cfg = crate::explore::ExploreConfig {
+    let cfg = aifnav_launch::supervisor::ExploreConfig {
         world: a.world,
         robot: a.robot,
         start: a.start,
@@ -218,7 +218,7 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
         sim_args,
         exe: None,
     };
-    let s = crate::explore::run(&cfg)?;
+    let s = aifnav_launch::supervisor::run(&cfg)?;
     println!(
         "explored {} with {}: {} steps, {:.1} m driven, {:.1} of {:.1} m² seen ({:.1}%), {} states ({} visited), {} observations, {} collisions, {} restarts; stopped on {}",
         s.world,
@@ -293,7 +293,8 @@ fn run_tolman(a: TolmanArgs) -> anyhow::Result<()> {
 }
 
 fn run_bench_step(a: StepArgs) -> anyhow::Result<()> {
-    let stats = aifnav_bench::measure_step(a.states as usize, a.iterations as usize, a.seed);
+    let stats =
+        aifnav_experiments::step::measure_step(a.states as usize, a.iterations as usize, a.seed);
     if a.json {
         println!("{}", serde_json::to_string(&stats)?);
     } else {

@@ -10,7 +10,7 @@ use aifnav_messages::{ServiceNames, Topic};
 use aifnav_transport::{Bus, waitset};
 use iceoryx2::prelude::CallbackProgression;
 
-use crate::explore::LatencyStats;
+use aifnav_launch::supervisor::LatencyStats;
 
 /// Per-hop samples (ns).
 #[derive(Debug, Default, Clone)]

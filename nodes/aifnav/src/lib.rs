@@ -2,7 +2,4 @@
 //! supervising the pipeline. `main.rs` is a thin CLI over this library.
 
 pub mod cli;
-pub mod experiments;
-pub mod explore;
 pub mod latency;
-pub mod render;

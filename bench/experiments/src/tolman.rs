@@ -12,7 +12,10 @@ use aifnav_config::ModelParams;
 use aifnav_inference::{Action, Goal, Model, MotionOutcome, StepInput};
 use serde::Serialize;
 
-use super::rooms::{Condition, Layout, RED, Room, RoomsEnv};
+/// The Tolman maze of the paper (`configs/mazes/tolman.txt`).
+pub const TOLMAN_LAYOUT: &str = include_str!("../../../configs/mazes/tolman.txt");
+
+use crate::rooms::{Condition, Layout, RED, Room, RoomsEnv};
 
 /// The route a run took.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,4 +1,4 @@
-//! Benchmark fixtures for aifnav: a synthetic, warehouse-like topological map built
+//! The step fixture of the benchmarks: a synthetic, warehouse-like topological map built
 //! through the inference core's public builder API, the exact step the benchmarks time,
 //! and [`measure_step`] for the `aifnav bench step` command.
 //!

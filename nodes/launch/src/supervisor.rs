@@ -1,6 +1,7 @@
-//! `aifnav explore`: launches the simulator, perception, inference and control as separate
-//! OS processes over iceoryx2, supervises them (a crashed node is restarted; inference
-//! resumes from its checkpoint), shows progress, and writes the run's results.
+//! The supervisor behind `aifnav explore`: launches the simulator, perception, inference
+//! and control as separate OS processes over iceoryx2, supervises them (a crashed node is
+//! restarted; inference resumes from its checkpoint), shows progress, and writes the run's
+//! results.
 
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};

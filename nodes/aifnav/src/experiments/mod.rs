@@ -1,4 +1,0 @@
-//! Experiments the paper reports, reproducible from a seed.
-
-pub mod rooms;
-pub mod tolman;
