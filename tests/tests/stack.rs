@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use aifnav::explore::{ExploreConfig, Summary, run};
+use aifnav_launch::supervisor::{ExploreConfig, Summary, run};
 use aifnav_messages::{Belief, PanoramaHeader, PixelEncoding, Scan, StampChain};
 use aifnav_messages::{ServiceNames, Topic};
 use aifnav_sim::World;
@@ -334,7 +334,7 @@ fn bad_worlds_and_profiles_get_errors_naming_the_problem() {
 fn frontier_planner_explores_the_house_and_says_when_it_is_done() {
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = config("frontier", "house", "turtlebot3_lds", dir.path());
-    cfg.planner = aifnav::explore::Planner::Frontier;
+    cfg.planner = aifnav_launch::supervisor::Planner::Frontier;
     cfg.max_steps = Some(400);
     cfg.stop_coverage = None;
     let s: Summary = run(&cfg).unwrap();

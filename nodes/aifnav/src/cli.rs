@@ -5,10 +5,10 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 
-use crate::experiments::{rooms::Layout, tolman};
+use aifnav_experiments::{rooms::Layout, tolman};
 
 /// The classic Tolman & Honzik layout, shipped in `configs/mazes/tolman.txt`.
-pub const TOLMAN_LAYOUT: &str = include_str!("../../../configs/mazes/tolman.txt");
+pub use aifnav_experiments::tolman::TOLMAN_LAYOUT;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -301,7 +301,7 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
         sim_args.push("--scenario".into());
         sim_args.push(s.clone().into_os_string());
     }
-    let cfg = crate::explore::ExploreConfig {
+    let cfg = aifnav_launch::supervisor::ExploreConfig {
         world: a.world,
         robot: a.robot,
         start: a.start,
@@ -318,14 +318,14 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
         sim_args,
         exe: None,
         planner: match a.planner {
-            PlannerArg::Aif => crate::explore::Planner::Aif,
-            PlannerArg::Frontier => crate::explore::Planner::Frontier,
+            PlannerArg::Aif => aifnav_launch::supervisor::Planner::Aif,
+            PlannerArg::Frontier => aifnav_launch::supervisor::Planner::Frontier,
         },
     };
     let s = if a.in_process {
-        crate::explore::run_in_process(&cfg)?
+        aifnav_launch::supervisor::run_in_process(&cfg)?
     } else {
-        crate::explore::run(&cfg)?
+        aifnav_launch::supervisor::run(&cfg)?
     };
     println!(
         "explored {} with {}: {} steps, {:.1} m driven, {:.1} of {:.1} m² seen ({:.1}%), {} states ({} visited), {} observations, {} collisions, {} restarts; verdict {}{}",
@@ -422,7 +422,8 @@ fn run_tolman(a: TolmanArgs) -> anyhow::Result<()> {
 }
 
 fn run_bench_step(a: StepArgs) -> anyhow::Result<()> {
-    let stats = aifnav_bench::measure_step(a.states as usize, a.iterations as usize, a.seed);
+    let stats =
+        aifnav_experiments::step::measure_step(a.states as usize, a.iterations as usize, a.seed);
     if a.json {
         println!("{}", serde_json::to_string(&stats)?);
     } else {

@@ -2,8 +2,5 @@
 //! supervising the pipeline. `main.rs` is a thin CLI over this library.
 
 pub mod cli;
-pub mod experiments;
-pub mod explore;
 pub mod latency;
-pub mod render;
 pub mod units;

@@ -1,5 +1,7 @@
 //! How an aifnav stack is run.
 //!
+//! - [`supervisor`]: launches the node processes of one exploration run, watches them,
+//!   and writes its summary and images ([`render`]) (`aifnav explore`).
 //! - [`lockstep`]: the in-process lock-step runtime: the simulator, perception, inference
 //!   and control adapters wired in one thread on the simulated clock, delivering each
 //!   message as the processes' lock-step protocol does (`aifnav explore --in-process`).
@@ -7,8 +9,8 @@
 //! - [`replay`]: re-runs a recording on fresh adapters and checks it bit for bit
 //!   (`aifnav replay FILE`).
 
-#![forbid(unsafe_code)]
-
 pub mod lockstep;
 pub mod record;
+pub mod render;
 pub mod replay;
+pub mod supervisor;

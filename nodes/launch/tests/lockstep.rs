@@ -32,8 +32,8 @@ fn summary_without_wall_time(dir: &Path) -> serde_json::Value {
     v
 }
 
-fn explore_config(dir: &Path, seed: u64, steps: u64) -> aifnav::explore::ExploreConfig {
-    aifnav::explore::ExploreConfig {
+fn explore_config(dir: &Path, seed: u64, steps: u64) -> aifnav_launch::supervisor::ExploreConfig {
+    aifnav_launch::supervisor::ExploreConfig {
         world: "mini_warehouse".into(),
         robot: "turtlebot3_lds".into(),
         start: None,
@@ -56,8 +56,8 @@ fn explore_config(dir: &Path, seed: u64, steps: u64) -> aifnav::explore::Explore
 #[test]
 fn the_same_seed_gives_byte_identical_trajectory_and_summary() {
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let sa = aifnav::explore::run_in_process(&explore_config(a.path(), 5, 12)).unwrap();
-    let sb = aifnav::explore::run_in_process(&explore_config(b.path(), 5, 12)).unwrap();
+    let sa = aifnav_launch::supervisor::run_in_process(&explore_config(a.path(), 5, 12)).unwrap();
+    let sb = aifnav_launch::supervisor::run_in_process(&explore_config(b.path(), 5, 12)).unwrap();
     assert_eq!(sa.steps, 12, "{sa:?}");
     assert_eq!(sa.stop_reason, "max_steps");
     assert_eq!((sb.steps, sb.states), (sa.steps, sa.states));
@@ -82,7 +82,7 @@ fn the_same_seed_gives_byte_identical_trajectory_and_summary() {
     }
     // Another seed is another run (the comparison can fail).
     let c = tempfile::tempdir().unwrap();
-    aifnav::explore::run_in_process(&explore_config(c.path(), 6, 12)).unwrap();
+    aifnav_launch::supervisor::run_in_process(&explore_config(c.path(), 6, 12)).unwrap();
     assert_ne!(traj, read(c.path(), "trajectory.csv"));
 }
 

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use aifnav::explore::{ExploreConfig, run, run_in_process};
+use aifnav_launch::supervisor::{ExploreConfig, run, run_in_process};
 
 /// The `aifnav` binary next to this test (target/<profile>/aifnav).
 fn aifnav_exe() -> PathBuf {

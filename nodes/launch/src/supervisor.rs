@@ -1,7 +1,8 @@
-//! `aifnav explore`: launches the simulator, perception, inference and control as separate
-//! OS processes over iceoryx2, supervises them (a crashed node is restarted; inference
-//! resumes from its checkpoint), shows progress, and writes the run's results; or, with
-//! [`run_in_process`], runs the same nodes in this process (`aifnav_launch::lockstep`).
+//! The supervisor behind `aifnav explore`: launches the simulator, perception, the planner
+//! (inference, or the frontier explorer) and control as separate OS processes over
+//! iceoryx2, supervises them (a crashed node is restarted; inference resumes from its
+//! checkpoint), shows progress, and writes the run's results; or, with
+//! [`run_in_process`], runs the same nodes in this process ([`crate::lockstep`]).
 
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
@@ -550,7 +551,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
 }
 
 /// Runs one exploration with the nodes in this process on the simulated clock
-/// (`aifnav_launch::lockstep`), recording every node input in `run.mcap`, and writes the
+/// (`crate::lockstep`), recording every node input in `run.mcap`, and writes the
 /// same results as [`run`]. Lock-step only; `timeout` and `progress` do not apply (no
 /// wall clock decides anything), and of the simulator arguments only `--scenario FILE`.
 pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
@@ -579,7 +580,7 @@ pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     }
     std::fs::create_dir_all(&cfg.out)
         .with_context(|| format!("cannot create {}", cfg.out.display()))?;
-    let spec = aifnav_launch::lockstep::RunSpec {
+    let spec = crate::lockstep::RunSpec {
         world: cfg.world.clone(),
         robot: cfg.robot.clone(),
         start: cfg.start,
@@ -599,7 +600,7 @@ pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         stop_coverage: cfg.stop_coverage,
     };
     let started = Instant::now();
-    let r = aifnav_launch::lockstep::run(&spec, &cfg.out, true)?;
+    let r = crate::lockstep::run(&spec, &cfg.out, true)?;
     let mut summary = Summary {
         world: world.name.clone(),
         robot: profile.name.clone(),
@@ -615,7 +616,7 @@ pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         ..Summary::default()
     };
     summary.wall_time_s = started.elapsed().as_secs_f64();
-    let checkpoint = cfg.out.join(aifnav_launch::lockstep::CHECKPOINT_FILE);
+    let checkpoint = cfg.out.join(crate::lockstep::CHECKPOINT_FILE);
     write_results(cfg, &world, &checkpoint, &mut summary)?;
     Ok(summary)
 }
