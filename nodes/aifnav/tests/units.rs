@@ -105,7 +105,10 @@ fn every_unit_is_hardened_to_exposure_4_or_less() {
         .iter()
         .filter(|f| f.extension().is_some_and(|e| e == "service"))
     {
-        let out = systemd_analyze(&["security", "--offline=true", "--no-pager"], &[f.clone()]);
+        let out = systemd_analyze(
+            &["security", "--offline=true", "--no-pager"],
+            std::slice::from_ref(f),
+        );
         let text = String::from_utf8_lossy(&out.stdout);
         let level: f64 = text
             .lines()
