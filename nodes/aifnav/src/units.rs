@@ -357,8 +357,10 @@ mod tests {
                 "{name}"
             );
             assert!(
-                !text.contains("PrivateTmp"),
-                "{name} must share /tmp/iceoryx2"
+                !text
+                    .lines()
+                    .any(|l| l.starts_with("PrivateTmp=") || l.starts_with("RemoveIPC=yes")),
+                "{name} must share /tmp/iceoryx2 and /dev/shm"
             );
             assert!(text.contains("Type=notify") && text.contains("WatchdogSec="));
         }

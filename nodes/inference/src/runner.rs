@@ -58,6 +58,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let bus = Bus::new(names, "inference")?;
     let obs_sub = bus.subscriber::<Observation>(Topic::Observation)?;
     let motion_sub = bus.subscriber::<MotionResult>(Topic::MotionResult)?;
+    // Never read: inference takes the odometry from the observation. The subscription is
+    // how the simulator's lock-step handshake sees this node (it waits for it before the
+    // first capture, and re-captures when a restarted inference connects again, since the
+    // observation of the step it died in is lost with it).
+    let _presence = bus.subscriber::<aifnav_messages::Odom>(Topic::Odom)?;
     let goal_pub = bus.publisher::<Goal>(Topic::Goal)?;
     let belief_pub = bus.publisher::<Belief>(Topic::Belief)?;
     let ws = waitset()?;

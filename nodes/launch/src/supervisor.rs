@@ -634,12 +634,12 @@ struct SimSummary {
     stop_reason: String,
 }
 
-/// The simulator arguments of a lock-step run: the readiness handshake (perception and
-/// control subscribe odometry and the scan, the frontier explorer both as well; perception
-/// the panorama; inference reads the odometry carried by the observation) and the limits.
+/// The simulator arguments of a lock-step run: the readiness handshake (perception,
+/// control and the planner subscribe odometry; perception, control and the frontier
+/// explorer the scan; perception the panorama) and the limits.
 pub fn lockstep_sim_args(cfg: &ExploreConfig, max_steps: u64) -> Vec<OsString> {
     let subscribers = match cfg.planner {
-        Planner::Aif => "odom=2,scan=2,panorama=1",
+        Planner::Aif => "odom=3,scan=2,panorama=1",
         Planner::Frontier => "odom=3,scan=3,panorama=1",
     };
     let mut v: Vec<OsString> = vec![
