@@ -423,11 +423,21 @@ impl ControlNode {
             manager.ready("driving to goals");
             // Whatever arrived before the attachments.
             io.process(core, out);
-            let r = ws.wait_and_process(|_| {
-                manager.feed();
-                io.process(core, out);
-                CallbackProgression::Continue
-            });
+            let r = loop {
+                let r = ws.wait_and_process(|_| {
+                    manager.feed();
+                    io.process(core, out);
+                    CallbackProgression::Continue
+                });
+                // A signal other than SIGINT/SIGTERM (a SIGSTOP/SIGCONT, a debugger) also
+                // interrupts the wait: go on waiting unless termination was asked for.
+                if matches!(r, Ok(WaitSetRunResult::Interrupt))
+                    && !iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
+                {
+                    continue;
+                }
+                break r;
+            };
             manager.stopping();
             r
         };

@@ -301,7 +301,10 @@ impl FrontierNode {
                     x: mv.waypoint.0,
                     y: mv.waypoint.1,
                     yaw: wrap_angle(mv.yaw),
-                    tolerance: self.explorer.params().goal_tolerance,
+                    tolerance: leg_tolerance(
+                        self.explorer.params().goal_tolerance,
+                        (mv.waypoint.0 - pose.x).hypot(mv.waypoint.1 - pose.y),
+                    ),
                     target_state: mv.target_id,
                     action: heading,
                 };
@@ -342,5 +345,25 @@ impl FrontierNode {
         };
         b.set_mode(mode);
         b
+    }
+}
+
+/// The tolerance of a waypoint `leg` metres away: the configured one, but never so wide
+/// that control reports the waypoint reached where the robot stands (a waypoint close by,
+/// e.g. when line of sight is short next to a wall, would be sent again and again and the
+/// robot would never move).
+fn leg_tolerance(configured: f64, leg: f64) -> f64 {
+    configured.min(0.5 * leg).max(0.02)
+}
+
+#[cfg(test)]
+mod leg_tests {
+    use super::leg_tolerance;
+
+    #[test]
+    fn a_short_leg_gets_a_tolerance_that_makes_the_robot_move() {
+        assert_eq!(leg_tolerance(0.3, 2.0), 0.3);
+        assert!(leg_tolerance(0.3, 0.08) < 0.08);
+        assert_eq!(leg_tolerance(0.3, 0.0), 0.02);
     }
 }

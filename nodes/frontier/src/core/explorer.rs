@@ -548,19 +548,6 @@ impl Explorer {
             }
             best = k;
         }
-        // A waypoint inside control's goal tolerance would be "reached" where the robot
-        // stands, and the next step would send it again: the robot would never move (seen
-        // when line of sight fails right next to the robot, e.g. close to a wall). Then the
-        // waypoint is the first cell of the path beyond the tolerance, a short leg along
-        // the planned (passable) corridor.
-        let min_leg = 1.5 * self.params.goal_tolerance;
-        if dist(self.point(path[best]), here) <= min_leg
-            && let Some(k) = path
-                .iter()
-                .position(|&c| dist(self.point(c), here) > min_leg)
-        {
-            best = best.max(k);
-        }
         let path_length = path
             .windows(2)
             .map(|w| dist(self.point(w[0]), self.point(w[1])))
