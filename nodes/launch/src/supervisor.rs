@@ -702,6 +702,13 @@ fn write_results(
     if summary.stop_reason.is_empty() {
         summary.stop_reason = sim.stop_reason;
     }
+    // In lock-step the simulator ends the run on the limits, under its own names.
+    summary.verdict = match summary.stop_reason.as_str() {
+        "max_steps" => "step_limit",
+        "max_distance" => "distance_limit",
+        other => other,
+    }
+    .to_string();
 
     // The frontier explorer has no cognitive map: map.png shows its trajectory only.
     let node = match cfg.planner {
