@@ -538,15 +538,35 @@ impl Explorer {
         id: u32,
         cost: Option<f64>,
     ) -> Move {
-        let mut best = 0;
-        for (k, &c) in path.iter().enumerate().skip(1) {
+        // A robot too close to a wall stands on a cell the inflated grid does not let it
+        // pass through: line of sight from there fails at once, and the waypoint would be
+        // where it stands. Sight lines start at the first passable cell of the path (the
+        // end of the escape from the wall), which is then the nearest possible waypoint.
+        let start = path
+            .iter()
+            .position(|&c| field.line_of_sight(c, c))
+            .unwrap_or(0);
+        let mut best = start;
+        for (k, &c) in path.iter().enumerate().skip(start + 1) {
             if dist(self.point(c), here) > self.params.waypoint_spacing {
                 break;
             }
-            if !field.line_of_sight(path[0], c) {
+            if !field.line_of_sight(path[start], c) {
                 break;
             }
             best = k;
+        }
+        // Control calls a goal within its own tolerance (0.1 m on the shipped robots)
+        // reached where the robot stands: a waypoint that close would be sent again and
+        // again and the robot would not move. Then the waypoint is the first cell of the
+        // path beyond `MIN_LEG`: a short chord of the planned corridor.
+        const MIN_LEG: f64 = 0.25;
+        if dist(self.point(path[best]), here) < MIN_LEG
+            && let Some(k) = path
+                .iter()
+                .position(|&c| dist(self.point(c), here) >= MIN_LEG)
+        {
+            best = best.max(k);
         }
         let path_length = path
             .windows(2)
