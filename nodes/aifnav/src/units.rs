@@ -196,23 +196,13 @@ fn node_unit(n: &NodeUnit, paths: &UnitPaths) -> String {
 }
 
 fn target_unit(bridge: Bridge) -> String {
-    let mut wants = vec![bridge.unit()];
-    wants.extend(
-        ["perception", "inference", "control"]
-            .iter()
-            .map(|n| match *n {
-                "perception" => "aifnav-perception.service",
-                "inference" => "aifnav-inference.service",
-                _ => "aifnav-control.service",
-            }),
-    );
     format!(
-        "[Unit]\nDescription=aifnav navigation stack ({})\nWants={}\n\n[Install]\nWantedBy=multi-user.target\n",
+        "[Unit]\nDescription=aifnav navigation stack ({})\nWants={} aifnav-perception.service aifnav-inference.service aifnav-control.service\n\n[Install]\nWantedBy=multi-user.target\n",
         match bridge {
             Bridge::Gateway => "a ROS 2 robot through the gateway",
             Bridge::Sim => "the built-in simulator",
         },
-        wants.join(" ")
+        bridge.unit()
     )
 }
 
