@@ -38,7 +38,7 @@ const TREE_SUPPORT: usize = 6;
 /// Predicted probabilities below this are dropped in the tree.
 const TREE_EPS: f64 = 1e-3;
 /// Bound on the states of the value-estimate region.
-const MAX_REGION: usize = 8192;
+const MAX_REGION: usize = 4096;
 /// `P(collision)` is clamped below 1 so a certain collision costs a finite amount.
 const MAX_P_COLLISION: f64 = 1.0 - 1e-3;
 
@@ -68,8 +68,11 @@ struct Node {
 struct Context<'m> {
     m: &'m Model,
     epistemic_only: bool,
-    reward: FxHashMap<StateId, f64>,
-    value: FxHashMap<StateId, f64>,
+    /// Local index in the value-estimate region of every state (`NONE` outside it).
+    local: Vec<u32>,
+    /// `R` and `V` of the region's states, by local index.
+    reward: Vec<f64>,
+    value: Vec<f64>,
 }
 
 /// One root action of the last plan: how often the search tried it and what it found.
@@ -103,8 +106,9 @@ pub(crate) fn plan(m: &Model) -> (Action, Vec<PlanChild>) {
     let mut ctx = Context {
         m,
         epistemic_only: m.lost.is_some() && !confident,
-        reward: FxHashMap::default(),
-        value: FxHashMap::default(),
+        local: Vec::new(),
+        reward: Vec::new(),
+        value: Vec::new(),
     };
     ctx.build_values(&root_belief);
     let mut rng =
@@ -309,8 +313,10 @@ fn argmax(q: &[(u32, f64)]) -> StateId {
 impl Context<'_> {
     /// `R(s)`: the parameter information gain of a point belief at `s` plus its utility.
     fn state_reward(&self, s: StateId) -> f64 {
-        if let Some(&r) = self.reward.get(&s) {
-            return r;
+        if let Some(&l) = self.local.get(s as usize)
+            && l != NONE
+        {
+            return self.reward[l as usize];
         }
         state_reward(self.m, s)
     }
@@ -364,62 +370,70 @@ impl Context<'_> {
 
     fn leaf_value(&self, q: &[(u32, f64)]) -> f64 {
         q.iter()
-            .map(|&(s, w)| w * self.value.get(&s).copied().unwrap_or(0.0))
+            .map(|&(s, w)| match self.local.get(s as usize) {
+                Some(&l) if l != NONE => w * self.value[l as usize],
+                _ => 0.0,
+            })
             .sum()
     }
 
-    /// The value estimate on the region within `lookahead` transitions of the belief.
+    /// The value estimate on the region connected to the belief (breadth first, at most
+    /// `MAX_REGION` states).
     fn build_values(&mut self, root: &[(u32, f64)]) {
         if self.epistemic_only {
             return;
         }
         let m = self.m;
-        let depth = m.params.lookahead as usize;
         let gamma = m.params.gamma;
-        // BFS over successors.
-        let mut local: FxHashMap<StateId, u32> = FxHashMap::default();
+        // BFS over successors; `local` maps a state to its index in `region`.
+        let mut local = vec![NONE; m.n_states()];
         let mut region: Vec<StateId> = Vec::new();
         for &(s, _) in root {
-            if local.insert(s, region.len() as u32).is_none() {
+            if local[s as usize] == NONE {
+                local[s as usize] = region.len() as u32;
                 region.push(s);
             }
         }
-        let mut frontier = 0;
-        loop {
-            let end = region.len();
-            for i in frontier..end {
-                let s = region[i];
-                for t in &m.trans {
-                    let (rows, _) = t.column(s);
-                    for &to in rows {
-                        if region.len() < MAX_REGION && !local.contains_key(&to) {
-                            local.insert(to, region.len() as u32);
-                            region.push(to);
-                        }
-                    }
-                }
-            }
-            frontier = end;
-            if frontier == region.len() {
-                break;
-            }
-        }
-        // Local adjacency (successor, probability), and rewards.
-        let mut adj_ptr = Vec::with_capacity(region.len() + 1);
-        let mut adj: Vec<(u32, f64)> = Vec::new();
+        // One pass over the transition columns: the region grows breadth first, and each
+        // state's successors (global ids for now) are its adjacency.
+        let mut adj_ptr = Vec::with_capacity(MAX_REGION + 1);
+        let mut adj: Vec<(u32, f64)> = Vec::with_capacity(MAX_REGION * m.trans.len());
         adj_ptr.push(0usize);
-        for &s in &region {
+        let mut i = 0;
+        while i < region.len() {
+            let s = region[i];
             for t in &m.trans {
                 t.for_each_successor(s, |to, p| {
-                    if to != s
-                        && let Some(&l) = local.get(&to)
-                    {
-                        adj.push((l, p * gamma));
+                    if to == s {
+                        return;
                     }
+                    if local[to as usize] == NONE && region.len() < MAX_REGION {
+                        local[to as usize] = region.len() as u32;
+                        region.push(to);
+                    }
+                    adj.push((to, p * gamma));
                 });
             }
             adj_ptr.push(adj.len());
+            i += 1;
         }
+        // Local indices; successors outside the region are dropped.
+        let mut kept = 0usize;
+        let mut start = 0usize;
+        for k in 0..region.len() {
+            let end = adj_ptr[k + 1];
+            for j in start..end {
+                let (to, pg) = adj[j];
+                let l = local[to as usize];
+                if l != NONE {
+                    adj[kept] = (l, pg);
+                    kept += 1;
+                }
+            }
+            start = end;
+            adj_ptr[k + 1] = kept;
+        }
+        adj.truncate(kept);
         // A preferred place is worth staying at: its utility is earned every step there
         // (`u / (1 − γ)`), while novelty is consumed by one visit.
         let goal_horizon = 1.0 / (1.0 - gamma);
@@ -430,30 +444,69 @@ impl Context<'_> {
                 state_reward(m, s) - u + u.max(0.0) * goal_horizon
             })
             .collect();
-        let mut v = vec![0.0f64; region.len()];
-        // Until convergence (a value travels one transition per sweep at worst).
-        for _ in 0..region.len().max(depth) {
-            let mut changed = false;
-            for i in (0..region.len()).rev() {
-                let mut best = v[i];
-                for &(l, pg) in &adj[adj_ptr[i]..adj_ptr[i + 1]] {
-                    let c = pg * rewards[l as usize].max(v[l as usize]);
-                    if c > best {
-                        best = c;
-                    }
-                }
-                if best > v[i] + 1e-12 {
-                    v[i] = best;
-                    changed = true;
-                }
-            }
-            if !changed {
-                break;
+        let v = best_reachable_value(&adj_ptr, &adj, &rewards);
+        self.local = local;
+        self.reward = rewards;
+        self.value = v;
+    }
+}
+
+/// The fixed point of `V(s) = max_{s→l} pγ(s,l) · max(R(l), V(l))` on a region given as
+/// successor lists (`adj[adj_ptr[i]..adj_ptr[i + 1]]` = `(l, pγ)` of state `i`).
+///
+/// With `W(s) = max(R(s), V(s))`, `W` is the best discounted reward reachable from `s`
+/// (itself included), a widest-path problem with factors `pγ ≤ 1`: a Dijkstra from every
+/// state at once, best `W` first over the reversed edges, settles each state once, so
+/// the cost is `O(E log R)` whatever the shape of the region (sweeping to convergence
+/// needs one sweep per transition a value travels). Then `V(s) = max_l pγ · W(l)`.
+fn best_reachable_value(adj_ptr: &[usize], adj: &[(u32, f64)], rewards: &[f64]) -> Vec<f64> {
+    use std::collections::BinaryHeap;
+    let n = rewards.len();
+    // Predecessor lists (CSR).
+    let mut pred_ptr = vec![0usize; n + 1];
+    for &(l, _) in adj {
+        pred_ptr[l as usize + 1] += 1;
+    }
+    for i in 0..n {
+        pred_ptr[i + 1] += pred_ptr[i];
+    }
+    let mut fill = pred_ptr.clone();
+    let mut pred = vec![(0u32, 0.0f64); adj.len()];
+    for i in 0..n {
+        for &(l, pg) in &adj[adj_ptr[i]..adj_ptr[i + 1]] {
+            pred[fill[l as usize]] = (i as u32, pg);
+            fill[l as usize] += 1;
+        }
+    }
+    // Values are >= 0: order by their bits (a non-negative f64 orders like its bits).
+    let mut w: Vec<f64> = rewards.iter().map(|&r| r.max(0.0)).collect();
+    let mut heap: BinaryHeap<(u64, u32)> = (0..n)
+        .filter(|&i| w[i] > 0.0)
+        .map(|i| (w[i].to_bits(), i as u32))
+        .collect();
+    let mut done = vec![false; n];
+    while let Some((bits, i)) = heap.pop() {
+        let i = i as usize;
+        if done[i] || f64::from_bits(bits) < w[i] {
+            continue;
+        }
+        done[i] = true;
+        for &(u, pg) in &pred[pred_ptr[i]..pred_ptr[i + 1]] {
+            let c = pg * w[i];
+            if c > w[u as usize] + 1e-12 && !done[u as usize] {
+                w[u as usize] = c;
+                heap.push((c.to_bits(), u));
             }
         }
-        self.reward = region.iter().copied().zip(rewards).collect();
-        self.value = region.iter().copied().zip(v).collect();
     }
+    (0..n)
+        .map(|i| {
+            adj[adj_ptr[i]..adj_ptr[i + 1]]
+                .iter()
+                .map(|&(l, pg)| pg * w[l as usize])
+                .fold(0.0, f64::max)
+        })
+        .collect()
 }
 
 /// `R(s)`: Dirichlet novelty of the state's observation column plus the goal utility.
@@ -494,8 +547,9 @@ pub(crate) fn utility(m: &Model, s: StateId) -> f64 {
 /// The agent's own verdict on exploration, with its terms.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ExplorationStatus {
-    /// Imagined states reachable from the most likely state (by edges whose expected
-    /// collision is finite).
+    /// Imagined states the search reached from the most likely state (by edges whose
+    /// expected collision is finite), before it could stop: no farther state can beat
+    /// the best one, or [`MAX_STATUS_SEARCH`] states were settled.
     pub reachable_imagined: u32,
     /// The reachable imagined state of lowest `G`, if any.
     pub best_state: Option<StateId>,
@@ -512,9 +566,38 @@ pub struct ExplorationStatus {
     pub complete: bool,
 }
 
+/// States the exploration verdict settles at most per step. A map that has imagined
+/// states but none worth its free energy within this many states of the agent is not
+/// called complete (the verdict is undecided, so the agent keeps exploring); a map with
+/// no imagined state left at all is complete without a search.
+pub const MAX_STATUS_SEARCH: usize = MAX_REGION;
+
+/// An upper bound of `R(s)` over every state: the novelty of a state with no
+/// observation counts plus the largest utility the goal can give anywhere.
+fn reward_bound(m: &Model) -> f64 {
+    let p = &m.params;
+    let novelty = 1.0 / (2.0 * p.alpha0);
+    let Some(goal) = m.goal else {
+        return novelty;
+    };
+    let n = m.obs.n_obs() as f64;
+    let log_odds = (p.goal_preference / (1.0 - p.goal_preference)).ln();
+    let mut u = 0.0;
+    if goal.observation.is_some() {
+        // |P(g|s) − 1/n| ≤ 1 and the nearness factor is at most 1.
+        u += (log_odds + (n - 1.0).max(1.0).ln()).abs();
+    }
+    if goal.pose.is_some() {
+        u += (log_odds + 2.0).max(0.0);
+    }
+    novelty + p.utility_weight.abs() * u
+}
+
 /// Dijkstra from the most likely state over the strongest exit of every heading, edge
 /// cost the expected collision of that action; every imagined state reached is scored
-/// `G(s) = cost(s) − R(s)`.
+/// `G(s) = cost(s) − R(s)`. Costs only grow along the search and `R` is bounded
+/// ([`reward_bound`]), so the search stops as soon as no farther state can have a lower
+/// `G` than the best found: its cost stays near the agent's surroundings, not the map.
 pub(crate) fn exploration_status(m: &Model) -> ExplorationStatus {
     use std::cmp::Reverse;
     use std::collections::BinaryHeap;
@@ -530,15 +613,37 @@ pub(crate) fn exploration_status(m: &Model) -> ExplorationStatus {
         out.complete = m.lost.is_none();
         return out;
     };
+    // Nothing imagined anywhere (the agent's own place aside): nothing left to explore.
+    let imagined_elsewhere = m
+        .visited
+        .iter()
+        .enumerate()
+        .any(|(s, &v)| !v && s != start as usize);
+    if !imagined_elsewhere {
+        out.complete = m.lost.is_none();
+        return out;
+    }
+    let r_max = reward_bound(m);
     let mut dist: FxHashMap<StateId, f64> = FxHashMap::default();
     // Costs are >= 0: order by their bits (a non-negative f64 orders like its bits).
     let mut heap = BinaryHeap::new();
     dist.insert(start, 0.0);
     heap.push(Reverse((0.0f64.to_bits(), start)));
+    let mut settled = 0usize;
+    let mut decided = false;
     while let Some(Reverse((bits, u))) = heap.pop() {
         let d = f64::from_bits(bits);
         if dist.get(&u).is_some_and(|&best| d > best) {
             continue;
+        }
+        // Every state left costs at least `d`, so its `G` is at least `d − R_max`.
+        if d - r_max >= out.best_g.min(0.0) {
+            decided = true;
+            break;
+        }
+        settled += 1;
+        if settled > MAX_STATUS_SEARCH {
+            break;
         }
         // The agent's own place is where it is, not a destination (it may believe it
         // stands on a state it has not marked visited yet).
@@ -568,6 +673,78 @@ pub(crate) fn exploration_status(m: &Model) -> ExplorationStatus {
             }
         }
     }
-    out.complete = m.lost.is_none() && out.best_g >= 0.0;
+    // An exhausted heap is decided too: every reachable state was scored.
+    decided |= heap.is_empty();
+    out.complete = m.lost.is_none() && out.best_g >= 0.0 && decided;
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The definition: Gauss–Seidel sweeps of `V(s) = max pγ · max(R(l), V(l))` until
+    /// nothing changes.
+    fn swept(adj_ptr: &[usize], adj: &[(u32, f64)], rewards: &[f64]) -> Vec<f64> {
+        let n = rewards.len();
+        let mut v = vec![0.0f64; n];
+        loop {
+            let mut changed = false;
+            for i in 0..n {
+                for &(l, pg) in &adj[adj_ptr[i]..adj_ptr[i + 1]] {
+                    let c = pg * rewards[l as usize].max(v[l as usize]);
+                    if c > v[i] + 1e-12 {
+                        v[i] = c;
+                        changed = true;
+                    }
+                }
+            }
+            if !changed {
+                return v;
+            }
+        }
+    }
+
+    fn graph() -> impl Strategy<Value = (Vec<usize>, Vec<(u32, f64)>, Vec<f64>)> {
+        (1usize..40).prop_flat_map(|n| {
+            (
+                proptest::collection::vec(
+                    proptest::collection::vec((0..n as u32, 0.05f64..0.99), 0..5),
+                    n,
+                ),
+                proptest::collection::vec(-1.0f64..5.0, n),
+            )
+                .prop_map(|(lists, rewards)| {
+                    let mut ptr = vec![0usize];
+                    let mut adj = Vec::new();
+                    for (i, l) in lists.into_iter().enumerate() {
+                        adj.extend(l.into_iter().filter(|&(to, _)| to as usize != i));
+                        ptr.push(adj.len());
+                    }
+                    (ptr, adj, rewards)
+                })
+        })
+    }
+
+    proptest! {
+        #[test]
+        fn best_reachable_value_is_the_swept_fixed_point((ptr, adj, rewards) in graph()) {
+            let fast = best_reachable_value(&ptr, &adj, &rewards);
+            let slow = swept(&ptr, &adj, &rewards);
+            for (i, (a, b)) in fast.iter().zip(&slow).enumerate() {
+                prop_assert!((a - b).abs() <= 1e-9, "state {}: {} vs {}", i, a, b);
+            }
+        }
+    }
+
+    #[test]
+    fn a_chain_discounts_the_far_reward_once_per_transition() {
+        // 0 → 1 → 2 → 3, reward 4 at the end; 3 → 0 closes a loop, so 3 sees its own
+        // reward again only four transitions later.
+        let ptr = [0, 1, 2, 3, 4];
+        let adj = [(1, 0.5), (2, 0.5), (3, 0.5), (0, 0.5)];
+        let v = best_reachable_value(&ptr, &adj, &[0.0, 0.0, 0.0, 4.0]);
+        assert_eq!(v, vec![0.5, 1.0, 2.0, 0.25]);
+    }
 }
