@@ -33,9 +33,7 @@ use aifnav_config::RobotProfile;
 use aifnav_messages::{CmdVel, Goal, MotionOutcome, MotionResult, Odom, Scan, StampChain};
 use aifnav_messages::{ServiceNames, Topic};
 use aifnav_runtime::now_ns;
-use aifnav_transport::{Bus, IpcError, Pub, Sub, waitset};
-use iceoryx2::prelude::CallbackProgression;
-use iceoryx2::waitset::WaitSetRunResult;
+use aifnav_transport::{Bus, Flow, IpcError, LoopExit, Pub, Sub, run_loop, waitset};
 
 use crate::planner::{LocalPlanner, Pose};
 
@@ -331,16 +329,12 @@ impl ControlCore {
     }
 }
 
-/// Why the loop ended. Both signals are clean exits; iceoryx2 reports `Interrupt` when a
-/// signal (SIGINT or SIGTERM) interrupts the blocking wait and `TerminationRequest` when
-/// one was already pending before it, so the two do not name the signal.
+/// Why the loop ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Exit {
-    /// A termination request (SIGINT / SIGTERM) seen between waits.
+    /// SIGINT or SIGTERM: a clean exit.
     TerminationRequest,
-    /// The wait was interrupted by a signal (SIGINT / SIGTERM).
-    Interrupt,
-    /// The waitset had nothing left to wait on (should not happen).
+    /// The loop was asked to stop (should not happen: control runs until a signal).
     Finished,
 }
 
@@ -413,42 +407,24 @@ impl ControlNode {
                 .attach_notification(io.results_in.listener())
                 .map_err(wait_err)?;
             // A service manager (systemd) is told the node is up and is fed its watchdog
-            // on every turn of the loop; the interval wakes an idle loop in time.
+            // on every turn of the loop.
             let mut manager = aifnav_runtime::readiness::ServiceManager::from_env("control");
-            let _watchdog = manager
-                .feed_interval()
-                .map(|i| ws.attach_interval(i))
-                .transpose()
-                .map_err(wait_err)?;
-            manager.ready("driving to goals");
             // Whatever arrived before the attachments.
             io.process(core, out);
-            let r = loop {
-                let r = ws.wait_and_process(|_| {
-                    manager.feed();
+            run_loop(
+                &ws,
+                &mut manager,
+                "driving to goals",
+                |_| -> Result<Flow, IpcError> {
                     io.process(core, out);
-                    CallbackProgression::Continue
-                });
-                // A signal other than SIGINT/SIGTERM (a SIGSTOP/SIGCONT, a debugger) also
-                // interrupts the wait: go on waiting unless termination was asked for.
-                if matches!(r, Ok(WaitSetRunResult::Interrupt))
-                    && !iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
-                {
-                    continue;
-                }
-                break r;
-            };
-            manager.stopping();
-            r
+                    Ok(Flow::Continue)
+                },
+            )
         };
         self.shutdown();
-        match result {
-            Ok(WaitSetRunResult::TerminationRequest) => Ok(Exit::TerminationRequest),
-            Ok(WaitSetRunResult::Interrupt) => Ok(Exit::Interrupt),
-            Ok(WaitSetRunResult::StopRequest | WaitSetRunResult::AllEventsHandled) => {
-                Ok(Exit::Finished)
-            }
-            Err(e) => Err(IpcError::WaitSet(format!("{e:?}"))),
+        match result? {
+            LoopExit::TerminationRequest => Ok(Exit::TerminationRequest),
+            LoopExit::Stopped => Ok(Exit::Finished),
         }
     }
 

@@ -6,10 +6,9 @@ use std::path::PathBuf;
 
 use aifnav_messages::{Belief, Goal, MotionResult, Observation, Odom, Scan, Topic};
 use aifnav_runtime::now_ns;
-use aifnav_transport::{Bus, waitset};
+use aifnav_transport::{Bus, Flow, run_loop, waitset};
 use anyhow::Context;
 use clap::Parser;
-use iceoryx2::prelude::CallbackProgression;
 
 use crate::adapter::{FrontierNode, StepTrigger};
 use crate::core::{Decision, FrontierParams, StepReport};
@@ -109,11 +108,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let _obs_guard = ws.attach_notification(obs_sub.listener())?;
     let _motion_guard = ws.attach_notification(motion_sub.listener())?;
     let mut manager = aifnav_runtime::readiness::ServiceManager::from_env("frontier");
-    let _watchdog = manager
-        .feed_interval()
-        .map(|i| ws.attach_interval(i))
-        .transpose()?;
-    manager.ready("exploring frontiers");
     tracing::info!(
         pid = std::process::id(),
         prefix = %args.stack.prefix,
@@ -121,14 +115,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         step_on = ?args.step_on,
         "frontier node ready"
     );
-
-    let mut failure: Option<anyhow::Error> = None;
-    let result = ws.wait_and_process(|_id| {
-        manager.feed();
-        // Whatever woke us, everything pending is handled in causal order: odometry, then
-        // the scans it locates, then motion results, then observations (a step sees every
-        // scan and result published before its trigger).
-        let mut run = || -> anyhow::Result<()> {
+    // Whatever woke the loop, everything pending is handled in causal order: odometry,
+    // then the scans it locates, then motion results, then observations (a step sees
+    // every scan and result published before its trigger).
+    let exit = run_loop(
+        &ws,
+        &mut manager,
+        "exploring frontiers",
+        |_wake| -> anyhow::Result<Flow> {
             odom_sub.drain(|o| {
                 if let Err(e) = node.on_odom(&o) {
                     tracing::warn!("{e}");
@@ -161,22 +155,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 goal_pub.send(step.0)?;
                 belief_pub.send(step.1)?;
             }
-            Ok(())
-        };
-        match run() {
-            Ok(()) => CallbackProgression::Continue,
-            Err(e) => {
-                failure = Some(e);
-                CallbackProgression::Stop
-            }
-        }
-    });
-    if let Some(e) = failure {
-        return Err(e);
-    }
-    let r = result.map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+            Ok(Flow::Continue)
+        },
+    )?;
     tracing::info!(
-        ?r,
+        ?exit,
         steps = node.stats().steps,
         scans = node.stats().scans,
         "frontier node stopped"

@@ -1,15 +1,14 @@
 //! The inference process loop: the core behind iceoryx2. Subscribes observation (which
-//! carries the odometry at its capture) and motion_result; publishes goal and belief; checkpoints its model every N steps and
-//! on shutdown, and resumes from the checkpoint at start.
+//! carries the odometry at its capture) and motion_result; publishes goal and belief;
+//! checkpoints its model every N steps and on shutdown, and resumes from the checkpoint at start.
 
 use std::path::PathBuf;
 
 use aifnav_messages::Topic;
 use aifnav_messages::{Belief, Goal, MotionResult, Observation};
-use aifnav_transport::{Bus, waitset};
+use aifnav_transport::{Bus, Flow, run_loop, waitset};
 use anyhow::Context;
 use clap::Parser;
-use iceoryx2::prelude::CallbackProgression;
 
 use crate::node::InferenceNode;
 
@@ -69,73 +68,61 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let obs_guard = ws.attach_notification(obs_sub.listener())?;
     let motion_guard = ws.attach_notification(motion_sub.listener())?;
     let mut manager = aifnav_runtime::readiness::ServiceManager::from_env("inference");
-    let _watchdog = manager
-        .feed_interval()
-        .map(|i| ws.attach_interval(i))
-        .transpose()?;
-    manager.ready("inferring and planning");
     tracing::info!(pid = std::process::id(), prefix = %args.stack.prefix, robot = %profile.name, "inference node ready");
 
-    let mut failure: Option<anyhow::Error> = None;
     let mut last_checkpoint = node.stats().steps;
-    let result = ws.wait_and_process(|id| {
-        manager.feed();
-        let mut run = || -> anyhow::Result<()> {
-            if id.has_event_from(&motion_guard) {
+    let result = run_loop(
+        &ws,
+        &mut manager,
+        "inferring and planning",
+        |wake| -> anyhow::Result<Flow> {
+            if wake.from(&motion_guard) {
                 motion_sub.drain(|m| {
                     if let Err(e) = node.on_motion_result(&m) {
                         tracing::warn!("{e}");
                     }
                 })?;
             }
-            if id.has_event_from(&obs_guard) {
-                // Several observations at once are captures of the same moment (a
-                // re-capture, or history delivered late): only the newest is a step.
-                let mut newest = None;
-                obs_sub.drain(|o| newest = Some(o))?;
-                if let Some(obs) = newest {
-                    // Motion results up to the capture come first.
-                    motion_sub.drain(|m| {
-                        if let Err(e) = node.on_motion_result(&m) {
-                            tracing::warn!("{e}");
-                        }
-                    })?;
-                    match node.on_observation(&obs, aifnav_runtime::now_ns()) {
-                        Ok((goal, belief)) => {
-                            // Persist before anyone sees the decision: a crash after this
-                            // point loses nothing that was published.
-                            if let Some(p) = &args.checkpoint
-                                && node.stats().steps >= last_checkpoint + args.checkpoint_every
-                            {
-                                node.save_checkpoint(p)?;
-                                last_checkpoint = node.stats().steps;
-                            }
-                            goal_pub.send(goal)?;
-                            belief_pub.send(belief)?;
-                        }
-                        Err(e) => tracing::warn!("{e}"),
-                    }
+            if !wake.from(&obs_guard) {
+                return Ok(Flow::Continue);
+            }
+            // Several observations at once are captures of the same moment (a re-capture,
+            // or history delivered late): only the newest is a step.
+            let mut newest = None;
+            obs_sub.drain(|o| newest = Some(o))?;
+            let Some(obs) = newest else {
+                return Ok(Flow::Continue);
+            };
+            // Motion results up to the capture come first.
+            motion_sub.drain(|m| {
+                if let Err(e) = node.on_motion_result(&m) {
+                    tracing::warn!("{e}");
                 }
+            })?;
+            match node.on_observation(&obs, aifnav_runtime::now_ns()) {
+                Ok((goal, belief)) => {
+                    // Persist before anyone sees the decision: a crash after this point
+                    // loses nothing that was published.
+                    if let Some(p) = &args.checkpoint
+                        && node.stats().steps >= last_checkpoint + args.checkpoint_every
+                    {
+                        node.save_checkpoint(p)?;
+                        last_checkpoint = node.stats().steps;
+                    }
+                    goal_pub.send(goal)?;
+                    belief_pub.send(belief)?;
+                }
+                Err(e) => tracing::warn!("{e}"),
             }
-            Ok(())
-        };
-        match run() {
-            Ok(()) => CallbackProgression::Continue,
-            Err(e) => {
-                failure = Some(e);
-                CallbackProgression::Stop
-            }
-        }
-    });
+            Ok(Flow::Continue)
+        },
+    );
     if let Some(p) = &args.checkpoint {
         node.save_checkpoint(p)
             .with_context(|| "final checkpoint on shutdown")?;
         tracing::info!(path = %p.display(), states = node.model().n_states(), "checkpoint written");
     }
-    if let Some(e) = failure {
-        return Err(e);
-    }
-    let r = result.map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-    tracing::info!(?r, steps = node.stats().steps, "inference node stopped");
+    let exit = result?;
+    tracing::info!(?exit, steps = node.stats().steps, "inference node stopped");
     Ok(())
 }

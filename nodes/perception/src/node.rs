@@ -9,9 +9,8 @@ use aifnav_messages::Topic;
 use aifnav_messages::{
     Belief, MessageError, Mode, Observation, Odom, PanoramaHeader, PixelEncoding, Scan,
 };
-use aifnav_transport::{Bus, waitset};
+use aifnav_transport::{Bus, Flow, run_loop, waitset};
 use clap::Parser;
-use iceoryx2::prelude::CallbackProgression;
 
 use crate::matcher::{MatcherConfig, ViewMemory, shift_for_yaw_tolerance};
 use crate::panorama::{PanoramaConfig, PanoramaRef, PixelFormat, Preprocessor};
@@ -267,34 +266,34 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let scan_guard = ws.attach_notification(scan_sub.listener())?;
     let odom_guard = ws.attach_notification(odom_sub.listener())?;
     let mut manager = aifnav_runtime::readiness::ServiceManager::from_env("perception");
-    let _watchdog = manager
-        .feed_interval()
-        .map(|i| ws.attach_interval(i))
-        .transpose()?;
-    manager.ready("matching views");
     tracing::info!(pid = std::process::id(), prefix = %args.stack.prefix, robot = %profile.name, "perception node ready");
     let mut inputs = CaptureInputs::default();
-    let mut failure = None;
-    let r = ws.wait_and_process(|id| {
-        manager.feed();
-        if id.has_event_from(&belief_guard) {
-            let _ = belief_sub.drain(|b| node.on_belief(&b));
-        }
-        if id.has_event_from(&scan_guard) || id.has_event_from(&pano_guard) {
-            let _ = scan_sub.drain(|s| match s.validate() {
-                Ok(()) => inputs.push_scan(s),
-                Err(e) => node.reject(&format!("scan: {e}")),
-            });
-        }
-        if id.has_event_from(&odom_guard) || id.has_event_from(&pano_guard) {
-            let _ = odom_sub.drain(|o| match o.validate() {
-                Ok(()) => inputs.push_odom(o),
-                Err(e) => node.reject(&format!("odom: {e}")),
-            });
-        }
-        if id.has_event_from(&pano_guard) {
+    let exit = run_loop(
+        &ws,
+        &mut manager,
+        "matching views",
+        |wake| -> anyhow::Result<Flow> {
+            let pano = wake.from(&pano_guard);
+            if wake.from(&belief_guard) {
+                let _ = belief_sub.drain(|b| node.on_belief(&b));
+            }
+            if wake.from(&scan_guard) || pano {
+                let _ = scan_sub.drain(|s| match s.validate() {
+                    Ok(()) => inputs.push_scan(s),
+                    Err(e) => node.reject(&format!("scan: {e}")),
+                });
+            }
+            if wake.from(&odom_guard) || pano {
+                let _ = odom_sub.drain(|o| match o.validate() {
+                    Ok(()) => inputs.push_odom(o),
+                    Err(e) => node.reject(&format!("odom: {e}")),
+                });
+            }
+            if !pano {
+                return Ok(Flow::Continue);
+            }
             let mut pending = Vec::new();
-            if let Err(e) = pano_sub.drain(|h, px| {
+            pano_sub.drain(|h, px| {
                 // The scan and odometry of the capture tick (see `CaptureInputs`).
                 let Some((s, o)) = inputs.at(h.stamps.sensor_ns) else {
                     tracing::warn!("panorama before any scan and odometry: skipped");
@@ -304,26 +303,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     Ok(obs) => pending.push(obs),
                     Err(e) => tracing::warn!("{e}"),
                 }
-            }) {
-                failure = Some(e);
-                return CallbackProgression::Stop;
-            }
+            })?;
             for obs in pending {
-                if let Err(e) = obs_pub.send(obs) {
-                    failure = Some(e);
-                    return CallbackProgression::Stop;
-                }
+                obs_pub.send(obs)?;
             }
-        }
-        CallbackProgression::Continue
-    });
-    if let Some(e) = failure {
-        return Err(e.into());
-    }
-    let r = r.map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+            Ok(Flow::Continue)
+        },
+    )?;
     let s = node.stats();
     tracing::info!(
-        ?r,
+        ?exit,
         observations = s.observations,
         views = node.views(),
         rejected = s.rejected,

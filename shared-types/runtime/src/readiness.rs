@@ -87,6 +87,22 @@ impl ServiceManager {
     }
 }
 
+/// The node run loop ([`aifnav_transport::run_loop`]) reports to systemd through this.
+impl aifnav_transport::Supervision for ServiceManager {
+    fn feed_interval(&self) -> Option<Duration> {
+        ServiceManager::feed_interval(self)
+    }
+    fn ready(&mut self, status: &str) {
+        ServiceManager::ready(self, status);
+    }
+    fn feed(&mut self) {
+        ServiceManager::feed(self);
+    }
+    fn stopping(&mut self) {
+        ServiceManager::stopping(self);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -31,6 +31,9 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
+mod run_loop;
+pub use run_loop::{Flow, LoopExit, Supervision, Wake, run_loop};
+
 use aifnav_messages::PanoramaHeader;
 use aifnav_messages::{ServiceNames, Topic};
 
@@ -77,6 +80,64 @@ pub enum IpcError {
     /// The waitset failed.
     #[error("waitset: {0}")]
     WaitSet(String),
+    /// Listing the iceoryx2 nodes of this machine failed.
+    #[error("cannot list iceoryx2 nodes: {reason}")]
+    NodeList { reason: String },
+}
+
+/// What [`remove_dead_nodes`] found.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DeadNodeCleanup {
+    /// Dead nodes whose stale resources were removed.
+    pub removed: usize,
+    /// Dead nodes whose resources could not be removed (another process is cleaning them
+    /// up, or this one lacks the permission).
+    pub failed: usize,
+}
+
+/// The iceoryx2 nodes of one name on this machine, by the state of their process.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct NodeCount {
+    pub alive: usize,
+    pub dead: usize,
+}
+
+/// Counts the iceoryx2 nodes called `name` whose process is alive and whose process
+/// died without cleaning up (their resources are stale until [`remove_dead_nodes`]).
+pub fn count_nodes_named(name: &str) -> Result<NodeCount, IpcError> {
+    use iceoryx2::node::NodeView;
+    let mut out = NodeCount::default();
+    Node::<Service>::list(Config::global_config(), |state| {
+        let named = |d: &Option<iceoryx2::node::NodeDetails>| {
+            d.as_ref().is_some_and(|d| d.name().as_str() == name)
+        };
+        match &state {
+            NodeState::Alive(v) if named(v.details()) => out.alive += 1,
+            NodeState::Dead(v) if named(v.details()) => out.dead += 1,
+            _ => {}
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| IpcError::NodeList { reason: reason(e) })?;
+    Ok(out)
+}
+
+/// Removes the stale resources (shared memory, service entries) of every iceoryx2 node
+/// on this machine whose process died without cleaning up, for example a stack killed
+/// with SIGKILL. Nodes of live processes are not touched.
+pub fn remove_dead_nodes() -> Result<DeadNodeCleanup, IpcError> {
+    let mut out = DeadNodeCleanup::default();
+    Node::<Service>::list(Config::global_config(), |state| {
+        if let NodeState::Dead(view) = state {
+            match view.try_remove_stale_resources() {
+                Ok(()) => out.removed += 1,
+                Err(_) => out.failed += 1,
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| IpcError::NodeList { reason: reason(e) })?;
+    Ok(out)
 }
 
 fn reason(e: impl Debug) -> String {
