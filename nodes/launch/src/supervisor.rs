@@ -148,18 +148,38 @@ struct NodeProc {
 }
 
 fn spawn(exe: &Path, name: &'static str, args: &[OsString], logs: &Path) -> anyhow::Result<Child> {
+    use std::os::unix::process::CommandExt;
     let log = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
         .open(logs.join(format!("{name}.log")))
         .with_context(|| format!("cannot open the log of node {name}"))?;
-    let child = Command::new(exe)
-        .arg("node")
+    let mut cmd = Command::new(exe);
+    cmd.arg("node")
         .arg(name)
         .args(args)
         .stdin(Stdio::null())
         .stdout(log.try_clone()?)
-        .stderr(log)
+        .stderr(log);
+    // SAFETY: getpid(2) is async-signal-safe.
+    let supervisor = unsafe { libc::getpid() };
+    // SAFETY: the closure runs in the forked child before exec and calls only the
+    // async-signal-safe prctl(2) and getppid(2); it allocates nothing.
+    unsafe {
+        cmd.pre_exec(move || {
+            // The node gets SIGTERM (and stops cleanly) when the supervisor dies, even
+            // by SIGKILL.
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            // The supervisor died before the line above: do not start an orphan.
+            if libc::getppid() != supervisor {
+                return Err(std::io::Error::other("the supervisor is gone"));
+            }
+            Ok(())
+        });
+    }
+    let child = cmd
         .spawn()
         .with_context(|| format!("cannot start node {name} ({})", exe.display()))?;
     tracing::info!(node = name, pid = child.id(), "started");
@@ -184,6 +204,31 @@ fn terminate(p: &mut NodeProc, grace: Duration) {
     tracing::warn!(node = p.name, "did not stop on SIGTERM; killing");
     let _ = p.child.kill();
     let _ = p.child.wait();
+}
+
+/// The running nodes of a stack. Every way out of the supervisor (an error on `?`, a
+/// panic, the normal end) drops it, and dropping it stops whatever still runs; a
+/// supervisor killed outright takes its nodes with it by their parent-death signal
+/// (see [`spawn`]).
+struct Nodes(Vec<NodeProc>);
+
+impl Nodes {
+    /// Stops the nodes in this order (SIGTERM, then SIGKILL after `grace`).
+    fn stop_in_order(&mut self, order: &[&str], grace: Duration) {
+        for name in order {
+            if let Some(p) = self.0.iter_mut().find(|p| p.name == *name) {
+                terminate(p, grace);
+            }
+        }
+    }
+}
+
+impl Drop for Nodes {
+    fn drop(&mut self) {
+        for p in &mut self.0 {
+            terminate(p, Duration::from_secs(5));
+        }
+    }
 }
 
 /// Steps per state-sized cell of reachable floor in [`step_limit`].
@@ -280,6 +325,11 @@ pub fn nearest_free(
     best.map(|b| b.0)
 }
 
+/// The iceoryx2 node name of the supervisor with this process id.
+pub fn supervisor_node_name(pid: u32) -> String {
+    format!("aifnav_supervisor_{pid}")
+}
+
 /// Runs one exploration and writes its results into `cfg.out`.
 pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     let profile = RobotProfile::resolve(&cfg.robot)?;
@@ -368,16 +418,26 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         }
     };
 
+    // A stack killed earlier (SIGKILL, power cut) leaves its iceoryx2 resources behind.
+    match aifnav_transport::remove_dead_nodes() {
+        Ok(c) if c.removed + c.failed > 0 => tracing::info!(
+            removed = c.removed,
+            failed = c.failed,
+            "removed the stale resources of dead iceoryx2 nodes"
+        ),
+        Ok(_) => {}
+        Err(e) => tracing::warn!("cannot look for dead iceoryx2 nodes: {e}"),
+    }
     // Listen before anything publishes.
-    let bus = Bus::new(names, "aifnav_supervisor")?;
+    let bus = Bus::new(names, &supervisor_node_name(std::process::id()))?;
     let status_sub = bus.subscriber::<SimStatus>(Topic::SimStatus)?;
     let belief_sub = bus.subscriber::<Belief>(Topic::Belief)?;
 
-    let mut procs = Vec::new();
+    let mut procs = Nodes(Vec::new());
     for name in cfg.planner.nodes() {
         let args = args_of(name);
         let child = spawn(&exe, name, &args, &logs)?;
-        procs.push(NodeProc {
+        procs.0.push(NodeProc {
             name,
             args,
             child,
@@ -453,7 +513,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
                 status = s;
             }
             // Supervision: restart what died.
-            for p in &mut procs {
+            for p in &mut procs.0 {
                 if let Ok(Some(code)) = p.child.try_wait() {
                     if !cfg.realtime && p.name == "sim" && code.success() {
                         // Lock-step: the simulator applied the stop rules and finished.
@@ -528,11 +588,10 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     summary.verdict = summary.stop_reason.clone();
     // Stop control first (no more motion), then the rest; inference writes its final
     // checkpoint and the simulator flushes its files on SIGTERM.
-    for name in ["control", "perception", cfg.planner.node(), "sim"] {
-        if let Some(p) = procs.iter_mut().find(|p| p.name == name) {
-            terminate(p, Duration::from_secs(10));
-        }
-    }
+    procs.stop_in_order(
+        &["control", "perception", cfg.planner.node(), "sim"],
+        Duration::from_secs(10),
+    );
     if let Some(e) = failure {
         return Err(e);
     }
