@@ -48,26 +48,32 @@ fn wait_for<T>(what: &str, timeout: Duration, mut f: impl FnMut() -> Option<T>) 
     }
 }
 
+/// `aifnav explore` in real time on the mini warehouse under its own prefix.
+fn explore(prefix: &str, out: &std::path::Path) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_aifnav"));
+    c.args([
+        "explore",
+        "--world",
+        "mini_warehouse",
+        "--robot",
+        "turtlebot3_lds",
+        "--realtime",
+        "--quiet",
+        "--prefix",
+        prefix,
+        "--out",
+    ])
+    .arg(out)
+    .stdin(Stdio::null());
+    c
+}
+
 #[test]
 fn killing_the_supervisor_stops_every_node_and_the_next_start_cleans_up() {
     let dir = tempfile::tempdir().unwrap();
     let prefix = format!("supervisor_kill_{}/", std::process::id());
     // Real time, so the run is still going when it is killed.
-    let mut sup = Command::new(env!("CARGO_BIN_EXE_aifnav"))
-        .args([
-            "explore",
-            "--world",
-            "mini_warehouse",
-            "--robot",
-            "turtlebot3_lds",
-            "--realtime",
-            "--quiet",
-            "--prefix",
-            &prefix,
-            "--out",
-        ])
-        .arg(dir.path())
-        .stdin(Stdio::null())
+    let mut sup = explore(&prefix, dir.path())
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -127,23 +133,8 @@ fn a_supervisor_that_fails_stops_the_nodes_it_started() {
     // does not exist and exits at once, every time) and the supervisor gives up.
     let dir = tempfile::tempdir().unwrap();
     let prefix = format!("supervisor_fail_{}/", std::process::id());
-    let out = Command::new(env!("CARGO_BIN_EXE_aifnav"))
-        .args([
-            "explore",
-            "--world",
-            "mini_warehouse",
-            "--robot",
-            "turtlebot3_lds",
-            "--realtime",
-            "--quiet",
-            "--prefix",
-            &prefix,
-            "--scenario",
-            "/nonexistent/scenario.yaml",
-            "--out",
-        ])
-        .arg(dir.path())
-        .stdin(Stdio::null())
+    let out = explore(&prefix, dir.path())
+        .args(["--scenario", "/nonexistent/scenario.yaml"])
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
