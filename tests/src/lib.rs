@@ -6,6 +6,8 @@
 //! displacement of the move it decided at the previous step; the move it decides now is
 //! executed in the environment right away.
 
+#![forbid(unsafe_code)]
+
 use aifnav_config::ModelParams;
 use aifnav_experiments::rooms::{Condition, Layout, RoomsEnv};
 use aifnav_inference::{Action, Decision, Model, MotionOutcome, StepInput};

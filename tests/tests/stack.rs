@@ -254,7 +254,13 @@ fn malformed_messages_are_rejected_and_no_node_crashes() {
             PixelEncoding::Rgb8,
         )
         .unwrap();
-        panos.send_with(h, 64 * 16 * 3 - 5, |b| b.fill(1)).unwrap();
+        panos
+            .send_with(h, 64 * 16 * 3 - 5, |b| {
+                b.iter_mut().for_each(|x| {
+                    x.write(1);
+                })
+            })
+            .unwrap();
         std::thread::sleep(Duration::from_millis(50));
     }
     let s = runner.join().unwrap().unwrap();

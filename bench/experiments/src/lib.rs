@@ -3,6 +3,8 @@
 //! experiments ([`rooms`], [`tolman`]), reproducible from a seed, and the synthetic
 //! warehouse map whose step the benchmarks time ([`step`]).
 
+#![forbid(unsafe_code)]
+
 pub mod rooms;
 pub mod step;
 pub mod tolman;

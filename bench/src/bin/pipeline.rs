@@ -1001,10 +1001,14 @@ fn bench_hop(o: &Options, prefix: &str) -> anyhow::Result<HopReport> {
         let mark = seq as u8;
         match kind {
             HopKind::SendWithHeaderOnly => pano.send_with(header, len, |b| {
-                b[0] = mark;
-                b[len - 1] = mark;
+                b[0].write(mark);
+                b[len - 1].write(mark);
             })?,
-            HopKind::SendWithFullFill => pano.send_with(header, len, |b| b.fill(mark))?,
+            HopKind::SendWithFullFill => pano.send_with(header, len, |b| {
+                b.iter_mut().for_each(|x| {
+                    x.write(mark);
+                })
+            })?,
             HopKind::UninitHeaderOnly => raw.send_header_only(header, len, mark)?,
         }
         Ok(())
@@ -1191,7 +1195,9 @@ fn bench_chain(o: &Options, prefix: &str, real: bool) -> anyhow::Result<ChainRep
         s.scan.stamps = stamps;
         scan_pub.send(s.scan)?;
         let header = PanoramaHeader { stamps, ..s.header };
-        pano_pub.send_with(header, len, |b| b.copy_from_slice(&s.pixels))?;
+        pano_pub.send_with(header, len, |b| {
+            b.write_copy_of_slice(&s.pixels);
+        })?;
         Ok((stamps, now_ns()))
     };
     let first = connect(&ws, &guard, &goals, &mut children, 1, |q| {

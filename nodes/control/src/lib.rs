@@ -6,6 +6,8 @@
 //!   protocol of `aifnav_transport` and the iceoryx2 WaitSet loop. `src/main.rs` only
 //!   parses the command line.
 
+#![forbid(unsafe_code)]
+
 pub mod node;
 pub mod planner;
 pub mod runner;

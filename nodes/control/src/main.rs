@@ -2,6 +2,8 @@
 //! odom (and motion_result, to skip goals already reported); publishes cmd_vel and
 //! motion_result. See `aifnav_control::node` for the protocol.
 
+#![forbid(unsafe_code)]
+
 fn main() -> anyhow::Result<()> {
     aifnav_runtime::init_logging();
     aifnav_control::runner::main_with_args(std::env::args_os())

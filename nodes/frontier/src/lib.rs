@@ -6,6 +6,8 @@
 //! - [`adapter`]: [`FrontierNode`], messages in, goal and belief out (clock injected).
 //! - [`process`]: the iceoryx2 process loop; `src/main.rs` only calls it.
 
+#![forbid(unsafe_code)]
+
 pub mod adapter;
 pub mod core;
 pub mod process;

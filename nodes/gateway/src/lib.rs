@@ -5,5 +5,7 @@
 //! - [`core`]: the pure translation between ROS messages and the stack's messages, with
 //!   validation at this boundary (no I/O, clock, threads or DDS).
 
+#![forbid(unsafe_code)]
+
 pub mod core;
 pub mod ros;

@@ -31,6 +31,8 @@
 //! assert_eq!(d.action, aifnav_inference::Action::Heading(0));
 //! ```
 
+#![forbid(unsafe_code)]
+
 mod action;
 mod belief;
 mod error;

@@ -14,6 +14,8 @@
 //! Conventions: angles in radians, counter-clockwise, 0 = +x of the odometry frame;
 //! distances in metres; positions `[x, y]` in the odometry frame.
 
+#![forbid(unsafe_code)]
+
 pub mod error;
 pub mod gray;
 pub mod index;

@@ -1,5 +1,7 @@
 //! `aifnav-perception`: the perception node (see `aifnav_perception::node`).
 
+#![forbid(unsafe_code)]
+
 fn main() -> anyhow::Result<()> {
     aifnav_runtime::init_logging();
     aifnav_perception::node::main_with_args(std::env::args_os())

@@ -24,6 +24,8 @@
 //! Everything outside the free cells (occupied, unknown, outside the grid) is solid for
 //! the robot, the lidar and the camera.
 
+#![forbid(unsafe_code)]
+
 pub mod coverage;
 pub mod error;
 pub mod geom;

@@ -1,5 +1,7 @@
 //! `aifnav-sim`: the simulator process (see `aifnav_sim::node`).
 
+#![forbid(unsafe_code)]
+
 fn main() -> anyhow::Result<()> {
     aifnav_runtime::init_logging();
     aifnav_sim::node::main_with_args(std::env::args_os())

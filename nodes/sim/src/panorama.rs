@@ -347,12 +347,12 @@ impl PanoramaRenderer {
     /// Renders from `pose` straight into `out`, RGB8 row-major (for example a loaned
     /// shared-memory buffer); column 0 looks along `pose.yaw`. Fails, leaving `out`
     /// untouched, unless `out.len()` is [`PanoramaRenderer::byte_len`].
-    pub fn render_slice(
+    pub fn render_slice<O: ByteSink + ?Sized>(
         &self,
         grid: &OccupancyGrid,
         boxes: &[BoxObstacle],
         pose: &Pose2,
-        out: &mut [u8],
+        out: &mut O,
     ) -> Result<(), SimError> {
         if out.len() != self.byte_len() {
             return Err(SimError::param(
@@ -371,7 +371,13 @@ impl PanoramaRenderer {
     }
 
     /// Writes every pixel of `out` (`byte_len()` bytes).
-    fn fill(&self, grid: &OccupancyGrid, boxes: &[BoxObstacle], pose: &Pose2, out: &mut [u8]) {
+    fn fill<O: ByteSink + ?Sized>(
+        &self,
+        grid: &OccupancyGrid,
+        boxes: &[BoxObstacle],
+        pose: &Pose2,
+        out: &mut O,
+    ) {
         let p = &self.params;
         let w = p.width as usize;
         let (s, c) = pose.yaw.sin_cos();
@@ -409,9 +415,9 @@ impl PanoramaRenderer {
                     }
                 }
                 let o = (row * w + col) * 3;
-                out[o] = colr[0].clamp(0.0, 255.0) as u8;
-                out[o + 1] = colr[1].clamp(0.0, 255.0) as u8;
-                out[o + 2] = colr[2].clamp(0.0, 255.0) as u8;
+                out.set(o, colr[0].clamp(0.0, 255.0) as u8);
+                out.set(o + 1, colr[1].clamp(0.0, 255.0) as u8);
+                out.set(o + 2, colr[2].clamp(0.0, 255.0) as u8);
             }
         }
     }
@@ -659,6 +665,44 @@ fn classify_fixtures(grid: &OccupancyGrid, min_thickness: f64, max_area: f64) ->
         .iter()
         .map(|&l| u8::from(l != u32::MAX && is_fixture[l as usize]))
         .collect()
+}
+
+/// Where the renderer writes its bytes: a buffer of bytes, or one not initialised yet
+/// (a sample loaned in shared memory), which the renderer initialises byte by byte.
+pub trait ByteSink {
+    fn len(&self) -> usize;
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Writes byte `i` (panics out of bounds, like indexing).
+    fn set(&mut self, i: usize, v: u8);
+}
+
+impl ByteSink for [u8] {
+    fn len(&self) -> usize {
+        <[u8]>::len(self)
+    }
+    fn set(&mut self, i: usize, v: u8) {
+        self[i] = v;
+    }
+}
+
+impl ByteSink for Vec<u8> {
+    fn len(&self) -> usize {
+        Vec::len(self)
+    }
+    fn set(&mut self, i: usize, v: u8) {
+        self[i] = v;
+    }
+}
+
+impl ByteSink for [std::mem::MaybeUninit<u8>] {
+    fn len(&self) -> usize {
+        <[std::mem::MaybeUninit<u8>]>::len(self)
+    }
+    fn set(&mut self, i: usize, v: u8) {
+        self[i].write(v);
+    }
 }
 
 #[cfg(test)]

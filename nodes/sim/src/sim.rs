@@ -367,7 +367,11 @@ impl Simulator {
     /// true yaw + `mount_yaw` + 2π·c/width. Returns the heading to stamp: odometry yaw +
     /// `mount_yaw`. Fails, leaving `out` untouched, on a wrong buffer length or a
     /// non-finite `mount_yaw`.
-    pub fn panorama_into_slice(&self, mount_yaw: f64, out: &mut [u8]) -> Result<f64, SimError> {
+    pub fn panorama_into_slice<O: crate::panorama::ByteSink + ?Sized>(
+        &self,
+        mount_yaw: f64,
+        out: &mut O,
+    ) -> Result<f64, SimError> {
         if !mount_yaw.is_finite() {
             return Err(SimError::param(
                 "camera mount_yaw",

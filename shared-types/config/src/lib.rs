@@ -1,6 +1,8 @@
 //! Configuration schema: the robot profile and its sections. Loaded from TOML; every
 //! field is validated, and errors name the key (and the file, when loaded from one).
 
+#![forbid(unsafe_code)]
+
 mod model;
 mod profile;
 mod sections;

@@ -213,10 +213,9 @@ mod tests {
         assert_eq!(s.ranges().len(), 360);
         assert!((s.angle(90) - std::f64::consts::FRAC_PI_2).abs() < 1e-6);
         assert_eq!(s.beams().len(), 360);
-        assert_eq!(
-            unsafe { <Scan as ZeroCopySend>::type_name() },
-            "aifnav::Scan"
-        );
+        // SAFETY: reading the name has no precondition.
+        let name = unsafe { <Scan as ZeroCopySend>::type_name() };
+        assert_eq!(name, "aifnav::Scan");
     }
 
     #[test]

@@ -3,6 +3,8 @@
 //! clock that processes hand to their adapters, and the line to a service manager
 //! ([`readiness`]: systemd readiness and watchdog).
 
+#![forbid(unsafe_code)]
+
 pub mod readiness;
 
 use std::time::{SystemTime, UNIX_EPOCH};

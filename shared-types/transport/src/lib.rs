@@ -23,6 +23,7 @@
 //! clock with the latest command, and control answers at once (zero velocity when idle).
 
 use std::fmt::Debug;
+use std::mem::MaybeUninit;
 use std::time::Duration;
 
 use iceoryx2::port::listener::Listener;
@@ -526,14 +527,14 @@ impl PanoramaPub {
         Connections::of(self.svc.dynamic_config(), self.esvc.dynamic_config())
     }
 
-    /// Loans `len` bytes in shared memory, lets `fill` write the pixels in place (the
-    /// buffer is not cleared first: `fill` writes every byte), and sends them with
-    /// `header`.
+    /// Loans `len` bytes in shared memory, lets `fill` write the pixels in place and
+    /// sends them with `header`. The buffer is handed over uninitialised (clearing 1 MiB
+    /// would cost more than the send): `fill` must write every byte.
     pub fn send_with(
         &self,
         header: PanoramaHeader,
         len: usize,
-        fill: impl FnOnce(&mut [u8]),
+        fill: impl FnOnce(&mut [MaybeUninit<u8>]),
     ) -> Result<(), IpcError> {
         let err = |e: String| IpcError::Send {
             service: self.name.clone(),
@@ -544,17 +545,11 @@ impl PanoramaPub {
             .loan_slice_uninit(len)
             .map_err(|e| err(reason(e)))?;
         *sample.user_header_mut() = header;
-        let payload = sample.payload_mut();
-        // SAFETY: the payload lives in a shared-memory segment mapped from a file: every
-        // byte is an initialised `u8` at the OS level (zero pages or an earlier sample's
-        // pixels), iceoryx2 only types it as `MaybeUninit`. Skipping its zero-fill is what
-        // makes a 1 MiB publish cost microseconds; `fill` must write every byte it means
-        // to send (stale bytes are never undefined values, only old pixels).
-        let bytes = unsafe {
-            std::slice::from_raw_parts_mut(payload.as_mut_ptr().cast::<u8>(), payload.len())
-        };
-        fill(bytes);
-        // SAFETY: as above, every byte is initialised.
+        fill(sample.payload_mut());
+        // SAFETY: `fill` writes every byte (its contract). A byte it skipped would still
+        // not be an undefined value at the machine level: the payload lives in a
+        // shared-memory segment mapped from a file (zero pages or an earlier sample's
+        // pixels), so a careless filler sends old pixels, never garbage from the heap.
         let sample = unsafe { sample.assume_init() };
         sample.send().map_err(|e| err(reason(e)))?;
         self.notifier.notify().map_err(|e| err(reason(e)))?;

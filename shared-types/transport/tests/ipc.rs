@@ -54,7 +54,7 @@ fn panorama_slice_travels_with_its_header() {
     .unwrap();
     publ.send_with(h, 64 * 16 * 3, |buf| {
         for (i, b) in buf.iter_mut().enumerate() {
-            *b = (i % 251) as u8;
+            b.write((i % 251) as u8);
         }
     })
     .unwrap();
@@ -67,8 +67,10 @@ fn panorama_slice_travels_with_its_header() {
         PixelEncoding::Rgb8,
     )
     .unwrap();
-    publ.send_with(big, 512 * 128 * 3, |buf| buf.fill(9))
-        .unwrap();
+    publ.send_with(big, 512 * 128 * 3, |buf| {
+        buf.write_copy_of_slice(&vec![9; buf.len()]);
+    })
+    .unwrap();
     let mut seen = Vec::new();
     sub.drain(|hdr, px| seen.push((*hdr, px.len(), px[100], px[px.len() - 1])))
         .unwrap();

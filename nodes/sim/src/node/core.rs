@@ -254,7 +254,10 @@ impl SimCore {
 
     /// Renders the panorama at the current true pose into `buf`
     /// ([`SimCore::panorama_len`] bytes, e.g. a loaned shared-memory slice).
-    pub fn render_panorama(&self, buf: &mut [u8]) -> Result<(), crate::SimError> {
+    pub fn render_panorama<O: crate::panorama::ByteSink + ?Sized>(
+        &self,
+        buf: &mut O,
+    ) -> Result<(), crate::SimError> {
         self.sim
             .panorama_into_slice(self.camera_mount_yaw, buf)
             .map(|_| ())
