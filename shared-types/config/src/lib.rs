@@ -12,7 +12,7 @@ pub use sections::{
     BaseParams, CameraParams, ControlBackend, ControlParams, LidarParams, PerceptionParams,
     SimParams, SsimKernel,
 };
-pub use topics::RosTopics;
+pub use topics::{QosDurability, QosReliability, RosTopics, TopicQos, TopicsQos};
 
 /// A configuration value that is out of range or inconsistent.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -1,4 +1,5 @@
-//! `[topics]`: the ROS 2 names the gateway uses, remappable per robot.
+//! `[topics]`: the ROS 2 names the gateway uses, remappable per robot, and their DDS QoS
+//! (`[topics.qos]`).
 
 use serde::{Deserialize, Serialize};
 
@@ -26,6 +27,11 @@ pub struct RosTopics {
     pub odom_frame: String,
     /// TF frame of the robot base.
     pub base_frame: String,
+    /// Publish `geometry_msgs/TwistStamped` on `cmd_vel` (frame `base_frame`) instead of
+    /// `Twist`, as Jazzy's Nav2 and ros2_control's diff-drive controller expect.
+    pub cmd_vel_stamped: bool,
+    /// `[topics.qos]`: the DDS QoS of each topic.
+    pub qos: TopicsQos,
 }
 
 impl Default for RosTopics {
@@ -40,7 +46,136 @@ impl Default for RosTopics {
             pose: "/aifnav/pose".into(),
             odom_frame: "odom".into(),
             base_frame: "base_link".into(),
+            cmd_vel_stamped: false,
+            qos: TopicsQos::default(),
         }
+    }
+}
+
+/// DDS reliability.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QosReliability {
+    /// Samples may be lost; nothing is re-sent (sensor streams).
+    BestEffort,
+    /// Lost samples are re-sent.
+    Reliable,
+}
+
+/// DDS durability.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum QosDurability {
+    /// Only what is published while a reader exists reaches it.
+    Volatile,
+    /// A late reader gets the last `depth` samples ("latched").
+    TransientLocal,
+}
+
+/// The QoS of one topic. A topic whose QoS a profile sets must give all three fields
+/// (no field falls back to another topic's default).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TopicQos {
+    /// `best_effort` or `reliable`.
+    pub reliability: QosReliability,
+    /// `volatile` or `transient_local`.
+    pub durability: QosDurability,
+    /// History depth (keep last), `1..=1000`.
+    pub depth: u32,
+}
+
+impl TopicQos {
+    /// Best-effort, volatile: a sensor stream (ROS 2's sensor-data profile).
+    pub const fn sensor(depth: u32) -> Self {
+        Self {
+            reliability: QosReliability::BestEffort,
+            durability: QosDurability::Volatile,
+            depth,
+        }
+    }
+
+    /// Reliable, volatile (ROS 2's default).
+    pub const fn reliable(depth: u32) -> Self {
+        Self {
+            reliability: QosReliability::Reliable,
+            durability: QosDurability::Volatile,
+            depth,
+        }
+    }
+
+    /// Reliable, transient-local: a late reader still gets the last sample.
+    pub const fn latched(depth: u32) -> Self {
+        Self {
+            reliability: QosReliability::Reliable,
+            durability: QosDurability::TransientLocal,
+            depth,
+        }
+    }
+
+    /// Largest accepted `depth`.
+    pub const MAX_DEPTH: u32 = 1000;
+
+    fn validate(&self, field: &str) -> Result<(), ConfigError> {
+        if (1..=Self::MAX_DEPTH).contains(&self.depth) {
+            Ok(())
+        } else {
+            Err(ConfigError::invalid(
+                format!("{field}.depth"),
+                self.depth,
+                format!("must be between 1 and {}", Self::MAX_DEPTH),
+            ))
+        }
+    }
+}
+
+/// `[topics.qos]`: the QoS the gateway gives each topic. Readers of the robot's sensors
+/// are best-effort, which also matches reliable drivers; commands are reliable; the map
+/// markers are latched so RViz started later still shows the map.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TopicsQos {
+    /// `scan` (read).
+    pub scan: TopicQos,
+    /// `odom` (read).
+    pub odom: TopicQos,
+    /// `camera` (read).
+    pub camera: TopicQos,
+    /// `cmd_vel` (written).
+    pub cmd_vel: TopicQos,
+    /// `markers` (written).
+    pub markers: TopicQos,
+    /// `pose` (written).
+    pub pose: TopicQos,
+}
+
+impl Default for TopicsQos {
+    fn default() -> Self {
+        Self {
+            scan: TopicQos::sensor(5),
+            odom: TopicQos::sensor(10),
+            camera: TopicQos::sensor(2),
+            cmd_vel: TopicQos::reliable(10),
+            markers: TopicQos::latched(1),
+            pose: TopicQos::reliable(10),
+        }
+    }
+}
+
+impl TopicsQos {
+    /// Checks every depth.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        for (field, q) in [
+            ("topics.qos.scan", &self.scan),
+            ("topics.qos.odom", &self.odom),
+            ("topics.qos.camera", &self.camera),
+            ("topics.qos.cmd_vel", &self.cmd_vel),
+            ("topics.qos.markers", &self.markers),
+            ("topics.qos.pose", &self.pose),
+        ] {
+            q.validate(field)?;
+        }
+        Ok(())
     }
 }
 
@@ -102,7 +237,7 @@ impl RosTopics {
         }
         frame_id("topics.odom_frame", &self.odom_frame)?;
         frame_id("topics.base_frame", &self.base_frame)?;
-        Ok(())
+        self.qos.validate()
     }
 }
 
@@ -138,5 +273,44 @@ mod tests {
         .validate()
         .unwrap_err();
         assert!(e.to_string().starts_with("topics.base_frame"), "{e}");
+    }
+
+    #[derive(Debug, Deserialize)]
+    struct Wrapper {
+        topics: RosTopics,
+    }
+
+    #[test]
+    fn qos_defaults_and_overrides() {
+        let q = TopicsQos::default();
+        assert_eq!(q.scan.reliability, QosReliability::BestEffort);
+        assert_eq!(q.camera.reliability, QosReliability::BestEffort);
+        assert_eq!(q.cmd_vel.reliability, QosReliability::Reliable);
+        assert_eq!(q.markers.durability, QosDurability::TransientLocal);
+        let t: Wrapper = toml::from_str(
+            "[topics]\ncmd_vel_stamped = true\n[topics.qos.scan]\n\
+             reliability = \"reliable\"\ndurability = \"volatile\"\ndepth = 3\n",
+        )
+        .unwrap();
+        assert!(t.topics.cmd_vel_stamped);
+        assert_eq!(t.topics.qos.scan, TopicQos::reliable(3));
+        // The other topics keep their defaults.
+        assert_eq!(t.topics.qos.odom, TopicsQos::default().odom);
+        t.topics.validate().unwrap();
+        // A topic's QoS is all or nothing.
+        let e = toml::from_str::<Wrapper>("[topics.qos.scan]\ndepth = 3\n").unwrap_err();
+        assert!(e.to_string().contains("missing field"), "{e}");
+        let e = toml::from_str::<Wrapper>(
+            "[topics.qos.pose]\nreliability = \"sometimes\"\ndurability = \"volatile\"\ndepth = 1\n",
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("sometimes"), "{e}");
+        let mut bad = RosTopics::default();
+        bad.qos.markers.depth = 0;
+        let e = bad.validate().unwrap_err();
+        assert!(
+            e.to_string().starts_with("topics.qos.markers.depth = 0"),
+            "{e}"
+        );
     }
 }
