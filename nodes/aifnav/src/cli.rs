@@ -34,7 +34,7 @@ pub enum Command {
     /// Run one node of the stack in this process (what `explore` spawns).
     #[command(hide = true)]
     Node {
-        /// sim, perception, inference or control.
+        /// sim, gateway, perception, inference, frontier or control.
         name: String,
         /// The node's own arguments.
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
@@ -378,9 +378,10 @@ fn run_node(name: &str, args: Vec<std::ffi::OsString>) -> anyhow::Result<()> {
         "sim" => aifnav_sim::node::main_with_args(argv),
         "perception" => aifnav_perception::node::main_with_args(argv),
         "control" => aifnav_control::runner::main_with_args(argv),
+        "gateway" => Ok(aifnav_gateway::process::main_with_args(argv)?),
         other => {
             anyhow::bail!(
-                "unknown node `{other}` (expected sim, perception, inference, frontier or control)"
+                "unknown node `{other}` (expected sim, gateway, perception, inference, frontier or control)"
             )
         }
     }

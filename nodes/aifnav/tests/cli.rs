@@ -47,6 +47,23 @@ fn tolman_json_on_a_custom_layout() {
 }
 
 #[test]
+fn node_gateway_is_the_gateway_node() {
+    // Refused before anything touches the network: the DDS domain is checked first.
+    let out = aifnav()
+        .args(["node", "gateway", "--ros-domain-id", "500"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("ROS_DOMAIN_ID = \"500\": must be between 0 and 232"),
+        "{err}"
+    );
+    let out = aifnav().args(["node", "nope"]).output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stderr).contains("gateway"));
+}
+
+#[test]
 fn bad_arguments_get_clear_errors() {
     let out = aifnav()
         .args(["experiment", "tolman", "--maze", "/nonexistent/maze.txt"])

@@ -3,7 +3,16 @@
 //!
 //! - [`ros`]: the ROS 2 message types, for Humble and Jazzy, and their CDR wire format;
 //! - [`core`]: the pure translation between ROS messages and the stack's messages, with
-//!   validation at this boundary (no I/O, clock, threads or DDS).
+//!   validation at this boundary (no I/O, clock, threads or DDS);
+//! - [`adapter`]: [`GatewayCore`], the core behind the node's inputs and outputs with the
+//!   simulator's capture protocol (clock injected, no DDS or iceoryx2);
+//! - [`process`]: the node: ros2-client and iceoryx2 in one WaitSet loop; `src/main.rs`
+//!   and `aifnav node gateway` only call it.
 
+pub mod adapter;
 pub mod core;
+pub mod process;
 pub mod ros;
+
+pub use crate::adapter::{Channel, GatewayCore, Rejected};
+pub use crate::process::{GatewayConfig, GatewayError, GatewayHandle, GatewayStats, run};

@@ -1,0 +1,758 @@
+//! [`GatewayCore`]: the translation core behind the node's inputs and outputs, with the
+//! simulator's step protocol. No DDS, no iceoryx2; the clock is injected (`now_ns`).
+//!
+//! - ROS → stack: every valid `LaserScan` becomes a [`Scan`], every valid `Odometry` an
+//!   [`Odom`], as the simulator publishes them at each tick.
+//! - **Captures**: the simulator publishes a panorama once at start and whenever a
+//!   [`MotionResult`] with a new sequence number arrives (the agent's next step), not at
+//!   the camera's rate. The gateway does the same with the camera: a capture is pending at
+//!   start and after each new motion result, and it is the first valid image that arrives
+//!   *after* the trigger (so it was taken after the motion ended), published once the
+//!   odometry is known (its yaw gives the panorama's heading). Images in between are only
+//!   checked (and counted when malformed).
+//! - Stack → ROS: [`CmdVel`] → `Twist` / `TwistStamped`; [`Belief`] →
+//!   `PoseWithCovarianceStamped`, and the states the agent believed itself in → a
+//!   `MarkerArray` (see [`BeliefOutputs`]).
+//!
+//! Everything that comes in is validated by [`crate::core`]; a rejected message is
+//! counted per [`Channel`] and per [`RejectKind`](crate::core::RejectKind), and
+//! [`Rejected::first_of_kind`] tells the caller to log it (once per kind).
+
+use std::collections::BTreeMap;
+
+use aifnav_config::RobotProfile;
+use aifnav_messages::{Belief, CmdVel, MotionResult, Odom, PanoramaHeader, Scan};
+
+use crate::core::belief::{PoseConfig, translate_belief};
+use crate::core::cmd_vel::{CmdVelConfig, RosCmdVel, translate_cmd_vel};
+use crate::core::markers::{MapView, MarkerConfig, StateStatus, StateView, map_markers};
+use crate::core::odom::{OdomConfig, translate_odom};
+use crate::core::panorama::{CameraRig, PanoramaPlan, RigConfig, RigError};
+use crate::core::scan::{ScanConfig, ScanStats, scan_into};
+use crate::core::{Rejection, RejectionCounters};
+use crate::ros::msg::geometry_msgs::PoseWithCovarianceStamped;
+use crate::ros::msg::nav_msgs::Odometry;
+use crate::ros::msg::sensor_msgs::{Image, LaserScan};
+use crate::ros::msg::visualization_msgs::MarkerArray;
+
+/// Where a message came from (ROS inputs) or went to (stack inputs bound for ROS).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Channel {
+    /// `sensor_msgs/LaserScan` from ROS.
+    Scan,
+    /// `nav_msgs/Odometry` from ROS.
+    Odom,
+    /// `sensor_msgs/Image` from ROS.
+    Image,
+    /// The stack's `cmd_vel`, bound for ROS.
+    CmdVel,
+    /// The stack's `belief`, bound for ROS.
+    Belief,
+    /// The stack's `motion_result` (the capture trigger).
+    MotionResult,
+}
+
+impl Channel {
+    /// Every channel, in counter order.
+    pub const ALL: [Channel; 6] = [
+        Self::Scan,
+        Self::Odom,
+        Self::Image,
+        Self::CmdVel,
+        Self::Belief,
+        Self::MotionResult,
+    ];
+
+    /// A stable snake-case name (for logs).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Scan => "scan",
+            Self::Odom => "odom",
+            Self::Image => "image",
+            Self::CmdVel => "cmd_vel",
+            Self::Belief => "belief",
+            Self::MotionResult => "motion_result",
+        }
+    }
+
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
+impl std::fmt::Display for Channel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A message the core refused (already counted).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{channel} rejected: {rejection}")]
+pub struct Rejected {
+    /// Where it came from.
+    pub channel: Channel,
+    /// Why.
+    #[source]
+    pub rejection: Rejection,
+    /// The first rejection of its kind: the caller logs it (later ones are only counted).
+    pub first_of_kind: bool,
+}
+
+/// How the core translates, from a robot profile.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TranslationConfig {
+    /// LaserScan checks.
+    pub scan: ScanConfig,
+    /// Odometry checks.
+    pub odom: OdomConfig,
+    /// The camera, if the robot has a 360° one (`camera.panoramic`).
+    pub rig: Option<RigConfig>,
+    /// Twist or TwistStamped.
+    pub cmd_vel: CmdVelConfig,
+    /// The believed pose.
+    pub pose: PoseConfig,
+    /// The map markers.
+    pub markers: MarkerConfig,
+}
+
+impl TranslationConfig {
+    /// The profile's frames and camera: odometry must be in `topics.odom_frame` (any child
+    /// frame, any scan frame), the camera is `camera.width × camera.height` with column 0
+    /// at `camera.mount_yaw` (as the simulator renders it), poses and markers are in
+    /// `topics.odom_frame` (the agent's frame is its odometry), a stamped command in
+    /// `topics.base_frame`.
+    pub fn from_profile(profile: &RobotProfile) -> Self {
+        let t = &profile.topics;
+        let c = &profile.camera;
+        Self {
+            scan: ScanConfig::default(),
+            odom: OdomConfig {
+                frame_id: Some(t.odom_frame.clone()),
+                ..OdomConfig::default()
+            },
+            rig: c
+                .panoramic
+                .then(|| RigConfig::panoramic(c.mount_yaw, c.width, c.height)),
+            cmd_vel: CmdVelConfig {
+                stamped: t.cmd_vel_stamped,
+                frame_id: t.base_frame.clone(),
+            },
+            pose: PoseConfig {
+                frame_id: t.odom_frame.clone(),
+                ..PoseConfig::default()
+            },
+            markers: MarkerConfig {
+                frame_id: t.odom_frame.clone(),
+                ..MarkerConfig::default()
+            },
+        }
+    }
+}
+
+/// Counters of the core.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct CoreStats {
+    /// Scans translated.
+    pub scans: u64,
+    /// Odometry messages translated.
+    pub odoms: u64,
+    /// Images that passed the checks.
+    pub images: u64,
+    /// Panoramas captured.
+    pub panoramas: u64,
+    /// Motion results that armed a capture (new sequence numbers).
+    pub captures_triggered: u64,
+    /// Commands translated.
+    pub cmd_vels: u64,
+    /// Beliefs translated (one pose each).
+    pub poses: u64,
+    /// Marker arrays drawn.
+    pub marker_arrays: u64,
+    /// NaN / `-inf` ranges of translated scans, turned into "no measurement" (REP 117).
+    pub invalid_beams: u64,
+    /// Scans reversed from clockwise order.
+    pub reversed_scans: u64,
+    /// Believed states not drawn because the trail is full ([`MAX_TRAIL_STATES`]).
+    pub trail_overflow: u64,
+    /// Rejections per kind.
+    pub rejections: RejectionCounters,
+    rejected: [u64; Channel::ALL.len()],
+}
+
+impl CoreStats {
+    /// Rejections of messages on `channel`.
+    pub fn rejected(&self, channel: Channel) -> u64 {
+        self.rejected[channel.index()]
+    }
+}
+
+/// A capture ready to be written: the panorama's header and payload size.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Capture {
+    plan: PanoramaPlan,
+}
+
+impl Capture {
+    /// The panorama's header.
+    pub fn header(&self) -> PanoramaHeader {
+        self.plan.header
+    }
+
+    /// Bytes of its pixels.
+    pub fn len(&self) -> usize {
+        self.plan.len
+    }
+
+    /// Whether the payload is empty (never for a valid capture).
+    pub fn is_empty(&self) -> bool {
+        self.plan.len == 0
+    }
+}
+
+/// What a belief becomes on the ROS side.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BeliefOutputs {
+    /// `/aifnav/pose`.
+    pub pose: PoseWithCovarianceStamped,
+    /// `/aifnav/map_markers`, when the drawing changed: one sphere per state the agent has
+    /// believed itself in (at the believed pose of the first such step), the believed one
+    /// highlighted. The belief carries no map, so imagined states and edges are not drawn.
+    pub markers: Option<MarkerArray>,
+}
+
+/// Most states the marker trail draws.
+pub const MAX_TRAIL_STATES: usize = 4096;
+
+/// The gateway's state between messages.
+pub struct GatewayCore {
+    cfg: TranslationConfig,
+    rig: Option<CameraRig>,
+    stats: CoreStats,
+    odom: Option<Odom>,
+    /// The newest valid image since the capture trigger.
+    image: Option<Image>,
+    capture_pending: bool,
+    last_motion_seq: Option<u64>,
+    trail: BTreeMap<u32, (f64, f64)>,
+    believed: Option<u32>,
+}
+
+impl GatewayCore {
+    /// A core for `cfg`; fails only on an unusable camera rig.
+    pub fn new(cfg: TranslationConfig) -> Result<Self, RigError> {
+        let rig = cfg.rig.as_ref().map(CameraRig::new).transpose()?;
+        Ok(Self {
+            cfg,
+            rig,
+            stats: CoreStats::default(),
+            odom: None,
+            image: None,
+            capture_pending: true,
+            last_motion_seq: None,
+            trail: BTreeMap::new(),
+            believed: None,
+        })
+    }
+
+    /// [`GatewayCore::new`] from a robot profile.
+    pub fn from_profile(profile: &RobotProfile) -> Result<Self, RigError> {
+        Self::new(TranslationConfig::from_profile(profile))
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &TranslationConfig {
+        &self.cfg
+    }
+
+    /// The counters.
+    pub fn stats(&self) -> &CoreStats {
+        &self.stats
+    }
+
+    /// Whether the robot has a camera the gateway captures from.
+    pub fn has_camera(&self) -> bool {
+        self.rig.is_some()
+    }
+
+    /// Bytes of the largest panorama the configured camera gives (RGB), for the
+    /// shared-memory pool; 0 without a camera.
+    pub fn panorama_capacity(&self) -> usize {
+        let n = self.rig.as_ref().map_or(0, CameraRig::cameras);
+        self.cfg
+            .rig
+            .as_ref()
+            .and_then(|r| r.image_size)
+            .map_or(0, |(w, h)| w as usize * h as usize * 3 * n)
+    }
+
+    /// Whether a capture waits for its image.
+    pub fn capture_pending(&self) -> bool {
+        self.capture_pending
+    }
+
+    /// The newest odometry.
+    pub fn odom(&self) -> Option<&Odom> {
+        self.odom.as_ref()
+    }
+
+    fn reject(&mut self, channel: Channel, rejection: Rejection) -> Rejected {
+        self.stats.rejected[channel.index()] += 1;
+        let first_of_kind = self.stats.rejections.record(&rejection);
+        Rejected {
+            channel,
+            rejection,
+            first_of_kind,
+        }
+    }
+
+    /// Translates a scan into `out` (every field written on success).
+    pub fn on_scan(
+        &mut self,
+        ros: &LaserScan,
+        now_ns: u64,
+        out: &mut Scan,
+    ) -> Result<ScanStats, Rejected> {
+        match scan_into(ros, &self.cfg.scan, now_ns, out) {
+            Ok(s) => {
+                self.stats.scans += 1;
+                self.stats.invalid_beams += s.invalid_beams as u64;
+                self.stats.reversed_scans += u64::from(s.reversed);
+                Ok(s)
+            }
+            Err(e) => Err(self.reject(Channel::Scan, e)),
+        }
+    }
+
+    /// Translates odometry and keeps it (its yaw heads the next panorama); returns the
+    /// capture it completes, if a capture was waiting only for the odometry.
+    pub fn on_odom(
+        &mut self,
+        ros: &Odometry,
+        now_ns: u64,
+    ) -> Result<(Odom, Option<Capture>), Rejected> {
+        let odom = translate_odom(ros, &self.cfg.odom, now_ns)
+            .map_err(|e| self.reject(Channel::Odom, e))?;
+        self.stats.odoms += 1;
+        self.odom = Some(odom);
+        let capture = self.try_capture(now_ns);
+        Ok((odom, capture))
+    }
+
+    /// Checks a camera image; returns the capture it completes, if one was pending.
+    pub fn on_image(&mut self, image: Image, now_ns: u64) -> Result<Option<Capture>, Rejected> {
+        let Some(rig) = &self.rig else {
+            return Ok(None);
+        };
+        // Checked on arrival, whether or not it is captured.
+        let yaw = self.odom.map_or(0.0, |o| o.yaw);
+        if let Err(e) = rig.plan(&[&image], yaw, now_ns) {
+            return Err(self.reject(Channel::Image, e));
+        }
+        self.stats.images += 1;
+        if self.capture_pending {
+            self.image = Some(image);
+        }
+        Ok(self.try_capture(now_ns))
+    }
+
+    /// A pending capture, if its image and the odometry are there.
+    fn try_capture(&mut self, now_ns: u64) -> Option<Capture> {
+        if !self.capture_pending || self.odom.is_none() {
+            return None;
+        }
+        let (rig, image, odom) = (self.rig.as_ref()?, self.image.as_ref()?, self.odom?);
+        match rig.plan(&[image], odom.yaw, now_ns) {
+            Ok(plan) => {
+                self.capture_pending = false;
+                Some(Capture { plan })
+            }
+            Err(e) => {
+                // The image passed on arrival; only the odometry's yaw is new here, and it
+                // is finite. Count it anyway and wait for the next image.
+                self.image = None;
+                let _ = self.reject(Channel::Image, e);
+                None
+            }
+        }
+    }
+
+    /// Writes the pixels of `capture` (from the image it was planned on) into `out`
+    /// (exactly [`Capture::len`] bytes), then forgets the image.
+    pub fn write_capture(&mut self, capture: &Capture, out: &mut [u8]) -> Result<(), Rejected> {
+        let r = match (&self.rig, &self.image) {
+            (Some(rig), Some(image)) => rig.write(&capture.plan, &[image], out),
+            _ => Err(Rejection::Inconsistent {
+                field: aifnav_messages::FieldName::new("PanoramaHeader.payload"),
+                value: out.len() as f64,
+                reason: "no image to write the capture from".into(),
+            }),
+        };
+        self.image = None;
+        match r {
+            Ok(()) => {
+                self.stats.panoramas += 1;
+                Ok(())
+            }
+            Err(e) => Err(self.reject(Channel::Image, e)),
+        }
+    }
+
+    /// A motion result: one with a new sequence number makes the next image a capture
+    /// (returns `true` then). Results from before the gateway started are passed to
+    /// [`GatewayCore::seen_motion_result`] instead.
+    pub fn on_motion_result(&mut self, m: &MotionResult) -> Result<bool, Rejected> {
+        if let Err(e) = m.validate() {
+            return Err(self.reject(Channel::MotionResult, e.into()));
+        }
+        if self.last_motion_seq == Some(m.seq) {
+            return Ok(false);
+        }
+        self.last_motion_seq = Some(m.seq);
+        self.capture_pending = true;
+        self.stats.captures_triggered += 1;
+        // Only an image taken after the trigger is its capture.
+        self.image = None;
+        Ok(true)
+    }
+
+    /// Records a motion result kept from before the start (iceoryx2 history): it triggers
+    /// nothing (the start capture stands for it), but the same result again is not new.
+    pub fn seen_motion_result(&mut self, m: &MotionResult) {
+        if m.validate().is_ok() {
+            self.last_motion_seq = Some(m.seq);
+        }
+    }
+
+    /// Translates a velocity command (stamped `now_ns` when `TwistStamped`).
+    pub fn on_cmd_vel(&mut self, cmd: &CmdVel, now_ns: u64) -> Result<RosCmdVel, Rejected> {
+        let r = translate_cmd_vel(cmd, &self.cfg.cmd_vel, now_ns)
+            .map_err(|e| self.reject(Channel::CmdVel, e))?;
+        self.stats.cmd_vels += 1;
+        Ok(r)
+    }
+
+    /// Zero velocity, in the configured message type (sent when the gateway stops).
+    pub fn stop_command(&self, now_ns: u64) -> RosCmdVel {
+        let zero = CmdVel::stop(aifnav_messages::StampChain::default());
+        match translate_cmd_vel(&zero, &self.cfg.cmd_vel, now_ns) {
+            Ok(r) => r,
+            // Zero is finite: unreachable, but a stop must never fail.
+            Err(_) => RosCmdVel::Twist(Default::default()),
+        }
+    }
+
+    /// Translates a belief into the believed pose, and the markers when the trail changed.
+    pub fn on_belief(&mut self, b: &Belief, now_ns: u64) -> Result<BeliefOutputs, Rejected> {
+        let pose =
+            translate_belief(b, &self.cfg.pose).map_err(|e| self.reject(Channel::Belief, e))?;
+        self.stats.poses += 1;
+        let believed = b.most_likely().map(|(s, _)| s);
+        let mut changed = believed != self.believed;
+        if let Some(s) = believed
+            && !self.trail.contains_key(&s)
+        {
+            if self.trail.len() < MAX_TRAIL_STATES {
+                self.trail.insert(s, (b.x, b.y));
+                changed = true;
+            } else {
+                self.stats.trail_overflow += 1;
+            }
+        }
+        self.believed = believed;
+        let markers = if changed {
+            let view = MapView {
+                states: self
+                    .trail
+                    .iter()
+                    .map(|(&id, &(x, y))| StateView {
+                        id,
+                        x,
+                        y,
+                        status: StateStatus::Visited,
+                        observation: None,
+                    })
+                    .collect(),
+                edges: Vec::new(),
+                believed: believed.filter(|s| self.trail.contains_key(s)),
+            };
+            let m = map_markers(&view, &self.cfg.markers, now_ns)
+                .map_err(|e| self.reject(Channel::Belief, e))?;
+            self.stats.marker_arrays += 1;
+            Some(m)
+        } else {
+            None
+        };
+        Ok(BeliefOutputs { pose, markers })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::f64::consts::PI;
+
+    use aifnav_messages::{Goal, MotionOutcome, PixelEncoding, wrap_angle};
+
+    use super::*;
+    use crate::core::RejectKind;
+    use crate::core::markers::NS_BELIEVED;
+    use crate::ros::msg::builtin_interfaces::Time;
+    use crate::ros::msg::geometry_msgs::Quaternion;
+    use crate::ros::msg::std_msgs::Header;
+
+    fn profile() -> RobotProfile {
+        RobotProfile::from_toml_str(
+            "name = \"t\"\n[camera]\npanoramic = true\nwidth = 16\nheight = 8\nmount_yaw = 0.25\n",
+            "t.toml",
+        )
+        .unwrap()
+    }
+
+    fn header(frame: &str) -> Header {
+        Header {
+            stamp: Time {
+                sec: 100,
+                nanosec: 5,
+            },
+            frame_id: frame.into(),
+        }
+    }
+
+    fn laser() -> LaserScan {
+        let n = 8;
+        let inc = std::f32::consts::TAU / n as f32;
+        LaserScan {
+            header: header("base_scan"),
+            angle_min: 0.0,
+            angle_max: inc * (n - 1) as f32,
+            angle_increment: inc,
+            range_min: 0.1,
+            range_max: 5.0,
+            ranges: vec![1.0; n],
+            ..LaserScan::default()
+        }
+    }
+
+    fn odometry(yaw: f64) -> Odometry {
+        let mut o = Odometry {
+            header: header("odom"),
+            child_frame_id: "base_link".into(),
+            ..Odometry::default()
+        };
+        o.pose.pose.orientation = Quaternion::from_yaw(yaw);
+        o.pose.pose.position.x = 2.0;
+        o
+    }
+
+    fn image(k: u8) -> Image {
+        Image {
+            header: header("camera"),
+            height: 8,
+            width: 16,
+            encoding: "rgb8".into(),
+            is_bigendian: 0,
+            step: 48,
+            data: vec![k; 48 * 8],
+        }
+    }
+
+    fn motion(seq: u64) -> MotionResult {
+        let goal = Goal {
+            seq,
+            ..Goal::default()
+        };
+        MotionResult::for_goal(&goal, MotionOutcome::Reached, (0.0, 0.0, 0.0), 1.0, 9)
+    }
+
+    fn capture(core: &mut GatewayCore, c: &Capture) -> Vec<u8> {
+        let mut px = vec![0; c.len()];
+        core.write_capture(c, &mut px).unwrap();
+        px
+    }
+
+    #[test]
+    fn the_profile_sets_frames_camera_and_command_type() {
+        let mut p = profile();
+        p.topics.cmd_vel_stamped = true;
+        p.topics.base_frame = "base_footprint".into();
+        let cfg = TranslationConfig::from_profile(&p);
+        assert_eq!(cfg.odom.frame_id.as_deref(), Some("odom"));
+        assert!(cfg.cmd_vel.stamped);
+        assert_eq!(cfg.cmd_vel.frame_id, "base_footprint");
+        assert_eq!(cfg.rig.as_ref().unwrap().image_size, Some((16, 8)));
+        let core = GatewayCore::new(cfg).unwrap();
+        assert!(core.has_camera());
+        assert_eq!(core.panorama_capacity(), 16 * 8 * 3);
+        let no_camera = GatewayCore::from_profile(&RobotProfile::default()).unwrap();
+        assert!(!no_camera.has_camera());
+        assert_eq!(no_camera.panorama_capacity(), 0);
+        assert!(matches!(
+            no_camera.stop_command(1),
+            RosCmdVel::Twist(t) if t == Default::default()
+        ));
+    }
+
+    #[test]
+    fn scans_and_odometry_translate_and_malformed_ones_are_counted_once_per_kind() {
+        let mut core = GatewayCore::from_profile(&profile()).unwrap();
+        let mut out = Scan::default();
+        let mut l = laser();
+        l.ranges[2] = f32::NAN;
+        core.on_scan(&l, 7, &mut out).unwrap();
+        assert_eq!(out.ranges()[2], 0.0);
+        assert_eq!(out.stamps.ingest_ns, 7);
+        assert_eq!(core.stats().invalid_beams, 1);
+        let bad = LaserScan {
+            range_min: 9.0,
+            ..laser()
+        };
+        let first = core.on_scan(&bad, 8, &mut out).unwrap_err();
+        assert!(first.first_of_kind);
+        assert_eq!(first.channel, Channel::Scan);
+        assert_eq!(first.rejection.kind(), RejectKind::RangeOrder);
+        let again = core.on_scan(&bad, 9, &mut out).unwrap_err();
+        assert!(!again.first_of_kind);
+        assert!(
+            again
+                .to_string()
+                .starts_with("scan rejected: LaserScan.range_min")
+        );
+        let mut o = odometry(0.5);
+        o.header.frame_id = "map".into();
+        let e = core.on_odom(&o, 1).unwrap_err();
+        assert_eq!(e.rejection.kind(), RejectKind::FrameMismatch);
+        let (odom, cap) = core.on_odom(&odometry(0.5), 1).unwrap();
+        assert!((odom.yaw - 0.5).abs() < 1e-12);
+        assert!(cap.is_none(), "no image yet");
+        let s = core.stats();
+        assert_eq!((s.scans, s.odoms), (1, 1));
+        assert_eq!(s.rejected(Channel::Scan), 2);
+        assert_eq!(s.rejected(Channel::Odom), 1);
+        assert_eq!(s.rejections.count(RejectKind::RangeOrder), 2);
+        assert_eq!(s.rejections.total(), 3);
+    }
+
+    #[test]
+    fn the_start_capture_waits_for_image_and_odometry_in_either_order() {
+        // Image first.
+        let mut core = GatewayCore::from_profile(&profile()).unwrap();
+        assert!(core.capture_pending());
+        assert!(core.on_image(image(1), 1).unwrap().is_none());
+        let (_, cap) = core.on_odom(&odometry(1.0), 2).unwrap();
+        let cap = cap.expect("the odometry completes the capture");
+        let h = cap.header();
+        assert_eq!((h.width, h.height), (16, 8));
+        assert_eq!(h.encoding().unwrap(), PixelEncoding::Rgb8);
+        // Heading = odometry yaw + camera mount yaw, as the simulator's.
+        assert!(wrap_angle(h.heading - 1.25).abs() < 1e-12, "{}", h.heading);
+        assert_eq!(h.stamps.sensor_ns, 100_000_000_005);
+        assert_eq!(h.stamps.ingest_ns, 2);
+        assert_eq!(capture(&mut core, &cap), vec![1; 16 * 8 * 3]);
+        assert!(!core.capture_pending());
+        // Later images are checked, not captured.
+        assert!(core.on_image(image(2), 3).unwrap().is_none());
+        assert_eq!(core.stats().images, 2);
+        assert_eq!(core.stats().panoramas, 1);
+
+        // Odometry first.
+        let mut core = GatewayCore::from_profile(&profile()).unwrap();
+        assert!(core.on_odom(&odometry(0.0), 1).unwrap().1.is_none());
+        let cap = core.on_image(image(3), 2).unwrap().expect("capture");
+        assert_eq!(capture(&mut core, &cap)[0], 3);
+    }
+
+    #[test]
+    fn a_new_motion_result_captures_the_next_image() {
+        let mut core = GatewayCore::from_profile(&profile()).unwrap();
+        core.seen_motion_result(&motion(4));
+        core.on_odom(&odometry(0.0), 1).unwrap();
+        let cap = core.on_image(image(1), 2).unwrap().unwrap();
+        capture(&mut core, &cap);
+        // A result seen before the start is not new.
+        assert!(!core.on_motion_result(&motion(4)).unwrap());
+        assert!(core.on_image(image(2), 3).unwrap().is_none());
+        // A new one: the image received before it is not its capture, the next one is.
+        assert!(core.on_motion_result(&motion(5)).unwrap());
+        assert!(core.capture_pending());
+        assert_eq!(core.stats().captures_triggered, 1);
+        assert!(!core.on_motion_result(&motion(5)).unwrap());
+        let cap = core
+            .on_image(image(7), 4)
+            .unwrap()
+            .expect("capture after the trigger");
+        assert_eq!(capture(&mut core, &cap)[0], 7);
+        let e = core.on_motion_result(&MotionResult::default()).unwrap_err();
+        assert_eq!(e.channel, Channel::MotionResult);
+        assert_eq!(e.rejection.kind(), RejectKind::Message);
+    }
+
+    #[test]
+    fn malformed_images_are_counted_and_never_captured() {
+        let mut core = GatewayCore::from_profile(&profile()).unwrap();
+        core.on_odom(&odometry(0.0), 1).unwrap();
+        let mut short = image(1);
+        short.data.truncate(10);
+        let e = core.on_image(short, 2).unwrap_err();
+        assert_eq!(e.rejection.kind(), RejectKind::ShortImageData);
+        let mut yuv = image(1);
+        yuv.encoding = "yuv422".into();
+        let e = core.on_image(yuv, 2).unwrap_err();
+        assert_eq!(e.rejection.kind(), RejectKind::UnknownEncoding);
+        assert!(e.first_of_kind);
+        let mut wide = image(1);
+        wide.width = 32;
+        assert_eq!(
+            core.on_image(wide, 2).unwrap_err().rejection.kind(),
+            RejectKind::SizeMismatch
+        );
+        assert!(core.capture_pending());
+        assert_eq!(core.stats().rejected(Channel::Image), 3);
+        let cap = core.on_image(image(9), 3).unwrap().expect("a good image");
+        assert_eq!(capture(&mut core, &cap)[5], 9);
+    }
+
+    #[test]
+    fn commands_and_beliefs() {
+        let mut p = profile();
+        p.topics.cmd_vel_stamped = true;
+        let mut core = GatewayCore::from_profile(&p).unwrap();
+        let cmd = CmdVel::new(Default::default(), 0.2, -0.1);
+        let RosCmdVel::Stamped(s) = core.on_cmd_vel(&cmd, 2_000_000_003).unwrap() else {
+            panic!("stamped");
+        };
+        assert_eq!(s.header.stamp, Time { sec: 2, nanosec: 3 });
+        assert_eq!((s.twist.linear.x, s.twist.angular.z), (0.2, -0.1));
+        let nan = CmdVel::new(Default::default(), f64::NAN, 0.0);
+        assert_eq!(
+            core.on_cmd_vel(&nan, 1).unwrap_err().channel,
+            Channel::CmdVel
+        );
+
+        let mut b = Belief {
+            x: 1.0,
+            y: 2.0,
+            yaw: PI / 2.0,
+            state_count: 3,
+            ..Belief::default()
+        };
+        b.set_top([(1, 0.9)]);
+        let out = core.on_belief(&b, 10).unwrap();
+        assert_eq!(out.pose.pose.pose.position.x, 1.0);
+        assert_eq!(out.pose.header.frame_id, "odom");
+        let m = out.markers.expect("a new state is drawn");
+        assert!(m.markers.iter().any(|m| m.ns == NS_BELIEVED));
+        // Same state again: nothing new to draw.
+        b.x = 1.1;
+        assert!(core.on_belief(&b, 11).unwrap().markers.is_none());
+        // Another state: both drawn, at their first believed poses.
+        b.set_top([(2, 0.8), (1, 0.1)]);
+        b.x = 3.0;
+        assert!(core.on_belief(&b, 12).unwrap().markers.is_some());
+        assert_eq!(core.trail.get(&1), Some(&(1.0, 2.0)));
+        assert_eq!(core.trail.get(&2), Some(&(3.0, 2.0)));
+        assert_eq!(core.stats().marker_arrays, 2);
+        assert_eq!(core.stats().poses, 3);
+        b.yaw = f64::NAN;
+        assert_eq!(core.on_belief(&b, 13).unwrap_err().channel, Channel::Belief);
+    }
+}

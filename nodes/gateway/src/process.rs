@@ -1,0 +1,1329 @@
+//! The gateway **process**: a [`GatewayCore`] between ROS 2 (ros2-client over RustDDS) and
+//! the stack's iceoryx2 services. To perception, inference and control it is the simulator:
+//! it publishes `odom`, `scan` and `panorama` on the same services with the same message
+//! types, and takes `cmd_vel`; it also takes `motion_result` (the capture trigger, see
+//! [`crate::adapter`]) and `belief` (the believed pose and the map markers for RViz).
+//!
+//! # ROS 2 side
+//! Node `aifnav_gateway` (`--node-name`) on DDS domain `--ros-domain-id`, else
+//! `ROS_DOMAIN_ID`, else 0. Topic names and QoS come from the robot profile's `[topics]`
+//! (`[topics.qos]`): it subscribes `topics.scan` (`sensor_msgs/LaserScan`), `topics.odom`
+//! (`nav_msgs/Odometry`) and, when `camera.panoramic`, `topics.camera`
+//! (`sensor_msgs/Image`: `rgb8`, `bgr8` or `mono8`); it publishes `topics.cmd_vel`
+//! (`geometry_msgs/Twist`, or `TwistStamped` with `topics.cmd_vel_stamped`), `topics.pose`
+//! (`geometry_msgs/PoseWithCovarianceStamped`) and `topics.markers`
+//! (`visualization_msgs/MarkerArray`, transient-local by default).
+//!
+//! # One loop, no polling
+//! The loop blocks in an iceoryx2 WaitSet, like every node. The DDS subscriptions are
+//! registered in a mio `Poll` whose epoll descriptor is attached to the same WaitSet
+//! (epoll is readable while a registered subscription has news), so one thread waits on
+//! both sides at once. A thread that follows ros2-client's discovery events wakes the loop
+//! through the same `Poll` (a `Waker`), so matched publishers and subscribers are logged
+//! when they appear, and so does [`GatewayHandle::stop`].
+//!
+//! # Bad input
+//! Every ROS message goes through the core's validation; a rejected one is counted per
+//! channel and per kind and logged the first time its kind is seen (later ones at debug
+//! level). A message that does not even decode (bad CDR) is counted as a read error, logged
+//! once per topic. Nothing a message carries stops the node.
+//!
+//! # Signals and readiness
+//! SIGINT / SIGTERM end the loop cleanly (exit 0): they are blocked in every thread the
+//! DDS side starts, so they interrupt the loop's wait. Started by systemd
+//! (`NOTIFY_SOCKET`) the node says `READY=1` once its ports are open and feeds the
+//! watchdog from its loop. On the way out it sends one zero velocity command if it has
+//! forwarded any.
+
+use std::collections::BTreeSet;
+use std::os::fd::AsRawFd;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Condvar, Mutex, PoisonError};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use aifnav_config::{QosDurability, QosReliability, RobotProfile, TopicQos};
+use aifnav_messages::{Belief, CmdVel, MotionResult, Odom, Scan, ServiceNames, Topic};
+use aifnav_runtime::now_ns;
+use aifnav_transport::{Bus, IpcError, PanoramaPub, Pub, Sub, waitset};
+use clap::Parser;
+use iceoryx2::prelude::CallbackProgression;
+use iceoryx2::waitset::WaitSetRunResult;
+use iceoryx2_bb_posix::file_descriptor::{FileDescriptor, FileDescriptorBased};
+use iceoryx2_bb_posix::file_descriptor_set::SynchronousMultiplexing;
+use iceoryx2_bb_posix::signal::SignalHandler;
+use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token, Waker};
+use ros2_client::names::NameError;
+use ros2_client::qos::{Durability, History, Reliability, WhenFull};
+use ros2_client::{
+    Context, ContextOptions, CreateError, MessageTypeName, Name, Node, NodeCreateError, NodeName,
+    NodeOptions, Publisher, QosProfile, Subscription,
+};
+use serde::Serialize;
+
+use crate::adapter::{Capture, Channel, CoreStats, GatewayCore, Rejected};
+use crate::core::cmd_vel::RosCmdVel;
+use crate::core::panorama::RigError;
+use crate::ros::Distro;
+use crate::ros::msg::RosMessage;
+use crate::ros::msg::geometry_msgs::{PoseWithCovarianceStamped, Twist, TwistStamped};
+use crate::ros::msg::nav_msgs::Odometry;
+use crate::ros::msg::sensor_msgs::{Image, LaserScan};
+use crate::ros::msg::visualization_msgs::MarkerArray;
+
+/// The ROS node name by default.
+pub const DEFAULT_NODE_NAME: &str = "aifnav_gateway";
+/// Largest `ROS_DOMAIN_ID` (ROS 2 on Linux: the DDS ports of larger ids overflow).
+pub const MAX_DOMAIN_ID: u16 = 232;
+/// Samples taken from one subscription per wake-up before the others get their turn (the
+/// loop wakes itself to come back).
+const TAKE_LIMIT: usize = 256;
+/// How long the zero command of the shutdown is given to leave.
+const SHUTDOWN_LINGER: Duration = Duration::from_millis(100);
+/// How long the shutdown waits for the DDS threads.
+const THREAD_JOIN_TIMEOUT: Duration = Duration::from_secs(3);
+
+const TOKEN_SCAN: Token = Token(0);
+const TOKEN_ODOM: Token = Token(1);
+const TOKEN_CAMERA: Token = Token(2);
+const TOKEN_WAKE: Token = Token(3);
+
+/// Why the gateway cannot run.
+#[derive(Debug, thiserror::Error)]
+pub enum GatewayError {
+    /// `--prefix` or `--robot`.
+    #[error(transparent)]
+    Args(#[from] aifnav_runtime::StackArgsError),
+    /// `ROS_DOMAIN_ID` / `--ros-domain-id`.
+    #[error("ROS_DOMAIN_ID = {value:?}: {reason}")]
+    DomainId {
+        /// The value given.
+        value: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// The profile's camera cannot be a panorama.
+    #[error("camera: {0}")]
+    Rig(#[from] RigError),
+    /// A ROS name from the profile (or `--node-name`) that ros2-client refuses.
+    #[error("{field} = {name:?}: not a ROS name ros2-client takes: {source}")]
+    Name {
+        /// Where the name comes from.
+        field: &'static str,
+        /// The name.
+        name: String,
+        /// ros2-client's reason.
+        #[source]
+        source: NameError,
+    },
+    /// Creating the ROS node failed.
+    #[error("cannot create the ROS node: {0}")]
+    Node(#[source] NodeCreateError),
+    /// Creating a DDS entity failed.
+    #[error("cannot {what}: {source}")]
+    Ros {
+        /// What was being created.
+        what: String,
+        /// ros2-client's error.
+        #[source]
+        source: CreateError,
+    },
+    /// The DDS poll (or its waker) failed.
+    #[error("DDS poll: {0}")]
+    Poll(#[source] std::io::Error),
+    /// A thread could not be started.
+    #[error("cannot start thread {name}: {source}")]
+    Thread {
+        /// The thread.
+        name: &'static str,
+        /// The OS's reason.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The iceoryx2 side.
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    /// The WaitSet failed.
+    #[error("waitset: {0}")]
+    WaitSet(String),
+}
+
+/// The command line of `aifnav-gateway` / `aifnav node gateway`.
+#[derive(Debug, Parser)]
+#[command(
+    name = "aifnav-gateway",
+    version,
+    about = "aifnav gateway node: a ROS 2 robot (DDS) in place of the simulator on the stack's iceoryx2 services"
+)]
+pub struct Args {
+    #[command(flatten)]
+    pub stack: aifnav_runtime::StackArgs,
+    /// DDS domain of the robot's ROS 2 graph (default: $ROS_DOMAIN_ID, else 0).
+    #[arg(long)]
+    pub ros_domain_id: Option<u16>,
+    /// Name of the gateway's ROS node.
+    #[arg(long, default_value = DEFAULT_NODE_NAME)]
+    pub node_name: String,
+}
+
+/// Everything a run needs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GatewayConfig {
+    /// The stack's iceoryx2 service names.
+    pub names: ServiceNames,
+    /// The robot: topic names, QoS, frames, camera.
+    pub profile: RobotProfile,
+    /// DDS domain.
+    pub domain_id: u16,
+    /// ROS node name.
+    pub node_name: String,
+}
+
+impl GatewayConfig {
+    /// The stack's names and the profile from the arguments, the domain from
+    /// `--ros-domain-id` or the environment.
+    pub fn from_args(args: &Args) -> Result<Self, GatewayError> {
+        let (names, profile) = args.stack.resolve()?;
+        let domain_id = match args.ros_domain_id {
+            Some(d) => check_domain_id(d, &d.to_string())?,
+            None => domain_id_from_env(std::env::var("ROS_DOMAIN_ID").ok().as_deref())?,
+        };
+        Ok(Self {
+            names,
+            profile,
+            domain_id,
+            node_name: args.node_name.clone(),
+        })
+    }
+}
+
+fn check_domain_id(d: u16, value: &str) -> Result<u16, GatewayError> {
+    if d <= MAX_DOMAIN_ID {
+        Ok(d)
+    } else {
+        Err(GatewayError::DomainId {
+            value: value.to_owned(),
+            reason: format!("must be between 0 and {MAX_DOMAIN_ID}"),
+        })
+    }
+}
+
+/// The DDS domain a `ROS_DOMAIN_ID` value names: unset or empty is 0 (as in ROS 2).
+pub fn domain_id_from_env(value: Option<&str>) -> Result<u16, GatewayError> {
+    let Some(v) = value.map(str::trim).filter(|v| !v.is_empty()) else {
+        return Ok(0);
+    };
+    let d = v.parse::<u16>().map_err(|e| GatewayError::DomainId {
+        value: v.to_owned(),
+        reason: format!("not a domain number: {e}"),
+    })?;
+    check_domain_id(d, v)
+}
+
+/// How many remote endpoints each of the gateway's ROS endpoints has matched.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Matched {
+    /// Publishers of `topics.scan`.
+    pub scan_publishers: usize,
+    /// Publishers of `topics.odom`.
+    pub odom_publishers: usize,
+    /// Publishers of `topics.camera` (0 without a camera).
+    pub camera_publishers: usize,
+    /// Subscribers of `topics.cmd_vel`.
+    pub cmd_vel_subscribers: usize,
+    /// Subscribers of `topics.pose`.
+    pub pose_subscribers: usize,
+    /// Subscribers of `topics.markers`.
+    pub markers_subscribers: usize,
+}
+
+/// The gateway's counters.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct GatewayStats {
+    /// Translations and rejections.
+    pub core: CoreStats,
+    /// Discovery.
+    pub matched: Matched,
+    /// Commands not forwarded because a newer one was pending.
+    pub cmd_vels_superseded: u64,
+    /// ROS samples that did not decode (bad CDR).
+    pub ros_read_errors: u64,
+    /// ROS publishes that failed.
+    pub ros_write_errors: u64,
+    /// iceoryx2 sends or receives that failed.
+    pub ipc_errors: u64,
+    /// The ports are open and the loop runs.
+    pub ready: bool,
+}
+
+/// Why [`run`] returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Exit {
+    /// SIGINT / SIGTERM.
+    Signal,
+    /// [`GatewayHandle::stop`].
+    Requested,
+}
+
+/// What a run did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GatewaySummary {
+    /// Why it ended.
+    pub exit: Exit,
+    /// Its counters at the end.
+    pub stats: GatewayStats,
+}
+
+#[derive(Debug, Default)]
+struct Shared {
+    stop: AtomicBool,
+    waker: Mutex<Option<Arc<Waker>>>,
+    stats: Mutex<GatewayStats>,
+    changed: Condvar,
+}
+
+/// A running gateway seen from another thread (tests, embedding): its counters, updated on
+/// every turn of the loop, and a stop.
+#[derive(Debug, Clone, Default)]
+pub struct GatewayHandle(Arc<Shared>);
+
+impl GatewayHandle {
+    /// A handle to pass to [`run`].
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Asks the loop to end (it wakes at once).
+    pub fn stop(&self) {
+        self.0.stop.store(true, Ordering::SeqCst);
+        if let Some(w) = self.lock_waker().as_ref() {
+            let _ = w.wake();
+        }
+    }
+
+    /// Whether [`GatewayHandle::stop`] was called.
+    pub fn is_stopped(&self) -> bool {
+        self.0.stop.load(Ordering::SeqCst)
+    }
+
+    /// The counters as of the last turn of the loop.
+    pub fn stats(&self) -> GatewayStats {
+        self.0
+            .stats
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .clone()
+    }
+
+    /// Blocks until `done` holds for the counters or `timeout` passes, and returns the
+    /// counters of that moment (check `done` again to tell which). Woken by every update,
+    /// no polling.
+    pub fn wait_for(
+        &self,
+        timeout: Duration,
+        mut done: impl FnMut(&GatewayStats) -> bool,
+    ) -> GatewayStats {
+        let deadline = Instant::now() + timeout;
+        let mut stats = self.0.stats.lock().unwrap_or_else(PoisonError::into_inner);
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if done(&stats) || left.is_zero() {
+                return stats.clone();
+            }
+            stats = self
+                .0
+                .changed
+                .wait_timeout(stats, left)
+                .unwrap_or_else(PoisonError::into_inner)
+                .0;
+        }
+    }
+
+    fn lock_waker(&self) -> std::sync::MutexGuard<'_, Option<Arc<Waker>>> {
+        self.0.waker.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    fn attach(&self, waker: Arc<Waker>) {
+        *self.lock_waker() = Some(waker);
+    }
+
+    fn publish(&self, stats: &GatewayStats) {
+        let mut s = self.0.stats.lock().unwrap_or_else(PoisonError::into_inner);
+        if *s != *stats {
+            s.clone_from(stats);
+            self.0.changed.notify_all();
+        }
+    }
+}
+
+/// Parses `argv` (program name first) and runs the node until SIGINT/SIGTERM.
+pub fn main_with_args<I, T>(argv: I) -> Result<(), GatewayError>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    let args = Args::parse_from(argv);
+    let cfg = GatewayConfig::from_args(&args)?;
+    run(&cfg, None)?;
+    Ok(())
+}
+
+/// The stack's side: the simulator's ports.
+struct Ports {
+    scan: Pub<Scan>,
+    odom: Pub<Odom>,
+    panorama: Option<PanoramaPub>,
+    cmd: Sub<CmdVel>,
+    motion: Sub<MotionResult>,
+    belief: Sub<Belief>,
+}
+
+impl Ports {
+    fn open(bus: &Bus, core: &GatewayCore) -> Result<Self, IpcError> {
+        Ok(Self {
+            odom: bus.publisher(Topic::Odom)?,
+            scan: bus.publisher(Topic::Scan)?,
+            panorama: if core.has_camera() {
+                Some(bus.panorama_publisher(core.panorama_capacity())?)
+            } else {
+                None
+            },
+            cmd: bus.subscriber(Topic::CmdVel)?,
+            motion: bus.subscriber(Topic::MotionResult)?,
+            belief: bus.subscriber(Topic::Belief)?,
+        })
+    }
+
+    /// Samples kept from before this run: a stale command must never reach a motor, an
+    /// old motion result triggers nothing (the start capture stands for it), an old
+    /// belief is not this run's.
+    fn discard_history(&self, core: &mut GatewayCore) -> Result<(), IpcError> {
+        self.cmd.drain(|_| {})?;
+        self.motion.drain(|m| core.seen_motion_result(&m))?;
+        self.belief.drain(|_| {})?;
+        Ok(())
+    }
+}
+
+/// `cmd_vel` as the profile asks.
+enum CmdVelPub {
+    Twist(Publisher<Twist>),
+    Stamped(Publisher<TwistStamped>),
+}
+
+impl CmdVelPub {
+    fn publish(&self, cmd: RosCmdVel) -> Result<(), String> {
+        match (self, cmd) {
+            (Self::Twist(p), RosCmdVel::Twist(t)) => p.publish(t).map_err(|e| e.to_string()),
+            (Self::Twist(p), RosCmdVel::Stamped(s)) => {
+                p.publish(s.twist).map_err(|e| e.to_string())
+            }
+            (Self::Stamped(p), RosCmdVel::Stamped(s)) => p.publish(s).map_err(|e| e.to_string()),
+            (Self::Stamped(p), RosCmdVel::Twist(twist)) => p
+                .publish(TwistStamped {
+                    twist,
+                    ..TwistStamped::default()
+                })
+                .map_err(|e| e.to_string()),
+        }
+    }
+
+    fn subscription_count(&self, node: &Node) -> usize {
+        match self {
+            Self::Twist(p) => p.get_subscription_count(node),
+            Self::Stamped(p) => p.get_subscription_count(node),
+        }
+    }
+}
+
+/// The DDS side's readiness as one file descriptor for the WaitSet: mio's epoll instance,
+/// readable while a registered subscription (or the waker) has an event not yet taken.
+#[derive(Debug)]
+struct DdsReadiness(FileDescriptor);
+
+impl DdsReadiness {
+    fn new(poll: &Poll) -> Option<Self> {
+        FileDescriptor::non_owning_new(poll.as_raw_fd()).map(Self)
+    }
+}
+
+impl FileDescriptorBased for DdsReadiness {
+    fn file_descriptor(&self) -> &FileDescriptor {
+        &self.0
+    }
+}
+
+impl SynchronousMultiplexing for DdsReadiness {}
+
+/// The resolved ROS names, for logs.
+#[derive(Debug, Clone)]
+struct RosTopicNames {
+    scan: String,
+    odom: String,
+    camera: String,
+    cmd_vel: String,
+    pose: String,
+    markers: String,
+}
+
+/// The ROS side: the node, its endpoints, the poll they are registered in and the threads
+/// that run ros2-client's spinner and follow its discovery events.
+struct RosIo {
+    scan: Subscription<LaserScan>,
+    odom: Subscription<Odometry>,
+    camera: Option<Subscription<Image>>,
+    cmd_vel: CmdVelPub,
+    pose: Publisher<PoseWithCovarianceStamped>,
+    markers: Publisher<MarkerArray>,
+    node: Node,
+    poll: Poll,
+    events: Events,
+    waker: Arc<Waker>,
+    threads: Vec<JoinHandle<()>>,
+    names: RosTopicNames,
+}
+
+/// A ROS name from the profile: absolute, relative to the node's namespace (`/`), or
+/// private (`~/x`, under the node's name).
+fn ros_name(field: &'static str, name: &str, node_name: &str) -> Result<Name, GatewayError> {
+    let r = match name.strip_prefix("~/") {
+        Some(rest) => Name::parse(&format!("/{node_name}/{rest}")),
+        None => Name::parse(name),
+    };
+    r.map_err(|source| GatewayError::Name {
+        field,
+        name: name.to_owned(),
+        source,
+    })
+}
+
+fn qos_profile(q: &TopicQos) -> QosProfile {
+    let reliability = match q.reliability {
+        QosReliability::BestEffort => Reliability::BestEffort,
+        // Never block the loop on a full send window: the publish fails and is counted.
+        QosReliability::Reliable => Reliability::Reliable {
+            when_full: WhenFull::Fail,
+        },
+    };
+    let durability = match q.durability {
+        QosDurability::Volatile => Durability::Volatile,
+        QosDurability::TransientLocal => Durability::TransientLocal,
+    };
+    QosProfile::subscription_default()
+        .reliability(reliability)
+        .durability(durability)
+        .history(History::KeepLast {
+            depth: q.depth as usize,
+        })
+}
+
+fn ros_error(what: String) -> impl FnOnce(CreateError) -> GatewayError {
+    move |source| GatewayError::Ros { what, source }
+}
+
+fn ros_topic<M: RosMessage>(
+    node: &mut Node,
+    name: &Name,
+    qos: &TopicQos,
+) -> Result<ros2_client::dds::rustdds::Topic, GatewayError> {
+    node.create_topic(
+        name,
+        MessageTypeName::new(M::PACKAGE, M::NAME),
+        &qos_profile(qos),
+    )
+    .map_err(ros_error(format!(
+        "create topic {name} ({})",
+        M::ros_type()
+    )))
+}
+
+fn subscription<M: RosMessage + 'static>(
+    node: &mut Node,
+    name: &Name,
+    qos: &TopicQos,
+) -> Result<Subscription<M>, GatewayError> {
+    let topic = ros_topic::<M>(node, name, qos)?;
+    node.create_subscription::<M>(&topic, None)
+        .map_err(ros_error(format!("subscribe {name} ({})", M::ros_type())))
+}
+
+fn publisher<M: RosMessage + Serialize>(
+    node: &mut Node,
+    name: &Name,
+    qos: &TopicQos,
+) -> Result<Publisher<M>, GatewayError> {
+    let topic = ros_topic::<M>(node, name, qos)?;
+    node.create_publisher::<M>(&topic, None)
+        .map_err(ros_error(format!("publish {name} ({})", M::ros_type())))
+}
+
+/// Runs `f` with SIGINT and SIGTERM blocked in this thread, so the threads it starts (the
+/// DDS participant's, the spinner's) inherit the mask and the signals go to the loop's
+/// thread, whose wait they interrupt. A signal that arrives meanwhile stays pending and is
+/// taken when the mask is restored.
+fn with_termination_signals_blocked<T>(f: impl FnOnce() -> T) -> T {
+    // SAFETY: plain libc calls on stack-allocated signal sets; pthread_sigmask only
+    // changes this thread's mask, and the old one is restored below.
+    let old = unsafe {
+        let mut set: libc::sigset_t = std::mem::zeroed();
+        libc::sigemptyset(&mut set);
+        libc::sigaddset(&mut set, libc::SIGINT);
+        libc::sigaddset(&mut set, libc::SIGTERM);
+        let mut old: libc::sigset_t = std::mem::zeroed();
+        libc::pthread_sigmask(libc::SIG_BLOCK, &set, &mut old);
+        old
+    };
+    let r = f();
+    // SAFETY: as above; `old` is the mask read by the first call.
+    unsafe {
+        libc::pthread_sigmask(libc::SIG_SETMASK, &old, std::ptr::null_mut());
+    }
+    r
+}
+
+fn spawn(
+    name: &'static str,
+    f: impl FnOnce() + Send + 'static,
+) -> Result<JoinHandle<()>, GatewayError> {
+    std::thread::Builder::new()
+        .name(name.into())
+        .spawn(f)
+        .map_err(|source| GatewayError::Thread { name, source })
+}
+
+impl RosIo {
+    fn open(cfg: &GatewayConfig, core: &GatewayCore) -> Result<Self, GatewayError> {
+        let t = &cfg.profile.topics;
+        let node_name =
+            NodeName::new("/", &cfg.node_name).map_err(|source| GatewayError::Name {
+                field: "--node-name",
+                name: cfg.node_name.clone(),
+                source,
+            })?;
+        let n = |field, name: &str| ros_name(field, name, &cfg.node_name);
+        let (scan_n, odom_n, camera_n) = (
+            n("topics.scan", &t.scan)?,
+            n("topics.odom", &t.odom)?,
+            n("topics.camera", &t.camera)?,
+        );
+        let (cmd_n, pose_n, markers_n) = (
+            n("topics.cmd_vel", &t.cmd_vel)?,
+            n("topics.pose", &t.pose)?,
+            n("topics.markers", &t.markers)?,
+        );
+        let context = Context::with_options(ContextOptions::new().domain_id(cfg.domain_id))
+            .map_err(ros_error(format!(
+                "join DDS domain {} (ros2-client context)",
+                cfg.domain_id
+            )))?;
+        let mut node = context
+            .new_node(node_name, NodeOptions::new())
+            .map_err(GatewayError::Node)?;
+        let mut scan = subscription::<LaserScan>(&mut node, &scan_n, &t.qos.scan)?;
+        let mut odom = subscription::<Odometry>(&mut node, &odom_n, &t.qos.odom)?;
+        let mut camera = if core.has_camera() {
+            Some(subscription::<Image>(&mut node, &camera_n, &t.qos.camera)?)
+        } else {
+            None
+        };
+        let cmd_vel = if t.cmd_vel_stamped {
+            CmdVelPub::Stamped(publisher(&mut node, &cmd_n, &t.qos.cmd_vel)?)
+        } else {
+            CmdVelPub::Twist(publisher(&mut node, &cmd_n, &t.qos.cmd_vel)?)
+        };
+        let pose = publisher(&mut node, &pose_n, &t.qos.pose)?;
+        let markers = publisher(&mut node, &markers_n, &t.qos.markers)?;
+
+        let poll = Poll::new().map_err(GatewayError::Poll)?;
+        let waker = Arc::new(Waker::new(poll.registry(), TOKEN_WAKE).map_err(GatewayError::Poll)?);
+        let reg = poll.registry();
+        reg.register(&mut scan, TOKEN_SCAN, Interest::READABLE)
+            .map_err(GatewayError::Poll)?;
+        reg.register(&mut odom, TOKEN_ODOM, Interest::READABLE)
+            .map_err(GatewayError::Poll)?;
+        if let Some(c) = camera.as_mut() {
+            reg.register(c, TOKEN_CAMERA, Interest::READABLE)
+                .map_err(GatewayError::Poll)?;
+        }
+
+        let spinner = node
+            .spinner()
+            .map_err(ros_error("start the ROS spinner".into()))?;
+        // Registered before the spinner runs, so no discovery event is missed.
+        let status = node.status_receiver();
+        let mut threads = vec![spawn("gateway-ros-spin", move || {
+            if let Err(e) = futures::executor::block_on(spinner.spin()) {
+                tracing::warn!("ros2-client spinner ended: {e}");
+            }
+        })?];
+        if let Some(status) = status {
+            let w = Arc::clone(&waker);
+            // Ends when the node and its spinner are gone (the channel closes).
+            threads.push(spawn("gateway-ros-discovery", move || {
+                while futures::executor::block_on(status.recv()).is_ok() {
+                    let _ = w.wake();
+                }
+            })?);
+        }
+        let names = RosTopicNames {
+            scan: scan_n.to_string(),
+            odom: odom_n.to_string(),
+            camera: camera_n.to_string(),
+            cmd_vel: cmd_n.to_string(),
+            pose: pose_n.to_string(),
+            markers: markers_n.to_string(),
+        };
+        Ok(Self {
+            scan,
+            odom,
+            camera,
+            cmd_vel,
+            pose,
+            markers,
+            node,
+            poll,
+            events: Events::with_capacity(16),
+            waker,
+            threads,
+            names,
+        })
+    }
+
+    fn matched(&self) -> Matched {
+        let node = &self.node;
+        Matched {
+            scan_publishers: self.scan.get_publisher_count(node),
+            odom_publishers: self.odom.get_publisher_count(node),
+            camera_publishers: self
+                .camera
+                .as_ref()
+                .map_or(0, |c| c.get_publisher_count(node)),
+            cmd_vel_subscribers: self.cmd_vel.subscription_count(node),
+            pose_subscribers: self.pose.get_subscription_count(node),
+            markers_subscribers: self.markers.get_subscription_count(node),
+        }
+    }
+
+    /// Drops the endpoints and the node (which stops the spinner), then waits a little
+    /// for the threads.
+    fn shutdown(self) {
+        let Self {
+            scan,
+            odom,
+            camera,
+            cmd_vel,
+            pose,
+            markers,
+            node,
+            poll,
+            threads,
+            ..
+        } = self;
+        drop((scan, odom, camera, cmd_vel, pose, markers));
+        drop(node);
+        let deadline = Instant::now() + THREAD_JOIN_TIMEOUT;
+        while threads.iter().any(|t| !t.is_finished()) && Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        for t in threads {
+            if t.is_finished() {
+                let _ = t.join();
+            } else {
+                tracing::warn!(
+                    thread = t.thread().name().unwrap_or("?"),
+                    "a DDS thread did not end in time; leaving it"
+                );
+            }
+        }
+        drop(poll);
+    }
+}
+
+/// Keys already logged once.
+#[derive(Debug, Default)]
+struct LogOnce(BTreeSet<String>);
+
+impl LogOnce {
+    fn first(&mut self, key: &str) -> bool {
+        self.0.insert(key.to_owned())
+    }
+}
+
+fn log_rejected(r: &Rejected) {
+    if r.first_of_kind {
+        tracing::warn!(
+            channel = r.channel.name(),
+            kind = r.rejection.kind().name(),
+            "{r} (further rejections of this kind are counted, not logged)"
+        );
+    } else {
+        tracing::debug!(
+            channel = r.channel.name(),
+            kind = r.rejection.kind().name(),
+            "{r}"
+        );
+    }
+}
+
+/// The loop's state.
+struct Io<'a> {
+    core: &'a mut GatewayCore,
+    ports: &'a Ports,
+    ros: &'a mut RosIo,
+    stats: GatewayStats,
+    once: LogOnce,
+    scan: Box<Scan>,
+    handle: Option<&'a GatewayHandle>,
+}
+
+fn ipc_error(stats: &mut GatewayStats, once: &mut LogOnce, what: &str, e: &IpcError) {
+    stats.ipc_errors += 1;
+    if once.first(&format!("ipc {what}")) {
+        tracing::warn!("{what}: {e} (further errors here are counted, not logged)");
+    }
+}
+
+fn ros_write_error(stats: &mut GatewayStats, once: &mut LogOnce, topic: &str, e: &str) {
+    stats.ros_write_errors += 1;
+    if once.first(&format!("ros write {topic}")) {
+        tracing::warn!("cannot publish {topic}: {e} (further errors here are counted, not logged)");
+    }
+}
+
+fn ros_read_error(
+    stats: &mut GatewayStats,
+    once: &mut LogOnce,
+    topic: &str,
+    e: &ros2_client::ReadError,
+) {
+    stats.ros_read_errors += 1;
+    if once.first(&format!("ros read {topic}")) {
+        tracing::warn!(
+            "a sample on {topic} did not decode: {e} (further ones are counted, not logged)"
+        );
+    }
+}
+
+/// Sends a capture from the core's image, written in place in shared memory.
+fn send_capture(
+    core: &mut GatewayCore,
+    pano: Option<&PanoramaPub>,
+    stats: &mut GatewayStats,
+    once: &mut LogOnce,
+    capture: &Capture,
+) {
+    let Some(pano) = pano else {
+        return;
+    };
+    let mut failed = None;
+    let sent = pano.send_with(capture.header(), capture.len(), |buf| {
+        if let Err(e) = core.write_capture(capture, buf) {
+            failed = Some(e);
+        }
+    });
+    if let Err(e) = sent {
+        ipc_error(stats, once, "panorama", &e);
+    } else if let Some(r) = failed {
+        log_rejected(&r);
+    } else {
+        tracing::debug!(
+            heading = capture.header().heading,
+            width = capture.header().width,
+            "panorama captured"
+        );
+    }
+}
+
+impl Io<'_> {
+    /// Handles everything pending on both sides. Never blocks.
+    fn process(&mut self) -> Result<(), GatewayError> {
+        // Take the poll's events first: the WaitSet sees its descriptor readable until then.
+        match self
+            .ros
+            .poll
+            .poll(&mut self.ros.events, Some(Duration::ZERO))
+        {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(GatewayError::Poll(e)),
+        }
+        self.update_matched();
+        // ROS first, in causal order (odometry locates the scans and heads the panorama),
+        // then the stack.
+        let more = self.take_odom() | self.take_scans() | self.take_images();
+        self.take_motion_results();
+        self.take_beliefs();
+        self.take_cmd_vel();
+        if more {
+            // Samples left for the next turn: come back at once.
+            let _ = self.ros.waker.wake();
+        }
+        self.stats.core.clone_from(self.core.stats());
+        if let Some(h) = self.handle {
+            h.publish(&self.stats);
+        }
+        Ok(())
+    }
+
+    fn update_matched(&mut self) {
+        let now = self.ros.matched();
+        let was = self.stats.matched;
+        if now == was {
+            return;
+        }
+        let n = &self.ros.names;
+        for (topic, role, before, after) in [
+            (
+                &n.scan,
+                "publishers",
+                was.scan_publishers,
+                now.scan_publishers,
+            ),
+            (
+                &n.odom,
+                "publishers",
+                was.odom_publishers,
+                now.odom_publishers,
+            ),
+            (
+                &n.camera,
+                "publishers",
+                was.camera_publishers,
+                now.camera_publishers,
+            ),
+            (
+                &n.cmd_vel,
+                "subscribers",
+                was.cmd_vel_subscribers,
+                now.cmd_vel_subscribers,
+            ),
+            (
+                &n.pose,
+                "subscribers",
+                was.pose_subscribers,
+                now.pose_subscribers,
+            ),
+            (
+                &n.markers,
+                "subscribers",
+                was.markers_subscribers,
+                now.markers_subscribers,
+            ),
+        ] {
+            if before != after {
+                tracing::info!(topic = %topic, "{after} matched ROS {role} (was {before})");
+            }
+        }
+        self.stats.matched = now;
+    }
+
+    fn take_odom(&mut self) -> bool {
+        let Io {
+            core,
+            ports,
+            ros,
+            stats,
+            once,
+            ..
+        } = self;
+        for _ in 0..TAKE_LIMIT {
+            match ros.odom.take() {
+                Ok(Some((msg, _))) => match core.on_odom(&msg, now_ns()) {
+                    Ok((odom, capture)) => {
+                        if let Err(e) = ports.odom.send(odom) {
+                            ipc_error(stats, once, "odom", &e);
+                        }
+                        if let Some(c) = capture {
+                            send_capture(core, ports.panorama.as_ref(), stats, once, &c);
+                        }
+                    }
+                    Err(r) => log_rejected(&r),
+                },
+                Ok(None) => return false,
+                Err(e) => ros_read_error(stats, once, &ros.names.odom, &e),
+            }
+        }
+        true
+    }
+
+    fn take_scans(&mut self) -> bool {
+        let Io {
+            core,
+            ports,
+            ros,
+            stats,
+            once,
+            scan,
+            ..
+        } = self;
+        for _ in 0..TAKE_LIMIT {
+            match ros.scan.take() {
+                Ok(Some((msg, _))) => match core.on_scan(&msg, now_ns(), scan) {
+                    Ok(_) => {
+                        if let Err(e) = ports.scan.send(**scan) {
+                            ipc_error(stats, once, "scan", &e);
+                        }
+                    }
+                    Err(r) => log_rejected(&r),
+                },
+                Ok(None) => return false,
+                Err(e) => ros_read_error(stats, once, &ros.names.scan, &e),
+            }
+        }
+        true
+    }
+
+    fn take_images(&mut self) -> bool {
+        let Io {
+            core,
+            ports,
+            ros,
+            stats,
+            once,
+            ..
+        } = self;
+        let Some(camera) = ros.camera.as_ref() else {
+            return false;
+        };
+        for _ in 0..TAKE_LIMIT {
+            match camera.take() {
+                Ok(Some((msg, _))) => match core.on_image(msg, now_ns()) {
+                    Ok(Some(c)) => send_capture(core, ports.panorama.as_ref(), stats, once, &c),
+                    Ok(None) => {}
+                    Err(r) => log_rejected(&r),
+                },
+                Ok(None) => return false,
+                Err(e) => ros_read_error(stats, once, &ros.names.camera, &e),
+            }
+        }
+        true
+    }
+
+    fn take_motion_results(&mut self) {
+        let core = &mut *self.core;
+        let r = self
+            .ports
+            .motion
+            .drain(|m| match core.on_motion_result(&m) {
+                Ok(true) => {
+                    tracing::debug!(seq = m.seq, "motion result: the next image is a capture")
+                }
+                Ok(false) => {}
+                Err(r) => log_rejected(&r),
+            });
+        if let Err(e) = r {
+            ipc_error(&mut self.stats, &mut self.once, "motion_result", &e);
+        }
+    }
+
+    fn take_beliefs(&mut self) {
+        let Io {
+            core,
+            ports,
+            ros,
+            stats,
+            once,
+            ..
+        } = self;
+        let r = ports.belief.drain(|b| match core.on_belief(&b, now_ns()) {
+            Ok(out) => {
+                if let Err(e) = ros.pose.publish(out.pose) {
+                    ros_write_error(stats, once, &ros.names.pose, &e.to_string());
+                }
+                if let Some(m) = out.markers
+                    && let Err(e) = ros.markers.publish(m)
+                {
+                    ros_write_error(stats, once, &ros.names.markers, &e.to_string());
+                }
+            }
+            Err(r) => log_rejected(&r),
+        });
+        if let Err(e) = r {
+            ipc_error(stats, once, "belief", &e);
+        }
+    }
+
+    fn take_cmd_vel(&mut self) {
+        let mut newest = None;
+        let mut n = 0u64;
+        if let Err(e) = self.ports.cmd.drain(|c| {
+            newest = Some(c);
+            n += 1;
+        }) {
+            ipc_error(&mut self.stats, &mut self.once, "cmd_vel", &e);
+        }
+        self.stats.cmd_vels_superseded += n.saturating_sub(1);
+        let Some(cmd) = newest else {
+            return;
+        };
+        match self.core.on_cmd_vel(&cmd, now_ns()) {
+            Ok(ros) => {
+                if let Err(e) = self.ros.cmd_vel.publish(ros) {
+                    ros_write_error(&mut self.stats, &mut self.once, &self.ros.names.cmd_vel, &e);
+                }
+            }
+            Err(r) => log_rejected(&r),
+        }
+    }
+}
+
+/// Runs the gateway until SIGINT/SIGTERM or `handle`'s stop.
+pub fn run(
+    cfg: &GatewayConfig,
+    handle: Option<&GatewayHandle>,
+) -> Result<GatewaySummary, GatewayError> {
+    let mut core = GatewayCore::from_profile(&cfg.profile)?;
+    let bus = Bus::new(cfg.names.clone(), "gateway")?;
+    // iceoryx2 installs its SIGINT/SIGTERM handlers on the first check: do it before the
+    // slow part of the start, so a signal from now on ends the run cleanly.
+    let early_signal = bus.node().wait(Duration::ZERO).is_err();
+    let ports = Ports::open(&bus, &core)?;
+    ports.discard_history(&mut core)?;
+    let mut ros = with_termination_signals_blocked(|| RosIo::open(cfg, &core))?;
+    if let Some(h) = handle {
+        h.attach(Arc::clone(&ros.waker));
+    }
+    let profile = &cfg.profile;
+    if !core.has_camera() {
+        tracing::warn!(
+            robot = %profile.name,
+            "camera.panoramic is false: no panoramas reach perception, so the agent never steps"
+        );
+    }
+    if profile.control.backend == aifnav_config::ControlBackend::Nav2 {
+        tracing::warn!(
+            robot = %profile.name,
+            "control.backend is nav2: the Nav2 action mode is not written yet; the gateway forwards cmd_vel"
+        );
+    }
+    let mut io = Io {
+        core: &mut core,
+        ports: &ports,
+        ros: &mut ros,
+        stats: GatewayStats::default(),
+        once: LogOnce::default(),
+        scan: Box::new(Scan::default()),
+        handle,
+    };
+    let result = if early_signal {
+        Ok(Exit::Signal)
+    } else {
+        event_loop(&mut io, cfg)
+    };
+    // A last stop to the base, if commands went out.
+    if io.core.stats().cmd_vels > 0 {
+        let stop = io.core.stop_command(now_ns());
+        match io.ros.cmd_vel.publish(stop) {
+            Ok(()) => std::thread::sleep(SHUTDOWN_LINGER),
+            Err(e) => tracing::warn!("cannot send the last stop command: {e}"),
+        }
+    }
+    io.stats.core.clone_from(io.core.stats());
+    io.stats.ready = false;
+    if let Some(h) = handle {
+        h.publish(&io.stats);
+    }
+    let stats = io.stats.clone();
+    ros.shutdown();
+    let exit = result?;
+    let c = &stats.core;
+    tracing::info!(
+        ?exit,
+        scans = c.scans,
+        odoms = c.odoms,
+        images = c.images,
+        panoramas = c.panoramas,
+        cmd_vels = c.cmd_vels,
+        poses = c.poses,
+        rejected = c.rejections.total(),
+        rejected_by_kind = ?c.rejections.nonzero().map(|(k, n)| (k.name(), n)).collect::<Vec<_>>(),
+        rejected_by_channel = ?Channel::ALL.iter().map(|&ch| (ch.name(), c.rejected(ch))).filter(|&(_, n)| n > 0).collect::<Vec<_>>(),
+        ros_read_errors = stats.ros_read_errors,
+        ros_write_errors = stats.ros_write_errors,
+        ipc_errors = stats.ipc_errors,
+        "gateway node stopped"
+    );
+    Ok(GatewaySummary { exit, stats })
+}
+
+fn event_loop(io: &mut Io<'_>, cfg: &GatewayConfig) -> Result<Exit, GatewayError> {
+    let ws = waitset()?;
+    fn wait_err(e: impl std::fmt::Debug) -> GatewayError {
+        GatewayError::WaitSet(format!("{e:?}"))
+    }
+    let dds = DdsReadiness::new(&io.ros.poll)
+        .ok_or_else(|| GatewayError::WaitSet("the DDS poll has no valid file descriptor".into()))?;
+    let _dds = ws.attach_notification(&dds).map_err(wait_err)?;
+    let _cmd = ws
+        .attach_notification(io.ports.cmd.listener())
+        .map_err(wait_err)?;
+    let _motion = ws
+        .attach_notification(io.ports.motion.listener())
+        .map_err(wait_err)?;
+    let _belief = ws
+        .attach_notification(io.ports.belief.listener())
+        .map_err(wait_err)?;
+    let mut manager = aifnav_runtime::readiness::ServiceManager::from_env("gateway");
+    let _watchdog = manager
+        .feed_interval()
+        .map(|i| ws.attach_interval(i))
+        .transpose()
+        .map_err(wait_err)?;
+    manager.ready("bridging ROS 2 and the stack");
+    io.stats.ready = true;
+    let t = &cfg.profile.topics;
+    let n = &io.ros.names;
+    let camera = if io.core.has_camera() {
+        format!("{} {:?}", n.camera, t.qos.camera)
+    } else {
+        "none (camera.panoramic = false)".into()
+    };
+    let cmd_type = if t.cmd_vel_stamped {
+        "TwistStamped"
+    } else {
+        "Twist"
+    };
+    tracing::info!(
+        pid = std::process::id(),
+        prefix = cfg.names.prefix(),
+        robot = %cfg.profile.name,
+        domain = cfg.domain_id,
+        node = %cfg.node_name,
+        distro = %Distro::DEFAULT,
+        scan = %format!("{} {:?}", n.scan, t.qos.scan),
+        odom = %format!("{} {:?}", n.odom, t.qos.odom),
+        camera = %camera,
+        cmd_vel = %format!("{} ({cmd_type}) {:?}", n.cmd_vel, t.qos.cmd_vel),
+        pose = %n.pose,
+        markers = %format!("{} {:?}", n.markers, t.qos.markers),
+        "gateway node ready"
+    );
+    // Whatever arrived before the attachments.
+    io.process()?;
+    let exit = loop {
+        if io.handle.is_some_and(GatewayHandle::is_stopped) {
+            break Exit::Requested;
+        }
+        match ws
+            .wait_and_process_once(|_| CallbackProgression::Continue)
+            .map_err(wait_err)?
+        {
+            WaitSetRunResult::TerminationRequest => break Exit::Signal,
+            // A signal other than SIGINT/SIGTERM (SIGSTOP/SIGCONT, a debugger) also
+            // interrupts the wait: go on unless termination was asked for.
+            WaitSetRunResult::Interrupt if SignalHandler::termination_requested() => {
+                break Exit::Signal;
+            }
+            WaitSetRunResult::Interrupt
+            | WaitSetRunResult::AllEventsHandled
+            | WaitSetRunResult::StopRequest => {}
+        }
+        manager.feed();
+        io.process()?;
+    };
+    manager.stopping();
+    Ok(exit)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn domain_ids() {
+        assert_eq!(domain_id_from_env(None).unwrap(), 0);
+        assert_eq!(domain_id_from_env(Some("")).unwrap(), 0);
+        assert_eq!(domain_id_from_env(Some(" 42 ")).unwrap(), 42);
+        assert_eq!(domain_id_from_env(Some("232")).unwrap(), 232);
+        let e = domain_id_from_env(Some("233")).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "ROS_DOMAIN_ID = \"233\": must be between 0 and 232"
+        );
+        let e = domain_id_from_env(Some("seven")).unwrap_err();
+        assert!(e.to_string().contains("not a domain number"), "{e}");
+        assert!(check_domain_id(300, "300").is_err());
+    }
+
+    #[test]
+    fn ros_names_from_the_profile() {
+        let n = |s: &str| ros_name("t", s, "aifnav_gateway").map(|n| n.to_string());
+        assert_eq!(n("/scan").unwrap(), "/scan");
+        assert_eq!(n("/camera/image_raw").unwrap(), "/camera/image_raw");
+        assert_eq!(n("scan").unwrap(), "scan");
+        assert_eq!(n("~/pose").unwrap(), "/aifnav_gateway/pose");
+        let e = n("/a__b").unwrap_err();
+        assert!(e.to_string().starts_with("t = \"/a__b\""), "{e}");
+        // Every shipped profile's names are taken.
+        for robot in RobotProfile::builtin_names() {
+            let p = RobotProfile::builtin(robot).unwrap();
+            let t = &p.topics;
+            for name in [&t.scan, &t.odom, &t.camera, &t.cmd_vel, &t.pose, &t.markers] {
+                n(name).unwrap();
+            }
+        }
+    }
+
+    #[test]
+    fn qos_from_the_profile() {
+        let q = aifnav_config::TopicsQos::default();
+        let scan = qos_profile(&q.scan);
+        assert_eq!(scan.reliability, Reliability::BestEffort);
+        assert_eq!(scan.history, History::KeepLast { depth: 5 });
+        let markers = qos_profile(&q.markers);
+        assert_eq!(markers.durability, Durability::TransientLocal);
+        assert!(matches!(
+            qos_profile(&q.cmd_vel).reliability,
+            Reliability::Reliable {
+                when_full: WhenFull::Fail
+            }
+        ));
+    }
+
+    #[test]
+    fn args() {
+        let a = Args::parse_from([
+            "aifnav-gateway",
+            "--prefix",
+            "t1",
+            "--robot",
+            "rosbot_xl",
+            "--ros-domain-id",
+            "9",
+        ]);
+        let cfg = GatewayConfig::from_args(&a).unwrap();
+        assert_eq!(cfg.names.prefix(), "t1/");
+        assert_eq!(cfg.domain_id, 9);
+        assert_eq!(cfg.node_name, DEFAULT_NODE_NAME);
+        assert!(cfg.profile.camera.panoramic);
+        let a = Args::parse_from(["aifnav-gateway", "--ros-domain-id", "500"]);
+        assert!(matches!(
+            GatewayConfig::from_args(&a),
+            Err(GatewayError::DomainId { .. })
+        ));
+    }
+
+    #[test]
+    fn handle_waits_for_updates() {
+        let h = GatewayHandle::new();
+        assert!(!h.is_stopped());
+        let t = {
+            let h = h.clone();
+            std::thread::spawn(move || {
+                let s = GatewayStats {
+                    ros_read_errors: 3,
+                    ..GatewayStats::default()
+                };
+                h.publish(&s);
+            })
+        };
+        let s = h.wait_for(Duration::from_secs(10), |s| s.ros_read_errors == 3);
+        assert_eq!(s.ros_read_errors, 3);
+        t.join().unwrap();
+        let last = h.wait_for(Duration::from_millis(10), |s| s.ready);
+        assert!(!last.ready);
+        assert_eq!(last.ros_read_errors, 3);
+        h.stop();
+        assert!(h.is_stopped());
+    }
+}
