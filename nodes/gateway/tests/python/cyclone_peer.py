@@ -5,15 +5,23 @@ tests (tests/cyclone_interop.rs). It speaks ROS 2's DDS naming: topic rt/<name>,
 
     cyclone_peer.py publish --domain 7 --sample scan='<LaserScan JSON>' --sample odom='...'
         Publishes each sample (in order, per topic) once a reader has matched its topic
-        (DDS drops what is written before), waits for the readers' acknowledgements, prints
-        "acked", then stays until its stdin closes.
+        (DDS drops what is written before) and prints "matched" then; waits for the
+        readers' acknowledgements, prints "acked", then stays until its stdin closes.
+        A bare `--sample wait` is a pause: the peer waits for the acknowledgements of what
+        it wrote so far, prints "waiting" and goes on when a line arrives on its stdin (so
+        the other side can also see the match, or act, before the next samples).
     cyclone_peer.py subscribe --domain 7 --topic cmd_vel --count 1
-        Reads COUNT samples and prints each as one JSON line.
+        Prints "ready" once its reader has matched a writer, then reads COUNT samples and
+        prints each as one JSON line.
+
+JSON has no NaN: serde_json writes a NaN float as null, and the peer reads every null
+back as NaN (no field of these messages is optional).
 
 Topics: scan (sensor_msgs/LaserScan on rt/scan), odom (nav_msgs/Odometry on rt/odom),
 image (sensor_msgs/Image on rt/camera/image_raw), cmd_vel (geometry_msgs/Twist on
-rt/cmd_vel), markers (visualization_msgs/MarkerArray on rt/aifnav/map_markers,
-transient-local). Exits 2 when nothing matches or arrives before the deadline.
+rt/cmd_vel), pose (geometry_msgs/PoseWithCovarianceStamped on rt/aifnav/pose), markers
+(visualization_msgs/MarkerArray on rt/aifnav/map_markers, transient-local). Exits 2 when
+nothing matches or arrives before the deadline.
 """
 
 import argparse
@@ -96,6 +104,14 @@ class Pose(IdlStruct, typename=ros("geometry_msgs", "Pose")):
 class PoseWithCovariance(IdlStruct, typename=ros("geometry_msgs", "PoseWithCovariance")):
     pose: Pose
     covariance: t.array[t.float64, 36]
+
+
+@dataclass
+class PoseWithCovarianceStamped(
+    IdlStruct, typename=ros("geometry_msgs", "PoseWithCovarianceStamped")
+):
+    header: Header
+    pose: PoseWithCovariance
 
 
 @dataclass
@@ -196,6 +212,7 @@ TOPICS = {
     "odom": ("rt/odom", Odometry, False),
     "image": ("rt/camera/image_raw", Image, False),
     "cmd_vel": ("rt/cmd_vel", Twist, False),
+    "pose": ("rt/aifnav/pose", PoseWithCovarianceStamped, False),
     "markers": ("rt/aifnav/map_markers", MarkerArray, True),
 }
 
@@ -216,12 +233,21 @@ def struct_of(hint):
     return None
 
 
+def nan_for_null(v):
+    """JSON null (serde_json's NaN) back to NaN, in lists too."""
+    if v is None:
+        return float("nan")
+    if isinstance(v, list):
+        return [nan_for_null(x) for x in v]
+    return v
+
+
 def build(cls, value):
     """An instance of `cls` from its JSON form (the gateway's serde field names)."""
     hints = typing.get_type_hints(cls, include_extras=True)
     kwargs = {}
     for f in dataclasses.fields(cls):
-        v = value[f.name]
+        v = nan_for_null(value[f.name])
         inner = struct_of(hints[f.name])
         if inner is not None:
             v = [build(inner, x) for x in v] if isinstance(v, list) else build(inner, v)
@@ -237,10 +263,13 @@ def qos(transient):
     )
 
 
+WAIT = "wait"
+
+
 def publish(participant, samples, deadline):
     writers = {}
     for name, _ in samples:
-        if name not in writers:
+        if name != WAIT and name not in writers:
             dds_topic, cls, transient = TOPICS[name]
             topic = Topic(participant, dds_topic, cls, qos=qos(transient))
             writers[name] = (DataWriter(participant, topic, qos=qos(transient)), cls)
@@ -253,6 +282,13 @@ def publish(participant, samples, deadline):
             time.sleep(0.01)
     print("matched", flush=True)
     for name, value in samples:
+        if name == WAIT:
+            for w, _ in writers.values():
+                w.wait_for_acks(duration(seconds=deadline))
+            print("waiting", flush=True)
+            if not sys.stdin.readline():
+                return 0
+            continue
         w, cls = writers[name]
         w.write(build(cls, value))
     for w, _ in writers.values():
@@ -266,8 +302,15 @@ def subscribe(participant, name, count, deadline):
     dds_topic, cls, transient = TOPICS[name]
     topic = Topic(participant, dds_topic, cls, qos=qos(transient))
     reader = DataReader(participant, topic, qos=qos(transient))
-    print("ready", flush=True)
     end = time.monotonic() + deadline
+    # Ready once the reader knows a writer: a volatile reader takes only what is written
+    # after it matched (the other side waits for its own match too).
+    while reader.get_subscription_matched_status().current_count == 0:
+        if time.monotonic() > end:
+            print(f"no writer matched {dds_topic} within {deadline} s", file=sys.stderr)
+            return 2
+        time.sleep(0.01)
+    print("ready", flush=True)
     got = 0
     while got < count:
         for sample in reader.take(N=count - got):
@@ -296,7 +339,7 @@ def main():
         samples = []
         for s in a.sample:
             name, _, value = s.partition("=")
-            samples.append((name, json.loads(value)))
+            samples.append((name, None if name == WAIT else json.loads(value)))
         return publish(participant, samples, a.deadline)
     return subscribe(participant, a.topic, a.count, a.deadline)
 

@@ -1,0 +1,601 @@
+//! The gateway node against a robot played by Cyclone DDS (`python/cyclone_peer.py`), each
+//! test inside a network namespace of its own (see `common`). The gateway runs in this
+//! process on a thread (`aifnav_gateway::run`) with a unique iceoryx2 prefix, or as the
+//! `aifnav-gateway` binary:
+//!
+//! - sensors: the peer publishes LaserScan, Odometry and Image under ROS 2 naming; iceoryx2
+//!   subscribers see the Scan, Odom and panorama the simulator would publish, with the
+//!   values sent; malformed messages (NaN ranges, `range_min > range_max`, a NaN angle
+//!   increment, a non-unit quaternion, short image data, an unknown encoding) are counted
+//!   per kind and the gateway goes on; a motion result makes the next image a capture;
+//! - commands and belief: a CmdVel and a Belief published into iceoryx2 reach the peer as a
+//!   Twist on `/cmd_vel`, a PoseWithCovarianceStamped on `/aifnav/pose` and a MarkerArray
+//!   on `/aifnav/map_markers` (transient-local: read by a peer that joins afterwards); a
+//!   NaN command is counted and not sent; on stop the gateway sends a zero Twist;
+//! - the binary: on the DDS domain of `ROS_DOMAIN_ID`, READY=1 to a `NOTIFY_SOCKET`, a
+//!   clean exit on SIGTERM.
+//!
+//! Nothing sleeps and hopes: discovery is waited for on both sides (the peer's "matched",
+//! the gateway's own match counts), data on its port, each until a deadline.
+
+mod common;
+
+use std::io::{BufRead, BufReader};
+use std::os::unix::net::UnixDatagram;
+use std::process::{Command, Stdio};
+use std::sync::mpsc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use aifnav_config::RobotProfile;
+use aifnav_gateway::adapter::{Channel, GatewayCore};
+use aifnav_gateway::core::RejectKind;
+use aifnav_gateway::core::belief::{PoseConfig, translate_belief};
+use aifnav_gateway::core::odom::{OdomConfig, translate_odom};
+use aifnav_gateway::core::panorama::{CameraRig, RigConfig};
+use aifnav_gateway::core::scan::{ScanConfig, translate_scan};
+use aifnav_gateway::process::{Exit, GatewaySummary};
+use aifnav_gateway::ros::msg::builtin_interfaces::Time;
+use aifnav_gateway::ros::msg::geometry_msgs::{PoseWithCovarianceStamped, Twist, Vector3};
+use aifnav_gateway::ros::msg::sensor_msgs::{Image, LaserScan};
+use aifnav_gateway::ros::msg::visualization_msgs::MarkerArray;
+use aifnav_gateway::{GatewayConfig, GatewayError, GatewayHandle, GatewayStats, run};
+use aifnav_messages::{
+    Belief, CmdVel, Goal, Mode, MotionOutcome, MotionResult, Odom, PixelEncoding, Scan,
+    ServiceNames, StampChain, Topic,
+};
+use aifnav_transport::{Bus, PanoramaSub};
+use common::{
+    DEADLINE, DOMAIN, Peer, camera_image, from_json, in_own_netns, odometry, sample, scan,
+};
+
+/// The robot of these tests: a 64 × 16 panoramic camera whose column 0 looks 0.5 rad left,
+/// a deeper camera queue than the default (the peer sends three images in a burst), the
+/// default topic names and QoS otherwise.
+const PROFILE: &str = r#"
+name = "cyclone_robot"
+
+[camera]
+panoramic = true
+width = 64
+height = 16
+mount_yaw = 0.5
+
+[topics.qos.camera]
+reliability = "best_effort"
+durability = "volatile"
+depth = 8
+"#;
+
+fn profile() -> RobotProfile {
+    RobotProfile::from_toml_str(PROFILE, "cyclone_robot.toml").expect("test profile")
+}
+
+fn prefix(name: &str) -> String {
+    format!("aifnav_gwtest_{}_{name}/", std::process::id())
+}
+
+/// The gateway on a thread of this process.
+struct Gateway {
+    handle: GatewayHandle,
+    names: ServiceNames,
+    thread: Option<JoinHandle<Result<GatewaySummary, GatewayError>>>,
+    deadline: Instant,
+}
+
+impl Gateway {
+    fn start(name: &str) -> Self {
+        let names = ServiceNames::new(&prefix(name)).expect("prefix");
+        let cfg = GatewayConfig {
+            names: names.clone(),
+            profile: profile(),
+            domain_id: DOMAIN,
+            node_name: "aifnav_gateway_test".into(),
+        };
+        let handle = GatewayHandle::new();
+        let h = handle.clone();
+        let thread = std::thread::spawn(move || run(&cfg, Some(&h)));
+        let mut gw = Self {
+            handle,
+            names,
+            thread: Some(thread),
+            deadline: Instant::now() + DEADLINE,
+        };
+        gw.wait("the gateway is ready", |s| s.ready);
+        gw
+    }
+
+    /// Waits until `done` holds for the gateway's counters; fails (with them) at the
+    /// deadline, or with the gateway's error if it ended.
+    fn wait(&mut self, what: &str, done: impl Fn(&GatewayStats) -> bool) -> GatewayStats {
+        let left = self.deadline.saturating_duration_since(Instant::now());
+        let s = self.handle.wait_for(left, |s| {
+            done(s) || self.thread.as_ref().is_none_or(|t| t.is_finished())
+        });
+        if !done(&s) {
+            let ended = self.thread.take().map(|t| t.join());
+            panic!("{what}: not within {DEADLINE:?}; gateway ended: {ended:?}; counters: {s:#?}");
+        }
+        s
+    }
+
+    fn stop(mut self) -> GatewaySummary {
+        self.handle.stop();
+        self.thread
+            .take()
+            .expect("running")
+            .join()
+            .expect("the gateway thread does not panic")
+            .expect("the gateway ends cleanly")
+    }
+}
+
+impl Drop for Gateway {
+    fn drop(&mut self) {
+        self.handle.stop();
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+/// The next panorama on `sub` (header and pixels), waiting on its listener.
+fn next_panorama(
+    sub: &PanoramaSub,
+    deadline: Instant,
+) -> (aifnav_messages::PanoramaHeader, Vec<u8>) {
+    loop {
+        let mut got = None;
+        sub.drain(|h, px| {
+            if got.is_none() {
+                got = Some((*h, px.to_vec()));
+            }
+        })
+        .expect("receive a panorama");
+        if let Some(g) = got {
+            return g;
+        }
+        let left = deadline.saturating_duration_since(Instant::now());
+        assert!(
+            !left.is_zero(),
+            "no panorama on iceoryx2 within {DEADLINE:?}"
+        );
+        let _ = sub.listener().timed_wait(|_| {}, left);
+    }
+}
+
+/// How often a stream is repeated until the peer shows it.
+const STREAM_PERIOD: Duration = Duration::from_millis(50);
+
+/// Calls `send` every [`STREAM_PERIOD`] until the peer prints a line, and returns it.
+///
+/// A volatile Cyclone reader drops what a writer of another vendor sent before the first
+/// heartbeat it saw from that writer (it cannot tell history from live data yet), so a
+/// first sample can be lost even after both sides matched. Commands and poses are streams
+/// (control sends at its rate, inference every step), and so they are here.
+fn stream_until_received(peer: &mut Peer, what: &str, mut send: impl FnMut()) -> String {
+    let deadline = Instant::now() + DEADLINE;
+    loop {
+        send();
+        if let Some(line) = peer.line_within(STREAM_PERIOD) {
+            return line;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "{what}: nothing reached the Cyclone peer within {DEADLINE:?}"
+        );
+    }
+}
+
+#[test]
+fn gateway_publishes_cyclone_sensors_into_iceoryx2_as_the_simulator_does() {
+    if let Some(out) =
+        in_own_netns("gateway_publishes_cyclone_sensors_into_iceoryx2_as_the_simulator_does")
+    {
+        assert!(out.contains("step capture: mono8 64 x 16"), "{out}");
+        return;
+    }
+    let mut gw = Gateway::start("sensors");
+    let bus = Bus::new(gw.names.clone(), "gwtest_sensors").expect("iceoryx2");
+    let scans = bus
+        .subscriber::<Scan>(Topic::Scan)
+        .expect("scan subscriber");
+    let odoms = bus
+        .subscriber::<Odom>(Topic::Odom)
+        .expect("odom subscriber");
+    let panoramas = bus.panorama_subscriber().expect("panorama subscriber");
+    let motion = bus
+        .publisher::<MotionResult>(Topic::MotionResult)
+        .expect("motion_result publisher");
+
+    let mut nan_ranges = scan();
+    nan_ranges.ranges[3] = f32::NAN;
+    nan_ranges.ranges[200] = f32::NAN;
+    let range_order = LaserScan {
+        range_min: 5.0,
+        ..scan()
+    };
+    let nan_increment = LaserScan {
+        angle_increment: f32::NAN,
+        ..scan()
+    };
+    let mut bad_quaternion = odometry();
+    bad_quaternion.pose.pose.orientation.w *= 2.0;
+    let mut short = camera_image();
+    short.data.truncate(100);
+    let yuv = Image {
+        encoding: "yuv422".into(),
+        ..camera_image()
+    };
+    let mono = Image {
+        encoding: "mono8".into(),
+        step: 64,
+        data: (0..64 * 16).map(|i| (i % 253) as u8).collect(),
+        ..camera_image()
+    };
+    let mut peer = Peer::start(&[
+        "publish".into(),
+        "--sample=wait".into(),
+        sample("odom", &odometry()),
+        sample("odom", &bad_quaternion),
+        sample("scan", &scan()),
+        sample("scan", &nan_ranges),
+        sample("scan", &range_order),
+        sample("scan", &nan_increment),
+        sample("image", &camera_image()),
+        sample("image", &short),
+        sample("image", &yuv),
+        "--sample=wait".into(),
+        sample("image", &mono),
+    ]);
+    // Discovery both ways before anything is written (best-effort readers drop what
+    // comes before they know the writer).
+    assert_eq!(peer.line(), "matched");
+    gw.wait("the gateway's readers match the peer's writers", |s| {
+        let m = s.matched;
+        m.scan_publishers >= 1 && m.odom_publishers >= 1 && m.camera_publishers >= 1
+    });
+    assert_eq!(peer.line(), "waiting");
+    peer.go();
+    let s = gw.wait("every sample of the first round is handled", |s| {
+        let c = &s.core;
+        c.odoms == 1
+            && c.rejected(Channel::Odom) == 1
+            && c.scans == 2
+            && c.rejected(Channel::Scan) == 2
+            && c.images == 1
+            && c.rejected(Channel::Image) == 2
+            && c.panoramas == 1
+    });
+    let c = &s.core;
+    for (kind, n) in [
+        (RejectKind::RangeOrder, 1),
+        (RejectKind::NotFinite, 1),
+        (RejectKind::NonUnitQuaternion, 1),
+        (RejectKind::ShortImageData, 1),
+        (RejectKind::UnknownEncoding, 1),
+    ] {
+        assert_eq!(c.rejections.count(kind), n, "{kind:?}: {c:#?}");
+    }
+    assert_eq!(c.rejections.total(), 5);
+    assert_eq!(c.invalid_beams, 2, "the NaN ranges became 'no measurement'");
+    println!(
+        "gateway counted: {:?}",
+        c.rejections
+            .nonzero()
+            .map(|(k, n)| (k.name(), n))
+            .collect::<Vec<_>>()
+    );
+
+    // What the stack sees is what the core makes of the values sent.
+    let deadline = Instant::now() + DEADLINE;
+    let left = || deadline.saturating_duration_since(Instant::now());
+    let odom = odoms.recv_timeout(left()).expect("odom").expect("an odom");
+    let odom_cfg = OdomConfig {
+        frame_id: Some("odom".into()),
+        ..OdomConfig::default()
+    };
+    let want = translate_odom(&odometry(), &odom_cfg, odom.stamps.ingest_ns).expect("odom");
+    assert_eq!(odom, want);
+    assert!(odom.stamps.ingest_ns > 0);
+    assert!(
+        odoms.next().expect("odom").is_none(),
+        "the bad one is not sent"
+    );
+    let got = [
+        scans.recv_timeout(left()).expect("scan").expect("a scan"),
+        scans
+            .recv_timeout(left())
+            .expect("scan")
+            .expect("a second scan"),
+    ];
+    assert!(
+        scans.next().expect("scan").is_none(),
+        "the bad ones are not sent"
+    );
+    for (got, sent) in got.iter().zip([scan(), nan_ranges]) {
+        let (want, _) =
+            translate_scan(&sent, &ScanConfig::default(), got.stamps.ingest_ns).expect("scan");
+        assert!(*got == *want, "scan differs from the core's translation");
+    }
+    assert_eq!(got[0].ranges(), &scan().ranges[..]);
+    assert_eq!((got[1].ranges()[3], got[1].ranges()[200]), (0.0, 0.0));
+    assert_eq!(got[1].ranges()[4], scan().ranges[4]);
+    let (header, pixels) = next_panorama(&panoramas, deadline);
+    let rig = CameraRig::new(&RigConfig::panoramic(0.5, 64, 16)).expect("rig");
+    let (want_header, want_pixels) = rig
+        .join(&[&camera_image()], odom.yaw, header.stamps.ingest_ns)
+        .expect("panorama");
+    assert_eq!(header, want_header);
+    assert!(pixels == want_pixels, "panorama pixels differ");
+    assert_eq!(header.encoding().expect("encoding"), PixelEncoding::Rgb8);
+    assert!(
+        (header.heading - (0.75 + 0.5)).abs() < 1e-9,
+        "{}",
+        header.heading
+    );
+    println!(
+        "start capture: {} x {} heading {:.3}, sensor stamp {}",
+        header.width, header.height, header.heading, header.stamps.sensor_ns
+    );
+
+    // The next step: a motion result arms a capture, and the next image is it.
+    let goal = Goal {
+        seq: 1,
+        ..Goal::default()
+    };
+    let result = MotionResult::for_goal(&goal, MotionOutcome::Reached, (1.25, -0.5, 0.75), 0.4, 1);
+    motion.send(result).expect("send motion_result");
+    gw.wait("the motion result arms a capture", |s| {
+        s.core.captures_triggered == 1
+    });
+    assert_eq!(peer.line(), "waiting");
+    peer.go();
+    assert_eq!(peer.line(), "acked");
+    gw.wait(
+        "the image after the motion result is the step's capture",
+        |s| s.core.panoramas == 2 && s.core.images == 2,
+    );
+    let (header, pixels) = next_panorama(&panoramas, deadline);
+    let (want_header, want_pixels) = rig
+        .join(&[&mono], odom.yaw, header.stamps.ingest_ns)
+        .expect("panorama");
+    assert_eq!(header, want_header);
+    assert!(pixels == want_pixels, "mono panorama pixels differ");
+    assert_eq!(header.encoding().expect("encoding"), PixelEncoding::Mono8);
+    println!(
+        "step capture: mono8 {} x {}, first pixels {:?}",
+        header.width,
+        header.height,
+        &pixels[..4]
+    );
+    peer.finish();
+
+    let summary = gw.stop();
+    assert_eq!(summary.exit, Exit::Requested);
+    let s = summary.stats;
+    assert_eq!((s.ros_read_errors, s.ipc_errors), (0, 0));
+    assert_eq!(s.core.rejections.total(), 5);
+}
+
+#[test]
+fn gateway_sends_iceoryx2_commands_and_belief_to_cyclone() {
+    if let Some(out) = in_own_netns("gateway_sends_iceoryx2_commands_and_belief_to_cyclone") {
+        assert!(out.contains("Cyclone decoded the stop Twist"), "{out}");
+        return;
+    }
+    let mut gw = Gateway::start("outputs");
+    let bus = Bus::new(gw.names.clone(), "gwtest_outputs").expect("iceoryx2");
+    let cmd = bus
+        .publisher::<CmdVel>(Topic::CmdVel)
+        .expect("cmd_vel publisher");
+    let belief = bus
+        .publisher::<Belief>(Topic::Belief)
+        .expect("belief publisher");
+
+    // cmd_vel: the peer prints every Twist it reads, until it is killed.
+    let mut cmd_peer = Peer::start(&[
+        "subscribe".into(),
+        "--topic=cmd_vel".into(),
+        "--count=100000".into(),
+    ]);
+    assert_eq!(cmd_peer.line(), "ready");
+    gw.wait("the peer's cmd_vel reader matches", |s| {
+        s.matched.cmd_vel_subscribers >= 1
+    });
+    let stamps = StampChain::ingest(1_765_000_000_250_000_000, 10).controlled(11);
+    cmd.send(CmdVel::new(stamps, f64::NAN, 0.5)).expect("send");
+    gw.wait("the NaN command is rejected", |s| {
+        s.core.rejected(Channel::CmdVel) == 1
+    });
+    let line = stream_until_received(&mut cmd_peer, "cmd_vel", || {
+        cmd.send(CmdVel::new(stamps, 0.22, -1.25)).expect("send");
+    });
+    let got: Twist = from_json(&line);
+    let command = Twist {
+        linear: Vector3 {
+            x: 0.22,
+            y: 0.0,
+            z: 0.0,
+        },
+        angular: Vector3 {
+            x: 0.0,
+            y: 0.0,
+            z: -1.25,
+        },
+    };
+    assert_eq!(got, command);
+    println!("Cyclone decoded Twist: {got:?}");
+
+    // The believed pose (volatile: the peer's reader is matched first).
+    let mut pose_peer = Peer::start(&["subscribe".into(), "--topic=pose".into()]);
+    assert_eq!(pose_peer.line(), "ready");
+    gw.wait("the peer's pose reader matches", |s| {
+        s.matched.pose_subscribers >= 1
+    });
+    let mut b = Belief {
+        stamps: StampChain::ingest(1_765_000_001_000_000_000, 20).decided(21),
+        step: 7,
+        x: 1.5,
+        y: -0.5,
+        yaw: 0.3,
+        state_count: 4,
+        ..Belief::default()
+    };
+    b.set_top([(3, 0.6), (1, 0.2)]);
+    b.set_mode(Mode::Explore);
+    let line = stream_until_received(&mut pose_peer, "pose", || {
+        belief.send(b).expect("send belief");
+    });
+    let got: PoseWithCovarianceStamped = from_json(&line);
+    let pose_cfg = PoseConfig {
+        frame_id: "odom".into(),
+        ..PoseConfig::default()
+    };
+    assert_eq!(got, translate_belief(&b, &pose_cfg).expect("pose"));
+    println!(
+        "Cyclone decoded PoseWithCovarianceStamped: ({}, {}) in {:?}, var x {}",
+        got.pose.pose.position.x,
+        got.pose.pose.position.y,
+        got.header.frame_id,
+        got.pose.covariance[0]
+    );
+    pose_peer.finish();
+
+    // The map markers, transient-local: a reader that joins afterwards still gets them.
+    gw.wait("the markers are published", |s| s.core.marker_arrays == 1);
+    let mut markers_peer = Peer::start(&["subscribe".into(), "--topic=markers".into()]);
+    assert_eq!(markers_peer.line(), "ready");
+    let mut got: MarkerArray = from_json(&markers_peer.line());
+    let mut core = GatewayCore::from_profile(&profile()).expect("core");
+    let mut want = core
+        .on_belief(&b, 0)
+        .expect("belief")
+        .markers
+        .expect("markers");
+    for m in got.markers.iter_mut().chain(want.markers.iter_mut()) {
+        m.header.stamp = Time::default();
+    }
+    assert_eq!(got, want);
+    println!(
+        "Cyclone decoded MarkerArray (joined late): {} markers, namespaces {:?}",
+        got.markers.len(),
+        got.markers
+            .iter()
+            .map(|m| m.ns.as_str())
+            .collect::<Vec<_>>()
+    );
+    markers_peer.finish();
+
+    let summary = gw.stop();
+    assert_eq!(summary.exit, Exit::Requested);
+    // After the streamed command (copies may still be in flight), the zero of the stop.
+    loop {
+        let t: Twist = from_json(&cmd_peer.line());
+        if t == Twist::default() {
+            break;
+        }
+        assert_eq!(t, command, "only the command, then the stop");
+    }
+    println!("Cyclone decoded the stop Twist sent on shutdown");
+    drop(cmd_peer);
+    let s = &summary.stats;
+    let c = &s.core;
+    assert!(c.cmd_vels >= 1 && c.poses >= 1, "{c:#?}");
+    assert_eq!(c.marker_arrays, 1, "the same belief draws nothing new");
+    assert_eq!(c.rejected(Channel::CmdVel), 1);
+    assert_eq!(c.rejections.count(RejectKind::NotFinite), 1);
+    assert_eq!((s.ros_write_errors, s.ipc_errors), (0, 0));
+}
+
+/// Datagrams on `sock` until one holds `line`; fails at `deadline`.
+fn wait_notify(sock: &UnixDatagram, line: &str, deadline: Instant) -> Vec<String> {
+    let mut got = Vec::new();
+    let mut buf = [0u8; 4096];
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        assert!(
+            !left.is_zero(),
+            "no {line} on the notify socket within {DEADLINE:?}: {got:?}"
+        );
+        sock.set_read_timeout(Some(left)).expect("timeout");
+        if let Ok(n) = sock.recv(&mut buf) {
+            let msg = String::from_utf8_lossy(&buf[..n]).into_owned();
+            let done = msg.lines().any(|l| l == line);
+            got.push(msg);
+            if done {
+                return got;
+            }
+        }
+    }
+}
+
+#[test]
+fn gateway_binary_joins_ros_domain_id_reports_ready_and_stops_on_sigterm() {
+    if let Some(out) =
+        in_own_netns("gateway_binary_joins_ros_domain_id_reports_ready_and_stops_on_sigterm")
+    {
+        assert!(out.contains("stopped on SIGTERM"), "{out}");
+        return;
+    }
+    let deadline = Instant::now() + DEADLINE;
+    let dir = tempfile::tempdir().expect("tempdir");
+    let robot = dir.path().join("cyclone_robot.toml");
+    std::fs::write(&robot, PROFILE).expect("write the profile");
+    let sock_path = dir.path().join("notify.sock");
+    let sock = UnixDatagram::bind(&sock_path).expect("notify socket");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_aifnav-gateway"))
+        .args(["--prefix", &prefix("binary"), "--robot"])
+        .arg(&robot)
+        .env("ROS_DOMAIN_ID", DOMAIN.to_string())
+        .env("NOTIFY_SOCKET", &sock_path)
+        .env("RUST_LOG", "info")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start aifnav-gateway");
+    let stderr = child.stderr.take().expect("stderr");
+    let (tx, log) = mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    let pid = child.id();
+    let (exit_tx, exited) = mpsc::channel();
+    let waiter = std::thread::spawn(move || {
+        let _ = exit_tx.send(child.wait());
+    });
+
+    let ready = wait_notify(&sock, "READY=1", deadline);
+    println!("notify: {ready:?}");
+    // On domain ROS_DOMAIN_ID: a peer on that domain matches its scan reader.
+    let mut peer = Peer::start(&["publish".into(), sample("scan", &scan())]);
+    assert_eq!(peer.line(), "matched");
+    assert_eq!(peer.line(), "acked");
+    peer.finish();
+
+    let kill = Command::new("kill")
+        .args(["-TERM", &pid.to_string()])
+        .status()
+        .expect("kill");
+    assert!(kill.success());
+    wait_notify(&sock, "STOPPING=1", deadline);
+    let status = exited
+        .recv_timeout(deadline.saturating_duration_since(Instant::now()))
+        .expect("the gateway exits after SIGTERM")
+        .expect("wait");
+    waiter.join().expect("waiter");
+    reader.join().expect("reader");
+    let lines: Vec<String> = log.try_iter().collect();
+    let text = lines.join("\n");
+    assert!(status.success(), "exit {status}:\n{text}");
+    assert!(text.contains("gateway node ready"), "{text}");
+    assert!(text.contains("domain=7"), "{text}");
+    assert!(
+        text.contains("gateway node stopped") && text.contains("exit=Signal"),
+        "{text}"
+    );
+    println!("aifnav-gateway stopped on SIGTERM ({status})");
+}
