@@ -103,7 +103,9 @@ const NODES: [NodeUnit; 5] = [
     NodeUnit {
         node: "control",
         description: "local planner: drives to the goal pose, reports reached or blocked",
-        args: "",
+        // A real robot (or the real-time simulator) does not wait for commands: control
+        // answers every scan at once, zero velocity while idle.
+        args: " --realtime",
         after: "aifnav-inference.service",
         network: false,
         state: false,

@@ -379,7 +379,11 @@ impl GatewayCore {
 
     /// Writes the pixels of `capture` (from the image it was planned on) into `out`
     /// (exactly [`Capture::len`] bytes), then forgets the image.
-    pub fn write_capture(&mut self, capture: &Capture, out: &mut [u8]) -> Result<(), Rejected> {
+    pub fn write_capture<O: aifnav_messages::ByteSink + ?Sized>(
+        &mut self,
+        capture: &Capture,
+        out: &mut O,
+    ) -> Result<(), Rejected> {
         let r = match (&self.rig, &self.image) {
             (Some(rig), Some(image)) => rig.write(&capture.plan, &[image], out),
             _ => Err(Rejection::Inconsistent {

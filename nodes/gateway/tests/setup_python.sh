@@ -12,7 +12,16 @@ root="$(cd "$here/../../.." && pwd)"
 venv="${AIFNAV_PYENV:-$root/target/pyenv}"
 req="$here/fixtures/requirements.txt"
 stamp="$venv/.aifnav-requirements"
-if [[ -x "$venv/bin/python" && -f "$stamp" ]] && cmp -s "$req" "$stamp"; then
+ready() { [[ -x "$venv/bin/python" && -f "$stamp" ]] && cmp -s "$req" "$stamp"; }
+if ready; then
+    echo "$venv/bin/python"
+    exit 0
+fi
+# Tests run side by side and each may call this: one makes the venv, the others wait.
+mkdir -p "$(dirname "$venv")"
+exec 9>"$venv.lock"
+flock 9
+if ready; then
     echo "$venv/bin/python"
     exit 0
 fi

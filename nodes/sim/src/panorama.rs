@@ -34,6 +34,7 @@ use crate::error::{SimError, positive};
 use crate::geom::{BoxHit, BoxObstacle, Pose2};
 use crate::lidar::{Axis, CellHit, Ray, cast_grid};
 use crate::map::{CellState, OccupancyGrid};
+use aifnav_messages::ByteSink;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
 
@@ -665,44 +666,6 @@ fn classify_fixtures(grid: &OccupancyGrid, min_thickness: f64, max_area: f64) ->
         .iter()
         .map(|&l| u8::from(l != u32::MAX && is_fixture[l as usize]))
         .collect()
-}
-
-/// Where the renderer writes its bytes: a buffer of bytes, or one not initialised yet
-/// (a sample loaned in shared memory), which the renderer initialises byte by byte.
-pub trait ByteSink {
-    fn len(&self) -> usize;
-    fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-    /// Writes byte `i` (panics out of bounds, like indexing).
-    fn set(&mut self, i: usize, v: u8);
-}
-
-impl ByteSink for [u8] {
-    fn len(&self) -> usize {
-        <[u8]>::len(self)
-    }
-    fn set(&mut self, i: usize, v: u8) {
-        self[i] = v;
-    }
-}
-
-impl ByteSink for Vec<u8> {
-    fn len(&self) -> usize {
-        Vec::len(self)
-    }
-    fn set(&mut self, i: usize, v: u8) {
-        self[i] = v;
-    }
-}
-
-impl ByteSink for [std::mem::MaybeUninit<u8>] {
-    fn len(&self) -> usize {
-        <[std::mem::MaybeUninit<u8>]>::len(self)
-    }
-    fn set(&mut self, i: usize, v: u8) {
-        self[i].write(v);
-    }
 }
 
 #[cfg(test)]

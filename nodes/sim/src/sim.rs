@@ -367,7 +367,7 @@ impl Simulator {
     /// true yaw + `mount_yaw` + 2π·c/width. Returns the heading to stamp: odometry yaw +
     /// `mount_yaw`. Fails, leaving `out` untouched, on a wrong buffer length or a
     /// non-finite `mount_yaw`.
-    pub fn panorama_into_slice<O: crate::panorama::ByteSink + ?Sized>(
+    pub fn panorama_into_slice<O: aifnav_messages::ByteSink + ?Sized>(
         &self,
         mount_yaw: f64,
         out: &mut O,

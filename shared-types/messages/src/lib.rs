@@ -90,7 +90,7 @@ pub use error::{FieldName, MessageError};
 pub use motion::{Goal, MotionOutcome, MotionResult};
 pub use observation::Observation;
 pub use odom::{Odom, OdomFrame};
-pub use panorama::{PanoramaHeader, PixelEncoding};
+pub use panorama::{ByteSink, PanoramaHeader, PixelEncoding};
 pub use scan::Scan;
 pub use services::{PrefixError, ServiceNames, Topic};
 pub use sim_status::SimStatus;

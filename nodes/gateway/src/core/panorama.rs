@@ -13,7 +13,7 @@
 
 use std::f64::consts::{PI, TAU};
 
-use aifnav_messages::{FieldName, PanoramaHeader, PixelEncoding, StampChain, wrap_angle};
+use aifnav_messages::{ByteSink, FieldName, PanoramaHeader, PixelEncoding, StampChain, wrap_angle};
 use serde::{Deserialize, Serialize};
 
 use super::reject::{Rejection, check};
@@ -296,11 +296,11 @@ impl CameraRig {
 
     /// Writes the panorama `plan` describes into `out` (exactly `plan.len` bytes), from the
     /// same `images` that were planned.
-    pub fn write(
+    pub fn write<O: ByteSink + ?Sized>(
         &self,
         plan: &PanoramaPlan,
         images: &[&Image],
-        out: &mut [u8],
+        out: &mut O,
     ) -> Result<(), Rejection> {
         if out.len() != plan.len || images.len() != self.order.len() {
             return Err(Rejection::Inconsistent {
@@ -323,9 +323,8 @@ impl CameraRig {
             let step = img.step as usize;
             for r in 0..plan.header.height as usize {
                 let src = img.data.get(r * step..r * step + w * enc.channels());
-                let dst =
-                    out.get_mut(r * out_row + slot * cam_row..r * out_row + (slot + 1) * cam_row);
-                let (Some(src), Some(dst)) = (src, dst) else {
+                let at = r * out_row + slot * cam_row;
+                let (Some(src), true) = (src, at + cam_row <= out.len()) else {
                     return Err(Rejection::ShortImageData {
                         field: FieldName::new("Image.data"),
                         actual: img.data.len(),
@@ -334,7 +333,7 @@ impl CameraRig {
                         step: img.step,
                     });
                 };
-                flip_row(src, dst, enc);
+                flip_row(src, out, at, enc);
             }
         }
         Ok(())
@@ -354,24 +353,21 @@ impl CameraRig {
     }
 }
 
-/// One row reversed left to right, BGR turned into RGB.
-fn flip_row(src: &[u8], dst: &mut [u8], enc: RosEncoding) {
+/// One row reversed left to right, BGR turned into RGB, written at `out[at..]`.
+fn flip_row<O: ByteSink + ?Sized>(src: &[u8], out: &mut O, at: usize, enc: RosEncoding) {
     match enc {
         RosEncoding::Mono8 => {
-            for (d, s) in dst.iter_mut().zip(src.iter().rev()) {
-                *d = *s;
+            for (k, s) in src.iter().rev().enumerate() {
+                out.set(at + k, *s);
             }
         }
-        RosEncoding::Rgb8 => {
-            for (d, s) in dst.chunks_exact_mut(3).zip(src.chunks_exact(3).rev()) {
-                d.copy_from_slice(s);
-            }
-        }
-        RosEncoding::Bgr8 => {
-            for (d, s) in dst.chunks_exact_mut(3).zip(src.chunks_exact(3).rev()) {
-                d[0] = s[2];
-                d[1] = s[1];
-                d[2] = s[0];
+        RosEncoding::Rgb8 | RosEncoding::Bgr8 => {
+            let bgr = enc == RosEncoding::Bgr8;
+            for (k, s) in src.chunks_exact(3).rev().enumerate() {
+                let (r, b) = if bgr { (s[2], s[0]) } else { (s[0], s[2]) };
+                out.set(at + 3 * k, r);
+                out.set(at + 3 * k + 1, s[1]);
+                out.set(at + 3 * k + 2, b);
             }
         }
     }

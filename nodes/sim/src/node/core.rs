@@ -254,7 +254,7 @@ impl SimCore {
 
     /// Renders the panorama at the current true pose into `buf`
     /// ([`SimCore::panorama_len`] bytes, e.g. a loaned shared-memory slice).
-    pub fn render_panorama<O: crate::panorama::ByteSink + ?Sized>(
+    pub fn render_panorama<O: aifnav_messages::ByteSink + ?Sized>(
         &self,
         buf: &mut O,
     ) -> Result<(), crate::SimError> {
