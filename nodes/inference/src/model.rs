@@ -448,21 +448,13 @@ impl Model {
         let o = input.observation;
         self.obs.ensure_obs(o);
         let delta = Vector2::new(input.odometry_delta[0], input.odometry_delta[1]);
-
         if self.poses.is_empty() {
-            // The first step: the robot is at the origin of its own frame.
-            let s = self.add_state([delta.x, delta.y], StateStatus::Visited);
-            self.pose = delta;
-            self.belief = Belief::point(s);
-            self.obs.learn(o, s, self.params.eta_a);
-            let created = self.grow(s, input);
-            return Ok(self.decide(o, 0.0, created));
+            return Ok(self.first_step(o, delta, input));
         }
 
         let predicted = self.pose + delta;
         let prev = std::mem::take(&mut self.belief);
-        let action = self.last_action;
-        let heading = action.and_then(Action::heading);
+        let heading = self.last_action.and_then(Action::heading);
         let moved = heading.is_some() && input.motion != MotionOutcome::Blocked;
 
         // 2. prior, 3. joint posterior.
@@ -476,100 +468,149 @@ impl Model {
         let surprise = -l_obs.max(1e-300).ln();
 
         // 6. surprise and kidnapping.
-        let mut relocalised = false;
-        if self.lost.is_none() {
-            let excess = surprise - (self.obs.n_obs() as f64).ln();
-            let contradicted = excess > self.params.surprise_threshold;
-            let far = contradicted && self.far_explanation(o, predicted, surprise);
-            // The lidar as a second modality: the expected number of headings in which
-            // it contradicts the map at the predicted states.
-            let lidar: f64 = prior
-                .entries()
-                .iter()
-                .filter(|e| e.1 >= 0.05)
-                .map(|&(s, p)| p * f64::from(self.lidar_contradictions(s, input)))
-                .sum();
-            // Kidnapped: the lidar alone contradicts the map in enough headings, or the
-            // observation is contradicted (explained far away, or twice in a row) and the
-            // lidar disagrees somewhere too. A changed view alone (a moved box, a place
-            // seen from a little off) keeps the position and is learnt.
-            let lidar_lost = lidar >= f64::from(self.params.lidar_contradictions_lost) - 1e-9;
-            let obs_lost = contradicted && (far || self.contradicted_streak >= 1) && lidar >= 0.5;
-            let lost_now = lidar_lost || obs_lost;
-            self.contradicted_streak = if contradicted {
-                self.contradicted_streak + 1
-            } else {
-                0
-            };
-            if lost_now {
-                self.stats.times_lost += 1;
-                self.contradicted_streak = 0;
-                self.lost = Some(LostState {
-                    steps: 0,
-                    consistent: 0,
-                    last_argmax: None,
-                });
-                let global = self.relocalisation_prior(&Belief::default(), None);
-                post = self.posterior(&global, o, predicted, false, input).0;
-            }
+        if self.lost.is_none() && self.kidnapped(o, surprise, predicted, &prior, input) {
+            let global = self.relocalisation_prior(&Belief::default(), None);
+            post = self.posterior(&global, o, predicted, false, input).0;
         }
-        if let Some(mut lost) = self.lost {
-            lost.steps += 1;
-            let (am, conf) = post.argmax().unwrap_or((0, 0.0));
-            let consistent = match (lost.last_argmax, heading) {
-                (Some(p), _) if p == am => true,
-                (Some(p), Some(k)) => self.trans[k].prob(p, am) >= 0.1,
-                (Some(_), None) => false,
-                (None, _) => true,
-            };
-            lost.consistent = match (conf >= self.params.conf_threshold, consistent) {
-                (true, true) => lost.consistent + 1,
-                (true, false) => 1,
-                _ => 0,
-            };
-            lost.last_argmax = Some(am);
-            if lost.consistent >= self.params.relocalise_steps {
-                self.lost = None;
-                self.pose = self.poses[am as usize];
-                self.stats.relocalisations += 1;
-                relocalised = true;
-            } else if lost.steps >= self.params.relocalise_timeout {
-                // Relocalisation failed (the agent may be somewhere it only imagined, or
-                // nowhere it knows): trust dead reckoning again, at the state under the
-                // odometry pose or at a new one.
-                self.lost = None;
-                self.pose = predicted;
-                let r = self.params.influence_radius;
-                post = match self.nearest_state(predicted, r) {
-                    Some((s, _)) => Belief::point(s),
-                    None => Belief::point(
-                        self.add_state([predicted.x, predicted.y], StateStatus::Visited),
-                    ),
-                };
-                relocalised = true;
-            } else {
-                self.lost = Some(lost);
-                self.pose = predicted;
-            }
-            if self.lost.is_some() || relocalised {
-                self.belief = post;
-                return Ok(self.decide(o, surprise, 0));
-            }
+        if self.lost.is_some() {
+            // Lost, or relocalised in this very step: no learning, no growth.
+            self.belief = self.relocalisation_step(post, heading, predicted);
+            return Ok(self.decide(o, surprise, 0));
         }
 
-        // A place no state covers: the robot is somewhere new (e.g. stopped between
-        // states). Add a visited state where it is.
-        let mut created = 0;
+        let mut created = self.place(&mut post, predicted);
+        self.learn_step(o, &prev, &post, heading, input.motion);
+        let (am, _) = post.argmax().unwrap_or((0, 0.0));
+        self.mark_visited(am);
+        self.belief = post;
+
+        // 6. growth, 7. plan.
+        created += self.grow(am, input);
+        Ok(self.decide(o, surprise, created))
+    }
+
+    /// The first step: the robot is at the origin of its own frame.
+    fn first_step(&mut self, o: u32, delta: Vector2<f64>, input: &StepInput) -> Decision {
+        let s = self.add_state([delta.x, delta.y], StateStatus::Visited);
+        self.pose = delta;
+        self.belief = Belief::point(s);
+        self.obs.learn(o, s, self.params.eta_a);
+        let created = self.grow(s, input);
+        self.decide(o, 0.0, created)
+    }
+
+    /// Whether this step shows the robot was moved without its knowledge; if so the agent
+    /// is now lost (relocalising).
+    fn kidnapped(
+        &mut self,
+        o: u32,
+        surprise: f64,
+        predicted: Vector2<f64>,
+        prior: &Belief,
+        input: &StepInput,
+    ) -> bool {
+        let excess = surprise - (self.obs.n_obs() as f64).ln();
+        let contradicted = excess > self.params.surprise_threshold;
+        let far = contradicted && self.far_explanation(o, predicted, surprise);
+        // The lidar as a second modality: the expected number of headings in which it
+        // contradicts the map at the predicted states.
+        let lidar: f64 = prior
+            .entries()
+            .iter()
+            .filter(|e| e.1 >= 0.05)
+            .map(|&(s, p)| p * f64::from(self.lidar_contradictions(s, input)))
+            .sum();
+        // Kidnapped: the lidar alone contradicts the map in enough headings, or the
+        // observation is contradicted (explained far away, or twice in a row) and the
+        // lidar disagrees somewhere too. A changed view alone (a moved box, a place seen
+        // from a little off) keeps the position and is learnt.
+        let lidar_lost = lidar >= f64::from(self.params.lidar_contradictions_lost) - 1e-9;
+        let obs_lost = contradicted && (far || self.contradicted_streak >= 1) && lidar >= 0.5;
+        let lost_now = lidar_lost || obs_lost;
+        self.contradicted_streak = if contradicted {
+            self.contradicted_streak + 1
+        } else {
+            0
+        };
+        if lost_now {
+            self.stats.times_lost += 1;
+            self.contradicted_streak = 0;
+            self.lost = Some(LostState {
+                steps: 0,
+                consistent: 0,
+                last_argmax: None,
+            });
+        }
+        lost_now
+    }
+
+    /// One step while lost: relocalised once one state holds the confidence threshold
+    /// for `relocalise_steps` consistent steps; after `relocalise_timeout` steps dead
+    /// reckoning is trusted again. Returns the belief to keep.
+    fn relocalisation_step(
+        &mut self,
+        mut post: Belief,
+        heading: Option<usize>,
+        predicted: Vector2<f64>,
+    ) -> Belief {
+        let Some(mut lost) = self.lost else {
+            return post;
+        };
+        lost.steps += 1;
+        let (am, conf) = post.argmax().unwrap_or((0, 0.0));
+        let consistent = match (lost.last_argmax, heading) {
+            (Some(p), _) if p == am => true,
+            (Some(p), Some(k)) => self.trans[k].prob(p, am) >= 0.1,
+            (Some(_), None) => false,
+            (None, _) => true,
+        };
+        lost.consistent = match (conf >= self.params.conf_threshold, consistent) {
+            (true, true) => lost.consistent + 1,
+            (true, false) => 1,
+            _ => 0,
+        };
+        lost.last_argmax = Some(am);
+        if lost.consistent >= self.params.relocalise_steps {
+            self.lost = None;
+            self.pose = self.poses[am as usize];
+            self.stats.relocalisations += 1;
+        } else if lost.steps >= self.params.relocalise_timeout {
+            // Relocalisation failed (the agent may be somewhere it only imagined, or
+            // nowhere it knows): trust dead reckoning again, at the state under the
+            // odometry pose or at a new one.
+            self.lost = None;
+            self.pose = predicted;
+            let r = self.params.influence_radius;
+            post = match self.nearest_state(predicted, r) {
+                Some((s, _)) => Belief::point(s),
+                None => {
+                    Belief::point(self.add_state([predicted.x, predicted.y], StateStatus::Visited))
+                }
+            };
+        } else {
+            self.lost = Some(lost);
+            self.pose = predicted;
+        }
+        post
+    }
+
+    /// Places the robot after inference: a new visited state where no state covers the
+    /// predicted pose, the measured pose of an imagined state on its first visit, or the
+    /// pose corrected towards the believed state. Returns the states created.
+    fn place(&mut self, post: &mut Belief, predicted: Vector2<f64>) -> u32 {
         let (am, conf) = post.argmax().unwrap_or((0, 0.0));
         let r = self.params.influence_radius;
         if (self.poses[am as usize] - predicted).norm() > r
             && self.nearest_state(predicted, r).is_none()
         {
+            // A place no state covers: the robot is somewhere new (e.g. stopped between
+            // states). Add a visited state where it is.
             let s = self.add_state([predicted.x, predicted.y], StateStatus::Visited);
-            post = Belief::point(s);
-            created += 1;
+            *post = Belief::point(s);
             self.pose = predicted;
-        } else if !self.visited[am as usize]
+            return 1;
+        }
+        if !self.visited[am as usize]
             && conf >= self.params.conf_threshold
             && self
                 .index
@@ -595,26 +636,29 @@ impl Model {
         } else {
             self.pose = predicted;
         }
+        0
+    }
 
-        // 5. learning. A motion reported reached that left the agent where it was (the
-        // target lay within control's tolerance, or the report is wrong) did not make the
-        // transition: it counts as blocked, so the same decision cannot repeat forever.
-        self.learn_observation(o, &post);
+    /// Learning (step 5). A motion reported reached that left the agent where it was
+    /// (the target lay within control's tolerance, or the report is wrong) did not make
+    /// the transition: it counts as blocked, so the same decision cannot repeat forever.
+    fn learn_step(
+        &mut self,
+        o: u32,
+        prev: &Belief,
+        post: &Belief,
+        heading: Option<usize>,
+        motion: MotionOutcome,
+    ) {
+        self.learn_observation(o, post);
         if let Some(k) = heading {
             let stayed = prev.argmax().map(|p| p.0) == post.argmax().map(|p| p.0);
-            let outcome = match input.motion {
+            let outcome = match motion {
                 MotionOutcome::Reached if stayed => MotionOutcome::Blocked,
                 m => m,
             };
-            self.learn_transition(&prev, &post, k, outcome);
+            self.learn_transition(prev, post, k, outcome);
         }
-        let (am, _) = post.argmax().unwrap_or((0, 0.0));
-        self.mark_visited(am);
-        self.belief = post;
-
-        // 6. growth, 7. plan.
-        created += self.grow(am, input);
-        Ok(self.decide(o, surprise, created))
     }
 
     /// Prior while tracking: the transition prediction (or the previous belief when the
