@@ -17,7 +17,10 @@ use anyhow::{Context, bail};
 use iceoryx2::prelude::CallbackProgression;
 use serde::Serialize;
 
-use crate::render::{FrameOrigin, coverage_image, map_image};
+use crate::render::{
+    FirstVisits, FrameOrigin, MapPicture, Pose, belief_offsets, coverage_image, map_image, pose_at,
+    read_trajectory,
+};
 
 /// Settings of one exploration run.
 #[derive(Debug, Clone)]
@@ -64,6 +67,14 @@ pub enum Planner {
 }
 
 impl Planner {
+    /// Its name on the command line (`--planner`) and in reports.
+    pub fn label(self) -> &'static str {
+        match self {
+            Planner::Aif => "aif",
+            Planner::Frontier => "frontier",
+        }
+    }
+
     /// The node that plays the planner.
     pub fn node(self) -> &'static str {
         match self {
@@ -103,11 +114,94 @@ impl LatencyStats {
     }
 }
 
+/// How far the agent's states are from where the robot truly was at their first visit
+/// (map frame, metres; see [`crate::render::belief_offsets`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StateErrorStats {
+    /// Visited states with a first visit on record.
+    pub states: usize,
+    pub median_m: f64,
+    pub p90_m: f64,
+    pub max_m: f64,
+}
+
+impl StateErrorStats {
+    /// Of a set of distances (`None` when empty).
+    pub fn from_errors(mut e: Vec<f64>) -> Option<Self> {
+        if e.is_empty() {
+            return None;
+        }
+        e.sort_by(f64::total_cmp);
+        let q = |f: f64| e[((e.len() - 1) as f64 * f).round() as usize];
+        Some(Self {
+            states: e.len(),
+            median_m: q(0.5),
+            p90_m: q(0.9),
+            max_m: e[e.len() - 1],
+        })
+    }
+}
+
+/// How far the odometry (the agent's frame) drifted from the ground truth over a run,
+/// from the beliefs' headings (the odometry's at each capture) and, for a planner whose
+/// belief is its odometry pose (frontier), their positions.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct DriftStats {
+    /// Heading error at the last step, degrees (absolute).
+    pub heading_end_deg: f64,
+    /// Largest heading error over the run, degrees.
+    pub heading_max_deg: f64,
+    /// Position error at the last step, metres (frontier only).
+    pub position_end_m: Option<f64>,
+    /// Largest position error, metres (frontier only).
+    pub position_max_m: Option<f64>,
+}
+
+impl DriftStats {
+    /// From the beliefs of a run (`positions`: whether their x, y are the odometry's).
+    pub fn of(
+        trace: &FirstVisits,
+        origin: FrameOrigin,
+        trajectory: &[Pose],
+        positions: bool,
+    ) -> Option<Self> {
+        let mut d = DriftStats::default();
+        let mut pos = (0.0f64, 0.0f64);
+        let mut any = false;
+        for r in trace.rows() {
+            let Some(t) = pose_at(trajectory, r.t) else {
+                continue;
+            };
+            if !(r.yaw.is_finite() && r.x.is_finite() && r.y.is_finite()) {
+                continue;
+            }
+            any = true;
+            let e = aifnav_messages::wrap_angle(r.yaw + origin.yaw - t.yaw)
+                .abs()
+                .to_degrees();
+            d.heading_end_deg = e;
+            d.heading_max_deg = d.heading_max_deg.max(e);
+            let (x, y) = origin.apply([r.x, r.y]);
+            let pe = (x - t.x).hypot(y - t.y);
+            pos = (pe, pos.1.max(pe));
+        }
+        if positions {
+            d.position_end_m = Some(pos.0);
+            d.position_max_m = Some(pos.1);
+        }
+        any.then_some(d)
+    }
+}
+
 /// What `summary.json` holds.
 #[derive(Debug, Clone, Default, Serialize)]
 pub struct Summary {
     pub world: String,
     pub robot: String,
+    /// `aif` or `frontier`.
+    pub planner: String,
+    /// The start pose, map frame `[x, y, yaw]`.
+    pub start: [f64; 3],
     pub seed: u64,
     pub steps: u64,
     pub distance_m: f64,
@@ -138,6 +232,11 @@ pub struct Summary {
     pub latency_decision: LatencyStats,
     /// Panorama capture to decision: the whole chain from sensor to goal.
     pub latency_sensor_to_goal: LatencyStats,
+    /// The agent's states against the ground truth at their first visit (`None`: no
+    /// cognitive map, or no visit on record).
+    pub state_position_error: Option<StateErrorStats>,
+    /// The odometry's drift from the ground truth (`None`: no belief on record).
+    pub odometry_drift: Option<DriftStats>,
 }
 
 struct NodeProc {
@@ -404,10 +503,13 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     let mut summary = Summary {
         world: world.name.clone(),
         robot: profile.name.clone(),
+        planner: cfg.planner.label().into(),
+        start,
         seed: cfg.seed,
         max_steps,
         ..Summary::default()
     };
+    let mut visits = FirstVisits::default();
     let mut status = SimStatus::default();
     let mut last_states = 0u32;
     let (mut lat_obs, mut lat_dec, mut lat_all) = (Vec::new(), Vec::new(), Vec::new());
@@ -421,6 +523,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     let result = ws.wait_and_process(|id| {
         if id.has_event_from(&belief_guard) {
             let _ = belief_sub.drain(|b| {
+                visits.on_belief(&b);
                 summary.steps = summary.steps.max(b.step);
                 if b.mode == aifnav_messages::Mode::Complete as u32 {
                     planner_complete = true;
@@ -546,7 +649,10 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     summary.latency_observation = LatencyStats::from_ns(lat_obs);
     summary.latency_decision = LatencyStats::from_ns(lat_dec);
     summary.latency_sensor_to_goal = LatencyStats::from_ns(lat_all);
-    write_results(cfg, &world, &checkpoint, &mut summary)?;
+    visits
+        .write_beliefs_csv(&out.join("beliefs.csv"))
+        .context("cannot write beliefs.csv")?;
+    write_results(cfg, &world, &checkpoint, &visits, &mut summary)?;
     Ok(summary)
 }
 
@@ -604,6 +710,10 @@ pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     let mut summary = Summary {
         world: world.name.clone(),
         robot: profile.name.clone(),
+        planner: cfg.planner.label().into(),
+        start: cfg
+            .start
+            .unwrap_or([world.start.x, world.start.y, world.start.yaw]),
         seed: cfg.seed,
         steps: r.steps,
         states: r.states,
@@ -617,7 +727,7 @@ pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     };
     summary.wall_time_s = started.elapsed().as_secs_f64();
     let checkpoint = cfg.out.join(crate::lockstep::CHECKPOINT_FILE);
-    write_results(cfg, &world, &checkpoint, &mut summary)?;
+    write_results(cfg, &world, &checkpoint, &r.first_visits, &mut summary)?;
     Ok(summary)
 }
 
@@ -656,7 +766,8 @@ pub fn lockstep_sim_args(cfg: &ExploreConfig, max_steps: u64) -> Vec<OsString> {
     v
 }
 
-fn read_csv_pairs(path: &Path, a: &str, b: &str) -> anyhow::Result<Vec<(f64, f64)>> {
+/// The columns `a` and `b` of a CSV file with a header (rows that do not parse are skipped).
+pub fn read_csv_pairs(path: &Path, a: &str, b: &str) -> anyhow::Result<Vec<(f64, f64)>> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let mut lines = text.lines();
@@ -681,8 +792,10 @@ fn write_results(
     cfg: &ExploreConfig,
     world: &aifnav_sim::World,
     checkpoint: &Path,
+    trace: &FirstVisits,
     summary: &mut Summary,
 ) -> anyhow::Result<()> {
+    let visits = trace.visits();
     let out = &cfg.out;
     let sim: SimSummary = serde_json::from_str(
         &std::fs::read_to_string(out.join("sim_summary.json"))
@@ -712,32 +825,91 @@ fn write_results(
 
     // The frontier explorer has no cognitive map: map.png shows its trajectory only.
     let node = match cfg.planner {
-        Planner::Aif => aifnav_inference::node::InferenceNode::load_checkpoint(checkpoint)
-            .context("cannot read the inference checkpoint")?,
-        Planner::Frontier => aifnav_inference::node::InferenceNode::new(
-            &RobotProfile::resolve(&cfg.robot)?,
-            cfg.seed,
-        )?,
+        Planner::Aif => Some(
+            aifnav_inference::node::InferenceNode::load_checkpoint(checkpoint)
+                .context("cannot read the inference checkpoint")?,
+        ),
+        Planner::Frontier => None,
     };
-    // Steps over the whole run: a restarted inference counts its beliefs from 1 again,
-    // its goal sequence goes on from the checkpoint.
-    summary.steps = summary.steps.max(node.goal_seq());
-    let model = node.model();
-    if cfg.planner == Planner::Aif {
+    let model = node.as_ref().map(|n| n.model());
+    if let (Some(node), Some(model)) = (&node, model) {
+        // Steps over the whole run: a restarted inference counts its beliefs from 1
+        // again, its goal sequence goes on from the checkpoint.
+        summary.steps = summary.steps.max(node.goal_seq());
         summary.states = model.n_states() as u32;
         summary.visited_states = model.n_visited();
         summary.observations = model.n_observations();
     }
 
-    let trajectory = read_csv_pairs(&out.join("trajectory.csv"), "x", "y")?;
+    let trajectory = read_trajectory(&out.join("trajectory.csv"))?;
     let [x, y, yaw] = sim.odom_origin;
-    let img = map_image(&world.grid, model, FrameOrigin { x, y, yaw }, &trajectory);
-    img.save(out.join("map.png"))
+    let origin = FrameOrigin { x, y, yaw };
+    summary.odometry_drift =
+        DriftStats::of(trace, origin, &trajectory, cfg.planner == Planner::Frontier);
+    if let Some(m) = model {
+        FirstVisits::write_csv_of(visits, &out.join("visits.csv"))
+            .context("cannot write visits.csv")?;
+        summary.state_position_error = StateErrorStats::from_errors(
+            belief_offsets(m, origin, &trajectory, visits)
+                .iter()
+                .map(|o| o.error())
+                .collect(),
+        );
+    }
+    let run = format!(
+        "{}, {}, planner {}, seed {}",
+        summary.world, summary.robot, summary.planner, summary.seed
+    );
+    let mut subtitle = vec![format!(
+        "{} steps, {:.0} m driven, {:.1} % of the reachable floor ({:.0} m²) seen, verdict {}",
+        summary.steps,
+        summary.distance_m,
+        100.0 * summary.coverage,
+        summary.reachable_m2,
+        summary.verdict
+    )];
+    let mut errors = Vec::new();
+    if let Some(e) = summary.state_position_error {
+        errors.push(format!(
+            "belief vs. truth per state: median {:.2} m, max {:.1} m",
+            e.median_m, e.max_m
+        ));
+    }
+    if let Some(d) = summary.odometry_drift {
+        let mut s = format!("odometry heading drift up to {:.0}°", d.heading_max_deg);
+        if let Some(p) = d.position_max_m {
+            s.push_str(&format!(", position drift up to {p:.2} m"));
+        }
+        errors.push(s);
+    }
+    if !errors.is_empty() {
+        subtitle.push(errors.join("; "));
+    }
+    let odometry: Vec<[f64; 2]> = if model.is_none() {
+        trace.rows().iter().map(|r| [r.x, r.y]).collect()
+    } else {
+        Vec::new()
+    };
+    let picture = MapPicture {
+        title: format!("Map frame: {run}"),
+        subtitle,
+        model,
+        origin,
+        trajectory: &trajectory,
+        visits,
+        odometry: &odometry,
+    };
+    map_image(&world.grid, &picture)?
+        .save(out.join("map.png"))
         .context("cannot write map.png")?;
     let coverage = read_csv_pairs(&out.join("coverage.csv"), "distance_m", "covered_m2")?;
-    coverage_image(&coverage, sim.reachable_m2)
-        .save(out.join("coverage.png"))
-        .context("cannot write coverage.png")?;
+    coverage_image(
+        &format!("Floor seen against distance driven: {run}"),
+        &coverage,
+        sim.reachable_m2,
+    )?
+    .save(out.join("coverage.png"))
+    .context("cannot write coverage.png")?;
     std::fs::write(
         out.join("summary.json"),
         serde_json::to_string_pretty(summary)? + "\n",

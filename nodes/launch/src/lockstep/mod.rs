@@ -207,10 +207,13 @@ pub struct RunReport {
     pub latency_sensor_to_goal_ns: Vec<u64>,
     /// The recording, if one was written.
     pub recording: Option<PathBuf>,
+    /// The first step the agent believed to be in each state.
+    pub first_visits: crate::render::FirstVisits,
 }
 
 impl RunReport {
     fn on_belief(&mut self, b: &Belief) {
+        self.first_visits.on_belief(b);
         self.steps = self.steps.max(b.step);
         if b.state_count < self.states {
             self.state_count_drops += 1;
