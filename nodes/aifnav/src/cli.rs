@@ -111,6 +111,67 @@ pub struct TolmanArgs {
 pub enum Bench {
     /// Time one full inference step on a generated warehouse-like map.
     Step(StepArgs),
+    /// The exploration benchmark: both planners on every shipped world with both lidar
+    /// profiles from seeded start poses, in parallel, lock-step; writes the exploration
+    /// section of RESULTS.md and a plot per world.
+    Explore(Box<BenchExploreArgs>),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchExploreArgs {
+    /// Shipped worlds, comma-separated (default: warehouse, house, mini_warehouse; with
+    /// --map only the maps, unless --worlds is given too).
+    #[arg(long, value_delimiter = ',')]
+    pub worlds: Vec<String>,
+    /// A Nav2 map YAML to run on as well (repeatable).
+    #[arg(long = "map", value_name = "FILE.yaml")]
+    pub maps: Vec<PathBuf>,
+    /// Robot profiles, comma-separated (default: turtlebot3_waffle, turtlebot3_lds).
+    #[arg(long, value_delimiter = ',')]
+    pub robots: Vec<String>,
+    /// Planners, comma-separated.
+    #[arg(long, value_delimiter = ',', value_enum, default_values_t = [PlannerArg::Aif, PlannerArg::Frontier])]
+    pub planners: Vec<PlannerArg>,
+    /// Start poses per world.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..=1000))]
+    pub starts: u64,
+    /// Seed of the start poses (start k runs with seed + k - 1).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Runs at a time (default: the number of cores).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=256))]
+    pub jobs: Option<u64>,
+    /// Step limit of every run (default: each world's, see `aifnav explore`).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_steps: Option<u64>,
+    /// Distance limit of every run, metres.
+    #[arg(long, default_value_t = 400.0)]
+    pub max_distance: f64,
+    /// Wall-clock limit of one run, seconds.
+    #[arg(long, default_value_t = 900.0)]
+    pub timeout: f64,
+    /// Free space around the robot's disc at a start pose, metres.
+    #[arg(long, default_value_t = 0.3)]
+    pub clearance: f64,
+    /// Start poses at least this far apart (where the floor allows), metres.
+    #[arg(long, default_value_t = 1.5)]
+    pub min_separation: f64,
+    /// A run that drives this far without new floor before 90 % has stalled, metres.
+    #[arg(long, default_value_t = 30.0)]
+    pub stall_distance: f64,
+    /// Folder of RESULTS.md (its exploration section is rewritten, the rest kept) and
+    /// of the plots (`results/`).
+    #[arg(long, default_value = "bench")]
+    pub out: PathBuf,
+    /// Folder of the runs' own files (one folder per run).
+    #[arg(long, default_value = "target/bench-explore")]
+    pub work: PathBuf,
+    /// Also write the short summary table between its markers in this file (README.md).
+    #[arg(long)]
+    pub readme: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 #[derive(Debug, Args)]
@@ -239,6 +300,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Node { name, args } => run_node(&name, args),
         Command::Experiment(Experiment::Tolman(a)) => run_tolman(a),
         Command::Bench(Bench::Step(a)) => run_bench_step(a),
+        Command::Bench(Bench::Explore(a)) => run_bench_explore(*a),
         Command::InstallUnits(a) => run_install_units(a),
     }
 }
@@ -317,10 +379,7 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
         progress: !a.quiet,
         sim_args,
         exe: None,
-        planner: match a.planner {
-            PlannerArg::Aif => aifnav_launch::supervisor::Planner::Aif,
-            PlannerArg::Frontier => aifnav_launch::supervisor::Planner::Frontier,
-        },
+        planner: a.planner.planner(),
     };
     let s = if a.in_process {
         aifnav_launch::supervisor::run_in_process(&cfg)?
@@ -417,6 +476,120 @@ fn run_tolman(a: TolmanArgs) -> anyhow::Result<()> {
             cfg.agents, cfg.runs, cfg.kidnap_every, cfg.seed
         );
         print!("{}", tolman::table(&result));
+    }
+    Ok(())
+}
+
+impl PlannerArg {
+    fn planner(self) -> aifnav_launch::supervisor::Planner {
+        match self {
+            PlannerArg::Aif => aifnav_launch::supervisor::Planner::Aif,
+            PlannerArg::Frontier => aifnav_launch::supervisor::Planner::Frontier,
+        }
+    }
+}
+
+fn positive(name: &str, v: f64) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        v > 0.0 && v.is_finite(),
+        "{name} {v}: must be a positive number"
+    );
+    Ok(())
+}
+
+fn run_bench_explore(a: BenchExploreArgs) -> anyhow::Result<()> {
+    use aifnav_experiments::exploration::{self, report};
+    positive("--max-distance", a.max_distance)?;
+    positive("--timeout", a.timeout)?;
+    positive("--stall-distance", a.stall_distance)?;
+    anyhow::ensure!(
+        a.clearance >= 0.0 && a.clearance.is_finite(),
+        "--clearance {}: must be a number of metres >= 0",
+        a.clearance
+    );
+    anyhow::ensure!(
+        a.min_separation >= 0.0 && a.min_separation.is_finite(),
+        "--min-separation {}: must be a number of metres >= 0",
+        a.min_separation
+    );
+    for m in &a.maps {
+        anyhow::ensure!(
+            m.is_file(),
+            "--map {}: no such file (expected a Nav2 map YAML)",
+            m.display()
+        );
+    }
+    let mut worlds = a.worlds.clone();
+    if worlds.is_empty() && a.maps.is_empty() {
+        worlds = exploration::DEFAULT_WORLDS.map(String::from).to_vec();
+    }
+    worlds.extend(a.maps.iter().map(|m| m.display().to_string()));
+    let robots = if a.robots.is_empty() {
+        exploration::DEFAULT_ROBOTS.map(String::from).to_vec()
+    } else {
+        a.robots.clone()
+    };
+    let mut planners: Vec<_> = Vec::new();
+    for p in &a.planners {
+        if !planners.contains(&p.planner()) {
+            planners.push(p.planner());
+        }
+    }
+    let jobs = a.jobs.map_or_else(
+        || std::thread::available_parallelism().map_or(1, |n| n.get()),
+        |j| j as usize,
+    );
+    let command_line = std::iter::once("aifnav".to_string())
+        .chain(std::env::args().skip(1))
+        .collect::<Vec<_>>()
+        .join(" ");
+    let cfg = exploration::BenchConfig {
+        worlds,
+        robots,
+        planners,
+        starts: a.starts as usize,
+        seed: a.seed,
+        jobs,
+        max_steps: a.max_steps,
+        max_distance: a.max_distance,
+        timeout: std::time::Duration::from_secs_f64(a.timeout),
+        clearance: a.clearance,
+        min_separation: a.min_separation,
+        stall_distance: a.stall_distance,
+        work: a.work.clone(),
+        exe: None,
+        progress: !a.quiet,
+        command_line,
+    };
+    let (specs, _) = exploration::plan(&cfg)?;
+    eprintln!(
+        "{} runs, {} at a time; each run's files under {}",
+        specs.len(),
+        cfg.jobs,
+        cfg.work.display()
+    );
+    let r = exploration::run(&cfg)?;
+    let written = report::write_report(
+        &r,
+        &a.out.join("RESULTS.md"),
+        &a.out.join("results"),
+        a.readme.as_deref(),
+    )?;
+    print!("{}", report::results_table(&report::group_rows(&r.results)));
+    let failed: Vec<_> = r
+        .results
+        .iter()
+        .filter(|x| !x.failures.is_empty())
+        .collect();
+    println!(
+        "{} runs in {:.0} s wall time; {} failed (see the failures in {})",
+        r.results.len(),
+        r.wall_time.as_secs_f64(),
+        failed.len(),
+        a.out.join("RESULTS.md").display()
+    );
+    for f in &written.files {
+        println!("wrote {}", f.display());
     }
     Ok(())
 }

@@ -1,6 +1,12 @@
 use clap::Parser;
 
 fn main() -> anyhow::Result<()> {
-    aifnav_runtime::init_logging();
-    aifnav::cli::run(aifnav::cli::Cli::parse())
+    let cli = aifnav::cli::Cli::parse();
+    // A benchmark's many runs would bury its progress bar under the supervisors' logs.
+    let quiet = matches!(
+        cli.command,
+        aifnav::cli::Command::Bench(aifnav::cli::Bench::Explore(_))
+    );
+    aifnav_runtime::init_logging_with(if quiet { "warn" } else { "info" });
+    aifnav::cli::run(cli)
 }

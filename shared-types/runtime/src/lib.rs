@@ -52,11 +52,17 @@ impl StackArgs {
 
 /// Logs to stderr (`RUST_LOG` filters, default `info`; colours only on a terminal).
 pub fn init_logging() {
+    init_logging_with("info");
+}
+
+/// Logs to stderr (`RUST_LOG` filters, default `default_filter`; colours only on a
+/// terminal).
+pub fn init_logging_with(default_filter: &str) {
     use std::io::IsTerminal;
     let _ = tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_filter)),
         )
         .with_ansi(std::io::stderr().is_terminal())
         .with_writer(std::io::stderr)

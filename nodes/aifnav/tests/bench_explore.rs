@@ -1,0 +1,142 @@
+//! `aifnav bench explore` as a user runs it, small: mini_warehouse, one lidar profile,
+//! one start, both planners, a few steps. The RESULTS.md section must have a row per
+//! planner, keep what else the file holds, and name a replay command for each failure.
+
+use std::process::Command;
+
+#[test]
+fn bench_explore_writes_its_section_rows_plot_and_replays() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("bench");
+    std::fs::create_dir_all(&out).unwrap();
+    let results = out.join("RESULTS.md");
+    std::fs::write(&results, "# Results\n\n## Other section\n\nkept as it is\n").unwrap();
+    let run = Command::new(env!("CARGO_BIN_EXE_aifnav"))
+        .args([
+            "bench",
+            "explore",
+            "--worlds",
+            "mini_warehouse",
+            "--robots",
+            "turtlebot3_lds",
+            "--starts",
+            "1",
+            "--max-steps",
+            "12",
+            "--jobs",
+            "2",
+            "--timeout",
+            "120",
+            "--quiet",
+            "--out",
+        ])
+        .arg(&out)
+        .arg("--work")
+        .arg(dir.path().join("runs"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(run.status.success(), "{stderr}\n{stdout}");
+    let md = std::fs::read_to_string(&results).unwrap();
+    assert!(
+        md.starts_with("# Results\n\n## Other section\n\nkept as it is\n"),
+        "{md}"
+    );
+    assert!(
+        md.contains(aifnav_experiments::exploration::report::BEGIN),
+        "{md}"
+    );
+    assert!(
+        md.contains(aifnav_experiments::exploration::report::END),
+        "{md}"
+    );
+    for planner in ["aif", "frontier"] {
+        let row = md
+            .lines()
+            .find(|l| {
+                l.starts_with(&format!(
+                    "| mini_warehouse | turtlebot3_lds | {planner} | 1 |"
+                ))
+            })
+            .unwrap_or_else(|| panic!("no {planner} row in\n{md}"));
+        // 13 columns, each filled.
+        let cells: Vec<&str> = row.trim_matches('|').split(" | ").collect();
+        assert_eq!(cells.len(), 13, "{row}");
+        assert!(cells.iter().all(|c| !c.trim().is_empty()), "{row}");
+    }
+    // 12 steps do not see 90 % of the floor: both runs fail, each with its replay.
+    for planner in ["aif", "frontier"] {
+        let id = format!("mini_warehouse_turtlebot3_lds_{planner}_s1");
+        let line = md
+            .lines()
+            .find(|l| l.starts_with(&format!("| {id} |")))
+            .unwrap_or_else(|| panic!("no failure line for {id} in\n{md}"));
+        assert!(
+            line.contains(&format!("`aifnav explore --planner {planner} --world mini_warehouse --robot turtlebot3_lds --start ")),
+            "{line}"
+        );
+        assert!(line.contains("--max-steps 12"), "{line}");
+    }
+    let png = out.join("results").join("exploration_mini_warehouse.png");
+    let img = image::open(&png).unwrap();
+    assert!(img.width() >= 700 && img.height() >= 400, "{png:?}");
+    let csv = std::fs::read_to_string(out.join("results").join("exploration_runs.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+
+    // Running again rewrites the section in place (one section, the rest kept).
+    let again = Command::new(env!("CARGO_BIN_EXE_aifnav"))
+        .args(["bench", "explore", "--worlds", "mini_warehouse", "--robots"])
+        .args(["turtlebot3_lds", "--planners", "frontier", "--starts", "1"])
+        .args(["--max-steps", "5", "--quiet", "--out"])
+        .arg(&out)
+        .arg("--work")
+        .arg(dir.path().join("runs"))
+        .output()
+        .unwrap();
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+    let md2 = std::fs::read_to_string(&results).unwrap();
+    assert_eq!(
+        md2.matches(aifnav_experiments::exploration::report::BEGIN)
+            .count(),
+        1
+    );
+    assert!(md2.starts_with("# Results\n\n## Other section\n\nkept as it is\n"));
+    assert!(
+        !md2.contains("| mini_warehouse | turtlebot3_lds | aif |"),
+        "{md2}"
+    );
+}
+
+#[test]
+fn bench_explore_refuses_bad_inputs_before_running() {
+    let dir = tempfile::tempdir().unwrap();
+    for (args, needle) in [
+        (vec!["--worlds", "atlantis"], "atlantis"),
+        (vec!["--robots", "r2d2"], "r2d2"),
+        (vec!["--starts", "0"], "--starts"),
+        (vec!["--max-distance=-3"], "--max-distance"),
+        (
+            vec!["--map", "/nonexistent/map.yaml"],
+            "/nonexistent/map.yaml",
+        ),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_aifnav"))
+            .args(["bench", "explore", "--quiet", "--out"])
+            .arg(dir.path())
+            .args(&args)
+            .output()
+            .unwrap();
+        assert!(!out.status.success(), "{args:?} was accepted");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(
+            !dir.path().join("RESULTS.md").exists(),
+            "{args:?} wrote results"
+        );
+    }
+}
