@@ -98,12 +98,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let mut node = FrontierNode::new(&profile, params, trigger)?;
     let bus = Bus::new(names, "frontier")?;
-    let scan_sub = bus.subscriber::<Scan>(Topic::Scan)?;
-    let odom_sub = bus.subscriber::<Odom>(Topic::Odom)?;
     let obs_sub = bus.subscriber::<Observation>(Topic::Observation)?;
     let motion_sub = bus.subscriber::<MotionResult>(Topic::MotionResult)?;
     let goal_pub = bus.publisher::<Goal>(Topic::Goal)?;
     let belief_pub = bus.publisher::<Belief>(Topic::Belief)?;
+    // Scan and odometry last: their subscriptions are how the simulator's lock-step
+    // handshake sees this node, and it captures at once. Opened first, they let the first
+    // observation be published before its subscription exists, and the run waits forever
+    // for a goal (seen by `aifnav bench explore`: 1 run in 60 hung at tick 0).
+    let scan_sub = bus.subscriber::<Scan>(Topic::Scan)?;
+    let odom_sub = bus.subscriber::<Odom>(Topic::Odom)?;
     let ws = waitset()?;
     let _scan_guard = ws.attach_notification(scan_sub.listener())?;
     let _obs_guard = ws.attach_notification(obs_sub.listener())?;
