@@ -147,8 +147,8 @@ pub struct BenchExploreArgs {
     /// Distance limit of every run, metres.
     #[arg(long, default_value_t = 400.0)]
     pub max_distance: f64,
-    /// Wall-clock limit of one run, seconds.
-    #[arg(long, default_value_t = 900.0)]
+    /// Wall-clock limit of one run, seconds (a run that hangs fails after it).
+    #[arg(long, default_value_t = 300.0)]
     pub timeout: f64,
     /// Free space around the robot's disc at a start pose, metres.
     #[arg(long, default_value_t = 0.3)]

@@ -673,7 +673,7 @@ pub fn map_image(grid: &OccupancyGrid, pic: &MapPicture<'_>) -> Result<RgbImage,
         labels.push((
             col[0],
             row(1),
-            "visited state, at the true pose of its first visit (colour: its view)".into(),
+            "visited state, at its true first-visit pose (colour: view)".into(),
         ));
         cv.ring(col[0] + 12.0, row(2), r_state, 1.5, IMAGINED);
         labels.push((

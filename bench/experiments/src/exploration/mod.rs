@@ -141,6 +141,12 @@ pub struct RunMetrics {
     pub min_clearance_m: Option<f64>,
     /// Longest stretch without new floor before 90 %.
     pub stall: stats::Stall,
+    /// Median over the agent's visited states of the distance between where it believes
+    /// a state is and where the robot was at its first visit, metres (`None`: no
+    /// cognitive map).
+    pub state_error_median_m: Option<f64>,
+    /// Largest heading error of the odometry over the run, degrees.
+    pub heading_drift_max_deg: Option<f64>,
     /// `(distance m, share)` of `coverage.csv`.
     pub curve: Vec<(f64, f64)>,
     /// Wall-clock time of the run, seconds.
@@ -400,6 +406,8 @@ fn measure(out: &Path, world: &World, s: &supervisor::Summary) -> Result<RunMetr
         collisions: s.collisions,
         min_clearance_m: stats::min_clearance(&world.grid, &trajectory, radius),
         stall: stats::longest_stall(&samples, reach, SUCCESS_SHARE, STALL_MIN_GAIN_M2),
+        state_error_median_m: s.state_position_error.map(|e| e.median_m),
+        heading_drift_max_deg: s.odometry_drift.map(|d| d.heading_max_deg),
         curve: samples
             .iter()
             .map(|&(d, a)| (d, if reach > 0.0 { a / reach } else { 0.0 }))
@@ -596,6 +604,22 @@ mod tests {
             .map(|v| v.parse().unwrap())
             .collect();
         assert_eq!(printed, s.start.to_vec());
+        for (k, s) in specs.iter().enumerate() {
+            let cmd = replay_command(&c, s);
+            let start = cmd
+                .split("--start ")
+                .nth(1)
+                .unwrap()
+                .split(' ')
+                .next()
+                .unwrap();
+            assert!(
+                start
+                    .split(',')
+                    .all(|v| v.split('.').nth(1).is_none_or(|d| d.len() <= 2)),
+                "run {k}: {start}"
+            );
+        }
     }
 
     fn metrics(coverage: f64, verdict: &str, stall: f64, collisions: u32) -> RunMetrics {
@@ -613,6 +637,8 @@ mod tests {
                 from_m: 3.0,
                 share: 0.5,
             },
+            state_error_median_m: None,
+            heading_drift_max_deg: None,
             curve: Vec::new(),
             wall_s: 1.0,
         }

@@ -90,6 +90,10 @@ pub struct GroupRow {
     pub verdicts: BTreeMap<String, usize>,
     /// Runs with a failure.
     pub failed: usize,
+    /// Over the runs: the median belief-vs-truth distance of the agent's states.
+    pub state_error: Option<Spread>,
+    /// Over the runs: the largest odometry heading error.
+    pub heading_drift: Option<Spread>,
 }
 
 /// One [`GroupRow`] per world × profile × planner, in the order of the runs.
@@ -131,6 +135,8 @@ pub fn group_rows(results: &[RunResult]) -> Vec<GroupRow> {
                 *verdicts.entry(v).or_insert(0) += 1;
             }
             let clearances: Vec<f64> = ok.iter().filter_map(|m| m.min_clearance_m).collect();
+            let state_errors: Vec<f64> = ok.iter().filter_map(|m| m.state_error_median_m).collect();
+            let drifts: Vec<f64> = ok.iter().filter_map(|m| m.heading_drift_max_deg).collect();
             GroupRow {
                 runs: runs.len(),
                 finished: ok.len(),
@@ -142,6 +148,8 @@ pub fn group_rows(results: &[RunResult]) -> Vec<GroupRow> {
                 clearance: Spread::of(&clearances),
                 verdicts,
                 failed: runs.iter().filter(|r| !r.failures.is_empty()).count(),
+                state_error: Spread::of(&state_errors),
+                heading_drift: Spread::of(&drifts),
                 world,
                 robot,
                 planner,
@@ -232,6 +240,31 @@ pub fn results_table(rows: &[GroupRow]) -> String {
     t
 }
 
+/// The localisation table: how far the agent's states are from the truth, and how far
+/// the odometry's heading drifted.
+pub fn localisation_table(rows: &[GroupRow]) -> String {
+    let mut t = String::from(
+        "| world | robot | planner | belief vs. truth per state, median (m) | odometry heading drift, largest (°) |\n|---|---|---|---|---|\n",
+    );
+    let fmt = |s: &Option<Spread>, d: usize| {
+        s.map_or("–".into(), |s| {
+            format!("{:.d$} ({:.d$}–{:.d$})", s.median, s.min, s.max, d = d)
+        })
+    };
+    for r in rows {
+        let _ = writeln!(
+            t,
+            "| {} | {} | {} | {} | {} |",
+            r.world,
+            r.robot,
+            r.planner.label(),
+            fmt(&r.state_error, 2),
+            fmt(&r.heading_drift, 0),
+        );
+    }
+    t
+}
+
 /// The short table for the README: the median distance to 90 %, how many runs got
 /// there, the median final share, collisions.
 pub fn summary_table(report: &BenchReport) -> String {
@@ -305,6 +338,13 @@ pub fn section(report: &BenchReport, plots: &str) -> String {
     );
     s.push_str(&results_table(&rows));
     s.push('\n');
+    let _ = writeln!(s, "### Localisation\n");
+    let _ = writeln!(
+        s,
+        "*belief vs. truth per state*: for each state the agent visited, the distance between where it believes the state is (its own frame, carried into the map frame by the start pose) and where the robot truly was when it first believed to be there; the median over a run's states, then median (min–max) over the runs (the active-inference agent only: the frontier explorer keeps no states). *odometry heading drift*: the largest heading error of the odometry the planner sees (the agent's frame) against the ground truth over a run, median (min–max) over the runs. Each run's `map.png` draws both (`summary.json`: `state_position_error`, `odometry_drift`).\n"
+    );
+    s.push_str(&localisation_table(&rows));
+    s.push('\n');
     let _ = writeln!(s, "### Start poses (map frame: x m, y m, yaw rad)\n");
     for (w, poses) in &report.starts {
         let list: Vec<String> = poses
@@ -372,7 +412,7 @@ fn opt(v: Option<f64>, digits: usize) -> String {
 /// One row per run.
 pub fn runs_csv(report: &BenchReport) -> String {
     let mut s = String::from(
-        "id,world,robot,planner,start_x,start_y,start_yaw,seed,steps,distance_m,reachable_m2,coverage,to_80_m,to_90_m,to_95_m,verdict,collisions,min_clearance_m,longest_stall_m,wall_s,failures\n",
+        "id,world,robot,planner,start_x,start_y,start_yaw,seed,steps,distance_m,reachable_m2,coverage,to_80_m,to_90_m,to_95_m,verdict,collisions,min_clearance_m,longest_stall_m,state_error_median_m,heading_drift_max_deg,wall_s,failures\n",
     );
     for r in &report.results {
         let sp = &r.spec;
@@ -382,7 +422,7 @@ pub fn runs_csv(report: &BenchReport) -> String {
             Ok(m) => {
                 let _ = writeln!(
                     s,
-                    "{},{},{},{},{},{},{},{},{},{:.2},{:.2},{:.4},{},{},{},{},{},{},{:.1},{:.1},\"{}\"",
+                    "{},{},{},{},{},{},{},{},{},{:.2},{:.2},{:.4},{},{},{},{},{},{},{:.1},{},{},{:.1},\"{}\"",
                     sp.id,
                     sp.world_name,
                     sp.robot_name,
@@ -402,6 +442,8 @@ pub fn runs_csv(report: &BenchReport) -> String {
                     m.collisions,
                     opt(m.min_clearance_m, 3),
                     m.stall.distance_m,
+                    opt(m.state_error_median_m, 2),
+                    opt(m.heading_drift_max_deg, 1),
                     m.wall_s,
                     fails
                 );
@@ -409,7 +451,7 @@ pub fn runs_csv(report: &BenchReport) -> String {
             Err(_) => {
                 let _ = writeln!(
                     s,
-                    "{},{},{},{},{},{},{},{},,,,,,,,error,,,,,\"{}\"",
+                    "{},{},{},{},{},{},{},{},,,,,,,,error,,,,,,,\"{}\"",
                     sp.id,
                     sp.world_name,
                     sp.robot_name,
@@ -661,6 +703,8 @@ mod tests {
             collisions: 0,
             min_clearance_m: Some(0.1 * (k + 1) as f64),
             stall: Stall::default(),
+            state_error_median_m: Some(k as f64),
+            heading_drift_max_deg: Some(2.0),
             curve: vec![(0.0, 0.0), (100.0, coverage)],
             wall_s: 1.0,
         };

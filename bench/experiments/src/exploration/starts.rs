@@ -47,8 +47,11 @@ fn name_hash(s: &str) -> u64 {
     })
 }
 
-fn round_to(v: f64, step: f64) -> f64 {
-    (v / step).round() * step
+/// `v` to two decimals: the `f64` nearest the decimal, so it prints as that decimal.
+fn round2(v: f64) -> f64 {
+    format!("{v:.2}")
+        .parse()
+        .expect("a formatted number parses")
 }
 
 /// `n` start poses `[x, y, yaw]` (map frame) on `world`, reproducible from `seed`.
@@ -100,11 +103,8 @@ pub fn sample_starts(
             let i = candidates[rng.random_range(0..candidates.len())];
             let (ix, iy) = grid.coords(i);
             let (cx, cy) = grid.cell_center(ix, iy);
-            let (x, y) = (round_to(cx, 0.01), round_to(cy, 0.01));
-            let yaw = round_to(
-                rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
-                0.01,
-            );
+            let (x, y) = (round2(cx), round2(cy));
+            let yaw = round2(rng.random_range(-std::f64::consts::PI..std::f64::consts::PI));
             let spread = attempt >= TRIES_PER_START
                 || out
                     .iter()
@@ -172,7 +172,10 @@ mod tests {
                 );
                 assert!(p[2].abs() <= std::f64::consts::PI + 0.01, "{p:?}");
                 for v in p {
-                    assert!(((v * 100.0).round() - v * 100.0).abs() < 1e-6, "{p:?}");
+                    // Printed as at most two decimals (what a replay command shows).
+                    let shown = v.to_string();
+                    let decimals = shown.split('.').nth(1).map_or(0, str::len);
+                    assert!(decimals <= 2, "{p:?} prints as {shown}");
                 }
                 for q in &s[..k] {
                     let d = (p[0] - q[0]).hypot(p[1] - q[1]);
