@@ -107,6 +107,7 @@ pub struct NodeCount {
 /// died without cleaning up (their resources are stale until [`remove_dead_nodes`]).
 pub fn count_nodes_named(name: &str) -> Result<NodeCount, IpcError> {
     use iceoryx2::node::NodeView;
+    set_log_level_from_env_or(LogLevel::Error);
     let mut out = NodeCount::default();
     Node::<Service>::list(Config::global_config(), |state| {
         let named = |d: &Option<iceoryx2::node::NodeDetails>| {
@@ -127,6 +128,7 @@ pub fn count_nodes_named(name: &str) -> Result<NodeCount, IpcError> {
 /// on this machine whose process died without cleaning up, for example a stack killed
 /// with SIGKILL. Nodes of live processes are not touched.
 pub fn remove_dead_nodes() -> Result<DeadNodeCleanup, IpcError> {
+    set_log_level_from_env_or(LogLevel::Error);
     let mut out = DeadNodeCleanup::default();
     Node::<Service>::list(Config::global_config(), |state| {
         if let NodeState::Dead(view) = state {
