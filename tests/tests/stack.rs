@@ -368,7 +368,7 @@ fn frontier_planner_explores_the_house_and_says_when_it_is_done() {
 /// known places or never proposes states through doorways ends on the step limit or
 /// below 90 %.
 #[test]
-#[ignore = "target not yet met reliably: runs are not reproducible and some end on the step limit at 97-100 % coverage (see the explorefix report)"]
+#[ignore = "target not met: on some starts the agent declares complete below 90 % or ends on the step limit (bench/RESULTS.md)"]
 fn house_and_warehouse_are_explored_to_a_complete_verdict() {
     for (world, seed, start) in [
         ("house", 2, None),

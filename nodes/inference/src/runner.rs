@@ -109,8 +109,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                         node.save_checkpoint(p)?;
                         last_checkpoint = node.stats().steps;
                     }
-                    goal_pub.send(goal)?;
+                    // The belief before its goal: whoever acts on the goal's outcome (the
+                    // simulator's stop on the verdict) has the belief by then.
                     belief_pub.send(belief)?;
+                    goal_pub.send(goal)?;
                 }
                 Err(e) => tracing::warn!("{e}"),
             }

@@ -656,8 +656,11 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
                     "exploring"
                 }
             ));
+            // In lock-step the simulator ends an active-inference run on its verdict
+            // itself (at the end of that step's motion, reproducibly); the frontier
+            // explorer, which sends no goal once complete, is stopped here.
             let reason = if planner_complete
-                || (cfg.stop_on_complete && summary.complete_at_step.is_some())
+                || (cfg.realtime && cfg.stop_on_complete && summary.complete_at_step.is_some())
             {
                 Some("complete")
             } else if !cfg.realtime {
@@ -763,6 +766,7 @@ pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         }),
         max_distance: cfg.max_distance,
         stop_coverage: cfg.stop_coverage,
+        stop_on_complete: cfg.stop_on_complete,
     };
     let started = Instant::now();
     let r = crate::lockstep::run(&spec, &cfg.out, true)?;
@@ -821,6 +825,9 @@ pub fn lockstep_sim_args(cfg: &ExploreConfig, max_steps: u64) -> Vec<OsString> {
     ];
     if let Some(c) = cfg.stop_coverage {
         v.extend(["--stop-coverage".into(), c.to_string().into()]);
+    }
+    if cfg.stop_on_complete && cfg.planner == Planner::Aif {
+        v.push("--stop-on-complete".into());
     }
     v
 }

@@ -9,6 +9,7 @@ use aifnav_launch::replay::{ReplayError, ReplayOptions, ReplayOutcome, replay};
 
 fn spec(seed: u64, steps: u64) -> RunSpec {
     RunSpec {
+        stop_on_complete: false,
         world: "mini_warehouse".into(),
         robot: "turtlebot3_lds".into(),
         start: None,

@@ -75,3 +75,34 @@ fn in_process_and_multi_process_runs_give_the_same_trajectory() {
         );
     }
 }
+
+/// A run that ends on the agent's own verdict ends at the same tick every time: the
+/// simulator stops it at the end of the motion of the goal that came with the verdict
+/// (the belief is published before its goal), in process and across processes alike.
+#[test]
+fn a_run_ending_on_the_verdict_replays_exactly() {
+    let verdict_config = |out: &Path, tag: &str| ExploreConfig {
+        world: "house".into(),
+        robot: "turtlebot3_waffle".into(),
+        start: Some([10.83, 2.83, -1.84]),
+        max_steps: None,
+        stop_on_complete: true,
+        seed: 2,
+        ..config(out, tag)
+    };
+    let inproc = tempfile::tempdir().unwrap();
+    let s = run_in_process(&verdict_config(inproc.path(), "vin")).unwrap();
+    assert_eq!(s.verdict, "complete", "{s:?}");
+    let trajectory = read(inproc.path(), "trajectory.csv");
+    for i in 0..2 {
+        let multi = tempfile::tempdir().unwrap();
+        let m = run(&verdict_config(multi.path(), &format!("vmulti{i}"))).unwrap();
+        assert_eq!(m.verdict, "complete", "{m:?}");
+        assert_eq!(
+            read(multi.path(), "trajectory.csv"),
+            trajectory,
+            "multi-process run {i} ending on the verdict differs from the in-process run"
+        );
+        assert_eq!((m.steps, m.states), (s.steps, s.states));
+    }
+}

@@ -112,10 +112,11 @@ impl SimHost {
                 self.publish_tick(now_ns, out);
                 self.capture(now_ns, out);
             }
+            Message::Belief(b) => self.core.note_belief(b),
             Message::MotionResult(r) => match r.validate() {
                 Ok(()) if self.last_motion_seq != Some(r.seq) => {
                     self.last_motion_seq = Some(r.seq);
-                    match SimCore::stop_at_step(&self.rules, r.seq) {
+                    match self.core.stop_at_step(&self.rules, r.seq) {
                         Some(why) => self.stopped = Some(why),
                         None => self.capture(now_ns, out),
                     }
@@ -214,8 +215,9 @@ impl InferenceHost {
                 // The observation carries the odometry of its capture.
                 match self.node.on_observation(obs, now_ns) {
                     Ok((goal, belief)) => {
-                        out.push(Message::Goal(goal));
+                        // As the process publishes them: the belief before its goal.
                         out.push(Message::Belief(belief));
+                        out.push(Message::Goal(goal));
                     }
                     Err(e) => tracing::warn!("{e}"),
                 }
@@ -302,7 +304,7 @@ impl Hosts {
 
 /// Who reads a published message, in a fixed order (the processes' subscriptions):
 /// odom → perception, inference, control; scan → perception, control; panorama →
-/// perception; observation → inference; goal → control; belief → perception; motion_result
+/// perception; observation → inference; goal → control; belief → sim, perception; motion_result
 /// → sim, inference, control; cmd_vel → sim. `sim_status` and `start` go to no adapter.
 pub fn subscribers(m: &Message) -> &'static [Target] {
     use Target::*;
@@ -312,7 +314,7 @@ pub fn subscribers(m: &Message) -> &'static [Target] {
         Message::Panorama(..) => &[Perception],
         Message::Observation(_) => &[Inference],
         Message::Goal(_) => &[Control],
-        Message::Belief(_) => &[Perception],
+        Message::Belief(_) => &[Sim, Perception],
         Message::MotionResult(_) => &[Sim, Inference, Control],
         Message::CmdVel(_) => &[Sim],
         Message::SimStatus(_) | Message::Start => &[],

@@ -71,6 +71,9 @@ pub struct RunSpec {
     pub max_distance: f64,
     /// End once this share of the reachable floor has been seen.
     pub stop_coverage: Option<f64>,
+    /// End once the motion of the goal that came with the agent's verdict "exploration
+    /// complete" has ended.
+    pub stop_on_complete: bool,
 }
 
 /// Why a [`RunSpec`] does not describe a run.
@@ -159,6 +162,7 @@ impl RunSpec {
             max_steps: Some(self.max_steps),
             max_distance: Some(self.max_distance),
             stop_coverage: self.stop_coverage,
+            on_complete: self.stop_on_complete,
         };
         Ok(cfg)
     }

@@ -73,6 +73,10 @@ pub struct Args {
     /// Lock-step: end the run once this share of the reachable floor has been seen.
     #[arg(long, value_name = "F", value_parser = parse_positive)]
     pub stop_coverage: Option<f64>,
+    /// Lock-step: end the run once the motion of the goal that came with the agent's
+    /// verdict "exploration complete" has ended.
+    #[arg(long)]
+    pub stop_on_complete: bool,
 }
 
 /// Minimum subscribers per published topic before the first publish (see
@@ -258,6 +262,7 @@ impl NodeConfig {
             max_steps: args.max_steps,
             max_distance: args.max_distance,
             stop_coverage: args.stop_coverage,
+            on_complete: args.stop_on_complete,
         };
         Ok(cfg)
     }

@@ -63,6 +63,10 @@ pub struct StopRules {
     pub max_distance: Option<f64>,
     /// Stop once this share of the reachable floor has been seen.
     pub stop_coverage: Option<f64>,
+    /// Stop once the motion of the goal that came with the agent's verdict "exploration
+    /// complete" has ended (its belief is published before that goal, so the simulator
+    /// has it by then, whatever the timing).
+    pub on_complete: bool,
 }
 
 /// The simulator with its control-tick clock and bookkeeping.
@@ -85,6 +89,8 @@ pub struct SimCore {
     robot: String,
     mode: String,
     stop_reason: String,
+    /// The first step whose belief said exploration is complete ([`Self::note_belief`]).
+    complete_at_step: Option<u64>,
 }
 
 impl SimCore {
@@ -120,6 +126,7 @@ impl SimCore {
             robot: cfg.profile.name.clone(),
             mode: cfg.mode.as_str().to_owned(),
             stop_reason: String::new(),
+            complete_at_step: None,
         };
         core.record_trajectory();
         Ok(core)
@@ -282,12 +289,27 @@ impl SimCore {
         }
     }
 
-    /// `max_steps` if the motion of goal `seq` ends the run.
-    pub fn stop_at_step(rules: &StopRules, seq: u64) -> Option<&'static str> {
-        rules
-            .max_steps
-            .is_some_and(|n| seq >= n)
-            .then_some("max_steps")
+    /// `max_steps` if the motion of goal `seq` ends the run, or `complete` if the agent
+    /// declared exploration complete at a step up to `seq` (with `on_complete`).
+    pub fn stop_at_step(&self, rules: &StopRules, seq: u64) -> Option<&'static str> {
+        if rules.max_steps.is_some_and(|n| seq >= n) {
+            Some("max_steps")
+        } else if rules.on_complete && self.complete_at_step.is_some_and(|k| k <= seq) {
+            Some("complete")
+        } else {
+            None
+        }
+    }
+
+    /// Reads the agent's belief: remembers the first step whose belief says exploration
+    /// is complete (while exploring, not lost).
+    pub fn note_belief(&mut self, b: &aifnav_messages::Belief) {
+        if self.complete_at_step.is_none()
+            && b.exploration_complete()
+            && b.mode() == Ok(aifnav_messages::Mode::Explore)
+        {
+            self.complete_at_step = Some(b.step);
+        }
     }
 
     /// Records why the run ended (written into `sim_summary.json`).

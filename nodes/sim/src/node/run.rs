@@ -5,7 +5,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use aifnav_messages::Topic;
-use aifnav_messages::{CmdVel as CmdVelMsg, MotionResult, Odom, Scan, SimStatus};
+use aifnav_messages::{Belief, CmdVel as CmdVelMsg, MotionResult, Odom, Scan, SimStatus};
 use aifnav_transport::{Bus, PanoramaPub, Pub, Sub, waitset};
 use anyhow::Context;
 use iceoryx2::prelude::CallbackProgression;
@@ -84,6 +84,8 @@ struct Ports {
     panorama: PanoramaPub,
     cmd: Sub<CmdVelMsg>,
     motion: Sub<MotionResult>,
+    /// The agent's beliefs: their verdict "exploration complete" is a stop rule.
+    belief: Sub<Belief>,
 }
 
 /// Loop state shared by both modes.
@@ -140,6 +142,10 @@ impl Node<'_> {
     /// Drains motion results; captures once if any carries a new sequence number, unless
     /// that step ends the run (`max_steps`), which is returned.
     fn handle_motion_results(&mut self) -> anyhow::Result<Option<StopReason>> {
+        // Beliefs first: the belief of a step is published before its goal, so it is here
+        // before that goal's motion result.
+        let core = &mut self.core;
+        self.ports.belief.drain(|b| core.note_belief(&b))?;
         let mut new = false;
         let last = &mut self.last_motion_seq;
         let rejected = &mut self.rejected_motion;
@@ -159,7 +165,7 @@ impl Node<'_> {
         if new {
             if let Some(r) = self
                 .last_motion_seq
-                .and_then(|seq| SimCore::stop_at_step(&self.cfg.stop_rules, seq))
+                .and_then(|seq| self.core.stop_at_step(&self.cfg.stop_rules, seq))
             {
                 return Ok(Some(StopReason::Rule(r)));
             }
@@ -222,6 +228,7 @@ pub fn run(cfg: &NodeConfig, stop: Option<&StopHandle>) -> anyhow::Result<RunSum
         panorama: bus.panorama_publisher(core.panorama_len())?,
         cmd: bus.subscriber::<CmdVelMsg>(Topic::CmdVel)?,
         motion: bus.subscriber::<MotionResult>(Topic::MotionResult)?,
+        belief: bus.subscriber::<Belief>(Topic::Belief)?,
     };
     let mut node = Node {
         cfg,
