@@ -1,7 +1,7 @@
 //! The exploration benchmark (`aifnav bench explore`): both planners on every world with
-//! every lidar profile, from seeded start poses, each run in lock-step (deterministic up
-//! to the last step or two of a run that ends on a planner's verdict, which the
-//! supervisor sees asynchronously), several runs in parallel, each with its own service
+//! every lidar profile, from seeded start poses, each run in lock-step (an
+//! active-inference run is deterministic, to the end of the step it declares exploration
+//! complete in; a frontier run is not yet), several runs in parallel, each with its own service
 //! prefix and output folder; then the figures of each world × profile × planner
 //! ([`report`]).
 //!

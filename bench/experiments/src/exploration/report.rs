@@ -371,7 +371,7 @@ pub fn section(report: &BenchReport, plots: &str) -> String {
     let _ = writeln!(s, "### Failures\n");
     let _ = writeln!(
         s,
-        "A run fails when it ends below {:.0} % of the reachable floor (on a limit, or on a *complete* verdict), when it drives {} m or more without {} m² of new floor before reaching {:.0} % (stalled), when it collides, or when it does not finish. {} of {} runs failed. Each replays with its command (inside the workspace: `cargo run --release -p aifnav -- explore …`): a run of the active-inference agent gives the same trajectory (lock-step), up to its last step or two when it ends on its verdict (the supervisor stops the run when it sees the verdict); a run of the frontier explorer does not replay exactly yet (it plans on the scans that have reached it by then, which depends on process timing), so its command replays the setting, not the trajectory.\n",
+        "A run fails when it ends below {:.0} % of the reachable floor (on a limit, or on a *complete* verdict), when it drives {} m or more without {} m² of new floor before reaching {:.0} % (stalled), when it collides, or when it does not finish. {} of {} runs failed. Each replays with its command (inside the workspace: `cargo run --release -p aifnav -- explore …`): a run of the active-inference agent gives the same trajectory (lock-step; a run that ends on its verdict ends at the same tick: the simulator stops it at the end of that step's motion); a run of the frontier explorer does not replay exactly yet (it plans on the scans that have reached it by then, which depends on process timing), so its command replays the setting, not the trajectory.\n",
         100.0 * SUCCESS_SHARE,
         cfg.stall_distance,
         STALL_MIN_GAIN_M2,
