@@ -183,6 +183,45 @@ impl Default for PanoramaHeader {
     }
 }
 
+/// Where a panorama's pixels are written: a buffer of bytes, or one not initialised yet
+/// (a sample loaned in shared memory, see the transport's `PanoramaPub::send_with`),
+/// which the writer initialises byte by byte.
+pub trait ByteSink {
+    fn len(&self) -> usize;
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Writes byte `i` (panics out of bounds, like indexing).
+    fn set(&mut self, i: usize, v: u8);
+}
+
+impl ByteSink for [u8] {
+    fn len(&self) -> usize {
+        <[u8]>::len(self)
+    }
+    fn set(&mut self, i: usize, v: u8) {
+        self[i] = v;
+    }
+}
+
+impl ByteSink for Vec<u8> {
+    fn len(&self) -> usize {
+        Vec::len(self)
+    }
+    fn set(&mut self, i: usize, v: u8) {
+        self[i] = v;
+    }
+}
+
+impl ByteSink for [std::mem::MaybeUninit<u8>] {
+    fn len(&self) -> usize {
+        <[std::mem::MaybeUninit<u8>]>::len(self)
+    }
+    fn set(&mut self, i: usize, v: u8) {
+        self[i].write(v);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -264,44 +303,5 @@ mod tests {
         assert!((d - (1.0 + std::f64::consts::FRAC_PI_2)).abs() < 1e-12);
         assert!((h.column_of_direction(d) - 90.0).abs() < 1e-9);
         assert!((h.column_of_direction(1.0 - 0.1) - (360.0 - 0.1 * 360.0 / TAU)).abs() < 1e-9);
-    }
-}
-
-/// Where a panorama's pixels are written: a buffer of bytes, or one not initialised yet
-/// (a sample loaned in shared memory, see the transport's `PanoramaPub::send_with`),
-/// which the writer initialises byte by byte.
-pub trait ByteSink {
-    fn len(&self) -> usize;
-    fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-    /// Writes byte `i` (panics out of bounds, like indexing).
-    fn set(&mut self, i: usize, v: u8);
-}
-
-impl ByteSink for [u8] {
-    fn len(&self) -> usize {
-        <[u8]>::len(self)
-    }
-    fn set(&mut self, i: usize, v: u8) {
-        self[i] = v;
-    }
-}
-
-impl ByteSink for Vec<u8> {
-    fn len(&self) -> usize {
-        Vec::len(self)
-    }
-    fn set(&mut self, i: usize, v: u8) {
-        self[i] = v;
-    }
-}
-
-impl ByteSink for [std::mem::MaybeUninit<u8>] {
-    fn len(&self) -> usize {
-        <[std::mem::MaybeUninit<u8>]>::len(self)
-    }
-    fn set(&mut self, i: usize, v: u8) {
-        self[i].write(v);
     }
 }
