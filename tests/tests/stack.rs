@@ -43,6 +43,7 @@ fn config(tag: &str, world: &str, robot: &str, out: &Path) -> ExploreConfig {
         sim_args: Vec::new(),
         exe: Some(aifnav_exe()),
         planner: Default::default(),
+        hold: false,
     }
 }
 

@@ -28,6 +28,9 @@ pub enum Command {
     Explore(ExploreArgs),
     /// Attach to a running stack and print the latency of each hop, live.
     Latency(LatencyArgs),
+    /// Send a goal to a running stack through its goal service (a pose or a view, or
+    /// clear it); with --wait, follow the agent until it reports the goal reached.
+    Goal(GoalArgs),
     /// Re-run a recording (`run.mcap` of `explore --in-process`) on fresh nodes and check
     /// that every node produces the recorded outputs, input by input.
     Replay(ReplayArgs),
@@ -223,12 +226,17 @@ pub struct ExploreArgs {
     /// Real time instead of lock-step simulated time.
     #[arg(long)]
     pub realtime: bool,
-    /// Wall-clock limit, seconds.
-    #[arg(long, default_value_t = 110.0)]
-    pub timeout: f64,
+    /// Wall-clock limit, seconds (default: 110; none with --hold).
+    #[arg(long)]
+    pub timeout: Option<f64>,
     /// Service-name prefix (default: unique to this run).
     #[arg(long)]
     pub prefix: Option<String>,
+    /// Keep the stack up once the agent has nothing left to do (exploration complete, or
+    /// its goal reached): it holds still until `aifnav goal --prefix P …` sends a goal,
+    /// and the run ends on Ctrl-C or a limit.
+    #[arg(long, conflicts_with = "in_process")]
+    pub hold: bool,
     /// Scenario file for the simulator (timed obstacle and teleport events).
     #[arg(long)]
     pub scenario: Option<PathBuf>,
@@ -259,6 +267,58 @@ pub struct ReplayArgs {
     /// Stop after this input (its index, as a divergence report names it).
     #[arg(long, value_name = "N")]
     pub until_step: Option<u64>,
+}
+
+#[derive(Debug, Args)]
+pub struct GoalArgs {
+    /// Go to `x,y` (metres) in --frame.
+    #[arg(long, value_parser = parse_xy, allow_hyphen_values = true, conflicts_with_all = ["view", "clear"])]
+    pub pose: Option<[f64; 2]>,
+    /// Reached within this distance of the pose, metres.
+    #[arg(long, default_value_t = 0.75)]
+    pub radius: f64,
+    /// Go where perception's view ID is seen (the observation ids of `beliefs.csv`).
+    #[arg(long, value_name = "ID", conflicts_with = "clear")]
+    pub view: Option<u32>,
+    /// Drop the goal: the agent goes back to exploring.
+    #[arg(long)]
+    pub clear: bool,
+    /// Frame of --pose: `agent` (the agent's own frame: odometry, origin at the start
+    /// pose; the frame of `beliefs.csv`) or `map` (the simulator's map frame, converted
+    /// with the odometry origin the simulator publishes).
+    #[arg(long, value_enum, default_value_t = GoalFrame::Agent)]
+    pub frame: GoalFrame,
+    /// Service-name prefix of the running stack.
+    #[arg(long, default_value = "aifnav/")]
+    pub prefix: String,
+    /// Wait until the agent reports the goal reached (exit status 1 if it does not
+    /// within --timeout).
+    #[arg(long)]
+    pub wait: bool,
+    /// With --wait: how long to wait, seconds.
+    #[arg(long, default_value_t = 300.0)]
+    pub timeout: f64,
+}
+
+/// `aifnav goal --frame`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum GoalFrame {
+    Agent,
+    Map,
+}
+
+/// Parses `x,y`.
+pub fn parse_xy(s: &str) -> Result<[f64; 2], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("`{s}`: {e} (expected x,y)"))?;
+    match v.as_slice() {
+        [x, y] if x.is_finite() && y.is_finite() => Ok([*x, *y]),
+        [_, _] => Err(format!("`{s}`: expected finite numbers x,y")),
+        _ => Err(format!("`{s}`: expected two numbers x,y")),
+    }
 }
 
 #[derive(Debug, Args)]
@@ -297,6 +357,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Explore(a) => run_explore(a),
         Command::Latency(a) => crate::latency::run(&a.prefix, a.duration, a.every),
         Command::Replay(a) => run_replay(a),
+        Command::Goal(a) => crate::goal::run(&a),
         Command::Node { name, args } => run_node(&name, args),
         Command::Experiment(Experiment::Tolman(a)) => run_tolman(a),
         Command::Bench(Bench::Step(a)) => run_bench_step(a),
@@ -346,11 +407,17 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
         "--max-distance {}: must be a positive number of metres",
         a.max_distance
     );
-    anyhow::ensure!(
-        a.timeout > 0.0 && a.timeout.is_finite(),
-        "--timeout {}: must be a positive number of seconds",
-        a.timeout
-    );
+    let timeout = match a.timeout {
+        Some(t) => {
+            anyhow::ensure!(
+                t > 0.0 && t.is_finite(),
+                "--timeout {t}: must be a positive number of seconds"
+            );
+            std::time::Duration::from_secs_f64(t)
+        }
+        None if a.hold => std::time::Duration::MAX,
+        None => std::time::Duration::from_secs(110),
+    };
     if let Some(c) = a.stop_coverage {
         anyhow::ensure!(
             c > 0.0 && c <= 1.0,
@@ -370,11 +437,12 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
         max_distance: a.max_distance,
         max_steps: a.max_steps,
         stop_coverage: a.stop_coverage,
-        stop_on_complete: true,
+        stop_on_complete: !a.hold,
         seed: a.seed,
         out: a.out.clone(),
         realtime: a.realtime,
-        timeout: std::time::Duration::from_secs_f64(a.timeout),
+        timeout,
+        hold: a.hold,
         prefix: a.prefix,
         progress: !a.quiet,
         sim_args,

@@ -4,5 +4,6 @@
 #![forbid(unsafe_code)]
 
 pub mod cli;
+pub mod goal;
 pub mod latency;
 pub mod units;

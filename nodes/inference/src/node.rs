@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 
 use aifnav_config::RobotProfile;
 use aifnav_messages::{
-    Belief as BeliefMsg, Goal as GoalMsg, MessageError, Mode as ModeMsg, MotionOutcome as Outcome,
-    MotionResult, Observation,
+    Belief as BeliefMsg, Goal as GoalMsg, GoalCommand, GoalReply, GoalRequest, MessageError,
+    Mode as ModeMsg, MotionOutcome as Outcome, MotionResult, Observation,
 };
 
 use crate::{Action, Mode, Model, MotionOutcome, SnapshotError, StepError, StepInput};
@@ -54,8 +54,11 @@ pub enum NodeError {
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct NodeStats {
     pub steps: u64,
+    /// Rejected messages and goal requests.
     pub rejected: u64,
     pub checkpoints: u64,
+    /// Goal requests taken (set or cleared).
+    pub goal_requests: u64,
 }
 
 /// The inference node's state between messages.
@@ -106,6 +109,49 @@ impl InferenceNode {
         }
         self.latest_motion = Some(*m);
         Ok(())
+    }
+
+    /// Takes a request of the goal service: sets the model's goal (a pose in the believed
+    /// frame with its radius, or a preferred view) or clears it. A bad request is
+    /// rejected with the reason, counted, and the previous goal stands.
+    pub fn on_goal_request(&mut self, r: &GoalRequest) -> GoalReply {
+        let step = self.stats.steps;
+        let taken = r.validate().map_err(|e| e.to_string()).and_then(|()| {
+            match r.command().map_err(|e| e.to_string())? {
+                GoalCommand::Pose => self
+                    .model
+                    .set_goal(crate::Goal::pose(r.x, r.y, r.radius))
+                    .map_err(|e| e.to_string()),
+                GoalCommand::View => self
+                    .model
+                    .set_goal(crate::Goal::observation(r.observation))
+                    .map_err(|e| e.to_string()),
+                GoalCommand::Clear => {
+                    self.model.clear_goal();
+                    Ok(())
+                }
+            }
+        });
+        match taken {
+            Ok(()) => {
+                self.stats.goal_requests += 1;
+                GoalReply::accepted(step)
+            }
+            Err(reason) => {
+                self.stats.rejected += 1;
+                GoalReply::rejected(step, &reason)
+            }
+        }
+    }
+
+    /// Whether the agent has nothing left to do after `last` (the belief of its latest
+    /// step): exploration is complete and it has no goal, or its goal is reached and it
+    /// stays there. A node that holds then (`--hold`) takes no step until a goal comes.
+    pub fn is_idle(&self, last: &BeliefMsg) -> bool {
+        let no_goal = self.model.goal().is_none();
+        let at_goal = last.goal_reached()
+            && self.model.params().on_goal_reached == aifnav_config::OnGoalReached::Stay;
+        (last.exploration_complete() && no_goal) || (at_goal && !no_goal)
     }
 
     /// One agent step from an observation (which carries the odometry pose at its capture
@@ -351,5 +397,53 @@ mod tests {
         std::fs::write(&path, b"definitely not a checkpoint, just text").unwrap();
         let e = InferenceNode::load_checkpoint(&path).err().unwrap();
         assert!(e.to_string().contains("junk.ckpt"), "{e}");
+    }
+
+    #[test]
+    fn goal_requests_set_and_clear_the_goal_and_bad_ones_change_nothing() {
+        let mut node = InferenceNode::new(&profile(), 1).unwrap();
+        let n = node.model().params().n_headings as usize;
+        let (_, belief) = node
+            .on_observation(&obs(0, 8.0, n, (0.0, 0.0)), 1_000)
+            .unwrap();
+        assert!(node.model().goal().is_none());
+
+        let ok = node.on_goal_request(&GoalRequest::pose(2.0, -1.0, 0.5));
+        assert_eq!(ok.status().unwrap(), aifnav_messages::GoalStatus::Accepted);
+        assert_eq!(ok.step, 1);
+        assert_eq!(node.model().goal().unwrap().pose, Some([2.0, -1.0, 0.5]));
+
+        // A bad radius is refused with the field named; the goal stands.
+        let bad = node.on_goal_request(&GoalRequest::pose(5.0, 5.0, 0.0));
+        assert_eq!(bad.status().unwrap(), aifnav_messages::GoalStatus::Rejected);
+        assert!(
+            bad.reason().contains("GoalRequest.radius"),
+            "{}",
+            bad.reason()
+        );
+        // So is a view id the model cannot hold.
+        let bad = node.on_goal_request(&GoalRequest::view(u32::MAX));
+        assert_eq!(bad.status().unwrap(), aifnav_messages::GoalStatus::Rejected);
+        assert!(bad.reason().contains("out of range"), "{}", bad.reason());
+        assert_eq!(node.model().goal().unwrap().pose, Some([2.0, -1.0, 0.5]));
+        assert_eq!(node.stats().rejected, 2);
+        assert_eq!(node.stats().goal_requests, 1);
+
+        // Idle: complete with no goal, or at a goal it stays at; not while a goal is open.
+        let mut complete = belief;
+        complete.set_exploration_complete(true);
+        assert!(!node.is_idle(&complete), "a goal is open");
+        let mut at_goal = complete;
+        at_goal.set_goal_reached(true);
+        assert!(node.is_idle(&at_goal));
+
+        let cleared = node.on_goal_request(&GoalRequest::clear());
+        assert_eq!(
+            cleared.status().unwrap(),
+            aifnav_messages::GoalStatus::Accepted
+        );
+        assert!(node.model().goal().is_none());
+        assert!(node.is_idle(&complete));
+        assert!(!node.is_idle(&belief), "exploring, not complete");
     }
 }

@@ -1,12 +1,13 @@
 //! The inference process loop: the core behind iceoryx2. Subscribes observation (which
 //! carries the odometry at its capture) and motion_result; publishes goal and belief;
-//! checkpoints its model every N steps and on shutdown, and resumes from the checkpoint at start.
+//! serves the goal service (set / clear the agent's goal); checkpoints its model every N
+//! steps and on shutdown, and resumes from the checkpoint at start.
 
 use std::path::PathBuf;
 
 use aifnav_messages::Topic;
-use aifnav_messages::{Belief, Goal, MotionResult, Observation};
-use aifnav_transport::{Bus, Flow, run_loop, waitset};
+use aifnav_messages::{Belief, Goal, GoalStatus, MotionResult, Observation};
+use aifnav_transport::{Bus, Flow, Pub, run_loop, waitset};
 use anyhow::Context;
 use clap::Parser;
 
@@ -27,6 +28,11 @@ pub struct Args {
     /// Seed of the planner.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Once the agent has nothing left to do (exploration complete and no goal, or its
+    /// goal reached), take no further step until the goal service brings a goal: the
+    /// robot holds still and, in lock-step, simulated time stops.
+    #[arg(long)]
+    pub hold: bool,
 }
 
 /// Parses `argv` (program name first) and runs the node until SIGINT/SIGTERM.
@@ -64,18 +70,47 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let _presence = bus.subscriber::<aifnav_messages::Odom>(Topic::Odom)?;
     let goal_pub = bus.publisher::<Goal>(Topic::Goal)?;
     let belief_pub = bus.publisher::<Belief>(Topic::Belief)?;
+    let goal_server = bus.goal_server()?;
     let ws = waitset()?;
     let obs_guard = ws.attach_notification(obs_sub.listener())?;
     let motion_guard = ws.attach_notification(motion_sub.listener())?;
+    let goal_guard = ws.attach_notification(goal_server.listener())?;
     let mut manager = aifnav_runtime::readiness::ServiceManager::from_env("inference");
     tracing::info!(pid = std::process::id(), prefix = %args.stack.prefix, robot = %profile.name, "inference node ready");
 
-    let mut last_checkpoint = node.stats().steps;
+    let mut stepper = Stepper {
+        checkpoint: args.checkpoint.as_deref(),
+        checkpoint_every: args.checkpoint_every,
+        last_checkpoint: node.stats().steps,
+        goal_pub: &goal_pub,
+        belief_pub: &belief_pub,
+        last_belief: None,
+    };
+    // With --hold: the observation the agent has not acted on while it had nothing to do.
+    let mut held: Option<Observation> = None;
     let result = run_loop(
         &ws,
         &mut manager,
         "inferring and planning",
         |wake| -> anyhow::Result<Flow> {
+            if wake.from(&goal_guard) {
+                let mut taken = false;
+                goal_server.serve(|r| {
+                    let reply = node.on_goal_request(r);
+                    match reply.status() {
+                        Ok(GoalStatus::Accepted) => {
+                            tracing::info!(request = ?r, step = reply.step, "goal request taken");
+                            taken = true;
+                        }
+                        _ => tracing::warn!(request = ?r, reason = reply.reason(), "goal request rejected"),
+                    }
+                    reply
+                })?;
+                // A held step goes on towards the new goal.
+                if taken && let Some(obs) = held.take() {
+                    stepper.step(&mut node, &obs)?;
+                }
+            }
             if wake.from(&motion_guard) {
                 motion_sub.drain(|m| {
                     if let Err(e) = node.on_motion_result(&m) {
@@ -99,23 +134,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     tracing::warn!("{e}");
                 }
             })?;
-            match node.on_observation(&obs, aifnav_runtime::now_ns()) {
-                Ok((goal, belief)) => {
-                    // Persist before anyone sees the decision: a crash after this point
-                    // loses nothing that was published.
-                    if let Some(p) = &args.checkpoint
-                        && node.stats().steps >= last_checkpoint + args.checkpoint_every
-                    {
-                        node.save_checkpoint(p)?;
-                        last_checkpoint = node.stats().steps;
-                    }
-                    // The belief before its goal: whoever acts on the goal's outcome (the
-                    // simulator's stop on the verdict) has the belief by then.
-                    belief_pub.send(belief)?;
-                    goal_pub.send(goal)?;
+            if args.hold && stepper.last_belief.is_some_and(|b| node.is_idle(&b)) {
+                if held.is_none() {
+                    tracing::info!(
+                        step = node.stats().steps,
+                        "nothing left to do: holding until a goal arrives (aifnav goal)"
+                    );
                 }
-                Err(e) => tracing::warn!("{e}"),
+                held = Some(obs);
+                return Ok(Flow::Continue);
             }
+            stepper.step(&mut node, &obs)?;
             Ok(Flow::Continue)
         },
     );
@@ -127,4 +156,39 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let exit = result?;
     tracing::info!(?exit, steps = node.stats().steps, "inference node stopped");
     Ok(())
+}
+
+/// One step and its outputs: checkpoint, then belief, then goal.
+struct Stepper<'a> {
+    checkpoint: Option<&'a std::path::Path>,
+    checkpoint_every: u64,
+    last_checkpoint: u64,
+    goal_pub: &'a Pub<Goal>,
+    belief_pub: &'a Pub<Belief>,
+    /// The belief of the latest step.
+    last_belief: Option<Belief>,
+}
+
+impl Stepper<'_> {
+    fn step(&mut self, node: &mut InferenceNode, obs: &Observation) -> anyhow::Result<()> {
+        match node.on_observation(obs, aifnav_runtime::now_ns()) {
+            Ok((goal, belief)) => {
+                // Persist before anyone sees the decision: a crash after this point
+                // loses nothing that was published.
+                if let Some(p) = self.checkpoint
+                    && node.stats().steps >= self.last_checkpoint + self.checkpoint_every
+                {
+                    node.save_checkpoint(p)?;
+                    self.last_checkpoint = node.stats().steps;
+                }
+                // The belief before its goal: whoever acts on the goal's outcome (the
+                // simulator's stop on the verdict) has the belief by then.
+                self.belief_pub.send(belief)?;
+                self.goal_pub.send(goal)?;
+                self.last_belief = Some(belief);
+            }
+            Err(e) => tracing::warn!("{e}"),
+        }
+        Ok(())
+    }
 }

@@ -53,6 +53,10 @@ pub struct ExploreConfig {
     pub exe: Option<PathBuf>,
     /// Who decides where to go next.
     pub planner: Planner,
+    /// Keep the stack up once the agent has nothing left to do: inference holds (takes
+    /// no step) until the goal service brings a goal, and the run ends on a signal or a
+    /// limit, not on the verdict (active inference only; `stop_on_complete` is then off).
+    pub hold: bool,
 }
 
 /// Who decides where to go next: the active-inference agent, or the frontier explorer
@@ -431,6 +435,10 @@ pub fn supervisor_node_name(pid: u32) -> String {
 
 /// Runs one exploration and writes its results into `cfg.out`.
 pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
+    anyhow::ensure!(
+        !cfg.hold || cfg.planner == Planner::Aif,
+        "--hold needs the active-inference planner: the frontier explorer takes no goals"
+    );
     let profile = RobotProfile::resolve(&cfg.robot)?;
     let world = aifnav_sim::World::resolve(&cfg.world)
         .with_context(|| format!("cannot load world {}", cfg.world))?;
@@ -505,12 +513,18 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     let args_of = |name: &str| -> Vec<OsString> {
         match name {
             "sim" => common(&sim_extra),
-            "inference" => common(&[
-                "--checkpoint".into(),
-                checkpoint.clone().into(),
-                "--seed".into(),
-                cfg.seed.to_string().into(),
-            ]),
+            "inference" => {
+                let mut v: Vec<OsString> = vec![
+                    "--checkpoint".into(),
+                    checkpoint.clone().into(),
+                    "--seed".into(),
+                    cfg.seed.to_string().into(),
+                ];
+                if cfg.hold {
+                    v.push("--hold".into());
+                }
+                common(&v)
+            }
             "control" => common(&control_extra),
             // The frontier explorer keeps no checkpoint and draws no random numbers.
             _ => common(&[]),
@@ -599,6 +613,17 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
                     && summary.complete_at_step.is_none()
                 {
                     summary.complete_at_step = Some(b.step);
+                    if cfg.hold {
+                        let line = format!(
+                            "exploration complete at step {}: holding for goals, e.g. `aifnav goal --prefix {prefix} --frame map --pose X,Y --wait` (Ctrl-C ends the run)",
+                            b.step
+                        );
+                        if bar.is_hidden() {
+                            println!("{line}");
+                        } else {
+                            bar.println(line);
+                        }
+                    }
                 }
                 if let Some(d) = b.stamps.ingest_to_observation() {
                     lat_obs.push(d.as_nanos() as u64);

@@ -51,6 +51,7 @@ fn explore_config(dir: &Path, seed: u64, steps: u64) -> aifnav_launch::superviso
         sim_args: Vec::new(),
         exe: None,
         planner: Default::default(),
+        hold: false,
     }
 }
 

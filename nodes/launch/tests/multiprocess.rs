@@ -37,6 +37,7 @@ fn config(out: &Path, tag: &str) -> ExploreConfig {
         sim_args: Vec::new(),
         exe: Some(aifnav_exe()),
         planner: Default::default(),
+        hold: false,
     }
 }
 

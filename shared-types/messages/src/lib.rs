@@ -74,6 +74,7 @@ mod zero_copy {
 mod belief;
 mod cmd_vel;
 mod error;
+mod goal_request;
 mod motion;
 mod observation;
 mod odom;
@@ -87,6 +88,7 @@ pub mod services;
 pub use belief::{Belief, Mode};
 pub use cmd_vel::CmdVel;
 pub use error::{FieldName, MessageError};
+pub use goal_request::{GoalCommand, GoalReply, GoalRequest, GoalStatus};
 pub use motion::{Goal, MotionOutcome, MotionResult};
 pub use observation::Observation;
 pub use odom::{Odom, OdomFrame};
@@ -126,6 +128,8 @@ mod tests {
         assert_eq!(type_name::<MotionResult>(), "aifnav::MotionResult");
         assert_eq!(type_name::<CmdVel>(), "aifnav::CmdVel");
         assert_eq!(type_name::<StampChain>(), "aifnav::StampChain");
+        assert_eq!(type_name::<GoalRequest>(), "aifnav::GoalRequest");
+        assert_eq!(type_name::<GoalReply>(), "aifnav::GoalReply");
     }
 
     #[test]
@@ -137,6 +141,8 @@ mod tests {
         assert_eq!(size_of::<Observation>(), 344);
         assert_eq!(size_of::<Belief>(), 176);
         assert_eq!(size_of::<Goal>(), 88);
+        assert_eq!(size_of::<GoalRequest>(), 32);
+        assert_eq!(size_of::<GoalReply>(), 256);
         assert_eq!(size_of::<MotionResult>(), 88);
         assert_eq!(size_of::<CmdVel>(), 56);
     }

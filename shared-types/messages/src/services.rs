@@ -70,6 +70,9 @@ impl fmt::Display for Topic {
 /// Suffix of a topic's event service.
 pub const EVENT_SUFFIX: &str = "/event";
 
+/// The goal service's name after the prefix.
+pub const GOAL_SERVICE: &str = "goal_request";
+
 /// A prefix that cannot name services.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum PrefixError {
@@ -146,6 +149,17 @@ impl ServiceNames {
     pub fn event(&self, topic: Topic) -> String {
         format!("{}{}{EVENT_SUFFIX}", self.prefix, topic.as_str())
     }
+
+    /// Name of the goal service (request-response: [`crate::GoalRequest`] ->
+    /// [`crate::GoalReply`], served by inference), e.g. `aifnav/goal_request`.
+    pub fn goal_service(&self) -> String {
+        format!("{}{GOAL_SERVICE}", self.prefix)
+    }
+
+    /// Name of the goal service's event service, which clients notify after a request.
+    pub fn goal_service_event(&self) -> String {
+        format!("{}{GOAL_SERVICE}{EVENT_SUFFIX}", self.prefix)
+    }
 }
 
 impl Default for ServiceNames {
@@ -177,10 +191,12 @@ mod tests {
         let mut all: Vec<String> = Topic::ALL
             .iter()
             .flat_map(|&t| [n.data(t), n.event(t)])
+            .chain([n.goal_service(), n.goal_service_event()])
             .collect();
         all.sort();
         all.dedup();
-        assert_eq!(all.len(), 2 * Topic::ALL.len());
+        assert_eq!(all.len(), 2 * Topic::ALL.len() + 2);
+        assert_eq!(n.goal_service(), "aifnav/goal_request");
     }
 
     #[test]
@@ -218,5 +234,6 @@ mod tests {
         for t in Topic::ALL {
             assert!(long.event(t).len() <= 255);
         }
+        assert!(long.goal_service_event().len() <= 255);
     }
 }

@@ -29,9 +29,14 @@ pub struct SimStatus {
     pub collisions: u32,
     /// Panoramas captured so far (one per agent step).
     pub captures: u32,
+    /// The odometry frame's origin (the start pose) in the map frame: the agent's frame
+    /// as far as the simulator knows it (metres, radians).
+    pub origin_x: f64,
+    pub origin_y: f64,
+    pub origin_yaw: f64,
 }
 
-const _: () = assert!(size_of::<SimStatus>() == 104);
+const _: () = assert!(size_of::<SimStatus>() == 128);
 const _: () = assert!(align_of::<SimStatus>() == 8);
 
 impl SimStatus {
@@ -44,6 +49,21 @@ impl SimStatus {
         }
     }
 
+    /// A point of the map frame in the odometry frame (the agent's frame), through
+    /// [`Self::origin_x`] and its siblings.
+    pub fn map_to_odometry(&self, x: f64, y: f64) -> (f64, f64) {
+        let (dx, dy) = (x - self.origin_x, y - self.origin_y);
+        let (s, c) = self.origin_yaw.sin_cos();
+        (c * dx + s * dy, -s * dx + c * dy)
+    }
+
+    /// A point of the odometry frame in the map frame (the inverse of
+    /// [`Self::map_to_odometry`]).
+    pub fn odometry_to_map(&self, x: f64, y: f64) -> (f64, f64) {
+        let (s, c) = self.origin_yaw.sin_cos();
+        (self.origin_x + c * x - s * y, self.origin_y + s * x + c * y)
+    }
+
     /// Every value finite; areas and distance non-negative.
     pub fn validate(&self) -> Result<(), MessageError> {
         for (name, v) in [
@@ -51,6 +71,9 @@ impl SimStatus {
             ("SimStatus.y", self.y),
             ("SimStatus.yaw", self.yaw),
             ("SimStatus.sim_time", self.sim_time),
+            ("SimStatus.origin_x", self.origin_x),
+            ("SimStatus.origin_y", self.origin_y),
+            ("SimStatus.origin_yaw", self.origin_yaw),
         ] {
             check::finite(FieldName::new(name), v)?;
         }
@@ -62,5 +85,31 @@ impl SimStatus {
             check::non_negative(FieldName::new(name), v)?;
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn map_and_odometry_frames_convert_both_ways() {
+        let s = SimStatus {
+            origin_x: 2.0,
+            origin_y: -1.0,
+            origin_yaw: std::f64::consts::FRAC_PI_2,
+            ..SimStatus::default()
+        };
+        // One metre ahead of a robot started facing +y is (2, 0) in the map.
+        let (x, y) = s.odometry_to_map(1.0, 0.0);
+        assert!((x - 2.0).abs() < 1e-12 && y.abs() < 1e-12, "({x}, {y})");
+        let (u, v) = s.map_to_odometry(2.0, 0.0);
+        assert!((u - 1.0).abs() < 1e-12 && v.abs() < 1e-12, "({u}, {v})");
+        let (u, v) = s.map_to_odometry(-3.5, 4.25);
+        let (x, y) = s.odometry_to_map(u, v);
+        assert!((x + 3.5).abs() < 1e-12 && (y - 4.25).abs() < 1e-12);
+        let mut bad = s;
+        bad.origin_yaw = f64::NAN;
+        assert!(bad.validate().is_err());
     }
 }

@@ -32,7 +32,9 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
+mod goal_service;
 mod run_loop;
+pub use goal_service::{GoalClient, GoalRequestError, GoalServer};
 pub use run_loop::{Flow, LoopExit, Supervision, Wake, run_loop};
 
 use aifnav_messages::PanoramaHeader;
@@ -187,8 +189,25 @@ impl Bus {
         &self.node
     }
 
-    fn event_ports(&self, topic: Topic) -> Result<(String, EventFactory), IpcError> {
-        let name = self.names.event(topic);
+    /// A listener on the event service `name` (what a WaitSet waits on).
+    fn listener(&self, name: String) -> Result<Listener<Service>, IpcError> {
+        let (ename, esvc) = self.event_service(name)?;
+        esvc.listener_builder()
+            .create()
+            .map_err(|e| port_error("listener", &ename, e))
+    }
+
+    /// A notifier on the event service `name`, with the service (for its connections).
+    fn notifier(&self, name: String) -> Result<(Notifier<Service>, EventFactory), IpcError> {
+        let (ename, esvc) = self.event_service(name)?;
+        let notifier = esvc
+            .notifier_builder()
+            .create()
+            .map_err(|e| port_error("notifier", &ename, e))?;
+        Ok((notifier, esvc))
+    }
+
+    fn event_service(&self, name: String) -> Result<(String, EventFactory), IpcError> {
         let sn = ServiceName::new(&name).map_err(|e| IpcError::Service {
             service: name.clone(),
             reason: reason(e),
@@ -245,11 +264,7 @@ impl Bus {
             .publisher_builder()
             .create()
             .map_err(|e| port_error("publisher", &name, e))?;
-        let (ename, esvc) = self.event_ports(topic)?;
-        let notifier = esvc
-            .notifier_builder()
-            .create()
-            .map_err(|e| port_error("notifier", &ename, e))?;
+        let (notifier, esvc) = self.notifier(self.names.event(topic))?;
         Ok(Pub {
             name,
             publisher,
@@ -269,11 +284,7 @@ impl Bus {
             .subscriber_builder()
             .create()
             .map_err(|e| port_error("subscriber", &name, e))?;
-        let (ename, esvc) = self.event_ports(topic)?;
-        let listener = esvc
-            .listener_builder()
-            .create()
-            .map_err(|e| port_error("listener", &ename, e))?;
+        let listener = self.listener(self.names.event(topic))?;
         Ok(Sub {
             name,
             subscriber,
@@ -318,11 +329,7 @@ impl Bus {
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .create()
             .map_err(|e| port_error("publisher", &name, e))?;
-        let (ename, esvc) = self.event_ports(Topic::Panorama)?;
-        let notifier = esvc
-            .notifier_builder()
-            .create()
-            .map_err(|e| port_error("notifier", &ename, e))?;
+        let (notifier, esvc) = self.notifier(self.names.event(Topic::Panorama))?;
         Ok(PanoramaPub {
             name,
             publisher,
@@ -339,11 +346,7 @@ impl Bus {
             .subscriber_builder()
             .create()
             .map_err(|e| port_error("subscriber", &name, e))?;
-        let (ename, esvc) = self.event_ports(Topic::Panorama)?;
-        let listener = esvc
-            .listener_builder()
-            .create()
-            .map_err(|e| port_error("listener", &ename, e))?;
+        let listener = self.listener(self.names.event(Topic::Panorama))?;
         Ok(PanoramaSub {
             name,
             subscriber,
@@ -386,6 +389,17 @@ impl<T: Debug + Copy + ZeroCopySend + 'static> Pub<T> {
 
     pub fn service(&self) -> &str {
         &self.name
+    }
+
+    /// Connects subscribers that appeared since the last send and hands them the
+    /// history (the last message), without sending: for a publisher that has nothing
+    /// new to say for a while (a simulator waiting for its command) but whose latest
+    /// message late joiners need (`aifnav goal --frame map` reads the simulator's status).
+    pub fn deliver_history(&self) -> Result<(), IpcError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.publisher
+            .update_connections()
+            .map_err(|e| self.send_error(e))
     }
 
     /// Who would receive a send now (see [`Connections`]).

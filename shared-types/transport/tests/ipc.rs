@@ -90,3 +90,73 @@ fn longest_prefix_makes_valid_service_names() {
         assert!(iceoryx2::prelude::ServiceName::new(&long.data(t)).is_ok());
     }
 }
+
+#[test]
+fn goal_requests_are_answered_by_the_server_in_its_waitset() {
+    use aifnav_messages::{GoalCommand, GoalReply, GoalRequest, GoalStatus};
+    let names = unique_prefix("goal");
+    let server_names = names.clone();
+    let server = std::thread::spawn(move || {
+        let bus = Bus::new(server_names, "ipc_test_goal_server").unwrap();
+        let server = bus.goal_server().unwrap();
+        let ws = waitset().unwrap();
+        let guard = ws.attach_notification(server.listener()).unwrap();
+        let mut seen = Vec::new();
+        // Blocks in the waitset: a request wakes it through the event service.
+        while seen.len() < 2 {
+            ws.wait_and_process_once_with_timeout(
+                |id| {
+                    if id.has_event_from(&guard) {
+                        server
+                            .serve(|r| {
+                                seen.push(*r);
+                                match r.command() {
+                                    Ok(GoalCommand::Pose) => GoalReply::accepted(seen.len() as u64),
+                                    _ => GoalReply::rejected(0, "only poses here"),
+                                }
+                            })
+                            .unwrap();
+                    }
+                    iceoryx2::prelude::CallbackProgression::Stop
+                },
+                Duration::from_secs(10),
+            )
+            .unwrap();
+        }
+        seen
+    });
+    let bus = Bus::new(names, "ipc_test_goal_client").unwrap();
+    let client = bus.goal_client().unwrap();
+    assert!(client.wait_for_server(Duration::from_secs(10)));
+    let reply = client
+        .request(&GoalRequest::pose(1.5, -2.0, 0.4), Duration::from_secs(10))
+        .unwrap();
+    assert_eq!(reply.status().unwrap(), GoalStatus::Accepted);
+    assert_eq!(reply.step, 1);
+    let reply = client
+        .request(&GoalRequest::clear(), Duration::from_secs(10))
+        .unwrap();
+    assert_eq!(reply.status().unwrap(), GoalStatus::Rejected);
+    assert_eq!(reply.reason(), "only poses here");
+    let seen = server.join().unwrap();
+    assert_eq!(seen[0], GoalRequest::pose(1.5, -2.0, 0.4));
+    assert_eq!(seen[1].command().unwrap(), GoalCommand::Clear);
+}
+
+#[test]
+fn a_goal_request_without_a_server_fails_at_once() {
+    let bus = Bus::new(unique_prefix("goal_none"), "ipc_test_goal_none").unwrap();
+    let client = bus.goal_client().unwrap();
+    assert!(!client.has_server());
+    let err = client
+        .request(
+            &aifnav_messages::GoalRequest::clear(),
+            Duration::from_secs(5),
+        )
+        .unwrap_err();
+    assert!(
+        matches!(err, aifnav_transport::GoalRequestError::NoServer { .. }),
+        "{err}"
+    );
+    assert!(err.to_string().contains("aifnav_test_goal_none"), "{err}");
+}

@@ -359,6 +359,7 @@ fn explore_config(cfg: &BenchConfig, spec: &RunSpec, index: usize) -> ExploreCon
         sim_args: Vec::new(),
         exe: cfg.exe.clone(),
         planner: spec.planner,
+        hold: false,
     }
 }
 

@@ -280,6 +280,9 @@ codec_struct!(SimStatus {
     sim_time: f64,
     collisions: u32,
     captures: u32,
+    origin_x: f64,
+    origin_y: f64,
+    origin_yaw: f64,
 });
 
 const STAMP_SCHEMA: &str =

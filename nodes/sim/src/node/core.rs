@@ -202,6 +202,9 @@ impl SimCore {
             sim_time: self.sim.time(),
             collisions: u32::try_from(self.sim.collisions()).unwrap_or(u32::MAX),
             captures: u32::try_from(self.captures).unwrap_or(u32::MAX),
+            origin_x: self.sim.odom_origin().x,
+            origin_y: self.sim.odom_origin().y,
+            origin_yaw: self.sim.odom_origin().yaw,
         };
         if self.last_coverage != Some((distance, cov.seen_m2)) {
             self.last_coverage = Some((distance, cov.seen_m2));

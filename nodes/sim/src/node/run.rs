@@ -362,6 +362,8 @@ fn lock_step(node: &mut Node<'_>, stop: Option<&StopHandle>) -> anyhow::Result<S
             if let Some(r) = node.handle_motion_results()? {
                 return Ok(r);
             }
+            // A tool that joined while the stack waits (a held agent) gets the status.
+            node.ports.status.deliver_history()?;
             let mut answer = None;
             let stale = &mut node.stale_cmd;
             node.ports.cmd.drain(|c| {

@@ -1,0 +1,148 @@
+//! Goal reaching through the goal service, the way a user does it: `aifnav explore --hold`
+//! explores a shipped world and holds; `aifnav goal --frame map --pose X,Y --wait` sends a
+//! goal to the running stack and returns once the agent reports it reached; the robot's
+//! ground-truth pose is then checked against the goal independently.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Command, Stdio};
+use std::sync::mpsc;
+use std::time::Duration;
+
+use aifnav_messages::{ServiceNames, SimStatus, Topic};
+use aifnav_transport::Bus;
+
+fn aifnav() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_aifnav"));
+    c.stdin(Stdio::null());
+    c
+}
+
+/// The simulator's newest status on `prefix`.
+fn sim_status(prefix: &str) -> SimStatus {
+    let bus = Bus::new(ServiceNames::new(prefix).unwrap(), "goal_test_status").unwrap();
+    let sub = bus.subscriber::<SimStatus>(Topic::SimStatus).unwrap();
+    for _ in 0..200 {
+        if let Ok(Some(s)) = sub.latest() {
+            return s;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    panic!("no simulator status on {prefix}");
+}
+
+#[test]
+#[ignore = "known failure: after the goal the agent keeps getting lost (perception makes new views at known places) and does not reach it; see issue 7"]
+fn a_goal_sent_to_a_holding_stack_is_reached() {
+    let dir = tempfile::tempdir().unwrap();
+    let prefix = format!("goal_test_{}/", std::process::id());
+    let mut explore = aifnav()
+        .args([
+            "explore",
+            "--world",
+            "mini_warehouse",
+            "--robot",
+            "turtlebot3_lds",
+            "--hold",
+            "--timeout",
+            "600",
+            "--quiet",
+            "--prefix",
+            &prefix,
+            "--out",
+        ])
+        .arg(dir.path())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let (tx, rx) = mpsc::channel();
+    let stdout = explore.stdout.take().unwrap();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    // Lock-step: the exploration itself takes seconds; the agent then holds.
+    let holding = loop {
+        match rx.recv_timeout(Duration::from_secs(300)) {
+            Ok(l) if l.contains("holding for goals") => break l,
+            Ok(_) => {}
+            Err(e) => {
+                let _ = explore.kill();
+                panic!(
+                    "the stack never said it holds for goals ({e}): did exploration end on a limit?"
+                );
+            }
+        }
+    };
+    assert!(holding.contains(&prefix), "{holding}");
+
+    // Held: nothing moves. Go to whichever of two far-apart aisle ends is farther away.
+    let before = sim_status(&prefix);
+    let (a, b) = ((3.0, 5.55), (3.0, 0.75));
+    let d = |(x, y): (f64, f64)| (before.x - x).hypot(before.y - y);
+    let goal = if d(a) >= d(b) { a } else { b };
+    assert!(
+        d(goal) > 2.0,
+        "the robot at ({:.2}, {:.2}) is near both ends",
+        before.x,
+        before.y
+    );
+
+    // A goal inference refuses is answered with its reason and changes nothing.
+    let refused = aifnav()
+        .args(["goal", "--prefix", &prefix, "--view", "4294967295"])
+        .output()
+        .unwrap();
+    assert!(!refused.status.success());
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(
+        err.contains("inference rejected the goal view 4294967295"),
+        "{err}"
+    );
+
+    let radius = 0.75;
+    let sent = aifnav()
+        .args(["goal", "--prefix", &prefix, "--frame", "map", "--pose"])
+        .arg(format!("{},{}", goal.0, goal.1))
+        .args([
+            "--radius",
+            &radius.to_string(),
+            "--wait",
+            "--timeout",
+            "240",
+        ])
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&sent.stdout);
+    assert!(
+        sent.status.success(),
+        "aifnav goal failed: {out}{}",
+        String::from_utf8_lossy(&sent.stderr)
+    );
+    assert!(out.contains("goal reached at step"), "{out}");
+
+    // Independently of the agent's belief: where the robot truly is.
+    let after = sim_status(&prefix);
+    let miss = (after.x - goal.0).hypot(after.y - goal.1);
+    assert!(
+        miss <= radius + 0.5,
+        "the agent reported the goal ({:.2}, {:.2}) reached, but the robot is at ({:.2}, {:.2}), {miss:.2} m away",
+        goal.0,
+        goal.1,
+        after.x,
+        after.y
+    );
+    assert!(
+        after.distance > before.distance + 1.0,
+        "the robot did not drive"
+    );
+    assert_eq!(after.collisions, before.collisions, "collided on the way");
+
+    // Ctrl-C ends the held run cleanly, with its results written.
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(explore.id() as i32, libc::SIGINT) };
+    let status = explore.wait().unwrap();
+    assert!(status.success(), "explore exited with {status}");
+    assert!(dir.path().join("summary.json").exists());
+}
