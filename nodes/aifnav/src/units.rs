@@ -8,7 +8,8 @@
 //! capabilities, a system-call filter). The nodes talk over iceoryx2, which keeps its
 //! shared memory in `/dev/shm` and its bookkeeping under `/tmp/iceoryx2`: every unit sees
 //! the host's (no `PrivateTmp`, no `RemoveIPC`), writable through `ReadWritePaths`.
-//! Inference keeps its checkpoint in its `StateDirectory` (`/var/lib/aifnav`).
+//! Inference keeps its checkpoint and step journal, and perception its view journal, in
+//! their `StateDirectory` (`/var/lib/aifnav`).
 //!
 //! The files in `configs/systemd/` are this module's output for the default paths; a test
 //! keeps them equal.
@@ -63,7 +64,8 @@ struct NodeUnit {
     after: &'static str,
     /// The gateway speaks DDS over IP; every other node only needs Unix sockets.
     network: bool,
-    /// Inference keeps its checkpoint in /var/lib/aifnav.
+    /// Inference (checkpoint, step journal) and perception (view journal) keep their
+    /// files in /var/lib/aifnav.
     state: bool,
 }
 
@@ -87,10 +89,10 @@ const NODES: [NodeUnit; 5] = [
     NodeUnit {
         node: "perception",
         description: "panorama and scan to observations (view matching, free space)",
-        args: "",
+        args: " --views ${STATE_DIRECTORY}/views.journal",
         after: "",
         network: false,
-        state: false,
+        state: true,
     },
     NodeUnit {
         node: "inference",
@@ -333,7 +335,7 @@ mod tests {
     }
 
     #[test]
-    fn only_the_gateway_has_the_network_and_only_inference_a_state_directory() {
+    fn only_the_gateway_has_the_network_and_only_inference_and_perception_a_state_directory() {
         for (name, text) in units(&UnitPaths::system_default(), Bridge::Gateway) {
             if name == "aifnav.target" {
                 continue;
@@ -345,7 +347,7 @@ mod tests {
             );
             assert_eq!(
                 text.contains("StateDirectory=aifnav"),
-                name == "aifnav-inference.service",
+                name == "aifnav-inference.service" || name == "aifnav-perception.service",
                 "{name}"
             );
             assert!(

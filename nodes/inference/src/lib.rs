@@ -9,7 +9,8 @@
 //!
 //! The core has no I/O, no clock and no threads: [`Model::update`] is a pure function of
 //! the model and its input, deterministic given the seed. The [`node`] module is the
-//! process around it (messages, goal sequence, checkpoint files), used by `main.rs`.
+//! process around it (messages, goal sequence, checkpoint files) and [`persist`] its
+//! journal of steps, used by `main.rs`.
 //!
 //! ```
 //! use aifnav_inference::{Model, MotionOutcome, StepInput};
@@ -40,6 +41,7 @@ mod growth;
 mod model;
 pub mod node;
 mod observation_model;
+pub mod persist;
 mod planner;
 pub mod runner;
 mod snapshot;

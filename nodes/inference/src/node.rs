@@ -1,13 +1,22 @@
 //! The inference **process** around the core: message conversion, the goal sequence, and
-//! checkpoints. This module (and only this one) touches files; the model itself stays
-//! pure. The iceoryx2 loop lives in `main.rs` and calls [`InferenceNode`].
+//! checkpoints. This module and [`crate::persist`] (the step journal) touch files; the
+//! model itself stays pure. The iceoryx2 loop lives in `runner.rs` and calls
+//! [`InferenceNode`].
+//!
+//! Every change of the model the node makes (a step, a goal set or cleared) is also an
+//! [`Entry`] with a log sequence number (lsn, 1, 2, …): with journaling on
+//! ([`InferenceNode::set_journaling`]) the entries wait in
+//! [`InferenceNode::take_entries`] for the process to journal them, and
+//! [`InferenceNode::apply`] replays one exactly (the model is deterministic given its
+//! seed and inputs).
 //!
 //! Frames: the model reasons in its *believed* frame; control drives on raw odometry.
 //! Goals are therefore sent in the odometry frame: the target's offset from the believed
 //! pose, added to the odometry pose at capture.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
 
 use aifnav_config::RobotProfile;
 use aifnav_messages::{
@@ -15,9 +24,93 @@ use aifnav_messages::{
     MotionResult, Observation,
 };
 
-use crate::{Action, Mode, Model, MotionOutcome, SnapshotError, StepError, StepInput};
+use crate::{
+    Action, Goal, GoalError, Mode, Model, MotionOutcome, SnapshotError, StepError, StepInput,
+};
 
-const CHECKPOINT_MAGIC: &[u8; 8] = b"AIFNAVC1";
+/// Checkpoint format 1: magic, goal sequence, odometry at the last capture, model snapshot.
+const CHECKPOINT_MAGIC_V1: &[u8; 8] = b"AIFNAVC1";
+/// Checkpoint format 2 (written): format 1 plus the lsn of the last journal entry the
+/// model holds and a CRC-32 of the fields before the snapshot.
+const CHECKPOINT_MAGIC: &[u8; 8] = b"AIFNAVC2";
+const CHECKPOINT_HEADER_V2: usize = 8 + 8 + 16 + 8 + 4;
+
+/// The step journal beside a checkpoint: `<checkpoint>.journal`.
+pub fn journal_path(checkpoint: &Path) -> PathBuf {
+    let mut p = checkpoint.as_os_str().to_owned();
+    p.push(".journal");
+    PathBuf::from(p)
+}
+
+/// Everything one step fed the model, as the node computed it from the messages.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StepRecord {
+    /// The goal sequence number of the step's goal (the node's `goal_seq` after it).
+    pub seq: u64,
+    /// [`StepInput::observation`].
+    pub observation: u32,
+    /// [`StepInput::free_distance`].
+    pub free_distance: Vec<f64>,
+    /// [`StepInput::sensor_range`].
+    pub sensor_range: f64,
+    /// [`StepInput::odometry_delta`].
+    pub odometry_delta: [f64; 2],
+    /// [`StepInput::motion`].
+    pub motion: MotionOutcome,
+    /// The odometry `(x, y)` at the capture (the next step's delta starts there).
+    pub odom: [f64; 2],
+}
+
+/// One change of the model, in the order the node made them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Entry {
+    /// An agent step.
+    Step(StepRecord),
+    /// [`Model::set_goal`].
+    SetGoal(Goal),
+    /// [`Model::clear_goal`].
+    ClearGoal,
+}
+
+/// Why a journal entry could not be replayed (the journal does not belong to this
+/// checkpoint, or the model is not deterministic).
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// The entry's lsn is not the next one.
+    #[error("entry lsn {found}: the model holds lsn {held}, so {} was expected", held + 1)]
+    Lsn {
+        /// The entry's lsn.
+        found: u64,
+        /// The node's lsn.
+        held: u64,
+    },
+    /// A step whose goal sequence number is not the next one.
+    #[error("entry lsn {lsn}: step of goal seq {found}, the node is at goal seq {held}")]
+    Seq {
+        /// The entry's lsn.
+        lsn: u64,
+        /// The step's seq.
+        found: u64,
+        /// The node's goal seq.
+        held: u64,
+    },
+    /// The model refused the step.
+    #[error("entry lsn {lsn}: {source}")]
+    Step {
+        /// The entry's lsn.
+        lsn: u64,
+        /// Why.
+        source: StepError,
+    },
+    /// The model refused the goal.
+    #[error("entry lsn {lsn}: {source}")]
+    Goal {
+        /// The entry's lsn.
+        lsn: u64,
+        /// Why.
+        source: GoalError,
+    },
+}
 
 /// Why a message was rejected (the model is untouched) or a checkpoint failed.
 #[derive(Debug, thiserror::Error)]
@@ -66,6 +159,11 @@ pub struct InferenceNode {
     last_odom: Option<[f64; 2]>,
     latest_motion: Option<MotionResult>,
     stats: NodeStats,
+    /// Log sequence number of the last change of the model.
+    lsn: u64,
+    /// Whether changes are kept for the journal.
+    journaling: bool,
+    entries: Vec<(u64, Entry)>,
 }
 
 impl InferenceNode {
@@ -82,7 +180,104 @@ impl InferenceNode {
             last_odom: None,
             latest_motion: None,
             stats: NodeStats::default(),
+            lsn: 0,
+            journaling: false,
+            entries: Vec::new(),
         }
+    }
+
+    /// The log sequence number of the last change of the model (0: none since it was
+    /// created; restored from a checkpoint and advanced by [`Self::apply`]).
+    pub fn lsn(&self) -> u64 {
+        self.lsn
+    }
+
+    /// Keeps every change of the model as an [`Entry`] for [`Self::take_entries`] (off by
+    /// default: in process nothing is journaled).
+    pub fn set_journaling(&mut self, on: bool) {
+        self.journaling = on;
+        if !on {
+            self.entries.clear();
+        }
+    }
+
+    /// The changes since the last call, with their lsn, in order (empty unless
+    /// journaling).
+    pub fn take_entries(&mut self) -> Vec<(u64, Entry)> {
+        std::mem::take(&mut self.entries)
+    }
+
+    fn log(&mut self, entry: Entry) {
+        self.lsn += 1;
+        if self.journaling {
+            self.entries.push((self.lsn, entry));
+        }
+    }
+
+    /// Sets the model's goal (a change of the model: journaled).
+    pub fn set_goal(&mut self, goal: Goal) -> Result<(), GoalError> {
+        self.model.set_goal(goal)?;
+        self.log(Entry::SetGoal(goal));
+        Ok(())
+    }
+
+    /// Clears the model's goal (journaled).
+    pub fn clear_goal(&mut self) {
+        self.model.clear_goal();
+        self.log(Entry::ClearGoal);
+    }
+
+    /// Replays a journaled change: the entry of lsn [`Self::lsn`] + 1, applied as the node
+    /// applied it (a step's decision is returned, and not published). Nothing is changed
+    /// on an error.
+    pub fn apply(
+        &mut self,
+        lsn: u64,
+        entry: &Entry,
+    ) -> Result<Option<crate::Decision>, ReplayError> {
+        if lsn != self.lsn + 1 {
+            return Err(ReplayError::Lsn {
+                found: lsn,
+                held: self.lsn,
+            });
+        }
+        let decision = match entry {
+            Entry::Step(r) => {
+                if r.seq != self.goal_seq + 1 {
+                    return Err(ReplayError::Seq {
+                        lsn,
+                        found: r.seq,
+                        held: self.goal_seq,
+                    });
+                }
+                let d = self
+                    .model
+                    .update(&StepInput {
+                        observation: r.observation,
+                        free_distance: &r.free_distance,
+                        sensor_range: r.sensor_range,
+                        odometry_delta: r.odometry_delta,
+                        motion: r.motion,
+                    })
+                    .map_err(|source| ReplayError::Step { lsn, source })?;
+                self.goal_seq = r.seq;
+                self.last_odom = Some(r.odom);
+                self.stats.steps += 1;
+                Some(d)
+            }
+            Entry::SetGoal(g) => {
+                self.model
+                    .set_goal(*g)
+                    .map_err(|source| ReplayError::Goal { lsn, source })?;
+                None
+            }
+            Entry::ClearGoal => {
+                self.model.clear_goal();
+                None
+            }
+        };
+        self.lsn = lsn;
+        Ok(decision)
     }
 
     pub fn model(&self) -> &Model {
@@ -160,6 +355,19 @@ impl InferenceNode {
         self.last_odom = Some(here);
         self.stats.steps += 1;
         self.goal_seq += 1;
+        if self.journaling {
+            self.log(Entry::Step(StepRecord {
+                seq: self.goal_seq,
+                observation: obs.observation_id,
+                free_distance: free,
+                sensor_range: obs.sensor_range,
+                odometry_delta: delta,
+                motion,
+                odom: here,
+            }));
+        } else {
+            self.lsn += 1;
+        }
 
         let stamps = obs.stamps.decided(now_ns);
         let offset = [
@@ -214,56 +422,92 @@ impl InferenceNode {
         Ok((goal, belief))
     }
 
-    /// Writes the checkpoint atomically: a temporary file in the same folder, synced,
-    /// then renamed over the old one.
-    pub fn save_checkpoint(&mut self, path: &Path) -> Result<(), NodeError> {
-        let io = |source| NodeError::Io {
-            path: path.to_path_buf(),
-            source,
-        };
+    /// The checkpoint's bytes (format 2): magic, goal sequence, odometry at the last
+    /// capture, lsn, CRC-32 of those fields, then the model snapshot.
+    pub fn checkpoint_bytes(&self) -> Vec<u8> {
         let mut bytes = Vec::new();
         bytes.extend_from_slice(CHECKPOINT_MAGIC);
         bytes.extend_from_slice(&self.goal_seq.to_le_bytes());
         let odom = self.last_odom.unwrap_or([f64::NAN, f64::NAN]);
         bytes.extend_from_slice(&odom[0].to_le_bytes());
         bytes.extend_from_slice(&odom[1].to_le_bytes());
+        bytes.extend_from_slice(&self.lsn.to_le_bytes());
+        let crc = crc32fast::hash(&bytes[8..]);
+        bytes.extend_from_slice(&crc.to_le_bytes());
         bytes.extend_from_slice(&self.model.snapshot());
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(io)?;
-        }
-        let tmp = path.with_extension("tmp");
-        {
-            let mut f = std::fs::File::create(&tmp).map_err(io)?;
-            f.write_all(&bytes).map_err(io)?;
-            f.sync_all().map_err(io)?;
-        }
-        std::fs::rename(&tmp, path).map_err(io)?;
+        bytes
+    }
+
+    /// Writes the checkpoint atomically: a temporary file in the same folder, synced,
+    /// then renamed over the old one, the folder synced.
+    pub fn save_checkpoint(&mut self, path: &Path) -> Result<(), NodeError> {
+        let bytes = self.checkpoint_bytes();
+        aifnav_runtime::journal::write_atomic(path, &bytes).map_err(|source| NodeError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
         self.stats.checkpoints += 1;
         Ok(())
     }
 
-    /// Restores a node from a checkpoint written by [`Self::save_checkpoint`].
+    /// Continues with the model of `restored` (a node restored from this node's
+    /// checkpoint: the same goal sequence, odometry and lsn); the rest is kept.
+    pub(crate) fn adopt_restored(&mut self, restored: InferenceNode) {
+        debug_assert_eq!((restored.goal_seq, restored.lsn), (self.goal_seq, self.lsn));
+        self.model = restored.model;
+    }
+
+    /// Restores a node from a checkpoint written by [`Self::save_checkpoint`] (format 2,
+    /// or format 1 of earlier builds: lsn 0).
     pub fn load_checkpoint(path: &Path) -> Result<Self, NodeError> {
         let bytes = std::fs::read(path).map_err(|source| NodeError::Io {
             path: path.to_path_buf(),
             source,
         })?;
-        let bad = |reason: &str| NodeError::Checkpoint {
+        Self::from_checkpoint_bytes(path, &bytes)
+    }
+
+    /// [`Self::load_checkpoint`] from the file's bytes (`path` names it in errors).
+    pub fn from_checkpoint_bytes(path: &Path, bytes: &[u8]) -> Result<Self, NodeError> {
+        let bad = |reason: String| NodeError::Checkpoint {
             path: path.to_path_buf(),
-            reason: reason.to_string(),
+            reason,
         };
-        if bytes.len() < 32 || &bytes[..8] != CHECKPOINT_MAGIC {
-            return Err(bad("not an aifnav inference checkpoint"));
-        }
-        let goal_seq = u64::from_le_bytes(bytes[8..16].try_into().unwrap());
-        let x = f64::from_le_bytes(bytes[16..24].try_into().unwrap());
-        let y = f64::from_le_bytes(bytes[24..32].try_into().unwrap());
-        let model = Model::restore(&bytes[32..]).map_err(|source| NodeError::Snapshot {
+        let u64_at = |i: usize| {
+            let mut b = [0u8; 8];
+            b.copy_from_slice(&bytes[i..i + 8]);
+            b
+        };
+        let (lsn, model_at) = match bytes.get(..8) {
+            Some(m) if m == CHECKPOINT_MAGIC && bytes.len() >= CHECKPOINT_HEADER_V2 => {
+                let mut c = [0u8; 4];
+                c.copy_from_slice(&bytes[40..44]);
+                let (stored, computed) = (u32::from_le_bytes(c), crc32fast::hash(&bytes[8..40]));
+                if stored != computed {
+                    return Err(bad(format!(
+                        "header CRC-32 {computed:#010x}, stored {stored:#010x}"
+                    )));
+                }
+                (u64::from_le_bytes(u64_at(32)), CHECKPOINT_HEADER_V2)
+            }
+            Some(m) if m == CHECKPOINT_MAGIC_V1 && bytes.len() >= 32 => (0, 32),
+            Some(m) if m == CHECKPOINT_MAGIC || m == CHECKPOINT_MAGIC_V1 => {
+                return Err(bad(format!("truncated header ({} bytes)", bytes.len())));
+            }
+            _ => return Err(bad("not an aifnav inference checkpoint".into())),
+        };
+        let goal_seq = u64::from_le_bytes(u64_at(8));
+        let x = f64::from_le_bytes(u64_at(16));
+        let y = f64::from_le_bytes(u64_at(24));
+        let model = Model::restore(&bytes[model_at..]).map_err(|source| NodeError::Snapshot {
             path: path.to_path_buf(),
             source,
         })?;
         let mut node = Self::with_model(model);
         node.goal_seq = goal_seq;
+        node.lsn = lsn;
+        // Steps go on counting from the checkpoint (one step per goal).
+        node.stats.steps = goal_seq;
         node.last_odom = (x.is_finite() && y.is_finite()).then_some([x, y]);
         Ok(node)
     }

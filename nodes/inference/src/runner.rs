@@ -1,6 +1,8 @@
 //! The inference process loop: the core behind iceoryx2. Subscribes observation (which
 //! carries the odometry at its capture) and motion_result; publishes goal and belief;
-//! checkpoints its model every N steps and on shutdown, and resumes from the checkpoint at start.
+//! journals every step before its goal is published, compacts (checkpoint + a new
+//! journal) every N entries and on shutdown, and resumes from checkpoint + journal at
+//! start ([`crate::persist`]).
 
 use std::path::PathBuf;
 
@@ -11,19 +13,25 @@ use anyhow::Context;
 use clap::Parser;
 
 use crate::node::InferenceNode;
+use crate::persist::{CompactPolicy, Persistence};
 
 #[derive(Debug, Parser)]
 #[command(name = "aifnav-inference", version, about = "aifnav inference node")]
 pub struct Args {
     #[command(flatten)]
     pub stack: aifnav_runtime::StackArgs,
-    /// Checkpoint file: restored at start if it exists, written every N steps and on exit.
+    /// Checkpoint file: restored at start if it exists (with its step journal
+    /// `<checkpoint>.journal` replayed), rewritten on compaction and on exit. Every step
+    /// is journaled and synced before its goal is published, so a crash loses nothing
+    /// that was published.
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
-    /// Steps between checkpoints (1: every step, before its goal is published, so a
-    /// crash loses nothing).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
-    pub checkpoint_every: u64,
+    /// Journal entries between compactions (a full checkpoint, then an empty journal).
+    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u64).range(1..))]
+    pub snapshot_every: u64,
+    /// Journal size (bytes) that triggers a compaction.
+    #[arg(long, default_value_t = 16 << 20)]
+    pub snapshot_bytes: u64,
     /// Seed of the planner.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -41,18 +49,31 @@ where
 /// Runs the node until SIGINT/SIGTERM.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (names, profile) = args.stack.resolve()?;
-    let mut node = match &args.checkpoint {
-        Some(p) if p.exists() => {
-            let n = InferenceNode::load_checkpoint(p)?;
-            tracing::info!(
-                path = %p.display(),
-                states = n.model().n_states(),
-                goal_seq = n.goal_seq(),
-                "resumed from checkpoint"
-            );
-            n
+    let (mut node, mut persist) = match &args.checkpoint {
+        Some(p) => {
+            let fresh = InferenceNode::new(&profile, args.seed)?;
+            let policy = CompactPolicy {
+                every: args.snapshot_every,
+                bytes: args.snapshot_bytes,
+            };
+            let (persist, n, rec) = Persistence::open(p, policy, move || fresh)?;
+            if let Some(d) = &rec.dropped {
+                tracing::warn!("step journal: torn or corrupt tail not loaded: {d}");
+            }
+            if rec.checkpoint {
+                tracing::info!(
+                    path = %p.display(),
+                    states = n.model().n_states(),
+                    goal_seq = n.goal_seq(),
+                    checkpoint_lsn = rec.checkpoint_lsn,
+                    replayed = rec.replayed,
+                    skipped = rec.skipped,
+                    "resumed from checkpoint and journal"
+                );
+            }
+            (n, Some(persist))
         }
-        _ => InferenceNode::new(&profile, args.seed)?,
+        None => (InferenceNode::new(&profile, args.seed)?, None),
     };
     let bus = Bus::new(names, "inference")?;
     let obs_sub = bus.subscriber::<Observation>(Topic::Observation)?;
@@ -70,7 +91,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut manager = aifnav_runtime::readiness::ServiceManager::from_env("inference");
     tracing::info!(pid = std::process::id(), prefix = %args.stack.prefix, robot = %profile.name, "inference node ready");
 
-    let mut last_checkpoint = node.stats().steps;
     let result = run_loop(
         &ws,
         &mut manager,
@@ -103,24 +123,29 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 Ok((goal, belief)) => {
                     // Persist before anyone sees the decision: a crash after this point
                     // loses nothing that was published.
-                    if let Some(p) = &args.checkpoint
-                        && node.stats().steps >= last_checkpoint + args.checkpoint_every
-                    {
-                        node.save_checkpoint(p)?;
-                        last_checkpoint = node.stats().steps;
+                    if let Some(p) = &mut persist {
+                        p.record(&mut node)?;
                     }
                     // The belief before its goal: whoever acts on the goal's outcome (the
                     // simulator's stop on the verdict) has the belief by then.
                     belief_pub.send(belief)?;
                     goal_pub.send(goal)?;
+                    // The whole model now and then, while control drives (not in the
+                    // decision's latency).
+                    if let Some(p) = &mut persist
+                        && p.compact_if_due(&mut node)?
+                    {
+                        tracing::debug!(lsn = node.lsn(), "checkpoint written, journal restarted");
+                    }
                 }
                 Err(e) => tracing::warn!("{e}"),
             }
             Ok(Flow::Continue)
         },
     );
-    if let Some(p) = &args.checkpoint {
-        node.save_checkpoint(p)
+    if let (Some(p), Some(persist)) = (&args.checkpoint, &mut persist) {
+        persist
+            .compact(&mut node)
             .with_context(|| "final checkpoint on shutdown")?;
         tracing::info!(path = %p.display(), states = node.model().n_states(), "checkpoint written");
     }

@@ -424,6 +424,10 @@ pub fn nearest_free(
     best.map(|b| b.0)
 }
 
+/// Perception's view journal in a run's output folder (beside `model.ckpt`): a restarted
+/// perception node loads it and its view ids go on.
+pub const VIEWS_FILE: &str = "views.journal";
+
 /// The iceoryx2 node name of the supervisor with this process id.
 pub fn supervisor_node_name(pid: u32) -> String {
     format!("aifnav_supervisor_{pid}")
@@ -450,8 +454,12 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
     let checkpoint = out.join("model.ckpt");
+    // Perception's views, beside the model they are the observations of.
+    let views = out.join(VIEWS_FILE);
     // A new run starts from an empty map and fresh logs (a restarted node appends).
     let _ = std::fs::remove_file(&checkpoint);
+    let _ = std::fs::remove_file(aifnav_inference::node::journal_path(&checkpoint));
+    let _ = std::fs::remove_file(&views);
     for name in cfg.planner.nodes() {
         let _ = std::fs::remove_file(logs.join(format!("{name}.log")));
     }
@@ -511,6 +519,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
                 "--seed".into(),
                 cfg.seed.to_string().into(),
             ]),
+            "perception" => common(&["--views".into(), views.clone().into()]),
             "control" => common(&control_extra),
             // The frontier explorer keeps no checkpoint and draws no random numbers.
             _ => common(&[]),
@@ -891,9 +900,13 @@ fn write_results(
 
     // The frontier explorer has no cognitive map: map.png shows its trajectory only.
     let node = match cfg.planner {
+        // The checkpoint and the journal of the steps after it (a node killed at the
+        // end has not compacted).
         Planner::Aif => Some(
-            aifnav_inference::node::InferenceNode::load_checkpoint(checkpoint)
-                .context("cannot read the inference checkpoint")?,
+            aifnav_inference::persist::read(checkpoint)
+                .context("cannot read the inference checkpoint")?
+                .with_context(|| format!("inference wrote no checkpoint {}", checkpoint.display()))?
+                .0,
         ),
         Planner::Frontier => None,
     };

@@ -1,5 +1,6 @@
 //! aifnav perception: panorama preprocessing, SSIM view matching and lidar sectors
-//! (SPEC §9). Pure logic, no IPC, except [`node`]: the process around it.
+//! (SPEC §9). Pure logic, no IPC, except [`node`]: the process around it, and [`store`]:
+//! its view journal.
 //!
 //! - [`gray`]: [`GrayImage`], the 8-bit grayscale image every stage exchanges.
 //! - [`ssim`](mod@ssim): SSIM identical to scikit-image's `structural_similarity` (7×7 uniform
@@ -10,6 +11,8 @@
 //! - [`index`]: [`GlobalIndex`], shift-invariant view descriptors and the bounded
 //!   candidate search of the matcher's global pass.
 //! - [`sectors`]: per-heading free distances from a laser scan.
+//! - [`store`]: the view journal the process keeps its memory in (the only file I/O,
+//!   used by [`node`]).
 //!
 //! Conventions: angles in radians, counter-clockwise, 0 = +x of the odometry frame;
 //! distances in metres; positions `[x, y]` in the odometry frame.
@@ -24,6 +27,7 @@ pub mod node;
 pub mod panorama;
 pub mod sectors;
 pub mod ssim;
+pub mod store;
 
 pub use error::{PerceptionError, Result};
 pub use gray::GrayImage;

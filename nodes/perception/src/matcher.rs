@@ -146,6 +146,9 @@ pub struct MatchResult {
     pub id: ViewId,
     /// A new id was created and the view stored.
     pub is_new: bool,
+    /// A stored view without a position (a goal view, or one stored while lost) got its
+    /// first position, the predicted pose of this match.
+    pub located: bool,
     /// The best SSIM evaluated in full. Exact when `is_new` is false (the matched score)
     /// or pruning is off. With pruning and a new view it is the best of the comparisons
     /// that were not abandoned, `None` if all were (all below the threshold) or nothing
@@ -342,6 +345,37 @@ impl ViewMemory {
         Ok(self.store(view, pose))
     }
 
+    /// Gives view `id`, stored without a position, its first position (what a match
+    /// does, see [`MatchResult::located`]; e.g. replaying a saved memory). Refused if
+    /// `id` is not stored, already has a position, or `pose` is not finite.
+    pub fn locate(&mut self, id: ViewId, pose: [f64; 2]) -> Result<()> {
+        if !(pose[0].is_finite() && pose[1].is_finite()) {
+            return Err(PerceptionError::param(
+                "pose",
+                format!("{pose:?}"),
+                "must be finite",
+            ));
+        }
+        match self.views.get(id as usize) {
+            None => Err(PerceptionError::param("view id", id, "no such stored view")),
+            Some(v) if v.pose.is_some() => Err(PerceptionError::param(
+                "view id",
+                id,
+                "the view already has a position",
+            )),
+            Some(_) => {
+                self.set_pose(id, pose);
+                Ok(())
+            }
+        }
+    }
+
+    fn set_pose(&mut self, id: ViewId, p: [f64; 2]) {
+        self.views[id as usize].pose = Some(p);
+        let cell = self.cell(p);
+        self.grid.entry(cell).or_default().push(id);
+    }
+
     fn check_size(&self, view: &GrayImage) -> Result<()> {
         if (view.width(), view.height()) != (self.width, self.height) {
             return Err(PerceptionError::SizeMismatch {
@@ -511,16 +545,17 @@ impl ViewMemory {
         Ok(match best {
             Some((m, id)) if m.score >= threshold => {
                 // A goal view (or one stored while lost) gets its first position.
-                if let Some(p) = pose
-                    && self.views[id as usize].pose.is_none()
-                {
-                    self.views[id as usize].pose = Some(p);
-                    let cell = self.cell(p);
-                    self.grid.entry(cell).or_default().push(id);
-                }
+                let located = match pose {
+                    Some(p) if self.views[id as usize].pose.is_none() => {
+                        self.set_pose(id, p);
+                        true
+                    }
+                    _ => false,
+                };
                 MatchResult {
                     id,
                     is_new: false,
+                    located,
                     best_similarity,
                     shift: m.shift,
                     stats,
@@ -529,6 +564,7 @@ impl ViewMemory {
             _ => MatchResult {
                 id: self.store(view, pose),
                 is_new: true,
+                located: false,
                 best_similarity,
                 shift: best.map_or(0, |(m, _)| m.shift),
                 stats,

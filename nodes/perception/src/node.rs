@@ -15,6 +15,7 @@ use clap::Parser;
 use crate::matcher::{MatcherConfig, ViewMemory, shift_for_yaw_tolerance};
 use crate::panorama::{PanoramaConfig, PanoramaRef, PixelFormat, Preprocessor};
 use crate::sectors::{LaserScanRef, SectorComputer, SectorConfig};
+use crate::store::{ViewChange, ViewStore};
 use crate::{GrayImage, PerceptionError};
 
 /// Why an input was rejected.
@@ -45,6 +46,8 @@ pub struct PerceptionNode {
     sectors: SectorComputer,
     lost: bool,
     stats: NodeStats,
+    /// What the matches since the last [`PerceptionNode::take_view_changes`] changed.
+    changes: Vec<ViewChange>,
 }
 
 impl PerceptionNode {
@@ -73,7 +76,24 @@ impl PerceptionNode {
             ))?,
             lost: false,
             stats: NodeStats::default(),
+            changes: Vec::new(),
         })
+    }
+
+    /// The view memory (e.g. to journal a [`ViewChange`]).
+    pub fn memory(&self) -> &ViewMemory {
+        &self.memory
+    }
+
+    /// The view memory, to load saved views into ([`crate::store::ViewStore::open`]).
+    pub fn memory_mut(&mut self) -> &mut ViewMemory {
+        &mut self.memory
+    }
+
+    /// What the view memory gained since the last call (views stored, views located), in
+    /// order: the process journals them before it publishes the observations.
+    pub fn take_view_changes(&mut self) -> Vec<ViewChange> {
+        std::mem::take(&mut self.changes)
     }
 
     pub fn stats(&self) -> NodeStats {
@@ -173,6 +193,14 @@ impl PerceptionNode {
         self.stats.observations += 1;
         if m.is_new {
             self.stats.new_views += 1;
+            self.changes.push(ViewChange::Stored {
+                id: m.id,
+                pose: self.memory.pose(m.id),
+            });
+        } else if m.located
+            && let Some(pose) = self.memory.pose(m.id)
+        {
+            self.changes.push(ViewChange::Located { id: m.id, pose });
         }
         Ok(obs)
     }
@@ -237,6 +265,11 @@ impl CaptureInputs {
 pub struct Args {
     #[command(flatten)]
     pub stack: aifnav_runtime::StackArgs,
+    /// View journal (see `aifnav_perception::store`): loaded at start if it exists, so
+    /// view ids go on from where they were; every new view is appended and synced before
+    /// the observation naming it is published. Without it views live in memory only.
+    #[arg(long)]
+    pub views: Option<std::path::PathBuf>,
 }
 
 /// Parses `argv` (program name first) and runs the node until SIGINT/SIGTERM.
@@ -252,6 +285,17 @@ where
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (names, profile) = args.stack.resolve()?;
     let mut node = PerceptionNode::new(&profile)?;
+    let mut store = match &args.views {
+        Some(path) => {
+            let (store, dropped) = ViewStore::open(path, node.memory_mut())?;
+            if let Some(d) = dropped {
+                tracing::warn!("view journal: torn or corrupt tail not loaded: {d}");
+            }
+            tracing::info!(path = %path.display(), views = node.views(), "view journal loaded");
+            Some(store)
+        }
+        None => None,
+    };
     let bus = Bus::new(names, "perception")?;
     let pano_sub = bus.panorama_subscriber()?;
     let scan_sub = bus.subscriber::<Scan>(Topic::Scan)?;
@@ -304,6 +348,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     Err(e) => tracing::warn!("{e}"),
                 }
             })?;
+            // Persist before anyone sees an id: every view an observation names is on
+            // disk before the observation is published (the recovery point).
+            let changes = node.take_view_changes();
+            if let Some(store) = &mut store {
+                for c in &changes {
+                    store.append(c, node.memory())?;
+                }
+            }
             for obs in pending {
                 obs_pub.send(obs)?;
             }

@@ -1,10 +1,12 @@
 //! What every node process shares: the stack arguments (service prefix, robot profile)
 //! that the `aifnav` supervisor passes to each node, the logging set-up, and the host
 //! clock that processes hand to their adapters, and the line to a service manager
-//! ([`readiness`]: systemd readiness and watchdog).
+//! ([`readiness`]: systemd readiness and watchdog), and the append-only [`journal`] files
+//! the nodes persist their memory in.
 
 #![forbid(unsafe_code)]
 
+pub mod journal;
 pub mod readiness;
 
 use std::time::{SystemTime, UNIX_EPOCH};

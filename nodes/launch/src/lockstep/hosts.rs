@@ -184,6 +184,8 @@ impl PerceptionHost {
                     Ok(obs) => out.push(Message::Observation(obs)),
                     Err(e) => tracing::warn!("{e}"),
                 }
+                // In process nothing is journaled (the run's memory is its recording).
+                self.node.take_view_changes();
             }
             other => tracing::warn!(kind = other.kind(), "perception does not read this"),
         }

@@ -310,11 +310,15 @@ impl Runtime {
         let core = self.hosts.sim.core_mut();
         core.set_stop_reason(&reason);
         core.finish(seed).map_err(RunError::Output)?;
+        let checkpoint = out.join(CHECKPOINT_FILE);
         self.hosts
             .inference
             .node_mut()
-            .save_checkpoint(&out.join(CHECKPOINT_FILE))
+            .save_checkpoint(&checkpoint)
             .map_err(RunError::Checkpoint)?;
+        // The checkpoint holds the whole run: a step journal left by an earlier
+        // multi-process run in the same folder does not follow it.
+        let _ = std::fs::remove_file(aifnav_inference::node::journal_path(&checkpoint));
         if let Some(r) = self.recorder.take() {
             self.report.recording = Some(r.finish(self.report.inputs, &reason)?);
         }
