@@ -244,6 +244,9 @@ struct NodeProc {
     args: Vec<OsString>,
     child: Child,
     restarts: u32,
+    /// Restarts since the stack last made progress (a belief of a later step): a node
+    /// that keeps failing has failed this many times in a row.
+    failures: u32,
 }
 
 fn spawn(exe: &Path, name: &'static str, args: &[OsString], logs: &Path) -> anyhow::Result<Child> {
@@ -550,6 +553,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
             args,
             child,
             restarts: 0,
+            failures: 0,
         });
     }
 
@@ -593,6 +597,10 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         if id.has_event_from(&belief_guard) {
             let _ = belief_sub.drain(|b| {
                 visits.on_belief(&b);
+                if b.step > summary.steps {
+                    // The stack makes progress: no node is failing in a row.
+                    procs.0.iter_mut().for_each(|p| p.failures = 0);
+                }
                 summary.steps = summary.steps.max(b.step);
                 if b.mode == aifnav_messages::Mode::Complete as u32 {
                     planner_complete = true;
@@ -633,9 +641,10 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
                         return CallbackProgression::Stop;
                     }
                     p.restarts += 1;
+                    p.failures += 1;
                     summary.restarts += 1;
                     tracing::warn!(node = p.name, %code, restarts = p.restarts, "node exited; restarting");
-                    if p.restarts > 5 {
+                    if p.failures > 5 {
                         failure = Some(anyhow::anyhow!(
                             "node {} keeps failing (see {}/{}.log)",
                             p.name,

@@ -1,0 +1,314 @@
+//! The robot's memory survives SIGKILL: a lock-step `aifnav explore` (four OS processes
+//! over iceoryx2) whose perception and inference are killed at seeded random moments,
+//! again and again; the supervisor restarts them and they resume from their journals.
+//!
+//! After every kill, once the restarted node is back and the run goes on, the test checks
+//! - every observation id the model holds is a view of perception's journal (the model's
+//!   `observation_count`, ids `0..count`, is at most the number of journaled views,
+//!   themselves contiguous from 0 and unique: the loader refuses anything else);
+//! - no published state count is ever lower than an earlier one (every published belief
+//!   comes from a journaled step);
+//! - every observation that announced a new view named an id never seen before (a
+//!   perception that forgot its views would hand out 0, 1, 2, … again).
+//!
+//! `kills_resume_with_the_same_views_and_states` does a few kills;
+//! `a_hundred_kills` (ignored: minutes) does 100.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use aifnav_config::RobotProfile;
+use aifnav_launch::supervisor::{ExploreConfig, VIEWS_FILE, run};
+use aifnav_messages::{Belief, Observation, ServiceNames, Topic};
+use aifnav_perception::store::ViewStore;
+use aifnav_perception::{MatcherConfig, ViewMemory};
+use aifnav_transport::Bus;
+
+/// The `aifnav` binary next to this test (target/<profile>/aifnav).
+fn aifnav_exe() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let bin = exe.parent().and_then(Path::parent).unwrap().join("aifnav");
+    assert!(
+        bin.exists(),
+        "{} not found: build it with `cargo build --release -p aifnav`",
+        bin.display()
+    );
+    bin
+}
+
+/// PIDs of the processes whose command line contains all of `needles`.
+fn pids_matching(needles: &[&str]) -> Vec<i32> {
+    let mut out = Vec::new();
+    let Ok(dir) = std::fs::read_dir("/proc") else {
+        return out;
+    };
+    for e in dir.flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(e.path().join("stat")) else {
+            continue;
+        };
+        // A zombie has finished.
+        if stat
+            .rfind(')')
+            .is_some_and(|i| stat[i + 1..].trim_start().starts_with('Z'))
+        {
+            continue;
+        }
+        let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+        if needles.iter().all(|n| cmd.contains(n)) {
+            out.push(pid);
+        }
+    }
+    out
+}
+
+/// xorshift64*: the kill schedule from a seed.
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    fn below(&mut self, n: u64) -> u64 {
+        self.next() % n
+    }
+}
+
+/// Views in perception's journal (read without touching the file; a record being
+/// written is a torn tail and not counted).
+fn journaled_views(path: &Path, profile: &RobotProfile) -> usize {
+    let p = &profile.perception;
+    let mut m = ViewMemory::new(
+        MatcherConfig::default(),
+        p.panorama_width as usize,
+        p.panorama_height as usize,
+    )
+    .unwrap();
+    if !path.exists() {
+        return 0;
+    }
+    ViewStore::read(path, &mut m).unwrap_or_else(|e| panic!("view journal refused: {e}"));
+    m.len()
+}
+
+/// What the test saw on the bus.
+#[derive(Default)]
+struct Watch {
+    max_step: u64,
+    last_states: u32,
+    max_obs_count: u32,
+    state_drops: Vec<String>,
+    seen_ids: std::collections::BTreeSet<u32>,
+    reused_new_ids: Vec<u32>,
+    max_obs_id: Option<u32>,
+}
+
+struct Stack {
+    beliefs: aifnav_transport::Sub<Belief>,
+    observations: aifnav_transport::Sub<Observation>,
+    watch: Watch,
+}
+
+impl Stack {
+    fn poll(&mut self) {
+        while let Ok(Some(o)) = self.observations.next() {
+            if o.is_new() && self.watch.seen_ids.contains(&o.observation_id) {
+                self.watch.reused_new_ids.push(o.observation_id);
+            }
+            self.watch.seen_ids.insert(o.observation_id);
+            self.watch.max_obs_id = self.watch.max_obs_id.max(Some(o.observation_id));
+        }
+        while let Ok(Some(b)) = self.beliefs.next() {
+            if b.state_count < self.watch.last_states {
+                self.watch.state_drops.push(format!(
+                    "step {}: {} states after {}",
+                    b.step, b.state_count, self.watch.last_states
+                ));
+            }
+            self.watch.last_states = b.state_count;
+            self.watch.max_step = self.watch.max_step.max(b.step);
+            self.watch.max_obs_count = self.watch.max_obs_count.max(b.observation_count);
+        }
+    }
+
+    /// Polls until `f` holds or `timeout` passes; whether it held.
+    fn until(&mut self, timeout: Duration, mut f: impl FnMut(&Watch) -> bool) -> bool {
+        let end = Instant::now() + timeout;
+        loop {
+            self.poll();
+            if f(&self.watch) {
+                return true;
+            }
+            if Instant::now() >= end {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+}
+
+fn kill_run(tag: &str, seed: u64, kills: usize, world: &str, max_steps: u64) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_path_buf();
+    let prefix = format!("aifnav_kill_{tag}_{}/", std::process::id());
+    let robot = "turtlebot3_lds";
+    let profile = RobotProfile::resolve(robot).unwrap();
+    let cfg = ExploreConfig {
+        world: world.into(),
+        robot: robot.into(),
+        start: None,
+        max_distance: 10_000.0,
+        max_steps: Some(max_steps),
+        stop_coverage: None,
+        stop_on_complete: false,
+        seed: 4,
+        out: out.clone(),
+        realtime: false,
+        timeout: Duration::from_secs(60 + 20 * kills as u64 + max_steps),
+        prefix: Some(prefix.clone()),
+        progress: false,
+        sim_args: Vec::new(),
+        exe: Some(aifnav_exe()),
+        planner: Default::default(),
+    };
+    let bus = Bus::new(ServiceNames::new(&prefix).unwrap(), "kill_test").unwrap();
+    let mut stack = Stack {
+        beliefs: bus.subscriber::<Belief>(Topic::Belief).unwrap(),
+        observations: bus.subscriber::<Observation>(Topic::Observation).unwrap(),
+        watch: Watch::default(),
+    };
+    let runner = std::thread::spawn(move || run(&cfg));
+    let views_path = out.join(VIEWS_FILE);
+    let mut rng = Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1);
+    let mut done = 0;
+    let mut log = Vec::new();
+    while done < kills {
+        // The next kill: a few steps on, at a random moment within the step.
+        let at = stack.watch.max_step + 2 + rng.below(6);
+        if !stack.until(Duration::from_secs(60), |w| w.max_step >= at) {
+            break; // the run has ended (or stalled: the asserts below say which)
+        }
+        std::thread::sleep(Duration::from_micros(rng.below(40_000)));
+        let node = if rng.below(2) == 0 {
+            "perception"
+        } else {
+            "inference"
+        };
+        let pids = pids_matching(&["node", node, &prefix]);
+        assert_eq!(pids.len(), 1, "{node} processes: {pids:?}");
+        let (step, states) = (stack.watch.max_step, stack.watch.last_states);
+        // SAFETY: kill(2) on a process this test's stack started.
+        assert_eq!(unsafe { libc::kill(pids[0], libc::SIGKILL) }, 0);
+        done += 1;
+        log.push(format!(
+            "kill {done}: {node} at step {step} ({states} states)"
+        ));
+        // Resumed: the killed process is gone, a new one runs, and the run goes on two
+        // steps past what had been published by then.
+        let end = Instant::now() + Duration::from_secs(60);
+        let fresh = loop {
+            stack.poll();
+            let alive = pids_matching(&["node", node, &prefix]);
+            if let [p] = alive[..]
+                && p != pids[0]
+            {
+                break Some(p);
+            }
+            if Instant::now() >= end {
+                break None;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        };
+        assert!(fresh.is_some(), "{node} was not restarted after {log:?}");
+        let s0 = stack.watch.max_step;
+        let resumed = stack.until(Duration::from_secs(60), |w| w.max_step >= s0 + 2);
+        assert!(resumed, "the stack did not resume after {log:?}");
+        // The model's ids are views of perception's journal.
+        let views = journaled_views(&views_path, &profile);
+        stack.poll();
+        let w = &stack.watch;
+        assert!(
+            w.max_obs_count as usize <= views,
+            "after {log:?}: the model knows {} observation ids, perception's journal {views} views",
+            w.max_obs_count
+        );
+        assert!(
+            w.max_obs_id.is_none_or(|m| (m as usize) < views),
+            "after {log:?}: observation id {:?} published, {views} views journaled",
+            w.max_obs_id
+        );
+        assert!(
+            w.state_drops.is_empty(),
+            "after {log:?}: {:?}",
+            w.state_drops
+        );
+        assert!(
+            w.reused_new_ids.is_empty(),
+            "after {log:?}: new views got ids already in use: {:?}",
+            w.reused_new_ids
+        );
+        assert!(w.last_states >= states, "after {log:?}");
+    }
+    let s = runner.join().unwrap().unwrap();
+    stack.poll();
+    assert!(
+        done >= kills.min(3),
+        "only {done} kills before the run ended: {log:?}"
+    );
+    assert_eq!(s.restarts as usize, done, "{s:?} {log:?}");
+    assert_eq!(s.state_count_drops, 0, "{s:?} {log:?}");
+    assert!(
+        stack.watch.reused_new_ids.is_empty(),
+        "{:?}",
+        stack.watch.reused_new_ids
+    );
+    // The final model (checkpoint + journal) and the final views agree.
+    let views = journaled_views(&views_path, &profile);
+    let (node, _) = aifnav_inference::persist::read(&out.join("model.ckpt"))
+        .unwrap()
+        .expect("a checkpoint");
+    let m = node.model();
+    assert!(
+        m.n_observations() as usize <= views,
+        "{} observation ids, {views} views",
+        m.n_observations()
+    );
+    for st in 0..m.n_states() as u32 {
+        if let Some(o) = m.state_observation(st) {
+            assert!(
+                (o as usize) < views,
+                "state {st} observes {o}, {views} views"
+            );
+        }
+    }
+    // It is a real map, not the wreck of forgotten ids.
+    assert!(
+        views >= 5 && m.n_states() >= 10,
+        "{views} views, {} states",
+        m.n_states()
+    );
+    eprintln!(
+        "{done} kills, {} steps, {} states, {views} views: {log:?}",
+        s.steps,
+        m.n_states()
+    );
+}
+
+#[test]
+fn kills_resume_with_the_same_views_and_states() {
+    kill_run("fast", 11, 6, "mini_warehouse", 120);
+}
+
+/// The hundred kills (several minutes).
+#[test]
+#[ignore]
+fn a_hundred_kills() {
+    kill_run("hundred", 12, 100, "warehouse", 1500);
+}
