@@ -181,6 +181,11 @@ pub enum PersistError {
     },
 }
 
+/// The journal record payload of entry `lsn`: postcard of `(lsn, entry)`.
+pub fn encode_entry(lsn: u64, entry: &Entry) -> Vec<u8> {
+    postcard::to_stdvec(&(lsn, entry)).expect("journal entries always encode")
+}
+
 /// Loads the node from `checkpoint` and its journal without modifying either (for
 /// inspection and tests, also while a node writes them). `None` if there is no
 /// checkpoint.
@@ -309,9 +314,8 @@ impl Persistence {
         if entries.is_empty() {
             return Ok(());
         }
-        for e in &entries {
-            let payload = postcard::to_stdvec(e).expect("journal entries always encode");
-            self.journal.append_unsynced(&payload)?;
+        for (lsn, e) in &entries {
+            self.journal.append_unsynced(&encode_entry(*lsn, e))?;
         }
         self.journal.sync()?;
         Ok(())

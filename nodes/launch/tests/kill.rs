@@ -230,9 +230,10 @@ fn kill_run(tag: &str, seed: u64, kills: usize, world: &str, max_steps: u64) {
         let s0 = stack.watch.max_step;
         let resumed = stack.until(Duration::from_secs(60), |w| w.max_step >= s0 + 2);
         assert!(resumed, "the stack did not resume after {log:?}");
-        // The model's ids are views of perception's journal.
-        let views = journaled_views(&views_path, &profile);
+        // The model's ids are views of perception's journal: what was published before
+        // the journal is read names views in it.
         stack.poll();
+        let views = journaled_views(&views_path, &profile);
         let w = &stack.watch;
         assert!(
             w.max_obs_count as usize <= views,
