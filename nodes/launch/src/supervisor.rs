@@ -248,6 +248,9 @@ struct NodeProc {
     args: Vec<OsString>,
     child: Child,
     restarts: u32,
+    /// Restarts since the stack last made progress (a belief of a later step): a node
+    /// that keeps failing has failed this many times in a row.
+    failures: u32,
 }
 
 fn spawn(exe: &Path, name: &'static str, args: &[OsString], logs: &Path) -> anyhow::Result<Child> {
@@ -428,6 +431,10 @@ pub fn nearest_free(
     best.map(|b| b.0)
 }
 
+/// Perception's view journal in a run's output folder (beside `model.ckpt`): a restarted
+/// perception node loads it and its view ids go on.
+pub const VIEWS_FILE: &str = "views.journal";
+
 /// The iceoryx2 node name of the supervisor with this process id.
 pub fn supervisor_node_name(pid: u32) -> String {
     format!("aifnav_supervisor_{pid}")
@@ -458,8 +465,12 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
     let checkpoint = out.join("model.ckpt");
+    // Perception's views, beside the model they are the observations of.
+    let views = out.join(VIEWS_FILE);
     // A new run starts from an empty map and fresh logs (a restarted node appends).
     let _ = std::fs::remove_file(&checkpoint);
+    let _ = std::fs::remove_file(aifnav_inference::node::journal_path(&checkpoint));
+    let _ = std::fs::remove_file(&views);
     for name in cfg.planner.nodes() {
         let _ = std::fs::remove_file(logs.join(format!("{name}.log")));
     }
@@ -525,6 +536,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
                 }
                 common(&v)
             }
+            "perception" => common(&["--views".into(), views.clone().into()]),
             "control" => common(&control_extra),
             // The frontier explorer keeps no checkpoint and draws no random numbers.
             _ => common(&[]),
@@ -555,6 +567,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
             args,
             child,
             restarts: 0,
+            failures: 0,
         });
     }
 
@@ -598,6 +611,10 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         if id.has_event_from(&belief_guard) {
             let _ = belief_sub.drain(|b| {
                 visits.on_belief(&b);
+                if b.step > summary.steps {
+                    // The stack makes progress: no node is failing in a row.
+                    procs.0.iter_mut().for_each(|p| p.failures = 0);
+                }
                 summary.steps = summary.steps.max(b.step);
                 if b.mode == aifnav_messages::Mode::Complete as u32 {
                     planner_complete = true;
@@ -649,9 +666,10 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
                         return CallbackProgression::Stop;
                     }
                     p.restarts += 1;
+                    p.failures += 1;
                     summary.restarts += 1;
                     tracing::warn!(node = p.name, %code, restarts = p.restarts, "node exited; restarting");
-                    if p.restarts > 5 {
+                    if p.failures > 5 {
                         failure = Some(anyhow::anyhow!(
                             "node {} keeps failing (see {}/{}.log)",
                             p.name,
@@ -916,9 +934,13 @@ fn write_results(
 
     // The frontier explorer has no cognitive map: map.png shows its trajectory only.
     let node = match cfg.planner {
+        // The checkpoint and the journal of the steps after it (a node killed at the
+        // end has not compacted).
         Planner::Aif => Some(
-            aifnav_inference::node::InferenceNode::load_checkpoint(checkpoint)
-                .context("cannot read the inference checkpoint")?,
+            aifnav_inference::persist::read(checkpoint)
+                .context("cannot read the inference checkpoint")?
+                .with_context(|| format!("inference wrote no checkpoint {}", checkpoint.display()))?
+                .0,
         ),
         Planner::Frontier => None,
     };
