@@ -177,6 +177,7 @@ fn kill_run(tag: &str, seed: u64, kills: usize, world: &str, max_steps: u64) {
         sim_args: Vec::new(),
         exe: Some(aifnav_exe()),
         planner: Default::default(),
+        hold: false,
     };
     let bus = Bus::new(ServiceNames::new(&prefix).unwrap(), "kill_test").unwrap();
     let mut stack = Stack {
