@@ -71,6 +71,11 @@ impl Headings {
         self.units.len()
     }
 
+    /// Unit vector of heading `k`.
+    pub fn unit(&self, k: usize) -> Vector2<f64> {
+        self.units[k]
+    }
+
     /// The heading whose sector contains the direction of `delta` (None if `delta` is ~0).
     pub fn of(&self, delta: Vector2<f64>) -> Option<usize> {
         if delta.norm_squared() < 1e-12 {

@@ -27,16 +27,27 @@ impl ExpansionEfe {
 }
 
 impl Model {
-    /// In how many headings the lidar contradicts what the map holds around `s`: a
-    /// wall right ahead where the map knows a likely passage (P ≥ 0.8), or free space
-    /// where the lidar earlier saw a wall and the map knows no passage.
-    pub(crate) fn lidar_contradictions(&self, s: StateId, input: &StepInput) -> u32 {
+    /// In how many headings the lidar, measured at `at` (the robot's pose, the frame the
+    /// free distances are measured from), contradicts what the map holds around `s`: a
+    /// wall short of the end of a passage the map knows as likely (P ≥ 0.8 per hop), or
+    /// free space well past the wall the lidar earlier saw where the map knows no
+    /// passage. Each is looked at along the bearing from `at` to the map's place, not from
+    /// the state's centre along the heading: control stops anywhere within its settle
+    /// radius of a state, and growth lays a passage along the freest bearing of its
+    /// sector, so the heading's own direction from the state's centre would see the walls
+    /// beside a doorway as contradictions of a robot that is where it believes.
+    pub(crate) fn lidar_contradictions(
+        &self,
+        s: StateId,
+        at: Vector2<f64>,
+        input: &StepInput,
+    ) -> u32 {
         let spacing = self.params.spacing();
         let rr = self.params.robot_radius;
         let margin = spacing / 2.0;
+        let range = input.sensor_range;
         let mut n = 0;
         for k in 0..self.trans.len() {
-            let free = heading_free(input, k, self.trans.len()).min(input.sensor_range);
             // Follow the map's likely passage in this heading (P ≥ 0.8 per hop).
             let (mut cur, mut hops) = (s, 0usize);
             while hops < self.params.node_lookahead as usize {
@@ -48,23 +59,92 @@ impl Model {
                     _ => break,
                 }
             }
-            let reach = hops as f64 * spacing + rr;
-            // The map knows a passage of `hops` states, but the lidar sees a wall short
-            // of it.
-            let wall_in_passage = hops > 0 && reach <= input.sensor_range && free + margin < reach;
+            if hops > 0 {
+                // The map knows the way to `cur` is free: the lidar should see free space
+                // up to it and a robot radius past it.
+                let to = self.poses[cur as usize] - at;
+                let reach = to.norm() + rr;
+                if to.norm() > margin && reach <= range {
+                    let free = free_towards(input, to).min(range);
+                    if free + margin < reach {
+                        n += 1;
+                        continue;
+                    }
+                }
+            }
             // The map knows the passage ends at a wall (seen by the lidar), but the lidar
             // sees free space well past it.
             let t = &self.trans[k];
             let ends_at_wall = t.verdict[cur as usize] == VERDICT_BLOCKED
                 && self.strongest_exit(cur, k).is_none_or(|e| e.1 < 0.2);
-            let wall_at = (hops + 1) as f64 * spacing + rr;
-            let passage_in_wall =
-                ends_at_wall && wall_at + margin < input.sensor_range && free > wall_at + margin;
-            if wall_in_passage || passage_in_wall {
-                n += 1;
+            if ends_at_wall {
+                let wall = self.poses[cur as usize] + self.headings.unit(k) * spacing - at;
+                let wall_at = wall.norm() + rr;
+                if wall.norm() > margin && wall_at + margin < range {
+                    let free = free_towards(input, wall).min(range);
+                    if free > wall_at + margin {
+                        n += 1;
+                    }
+                }
             }
         }
         n
+    }
+
+    /// Lidar evidence on the map's likely passages from `s` (SPEC §5: "for every state in
+    /// lidar range up to `node_lookahead` nodes away"), seen from the believed pose: the
+    /// first hop of a passage (P ≥ 0.8 per hop) whose end the lidar sees behind a wall
+    /// gets the predicted-impossible rate, and a passage end the map holds as a wall that
+    /// the lidar sees well past is no longer held as one. These are the contradictions
+    /// [`Self::lidar_contradictions`] counts: without this evidence a map that growth laid
+    /// along another bearing keeps contradicting the lidar at the same place, and the
+    /// agent concludes it was kidnapped there again and again.
+    fn weigh_passages(&mut self, s: StateId, input: &StepInput) {
+        let spacing = self.params.spacing();
+        let rr = self.params.robot_radius;
+        let margin = spacing / 2.0;
+        let range = input.sensor_range;
+        let at = self.pose;
+        for k in 0..self.trans.len() {
+            let (mut cur, mut hops) = (s, 0usize);
+            let mut walled = None;
+            while hops < self.params.node_lookahead as usize {
+                match self.strongest_exit(cur, k) {
+                    Some((next, p)) if p >= 0.8 => {
+                        let to = self.poses[next as usize] - at;
+                        let reach = to.norm() + rr;
+                        if to.norm() > margin
+                            && reach <= range
+                            && free_towards(input, to).min(range) + margin < reach
+                        {
+                            walled = Some((cur, next));
+                            break;
+                        }
+                        cur = next;
+                        hops += 1;
+                    }
+                    _ => break,
+                }
+            }
+            if let Some((from, to)) = walled {
+                self.predicted_blocked_edge(from, k, to);
+                continue;
+            }
+            let t = &self.trans[k];
+            let ends_at_wall = t.verdict[cur as usize] == VERDICT_BLOCKED
+                && self.strongest_exit(cur, k).is_none_or(|e| e.1 < 0.2);
+            if ends_at_wall {
+                let wall = self.poses[cur as usize] + self.headings.unit(k) * spacing - at;
+                let wall_at = wall.norm() + rr;
+                if wall.norm() > margin
+                    && wall_at + margin < range
+                    && free_towards(input, wall).min(range) > wall_at + margin
+                {
+                    // Seen free now: the next sighting either way is new evidence.
+                    self.trans[k].verdict[cur as usize] = VERDICT_FREE;
+                }
+            }
+        }
     }
 
     /// The most probable successor of `s` in heading `k` other than itself.
@@ -125,6 +205,7 @@ impl Model {
         let lookahead = self.params.node_lookahead as usize;
         let budget = self.params.max_new_per_step;
         let origin = self.pose;
+        self.weigh_passages(s, input);
         let mut created = 0;
         // Breadth first: distance j for every heading before distance j + 1, so the
         // creation budget goes to the nearest places whatever their heading.
@@ -194,10 +275,12 @@ impl Model {
     }
 }
 
-/// The free distance along heading `k`'s own direction (bearing `k·m` of `n·m`).
-pub(crate) fn heading_free(input: &StepInput, k: usize, n: usize) -> f64 {
-    let m = input.free_distance.len() / n;
-    input.free_distance[k * m]
+/// The free distance along the bearing nearest to the direction of `dir`.
+pub(crate) fn free_towards(input: &StepInput, dir: Vector2<f64>) -> f64 {
+    let nb = input.free_distance.len();
+    let a = dir.y.atan2(dir.x).rem_euclid(std::f64::consts::TAU);
+    let i = (a / std::f64::consts::TAU * nb as f64).round() as usize % nb;
+    input.free_distance[i]
 }
 
 impl Model {
@@ -229,6 +312,26 @@ impl Model {
             VERDICT_BLOCKED,
             lr.reverse.predicted_impossible,
         );
+    }
+
+    /// Predicted-impossible evidence on the edge `from → to` in heading `k` and on its
+    /// reverse, whatever the lidar's last verdict on the column (the edge is still likely,
+    /// so the evidence is new).
+    fn predicted_blocked_edge(&mut self, from: StateId, k: usize, to: StateId) {
+        let rk = (k + self.headings.len() / 2) % self.headings.len();
+        let lr = self.params.learning_rates;
+        let (b_min, b_max) = (self.params.b_min, self.params.b_max);
+        for (s, h, t, rate) in [
+            (from, k, to, lr.forward.predicted_impossible),
+            (to, rk, from, lr.reverse.predicted_impossible),
+        ] {
+            let tr = &mut self.trans[h];
+            if tr.prob(s, t) > 0.0 {
+                tr.add(s, t, rate, b_min, b_max);
+                tr.add(s, s, -rate, b_min, b_max);
+                tr.verdict[s as usize] = VERDICT_BLOCKED;
+            }
+        }
     }
 
     /// Applies `rate` to `s → to` (the self-loop gains what the edge loses) when the

@@ -150,6 +150,10 @@ pub struct Model {
     pub(crate) trans: Vec<ActionCounts>,
     pub(crate) belief: Belief,
     pub(crate) pose: Vector2<f64>,
+    /// Variance of the believed pose relative to the map (per axis, m²): grows with the
+    /// odometry driven, shrinks when a pose correction weighs in a visited state's
+    /// position.
+    pub(crate) pose_var: f64,
     pub(crate) last_action: Option<Action>,
     pub(crate) lost: Option<LostState>,
     pub(crate) contradicted_streak: u32,
@@ -176,6 +180,7 @@ impl Model {
             visited_ids: Vec::new(),
             belief: Belief::default(),
             pose: Vector2::zeros(),
+            pose_var: 0.0,
             last_action: None,
             lost: None,
             contradicted_streak: 0,
@@ -358,6 +363,7 @@ impl Model {
     pub fn place_at(&mut self, s: StateId) {
         self.belief = Belief::point(s);
         self.pose = self.poses[s as usize];
+        self.pose_var = 0.0;
         self.lost = None;
         self.last_action = None;
     }
@@ -453,6 +459,8 @@ impl Model {
         }
 
         let predicted = self.pose + delta;
+        // The odometry's error is a random walk: its variance grows with the distance.
+        self.pose_var += self.params.odometry_noise.powi(2) * delta.norm();
         let prev = std::mem::take(&mut self.belief);
         let heading = self.last_action.and_then(Action::heading);
         let moved = heading.is_some() && input.motion != MotionOutcome::Blocked;
@@ -473,9 +481,23 @@ impl Model {
             post = self.posterior(&global, o, predicted, false, input).0;
         }
         if self.lost.is_some() {
-            // Lost, or relocalised in this very step: no learning, no growth.
-            self.belief = self.relocalisation_step(post, heading, predicted);
-            return Ok(self.decide(o, surprise, 0));
+            let (belief, dead_reckoning) = self.relocalisation_step(post, heading, predicted);
+            self.belief = belief;
+            if !dead_reckoning {
+                // Lost, or relocalised in this very step: no learning, no growth.
+                return Ok(self.decide(o, surprise, 0));
+            }
+            // Relocalisation failed and the agent trusts its odometry again, at the state
+            // under it: what the lidar sees here that the map contradicts is the map's
+            // error, not a kidnapping. Learn the view and grow (growth weighs the lidar
+            // against the map's passages) now, or the same contradiction finds the agent
+            // lost again at the next step, and again after every timeout.
+            let (am, _) = self.belief.argmax().unwrap_or((0, 0.0));
+            let here = self.belief.clone();
+            self.learn_observation(o, &here);
+            self.mark_visited(am);
+            let created = self.grow(am, input);
+            return Ok(self.decide(o, surprise, created));
         }
 
         let mut created = self.place(&mut post, predicted);
@@ -518,7 +540,7 @@ impl Model {
             .entries()
             .iter()
             .filter(|e| e.1 >= 0.05)
-            .map(|&(s, p)| p * f64::from(self.lidar_contradictions(s, input)))
+            .map(|&(s, p)| p * f64::from(self.lidar_contradictions(s, predicted, input)))
             .sum();
         // Kidnapped: the lidar alone contradicts the map in enough headings, or the
         // observation is contradicted (explained far away, or twice in a row) and the
@@ -546,16 +568,18 @@ impl Model {
 
     /// One step while lost: relocalised once one state holds the confidence threshold
     /// for `relocalise_steps` consistent steps; after `relocalise_timeout` steps dead
-    /// reckoning is trusted again. Returns the belief to keep.
+    /// reckoning is trusted again. Returns the belief to keep, and whether the agent fell
+    /// back on dead reckoning in this step.
     fn relocalisation_step(
         &mut self,
         mut post: Belief,
         heading: Option<usize>,
         predicted: Vector2<f64>,
-    ) -> Belief {
+    ) -> (Belief, bool) {
         let Some(mut lost) = self.lost else {
-            return post;
+            return (post, false);
         };
+        let mut dead_reckoning = false;
         lost.steps += 1;
         let (am, conf) = post.argmax().unwrap_or((0, 0.0));
         let consistent = match (lost.last_argmax, heading) {
@@ -564,7 +588,10 @@ impl Model {
             (Some(_), None) => false,
             (None, _) => true,
         };
-        lost.consistent = match (conf >= self.params.conf_threshold, consistent) {
+        // Only a visited state re-anchors the pose: an imagined state's place is a
+        // prediction of growth, not a place the robot has been.
+        let anchor = conf >= self.params.conf_threshold && self.visited[am as usize];
+        lost.consistent = match (anchor, consistent) {
             (true, true) => lost.consistent + 1,
             (true, false) => 1,
             _ => 0,
@@ -572,7 +599,9 @@ impl Model {
         lost.last_argmax = Some(am);
         if lost.consistent >= self.params.relocalise_steps {
             self.lost = None;
+            // Re-anchored on the state: the robot is somewhere within its position model.
             self.pose = self.poses[am as usize];
+            self.pose_var = self.sigma_p().powi(2);
             self.stats.relocalisations += 1;
         } else if lost.steps >= self.params.relocalise_timeout {
             // Relocalisation failed (the agent may be somewhere it only imagined, or
@@ -580,6 +609,7 @@ impl Model {
             // odometry pose or at a new one.
             self.lost = None;
             self.pose = predicted;
+            dead_reckoning = true;
             let r = self.params.influence_radius;
             post = match self.nearest_state(predicted, r) {
                 Some((s, _)) => Belief::point(s),
@@ -591,12 +621,23 @@ impl Model {
             self.lost = Some(lost);
             self.pose = predicted;
         }
-        post
+        (post, dead_reckoning)
     }
 
     /// Places the robot after inference: a new visited state where no state covers the
     /// predicted pose, the measured pose of an imagined state on its first visit, or the
-    /// pose corrected towards the believed state. Returns the states created.
+    /// pose corrected towards a visited state. Returns the states created.
+    ///
+    /// The believed pose follows the odometry (`predicted`) except for the pose
+    /// correction, which weighs the odometry (variance `pose_var`, grown with the distance
+    /// driven) against the believed state's position model (`N(μ_s, σ_p²)`, a visited
+    /// state's measured place) as the product of the two Gaussians: the gain
+    /// `κ = Q(s) · pose_var / (pose_var + σ_p²)`. Control stops a goal anywhere within its
+    /// settle radius of the state, and a state covers `influence_radius`: the state's
+    /// centre is not where the robot is, so pulling the pose onto it (`κ = Q(s)`) would
+    /// put the believed pose, and with it the places growth proposes from the lidar
+    /// measured at the true pose, up to that far from the truth, step after step. An
+    /// imagined state's pose is only a prediction and never corrects the pose.
     fn place(&mut self, post: &mut Belief, predicted: Vector2<f64>) -> u32 {
         let (am, conf) = post.argmax().unwrap_or((0, 0.0));
         let r = self.params.influence_radius;
@@ -610,31 +651,23 @@ impl Model {
             self.pose = predicted;
             return 1;
         }
-        if !self.visited[am as usize]
-            && conf >= self.params.conf_threshold
-            && self
-                .index
-                .nearest(predicted, r, |id| {
-                    if id == am {
-                        Vector2::new(f64::INFINITY, f64::INFINITY)
-                    } else {
-                        self.poses[id as usize]
-                    }
-                })
-                .is_none()
-        {
+        if conf < self.params.conf_threshold {
+            self.pose = predicted;
+        } else if !self.visited[am as usize] {
             // First visit of an imagined state: its pose was a prediction from the
             // lidar; now it is measured (learning A_p). The state moves to where the
-            // robot actually arrived (unless that is another state's place), so the map
-            // stays true to the world.
+            // robot actually arrived, so the map stays true to the world, and the
+            // believed pose stays on the odometry (a robot that stopped short of the
+            // predicted place is not there).
             self.relocate_state(am, predicted);
             self.pose = predicted;
-        } else if conf >= self.params.conf_threshold {
-            // 4. pose correction.
-            let mu = self.poses[am as usize];
-            self.pose = predicted * (1.0 - conf) + mu * conf;
         } else {
-            self.pose = predicted;
+            // 4. pose correction: the product of the odometry's Gaussian and the state's.
+            let var_p = self.sigma_p().powi(2);
+            let kappa = conf * self.pose_var / (self.pose_var + var_p);
+            let mu = self.poses[am as usize];
+            self.pose = predicted + (mu - predicted) * kappa;
+            self.pose_var *= 1.0 - kappa;
         }
         0
     }
@@ -753,7 +786,14 @@ impl Model {
                 1.0
             };
             let ll = if cost > 0.0 {
-                (-cost * f64::from(self.lidar_contradictions(s, input))).exp()
+                // Tracking: the robot is at the predicted pose. Relocalising: that pose is
+                // not trusted; each state is tried as where the robot is.
+                let at = if use_pose {
+                    predicted
+                } else {
+                    self.poses[s as usize]
+                };
+                (-cost * f64::from(self.lidar_contradictions(s, at, input))).exp()
             } else {
                 1.0
             };
@@ -919,5 +959,111 @@ impl Model {
             }
         }
         best.map(|b| b.0).unwrap_or(state)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The warehouse robot's spacing: states 2 m apart, covering 1.8 m.
+    fn params() -> ModelParams {
+        ModelParams {
+            influence_radius: 1.8,
+            robot_radius: 0.2,
+            node_lookahead: 5,
+            ..ModelParams::default()
+        }
+    }
+
+    /// A visited state A at the origin seen as view 0, the agent on it, and `b` at 2 m
+    /// in heading 0 (imagined, or visited with view 1); the last action went towards `b`.
+    fn two_states(b_visited: bool) -> (Model, StateId, StateId) {
+        let mut m = Model::new(params(), 1).unwrap();
+        let a = m.add_state([0.0, 0.0], StateStatus::Visited);
+        m.observe(a, 0, 5.0);
+        let status = if b_visited {
+            StateStatus::Visited
+        } else {
+            StateStatus::Imagined
+        };
+        let b = m.add_state([2.0, 0.0], status);
+        if b_visited {
+            m.observe(b, 1, 5.0);
+        }
+        m.link(a, 0, b, 0.0);
+        m.place_at(a);
+        m.set_last_action(Action::Heading(0));
+        (m, a, b)
+    }
+
+    fn arrive(m: &mut Model, observation: u32, delta: [f64; 2]) -> Decision {
+        let n = (m.params.n_headings * m.params.bearings_per_heading) as usize;
+        let free = vec![10.0; n];
+        m.update(&StepInput {
+            observation,
+            free_distance: &free,
+            sensor_range: 12.0,
+            odometry_delta: delta,
+            motion: MotionOutcome::Reached,
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn a_short_arrival_at_an_imagined_state_keeps_the_odometry_pose_and_measures_the_state() {
+        // Control reports reached 0.5 m short of the imagined state (within its settle
+        // radius); the start state is still within the influence radius of that place.
+        let (mut m, _, b) = two_states(false);
+        let d = arrive(&mut m, 1, [1.5, 0.0]);
+        assert_eq!(d.state, b);
+        assert!(d.confidence >= 0.8, "{d:?}");
+        let err = (d.pose[0] - 1.5).hypot(d.pose[1]);
+        assert!(
+            err < 0.05,
+            "believed pose {:?}, odometry at (1.5, 0)",
+            d.pose
+        );
+        let s = m.state_pose(b);
+        assert!(
+            (s[0] - 1.5).hypot(s[1]) < 0.05,
+            "first visit measures the state where the robot is: {s:?}"
+        );
+        assert_eq!(m.state_status(b), StateStatus::Visited);
+    }
+
+    #[test]
+    fn a_short_arrival_at_a_visited_state_is_not_snapped_onto_its_centre() {
+        let (mut m, _, b) = two_states(true);
+        let d = arrive(&mut m, 1, [1.6, 0.0]);
+        assert_eq!(d.state, b);
+        assert!(d.confidence >= 0.8, "{d:?}");
+        // 1.6 m driven at 0.1 m/√m: the odometry is far more precise than the state's
+        // 0.9 m position model, so the pose moves by a few centimetres at most.
+        assert!(
+            (d.pose[0] - 1.6).abs() < 0.1 && d.pose[1].abs() < 1e-9,
+            "believed pose {:?}, odometry at (1.6, 0)",
+            d.pose
+        );
+        assert_eq!(
+            m.state_pose(b),
+            [2.0, 0.0],
+            "a visited state keeps its place"
+        );
+    }
+
+    #[test]
+    fn accumulated_drift_is_pulled_back_onto_a_visited_state() {
+        let (mut m, _, b) = two_states(true);
+        // As after a long drive: the odometry has drifted (σ = 2 m).
+        m.pose_var = 4.0;
+        let d = arrive(&mut m, 1, [1.6, 0.0]);
+        assert_eq!(d.state, b);
+        assert!(d.pose[0] > 1.85 && d.pose[0] <= 2.0, "{:?}", d.pose);
+        assert!(
+            m.pose_var < 1.0,
+            "the correction shrinks the variance: {}",
+            m.pose_var
+        );
     }
 }

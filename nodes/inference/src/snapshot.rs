@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! magic  b"AIFNAVM\0"   8 bytes
-//! format version        u32 little-endian (currently 1)
+//! format version        u32 little-endian (currently 2: 1 had no pose variance)
 //! payload length        u64 little-endian
 //! CRC-32 of payload     u32 little-endian
 //! payload               postcard-encoded model state
@@ -25,11 +25,11 @@ use crate::transition_model::ActionCounts;
 
 const MAGIC: &[u8; 8] = b"AIFNAVM\0";
 /// The snapshot format this build writes and reads.
-pub const SNAPSHOT_VERSION: u32 = 1;
+pub const SNAPSHOT_VERSION: u32 = 2;
 const HEADER: usize = 8 + 4 + 8 + 4;
 
 #[derive(Serialize, Deserialize)]
-struct SnapshotV1 {
+struct SnapshotV2 {
     params: ModelParams,
     seed: u64,
     poses: Vec<[f64; 2]>,
@@ -39,6 +39,7 @@ struct SnapshotV1 {
     trans: Vec<ActionCounts>,
     belief: Belief,
     pose: [f64; 2],
+    pose_var: f64,
     last_action: Option<Action>,
     lost: Option<LostState>,
     contradicted_streak: u32,
@@ -50,7 +51,7 @@ struct SnapshotV1 {
 impl Model {
     /// The whole model as bytes (see the module docs for the format).
     pub fn snapshot(&self) -> Vec<u8> {
-        let snap = SnapshotV1 {
+        let snap = SnapshotV2 {
             params: self.params.clone(),
             seed: self.seed,
             poses: self.poses.iter().map(|p| [p.x, p.y]).collect(),
@@ -60,6 +61,7 @@ impl Model {
             trans: self.trans.clone(),
             belief: self.belief.clone(),
             pose: [self.pose.x, self.pose.y],
+            pose_var: self.pose_var,
             last_action: self.last_action,
             lost: self.lost,
             contradicted_streak: self.contradicted_streak,
@@ -103,12 +105,12 @@ impl Model {
         if computed != stored {
             return Err(SnapshotError::Checksum { stored, computed });
         }
-        let snap: SnapshotV1 =
+        let snap: SnapshotV2 =
             postcard::from_bytes(payload).map_err(|e| SnapshotError::Decode(e.to_string()))?;
         Self::from_snapshot(snap)
     }
 
-    fn from_snapshot(s: SnapshotV1) -> Result<Model, SnapshotError> {
+    fn from_snapshot(s: SnapshotV2) -> Result<Model, SnapshotError> {
         let bad = |m: String| Err(SnapshotError::Inconsistent(m));
         s.params.validate()?;
         let n = s.poses.len();
@@ -134,7 +136,9 @@ impl Model {
                 s.trans.len()
             ));
         }
-        if s.poses.iter().flatten().any(|v| !v.is_finite()) || s.pose.iter().any(|v| !v.is_finite())
+        if s.poses.iter().flatten().any(|v| !v.is_finite())
+            || s.pose.iter().any(|v| !v.is_finite())
+            || !(s.pose_var.is_finite() && s.pose_var >= 0.0)
         {
             return bad("a pose is not finite".into());
         }
@@ -195,6 +199,7 @@ impl Model {
         model.trans = trans;
         model.belief = s.belief;
         model.pose = Vector2::new(s.pose[0], s.pose[1]);
+        model.pose_var = s.pose_var;
         model.last_action = s.last_action;
         model.lost = s.lost;
         model.contradicted_streak = s.contradicted_streak;

@@ -132,6 +132,11 @@ pub struct ModelParams {
     /// Log-likelihood cost of each heading in which the lidar contradicts a state's
     /// map (the lidar as a second observation modality), nats.
     pub lidar_contradiction_cost: f64,
+    /// Standard deviation of the odometry's position error, metres per √metre driven
+    /// (random walk; heading drift included). The believed pose's variance grows with it
+    /// between states, and the pose correction weighs the odometry against a state's
+    /// position model by these variances (SPEC §3 step 4).
+    pub odometry_noise: f64,
 }
 
 impl Default for ModelParams {
@@ -167,6 +172,7 @@ impl Default for ModelParams {
             on_goal_reached: OnGoalReached::Stay,
             lidar_contradictions_lost: 3,
             lidar_contradiction_cost: std::f64::consts::LN_10,
+            odometry_noise: 0.1,
         }
     }
 }
@@ -248,6 +254,7 @@ impl ModelParams {
                 "must be odd and n_headings * bearings_per_heading at most 64",
             ));
         }
+        check::non_negative("model.odometry_noise", self.odometry_noise)?;
         check::non_negative(
             "model.lidar_contradiction_cost",
             self.lidar_contradiction_cost,
