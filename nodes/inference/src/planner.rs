@@ -547,7 +547,7 @@ pub(crate) fn utility(m: &Model, s: StateId) -> f64 {
 /// The agent's own verdict on exploration, with its terms.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ExplorationStatus {
-    /// Imagined states the search reached from the most likely state (by edges whose
+    /// Imagined states the search reached from the belief's states (by edges whose
     /// expected collision is finite), before it could stop: no farther state can beat
     /// the best one, or [`MAX_STATUS_SEARCH`] states were settled.
     pub reachable_imagined: u32,
@@ -593,7 +593,8 @@ fn reward_bound(m: &Model) -> f64 {
     novelty + p.utility_weight.abs() * u
 }
 
-/// Dijkstra from the most likely state over the strongest exit of every heading, edge
+/// Dijkstra from the states of the belief (state `s` at cost `−ln Q(s)`) over the
+/// strongest exit of every heading, edge
 /// cost the expected collision of that action; every imagined state reached is scored
 /// `G(s) = cost(s) − R(s)`. Costs only grow along the search and `R` is bounded
 /// ([`reward_bound`]), so the search stops as soon as no farther state can have a lower
@@ -609,10 +610,18 @@ pub(crate) fn exploration_status(m: &Model) -> ExplorationStatus {
         information: 0.0,
         complete: false,
     };
-    let Some((start, _)) = m.belief.argmax() else {
+    if m.belief.argmax().is_none() {
         out.complete = m.lost.is_none();
         return out;
-    };
+    }
+    // The search starts from every state the agent may be at, `s` at the cost
+    // `−ln Q(s)` of not being there: a belief split between two overlapping places must
+    // not hide the ways on from the one that is not the most likely. An imagined state of
+    // the belief is a destination (at that cost) and a way on; the most likely state is
+    // where the agent is, not a destination (it may believe it stands on a state it has
+    // not marked visited yet).
+    let (start, _) = m.belief.argmax().unwrap_or((0, 0.0));
+    let support: rustc_hash::FxHashSet<StateId> = m.belief.entries().iter().map(|e| e.0).collect();
     // Nothing imagined anywhere (the agent's own place aside): nothing left to explore.
     let imagined_elsewhere = m
         .visited
@@ -627,8 +636,11 @@ pub(crate) fn exploration_status(m: &Model) -> ExplorationStatus {
     let mut dist: FxHashMap<StateId, f64> = FxHashMap::default();
     // Costs are >= 0: order by their bits (a non-negative f64 orders like its bits).
     let mut heap = BinaryHeap::new();
-    dist.insert(start, 0.0);
-    heap.push(Reverse((0.0f64.to_bits(), start)));
+    for &(s, q) in m.belief.entries() {
+        let d = (-q.max(1e-300).ln()).max(0.0);
+        dist.insert(s, d);
+        heap.push(Reverse((d.to_bits(), s)));
+    }
     let mut settled = 0usize;
     let mut decided = false;
     while let Some(Reverse((bits, u))) = heap.pop() {
@@ -645,8 +657,6 @@ pub(crate) fn exploration_status(m: &Model) -> ExplorationStatus {
         if settled > MAX_STATUS_SEARCH {
             break;
         }
-        // The agent's own place is where it is, not a destination (it may believe it
-        // stands on a state it has not marked visited yet).
         if u != start && !m.visited[u as usize] {
             out.reachable_imagined += 1;
             let r = state_reward(m, u);
@@ -654,8 +664,11 @@ pub(crate) fn exploration_status(m: &Model) -> ExplorationStatus {
             if g < out.best_g {
                 (out.best_state, out.best_g, out.collision, out.information) = (Some(u), g, d, r);
             }
-            // An imagined state is a destination: the way on is not known yet.
-            continue;
+            // An imagined state is a destination: the way on is not known yet (unless
+            // the agent may be there).
+            if !support.contains(&u) {
+                continue;
+            }
         }
         for t in &m.trans {
             let mut best: Option<(StateId, f64)> = None;
@@ -736,6 +749,30 @@ mod tests {
                 prop_assert!((a - b).abs() <= 1e-9, "state {}: {} vs {}", i, a, b);
             }
         }
+    }
+
+    #[test]
+    fn the_verdict_searches_from_every_state_of_a_split_belief() {
+        use crate::model::{Model, StateStatus};
+        let params = aifnav_config::ModelParams::default();
+        let mut m = Model::new(params, 1).unwrap();
+        // A (visited) and B (imagined, but long believed: its novelty is spent) overlap;
+        // the way on from B leads to C (visited) and to D, a fresh imagined place.
+        let a = m.add_state([0.0, 0.0], StateStatus::Visited);
+        let b = m.add_state([0.2, 0.0], StateStatus::Imagined);
+        let c = m.add_state([0.8, 0.0], StateStatus::Visited);
+        let d = m.add_state([1.4, 0.0], StateStatus::Imagined);
+        m.observe(a, 0, 50.0);
+        m.observe(b, 0, 50.0);
+        m.observe(c, 1, 50.0);
+        m.link(a, 0, b, 5.0);
+        m.link(b, 0, c, 5.0);
+        m.link(c, 0, d, 5.0);
+        m.belief = crate::belief::Belief::from_weights(vec![(a, 0.55), (b, 0.45)]);
+        let st = exploration_status(&m);
+        assert!(!st.complete, "{st:?}");
+        assert_eq!(st.best_state, Some(d), "{st:?}");
+        assert!(st.best_g < -2.0, "{st:?}");
     }
 
     #[test]
