@@ -588,10 +588,7 @@ impl Model {
             (Some(_), None) => false,
             (None, _) => true,
         };
-        // Only a visited state re-anchors the pose: an imagined state's place is a
-        // prediction of growth, not a place the robot has been.
-        let anchor = conf >= self.params.conf_threshold && self.visited[am as usize];
-        lost.consistent = match (anchor, consistent) {
+        lost.consistent = match (conf >= self.params.conf_threshold, consistent) {
             (true, true) => lost.consistent + 1,
             (true, false) => 1,
             _ => 0,
