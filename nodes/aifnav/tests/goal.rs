@@ -31,7 +31,7 @@ fn sim_status(prefix: &str) -> SimStatus {
 }
 
 #[test]
-#[ignore = "known failure: after the goal the agent keeps getting lost (perception makes new views at known places) and does not reach it; see issue 7"]
+#[ignore = "known failure (issue 7): the agent's belief is not reliable enough after exploring; it reports the goal reached while the robot is metres away (or gets lost on the way)"]
 fn a_goal_sent_to_a_holding_stack_is_reached() {
     let dir = tempfile::tempdir().unwrap();
     let prefix = format!("goal_test_{}/", std::process::id());
