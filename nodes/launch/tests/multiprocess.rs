@@ -82,13 +82,15 @@ fn in_process_and_multi_process_runs_give_the_same_trajectory() {
 /// (the belief is published before its goal), in process and across processes alike.
 #[test]
 fn a_run_ending_on_the_verdict_replays_exactly() {
+    // The mini warehouse with the 3.5 m lidar from its own start: explored fully, then
+    // the verdict (83 steps).
     let verdict_config = |out: &Path, tag: &str| ExploreConfig {
-        world: "house".into(),
-        robot: "turtlebot3_waffle".into(),
-        start: Some([10.83, 2.83, -1.84]),
+        world: "mini_warehouse".into(),
+        robot: "turtlebot3_lds".into(),
+        start: None,
         max_steps: None,
         stop_on_complete: true,
-        seed: 2,
+        seed: 1,
         ..config(out, tag)
     };
     let inproc = tempfile::tempdir().unwrap();
