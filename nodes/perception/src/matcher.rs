@@ -574,13 +574,14 @@ impl ViewMemory {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    const W: usize = 32;
-    const H: usize = 16;
+    pub(crate) const W: usize = 32;
+    pub(crate) const H: usize = 16;
 
-    fn noise(seed: u64) -> GrayImage {
+    /// A `W × H` image of seeded noise (xorshift): unlike any other seed's.
+    pub(crate) fn noise(seed: u64) -> GrayImage {
         let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
         GrayImage::from_fn(W, H, |_, _| {
             s ^= s << 13;

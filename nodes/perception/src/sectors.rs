@@ -164,15 +164,21 @@ pub struct SectorComputer {
     cfg: SectorConfig,
     buckets: Vec<Vec<f32>>,
     out: Vec<f64>,
+    /// `(sin, cos)` of every bearing's direction `b · 2π / n` (the corridor test turns
+    /// each beam into every bearing's frame by the angle-difference identities, so a scan
+    /// costs one `sin_cos` per beam, not one per beam and bearing).
+    bearings: Vec<(f64, f64)>,
 }
 
 impl SectorComputer {
     pub fn new(cfg: SectorConfig) -> Result<Self> {
         cfg.validate()?;
+        let n = cfg.n_bearings();
         Ok(Self {
             cfg,
-            buckets: vec![Vec::new(); cfg.n_bearings()],
-            out: vec![0.0; cfg.n_bearings()],
+            buckets: vec![Vec::new(); n],
+            out: vec![0.0; n],
+            bearings: (0..n).map(|b| (b as f64 * TAU / n as f64).sin_cos()).collect(),
         })
     }
 
@@ -226,7 +232,6 @@ impl SectorComputer {
         let h = self.cfg.corridor_half_width;
         let range_max = f64::from(scan.range_max);
         let n = self.out.len();
-        let step = TAU / n as f64;
         let mut any = vec![false; n];
         self.out.fill(range_max);
         for (i, &r) in scan.ranges.iter().enumerate() {
@@ -237,10 +242,11 @@ impl SectorComputer {
             } else {
                 continue;
             };
-            let alpha = base + i as f64 * inc;
-            for (b, out) in self.out.iter_mut().enumerate() {
-                let delta = alpha - b as f64 * step;
-                let (sd, cd) = delta.sin_cos();
+            let (sa, ca) = (base + i as f64 * inc).sin_cos();
+            for (b, (out, &(sb, cb))) in self.out.iter_mut().zip(&self.bearings).enumerate() {
+                // sin and cos of (beam angle − bearing).
+                let sd = sa * cb - ca * sb;
+                let cd = ca * cb + sa * sb;
                 if cd > 0.0 {
                     any[b] = true;
                 }

@@ -348,19 +348,7 @@ mod tests {
     use crate::matcher::MatcherConfig;
     use aifnav_runtime::journal::TailError;
 
-    const W: usize = 32;
-    const H: usize = 16;
-
-    fn noise(seed: u64) -> GrayImage {
-        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-        GrayImage::from_fn(W, H, |_, _| {
-            s ^= s << 13;
-            s ^= s >> 7;
-            s ^= s << 17;
-            (s >> 56) as u8
-        })
-        .unwrap()
-    }
+    use crate::matcher::tests::{H, W, noise};
 
     fn memory() -> ViewMemory {
         ViewMemory::new(MatcherConfig::default(), W, H).unwrap()
