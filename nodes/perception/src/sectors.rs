@@ -178,7 +178,9 @@ impl SectorComputer {
             cfg,
             buckets: vec![Vec::new(); n],
             out: vec![0.0; n],
-            bearings: (0..n).map(|b| (b as f64 * TAU / n as f64).sin_cos()).collect(),
+            bearings: (0..n)
+                .map(|b| (b as f64 * TAU / n as f64).sin_cos())
+                .collect(),
         })
     }
 

@@ -71,12 +71,13 @@ impl Bus {
 
     /// The goal service's server (inference), with the listener to attach to a WaitSet.
     pub fn goal_server(&self) -> Result<GoalServer, IpcError> {
+        // The listener first: a client that sees the server can always wake it.
+        let listener = self.listener(self.names().goal_service_event())?;
         let (name, svc) = self.goal_services()?;
         let server = svc
             .server_builder()
             .create()
             .map_err(|e| port_error("server", &name, e))?;
-        let listener = self.listener(self.names().goal_service_event())?;
         Ok(GoalServer {
             name,
             server,
