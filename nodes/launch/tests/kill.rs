@@ -14,7 +14,9 @@
 //! `kills_resume_with_the_same_views_and_states` does a few kills;
 //! `a_hundred_kills` (ignored: minutes) does 100.
 
-use std::path::{Path, PathBuf};
+mod common;
+use common::aifnav_exe;
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use aifnav_config::RobotProfile;
@@ -23,18 +25,6 @@ use aifnav_messages::{Belief, Observation, ServiceNames, Topic};
 use aifnav_perception::store::ViewStore;
 use aifnav_perception::{MatcherConfig, ViewMemory};
 use aifnav_transport::Bus;
-
-/// The `aifnav` binary next to this test (target/<profile>/aifnav).
-fn aifnav_exe() -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    let bin = exe.parent().and_then(Path::parent).unwrap().join("aifnav");
-    assert!(
-        bin.exists(),
-        "{} not found: build it with `cargo build --release -p aifnav`",
-        bin.display()
-    );
-    bin
-}
 
 /// PIDs of the processes whose command line contains all of `needles`.
 fn pids_matching(needles: &[&str]) -> Vec<i32> {

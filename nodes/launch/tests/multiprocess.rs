@@ -2,22 +2,12 @@
 //! processes over iceoryx2): the same seed gives the same trajectory, byte for byte, and
 //! the multi-process lock-step gives it every time.
 
-use std::path::{Path, PathBuf};
+mod common;
+use common::aifnav_exe;
+use std::path::Path;
 use std::time::Duration;
 
 use aifnav_launch::supervisor::{ExploreConfig, run, run_in_process};
-
-/// The `aifnav` binary next to this test (target/<profile>/aifnav).
-fn aifnav_exe() -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    let bin = exe.parent().and_then(Path::parent).unwrap().join("aifnav");
-    assert!(
-        bin.exists(),
-        "{} not found: build it with `cargo build --release -p aifnav`",
-        bin.display()
-    );
-    bin
-}
 
 fn config(out: &Path, tag: &str) -> ExploreConfig {
     ExploreConfig {
