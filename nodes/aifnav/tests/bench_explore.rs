@@ -65,13 +65,33 @@ fn bench_explore_writes_its_section_rows_plot_and_replays() {
         assert_eq!(cells.len(), 13, "{row}");
         assert!(cells.iter().all(|c| !c.trim().is_empty()), "{row}");
     }
-    // 12 steps do not see 90 % of the floor: both runs fail, each with its replay.
+    // A run below 90 % fails and is listed with its replay; one that got there is not.
+    // The agent's run is lock-step and does not see 90 % in 12 steps (69.5 %), so the
+    // failure list is exercised; the frontier explorer's run depends on process timing
+    // (it has seen 97 % in 12 steps), so its row decides what to expect.
     for planner in ["aif", "frontier"] {
         let id = format!("mini_warehouse_turtlebot3_lds_{planner}_s1");
-        let line = md
+        let row = md
             .lines()
-            .find(|l| l.starts_with(&format!("| {id} |")))
-            .unwrap_or_else(|| panic!("no failure line for {id} in\n{md}"));
+            .find(|l| {
+                l.starts_with(&format!(
+                    "| mini_warehouse | turtlebot3_lds | {planner} | 1 |"
+                ))
+            })
+            .unwrap();
+        let reached = row.trim_matches('|').split(" | ").nth(8).unwrap().trim();
+        let failure = md.lines().find(|l| l.starts_with(&format!("| {id} |")));
+        if planner == "aif" {
+            assert_eq!(reached, "0/1", "{row}");
+        }
+        if reached == "1/1" {
+            assert!(
+                failure.is_none(),
+                "a run that reached 90 % is listed as failed: {failure:?}"
+            );
+            continue;
+        }
+        let line = failure.unwrap_or_else(|| panic!("no failure line for {id} in\n{md}"));
         assert!(
             line.contains(&format!("`aifnav explore --planner {planner} --world mini_warehouse --robot turtlebot3_lds --start ")),
             "{line}"

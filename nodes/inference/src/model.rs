@@ -156,7 +156,6 @@ pub struct Model {
     pub(crate) pose_var: f64,
     pub(crate) last_action: Option<Action>,
     pub(crate) lost: Option<LostState>,
-    pub(crate) contradicted_streak: u32,
     pub(crate) goal: Option<Goal>,
     pub(crate) goal_reached: bool,
     pub(crate) stats: ModelStats,
@@ -183,7 +182,6 @@ impl Model {
             pose_var: 0.0,
             last_action: None,
             lost: None,
-            contradicted_streak: 0,
             goal: None,
             goal_reached: false,
             stats: ModelStats::default(),
@@ -543,20 +541,16 @@ impl Model {
             .map(|&(s, p)| p * f64::from(self.lidar_contradictions(s, predicted, input)))
             .sum();
         // Kidnapped: the lidar alone contradicts the map in enough headings, or the
-        // observation is contradicted (explained far away, or twice in a row) and the
-        // lidar disagrees somewhere too. A changed view alone (a moved box, a place seen
-        // from a little off) keeps the position and is learnt.
+        // observation is explained far away (better than here) and the lidar disagrees
+        // somewhere too. A view that no state explains, near or far, is a new view (a new
+        // place, a moved box, a place seen from a little off): the position stays and the
+        // view is learnt. Calling it lost would stop learning with nowhere to relocalise
+        // to (exploring, two new views in a row are the rule), until the timeout.
         let lidar_lost = lidar >= f64::from(self.params.lidar_contradictions_lost) - 1e-9;
-        let obs_lost = contradicted && (far || self.contradicted_streak >= 1) && lidar >= 0.5;
+        let obs_lost = contradicted && far && lidar >= 0.5;
         let lost_now = lidar_lost || obs_lost;
-        self.contradicted_streak = if contradicted {
-            self.contradicted_streak + 1
-        } else {
-            0
-        };
         if lost_now {
             self.stats.times_lost += 1;
-            self.contradicted_streak = 0;
             self.lost = Some(LostState {
                 steps: 0,
                 consistent: 0,
@@ -596,9 +590,15 @@ impl Model {
         lost.last_argmax = Some(am);
         if lost.consistent >= self.params.relocalise_steps {
             self.lost = None;
-            // Re-anchored on the state: the robot is somewhere within its position model.
-            self.pose = self.poses[am as usize];
-            self.pose_var = self.sigma_p().powi(2);
+            if (self.poses[am as usize] - predicted).norm() > self.params.influence_radius {
+                // Re-anchored on a state the odometry does not reach: the robot is
+                // somewhere within its position model.
+                self.pose = self.poses[am as usize];
+                self.pose_var = self.sigma_p().powi(2);
+            } else {
+                // A false alarm: the state covers the odometry pose, which stays.
+                self.pose = predicted;
+            }
             self.stats.relocalisations += 1;
         } else if lost.steps >= self.params.relocalise_timeout {
             // Relocalisation failed (the agent may be somewhere it only imagined, or
@@ -771,16 +771,22 @@ impl Model {
         input: &StepInput,
     ) -> (Belief, f64) {
         let inv2s2 = 1.0 / (2.0 * self.sigma_p().powi(2));
+        // Relocalising: the odometry may be wrong (a kidnapping) or right (a false
+        // alarm); its pose weighs in with the odds of the latter, over the odometry's own
+        // uncertainty.
+        let lost_inv2s2 = 1.0 / (2.0 * (self.sigma_p().powi(2) + self.pose_var));
+        let kidnap = self.params.kidnap_prior;
         let cost = self.params.lidar_contradiction_cost;
         let mut l_obs = 0.0;
         let mut w = Vec::with_capacity(prior.len());
         for &(s, pr) in prior.entries() {
             let lo = self.obs.likelihood(o, s);
             l_obs += lo * pr;
+            let d2 = (self.poses[s as usize] - predicted).norm_squared();
             let lp = if use_pose {
-                (-(self.poses[s as usize] - predicted).norm_squared() * inv2s2).exp()
+                (-d2 * inv2s2).exp()
             } else {
-                1.0
+                (-d2 * lost_inv2s2).exp() + kidnap
             };
             let ll = if cost > 0.0 {
                 // Tracking: the robot is at the predicted pose. Relocalising: that pose is
@@ -1005,6 +1011,68 @@ mod tests {
             motion: MotionOutcome::Reached,
         })
         .unwrap()
+    }
+
+    /// A false alarm while the odometry is right: two far-apart visited states look the
+    /// same (view 0), the robot stands on A, and the agent is made lost. The odometry pose
+    /// still weighs in (at the odds of a false alarm), so it relocalises on A, not on the
+    /// look-alike B, and keeps its pose; with the pose ignored while lost the belief
+    /// would stay split between the two and never reach the confidence threshold.
+    #[test]
+    fn a_false_alarm_relocalises_where_the_odometry_is_among_look_alikes() {
+        let mut m = Model::new(params(), 1).unwrap();
+        let a = m.add_state([0.0, 0.0], StateStatus::Visited);
+        let b = m.add_state([20.0, 0.0], StateStatus::Visited);
+        m.observe(a, 0, 5.0);
+        m.observe(b, 0, 5.0);
+        m.place_at(a);
+        m.lost = Some(LostState {
+            steps: 0,
+            consistent: 0,
+            last_argmax: None,
+        });
+        m.belief = Belief::default();
+        m.last_action = None;
+        let n = (m.params.n_headings * m.params.bearings_per_heading) as usize;
+        let free = vec![10.0; n];
+        let input = StepInput {
+            observation: 0,
+            free_distance: &free,
+            sensor_range: 12.0,
+            odometry_delta: [0.05, 0.0],
+            motion: MotionOutcome::None,
+        };
+        let mut last = None;
+        for _ in 0..m.params.relocalise_steps {
+            last = Some(m.update(&input).unwrap());
+        }
+        let d = last.unwrap();
+        assert!(
+            !m.is_lost(),
+            "relocalised after two consistent steps: {d:?}"
+        );
+        assert_eq!(d.state, a, "{d:?}");
+        assert!(
+            (d.pose[0] - 0.1).abs() < 1e-9 && d.pose[1].abs() < 1e-9,
+            "a false alarm keeps the odometry pose: {:?}",
+            d.pose
+        );
+        assert_eq!(m.stats().relocalisations, 1);
+    }
+
+    /// A view that no state explains, near or far, on arrival at a visited state is a new
+    /// view of the place: learnt there, not a kidnapping (with nowhere to relocalise to,
+    /// being lost would only stop learning until the timeout), even twice in a row.
+    #[test]
+    fn a_new_view_twice_in_a_row_is_learnt_not_a_kidnapping() {
+        let (mut m, _, b) = two_states(true);
+        let d = arrive(&mut m, 7, [2.0, 0.0]);
+        assert_eq!(d.mode, Mode::Explore, "{d:?}");
+        m.set_last_action(Action::Stay);
+        let d = arrive(&mut m, 8, [0.0, 0.0]);
+        assert_eq!(d.mode, Mode::Explore, "{d:?}");
+        assert_eq!(d.state, b);
+        assert!(m.observation_likelihood(8, b) > m.observation_likelihood(8, 0));
     }
 
     #[test]

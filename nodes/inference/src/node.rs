@@ -400,6 +400,17 @@ impl InferenceNode {
         self.last_odom = Some(here);
         self.stats.steps += 1;
         self.goal_seq += 1;
+        tracing::debug!(
+            step = self.stats.steps,
+            state = decision.state,
+            confidence = decision.confidence,
+            action = ?decision.action,
+            mode = ?decision.mode,
+            states = self.model.n_states(),
+            exploration = ?decision.exploration,
+            plan = ?self.model.last_plan(),
+            "decision"
+        );
         if self.journaling {
             self.log(Entry::Step(StepRecord {
                 seq: self.goal_seq,

@@ -25,7 +25,7 @@ use crate::transition_model::ActionCounts;
 
 const MAGIC: &[u8; 8] = b"AIFNAVM\0";
 /// The snapshot format this build writes and reads.
-pub const SNAPSHOT_VERSION: u32 = 2;
+pub const SNAPSHOT_VERSION: u32 = 3;
 const HEADER: usize = 8 + 4 + 8 + 4;
 
 #[derive(Serialize, Deserialize)]
@@ -42,7 +42,6 @@ struct SnapshotV2 {
     pose_var: f64,
     last_action: Option<Action>,
     lost: Option<LostState>,
-    contradicted_streak: u32,
     goal: Option<Goal>,
     goal_reached: bool,
     stats: ModelStats,
@@ -64,7 +63,6 @@ impl Model {
             pose_var: self.pose_var,
             last_action: self.last_action,
             lost: self.lost,
-            contradicted_streak: self.contradicted_streak,
             goal: self.goal,
             goal_reached: self.goal_reached,
             stats: self.stats,
@@ -202,7 +200,6 @@ impl Model {
         model.pose_var = s.pose_var;
         model.last_action = s.last_action;
         model.lost = s.lost;
-        model.contradicted_streak = s.contradicted_streak;
         model.goal_reached = s.goal_reached;
         model.stats = s.stats;
         Ok(model)

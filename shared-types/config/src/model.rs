@@ -137,6 +137,12 @@ pub struct ModelParams {
     /// between states, and the pose correction weighs the odometry against a state's
     /// position model by these variances (SPEC §3 step 4).
     pub odometry_noise: f64,
+    /// Prior probability that the robot was moved without its odometry knowing (a
+    /// kidnapping), against an alarm the map or the view raised wrongly. While lost, a
+    /// state's pose likelihood is `N(pose_s; odometry, σ²) + kidnap_prior`: the states
+    /// around the odometry pose keep the odds `1 / kidnap_prior` in their favour, so
+    /// relocalising far away needs views that only the far place explains (SPEC §6).
+    pub kidnap_prior: f64,
 }
 
 impl Default for ModelParams {
@@ -173,6 +179,7 @@ impl Default for ModelParams {
             lidar_contradictions_lost: 3,
             lidar_contradiction_cost: std::f64::consts::LN_10,
             odometry_noise: 0.1,
+            kidnap_prior: 0.01,
         }
     }
 }
@@ -255,6 +262,7 @@ impl ModelParams {
             ));
         }
         check::non_negative("model.odometry_noise", self.odometry_noise)?;
+        check::open_unit("model.kidnap_prior", self.kidnap_prior)?;
         check::non_negative(
             "model.lidar_contradiction_cost",
             self.lidar_contradiction_cost,
