@@ -261,13 +261,46 @@ fn floor_states(cols: i32, rows: i32) -> usize {
 
 /// Floor dimensions for about `n` states, roughly square (`2·cols ≈ √3·rows` metres).
 fn floor_size(n: usize) -> (i32, i32) {
-    let rows_of = |cols: i32| ((f64::from(cols) * 2.0 / (2.0 * SQRT3_2)).round() as i32).max(2);
     // States per site is about 0.8; start from that estimate and search nearby.
-    let guess = ((n.max(4) as f64 / (0.8 * 1.1547)).sqrt().round() as i32).max(2);
-    (guess.saturating_sub(3).max(2)..=guess + 3)
+    square_floor(n, 0.8, 3, floor_states)
+}
+
+/// The roughly square floor (`2·cols ≈ √3·rows` metres) on which `states(cols, rows)`
+/// is nearest `n`, searched `span` columns around the estimate from `per_site` states
+/// per lattice site.
+fn square_floor(n: usize, per_site: f64, span: i32, states: fn(i32, i32) -> usize) -> (i32, i32) {
+    let rows_of = |cols: i32| ((f64::from(cols) * 2.0 / (2.0 * SQRT3_2)).round() as i32).max(2);
+    let guess = ((n.max(4) as f64 / (per_site * 1.1547)).sqrt().round() as i32).max(2);
+    (guess.saturating_sub(span).max(2)..=guess + span)
         .map(|c| (c, rows_of(c)))
-        .min_by_key(|&(c, r)| floor_states(c, r).abs_diff(n))
+        .min_by_key(|&(c, r)| states(c, r).abs_diff(n))
         .expect("non-empty range")
+}
+
+/// The frontier column of [`scale_model`]: the last one within [`VISITED_SHARE`] of the
+/// floor's width that runs through the middle of a shelf block (so the frontier places
+/// are in aisles between shelves, not in a cross-aisle or the open perimeter).
+fn frontier_column(cols: i32) -> i32 {
+    let limit = ((f64::from(cols) * VISITED_SHARE) as i32).max(1);
+    (0..=limit)
+        .rev()
+        .find(|&c| (4..10).contains(&(c % CROSS_AISLE_PERIOD)) && c + 2 < cols)
+        .unwrap_or(limit)
+}
+
+/// States of [`scale_model`] on a `cols × rows` floor: the sites west of the frontier
+/// column.
+fn scale_floor_states(cols: i32, rows: i32) -> usize {
+    let x = WarehouseMap::site_pose(frontier_column(cols), 0)[0];
+    (0..rows)
+        .flat_map(|r| (0..cols).map(move |c| (c, r)))
+        .filter(|&(c, r)| !is_shelf_site(cols, rows, c, r) && WarehouseMap::site_pose(c, r)[0] < x)
+        .count()
+}
+
+/// Floor dimensions for about `n` states of [`scale_model`].
+fn scale_floor_size(n: usize) -> (i32, i32) {
+    square_floor(n, 0.65, 6, scale_floor_states)
 }
 
 /// Builds the warehouse map of about `n_states` states with [`warehouse_params`] and
@@ -282,6 +315,34 @@ pub fn warehouse_model_with(
     n_states: usize,
     seed: u64,
 ) -> (Model, WarehouseMap) {
+    build_warehouse(params, n_states, seed, Layout::Aliased)
+}
+
+/// The map of `aifnav bench scale` (see `crate::scale`): the same floor, but every state
+/// is visited and has a view of its own (state `k` sees observation `k` with count 5: one
+/// stored view per place), and the floor east of the frontier (a column through the
+/// middle of a shelf block) is free but unmapped (no state), so a robot at the frontier
+/// sees new space and grows into it. About `n_states` states.
+pub fn scale_model(params: ModelParams, n_states: usize, seed: u64) -> (Model, WarehouseMap) {
+    build_warehouse(params, n_states, seed, Layout::OneViewPerPlace)
+}
+
+/// Observations and frontier of the generated map.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Layout {
+    /// `n / 8` shared ids, ~15 % of the states imagined ([`warehouse_model`]).
+    Aliased,
+    /// Visited states only, one id each, unmapped floor beyond the frontier
+    /// ([`scale_model`]).
+    OneViewPerPlace,
+}
+
+fn build_warehouse(
+    params: ModelParams,
+    n_states: usize,
+    seed: u64,
+    layout: Layout,
+) -> (Model, WarehouseMap) {
     assert_eq!(
         params.n_headings as usize, N_HEADINGS,
         "the warehouse map uses 12 headings"
@@ -291,7 +352,12 @@ pub fn warehouse_model_with(
         "the warehouse map needs a 2 m spacing (influence_radius + robot_radius)"
     );
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let (cols, rows) = floor_size(n_states);
+    let one_view = layout == Layout::OneViewPerPlace;
+    let (cols, rows) = if one_view {
+        scale_floor_size(n_states)
+    } else {
+        floor_size(n_states)
+    };
     let mut model = Model::new(params, seed).expect("valid warehouse parameters");
 
     // Sites with a state, and the frontier: the +x side holding ~15 % of the states.
@@ -308,15 +374,42 @@ pub fn warehouse_model_with(
         .map(|&(c, r)| WarehouseMap::site_pose(c, r)[0])
         .collect();
     xs.sort_by(f64::total_cmp);
-    let frontier_x = xs[((xs.len() as f64 * VISITED_SHARE).round() as usize).min(xs.len() - 1)];
+    let frontier_x = if one_view {
+        WarehouseMap::site_pose(frontier_column(cols), 0)[0]
+    } else {
+        xs[((xs.len() as f64 * VISITED_SHARE).round() as usize).min(xs.len() - 1)]
+    };
 
     let n_ids = (sites.len() / 8).max(2) as u32;
     let mut site_state = vec![None; (cols * rows) as usize];
     let mut state_site = Vec::with_capacity(sites.len());
     let mut state_obs = Vec::with_capacity(sites.len());
+    let mut next_view = 0u32;
     for &(c, r) in &sites {
         let pose = WarehouseMap::site_pose(c, r);
         let visited = pose[0] < frontier_x;
+        if one_view && !visited {
+            // Unmapped floor beyond the frontier.
+            continue;
+        }
+        if one_view {
+            let s = model.add_state(
+                pose,
+                if visited {
+                    StateStatus::Visited
+                } else {
+                    StateStatus::Imagined
+                },
+            );
+            site_state[(r * cols + c) as usize] = Some(s);
+            state_site.push((c, r));
+            state_obs.push(visited.then(|| {
+                model.observe(s, next_view, OBS_COUNT);
+                next_view += 1;
+                next_view - 1
+            }));
+            continue;
+        }
         let status = if visited {
             StateStatus::Visited
         } else {
@@ -566,6 +659,27 @@ mod tests {
                 2.0 * SQRT3_2 * f64::from(map.rows),
             );
             assert!((0.8..1.25).contains(&(w / h)), "{w} × {h} m");
+        }
+    }
+
+    #[test]
+    fn the_scale_map_has_one_view_per_place_and_unmapped_floor_beyond() {
+        for n in [1_000, 10_000] {
+            let (m, map) = scale_model(warehouse_params(), n, 1);
+            let got = m.n_states();
+            assert!(got.abs_diff(n) * 10 <= n, "asked {n}, got {got}");
+            assert_eq!(m.n_visited(), got);
+            assert_eq!(m.n_observations() as usize, got);
+            for s in 0..got as StateId {
+                assert_eq!(map.observation_of(s), s);
+                assert_eq!(m.state_observation(s), Some(s));
+            }
+            // East of the frontier: free floor without states.
+            let unmapped = (0..map.rows)
+                .flat_map(|r| (0..map.cols).map(move |c| (c, r)))
+                .filter(|&(c, r)| !map.is_shelf(c, r) && map.state_at(c, r).is_none())
+                .count();
+            assert!(unmapped * 20 > got, "{unmapped} unmapped sites");
         }
     }
 

@@ -114,6 +114,10 @@ pub struct TolmanArgs {
 pub enum Bench {
     /// Time one full inference step on a generated warehouse-like map.
     Step(StepArgs),
+    /// Time the whole pipeline of a step (perception match, inference step, journals
+    /// with fdatasync) on a rendered warehouse of N places and N views: an arrival, a new
+    /// place, a lost step, a far goal.
+    Scale(ScaleArgs),
     /// The exploration benchmark: both planners on every shipped world with both lidar
     /// profiles from seeded start poses, in parallel, lock-step; writes the exploration
     /// section of RESULTS.md and a plot per world.
@@ -191,6 +195,30 @@ pub struct StepArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct ScaleArgs {
+    /// Number of places (states) of the generated warehouse; one stored view per
+    /// visited place.
+    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u64).range(50..=2_000_000))]
+    pub states: u64,
+    /// Runs per case.
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(1..=100_000))]
+    pub iterations: u64,
+    /// Seed of the generated world.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Folder of the journals and checkpoint (default: a fresh temporary folder, removed
+    /// at the end); on a disk, or fdatasync costs nothing.
+    #[arg(long)]
+    pub dir: Option<PathBuf>,
+    /// Print one JSON object per case.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress messages.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 #[derive(Debug, Args)]
@@ -361,6 +389,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Node { name, args } => run_node(&name, args),
         Command::Experiment(Experiment::Tolman(a)) => run_tolman(a),
         Command::Bench(Bench::Step(a)) => run_bench_step(a),
+        Command::Bench(Bench::Scale(a)) => run_bench_scale(a),
         Command::Bench(Bench::Explore(a)) => run_bench_explore(*a),
         Command::InstallUnits(a) => run_install_units(a),
     }
@@ -673,6 +702,26 @@ fn run_bench_step(a: StepArgs) -> anyhow::Result<()> {
             "full step at {} states: median {:.1} µs, p99 {:.1} µs, {} bytes/state",
             stats.states, stats.median_us, stats.p99_us, stats.bytes_per_state
         );
+    }
+    Ok(())
+}
+
+fn run_bench_scale(a: ScaleArgs) -> anyhow::Result<()> {
+    use aifnav_experiments::scale;
+    let cfg = scale::ScaleConfig {
+        states: a.states as usize,
+        iterations: a.iterations as usize,
+        seed: a.seed,
+        dir: a.dir,
+        progress: !a.quiet,
+    };
+    let r = scale::measure_scale(&cfg).context("scale benchmark")?;
+    if a.json {
+        for c in &r.cases {
+            println!("{}", serde_json::to_string(c)?);
+        }
+    } else {
+        print!("{}", scale::table(&r));
     }
     Ok(())
 }

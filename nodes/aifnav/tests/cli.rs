@@ -172,3 +172,57 @@ fn bench_step_prints_its_figures() {
     assert!(v["p99_us"].as_f64().unwrap() >= v["median_us"].as_f64().unwrap());
     assert!(v["bytes_per_state"].as_f64().unwrap() > 0.0);
 }
+
+#[test]
+fn bench_scale_prints_one_json_line_per_case() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = aifnav()
+        .args([
+            "bench",
+            "scale",
+            "--states",
+            "200",
+            "--iterations",
+            "3",
+            "--json",
+            "--quiet",
+            "--dir",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let cases: Vec<&str> = lines.iter().map(|v| v["case"].as_str().unwrap()).collect();
+    assert_eq!(
+        cases,
+        ["arrival", "new_place", "lost", "goal", "compaction"]
+    );
+    for v in &lines {
+        for k in ["states", "views", "samples", "as_expected"] {
+            assert!(v[k].as_u64().is_some_and(|n| n > 0), "{k} in {v}");
+        }
+        let (m, p, x) = (
+            v["median_us"].as_f64().unwrap(),
+            v["p99_us"].as_f64().unwrap(),
+            v["max_us"].as_f64().unwrap(),
+        );
+        assert!(0.0 < m && m <= p && p <= x, "{v}");
+        assert!(v["rss_bytes_per_state"].as_f64().is_some(), "{v}");
+        assert!(v["rss_bytes_per_view"].as_f64().is_some(), "{v}");
+        // Every sample did what its case says (a new view stored, relocalised, ...).
+        assert_eq!(v["as_expected"], v["samples"], "{v}");
+    }
+    // Three runs, two steps each while kidnapped.
+    assert_eq!(lines[2]["samples"], 6);
+    // The journals were written in --dir.
+    assert!(dir.path().join("views.journal").metadata().unwrap().len() > 16 * 1024);
+    assert!(dir.path().join("model.ckpt").exists());
+}
