@@ -70,7 +70,9 @@ use aifnav_messages::{
 };
 use aifnav_perception::node::PerceptionNode;
 use aifnav_perception::store::ViewStore;
-use aifnav_perception::{GrayImage, PanoramaConfig, PanoramaRef, PixelFormat, Preprocessor};
+use aifnav_perception::{
+    GlobalSearch, GrayImage, Lookup, PanoramaConfig, PanoramaRef, PixelFormat, Preprocessor,
+};
 use aifnav_sim::{Lidar, OccupancyGrid, PanoramaParams, PanoramaRenderer, Pose2};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -87,6 +89,8 @@ const RESOLUTION: f64 = 0.1;
 const MARGIN: f64 = 3.0;
 /// Side of the regions that share a wall texture, metres.
 const REGION: f64 = 0.5;
+/// Views up to which a missed kidnapping is also looked up by the exhaustive search.
+const DIAGNOSE_VIEWS: usize = 20_000;
 /// Views rendered per batch (in parallel) while building.
 const BATCH: usize = 2048;
 
@@ -245,6 +249,8 @@ pub struct ScaleReport {
     pub index_bytes_per_view: usize,
     pub build_time: Duration,
     pub dir: PathBuf,
+    /// Kidnappings whose place perception was not going to recognise, and why.
+    pub kidnap_misses: Vec<String>,
 }
 
 impl ScaleReport {
@@ -499,6 +505,12 @@ impl Bench {
     /// Whether perception would match the view at `at` with a stored view (the same
     /// search as a step, without storing anything).
     fn recognised(&mut self, at: &Pose2) -> Result<bool, ScaleError> {
+        Ok(self.lookup(at, Some([at.x, at.y]))?.id.is_some())
+    }
+
+    /// The matcher's answer for the view at `at` seen from `predicted` (`None`: lost),
+    /// without storing anything.
+    fn lookup(&mut self, at: &Pose2, predicted: Option<[f64; 2]>) -> Result<Lookup, ScaleError> {
         let px = self.drawn.panorama(at);
         let pano = PanoramaRef::new(
             &px,
@@ -507,11 +519,58 @@ impl Bench {
             PixelFormat::Rgb8,
         )?;
         let view = self.pre.process(pano, at.yaw)?;
-        let l = self
-            .perception
+        Ok(self.perception.memory_mut().lookup(&view, predicted)?)
+    }
+
+    /// Why perception will not report `expected` for the kidnapped view at `at`, seen from
+    /// `odom` (`None`: it will): a look-alike matched, or the view of the place found by
+    /// the exhaustive search and not by the index, or below the threshold for both (the
+    /// exhaustive search only up to [`DIAGNOSE_VIEWS`] views).
+    fn diagnose_kidnap(
+        &mut self,
+        at: &Pose2,
+        odom: &Pose2,
+        expected: Option<u32>,
+    ) -> Result<Option<String>, ScaleError> {
+        let l = self.lookup(at, Some([odom.x, odom.y]))?;
+        if l.id == expected {
+            return Ok(None);
+        }
+        if let Some(id) = l.id {
+            let whose = if (id as usize) < self.model.n_states() {
+                "a look-alike's view"
+            } else {
+                "a view stored during the run (after an earlier miss here)"
+            };
+            return Ok(Some(format!(
+                "{whose} matched: view {id} (SSIM {:.3}) instead of {expected:?}",
+                l.best_similarity.unwrap_or(f64::NAN)
+            )));
+        }
+        if self.perception.views() > DIAGNOSE_VIEWS {
+            return Ok(Some(format!(
+                "view {expected:?} not found (best SSIM of the indexed search {:?}); the exhaustive search is not run above {DIAGNOSE_VIEWS} views",
+                l.best_similarity
+            )));
+        }
+        let mode = self.perception.memory().config().global;
+        self.perception
             .memory_mut()
-            .lookup(&view, Some([at.x, at.y]))?;
-        Ok(l.id.is_some())
+            .set_global_search(GlobalSearch::Exhaustive)?;
+        let e = self.lookup(at, None);
+        self.perception.memory_mut().set_global_search(mode)?;
+        let e = e?;
+        Ok(Some(if e.id == expected {
+            format!(
+                "view {expected:?} missed by the global index (the exhaustive search finds it, SSIM {:.3})",
+                e.best_similarity.unwrap_or(f64::NAN)
+            )
+        } else {
+            format!(
+                "view {expected:?} below the threshold (the exhaustive search finds {:?}, best SSIM {:?})",
+                e.id, e.best_similarity
+            )
+        }))
     }
 
     fn jitter(&mut self, p: [f64; 2], yaw: f64) -> Pose2 {
@@ -829,6 +888,7 @@ pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
         "no far kidnapping target on this floor".to_string()
     })?;
     let (mut samples, mut outs) = (Vec::new(), Vec::new());
+    let mut kidnap_misses = Vec::new();
     for i in 0..iterations {
         let t = targets[i % targets.len()];
         let (mut node, goal, here) = bench.prepare(from, to)?;
@@ -836,6 +896,9 @@ pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
         let odom = Pose2::new(q[0], q[1], here.yaw);
         let truth = bench.jitter(bench.model.state_pose(t), here.yaw);
         let at = At { truth, odom };
+        if let Some(why) = bench.diagnose_kidnap(&truth, &odom, bench.view_of(t))? {
+            kidnap_misses.push(format!("lost: run {i}, kidnapped to state {t}: {why}"));
+        }
         let before = bench.before(&node);
         let (obs, belief, next, s) =
             bench.step(&mut node, &goal, MotionOutcome::Reached, at, SPACING)?;
@@ -848,6 +911,9 @@ pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
         let (obs, belief, _, s) = bench.step(&mut node, &next, MotionOutcome::Blocked, at, 0.0)?;
         samples.push(s);
         outs.push(bench.outcome(&node, &obs, &belief, (bench.view_of(t), t), before));
+    }
+    for m in &kidnap_misses {
+        say(m.clone());
     }
     cases.push(("lost", samples, outs));
 
@@ -991,6 +1057,7 @@ pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
         index_bytes_per_view,
         build_time,
         dir,
+        kidnap_misses,
     })
 }
 
