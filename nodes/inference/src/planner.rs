@@ -62,8 +62,6 @@ struct Node {
     parent: u32,
     /// Value estimate of the state reached here (the leaf value of its first visit).
     estimate: f64,
-    /// `−G` of one STAY here (the goal utility of the belief), set on expansion.
-    stay_reward: f64,
 }
 
 /// Per-step planning context: rewards and value estimates on the local region.
@@ -132,7 +130,6 @@ pub(crate) fn plan(m: &Model) -> (Action, Vec<PlanChild>) {
         expanded: false,
         parent: NONE,
         estimate: 0.0,
-        stay_reward: 0.0,
     });
     let gamma = m.params.gamma;
     let depth_limit = m.params.lookahead;
@@ -154,8 +151,7 @@ pub(crate) fn plan(m: &Model) -> (Action, Vec<PlanChild>) {
             }
             let n = &tree.nodes[node as usize];
             if n.children.is_empty() {
-                // Nowhere to go: the agent stays, earning the utility of where it is.
-                leaf_value = n.stay_reward / (1.0 - gamma);
+                leaf_value = 0.0;
                 break;
             }
             // An unvisited child (the expansion ordered them best first), else UCB.
@@ -201,11 +197,8 @@ pub(crate) fn plan(m: &Model) -> (Action, Vec<PlanChild>) {
         }
         tree.nodes[0].visits += 1;
     }
-    if !tree.nodes[0].expanded {
-        tree.expand(0, &ctx, &path_states, &mut rng);
-    }
     let root = &tree.nodes[0];
-    let mut children: Vec<PlanChild> = root
+    let children: Vec<PlanChild> = root
         .children
         .iter()
         .map(|&(action, ch)| {
@@ -222,24 +215,12 @@ pub(crate) fn plan(m: &Model) -> (Action, Vec<PlanChild>) {
             }
         })
         .collect();
-    // The first action of the best path found (ties by visits); STAY only when no move
-    // is worth more than staying for good.
+    // The first action of the best path found (ties by visits).
     let best = children
         .iter()
         .max_by(|x, y| x.value.total_cmp(&y.value).then(x.visits.cmp(&y.visits)))
-        .copied();
-    let stay_forever = root.stay_reward / (1.0 - gamma);
-    let best_move = best.map_or(f64::NEG_INFINITY, |c| c.value);
-    children.push(PlanChild {
-        action: Action::Stay,
-        visits: 0,
-        value: root.stay_reward + gamma * best_move.max(stay_forever),
-        reward: root.stay_reward,
-    });
-    match best {
-        Some(c) if c.value > stay_forever => (c.action, children),
-        _ => (Action::Stay, children),
-    }
+        .map_or(Action::Stay, |c| c.action);
+    (best, children)
 }
 
 struct Tree {
@@ -249,9 +230,7 @@ struct Tree {
 }
 
 impl Tree {
-    /// Discounted return of the best path through the visited part of the subtree. At an
-    /// expanded node the agent may also stay for good (`Q(stay) = r + γ V` for the
-    /// self-loop, so `V = max(best move, r / (1 − γ))`).
+    /// Discounted return of the best path through the visited part of the subtree.
     fn best_path(&self, node: u32, gamma: f64) -> f64 {
         let n = &self.nodes[node as usize];
         let below = n
@@ -260,22 +239,12 @@ impl Tree {
             .filter(|c| self.nodes[c.1 as usize].visits > 0)
             .map(|c| self.best_path(c.1, gamma))
             .fold(f64::NEG_INFINITY, f64::max);
-        let below = if n.expanded {
-            below.max(n.stay_reward / (1.0 - gamma))
-        } else if below.is_finite() {
-            below
-        } else {
-            n.estimate
-        };
+        let below = if below.is_finite() { below } else { n.estimate };
         n.reward + gamma * below
     }
 
-    /// Creates the children of `node`: one per heading that can lead somewhere, each
-    /// with its belief and reward, ordered by reward + estimated value. STAY is not a
-    /// child: it leaves the belief as it is, so its value follows from the node's own
-    /// (`r + γ V`, see [`Tree::best_path`]); searching below it would only repeat the
-    /// node's subtree one step later, and its sampling noise would let "stay, then go"
-    /// outbid "go".
+    /// Creates the children of `node`: one per action that can lead somewhere (plus
+    /// STAY), each with its belief and reward, ordered by reward + estimated value.
     fn expand(&mut self, node: u32, ctx: &Context, path: &[StateId], rng: &mut ChaCha8Rng) {
         let m = ctx.m;
         let n_h = m.params.n_headings as usize;
@@ -284,15 +253,19 @@ impl Tree {
             let n = &self.nodes[node as usize];
             (n.belief.clone(), n.depth)
         };
-        let stay_reward = ctx.step_reward(&belief, Action::Stay, &belief, path);
         let mut kids: Vec<Child> = Vec::new();
-        for k in 0..n_h {
-            let a = Action::Heading(k as u16);
-            let t = &m.trans[k];
-            if !belief.iter().any(|&(s, _)| t.has_exit(s)) {
-                continue;
-            }
-            let next = predict(m, &belief, k);
+        for i in 0..=n_h {
+            let a = Action::from_index(i, n_h);
+            let next = match a {
+                Action::Stay => belief.clone(),
+                Action::Heading(k) => {
+                    let t = &m.trans[k as usize];
+                    if !belief.iter().any(|&(s, _)| t.has_exit(s)) {
+                        continue;
+                    }
+                    predict(m, &belief, k as usize)
+                }
+            };
             let r = ctx.step_reward(&belief, a, &next, path);
             let order = r + gamma * ctx.leaf_value(&next) + rng.random::<f64>() * 1e-9;
             kids.push((a, next, r, order));
@@ -313,14 +286,12 @@ impl Tree {
                 expanded: false,
                 parent: node,
                 estimate: 0.0,
-                stay_reward: 0.0,
             });
             children.push((a, id));
         }
         let n = &mut self.nodes[node as usize];
         n.children = children;
         n.expanded = true;
-        n.stay_reward = stay_reward;
     }
 }
 
@@ -778,39 +749,6 @@ mod tests {
                 prop_assert!((a - b).abs() <= 1e-9, "state {}: {} vs {}", i, a, b);
             }
         }
-    }
-
-    /// STAY is valued from the belief it keeps, `r + γ V`: with an imagined state ahead
-    /// and no goal the agent goes, and STAY is reported at exactly `γ` times the best
-    /// move's value (a simulated STAY subtree would carry its own sampling noise); with
-    /// nothing left to gain anywhere it stays.
-    #[test]
-    fn stay_is_worth_the_discounted_best_move_and_chosen_only_when_nothing_is_worth_more() {
-        let mut m = Model::new(aifnav_config::ModelParams::default(), 3).unwrap();
-        let a = m.add_state([0.0, 0.0], crate::model::StateStatus::Visited);
-        m.observe(a, 0, 5.0);
-        let b = m.add_state([1.0, 0.0], crate::model::StateStatus::Imagined);
-        m.link(a, 0, b, 0.0);
-        m.place_at(a);
-        let (action, children) = plan(&m);
-        assert_eq!(action, Action::Heading(0), "{children:?}");
-        let go = children
-            .iter()
-            .find(|c| c.action == Action::Heading(0))
-            .unwrap();
-        let stay = children.iter().find(|c| c.action == Action::Stay).unwrap();
-        assert!(go.value > 0.0, "{children:?}");
-        assert!(
-            (stay.value - m.params.gamma * go.value).abs() < 1e-12,
-            "{children:?}"
-        );
-        // Nothing imagined, no goal: every move costs its collision risk and gains
-        // (almost) nothing, so the agent stays.
-        m.mark_visited(b);
-        m.observe(b, 1, 50.0);
-        m.observe(a, 0, 50.0);
-        let (action, children) = plan(&m);
-        assert_eq!(action, Action::Stay, "{children:?}");
     }
 
     #[test]
