@@ -21,16 +21,17 @@
 use std::collections::BTreeMap;
 
 use aifnav_config::RobotProfile;
-use aifnav_messages::{Belief, CmdVel, MotionResult, Odom, PanoramaHeader, Scan};
+use aifnav_messages::{Belief, CmdVel, GoalRequest, MotionResult, Odom, PanoramaHeader, Scan};
 
 use crate::core::belief::{PoseConfig, translate_belief};
 use crate::core::cmd_vel::{CmdVelConfig, RosCmdVel, translate_cmd_vel};
+use crate::core::goal::{GoalPoseConfig, translate_goal_pose};
 use crate::core::markers::{MapView, MarkerConfig, StateStatus, StateView, map_markers};
 use crate::core::odom::{OdomConfig, translate_odom};
 use crate::core::panorama::{CameraRig, PanoramaPlan, RigConfig, RigError};
 use crate::core::scan::{ScanConfig, ScanStats, scan_into};
 use crate::core::{Rejection, RejectionCounters};
-use crate::ros::msg::geometry_msgs::PoseWithCovarianceStamped;
+use crate::ros::msg::geometry_msgs::{PoseStamped, PoseWithCovarianceStamped};
 use crate::ros::msg::nav_msgs::Odometry;
 use crate::ros::msg::sensor_msgs::{Image, LaserScan};
 use crate::ros::msg::visualization_msgs::MarkerArray;
@@ -50,17 +51,20 @@ pub enum Channel {
     Belief,
     /// The stack's `motion_result` (the capture trigger).
     MotionResult,
+    /// `geometry_msgs/PoseStamped` goals from ROS.
+    GoalPose,
 }
 
 impl Channel {
     /// Every channel, in counter order.
-    pub const ALL: [Channel; 6] = [
+    pub const ALL: [Channel; 7] = [
         Self::Scan,
         Self::Odom,
         Self::Image,
         Self::CmdVel,
         Self::Belief,
         Self::MotionResult,
+        Self::GoalPose,
     ];
 
     /// A stable snake-case name (for logs).
@@ -72,6 +76,7 @@ impl Channel {
             Self::CmdVel => "cmd_vel",
             Self::Belief => "belief",
             Self::MotionResult => "motion_result",
+            Self::GoalPose => "goal_pose",
         }
     }
 
@@ -114,6 +119,8 @@ pub struct TranslationConfig {
     pub pose: PoseConfig,
     /// The map markers.
     pub markers: MarkerConfig,
+    /// Goals from ROS.
+    pub goal_pose: GoalPoseConfig,
 }
 
 impl TranslationConfig {
@@ -121,7 +128,8 @@ impl TranslationConfig {
     /// frame, any scan frame), the camera is `camera.width × camera.height` with column 0
     /// at `camera.mount_yaw` (as the simulator renders it), poses and markers are in
     /// `topics.odom_frame` (the agent's frame is its odometry), a stamped command in
-    /// `topics.base_frame`.
+    /// `topics.base_frame`; goal poses must be in `topics.odom_frame` and are reached
+    /// within `topics.goal_radius`.
     pub fn from_profile(profile: &RobotProfile) -> Self {
         let t = &profile.topics;
         let c = &profile.camera;
@@ -146,6 +154,11 @@ impl TranslationConfig {
                 frame_id: t.odom_frame.clone(),
                 ..MarkerConfig::default()
             },
+            goal_pose: GoalPoseConfig {
+                frame_id: t.odom_frame.clone(),
+                radius: t.goal_radius,
+                ..GoalPoseConfig::default()
+            },
         }
     }
 }
@@ -169,6 +182,8 @@ pub struct CoreStats {
     pub poses: u64,
     /// Marker arrays drawn.
     pub marker_arrays: u64,
+    /// Goal poses translated into goal requests.
+    pub goal_poses: u64,
     /// NaN / `-inf` ranges of translated scans, turned into "no measurement" (REP 117).
     pub invalid_beams: u64,
     /// Scans reversed from clockwise order.
@@ -426,6 +441,14 @@ impl GatewayCore {
         if m.validate().is_ok() {
             self.last_motion_seq = Some(m.seq);
         }
+    }
+
+    /// Translates a goal pose from ROS into the goal service's request.
+    pub fn on_goal_pose(&mut self, ros: &PoseStamped) -> Result<GoalRequest, Rejected> {
+        let r = translate_goal_pose(ros, &self.cfg.goal_pose)
+            .map_err(|e| self.reject(Channel::GoalPose, e))?;
+        self.stats.goal_poses += 1;
+        Ok(r)
     }
 
     /// Translates a velocity command (stamped `now_ns` when `TwistStamped`).
@@ -758,5 +781,38 @@ mod tests {
         assert_eq!(core.stats().poses, 3);
         b.yaw = f64::NAN;
         assert_eq!(core.on_belief(&b, 13).unwrap_err().channel, Channel::Belief);
+    }
+
+    #[test]
+    fn goal_poses_in_the_odometry_frame_become_requests_with_the_profile_radius() {
+        let mut p = profile();
+        p.topics.odom_frame = "odom_combined".into();
+        p.topics.goal_radius = 0.3;
+        let mut core = GatewayCore::from_profile(&p).unwrap();
+        let mut g = PoseStamped {
+            header: header("odom_combined"),
+            ..PoseStamped::default()
+        };
+        g.pose.position.x = 4.0;
+        g.pose.position.y = -2.0;
+        g.pose.orientation = Quaternion::from_yaw(2.0);
+        assert_eq!(
+            core.on_goal_pose(&g).unwrap(),
+            GoalRequest::pose(4.0, -2.0, 0.3)
+        );
+        g.header.frame_id = "odom".into();
+        let e = core.on_goal_pose(&g).unwrap_err();
+        assert_eq!(e.channel, Channel::GoalPose);
+        assert_eq!(e.rejection.kind(), RejectKind::FrameMismatch);
+        assert!(e.first_of_kind);
+        assert!(!core.on_goal_pose(&g).unwrap_err().first_of_kind);
+        g.header.frame_id = "odom_combined".into();
+        g.pose.position.x = f64::NAN;
+        assert_eq!(
+            core.on_goal_pose(&g).unwrap_err().rejection.kind(),
+            RejectKind::NotFinite
+        );
+        let s = core.stats();
+        assert_eq!((s.goal_poses, s.rejected(Channel::GoalPose)), (1, 3));
     }
 }

@@ -12,7 +12,10 @@
 //! (`sensor_msgs/Image`: `rgb8`, `bgr8` or `mono8`); it publishes `topics.cmd_vel`
 //! (`geometry_msgs/Twist`, or `TwistStamped` with `topics.cmd_vel_stamped`), `topics.pose`
 //! (`geometry_msgs/PoseWithCovarianceStamped`) and `topics.markers`
-//! (`visualization_msgs/MarkerArray`, transient-local by default).
+//! (`visualization_msgs/MarkerArray`, transient-local by default). It subscribes
+//! `topics.goal_pose` (`geometry_msgs/PoseStamped`, in `topics.odom_frame`) and asks
+//! inference for that goal through the stack's goal service (on a thread of its own, see
+//! [`GoalForwarder`]); inference's reply is logged and counted ([`GoalStats`]).
 //!
 //! # One loop, no polling
 //! The loop blocks in an iceoryx2 WaitSet, like every node. The DDS subscriptions are
@@ -38,14 +41,16 @@
 use std::collections::BTreeSet;
 use std::os::fd::AsRawFd;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Condvar, Mutex, PoisonError};
+use std::sync::{Arc, Condvar, Mutex, PoisonError, mpsc};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use aifnav_config::{QosDurability, QosReliability, RobotProfile, TopicQos};
-use aifnav_messages::{Belief, CmdVel, MotionResult, Odom, Scan, ServiceNames, Topic};
+use aifnav_messages::{
+    Belief, CmdVel, GoalReply, GoalRequest, MotionResult, Odom, Scan, ServiceNames, Topic,
+};
 use aifnav_runtime::now_ns;
-use aifnav_transport::{Bus, IpcError, PanoramaPub, Pub, Sub, waitset};
+use aifnav_transport::{Bus, GoalRequestError, IpcError, PanoramaPub, Pub, Sub, waitset};
 use clap::Parser;
 use iceoryx2::prelude::CallbackProgression;
 use iceoryx2::waitset::WaitSetRunResult;
@@ -66,7 +71,7 @@ use crate::core::cmd_vel::RosCmdVel;
 use crate::core::panorama::RigError;
 use crate::ros::Distro;
 use crate::ros::msg::RosMessage;
-use crate::ros::msg::geometry_msgs::{PoseWithCovarianceStamped, Twist, TwistStamped};
+use crate::ros::msg::geometry_msgs::{PoseStamped, PoseWithCovarianceStamped, Twist, TwistStamped};
 use crate::ros::msg::nav_msgs::Odometry;
 use crate::ros::msg::sensor_msgs::{Image, LaserScan};
 use crate::ros::msg::visualization_msgs::MarkerArray;
@@ -87,6 +92,9 @@ const TOKEN_SCAN: Token = Token(0);
 const TOKEN_ODOM: Token = Token(1);
 const TOKEN_CAMERA: Token = Token(2);
 const TOKEN_WAKE: Token = Token(3);
+const TOKEN_GOAL_POSE: Token = Token(4);
+/// How long the goal thread waits for inference's reply to one request.
+const GOAL_REPLY_TIMEOUT: Duration = Duration::from_secs(5);
 
 /// Why the gateway cannot run.
 #[derive(Debug, thiserror::Error)]
@@ -235,6 +243,23 @@ pub struct Matched {
     pub pose_subscribers: usize,
     /// Subscribers of `topics.markers`.
     pub markers_subscribers: usize,
+    /// Publishers of `topics.goal_pose`.
+    pub goal_pose_publishers: usize,
+}
+
+/// What became of the goal requests made from `topics.goal_pose`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct GoalStats {
+    /// Requests sent to the goal service.
+    pub sent: u64,
+    /// Inference accepted them.
+    pub accepted: u64,
+    /// Inference refused them (its reason is logged).
+    pub rejected: u64,
+    /// No reply: no inference, a timeout, a transport error.
+    pub failed: u64,
+    /// Not sent because a newer goal arrived while a request was under way.
+    pub superseded: u64,
 }
 
 /// The gateway's counters.
@@ -244,6 +269,8 @@ pub struct GatewayStats {
     pub core: CoreStats,
     /// Discovery.
     pub matched: Matched,
+    /// Goals from ROS.
+    pub goals: GoalStats,
     /// Commands not forwarded because a newer one was pending.
     pub cmd_vels_superseded: u64,
     /// ROS samples that did not decode (bad CDR).
@@ -464,6 +491,7 @@ struct RosTopicNames {
     cmd_vel: String,
     pose: String,
     markers: String,
+    goal_pose: String,
 }
 
 /// The ROS side: the node, its endpoints, the poll they are registered in and the threads
@@ -475,6 +503,7 @@ struct RosIo {
     cmd_vel: CmdVelPub,
     pose: Publisher<PoseWithCovarianceStamped>,
     markers: Publisher<MarkerArray>,
+    goal_pose: Subscription<PoseStamped>,
     node: Node,
     poll: Poll,
     events: Events,
@@ -611,6 +640,7 @@ impl RosIo {
             n("topics.pose", &t.pose)?,
             n("topics.markers", &t.markers)?,
         );
+        let goal_pose_n = n("topics.goal_pose", &t.goal_pose)?;
         let context = Context::with_options(ContextOptions::new().domain_id(cfg.domain_id))
             .map_err(ros_error(format!(
                 "join DDS domain {} (ros2-client context)",
@@ -633,6 +663,7 @@ impl RosIo {
         };
         let pose = publisher(&mut node, &pose_n, &t.qos.pose)?;
         let markers = publisher(&mut node, &markers_n, &t.qos.markers)?;
+        let mut goal_pose = subscription::<PoseStamped>(&mut node, &goal_pose_n, &t.qos.goal_pose)?;
 
         let poll = Poll::new().map_err(GatewayError::Poll)?;
         let waker = Arc::new(Waker::new(poll.registry(), TOKEN_WAKE).map_err(GatewayError::Poll)?);
@@ -645,6 +676,8 @@ impl RosIo {
             reg.register(c, TOKEN_CAMERA, Interest::READABLE)
                 .map_err(GatewayError::Poll)?;
         }
+        reg.register(&mut goal_pose, TOKEN_GOAL_POSE, Interest::READABLE)
+            .map_err(GatewayError::Poll)?;
 
         let spinner = node
             .spinner()
@@ -672,6 +705,7 @@ impl RosIo {
             cmd_vel: cmd_n.to_string(),
             pose: pose_n.to_string(),
             markers: markers_n.to_string(),
+            goal_pose: goal_pose_n.to_string(),
         };
         Ok(Self {
             scan,
@@ -680,6 +714,7 @@ impl RosIo {
             cmd_vel,
             pose,
             markers,
+            goal_pose,
             node,
             poll,
             events: Events::with_capacity(16),
@@ -701,6 +736,7 @@ impl RosIo {
             cmd_vel_subscribers: self.cmd_vel.subscription_count(node),
             pose_subscribers: self.pose.get_subscription_count(node),
             markers_subscribers: self.markers.get_subscription_count(node),
+            goal_pose_publishers: self.goal_pose.get_publisher_count(node),
         }
     }
 
@@ -714,12 +750,13 @@ impl RosIo {
             cmd_vel,
             pose,
             markers,
+            goal_pose,
             node,
             poll,
             threads,
             ..
         } = self;
-        drop((scan, odom, camera, cmd_vel, pose, markers));
+        drop((scan, odom, camera, cmd_vel, pose, markers, goal_pose));
         drop(node);
         let deadline = Instant::now() + THREAD_JOIN_TIMEOUT;
         while threads.iter().any(|t| !t.is_finished()) && Instant::now() < deadline {
@@ -736,6 +773,103 @@ impl RosIo {
             }
         }
         drop(poll);
+    }
+}
+
+/// What the goal thread reports.
+enum GoalOutcome {
+    /// A request went out; `superseded` older ones were dropped for it.
+    Sent { superseded: u64 },
+    /// Inference's reply to it.
+    Reply(GoalRequest, GoalReply),
+    /// It got no reply.
+    Failed(GoalRequest, GoalRequestError),
+}
+
+/// Goal requests from ROS go to inference's goal service on a thread of their own: a
+/// request waits for inference's reply, and the loop must not. A goal that arrives while
+/// one is under way waits; of several waiting only the newest is sent (each replaces the
+/// one before). The thread wakes the loop through the DDS poll's waker when it reports.
+struct GoalForwarder {
+    requests: Option<mpsc::Sender<GoalRequest>>,
+    outcomes: mpsc::Receiver<GoalOutcome>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl GoalForwarder {
+    /// Starts the thread with its own iceoryx2 node (ports are not `Send`) and the goal
+    /// service's client; fails if they cannot be opened.
+    fn start(names: ServiceNames, waker: Arc<Waker>) -> Result<Self, GatewayError> {
+        let (requests, rx) = mpsc::channel::<GoalRequest>();
+        let (tx, outcomes) = mpsc::channel();
+        let (opened_tx, opened) = mpsc::channel();
+        let thread = spawn("gateway-goals", move || {
+            let client = match Bus::new(names, "gateway_goals").and_then(|bus| {
+                let client = bus.goal_client()?;
+                Ok((bus, client))
+            }) {
+                Ok(c) => {
+                    let _ = opened_tx.send(Ok(()));
+                    c
+                }
+                Err(e) => {
+                    let _ = opened_tx.send(Err(e));
+                    return;
+                }
+            };
+            let (_bus, client) = client;
+            while let Ok(mut request) = rx.recv() {
+                let mut superseded = 0;
+                while let Ok(newer) = rx.try_recv() {
+                    request = newer;
+                    superseded += 1;
+                }
+                let _ = tx.send(GoalOutcome::Sent { superseded });
+                let outcome = match client.request(&request, GOAL_REPLY_TIMEOUT) {
+                    Ok(reply) => GoalOutcome::Reply(request, reply),
+                    Err(e) => GoalOutcome::Failed(request, e),
+                };
+                if tx.send(outcome).is_err() {
+                    return;
+                }
+                let _ = waker.wake();
+            }
+        })?;
+        match opened.recv() {
+            Ok(Ok(())) => Ok(Self {
+                requests: Some(requests),
+                outcomes,
+                thread: Some(thread),
+            }),
+            Ok(Err(e)) => {
+                let _ = thread.join();
+                Err(e.into())
+            }
+            Err(_) => {
+                let _ = thread.join();
+                Err(GatewayError::WaitSet(
+                    "the goal thread ended before it opened the goal service".into(),
+                ))
+            }
+        }
+    }
+
+    fn forward(&self, request: GoalRequest) {
+        if let Some(r) = &self.requests {
+            let _ = r.send(request);
+        }
+    }
+
+    fn outcomes(&self) -> impl Iterator<Item = GoalOutcome> + '_ {
+        self.outcomes.try_iter()
+    }
+
+    /// Closes the queue; waits for the request under way, if any (at most its timeout).
+    fn shutdown(mut self) {
+        drop(self.requests.take());
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
     }
 }
 
@@ -773,6 +907,7 @@ struct Io<'a> {
     stats: GatewayStats,
     once: LogOnce,
     scan: Box<Scan>,
+    goals: &'a GoalForwarder,
     handle: Option<&'a GatewayHandle>,
 }
 
@@ -802,6 +937,28 @@ fn ros_read_error(
             "a sample on {topic} did not decode: {e} (further ones are counted, not logged)"
         );
     }
+}
+
+/// Takes up to [`TAKE_LIMIT`] samples from `sub`, each to `f` (with the counters); a
+/// sample that does not decode is counted. Whether samples are left for the next turn.
+fn take_ros<M>(
+    sub: &Subscription<M>,
+    topic: &str,
+    stats: &mut GatewayStats,
+    once: &mut LogOnce,
+    mut f: impl FnMut(M, &mut GatewayStats, &mut LogOnce),
+) -> bool
+where
+    M: serde::de::DeserializeOwned + 'static,
+{
+    for _ in 0..TAKE_LIMIT {
+        match sub.take() {
+            Ok(Some((msg, _))) => f(msg, stats, once),
+            Ok(None) => return false,
+            Err(e) => ros_read_error(stats, once, topic, &e),
+        }
+    }
+    true
 }
 
 /// Sends a capture from the core's image, written in place in shared memory.
@@ -850,7 +1007,9 @@ impl Io<'_> {
         self.update_matched();
         // ROS first, in causal order (odometry locates the scans and heads the panorama),
         // then the stack.
-        let more = self.take_odom() | self.take_scans() | self.take_images();
+        let more =
+            self.take_odom() | self.take_scans() | self.take_images() | self.take_goal_poses();
+        self.take_goal_outcomes();
         self.take_motion_results();
         self.take_beliefs();
         self.take_cmd_vel();
@@ -909,6 +1068,12 @@ impl Io<'_> {
                 was.markers_subscribers,
                 now.markers_subscribers,
             ),
+            (
+                &n.goal_pose,
+                "publishers",
+                was.goal_pose_publishers,
+                now.goal_pose_publishers,
+            ),
         ] {
             if before != after {
                 tracing::info!(topic = %topic, "{after} matched ROS {role} (was {before})");
@@ -919,31 +1084,25 @@ impl Io<'_> {
 
     fn take_odom(&mut self) -> bool {
         let Io {
-            core,
-            ports,
-            ros,
-            stats,
-            once,
-            ..
+            core, ports, ros, ..
         } = self;
-        for _ in 0..TAKE_LIMIT {
-            match ros.odom.take() {
-                Ok(Some((msg, _))) => match core.on_odom(&msg, now_ns()) {
-                    Ok((odom, capture)) => {
-                        if let Err(e) = ports.odom.send(odom) {
-                            ipc_error(stats, once, "odom", &e);
-                        }
-                        if let Some(c) = capture {
-                            send_capture(core, ports.panorama.as_ref(), stats, once, &c);
-                        }
+        take_ros(
+            &ros.odom,
+            &ros.names.odom,
+            &mut self.stats,
+            &mut self.once,
+            |msg, stats, once| match core.on_odom(&msg, now_ns()) {
+                Ok((odom, capture)) => {
+                    if let Err(e) = ports.odom.send(odom) {
+                        ipc_error(stats, once, "odom", &e);
                     }
-                    Err(r) => log_rejected(&r),
-                },
-                Ok(None) => return false,
-                Err(e) => ros_read_error(stats, once, &ros.names.odom, &e),
-            }
-        }
-        true
+                    if let Some(c) = capture {
+                        send_capture(core, ports.panorama.as_ref(), stats, once, &c);
+                    }
+                }
+                Err(r) => log_rejected(&r),
+            },
+        )
     }
 
     fn take_scans(&mut self) -> bool {
@@ -951,52 +1110,105 @@ impl Io<'_> {
             core,
             ports,
             ros,
-            stats,
-            once,
             scan,
             ..
         } = self;
-        for _ in 0..TAKE_LIMIT {
-            match ros.scan.take() {
-                Ok(Some((msg, _))) => match core.on_scan(&msg, now_ns(), scan) {
-                    Ok(_) => {
-                        if let Err(e) = ports.scan.send(**scan) {
-                            ipc_error(stats, once, "scan", &e);
-                        }
+        take_ros(
+            &ros.scan,
+            &ros.names.scan,
+            &mut self.stats,
+            &mut self.once,
+            |msg, stats, once| match core.on_scan(&msg, now_ns(), scan) {
+                Ok(_) => {
+                    if let Err(e) = ports.scan.send(**scan) {
+                        ipc_error(stats, once, "scan", &e);
                     }
-                    Err(r) => log_rejected(&r),
-                },
-                Ok(None) => return false,
-                Err(e) => ros_read_error(stats, once, &ros.names.scan, &e),
-            }
-        }
-        true
+                }
+                Err(r) => log_rejected(&r),
+            },
+        )
     }
 
     fn take_images(&mut self) -> bool {
         let Io {
-            core,
-            ports,
-            ros,
-            stats,
-            once,
-            ..
+            core, ports, ros, ..
         } = self;
         let Some(camera) = ros.camera.as_ref() else {
             return false;
         };
-        for _ in 0..TAKE_LIMIT {
-            match camera.take() {
-                Ok(Some((msg, _))) => match core.on_image(msg, now_ns()) {
-                    Ok(Some(c)) => send_capture(core, ports.panorama.as_ref(), stats, once, &c),
-                    Ok(None) => {}
-                    Err(r) => log_rejected(&r),
+        take_ros(
+            camera,
+            &ros.names.camera,
+            &mut self.stats,
+            &mut self.once,
+            |msg, stats, once| match core.on_image(msg, now_ns()) {
+                Ok(Some(c)) => send_capture(core, ports.panorama.as_ref(), stats, once, &c),
+                Ok(None) => {}
+                Err(r) => log_rejected(&r),
+            },
+        )
+    }
+
+    fn take_goal_poses(&mut self) -> bool {
+        let Io {
+            core, ros, goals, ..
+        } = self;
+        take_ros(
+            &ros.goal_pose,
+            &ros.names.goal_pose,
+            &mut self.stats,
+            &mut self.once,
+            |msg, _, _| match core.on_goal_pose(&msg) {
+                Ok(request) => {
+                    tracing::info!(
+                        x = request.x,
+                        y = request.y,
+                        radius = request.radius,
+                        frame = %msg.header.frame_id,
+                        "goal pose from ROS: asking inference"
+                    );
+                    goals.forward(request);
+                }
+                Err(r) => log_rejected(&r),
+            },
+        )
+    }
+
+    fn take_goal_outcomes(&mut self) {
+        let g = &mut self.stats.goals;
+        for outcome in self.goals.outcomes() {
+            match outcome {
+                GoalOutcome::Sent { superseded } => {
+                    g.sent += 1;
+                    g.superseded += superseded;
+                }
+                GoalOutcome::Reply(request, reply) => match reply.status() {
+                    Ok(aifnav_messages::GoalStatus::Accepted) => {
+                        g.accepted += 1;
+                        tracing::info!(
+                            x = request.x,
+                            y = request.y,
+                            step = reply.step,
+                            "inference took the goal"
+                        );
+                    }
+                    _ => {
+                        g.rejected += 1;
+                        tracing::warn!(
+                            x = request.x,
+                            y = request.y,
+                            step = reply.step,
+                            "inference rejected the goal: {}",
+                            reply.reason()
+                        );
+                    }
                 },
-                Ok(None) => return false,
-                Err(e) => ros_read_error(stats, once, &ros.names.camera, &e),
+                GoalOutcome::Failed(request, e) => {
+                    g.failed += 1;
+                    tracing::warn!(x = request.x, y = request.y, "goal not delivered: {e}");
+                }
             }
         }
-        true
     }
 
     fn take_motion_results(&mut self) {
@@ -1080,6 +1292,9 @@ pub fn run(
     let ports = Ports::open(&bus, &core)?;
     ports.discard_history(&mut core)?;
     let mut ros = with_termination_signals_blocked(|| RosIo::open(cfg, &core))?;
+    let goals = with_termination_signals_blocked(|| {
+        GoalForwarder::start(cfg.names.clone(), Arc::clone(&ros.waker))
+    })?;
     if let Some(h) = handle {
         h.attach(Arc::clone(&ros.waker));
     }
@@ -1103,6 +1318,7 @@ pub fn run(
         stats: GatewayStats::default(),
         once: LogOnce::default(),
         scan: Box::new(Scan::default()),
+        goals: &goals,
         handle,
     };
     let result = if early_signal {
@@ -1124,6 +1340,7 @@ pub fn run(
         h.publish(&io.stats);
     }
     let stats = io.stats.clone();
+    goals.shutdown();
     ros.shutdown();
     let exit = result?;
     let c = &stats.core;
@@ -1196,6 +1413,7 @@ fn event_loop(io: &mut Io<'_>, cfg: &GatewayConfig) -> Result<Exit, GatewayError
         cmd_vel = %format!("{} ({cmd_type}) {:?}", n.cmd_vel, t.qos.cmd_vel),
         pose = %n.pose,
         markers = %format!("{} {:?}", n.markers, t.qos.markers),
+        goal_pose = %format!("{} {:?}", n.goal_pose, t.qos.goal_pose),
         "gateway node ready"
     );
     // Whatever arrived before the attachments.
@@ -1258,7 +1476,15 @@ mod tests {
         for robot in RobotProfile::builtin_names() {
             let p = RobotProfile::builtin(robot).unwrap();
             let t = &p.topics;
-            for name in [&t.scan, &t.odom, &t.camera, &t.cmd_vel, &t.pose, &t.markers] {
+            for name in [
+                &t.scan,
+                &t.odom,
+                &t.camera,
+                &t.cmd_vel,
+                &t.pose,
+                &t.markers,
+                &t.goal_pose,
+            ] {
                 n(name).unwrap();
             }
         }

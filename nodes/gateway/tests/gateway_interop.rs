@@ -12,6 +12,10 @@
 //!   Twist on `/cmd_vel`, a PoseWithCovarianceStamped on `/aifnav/pose` and a MarkerArray
 //!   on `/aifnav/map_markers` (transient-local: read by a peer that joins afterwards); a
 //!   NaN command is counted and not sent; on stop the gateway sends a zero Twist;
+//! - goals: PoseStamped goals from the peer reach a goal service served by the test as
+//!   pose requests with the values sent and the profile's radius; a goal in another frame,
+//!   a NaN one and one with a non-unit quaternion are counted per kind and not sent;
+//!   inference's replies (accepted, rejected) are counted;
 //! - the binary: on the DDS domain of `ROS_DOMAIN_ID`, READY=1 to a `NOTIFY_SOCKET`, a
 //!   clean exit on SIGTERM.
 //!
@@ -36,15 +40,17 @@ use aifnav_gateway::core::panorama::{CameraRig, RigConfig};
 use aifnav_gateway::core::scan::{ScanConfig, translate_scan};
 use aifnav_gateway::process::{Exit, GatewaySummary};
 use aifnav_gateway::ros::msg::builtin_interfaces::Time;
-use aifnav_gateway::ros::msg::geometry_msgs::{PoseWithCovarianceStamped, Twist, Vector3};
+use aifnav_gateway::ros::msg::geometry_msgs::{
+    PoseStamped, PoseWithCovarianceStamped, Quaternion, Twist, Vector3,
+};
 use aifnav_gateway::ros::msg::sensor_msgs::{Image, LaserScan};
 use aifnav_gateway::ros::msg::visualization_msgs::MarkerArray;
 use aifnav_gateway::{GatewayConfig, GatewayError, GatewayHandle, GatewayStats, run};
 use aifnav_messages::{
-    Belief, CmdVel, Goal, Mode, MotionOutcome, MotionResult, Odom, PixelEncoding, Scan,
-    ServiceNames, StampChain, Topic,
+    Belief, CmdVel, Goal, GoalReply, GoalRequest, Mode, MotionOutcome, MotionResult, Odom,
+    PixelEncoding, Scan, ServiceNames, StampChain, Topic,
 };
-use aifnav_transport::{Bus, PanoramaSub};
+use aifnav_transport::{Bus, GoalServer, PanoramaSub};
 use common::{
     DEADLINE, DOMAIN, Peer, camera_image, from_json, in_own_netns, odometry, sample, scan,
 };
@@ -598,4 +604,119 @@ fn gateway_binary_joins_ros_domain_id_reports_ready_and_stops_on_sigterm() {
         "{text}"
     );
     println!("aifnav-gateway stopped on SIGTERM ({status})");
+}
+
+/// Serves the goal service until `want` requests were answered or the deadline passes,
+/// answering each with `reply(n)` (`n` counts from 0); returns the requests.
+fn serve_goals(
+    server: &GoalServer,
+    want: usize,
+    deadline: Instant,
+    mut reply: impl FnMut(usize) -> GoalReply,
+) -> Vec<GoalRequest> {
+    let mut got = Vec::new();
+    while got.len() < want {
+        server
+            .serve(|r| {
+                got.push(*r);
+                reply(got.len() - 1)
+            })
+            .expect("serve the goal service");
+        let left = deadline.saturating_duration_since(Instant::now());
+        assert!(
+            !left.is_zero() || got.len() >= want,
+            "{} of {want} goal requests within {DEADLINE:?}: {got:?}",
+            got.len()
+        );
+        if got.len() < want {
+            let _ = server
+                .listener()
+                .timed_wait(|_| {}, left.min(Duration::from_millis(100)));
+        }
+    }
+    got
+}
+
+#[test]
+fn gateway_passes_cyclone_goal_poses_to_the_goal_service() {
+    if let Some(out) = in_own_netns("gateway_passes_cyclone_goal_poses_to_the_goal_service") {
+        assert!(out.contains("goal service got (2.50, -1.25)"), "{out}");
+        return;
+    }
+    // The stack's goal service, served here in place of inference (the gateway's prefix is
+    // this test's own).
+    let names = ServiceNames::new(&prefix("goals")).expect("prefix");
+    let bus = Bus::new(names, "gwtest_goals").expect("iceoryx2");
+    let server = bus.goal_server().expect("goal server");
+    let mut gw = Gateway::start("goals");
+
+    let goal = |frame: &str, x: f64, y: f64, yaw: f64| {
+        let mut g = PoseStamped {
+            header: common::header(frame),
+            ..PoseStamped::default()
+        };
+        g.pose.position.x = x;
+        g.pose.position.y = y;
+        g.pose.orientation = Quaternion::from_yaw(yaw);
+        g
+    };
+    let in_map = goal("map", 1.0, 1.0, 0.0);
+    let nan = goal("odom", f64::NAN, 1.0, 0.0);
+    let mut not_unit = goal("odom", 1.0, 1.0, 0.0);
+    not_unit.pose.orientation.w = 0.5;
+    let mut peer = Peer::start(&[
+        "publish".into(),
+        sample("goal_pose", &in_map),
+        sample("goal_pose", &nan),
+        sample("goal_pose", &not_unit),
+        sample("goal_pose", &goal("odom", 2.5, -1.25, 1.0)),
+        "--sample=wait".into(),
+        sample("goal_pose", &goal("odom", -3.0, 4.0, -2.0)),
+    ]);
+    assert_eq!(peer.line(), "matched");
+    gw.wait("the gateway's goal reader matches the peer's writer", |s| {
+        s.matched.goal_pose_publishers >= 1
+    });
+    let deadline = Instant::now() + DEADLINE;
+    let first = serve_goals(&server, 1, deadline, |_| GoalReply::accepted(17));
+    assert_eq!(first, vec![GoalRequest::pose(2.5, -1.25, 0.75)]);
+    println!(
+        "goal service got ({:.2}, {:.2}) radius {:.2}",
+        first[0].x, first[0].y, first[0].radius
+    );
+    let s = gw.wait("the reply is counted, the malformed goals too", |s| {
+        s.goals.accepted == 1 && s.core.rejected(Channel::GoalPose) == 3
+    });
+    let c = &s.core;
+    for kind in [
+        RejectKind::FrameMismatch,
+        RejectKind::NotFinite,
+        RejectKind::NonUnitQuaternion,
+    ] {
+        assert_eq!(c.rejections.count(kind), 1, "{kind:?}: {c:#?}");
+    }
+    assert_eq!((c.goal_poses, s.goals.sent), (1, 1));
+
+    // A goal inference refuses is counted as such.
+    assert_eq!(peer.line(), "waiting");
+    peer.go();
+    let second = serve_goals(&server, 1, deadline, |_| {
+        GoalReply::rejected(18, "the test refuses")
+    });
+    assert_eq!(second, vec![GoalRequest::pose(-3.0, 4.0, 0.75)]);
+    assert_eq!(peer.line(), "acked");
+    peer.finish();
+    gw.wait("the refusal is counted", |s| s.goals.rejected == 1);
+    let s = gw.stop().stats;
+    assert_eq!(
+        (
+            s.goals.sent,
+            s.goals.accepted,
+            s.goals.rejected,
+            s.goals.failed
+        ),
+        (2, 1, 1, 0)
+    );
+    assert_eq!(s.core.rejections.total(), 3);
+    assert_eq!((s.ros_read_errors, s.ipc_errors), (0, 0));
 }

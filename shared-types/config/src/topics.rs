@@ -23,6 +23,12 @@ pub struct RosTopics {
     pub markers: String,
     /// `geometry_msgs/PoseStamped` output: the believed pose.
     pub pose: String,
+    /// `geometry_msgs/PoseStamped` input: goals for the agent (RViz's "2D Goal Pose"), in
+    /// `odom_frame`, passed to inference through the goal service.
+    pub goal_pose: String,
+    /// Distance within which a goal from `goal_pose` counts as reached, metres
+    /// (`0 < goal_radius <= 1000`, as the goal service takes; the CLI's default radius).
+    pub goal_radius: f64,
     /// TF frame of the odometry (poses of `odom`, goals sent to Nav2, markers).
     pub odom_frame: String,
     /// TF frame of the robot base.
@@ -44,6 +50,8 @@ impl Default for RosTopics {
             navigate_to_pose: "navigate_to_pose".into(),
             markers: "/aifnav/map_markers".into(),
             pose: "/aifnav/pose".into(),
+            goal_pose: "/aifnav/goal_pose".into(),
+            goal_radius: 0.75,
             odom_frame: "odom".into(),
             base_frame: "base_link".into(),
             cmd_vel_stamped: false,
@@ -147,6 +155,8 @@ pub struct TopicsQos {
     pub markers: TopicQos,
     /// `pose` (written).
     pub pose: TopicQos,
+    /// `goal_pose` (read).
+    pub goal_pose: TopicQos,
 }
 
 impl Default for TopicsQos {
@@ -158,6 +168,7 @@ impl Default for TopicsQos {
             cmd_vel: TopicQos::reliable(10),
             markers: TopicQos::latched(1),
             pose: TopicQos::reliable(10),
+            goal_pose: TopicQos::reliable(10),
         }
     }
 }
@@ -172,6 +183,7 @@ impl TopicsQos {
             ("topics.qos.cmd_vel", &self.cmd_vel),
             ("topics.qos.markers", &self.markers),
             ("topics.qos.pose", &self.pose),
+            ("topics.qos.goal_pose", &self.goal_pose),
         ] {
             q.validate(field)?;
         }
@@ -232,8 +244,18 @@ impl RosTopics {
             ("topics.navigate_to_pose", &self.navigate_to_pose),
             ("topics.markers", &self.markers),
             ("topics.pose", &self.pose),
+            ("topics.goal_pose", &self.goal_pose),
         ] {
             ros_name(field, name)?;
+        }
+        // The goal service's own bounds (`GoalRequest::MAX_RADIUS`).
+        crate::check::positive("topics.goal_radius", self.goal_radius)?;
+        if self.goal_radius > 1_000.0 {
+            return Err(ConfigError::invalid(
+                "topics.goal_radius",
+                self.goal_radius,
+                "must be at most 1000 m",
+            ));
         }
         frame_id("topics.odom_frame", &self.odom_frame)?;
         frame_id("topics.base_frame", &self.base_frame)?;
@@ -256,23 +278,51 @@ mod tests {
         ] {
             assert!(ros_name("t", bad).is_err(), "{bad:?}");
         }
-        let e = RosTopics {
-            cmd_vel: "/cmd vel".into(),
-            ..Default::default()
+        let d = RosTopics::default;
+        for (bad, starts) in [
+            (
+                RosTopics {
+                    cmd_vel: "/cmd vel".into(),
+                    ..d()
+                },
+                "topics.cmd_vel = \"/cmd vel\"".to_owned(),
+            ),
+            (
+                RosTopics {
+                    base_frame: "/base_link".into(),
+                    ..d()
+                },
+                "topics.base_frame".into(),
+            ),
+            (
+                RosTopics {
+                    goal_pose: "/aifnav/goal pose".into(),
+                    ..d()
+                },
+                "topics.goal_pose = ".into(),
+            ),
+        ]
+        .into_iter()
+        .chain(
+            [
+                (0.0, "must be > 0"),
+                (-1.0, "must be > 0"),
+                (f64::NAN, "must be a finite number"),
+                (1e4, "must be at most 1000 m"),
+            ]
+            .map(|(radius, reason)| {
+                (
+                    RosTopics {
+                        goal_radius: radius,
+                        ..d()
+                    },
+                    format!("topics.goal_radius = {radius}: {reason}"),
+                )
+            }),
+        ) {
+            let e = bad.validate().unwrap_err();
+            assert!(e.to_string().starts_with(&starts), "{e} / {starts}");
         }
-        .validate()
-        .unwrap_err();
-        assert!(
-            e.to_string().starts_with("topics.cmd_vel = \"/cmd vel\""),
-            "{e}"
-        );
-        let e = RosTopics {
-            base_frame: "/base_link".into(),
-            ..Default::default()
-        }
-        .validate()
-        .unwrap_err();
-        assert!(e.to_string().starts_with("topics.base_frame"), "{e}");
     }
 
     #[derive(Debug, Deserialize)]
@@ -287,6 +337,7 @@ mod tests {
         assert_eq!(q.camera.reliability, QosReliability::BestEffort);
         assert_eq!(q.cmd_vel.reliability, QosReliability::Reliable);
         assert_eq!(q.markers.durability, QosDurability::TransientLocal);
+        assert_eq!(q.goal_pose, TopicQos::reliable(10));
         let t: Wrapper = toml::from_str(
             "[topics]\ncmd_vel_stamped = true\n[topics.qos.scan]\n\
              reliability = \"reliable\"\ndurability = \"volatile\"\ndepth = 3\n",

@@ -20,7 +20,8 @@ back as NaN (no field of these messages is optional).
 Topics: scan (sensor_msgs/LaserScan on rt/scan), odom (nav_msgs/Odometry on rt/odom),
 image (sensor_msgs/Image on rt/camera/image_raw), cmd_vel (geometry_msgs/Twist on
 rt/cmd_vel), pose (geometry_msgs/PoseWithCovarianceStamped on rt/aifnav/pose), markers
-(visualization_msgs/MarkerArray on rt/aifnav/map_markers, transient-local). Exits 2 when
+(visualization_msgs/MarkerArray on rt/aifnav/map_markers, transient-local), goal_pose
+(geometry_msgs/PoseStamped on rt/aifnav/goal_pose). Exits 2 when
 nothing matches or arrives before the deadline.
 """
 
@@ -98,6 +99,12 @@ class Quaternion(IdlStruct, typename=ros("geometry_msgs", "Quaternion")):
 class Pose(IdlStruct, typename=ros("geometry_msgs", "Pose")):
     position: Point
     orientation: Quaternion
+
+
+@dataclass
+class PoseStamped(IdlStruct, typename=ros("geometry_msgs", "PoseStamped")):
+    header: Header
+    pose: Pose
 
 
 @dataclass
@@ -214,6 +221,7 @@ TOPICS = {
     "cmd_vel": ("rt/cmd_vel", Twist, False),
     "pose": ("rt/aifnav/pose", PoseWithCovarianceStamped, False),
     "markers": ("rt/aifnav/map_markers", MarkerArray, True),
+    "goal_pose": ("rt/aifnav/goal_pose", PoseStamped, False),
 }
 
 
