@@ -435,6 +435,11 @@ impl GatewayCore {
         Ok(true)
     }
 
+    /// The sequence number of the newest motion result seen.
+    pub fn last_motion_seq(&self) -> Option<u64> {
+        self.last_motion_seq
+    }
+
     /// Records a motion result kept from before the start (iceoryx2 history): it triggers
     /// nothing (the start capture stands for it), but the same result again is not new.
     pub fn seen_motion_result(&mut self, m: &MotionResult) {

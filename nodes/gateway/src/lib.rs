@@ -6,11 +6,13 @@
 //!   validation at this boundary (no I/O, clock, threads or DDS);
 //! - [`adapter`]: [`GatewayCore`], the core behind the node's inputs and outputs with the
 //!   simulator's capture protocol (clock injected, no DDS or iceoryx2);
+//! - [`nav2_action`]: Nav2's `navigate_to_pose` action client, polled from the loop;
 //! - [`process`]: the node: ros2-client and iceoryx2 in one WaitSet loop; `src/main.rs`
 //!   and `aifnav node gateway` only call it.
 
 pub mod adapter;
 pub mod core;
+pub mod nav2_action;
 pub mod process;
 pub mod ros;
 

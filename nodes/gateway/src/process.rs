@@ -45,9 +45,11 @@ use std::sync::{Arc, Condvar, Mutex, PoisonError, mpsc};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use aifnav_config::{QosDurability, QosReliability, RobotProfile, TopicQos};
+use aifnav_config::{
+    ControlBackend, QosDurability, QosReliability, RobotProfile, RosServiceMapping, TopicQos,
+};
 use aifnav_messages::{
-    Belief, CmdVel, GoalReply, GoalRequest, MotionResult, Odom, Scan, ServiceNames, Topic,
+    Belief, CmdVel, Goal, GoalReply, GoalRequest, MotionResult, Odom, Scan, ServiceNames, Topic,
 };
 use aifnav_runtime::now_ns;
 use aifnav_transport::{Bus, GoalRequestError, IpcError, PanoramaPub, Pub, Sub, waitset};
@@ -62,13 +64,15 @@ use ros2_client::names::NameError;
 use ros2_client::qos::{Durability, History, Reliability, WhenFull};
 use ros2_client::{
     Context, ContextOptions, CreateError, MessageTypeName, Name, Node, NodeCreateError, NodeName,
-    NodeOptions, Publisher, QosProfile, Subscription,
+    NodeOptions, Publisher, QosProfile, ServiceMapping, Subscription,
 };
 use serde::Serialize;
 
 use crate::adapter::{Capture, Channel, CoreStats, GatewayCore, Rejected};
 use crate::core::cmd_vel::RosCmdVel;
+use crate::core::nav2::{Nav2Command, Nav2Config, Nav2Tracker};
 use crate::core::panorama::RigError;
+use crate::nav2_action::{ActionEvent, Nav2Action};
 use crate::ros::Distro;
 use crate::ros::msg::RosMessage;
 use crate::ros::msg::geometry_msgs::{PoseStamped, PoseWithCovarianceStamped, Twist, TwistStamped};
@@ -95,6 +99,9 @@ const TOKEN_WAKE: Token = Token(3);
 const TOKEN_GOAL_POSE: Token = Token(4);
 /// How long the goal thread waits for inference's reply to one request.
 const GOAL_REPLY_TIMEOUT: Duration = Duration::from_secs(5);
+/// How often the loop polls Nav2's action (its replies are not in the DDS poll) and a STAY
+/// goal's dwell in Nav2 mode.
+const NAV2_TICK: Duration = Duration::from_millis(20);
 
 /// Why the gateway cannot run.
 #[derive(Debug, thiserror::Error)]
@@ -271,6 +278,8 @@ pub struct GatewayStats {
     pub matched: Matched,
     /// Goals from ROS.
     pub goals: GoalStats,
+    /// Nav2 mode.
+    pub nav2: Nav2Stats,
     /// Commands not forwarded because a newer one was pending.
     pub cmd_vels_superseded: u64,
     /// ROS samples that did not decode (bad CDR).
@@ -281,6 +290,33 @@ pub struct GatewayStats {
     pub ipc_errors: u64,
     /// The ports are open and the loop runs.
     pub ready: bool,
+}
+
+/// Nav2 mode's counters.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Nav2Stats {
+    /// Nav2 mode is on (`control.backend = "nav2"`).
+    pub enabled: bool,
+    /// The `navigate_to_pose` server is matched.
+    pub server_ready: bool,
+    /// Stack goals taken from iceoryx2.
+    pub goals: u64,
+    /// Goals Nav2 accepted.
+    pub accepted: u64,
+    /// Goals Nav2 refused.
+    pub rejected: u64,
+    /// Cancels requested (a goal replaced, or the gateway stopping).
+    pub cancels: u64,
+    /// Cancel requests Nav2 answered.
+    pub cancels_answered: u64,
+    /// Feedback messages for our goals.
+    pub feedbacks: u64,
+    /// Results received (ours included).
+    pub results: u64,
+    /// Motion results published.
+    pub motion_results: u64,
+    /// Action errors (writes, reads).
+    pub errors: u64,
 }
 
 /// Why [`run`] returned.
@@ -403,10 +439,12 @@ struct Ports {
     cmd: Sub<CmdVel>,
     motion: Sub<MotionResult>,
     belief: Sub<Belief>,
+    /// Nav2 mode: inference's goals in, and the motion results out.
+    nav2: Option<(Sub<Goal>, Pub<MotionResult>)>,
 }
 
 impl Ports {
-    fn open(bus: &Bus, core: &GatewayCore) -> Result<Self, IpcError> {
+    fn open(bus: &Bus, core: &GatewayCore, nav2: bool) -> Result<Self, IpcError> {
         Ok(Self {
             odom: bus.publisher(Topic::Odom)?,
             scan: bus.publisher(Topic::Scan)?,
@@ -418,12 +456,21 @@ impl Ports {
             cmd: bus.subscriber(Topic::CmdVel)?,
             motion: bus.subscriber(Topic::MotionResult)?,
             belief: bus.subscriber(Topic::Belief)?,
+            nav2: if nav2 {
+                Some((
+                    bus.subscriber(Topic::Goal)?,
+                    bus.publisher(Topic::MotionResult)?,
+                ))
+            } else {
+                None
+            },
         })
     }
 
     /// Samples kept from before this run: a stale command must never reach a motor, an
     /// old motion result triggers nothing (the start capture stands for it), an old
-    /// belief is not this run's.
+    /// belief is not this run's. Goals are kept: in Nav2 mode one without a motion result
+    /// is still to be driven (as the control node does after a restart).
     fn discard_history(&self, core: &mut GatewayCore) -> Result<(), IpcError> {
         self.cmd.drain(|_| {})?;
         self.motion.drain(|m| core.seen_motion_result(&m))?;
@@ -492,6 +539,7 @@ struct RosTopicNames {
     pose: String,
     markers: String,
     goal_pose: String,
+    navigate_to_pose: String,
 }
 
 /// The ROS side: the node, its endpoints, the poll they are registered in and the threads
@@ -504,6 +552,10 @@ struct RosIo {
     pose: Publisher<PoseWithCovarianceStamped>,
     markers: Publisher<MarkerArray>,
     goal_pose: Subscription<PoseStamped>,
+    nav2: Option<Nav2Action>,
+    /// Set by the discovery thread at each graph change (whether the action server may
+    /// have appeared).
+    graph_changed: Arc<AtomicBool>,
     node: Node,
     poll: Poll,
     events: Events,
@@ -513,11 +565,14 @@ struct RosIo {
 }
 
 /// A ROS name from the profile: absolute, relative to the node's namespace (`/`), or
-/// private (`~/x`, under the node's name).
+/// private (`~/x`, under the node's name). A relative name is resolved here: ros2-client
+/// 0.12 would put the namespace `/` in front of it as is, giving the DDS name
+/// `rq//navigate_to_pose/...` that no ROS 2 peer uses.
 fn ros_name(field: &'static str, name: &str, node_name: &str) -> Result<Name, GatewayError> {
     let r = match name.strip_prefix("~/") {
         Some(rest) => Name::parse(&format!("/{node_name}/{rest}")),
-        None => Name::parse(name),
+        None if name.starts_with('/') => Name::parse(name),
+        None => Name::parse(&format!("/{name}")),
     };
     r.map_err(|source| GatewayError::Name {
         field,
@@ -641,6 +696,7 @@ impl RosIo {
             n("topics.markers", &t.markers)?,
         );
         let goal_pose_n = n("topics.goal_pose", &t.goal_pose)?;
+        let nav2_n = n("topics.navigate_to_pose", &t.navigate_to_pose)?;
         let context = Context::with_options(ContextOptions::new().domain_id(cfg.domain_id))
             .map_err(ros_error(format!(
                 "join DDS domain {} (ros2-client context)",
@@ -664,6 +720,26 @@ impl RosIo {
         let pose = publisher(&mut node, &pose_n, &t.qos.pose)?;
         let markers = publisher(&mut node, &markers_n, &t.qos.markers)?;
         let mut goal_pose = subscription::<PoseStamped>(&mut node, &goal_pose_n, &t.qos.goal_pose)?;
+        let nav2 = if cfg.profile.control.backend == ControlBackend::Nav2 {
+            let mapping = match t.service_mapping {
+                RosServiceMapping::Enhanced => ServiceMapping::Enhanced,
+                RosServiceMapping::Cyclone => ServiceMapping::Cyclone,
+                RosServiceMapping::Basic => ServiceMapping::Basic,
+            };
+            Some(
+                Nav2Action::new(
+                    &mut node,
+                    mapping,
+                    &nav2_n,
+                    Distro::DEFAULT == Distro::Jazzy,
+                )
+                .map_err(ros_error(format!(
+                    "create the action client {nav2_n} (nav2_msgs/action/NavigateToPose)"
+                )))?,
+            )
+        } else {
+            None
+        };
 
         let poll = Poll::new().map_err(GatewayError::Poll)?;
         let waker = Arc::new(Waker::new(poll.registry(), TOKEN_WAKE).map_err(GatewayError::Poll)?);
@@ -689,11 +765,14 @@ impl RosIo {
                 tracing::warn!("ros2-client spinner ended: {e}");
             }
         })?];
+        let graph_changed = Arc::new(AtomicBool::new(true));
         if let Some(status) = status {
             let w = Arc::clone(&waker);
+            let changed = Arc::clone(&graph_changed);
             // Ends when the node and its spinner are gone (the channel closes).
             threads.push(spawn("gateway-ros-discovery", move || {
                 while futures::executor::block_on(status.recv()).is_ok() {
+                    changed.store(true, Ordering::SeqCst);
                     let _ = w.wake();
                 }
             })?);
@@ -706,6 +785,7 @@ impl RosIo {
             pose: pose_n.to_string(),
             markers: markers_n.to_string(),
             goal_pose: goal_pose_n.to_string(),
+            navigate_to_pose: nav2_n.to_string(),
         };
         Ok(Self {
             scan,
@@ -715,6 +795,8 @@ impl RosIo {
             pose,
             markers,
             goal_pose,
+            nav2,
+            graph_changed,
             node,
             poll,
             events: Events::with_capacity(16),
@@ -751,12 +833,13 @@ impl RosIo {
             pose,
             markers,
             goal_pose,
+            nav2,
             node,
             poll,
             threads,
             ..
         } = self;
-        drop((scan, odom, camera, cmd_vel, pose, markers, goal_pose));
+        drop((scan, odom, camera, cmd_vel, pose, markers, goal_pose, nav2));
         drop(node);
         let deadline = Instant::now() + THREAD_JOIN_TIMEOUT;
         while threads.iter().any(|t| !t.is_finished()) && Instant::now() < deadline {
@@ -773,6 +856,39 @@ impl RosIo {
             }
         }
         drop(poll);
+    }
+}
+
+/// Nav2 mode's settings from the profile: goals in the odometry frame (the stack's goals
+/// are in the agent's frame, its odometry).
+fn nav2_config(profile: &RobotProfile) -> Nav2Config {
+    Nav2Config {
+        frame_id: profile.topics.odom_frame.clone(),
+        ..Nav2Config::default()
+    }
+}
+
+/// Carries out the tracker's commands on the action client.
+fn apply(
+    action: &mut Nav2Action,
+    commands: Vec<Nav2Command>,
+    stats: &mut Nav2Stats,
+    events: &mut Vec<ActionEvent>,
+) {
+    for c in commands {
+        match c {
+            Nav2Command::Cancel { seq } => {
+                stats.cancels += 1;
+                tracing::info!(seq, "goal replaced: canceling it in Nav2");
+                action.cancel(seq, events);
+            }
+            Nav2Command::Send { seq, goal } => {
+                if !action.server_ready() {
+                    tracing::info!(seq, "waiting for Nav2's action server before the goal");
+                }
+                action.send(seq, goal, events);
+            }
+        }
     }
 }
 
@@ -908,6 +1024,9 @@ struct Io<'a> {
     once: LogOnce,
     scan: Box<Scan>,
     goals: &'a GoalForwarder,
+    /// Nav2 mode's bookkeeping.
+    tracker: Option<Nav2Tracker>,
+    events: Vec<ActionEvent>,
     handle: Option<&'a GatewayHandle>,
 }
 
@@ -1011,6 +1130,7 @@ impl Io<'_> {
             self.take_odom() | self.take_scans() | self.take_images() | self.take_goal_poses();
         self.take_goal_outcomes();
         self.take_motion_results();
+        self.take_nav2();
         self.take_beliefs();
         self.take_cmd_vel();
         if more {
@@ -1084,7 +1204,11 @@ impl Io<'_> {
 
     fn take_odom(&mut self) -> bool {
         let Io {
-            core, ports, ros, ..
+            core,
+            ports,
+            ros,
+            tracker,
+            ..
         } = self;
         take_ros(
             &ros.odom,
@@ -1093,6 +1217,9 @@ impl Io<'_> {
             &mut self.once,
             |msg, stats, once| match core.on_odom(&msg, now_ns()) {
                 Ok((odom, capture)) => {
+                    if let Some(t) = tracker.as_mut() {
+                        t.on_odom(&odom);
+                    }
                     if let Err(e) = ports.odom.send(odom) {
                         ipc_error(stats, once, "odom", &e);
                     }
@@ -1172,6 +1299,136 @@ impl Io<'_> {
                 Err(r) => log_rejected(&r),
             },
         )
+    }
+
+    /// Nav2 mode: inference's new goals to Nav2 (replacing the one pursued), the action's
+    /// progress, and the motion results that follow from it.
+    fn take_nav2(&mut self) {
+        let (Some(tracker), Some((goals, _))) = (self.tracker.as_mut(), self.ports.nav2.as_ref())
+        else {
+            return;
+        };
+        let now = now_ns();
+        let answered = self.core.last_motion_seq();
+        let mut newest = None;
+        let stats = &mut self.stats;
+        if let Err(e) = goals.drain(|g| {
+            stats.nav2.goals += 1;
+            // A goal that already has a motion result (history after a restart) is done.
+            if answered.is_none_or(|seq| g.seq > seq) {
+                newest = Some(g);
+            }
+        }) {
+            ipc_error(stats, &mut self.once, "goal", &e);
+        }
+        let mut results = Vec::new();
+        if let Some(g) = newest {
+            match tracker.on_goal(&g, now) {
+                Ok(commands) => {
+                    let (seq, pose) = (g.seq, (g.x, g.y, g.yaw));
+                    tracing::info!(seq, ?pose, stay = g.is_stay(), "goal for Nav2");
+                    if let Some(action) = self.ros.nav2.as_mut() {
+                        apply(action, commands, &mut stats.nav2, &mut self.events);
+                    }
+                }
+                Err(r) => tracing::warn!(seq = g.seq, "goal not sent to Nav2: {r}"),
+            }
+        }
+        if let Some(action) = self.ros.nav2.as_mut() {
+            let changed = self.ros.graph_changed.swap(false, Ordering::SeqCst);
+            action.poll(&self.ros.node, changed, &mut self.events);
+        }
+        for event in self.events.drain(..) {
+            let n = &mut stats.nav2;
+            match event {
+                ActionEvent::ServerReady => {
+                    n.server_ready = true;
+                    tracing::info!(action = %self.ros.names.navigate_to_pose, "Nav2's action server is there");
+                }
+                ActionEvent::Accepted(seq) => {
+                    n.accepted += 1;
+                    tracing::debug!(seq, "Nav2 accepted the goal");
+                }
+                ActionEvent::Rejected(seq) => {
+                    n.rejected += 1;
+                    tracing::warn!(seq, "Nav2 rejected the goal: reported aborted");
+                    results.extend(tracker.on_rejected(seq, now));
+                }
+                ActionEvent::Feedback(seq, f) => {
+                    n.feedbacks += 1;
+                    tracing::debug!(
+                        seq,
+                        distance_remaining = f.distance_remaining,
+                        recoveries = f.number_of_recoveries,
+                        "Nav2 feedback"
+                    );
+                }
+                ActionEvent::Result {
+                    seq,
+                    status,
+                    result,
+                } => {
+                    n.results += 1;
+                    if let Some((code, msg)) = result.error() {
+                        tracing::warn!(seq, status, code, "Nav2 error: {msg}");
+                    }
+                    let r = tracker.on_result(seq, status, &result, now);
+                    if r.is_none() {
+                        tracing::debug!(seq, status, "Nav2 result of a goal we canceled: dropped");
+                    }
+                    results.extend(r);
+                }
+                ActionEvent::CancelAnswered(seq, code) => {
+                    n.cancels_answered += 1;
+                    tracing::debug!(seq, code, "Nav2 answered the cancel");
+                }
+                ActionEvent::Error(e) => {
+                    n.errors += 1;
+                    if self.once.first("nav2 action") {
+                        tracing::warn!(
+                            "Nav2 action: {e} (further errors here are counted, not logged)"
+                        );
+                    }
+                }
+            }
+        }
+        results.extend(tracker.poll(now));
+        self.publish_motion_results(results);
+    }
+
+    fn publish_motion_results(&mut self, results: Vec<MotionResult>) {
+        let Some((_, out)) = self.ports.nav2.as_ref() else {
+            return;
+        };
+        for r in results {
+            tracing::info!(
+                seq = r.seq,
+                outcome = ?r.outcome(),
+                distance = r.distance,
+                "motion result"
+            );
+            match out.send(r) {
+                Ok(()) => self.stats.nav2.motion_results += 1,
+                Err(e) => ipc_error(&mut self.stats, &mut self.once, "motion_result", &e),
+            }
+        }
+    }
+
+    /// On the way out: the goal Nav2 pursues is canceled and reported aborted.
+    fn abort_nav2(&mut self) {
+        let Some(tracker) = self.tracker.as_mut() else {
+            return;
+        };
+        let (commands, result) = tracker.abort(now_ns());
+        if let Some(action) = self.ros.nav2.as_mut() {
+            let sent = !commands.is_empty();
+            apply(action, commands, &mut self.stats.nav2, &mut self.events);
+            if sent {
+                std::thread::sleep(SHUTDOWN_LINGER);
+            }
+        }
+        self.events.clear();
+        self.publish_motion_results(result.into_iter().collect());
     }
 
     fn take_goal_outcomes(&mut self) {
@@ -1289,7 +1546,8 @@ pub fn run(
     // iceoryx2 installs its SIGINT/SIGTERM handlers on the first check: do it before the
     // slow part of the start, so a signal from now on ends the run cleanly.
     let early_signal = bus.node().wait(Duration::ZERO).is_err();
-    let ports = Ports::open(&bus, &core)?;
+    let nav2_mode = cfg.profile.control.backend == ControlBackend::Nav2;
+    let ports = Ports::open(&bus, &core, nav2_mode)?;
     ports.discard_history(&mut core)?;
     let mut ros = with_termination_signals_blocked(|| RosIo::open(cfg, &core))?;
     let goals = with_termination_signals_blocked(|| {
@@ -1305,10 +1563,12 @@ pub fn run(
             "camera.panoramic is false: no panoramas reach perception, so the agent never steps"
         );
     }
-    if profile.control.backend == aifnav_config::ControlBackend::Nav2 {
-        tracing::warn!(
+    if nav2_mode {
+        tracing::info!(
             robot = %profile.name,
-            "control.backend is nav2: the Nav2 action mode is not written yet; the gateway forwards cmd_vel"
+            action = %ros.names.navigate_to_pose,
+            distro = %Distro::DEFAULT,
+            "control.backend is nav2: the stack's goals go to Nav2's navigate_to_pose (do not run the control node)"
         );
     }
     let mut io = Io {
@@ -1319,13 +1579,18 @@ pub fn run(
         once: LogOnce::default(),
         scan: Box::new(Scan::default()),
         goals: &goals,
+        tracker: nav2_mode.then(|| Nav2Tracker::new(nav2_config(profile))),
+        events: Vec::new(),
         handle,
     };
+    io.stats.nav2.enabled = nav2_mode;
     let result = if early_signal {
         Ok(Exit::Signal)
     } else {
         event_loop(&mut io, cfg)
     };
+    // Nav2 pursues no goal of a stopped stack.
+    io.abort_nav2();
     // A last stop to the base, if commands went out.
     if io.core.stats().cmd_vels > 0 {
         let stop = io.core.stop_command(now_ns());
@@ -1380,6 +1645,13 @@ fn event_loop(io: &mut Io<'_>, cfg: &GatewayConfig) -> Result<Exit, GatewayError
     let _belief = ws
         .attach_notification(io.ports.belief.listener())
         .map_err(wait_err)?;
+    let _nav2 = match &io.ports.nav2 {
+        Some((goal, _)) => Some((
+            ws.attach_notification(goal.listener()).map_err(wait_err)?,
+            ws.attach_interval(NAV2_TICK).map_err(wait_err)?,
+        )),
+        None => None,
+    };
     let mut manager = aifnav_runtime::readiness::ServiceManager::from_env("gateway");
     let _watchdog = manager
         .feed_interval()
@@ -1468,7 +1740,17 @@ mod tests {
         let n = |s: &str| ros_name("t", s, "aifnav_gateway").map(|n| n.to_string());
         assert_eq!(n("/scan").unwrap(), "/scan");
         assert_eq!(n("/camera/image_raw").unwrap(), "/camera/image_raw");
-        assert_eq!(n("scan").unwrap(), "scan");
+        assert_eq!(n("scan").unwrap(), "/scan");
+        assert_eq!(n("navigate_to_pose").unwrap(), "/navigate_to_pose");
+        let dds = |name: &str| {
+            ros_name("t", name, "aifnav_gateway").unwrap().to_dds_name(
+                "rq",
+                &NodeName::new("/", "aifnav_gateway").unwrap(),
+                "Request",
+            )
+        };
+        assert_eq!(dds("navigate_to_pose"), "rq/navigate_to_poseRequest");
+        assert_eq!(dds("/navigate_to_pose"), "rq/navigate_to_poseRequest");
         assert_eq!(n("~/pose").unwrap(), "/aifnav_gateway/pose");
         let e = n("/a__b").unwrap_err();
         assert!(e.to_string().starts_with("t = \"/a__b\""), "{e}");

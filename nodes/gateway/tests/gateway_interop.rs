@@ -16,6 +16,11 @@
 //!   pose requests with the values sent and the profile's radius; a goal in another frame,
 //!   a NaN one and one with a non-unit quaternion are counted per kind and not sent;
 //!   inference's replies (accepted, rejected) are counted;
+//! - Nav2 mode: inference's goals reach a stand-in `navigate_to_pose` server (ros2-client's
+//!   ActionServer in this process: there is no Cyclone action server in Python) only once
+//!   it is there, with the odometry frame and the heading's quaternion; its SUCCEEDED and
+//!   ABORTED results come back as Reached and Blocked motion results; a goal replaced by
+//!   the next is canceled and its CANCELED result reports nothing;
 //! - the binary: on the DDS domain of `ROS_DOMAIN_ID`, READY=1 to a `NOTIFY_SOCKET`, a
 //!   clean exit on SIGTERM.
 //!
@@ -39,10 +44,12 @@ use aifnav_gateway::core::odom::{OdomConfig, translate_odom};
 use aifnav_gateway::core::panorama::{CameraRig, RigConfig};
 use aifnav_gateway::core::scan::{ScanConfig, translate_scan};
 use aifnav_gateway::process::{Exit, GatewaySummary};
+use aifnav_gateway::ros::jazzy;
 use aifnav_gateway::ros::msg::builtin_interfaces::Time;
 use aifnav_gateway::ros::msg::geometry_msgs::{
     PoseStamped, PoseWithCovarianceStamped, Quaternion, Twist, Vector3,
 };
+use aifnav_gateway::ros::msg::nav2_msgs::{NavigateToPoseFeedback, NavigateToPoseGoal};
 use aifnav_gateway::ros::msg::sensor_msgs::{Image, LaserScan};
 use aifnav_gateway::ros::msg::visualization_msgs::MarkerArray;
 use aifnav_gateway::{GatewayConfig, GatewayError, GatewayHandle, GatewayStats, run};
@@ -52,7 +59,15 @@ use aifnav_messages::{
 };
 use aifnav_transport::{Bus, GoalServer, PanoramaSub};
 use common::{
-    DEADLINE, DOMAIN, Peer, camera_image, from_json, in_own_netns, odometry, sample, scan,
+    DEADLINE, DOMAIN, Peer, camera_image, from_json, odometry, ran_in_own_netns, sample, scan,
+};
+use ros2_client::action::{
+    ActionServer, CancelGoalResponse, GetResultResponse, GoalId, GoalStatusEnum, SendGoalResponse,
+};
+use ros2_client::action_msgs::CancelGoalResponseEnum;
+use ros2_client::service::RmwRequestId;
+use ros2_client::{
+    ActionTypeName, Context, ContextOptions, Name, NodeName, NodeOptions, ServiceMapping,
 };
 
 /// The robot of these tests: a 64 × 16 panoramic camera whose column 0 looks 0.5 rad left,
@@ -91,10 +106,14 @@ struct Gateway {
 
 impl Gateway {
     fn start(name: &str) -> Self {
+        Self::start_with(name, profile())
+    }
+
+    fn start_with(name: &str, profile: RobotProfile) -> Self {
         let names = ServiceNames::new(&prefix(name)).expect("prefix");
         let cfg = GatewayConfig {
             names: names.clone(),
-            profile: profile(),
+            profile,
             domain_id: DOMAIN,
             node_name: "aifnav_gateway_test".into(),
         };
@@ -119,6 +138,8 @@ impl Gateway {
             done(s) || self.thread.as_ref().is_none_or(|t| t.is_finished())
         });
         if !done(&s) {
+            // Stopped first: a gateway still running would never be joined.
+            self.handle.stop();
             let ended = self.thread.take().map(|t| t.join());
             panic!("{what}: not within {DEADLINE:?}; gateway ended: {ended:?}; counters: {s:#?}");
         }
@@ -195,10 +216,10 @@ fn stream_until_received(peer: &mut Peer, what: &str, mut send: impl FnMut()) ->
 
 #[test]
 fn gateway_publishes_cyclone_sensors_into_iceoryx2_as_the_simulator_does() {
-    if let Some(out) =
-        in_own_netns("gateway_publishes_cyclone_sensors_into_iceoryx2_as_the_simulator_does")
-    {
-        assert!(out.contains("step capture: mono8 64 x 16"), "{out}");
+    if ran_in_own_netns(
+        "gateway_publishes_cyclone_sensors_into_iceoryx2_as_the_simulator_does",
+        "step capture: mono8 64 x 16",
+    ) {
         return;
     }
     let mut gw = Gateway::start("sensors");
@@ -386,8 +407,10 @@ fn gateway_publishes_cyclone_sensors_into_iceoryx2_as_the_simulator_does() {
 
 #[test]
 fn gateway_sends_iceoryx2_commands_and_belief_to_cyclone() {
-    if let Some(out) = in_own_netns("gateway_sends_iceoryx2_commands_and_belief_to_cyclone") {
-        assert!(out.contains("Cyclone decoded the stop Twist"), "{out}");
+    if ran_in_own_netns(
+        "gateway_sends_iceoryx2_commands_and_belief_to_cyclone",
+        "Cyclone decoded the stop Twist",
+    ) {
         return;
     }
     let mut gw = Gateway::start("outputs");
@@ -538,10 +561,10 @@ fn wait_notify(sock: &UnixDatagram, line: &str, deadline: Instant) -> Vec<String
 
 #[test]
 fn gateway_binary_joins_ros_domain_id_reports_ready_and_stops_on_sigterm() {
-    if let Some(out) =
-        in_own_netns("gateway_binary_joins_ros_domain_id_reports_ready_and_stops_on_sigterm")
-    {
-        assert!(out.contains("stopped on SIGTERM"), "{out}");
+    if ran_in_own_netns(
+        "gateway_binary_joins_ros_domain_id_reports_ready_and_stops_on_sigterm",
+        "stopped on SIGTERM",
+    ) {
         return;
     }
     let deadline = Instant::now() + DEADLINE;
@@ -639,8 +662,10 @@ fn serve_goals(
 
 #[test]
 fn gateway_passes_cyclone_goal_poses_to_the_goal_service() {
-    if let Some(out) = in_own_netns("gateway_passes_cyclone_goal_poses_to_the_goal_service") {
-        assert!(out.contains("goal service got (2.50, -1.25)"), "{out}");
+    if ran_in_own_netns(
+        "gateway_passes_cyclone_goal_poses_to_the_goal_service",
+        "goal service got (2.50, -1.25)",
+    ) {
         return;
     }
     // The stack's goal service, served here in place of inference (the gateway's prefix is
@@ -719,4 +744,249 @@ fn gateway_passes_cyclone_goal_poses_to_the_goal_service() {
     );
     assert_eq!(s.core.rejections.total(), 3);
     assert_eq!((s.ros_read_errors, s.ipc_errors), (0, 0));
+}
+
+/// What the stand-in Nav2 server tells the test.
+#[derive(Debug)]
+enum Nav2Seen {
+    /// A goal (numbered in order of arrival), accepted.
+    Goal(usize, NavigateToPoseGoal),
+    /// A cancel request for goal `usize`, answered and the goal ended CANCELED.
+    Cancel(usize),
+}
+
+type StandInServer =
+    ActionServer<NavigateToPoseGoal, jazzy::NavigateToPoseResult, NavigateToPoseFeedback>;
+
+/// A stand-in for Nav2's `navigate_to_pose` server on its own ros2-client node: it accepts
+/// every goal and sends one feedback for it, ends goal `i` with the status the test sends
+/// on `finish`, and answers a cancel by ending the goal CANCELED. Runs until `finish` is
+/// closed.
+fn nav2_stand_in(
+    finish: mpsc::Receiver<(usize, GoalStatusEnum)>,
+    seen: mpsc::Sender<Nav2Seen>,
+) -> JoinHandle<()> {
+    std::thread::spawn(move || {
+        let context = Context::with_options(ContextOptions::new().domain_id(DOMAIN))
+            .expect("stand-in context");
+        let mut node = context
+            .new_node(
+                NodeName::new("/", "nav2_stand_in").expect("name"),
+                NodeOptions::new(),
+            )
+            .expect("stand-in node");
+        let qos = aifnav_gateway::nav2_action::server_qos();
+        let server: StandInServer = node
+            .create_action_server(
+                ServiceMapping::Enhanced,
+                &Name::new("/", "navigate_to_pose").expect("name"),
+                &ActionTypeName::new("nav2_msgs", "NavigateToPose"),
+                qos,
+            )
+            .expect("stand-in action server");
+        let mut goals: Vec<GoalId> = Vec::new();
+        let mut result_requests: Vec<(GoalId, RmwRequestId)> = Vec::new();
+        let mut to_end: Vec<(usize, GoalStatusEnum)> = Vec::new();
+        let deadline = Instant::now() + DEADLINE;
+        loop {
+            match finish.try_recv() {
+                Ok(f) => to_end.push(f),
+                Err(mpsc::TryRecvError::Disconnected) => return,
+                Err(mpsc::TryRecvError::Empty) => {}
+            }
+            assert!(
+                Instant::now() < deadline,
+                "the stand-in ran past {DEADLINE:?}"
+            );
+            while let Some((req, g)) = server.receive_goal().expect("receive goal") {
+                server
+                    .send_goal_response(
+                        req,
+                        SendGoalResponse {
+                            accepted: true,
+                            stamp: ros2_client::builtin_interfaces::Time::ZERO,
+                        },
+                    )
+                    .expect("goal response");
+                server
+                    .send_feedback(
+                        g.goal_id,
+                        NavigateToPoseFeedback {
+                            current_pose: g.goal.pose.clone(),
+                            distance_remaining: 1.5,
+                            ..NavigateToPoseFeedback::default()
+                        },
+                    )
+                    .expect("feedback");
+                goals.push(g.goal_id);
+                let _ = seen.send(Nav2Seen::Goal(goals.len() - 1, g.goal));
+            }
+            while let Some((req, r)) = server.receive_result_request().expect("result request") {
+                result_requests.push((r.goal_id, req));
+            }
+            while let Some((req, c)) = server.receive_cancel_request().expect("cancel request") {
+                // ros2-client keeps the request's goal id private; its Debug shows it.
+                let text = format!("{c:?}");
+                let i = goals
+                    .iter()
+                    .position(|id| text.contains(&format!("{id:?}")))
+                    .expect("a cancel for a goal the stand-in has");
+                server
+                    .send_cancel_response(
+                        req,
+                        CancelGoalResponse {
+                            return_code: CancelGoalResponseEnum::None,
+                            goals_canceling: Vec::new(),
+                        },
+                    )
+                    .expect("cancel response");
+                to_end.push((i, GoalStatusEnum::Canceled));
+                let _ = seen.send(Nav2Seen::Cancel(i));
+            }
+            to_end.retain(|&(i, status)| {
+                let Some(&(_, req)) = goals
+                    .get(i)
+                    .and_then(|id| result_requests.iter().find(|(g, _)| g == id))
+                else {
+                    return true;
+                };
+                server
+                    .send_result(
+                        req,
+                        GetResultResponse {
+                            status,
+                            result: jazzy::NavigateToPoseResult::default(),
+                        },
+                    )
+                    .expect("result");
+                false
+            });
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    })
+}
+
+#[test]
+fn gateway_drives_through_a_navigate_to_pose_server_and_reports_motion_results() {
+    if ran_in_own_netns(
+        "gateway_drives_through_a_navigate_to_pose_server_and_reports_motion_results",
+        "Nav2 got goal 1 at (1.50, -2.00)",
+    ) {
+        return;
+    }
+    let profile = RobotProfile::from_toml_str(
+        &format!("{PROFILE}\n[control]\nbackend = \"nav2\"\n"),
+        "nav2_robot.toml",
+    )
+    .expect("nav2 profile");
+    let mut gw = Gateway::start_with("nav2", profile);
+    let bus = Bus::new(gw.names.clone(), "gwtest_nav2").expect("iceoryx2");
+    let goals = bus.publisher::<Goal>(Topic::Goal).expect("goal publisher");
+    let results = bus
+        .subscriber::<MotionResult>(Topic::MotionResult)
+        .expect("motion_result subscriber");
+    let goal = |seq: u64, x: f64, y: f64, yaw: f64| Goal {
+        seq,
+        x,
+        y,
+        yaw,
+        tolerance: 0.2,
+        action: 2,
+        ..Goal::default()
+    };
+    let deadline = Instant::now() + DEADLINE;
+    let left = || deadline.saturating_duration_since(Instant::now());
+
+    // The first goal comes before the server: it waits for it.
+    goals.send(goal(1, 1.5, -2.0, 0.8)).expect("send goal");
+    let s = gw.wait("the gateway takes the goal", |s| s.nav2.goals == 1);
+    assert!(s.nav2.enabled && !s.nav2.server_ready, "{:?}", s.nav2);
+    let (finish, finish_rx) = mpsc::channel();
+    let (seen_tx, seen) = mpsc::channel();
+    let server = nav2_stand_in(finish_rx, seen_tx);
+    gw.wait("the gateway sees the action server", |s| {
+        s.nav2.server_ready
+    });
+    let Nav2Seen::Goal(0, g) = seen.recv_timeout(left()).expect("goal at Nav2") else {
+        panic!("expected the first goal");
+    };
+    assert_eq!(g.pose.header.frame_id, "odom");
+    let p = g.pose.pose;
+    assert_eq!((p.position.x, p.position.y, p.position.z), (1.5, -2.0, 0.0));
+    let q = p.orientation;
+    assert!((q.norm_squared() - 1.0).abs() < 1e-12 && (q.yaw() - 0.8).abs() < 1e-12);
+    assert_eq!((q.x, q.y), (0.0, 0.0));
+    assert_eq!(g.behavior_tree, "");
+    println!(
+        "Nav2 got goal 1 at ({:.2}, {:.2}) yaw {:.2}",
+        p.position.x,
+        p.position.y,
+        q.yaw()
+    );
+    gw.wait("Nav2 accepted it and its feedback arrived", |s| {
+        s.nav2.server_ready && s.nav2.accepted == 1 && s.nav2.feedbacks >= 1
+    });
+    finish.send((0, GoalStatusEnum::Succeeded)).expect("finish");
+    let next_result = || {
+        let r = results
+            .recv_timeout(left())
+            .expect("motion_result")
+            .expect("a motion result");
+        (r.seq, r.outcome().expect("outcome"), r)
+    };
+    let (seq, outcome, r) = next_result();
+    assert_eq!((seq, outcome), (1, MotionOutcome::Reached));
+    r.validate().expect("a valid motion result");
+
+    // A goal replaced by the next: canceled at Nav2, its result reports nothing; the next
+    // ends ABORTED, which is Blocked.
+    goals.send(goal(2, 3.0, 0.0, 0.0)).expect("send goal");
+    assert!(matches!(
+        seen.recv_timeout(left()).expect("goal 2"),
+        Nav2Seen::Goal(1, _)
+    ));
+    gw.wait("Nav2 accepted the second goal", |s| s.nav2.accepted == 2);
+    goals.send(goal(3, -1.0, 2.0, -3.0)).expect("send goal");
+    let mut cancel = None;
+    let mut third = None;
+    for _ in 0..2 {
+        match seen.recv_timeout(left()).expect("cancel and goal 3") {
+            Nav2Seen::Cancel(i) => cancel = Some(i),
+            Nav2Seen::Goal(i, g) => third = Some((i, g)),
+        }
+    }
+    assert_eq!(cancel, Some(1), "the replaced goal is canceled");
+    let (i, g) = third.expect("the third goal");
+    assert_eq!(
+        (i, g.pose.pose.position.x, g.pose.pose.position.y),
+        (2, -1.0, 2.0)
+    );
+    gw.wait("the canceled goal's result came back", |s| {
+        s.nav2.results == 2 && s.nav2.cancels_answered == 1 && s.nav2.accepted == 3
+    });
+    finish.send((2, GoalStatusEnum::Aborted)).expect("finish");
+    let (seq, outcome, _) = next_result();
+    assert_eq!(
+        (seq, outcome),
+        (3, MotionOutcome::Blocked),
+        "nothing for the canceled goal 2, Blocked for 3"
+    );
+    let s = gw.stop().stats;
+    assert_eq!(results.next().expect("motion_result"), None);
+    let n = s.nav2;
+    assert_eq!(
+        (
+            n.goals,
+            n.accepted,
+            n.rejected,
+            n.cancels,
+            n.results,
+            n.motion_results,
+            n.errors
+        ),
+        (3, 3, 0, 1, 3, 2, 0),
+        "{n:?}"
+    );
+    drop(finish);
+    server.join().expect("the stand-in does not panic");
 }

@@ -14,7 +14,9 @@ pub use sections::{
     BaseParams, CameraParams, ControlBackend, ControlParams, LidarParams, PerceptionParams,
     SimParams, SsimKernel,
 };
-pub use topics::{QosDurability, QosReliability, RosTopics, TopicQos, TopicsQos};
+pub use topics::{
+    QosDurability, QosReliability, RosServiceMapping, RosTopics, TopicQos, TopicsQos,
+};
 
 /// A configuration value that is out of range or inconsistent.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -19,6 +19,8 @@ pub struct RosTopics {
     pub camera: String,
     /// Nav2 `nav2_msgs/action/NavigateToPose` action name.
     pub navigate_to_pose: String,
+    /// How ROS 2 services (and so actions) map onto DDS: the peers' RMW decides.
+    pub service_mapping: RosServiceMapping,
     /// `visualization_msgs/MarkerArray` output: the cognitive map for RViz.
     pub markers: String,
     /// `geometry_msgs/PoseStamped` output: the believed pose.
@@ -48,6 +50,7 @@ impl Default for RosTopics {
             cmd_vel: "/cmd_vel".into(),
             camera: "/camera/image_raw".into(),
             navigate_to_pose: "navigate_to_pose".into(),
+            service_mapping: RosServiceMapping::Enhanced,
             markers: "/aifnav/map_markers".into(),
             pose: "/aifnav/pose".into(),
             goal_pose: "/aifnav/goal_pose".into(),
@@ -58,6 +61,19 @@ impl Default for RosTopics {
             qos: TopicsQos::default(),
         }
     }
+}
+
+/// The DDS mapping of ROS 2 services and actions (`[topics] service_mapping`), which must
+/// be the peers' RMW's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RosServiceMapping {
+    /// rmw_fastrtps (ROS 2's default RMW).
+    Enhanced,
+    /// rmw_cyclonedds.
+    Cyclone,
+    /// The basic mapping of the DDS-RPC specification (rarely used).
+    Basic,
 }
 
 /// DDS reliability.
@@ -338,6 +354,14 @@ mod tests {
         assert_eq!(q.cmd_vel.reliability, QosReliability::Reliable);
         assert_eq!(q.markers.durability, QosDurability::TransientLocal);
         assert_eq!(q.goal_pose, TopicQos::reliable(10));
+        assert_eq!(
+            RosTopics::default().service_mapping,
+            RosServiceMapping::Enhanced
+        );
+        let t: Wrapper = toml::from_str("[topics]\nservice_mapping = \"cyclone\"\n").unwrap();
+        assert_eq!(t.topics.service_mapping, RosServiceMapping::Cyclone);
+        let e = toml::from_str::<Wrapper>("[topics]\nservice_mapping = \"zenoh\"\n").unwrap_err();
+        assert!(e.to_string().contains("zenoh"), "{e}");
         let t: Wrapper = toml::from_str(
             "[topics]\ncmd_vel_stamped = true\n[topics.qos.scan]\n\
              reliability = \"reliable\"\ndurability = \"volatile\"\ndepth = 3\n",

@@ -215,6 +215,20 @@ impl Nav2Tracker {
         self.finish(MotionOutcome::Aborted, now_ns)
     }
 
+    /// The gateway stops: the active goal (if any) is `Aborted`, and a goal Nav2 still
+    /// pursues is to be canceled.
+    pub fn abort(&mut self, now_ns: u64) -> (Vec<Nav2Command>, Option<MotionResult>) {
+        let mut commands = Vec::new();
+        if let Some(a) = &self.active
+            && a.phase == Phase::Navigating
+        {
+            let seq = a.goal.seq;
+            self.remember_canceled(seq);
+            commands.push(Nav2Command::Cancel { seq });
+        }
+        (commands, self.finish(MotionOutcome::Aborted, now_ns))
+    }
+
     /// Time passes: a STAY that has held for the dwell time is `Reached`.
     pub fn poll(&mut self, now_ns: u64) -> Option<MotionResult> {
         let a = self.active.as_ref()?;
@@ -385,6 +399,22 @@ mod tests {
             .on_result(2, GoalStatus::STATUS_SUCCEEDED, &jazzy_ok(), 30)
             .unwrap();
         assert_eq!(r.seq, 2);
+    }
+
+    #[test]
+    fn abort_cancels_what_nav2_pursues() {
+        let mut t = Nav2Tracker::new(Nav2Config::default());
+        assert_eq!(t.abort(0), (Vec::new(), None));
+        t.on_goal(&goal(7, 0.0), 0).unwrap();
+        let (cmds, r) = t.abort(10);
+        assert_eq!(cmds, vec![Nav2Command::Cancel { seq: 7 }]);
+        let r = r.unwrap();
+        assert_eq!((r.seq, r.outcome().unwrap()), (7, MotionOutcome::Aborted));
+        // Its CANCELED result is ours.
+        assert_eq!(
+            t.on_result(7, GoalStatus::STATUS_CANCELED, &jazzy_ok(), 20),
+            None
+        );
     }
 
     #[test]

@@ -91,6 +91,17 @@ pub fn in_own_netns(name: &str) -> Option<String> {
     Some(stdout)
 }
 
+/// Outside the namespace: runs test `name` inside one (see [`in_own_netns`]) and checks
+/// that its output has `expect`; `true` then, and the caller returns. Inside: `false`, the
+/// caller does the work.
+pub fn ran_in_own_netns(name: &str, expect: &str) -> bool {
+    let Some(out) = in_own_netns(name) else {
+        return false;
+    };
+    assert!(out.contains(expect), "{expect:?} not in the output:\n{out}");
+    true
+}
+
 /// Inside the namespace: checks loopback is the only interface (a fresh namespace), then
 /// brings it up with multicast and routes multicast to it.
 pub fn set_up_loopback() {
