@@ -1766,6 +1766,7 @@ mod tests {
                 &t.pose,
                 &t.markers,
                 &t.goal_pose,
+                &t.navigate_to_pose,
             ] {
                 n(name).unwrap();
             }
