@@ -347,7 +347,9 @@ pub struct ControlNode {
 
 struct Io {
     _bus: Bus,
-    goal: Sub<Goal>,
+    /// Inference's goals; `None` with `control.backend = "nav2"` (the gateway hands them to
+    /// Nav2 and reports their results: driving them here too would answer each twice).
+    goal: Option<Sub<Goal>>,
     scan: Sub<Scan>,
     odom: Sub<Odom>,
     results_in: Sub<MotionResult>,
@@ -365,7 +367,11 @@ impl ControlNode {
     ) -> Result<Self, IpcError> {
         let bus = Bus::new(names, node_name)?;
         let io = Io {
-            goal: bus.subscriber(Topic::Goal)?,
+            goal: if profile.control.backend == aifnav_config::ControlBackend::Nav2 {
+                None
+            } else {
+                Some(bus.subscriber(Topic::Goal)?)
+            },
             scan: bus.subscriber(Topic::Scan)?,
             odom: bus.subscriber(Topic::Odom)?,
             results_in: bus.subscriber(Topic::MotionResult)?,
@@ -400,8 +406,11 @@ impl ControlNode {
             let _scan = ws
                 .attach_notification(io.scan.listener())
                 .map_err(wait_err)?;
-            let _goal = ws
-                .attach_notification(io.goal.listener())
+            let _goal = io
+                .goal
+                .as_ref()
+                .map(|g| ws.attach_notification(g.listener()))
+                .transpose()
                 .map_err(wait_err)?;
             let _results = ws
                 .attach_notification(io.results_in.listener())
@@ -456,7 +465,9 @@ impl Io {
         if let Err(e) = self.odom.drain(|o| core.on_odom(&o)) {
             log(e);
         }
-        if let Err(e) = self.goal.drain(|g| core.on_goal(&g, out, now_ns())) {
+        if let Some(goal) = &self.goal
+            && let Err(e) = goal.drain(|g| core.on_goal(&g, out, now_ns()))
+        {
             log(e);
         }
         if let Err(e) = self.scan.drain(|s| core.on_scan(&s, out, now_ns())) {

@@ -38,7 +38,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if profile.control.backend == ControlBackend::Nav2 {
         tracing::warn!(
             robot = %profile.name,
-            "control.backend is nav2: the gateway drives; this node still answers scans"
+            "control.backend is nav2: the gateway hands the goals to Nav2; this node drives none and still answers scans"
         );
     }
     let mut node = ControlNode::new(names, "control", &profile, mode)?;

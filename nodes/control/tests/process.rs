@@ -390,6 +390,35 @@ fn realtime_answers_at_once_with_zero_velocity_when_idle() {
     assert_eq!((c[0].linear, c[0].angular), (0.0, 0.0));
 }
 
+#[test]
+fn with_the_nav2_backend_goals_are_not_driven_but_scans_are_answered() {
+    let names = unique("nav2_backend");
+    let mut sim = FakeSim::new(&names, World::empty());
+    let mut nav2 = profile();
+    nav2.control.backend = aifnav_config::ControlBackend::Nav2;
+    let mut node = ControlNode::new(names, "control_under_test", &nav2, Mode::RealTime).unwrap();
+    sim.goal.send(goal(1, 0.6, 0.0)).unwrap();
+    for _ in 0..20 {
+        let scan = sim.publish_tick();
+        node.process_pending();
+        let c = sim.cmds();
+        assert_eq!(c.len(), 1, "every scan is answered");
+        assert_answers(&c[0], &scan);
+        assert_eq!(
+            (c[0].linear, c[0].angular),
+            (0.0, 0.0),
+            "the goal is Nav2's"
+        );
+        sim.integrate(&c[0]);
+    }
+    assert!(node.core().goal().is_none());
+    node.shutdown();
+    assert!(
+        sim.results().is_empty(),
+        "the gateway reports Nav2's results, not control"
+    );
+}
+
 // ----- the real binary --------------------------------------------------------------------
 
 /// The `aifnav-control` binary, its stderr lines on a channel.

@@ -282,6 +282,8 @@ pub struct GatewayStats {
     pub nav2: Nav2Stats,
     /// Commands not forwarded because a newer one was pending.
     pub cmd_vels_superseded: u64,
+    /// Commands not forwarded because Nav2 drives (Nav2 mode).
+    pub cmd_vels_dropped: u64,
     /// ROS samples that did not decode (bad CDR).
     pub ros_read_errors: u64,
     /// ROS publishes that failed.
@@ -1520,6 +1522,11 @@ impl Io<'_> {
             n += 1;
         }) {
             ipc_error(&mut self.stats, &mut self.once, "cmd_vel", &e);
+        }
+        if self.tracker.is_some() {
+            // Nav2's controller owns the base's cmd_vel.
+            self.stats.cmd_vels_dropped += n;
+            return;
         }
         self.stats.cmd_vels_superseded += n.saturating_sub(1);
         let Some(cmd) = newest else {

@@ -896,6 +896,14 @@ fn gateway_drives_through_a_navigate_to_pose_server_and_reports_motion_results()
     };
     let deadline = Instant::now() + DEADLINE;
     let left = || deadline.saturating_duration_since(Instant::now());
+    // Nav2 owns cmd_vel: the stack's commands are not forwarded.
+    let cmd = bus
+        .publisher::<CmdVel>(Topic::CmdVel)
+        .expect("cmd_vel publisher");
+    cmd.send(CmdVel::new(StampChain::default(), 0.1, 0.0))
+        .expect("send");
+    let s = gw.wait("the command is dropped", |s| s.cmd_vels_dropped == 1);
+    assert_eq!(s.core.cmd_vels, 0);
 
     // The first goal comes before the server: it waits for it.
     goals.send(goal(1, 1.5, -2.0, 0.8)).expect("send goal");
