@@ -862,10 +862,11 @@ impl RosIo {
 }
 
 /// Nav2 mode's settings from the profile: goals in the odometry frame (the stack's goals
-/// are in the agent's frame, its odometry).
+/// are in the agent's frame, its odometry), the control node's motion timeout.
 fn nav2_config(profile: &RobotProfile) -> Nav2Config {
     Nav2Config {
         frame_id: profile.topics.odom_frame.clone(),
+        motion_timeout_s: profile.control.motion_timeout_s,
         ..Nav2Config::default()
     }
 }
@@ -1393,6 +1394,18 @@ impl Io<'_> {
                     }
                 }
             }
+        }
+        // Not while waiting for the action server: the first goal waits as long as it takes.
+        let server_ready = self.ros.nav2.as_ref().is_some_and(Nav2Action::server_ready);
+        if server_ready && let Some((cancel, r)) = tracker.timed_out(now) {
+            tracing::warn!(
+                seq = r.seq,
+                "Nav2 did not end the goal within control.motion_timeout_s: canceled, reported aborted"
+            );
+            if let Some(action) = self.ros.nav2.as_mut() {
+                apply(action, vec![cancel], &mut stats.nav2, &mut self.events);
+            }
+            results.push(r);
         }
         results.extend(tracker.poll(now));
         self.publish_motion_results(results);

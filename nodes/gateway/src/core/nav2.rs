@@ -32,6 +32,9 @@ pub struct Nav2Config {
     pub behavior_tree: String,
     /// How long a STAY goal holds before it is reported reached, seconds.
     pub stay_dwell_s: f64,
+    /// A goal Nav2 has not ended after this long is canceled and reported aborted
+    /// (`control.motion_timeout_s`: Nav2 gone, or stuck without giving up), seconds.
+    pub motion_timeout_s: f64,
 }
 
 impl Default for Nav2Config {
@@ -40,6 +43,7 @@ impl Default for Nav2Config {
             frame_id: "odom".into(),
             behavior_tree: String::new(),
             stay_dwell_s: 0.5,
+            motion_timeout_s: 60.0,
         }
     }
 }
@@ -106,6 +110,7 @@ struct Active {
     goal: Goal,
     phase: Phase,
     distance: f64,
+    started_ns: u64,
 }
 
 /// Follows the goals sent to Nav2 and turns their ends into motion results.
@@ -163,6 +168,7 @@ impl Nav2Tracker {
             goal: *goal,
             phase,
             distance: 0.0,
+            started_ns: now_ns,
         });
         Ok(commands)
     }
@@ -227,6 +233,20 @@ impl Nav2Tracker {
             commands.push(Nav2Command::Cancel { seq });
         }
         (commands, self.finish(MotionOutcome::Aborted, now_ns))
+    }
+
+    /// Time passes: a goal Nav2 has pursued for longer than the motion timeout is to be
+    /// canceled and is `Aborted`.
+    pub fn timed_out(&mut self, now_ns: u64) -> Option<(Nav2Command, MotionResult)> {
+        let a = self.active.as_ref()?;
+        let pursued = now_ns.saturating_sub(a.started_ns) as f64 * 1e-9;
+        if a.phase != Phase::Navigating || pursued < self.cfg.motion_timeout_s {
+            return None;
+        }
+        let seq = a.goal.seq;
+        self.remember_canceled(seq);
+        let r = self.finish(MotionOutcome::Aborted, now_ns)?;
+        Some((Nav2Command::Cancel { seq }, r))
     }
 
     /// Time passes: a STAY that has held for the dwell time is `Reached`.
@@ -399,6 +419,31 @@ mod tests {
             .on_result(2, GoalStatus::STATUS_SUCCEEDED, &jazzy_ok(), 30)
             .unwrap();
         assert_eq!(r.seq, 2);
+    }
+
+    #[test]
+    fn a_goal_nav2_does_not_end_in_time_is_canceled_and_aborted() {
+        let mut t = Nav2Tracker::new(Nav2Config {
+            motion_timeout_s: 2.0,
+            ..Nav2Config::default()
+        });
+        t.on_goal(&goal(3, 0.0), 1_000_000_000).unwrap();
+        assert_eq!(t.timed_out(2_900_000_000), None);
+        let (cmd, r) = t.timed_out(3_000_000_000).unwrap();
+        assert_eq!(cmd, Nav2Command::Cancel { seq: 3 });
+        assert_eq!((r.seq, r.outcome().unwrap()), (3, MotionOutcome::Aborted));
+        assert_eq!(t.timed_out(9_000_000_000), None);
+        assert_eq!(
+            t.on_result(3, GoalStatus::STATUS_CANCELED, &jazzy_ok(), 9),
+            None
+        );
+        // A STAY is not timed out (it ends by its dwell).
+        let stay = Goal {
+            action: Goal::STAY,
+            ..goal(4, 0.0)
+        };
+        t.on_goal(&stay, 0).unwrap();
+        assert_eq!(t.timed_out(10_000_000_000), None);
     }
 
     #[test]
