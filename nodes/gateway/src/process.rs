@@ -12,7 +12,10 @@
 //! (`sensor_msgs/Image`: `rgb8`, `bgr8` or `mono8`); it publishes `topics.cmd_vel`
 //! (`geometry_msgs/Twist`, or `TwistStamped` with `topics.cmd_vel_stamped`), `topics.pose`
 //! (`geometry_msgs/PoseWithCovarianceStamped`) and `topics.markers`
-//! (`visualization_msgs/MarkerArray`, transient-local by default).
+//! (`visualization_msgs/MarkerArray`, transient-local by default). It subscribes
+//! `topics.goal_pose` (`geometry_msgs/PoseStamped`, in `topics.odom_frame`) and asks
+//! inference for that goal through the stack's goal service (on a thread of its own, see
+//! [`GoalForwarder`]); inference's reply is logged and counted ([`GoalStats`]).
 //!
 //! # One loop, no polling
 //! The loop blocks in an iceoryx2 WaitSet, like every node. The DDS subscriptions are
@@ -38,14 +41,18 @@
 use std::collections::BTreeSet;
 use std::os::fd::AsRawFd;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Condvar, Mutex, PoisonError};
+use std::sync::{Arc, Condvar, Mutex, PoisonError, mpsc};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use aifnav_config::{QosDurability, QosReliability, RobotProfile, TopicQos};
-use aifnav_messages::{Belief, CmdVel, MotionResult, Odom, Scan, ServiceNames, Topic};
+use aifnav_config::{
+    ControlBackend, QosDurability, QosReliability, RobotProfile, RosServiceMapping, TopicQos,
+};
+use aifnav_messages::{
+    Belief, CmdVel, Goal, GoalReply, GoalRequest, MotionResult, Odom, Scan, ServiceNames, Topic,
+};
 use aifnav_runtime::now_ns;
-use aifnav_transport::{Bus, IpcError, PanoramaPub, Pub, Sub, waitset};
+use aifnav_transport::{Bus, GoalRequestError, IpcError, PanoramaPub, Pub, Sub, waitset};
 use clap::Parser;
 use iceoryx2::prelude::CallbackProgression;
 use iceoryx2::waitset::WaitSetRunResult;
@@ -57,16 +64,18 @@ use ros2_client::names::NameError;
 use ros2_client::qos::{Durability, History, Reliability, WhenFull};
 use ros2_client::{
     Context, ContextOptions, CreateError, MessageTypeName, Name, Node, NodeCreateError, NodeName,
-    NodeOptions, Publisher, QosProfile, Subscription,
+    NodeOptions, Publisher, QosProfile, ServiceMapping, Subscription,
 };
 use serde::Serialize;
 
 use crate::adapter::{Capture, Channel, CoreStats, GatewayCore, Rejected};
 use crate::core::cmd_vel::RosCmdVel;
+use crate::core::nav2::{Nav2Command, Nav2Config, Nav2Tracker};
 use crate::core::panorama::RigError;
+use crate::nav2_action::{ActionEvent, Nav2Action};
 use crate::ros::Distro;
 use crate::ros::msg::RosMessage;
-use crate::ros::msg::geometry_msgs::{PoseWithCovarianceStamped, Twist, TwistStamped};
+use crate::ros::msg::geometry_msgs::{PoseStamped, PoseWithCovarianceStamped, Twist, TwistStamped};
 use crate::ros::msg::nav_msgs::Odometry;
 use crate::ros::msg::sensor_msgs::{Image, LaserScan};
 use crate::ros::msg::visualization_msgs::MarkerArray;
@@ -87,6 +96,12 @@ const TOKEN_SCAN: Token = Token(0);
 const TOKEN_ODOM: Token = Token(1);
 const TOKEN_CAMERA: Token = Token(2);
 const TOKEN_WAKE: Token = Token(3);
+const TOKEN_GOAL_POSE: Token = Token(4);
+/// How long the goal thread waits for inference's reply to one request.
+const GOAL_REPLY_TIMEOUT: Duration = Duration::from_secs(5);
+/// How often the loop polls Nav2's action (its replies are not in the DDS poll) and a STAY
+/// goal's dwell in Nav2 mode.
+const NAV2_TICK: Duration = Duration::from_millis(20);
 
 /// Why the gateway cannot run.
 #[derive(Debug, thiserror::Error)]
@@ -235,6 +250,23 @@ pub struct Matched {
     pub pose_subscribers: usize,
     /// Subscribers of `topics.markers`.
     pub markers_subscribers: usize,
+    /// Publishers of `topics.goal_pose`.
+    pub goal_pose_publishers: usize,
+}
+
+/// What became of the goal requests made from `topics.goal_pose`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct GoalStats {
+    /// Requests sent to the goal service.
+    pub sent: u64,
+    /// Inference accepted them.
+    pub accepted: u64,
+    /// Inference refused them (its reason is logged).
+    pub rejected: u64,
+    /// No reply: no inference, a timeout, a transport error.
+    pub failed: u64,
+    /// Not sent because a newer goal arrived while a request was under way.
+    pub superseded: u64,
 }
 
 /// The gateway's counters.
@@ -244,8 +276,14 @@ pub struct GatewayStats {
     pub core: CoreStats,
     /// Discovery.
     pub matched: Matched,
+    /// Goals from ROS.
+    pub goals: GoalStats,
+    /// Nav2 mode.
+    pub nav2: Nav2Stats,
     /// Commands not forwarded because a newer one was pending.
     pub cmd_vels_superseded: u64,
+    /// Commands not forwarded because Nav2 drives (Nav2 mode).
+    pub cmd_vels_dropped: u64,
     /// ROS samples that did not decode (bad CDR).
     pub ros_read_errors: u64,
     /// ROS publishes that failed.
@@ -254,6 +292,33 @@ pub struct GatewayStats {
     pub ipc_errors: u64,
     /// The ports are open and the loop runs.
     pub ready: bool,
+}
+
+/// Nav2 mode's counters.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Nav2Stats {
+    /// Nav2 mode is on (`control.backend = "nav2"`).
+    pub enabled: bool,
+    /// The `navigate_to_pose` server is matched.
+    pub server_ready: bool,
+    /// Stack goals taken from iceoryx2.
+    pub goals: u64,
+    /// Goals Nav2 accepted.
+    pub accepted: u64,
+    /// Goals Nav2 refused.
+    pub rejected: u64,
+    /// Cancels requested (a goal replaced, or the gateway stopping).
+    pub cancels: u64,
+    /// Cancel requests Nav2 answered.
+    pub cancels_answered: u64,
+    /// Feedback messages for our goals.
+    pub feedbacks: u64,
+    /// Results received (ours included).
+    pub results: u64,
+    /// Motion results published.
+    pub motion_results: u64,
+    /// Action errors (writes, reads).
+    pub errors: u64,
 }
 
 /// Why [`run`] returned.
@@ -376,10 +441,12 @@ struct Ports {
     cmd: Sub<CmdVel>,
     motion: Sub<MotionResult>,
     belief: Sub<Belief>,
+    /// Nav2 mode: inference's goals in, and the motion results out.
+    nav2: Option<(Sub<Goal>, Pub<MotionResult>)>,
 }
 
 impl Ports {
-    fn open(bus: &Bus, core: &GatewayCore) -> Result<Self, IpcError> {
+    fn open(bus: &Bus, core: &GatewayCore, nav2: bool) -> Result<Self, IpcError> {
         Ok(Self {
             odom: bus.publisher(Topic::Odom)?,
             scan: bus.publisher(Topic::Scan)?,
@@ -391,12 +458,21 @@ impl Ports {
             cmd: bus.subscriber(Topic::CmdVel)?,
             motion: bus.subscriber(Topic::MotionResult)?,
             belief: bus.subscriber(Topic::Belief)?,
+            nav2: if nav2 {
+                Some((
+                    bus.subscriber(Topic::Goal)?,
+                    bus.publisher(Topic::MotionResult)?,
+                ))
+            } else {
+                None
+            },
         })
     }
 
     /// Samples kept from before this run: a stale command must never reach a motor, an
     /// old motion result triggers nothing (the start capture stands for it), an old
-    /// belief is not this run's.
+    /// belief is not this run's. Goals are kept: in Nav2 mode one without a motion result
+    /// is still to be driven (as the control node does after a restart).
     fn discard_history(&self, core: &mut GatewayCore) -> Result<(), IpcError> {
         self.cmd.drain(|_| {})?;
         self.motion.drain(|m| core.seen_motion_result(&m))?;
@@ -464,6 +540,8 @@ struct RosTopicNames {
     cmd_vel: String,
     pose: String,
     markers: String,
+    goal_pose: String,
+    navigate_to_pose: String,
 }
 
 /// The ROS side: the node, its endpoints, the poll they are registered in and the threads
@@ -475,6 +553,11 @@ struct RosIo {
     cmd_vel: CmdVelPub,
     pose: Publisher<PoseWithCovarianceStamped>,
     markers: Publisher<MarkerArray>,
+    goal_pose: Subscription<PoseStamped>,
+    nav2: Option<Nav2Action>,
+    /// Set by the discovery thread at each graph change (whether the action server may
+    /// have appeared).
+    graph_changed: Arc<AtomicBool>,
     node: Node,
     poll: Poll,
     events: Events,
@@ -484,11 +567,14 @@ struct RosIo {
 }
 
 /// A ROS name from the profile: absolute, relative to the node's namespace (`/`), or
-/// private (`~/x`, under the node's name).
+/// private (`~/x`, under the node's name). A relative name is resolved here: ros2-client
+/// 0.12 would put the namespace `/` in front of it as is, giving the DDS name
+/// `rq//navigate_to_pose/...` that no ROS 2 peer uses.
 fn ros_name(field: &'static str, name: &str, node_name: &str) -> Result<Name, GatewayError> {
     let r = match name.strip_prefix("~/") {
         Some(rest) => Name::parse(&format!("/{node_name}/{rest}")),
-        None => Name::parse(name),
+        None if name.starts_with('/') => Name::parse(name),
+        None => Name::parse(&format!("/{name}")),
     };
     r.map_err(|source| GatewayError::Name {
         field,
@@ -611,6 +697,8 @@ impl RosIo {
             n("topics.pose", &t.pose)?,
             n("topics.markers", &t.markers)?,
         );
+        let goal_pose_n = n("topics.goal_pose", &t.goal_pose)?;
+        let nav2_n = n("topics.navigate_to_pose", &t.navigate_to_pose)?;
         let context = Context::with_options(ContextOptions::new().domain_id(cfg.domain_id))
             .map_err(ros_error(format!(
                 "join DDS domain {} (ros2-client context)",
@@ -633,6 +721,27 @@ impl RosIo {
         };
         let pose = publisher(&mut node, &pose_n, &t.qos.pose)?;
         let markers = publisher(&mut node, &markers_n, &t.qos.markers)?;
+        let mut goal_pose = subscription::<PoseStamped>(&mut node, &goal_pose_n, &t.qos.goal_pose)?;
+        let nav2 = if cfg.profile.control.backend == ControlBackend::Nav2 {
+            let mapping = match t.service_mapping {
+                RosServiceMapping::Enhanced => ServiceMapping::Enhanced,
+                RosServiceMapping::Cyclone => ServiceMapping::Cyclone,
+                RosServiceMapping::Basic => ServiceMapping::Basic,
+            };
+            Some(
+                Nav2Action::new(
+                    &mut node,
+                    mapping,
+                    &nav2_n,
+                    Distro::DEFAULT == Distro::Jazzy,
+                )
+                .map_err(ros_error(format!(
+                    "create the action client {nav2_n} (nav2_msgs/action/NavigateToPose)"
+                )))?,
+            )
+        } else {
+            None
+        };
 
         let poll = Poll::new().map_err(GatewayError::Poll)?;
         let waker = Arc::new(Waker::new(poll.registry(), TOKEN_WAKE).map_err(GatewayError::Poll)?);
@@ -645,6 +754,8 @@ impl RosIo {
             reg.register(c, TOKEN_CAMERA, Interest::READABLE)
                 .map_err(GatewayError::Poll)?;
         }
+        reg.register(&mut goal_pose, TOKEN_GOAL_POSE, Interest::READABLE)
+            .map_err(GatewayError::Poll)?;
 
         let spinner = node
             .spinner()
@@ -656,11 +767,14 @@ impl RosIo {
                 tracing::warn!("ros2-client spinner ended: {e}");
             }
         })?];
+        let graph_changed = Arc::new(AtomicBool::new(true));
         if let Some(status) = status {
             let w = Arc::clone(&waker);
+            let changed = Arc::clone(&graph_changed);
             // Ends when the node and its spinner are gone (the channel closes).
             threads.push(spawn("gateway-ros-discovery", move || {
                 while futures::executor::block_on(status.recv()).is_ok() {
+                    changed.store(true, Ordering::SeqCst);
                     let _ = w.wake();
                 }
             })?);
@@ -672,6 +786,8 @@ impl RosIo {
             cmd_vel: cmd_n.to_string(),
             pose: pose_n.to_string(),
             markers: markers_n.to_string(),
+            goal_pose: goal_pose_n.to_string(),
+            navigate_to_pose: nav2_n.to_string(),
         };
         Ok(Self {
             scan,
@@ -680,6 +796,9 @@ impl RosIo {
             cmd_vel,
             pose,
             markers,
+            goal_pose,
+            nav2,
+            graph_changed,
             node,
             poll,
             events: Events::with_capacity(16),
@@ -701,6 +820,7 @@ impl RosIo {
             cmd_vel_subscribers: self.cmd_vel.subscription_count(node),
             pose_subscribers: self.pose.get_subscription_count(node),
             markers_subscribers: self.markers.get_subscription_count(node),
+            goal_pose_publishers: self.goal_pose.get_publisher_count(node),
         }
     }
 
@@ -714,12 +834,14 @@ impl RosIo {
             cmd_vel,
             pose,
             markers,
+            goal_pose,
+            nav2,
             node,
             poll,
             threads,
             ..
         } = self;
-        drop((scan, odom, camera, cmd_vel, pose, markers));
+        drop((scan, odom, camera, cmd_vel, pose, markers, goal_pose, nav2));
         drop(node);
         let deadline = Instant::now() + THREAD_JOIN_TIMEOUT;
         while threads.iter().any(|t| !t.is_finished()) && Instant::now() < deadline {
@@ -736,6 +858,137 @@ impl RosIo {
             }
         }
         drop(poll);
+    }
+}
+
+/// Nav2 mode's settings from the profile: goals in the odometry frame (the stack's goals
+/// are in the agent's frame, its odometry), the control node's motion timeout.
+fn nav2_config(profile: &RobotProfile) -> Nav2Config {
+    Nav2Config {
+        frame_id: profile.topics.odom_frame.clone(),
+        motion_timeout_s: profile.control.motion_timeout_s,
+        ..Nav2Config::default()
+    }
+}
+
+/// Carries out the tracker's commands on the action client.
+fn apply(
+    action: &mut Nav2Action,
+    commands: Vec<Nav2Command>,
+    stats: &mut Nav2Stats,
+    events: &mut Vec<ActionEvent>,
+) {
+    for c in commands {
+        match c {
+            Nav2Command::Cancel { seq } => {
+                stats.cancels += 1;
+                tracing::info!(seq, "goal replaced: canceling it in Nav2");
+                action.cancel(seq, events);
+            }
+            Nav2Command::Send { seq, goal } => {
+                if !action.server_ready() {
+                    tracing::info!(seq, "waiting for Nav2's action server before the goal");
+                }
+                action.send(seq, goal, events);
+            }
+        }
+    }
+}
+
+/// What the goal thread reports.
+enum GoalOutcome {
+    /// A request went out; `superseded` older ones were dropped for it.
+    Sent { superseded: u64 },
+    /// Inference's reply to it.
+    Reply(GoalRequest, GoalReply),
+    /// It got no reply.
+    Failed(GoalRequest, GoalRequestError),
+}
+
+/// Goal requests from ROS go to inference's goal service on a thread of their own: a
+/// request waits for inference's reply, and the loop must not. A goal that arrives while
+/// one is under way waits; of several waiting only the newest is sent (each replaces the
+/// one before). The thread wakes the loop through the DDS poll's waker when it reports.
+struct GoalForwarder {
+    requests: Option<mpsc::Sender<GoalRequest>>,
+    outcomes: mpsc::Receiver<GoalOutcome>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl GoalForwarder {
+    /// Starts the thread with its own iceoryx2 node (ports are not `Send`) and the goal
+    /// service's client; fails if they cannot be opened.
+    fn start(names: ServiceNames, waker: Arc<Waker>) -> Result<Self, GatewayError> {
+        let (requests, rx) = mpsc::channel::<GoalRequest>();
+        let (tx, outcomes) = mpsc::channel();
+        let (opened_tx, opened) = mpsc::channel();
+        let thread = spawn("gateway-goals", move || {
+            let client = match Bus::new(names, "gateway_goals").and_then(|bus| {
+                let client = bus.goal_client()?;
+                Ok((bus, client))
+            }) {
+                Ok(c) => {
+                    let _ = opened_tx.send(Ok(()));
+                    c
+                }
+                Err(e) => {
+                    let _ = opened_tx.send(Err(e));
+                    return;
+                }
+            };
+            let (_bus, client) = client;
+            while let Ok(mut request) = rx.recv() {
+                let mut superseded = 0;
+                while let Ok(newer) = rx.try_recv() {
+                    request = newer;
+                    superseded += 1;
+                }
+                let _ = tx.send(GoalOutcome::Sent { superseded });
+                let outcome = match client.request(&request, GOAL_REPLY_TIMEOUT) {
+                    Ok(reply) => GoalOutcome::Reply(request, reply),
+                    Err(e) => GoalOutcome::Failed(request, e),
+                };
+                if tx.send(outcome).is_err() {
+                    return;
+                }
+                let _ = waker.wake();
+            }
+        })?;
+        match opened.recv() {
+            Ok(Ok(())) => Ok(Self {
+                requests: Some(requests),
+                outcomes,
+                thread: Some(thread),
+            }),
+            Ok(Err(e)) => {
+                let _ = thread.join();
+                Err(e.into())
+            }
+            Err(_) => {
+                let _ = thread.join();
+                Err(GatewayError::WaitSet(
+                    "the goal thread ended before it opened the goal service".into(),
+                ))
+            }
+        }
+    }
+
+    fn forward(&self, request: GoalRequest) {
+        if let Some(r) = &self.requests {
+            let _ = r.send(request);
+        }
+    }
+
+    fn outcomes(&self) -> impl Iterator<Item = GoalOutcome> + '_ {
+        self.outcomes.try_iter()
+    }
+
+    /// Closes the queue; waits for the request under way, if any (at most its timeout).
+    fn shutdown(mut self) {
+        drop(self.requests.take());
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
     }
 }
 
@@ -773,6 +1026,10 @@ struct Io<'a> {
     stats: GatewayStats,
     once: LogOnce,
     scan: Box<Scan>,
+    goals: &'a GoalForwarder,
+    /// Nav2 mode's bookkeeping.
+    tracker: Option<Nav2Tracker>,
+    events: Vec<ActionEvent>,
     handle: Option<&'a GatewayHandle>,
 }
 
@@ -802,6 +1059,28 @@ fn ros_read_error(
             "a sample on {topic} did not decode: {e} (further ones are counted, not logged)"
         );
     }
+}
+
+/// Takes up to [`TAKE_LIMIT`] samples from `sub`, each to `f` (with the counters); a
+/// sample that does not decode is counted. Whether samples are left for the next turn.
+fn take_ros<M>(
+    sub: &Subscription<M>,
+    topic: &str,
+    stats: &mut GatewayStats,
+    once: &mut LogOnce,
+    mut f: impl FnMut(M, &mut GatewayStats, &mut LogOnce),
+) -> bool
+where
+    M: serde::de::DeserializeOwned + 'static,
+{
+    for _ in 0..TAKE_LIMIT {
+        match sub.take() {
+            Ok(Some((msg, _))) => f(msg, stats, once),
+            Ok(None) => return false,
+            Err(e) => ros_read_error(stats, once, topic, &e),
+        }
+    }
+    true
 }
 
 /// Sends a capture from the core's image, written in place in shared memory.
@@ -850,8 +1129,11 @@ impl Io<'_> {
         self.update_matched();
         // ROS first, in causal order (odometry locates the scans and heads the panorama),
         // then the stack.
-        let more = self.take_odom() | self.take_scans() | self.take_images();
+        let more =
+            self.take_odom() | self.take_scans() | self.take_images() | self.take_goal_poses();
+        self.take_goal_outcomes();
         self.take_motion_results();
+        self.take_nav2();
         self.take_beliefs();
         self.take_cmd_vel();
         if more {
@@ -909,6 +1191,12 @@ impl Io<'_> {
                 was.markers_subscribers,
                 now.markers_subscribers,
             ),
+            (
+                &n.goal_pose,
+                "publishers",
+                was.goal_pose_publishers,
+                now.goal_pose_publishers,
+            ),
         ] {
             if before != after {
                 tracing::info!(topic = %topic, "{after} matched ROS {role} (was {before})");
@@ -922,28 +1210,29 @@ impl Io<'_> {
             core,
             ports,
             ros,
-            stats,
-            once,
+            tracker,
             ..
         } = self;
-        for _ in 0..TAKE_LIMIT {
-            match ros.odom.take() {
-                Ok(Some((msg, _))) => match core.on_odom(&msg, now_ns()) {
-                    Ok((odom, capture)) => {
-                        if let Err(e) = ports.odom.send(odom) {
-                            ipc_error(stats, once, "odom", &e);
-                        }
-                        if let Some(c) = capture {
-                            send_capture(core, ports.panorama.as_ref(), stats, once, &c);
-                        }
+        take_ros(
+            &ros.odom,
+            &ros.names.odom,
+            &mut self.stats,
+            &mut self.once,
+            |msg, stats, once| match core.on_odom(&msg, now_ns()) {
+                Ok((odom, capture)) => {
+                    if let Some(t) = tracker.as_mut() {
+                        t.on_odom(&odom);
                     }
-                    Err(r) => log_rejected(&r),
-                },
-                Ok(None) => return false,
-                Err(e) => ros_read_error(stats, once, &ros.names.odom, &e),
-            }
-        }
-        true
+                    if let Err(e) = ports.odom.send(odom) {
+                        ipc_error(stats, once, "odom", &e);
+                    }
+                    if let Some(c) = capture {
+                        send_capture(core, ports.panorama.as_ref(), stats, once, &c);
+                    }
+                }
+                Err(r) => log_rejected(&r),
+            },
+        )
     }
 
     fn take_scans(&mut self) -> bool {
@@ -951,52 +1240,247 @@ impl Io<'_> {
             core,
             ports,
             ros,
-            stats,
-            once,
             scan,
             ..
         } = self;
-        for _ in 0..TAKE_LIMIT {
-            match ros.scan.take() {
-                Ok(Some((msg, _))) => match core.on_scan(&msg, now_ns(), scan) {
-                    Ok(_) => {
-                        if let Err(e) = ports.scan.send(**scan) {
-                            ipc_error(stats, once, "scan", &e);
-                        }
+        take_ros(
+            &ros.scan,
+            &ros.names.scan,
+            &mut self.stats,
+            &mut self.once,
+            |msg, stats, once| match core.on_scan(&msg, now_ns(), scan) {
+                Ok(_) => {
+                    if let Err(e) = ports.scan.send(**scan) {
+                        ipc_error(stats, once, "scan", &e);
                     }
-                    Err(r) => log_rejected(&r),
-                },
-                Ok(None) => return false,
-                Err(e) => ros_read_error(stats, once, &ros.names.scan, &e),
-            }
-        }
-        true
+                }
+                Err(r) => log_rejected(&r),
+            },
+        )
     }
 
     fn take_images(&mut self) -> bool {
         let Io {
-            core,
-            ports,
-            ros,
-            stats,
-            once,
-            ..
+            core, ports, ros, ..
         } = self;
         let Some(camera) = ros.camera.as_ref() else {
             return false;
         };
-        for _ in 0..TAKE_LIMIT {
-            match camera.take() {
-                Ok(Some((msg, _))) => match core.on_image(msg, now_ns()) {
-                    Ok(Some(c)) => send_capture(core, ports.panorama.as_ref(), stats, once, &c),
-                    Ok(None) => {}
-                    Err(r) => log_rejected(&r),
-                },
-                Ok(None) => return false,
-                Err(e) => ros_read_error(stats, once, &ros.names.camera, &e),
+        take_ros(
+            camera,
+            &ros.names.camera,
+            &mut self.stats,
+            &mut self.once,
+            |msg, stats, once| match core.on_image(msg, now_ns()) {
+                Ok(Some(c)) => send_capture(core, ports.panorama.as_ref(), stats, once, &c),
+                Ok(None) => {}
+                Err(r) => log_rejected(&r),
+            },
+        )
+    }
+
+    fn take_goal_poses(&mut self) -> bool {
+        let Io {
+            core, ros, goals, ..
+        } = self;
+        take_ros(
+            &ros.goal_pose,
+            &ros.names.goal_pose,
+            &mut self.stats,
+            &mut self.once,
+            |msg, _, _| match core.on_goal_pose(&msg) {
+                Ok(request) => {
+                    tracing::info!(
+                        x = request.x,
+                        y = request.y,
+                        radius = request.radius,
+                        frame = %msg.header.frame_id,
+                        "goal pose from ROS: asking inference"
+                    );
+                    goals.forward(request);
+                }
+                Err(r) => log_rejected(&r),
+            },
+        )
+    }
+
+    /// Nav2 mode: inference's new goals to Nav2 (replacing the one pursued), the action's
+    /// progress, and the motion results that follow from it.
+    fn take_nav2(&mut self) {
+        let (Some(tracker), Some((goals, _))) = (self.tracker.as_mut(), self.ports.nav2.as_ref())
+        else {
+            return;
+        };
+        let now = now_ns();
+        let answered = self.core.last_motion_seq();
+        let mut newest = None;
+        let stats = &mut self.stats;
+        if let Err(e) = goals.drain(|g| {
+            stats.nav2.goals += 1;
+            // A goal that already has a motion result (history after a restart) is done.
+            if answered.is_none_or(|seq| g.seq > seq) {
+                newest = Some(g);
+            }
+        }) {
+            ipc_error(stats, &mut self.once, "goal", &e);
+        }
+        let mut results = Vec::new();
+        if let Some(g) = newest {
+            match tracker.on_goal(&g, now) {
+                Ok(commands) => {
+                    let (seq, pose) = (g.seq, (g.x, g.y, g.yaw));
+                    tracing::info!(seq, ?pose, stay = g.is_stay(), "goal for Nav2");
+                    if let Some(action) = self.ros.nav2.as_mut() {
+                        apply(action, commands, &mut stats.nav2, &mut self.events);
+                    }
+                }
+                Err(r) => tracing::warn!(seq = g.seq, "goal not sent to Nav2: {r}"),
             }
         }
-        true
+        if let Some(action) = self.ros.nav2.as_mut() {
+            let changed = self.ros.graph_changed.swap(false, Ordering::SeqCst);
+            action.poll(&self.ros.node, changed, &mut self.events);
+        }
+        for event in self.events.drain(..) {
+            let n = &mut stats.nav2;
+            match event {
+                ActionEvent::ServerReady => {
+                    n.server_ready = true;
+                    tracing::info!(action = %self.ros.names.navigate_to_pose, "Nav2's action server is there");
+                }
+                ActionEvent::Accepted(seq) => {
+                    n.accepted += 1;
+                    tracing::debug!(seq, "Nav2 accepted the goal");
+                }
+                ActionEvent::Rejected(seq) => {
+                    n.rejected += 1;
+                    tracing::warn!(seq, "Nav2 rejected the goal: reported aborted");
+                    results.extend(tracker.on_rejected(seq, now));
+                }
+                ActionEvent::Feedback(seq, f) => {
+                    n.feedbacks += 1;
+                    tracing::debug!(
+                        seq,
+                        distance_remaining = f.distance_remaining,
+                        recoveries = f.number_of_recoveries,
+                        "Nav2 feedback"
+                    );
+                }
+                ActionEvent::Result {
+                    seq,
+                    status,
+                    result,
+                } => {
+                    n.results += 1;
+                    if let Some((code, msg)) = result.error() {
+                        tracing::warn!(seq, status, code, "Nav2 error: {msg}");
+                    }
+                    let r = tracker.on_result(seq, status, &result, now);
+                    if r.is_none() {
+                        tracing::debug!(seq, status, "Nav2 result of a goal we canceled: dropped");
+                    }
+                    results.extend(r);
+                }
+                ActionEvent::CancelAnswered(seq, code) => {
+                    n.cancels_answered += 1;
+                    tracing::debug!(seq, code, "Nav2 answered the cancel");
+                }
+                ActionEvent::Error(e) => {
+                    n.errors += 1;
+                    if self.once.first("nav2 action") {
+                        tracing::warn!(
+                            "Nav2 action: {e} (further errors here are counted, not logged)"
+                        );
+                    }
+                }
+            }
+        }
+        // Not while waiting for the action server: the first goal waits as long as it takes.
+        let server_ready = self.ros.nav2.as_ref().is_some_and(Nav2Action::server_ready);
+        if server_ready && let Some((cancel, r)) = tracker.timed_out(now) {
+            tracing::warn!(
+                seq = r.seq,
+                "Nav2 did not end the goal within control.motion_timeout_s: canceled, reported aborted"
+            );
+            if let Some(action) = self.ros.nav2.as_mut() {
+                apply(action, vec![cancel], &mut stats.nav2, &mut self.events);
+            }
+            results.push(r);
+        }
+        results.extend(tracker.poll(now));
+        self.publish_motion_results(results);
+    }
+
+    fn publish_motion_results(&mut self, results: Vec<MotionResult>) {
+        let Some((_, out)) = self.ports.nav2.as_ref() else {
+            return;
+        };
+        for r in results {
+            tracing::info!(
+                seq = r.seq,
+                outcome = ?r.outcome(),
+                distance = r.distance,
+                "motion result"
+            );
+            match out.send(r) {
+                Ok(()) => self.stats.nav2.motion_results += 1,
+                Err(e) => ipc_error(&mut self.stats, &mut self.once, "motion_result", &e),
+            }
+        }
+    }
+
+    /// On the way out: the goal Nav2 pursues is canceled and reported aborted.
+    fn abort_nav2(&mut self) {
+        let Some(tracker) = self.tracker.as_mut() else {
+            return;
+        };
+        let (commands, result) = tracker.abort(now_ns());
+        if let Some(action) = self.ros.nav2.as_mut() {
+            let sent = !commands.is_empty();
+            apply(action, commands, &mut self.stats.nav2, &mut self.events);
+            if sent {
+                std::thread::sleep(SHUTDOWN_LINGER);
+            }
+        }
+        self.events.clear();
+        self.publish_motion_results(result.into_iter().collect());
+    }
+
+    fn take_goal_outcomes(&mut self) {
+        let g = &mut self.stats.goals;
+        for outcome in self.goals.outcomes() {
+            match outcome {
+                GoalOutcome::Sent { superseded } => {
+                    g.sent += 1;
+                    g.superseded += superseded;
+                }
+                GoalOutcome::Reply(request, reply) => match reply.status() {
+                    Ok(aifnav_messages::GoalStatus::Accepted) => {
+                        g.accepted += 1;
+                        tracing::info!(
+                            x = request.x,
+                            y = request.y,
+                            step = reply.step,
+                            "inference took the goal"
+                        );
+                    }
+                    _ => {
+                        g.rejected += 1;
+                        tracing::warn!(
+                            x = request.x,
+                            y = request.y,
+                            step = reply.step,
+                            "inference rejected the goal: {}",
+                            reply.reason()
+                        );
+                    }
+                },
+                GoalOutcome::Failed(request, e) => {
+                    g.failed += 1;
+                    tracing::warn!(x = request.x, y = request.y, "goal not delivered: {e}");
+                }
+            }
+        }
     }
 
     fn take_motion_results(&mut self) {
@@ -1052,6 +1536,11 @@ impl Io<'_> {
         }) {
             ipc_error(&mut self.stats, &mut self.once, "cmd_vel", &e);
         }
+        if self.tracker.is_some() {
+            // Nav2's controller owns the base's cmd_vel.
+            self.stats.cmd_vels_dropped += n;
+            return;
+        }
         self.stats.cmd_vels_superseded += n.saturating_sub(1);
         let Some(cmd) = newest else {
             return;
@@ -1077,9 +1566,13 @@ pub fn run(
     // iceoryx2 installs its SIGINT/SIGTERM handlers on the first check: do it before the
     // slow part of the start, so a signal from now on ends the run cleanly.
     let early_signal = bus.node().wait(Duration::ZERO).is_err();
-    let ports = Ports::open(&bus, &core)?;
+    let nav2_mode = cfg.profile.control.backend == ControlBackend::Nav2;
+    let ports = Ports::open(&bus, &core, nav2_mode)?;
     ports.discard_history(&mut core)?;
     let mut ros = with_termination_signals_blocked(|| RosIo::open(cfg, &core))?;
+    let goals = with_termination_signals_blocked(|| {
+        GoalForwarder::start(cfg.names.clone(), Arc::clone(&ros.waker))
+    })?;
     if let Some(h) = handle {
         h.attach(Arc::clone(&ros.waker));
     }
@@ -1090,10 +1583,12 @@ pub fn run(
             "camera.panoramic is false: no panoramas reach perception, so the agent never steps"
         );
     }
-    if profile.control.backend == aifnav_config::ControlBackend::Nav2 {
-        tracing::warn!(
+    if nav2_mode {
+        tracing::info!(
             robot = %profile.name,
-            "control.backend is nav2: the Nav2 action mode is not written yet; the gateway forwards cmd_vel"
+            action = %ros.names.navigate_to_pose,
+            distro = %Distro::DEFAULT,
+            "control.backend is nav2: the stack's goals go to Nav2's navigate_to_pose (do not run the control node)"
         );
     }
     let mut io = Io {
@@ -1103,13 +1598,19 @@ pub fn run(
         stats: GatewayStats::default(),
         once: LogOnce::default(),
         scan: Box::new(Scan::default()),
+        goals: &goals,
+        tracker: nav2_mode.then(|| Nav2Tracker::new(nav2_config(profile))),
+        events: Vec::new(),
         handle,
     };
+    io.stats.nav2.enabled = nav2_mode;
     let result = if early_signal {
         Ok(Exit::Signal)
     } else {
         event_loop(&mut io, cfg)
     };
+    // Nav2 pursues no goal of a stopped stack.
+    io.abort_nav2();
     // A last stop to the base, if commands went out.
     if io.core.stats().cmd_vels > 0 {
         let stop = io.core.stop_command(now_ns());
@@ -1124,6 +1625,7 @@ pub fn run(
         h.publish(&io.stats);
     }
     let stats = io.stats.clone();
+    goals.shutdown();
     ros.shutdown();
     let exit = result?;
     let c = &stats.core;
@@ -1163,6 +1665,13 @@ fn event_loop(io: &mut Io<'_>, cfg: &GatewayConfig) -> Result<Exit, GatewayError
     let _belief = ws
         .attach_notification(io.ports.belief.listener())
         .map_err(wait_err)?;
+    let _nav2 = match &io.ports.nav2 {
+        Some((goal, _)) => Some((
+            ws.attach_notification(goal.listener()).map_err(wait_err)?,
+            ws.attach_interval(NAV2_TICK).map_err(wait_err)?,
+        )),
+        None => None,
+    };
     let mut manager = aifnav_runtime::readiness::ServiceManager::from_env("gateway");
     let _watchdog = manager
         .feed_interval()
@@ -1196,6 +1705,7 @@ fn event_loop(io: &mut Io<'_>, cfg: &GatewayConfig) -> Result<Exit, GatewayError
         cmd_vel = %format!("{} ({cmd_type}) {:?}", n.cmd_vel, t.qos.cmd_vel),
         pose = %n.pose,
         markers = %format!("{} {:?}", n.markers, t.qos.markers),
+        goal_pose = %format!("{} {:?}", n.goal_pose, t.qos.goal_pose),
         "gateway node ready"
     );
     // Whatever arrived before the attachments.
@@ -1250,7 +1760,17 @@ mod tests {
         let n = |s: &str| ros_name("t", s, "aifnav_gateway").map(|n| n.to_string());
         assert_eq!(n("/scan").unwrap(), "/scan");
         assert_eq!(n("/camera/image_raw").unwrap(), "/camera/image_raw");
-        assert_eq!(n("scan").unwrap(), "scan");
+        assert_eq!(n("scan").unwrap(), "/scan");
+        assert_eq!(n("navigate_to_pose").unwrap(), "/navigate_to_pose");
+        let dds = |name: &str| {
+            ros_name("t", name, "aifnav_gateway").unwrap().to_dds_name(
+                "rq",
+                &NodeName::new("/", "aifnav_gateway").unwrap(),
+                "Request",
+            )
+        };
+        assert_eq!(dds("navigate_to_pose"), "rq/navigate_to_poseRequest");
+        assert_eq!(dds("/navigate_to_pose"), "rq/navigate_to_poseRequest");
         assert_eq!(n("~/pose").unwrap(), "/aifnav_gateway/pose");
         let e = n("/a__b").unwrap_err();
         assert!(e.to_string().starts_with("t = \"/a__b\""), "{e}");
@@ -1258,7 +1778,16 @@ mod tests {
         for robot in RobotProfile::builtin_names() {
             let p = RobotProfile::builtin(robot).unwrap();
             let t = &p.topics;
-            for name in [&t.scan, &t.odom, &t.camera, &t.cmd_vel, &t.pose, &t.markers] {
+            for name in [
+                &t.scan,
+                &t.odom,
+                &t.camera,
+                &t.cmd_vel,
+                &t.pose,
+                &t.markers,
+                &t.goal_pose,
+                &t.navigate_to_pose,
+            ] {
                 n(name).unwrap();
             }
         }

@@ -19,10 +19,18 @@ pub struct RosTopics {
     pub camera: String,
     /// Nav2 `nav2_msgs/action/NavigateToPose` action name.
     pub navigate_to_pose: String,
+    /// How ROS 2 services (and so actions) map onto DDS: the peers' RMW decides.
+    pub service_mapping: RosServiceMapping,
     /// `visualization_msgs/MarkerArray` output: the cognitive map for RViz.
     pub markers: String,
     /// `geometry_msgs/PoseStamped` output: the believed pose.
     pub pose: String,
+    /// `geometry_msgs/PoseStamped` input: goals for the agent (RViz's "2D Goal Pose"), in
+    /// `odom_frame`, passed to inference through the goal service.
+    pub goal_pose: String,
+    /// Distance within which a goal from `goal_pose` counts as reached, metres
+    /// (`0 < goal_radius <= 1000`, as the goal service takes; the CLI's default radius).
+    pub goal_radius: f64,
     /// TF frame of the odometry (poses of `odom`, goals sent to Nav2, markers).
     pub odom_frame: String,
     /// TF frame of the robot base.
@@ -42,14 +50,30 @@ impl Default for RosTopics {
             cmd_vel: "/cmd_vel".into(),
             camera: "/camera/image_raw".into(),
             navigate_to_pose: "navigate_to_pose".into(),
+            service_mapping: RosServiceMapping::Enhanced,
             markers: "/aifnav/map_markers".into(),
             pose: "/aifnav/pose".into(),
+            goal_pose: "/aifnav/goal_pose".into(),
+            goal_radius: 0.75,
             odom_frame: "odom".into(),
             base_frame: "base_link".into(),
             cmd_vel_stamped: false,
             qos: TopicsQos::default(),
         }
     }
+}
+
+/// The DDS mapping of ROS 2 services and actions (`[topics] service_mapping`), which must
+/// be the peers' RMW's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RosServiceMapping {
+    /// rmw_fastrtps (ROS 2's default RMW).
+    Enhanced,
+    /// rmw_cyclonedds.
+    Cyclone,
+    /// The basic mapping of the DDS-RPC specification (rarely used).
+    Basic,
 }
 
 /// DDS reliability.
@@ -147,6 +171,8 @@ pub struct TopicsQos {
     pub markers: TopicQos,
     /// `pose` (written).
     pub pose: TopicQos,
+    /// `goal_pose` (read).
+    pub goal_pose: TopicQos,
 }
 
 impl Default for TopicsQos {
@@ -158,6 +184,7 @@ impl Default for TopicsQos {
             cmd_vel: TopicQos::reliable(10),
             markers: TopicQos::latched(1),
             pose: TopicQos::reliable(10),
+            goal_pose: TopicQos::reliable(10),
         }
     }
 }
@@ -172,6 +199,7 @@ impl TopicsQos {
             ("topics.qos.cmd_vel", &self.cmd_vel),
             ("topics.qos.markers", &self.markers),
             ("topics.qos.pose", &self.pose),
+            ("topics.qos.goal_pose", &self.goal_pose),
         ] {
             q.validate(field)?;
         }
@@ -232,8 +260,18 @@ impl RosTopics {
             ("topics.navigate_to_pose", &self.navigate_to_pose),
             ("topics.markers", &self.markers),
             ("topics.pose", &self.pose),
+            ("topics.goal_pose", &self.goal_pose),
         ] {
             ros_name(field, name)?;
+        }
+        // The goal service's own bounds (`GoalRequest::MAX_RADIUS`).
+        crate::check::positive("topics.goal_radius", self.goal_radius)?;
+        if self.goal_radius > 1_000.0 {
+            return Err(ConfigError::invalid(
+                "topics.goal_radius",
+                self.goal_radius,
+                "must be at most 1000 m",
+            ));
         }
         frame_id("topics.odom_frame", &self.odom_frame)?;
         frame_id("topics.base_frame", &self.base_frame)?;
@@ -256,23 +294,51 @@ mod tests {
         ] {
             assert!(ros_name("t", bad).is_err(), "{bad:?}");
         }
-        let e = RosTopics {
-            cmd_vel: "/cmd vel".into(),
-            ..Default::default()
+        let d = RosTopics::default;
+        for (bad, starts) in [
+            (
+                RosTopics {
+                    cmd_vel: "/cmd vel".into(),
+                    ..d()
+                },
+                "topics.cmd_vel = \"/cmd vel\"".to_owned(),
+            ),
+            (
+                RosTopics {
+                    base_frame: "/base_link".into(),
+                    ..d()
+                },
+                "topics.base_frame".into(),
+            ),
+            (
+                RosTopics {
+                    goal_pose: "/aifnav/goal pose".into(),
+                    ..d()
+                },
+                "topics.goal_pose = ".into(),
+            ),
+        ]
+        .into_iter()
+        .chain(
+            [
+                (0.0, "must be > 0"),
+                (-1.0, "must be > 0"),
+                (f64::NAN, "must be a finite number"),
+                (1e4, "must be at most 1000 m"),
+            ]
+            .map(|(radius, reason)| {
+                (
+                    RosTopics {
+                        goal_radius: radius,
+                        ..d()
+                    },
+                    format!("topics.goal_radius = {radius}: {reason}"),
+                )
+            }),
+        ) {
+            let e = bad.validate().unwrap_err();
+            assert!(e.to_string().starts_with(&starts), "{e} / {starts}");
         }
-        .validate()
-        .unwrap_err();
-        assert!(
-            e.to_string().starts_with("topics.cmd_vel = \"/cmd vel\""),
-            "{e}"
-        );
-        let e = RosTopics {
-            base_frame: "/base_link".into(),
-            ..Default::default()
-        }
-        .validate()
-        .unwrap_err();
-        assert!(e.to_string().starts_with("topics.base_frame"), "{e}");
     }
 
     #[derive(Debug, Deserialize)]
@@ -287,6 +353,15 @@ mod tests {
         assert_eq!(q.camera.reliability, QosReliability::BestEffort);
         assert_eq!(q.cmd_vel.reliability, QosReliability::Reliable);
         assert_eq!(q.markers.durability, QosDurability::TransientLocal);
+        assert_eq!(q.goal_pose, TopicQos::reliable(10));
+        assert_eq!(
+            RosTopics::default().service_mapping,
+            RosServiceMapping::Enhanced
+        );
+        let t: Wrapper = toml::from_str("[topics]\nservice_mapping = \"cyclone\"\n").unwrap();
+        assert_eq!(t.topics.service_mapping, RosServiceMapping::Cyclone);
+        let e = toml::from_str::<Wrapper>("[topics]\nservice_mapping = \"zenoh\"\n").unwrap_err();
+        assert!(e.to_string().contains("zenoh"), "{e}");
         let t: Wrapper = toml::from_str(
             "[topics]\ncmd_vel_stamped = true\n[topics.qos.scan]\n\
              reliability = \"reliable\"\ndurability = \"volatile\"\ndepth = 3\n",
