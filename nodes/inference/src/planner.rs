@@ -198,7 +198,7 @@ pub(crate) fn plan(m: &Model) -> (Action, Vec<PlanChild>) {
         tree.nodes[0].visits += 1;
     }
     let root = &tree.nodes[0];
-    let children: Vec<PlanChild> = root
+    let mut children: Vec<PlanChild> = root
         .children
         .iter()
         .map(|&(action, ch)| {
@@ -215,6 +215,20 @@ pub(crate) fn plan(m: &Model) -> (Action, Vec<PlanChild>) {
             }
         })
         .collect();
+    // STAY leaves the belief as it is, so at the root its value is `r + γ V(root)`: staying
+    // one step and then making the best move, or staying for good. Its simulated
+    // subtree would only repeat the root's one step later, and its sampling noise could
+    // let "stay, then go" outbid "go" step after step (an agent standing still beside a
+    // place it means to explore).
+    let best_move = children
+        .iter()
+        .filter(|c| c.action != Action::Stay)
+        .map(|c| c.value)
+        .fold(f64::NEG_INFINITY, f64::max);
+    if let Some(stay) = children.iter_mut().find(|c| c.action == Action::Stay) {
+        let r = stay.reward;
+        stay.value = r + gamma * best_move.max(r / (1.0 - gamma));
+    }
     // The first action of the best path found (ties by visits).
     let best = children
         .iter()
@@ -749,6 +763,40 @@ mod tests {
                 prop_assert!((a - b).abs() <= 1e-9, "state {}: {} vs {}", i, a, b);
             }
         }
+    }
+
+    /// At the root STAY is worth `r + γ V(root)`: with an imagined state ahead and no
+    /// goal the agent goes, and STAY is reported at exactly `γ` times the best move's value
+    /// (its own simulated subtree, "stay, then go", carries sampling noise that let it
+    /// outbid going); with nothing left to gain anywhere it stays.
+    #[test]
+    fn stay_is_worth_the_discounted_best_move_and_chosen_only_when_nothing_is_worth_more() {
+        use crate::model::{Model, StateStatus};
+        let mut m = Model::new(aifnav_config::ModelParams::default(), 3).unwrap();
+        let a = m.add_state([0.0, 0.0], StateStatus::Visited);
+        m.observe(a, 0, 5.0);
+        let b = m.add_state([1.0, 0.0], StateStatus::Imagined);
+        m.link(a, 0, b, 0.0);
+        m.place_at(a);
+        let (action, children) = plan(&m);
+        assert_eq!(action, Action::Heading(0), "{children:?}");
+        let go = children
+            .iter()
+            .find(|c| c.action == Action::Heading(0))
+            .unwrap();
+        let stay = children.iter().find(|c| c.action == Action::Stay).unwrap();
+        assert!(go.value > 0.0, "{children:?}");
+        assert!(
+            (stay.value - m.params.gamma * go.value).abs() < 1e-12,
+            "{children:?}"
+        );
+        // Nothing imagined, no goal: every move costs its collision risk and gains
+        // (almost) nothing, so the agent stays.
+        m.mark_visited(b);
+        m.observe(b, 1, 50.0);
+        m.observe(a, 0, 50.0);
+        let (action, children) = plan(&m);
+        assert_eq!(action, Action::Stay, "{children:?}");
     }
 
     #[test]
