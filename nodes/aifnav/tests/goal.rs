@@ -31,7 +31,6 @@ fn sim_status(prefix: &str) -> SimStatus {
 }
 
 #[test]
-#[ignore = "known failure (issue 7): the agent's belief is not reliable enough after exploring; it reports the goal reached while the robot is metres away (or gets lost on the way)"]
 fn a_goal_sent_to_a_holding_stack_is_reached() {
     let dir = tempfile::tempdir().unwrap();
     let prefix = format!("goal_test_{}/", std::process::id());
