@@ -78,7 +78,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 
-use crate::step::{N_HEADINGS, SPACING, WarehouseMap, scale_model};
+use crate::step::{N_HEADINGS, SPACING, WarehouseMap, percentile, scale_model};
 
 /// The robot profile of the benchmark (12 headings, 2 m spacing, 12 m lidar, 512×128
 /// camera).
@@ -621,15 +621,6 @@ impl Bench {
     fn view_of(&self, s: StateId) -> Option<u32> {
         (self.model.state_status(s) == StateStatus::Visited).then(|| self.map.observation_of(s))
     }
-}
-
-/// Nearest-rank percentile of sorted values.
-fn percentile(sorted: &[Duration], p: f64) -> Duration {
-    if sorted.is_empty() {
-        return Duration::ZERO;
-    }
-    let i = ((sorted.len() as f64 * p).ceil() as usize).clamp(1, sorted.len()) - 1;
-    sorted[i]
 }
 
 fn median_us(mut v: Vec<Duration>) -> f64 {

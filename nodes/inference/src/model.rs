@@ -1062,17 +1062,39 @@ mod tests {
 
     /// A view that no state explains, near or far, on arrival at a visited state is a new
     /// view of the place: learnt there, not a kidnapping (with nowhere to relocalise to,
-    /// being lost would only stop learning until the timeout), even twice in a row.
+    /// being lost would only stop learning until the timeout), even twice in a row and
+    /// with the lidar disagreeing a little (one heading).
     #[test]
     fn a_new_view_twice_in_a_row_is_learnt_not_a_kidnapping() {
-        let (mut m, _, b) = two_states(true);
+        use crate::transition_model::VERDICT_BLOCKED;
+        let (mut m, a, b) = two_states(true);
+        // Well-known views, so a new one is surprising (excess over the threshold).
+        m.observe(a, 0, 45.0);
+        m.observe(b, 1, 45.0);
+        // Both states hold a wall in heading 3 that the lidar (free everywhere) sees past:
+        // one contradiction per state. Growth clears the verdict once it sees it free, so
+        // it is set again before each step.
+        let wall = |m: &mut Model| {
+            m.trans[3].verdict[a as usize] = VERDICT_BLOCKED;
+            m.trans[3].verdict[b as usize] = VERDICT_BLOCKED;
+        };
+        wall(&mut m);
         let d = arrive(&mut m, 7, [2.0, 0.0]);
         assert_eq!(d.mode, Mode::Explore, "{d:?}");
+        assert!(
+            d.surprise - 8f64.ln() > m.params.surprise_threshold,
+            "{d:?}"
+        );
         m.set_last_action(Action::Stay);
+        wall(&mut m);
         let d = arrive(&mut m, 8, [0.0, 0.0]);
+        assert!(
+            d.surprise - 9f64.ln() > m.params.surprise_threshold,
+            "{d:?}"
+        );
         assert_eq!(d.mode, Mode::Explore, "{d:?}");
         assert_eq!(d.state, b);
-        assert!(m.observation_likelihood(8, b) > m.observation_likelihood(8, 0));
+        assert!(m.observation_likelihood(8, b) > m.observation_likelihood(8, a));
     }
 
     #[test]
