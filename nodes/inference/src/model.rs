@@ -27,6 +27,58 @@ const POSTERIOR_EPS: f64 = 1e-9;
 const RELOCALISE_MIXING: f64 = 0.01;
 /// Belief mass below which a state is not worth a learning update.
 const LEARN_EPS: f64 = 1e-3;
+/// While relocalising, the lidar is checked against at most this many states: those
+/// most likely by observation, pose and prior. Every other state is charged as if the
+/// lidar contradicted it in every heading (it gets no credit it was not checked for), so
+/// the cost of a lost step stops growing with the map once it exceeds this many states;
+/// a map of at most this many states is checked in full.
+pub(crate) const LOST_LIDAR_CHECKS: usize = 1024;
+
+/// Which states of a lost step get their lidar checked: all of them when there are at
+/// most [`LOST_LIDAR_CHECKS`] (or when not bounded), else those whose weight is above the
+/// budget's threshold (the `LOST_LIDAR_CHECKS`-th largest weight), then the ties at it in
+/// state order until the budget is spent.
+struct LidarBudget {
+    threshold: f64,
+    ties: usize,
+}
+
+impl LidarBudget {
+    /// `weights`: the weights before the lidar, in the order [`Self::admits`] sees them;
+    /// `None`: no bound.
+    fn new(weights: Option<impl Iterator<Item = f64>>) -> Self {
+        let unbounded = Self {
+            threshold: f64::NEG_INFINITY,
+            ties: 0,
+        };
+        let Some(weights) = weights else {
+            return unbounded;
+        };
+        let mut ws: Vec<f64> = weights.collect();
+        if ws.len() <= LOST_LIDAR_CHECKS {
+            return unbounded;
+        }
+        let (_, kth, _) = ws.select_nth_unstable_by(LOST_LIDAR_CHECKS - 1, |a, b| b.total_cmp(a));
+        let threshold = *kth;
+        let above = ws.iter().filter(|&&x| x > threshold).count();
+        Self {
+            threshold,
+            ties: LOST_LIDAR_CHECKS - above,
+        }
+    }
+
+    /// Whether the state of weight `x` (the next in order) is checked.
+    fn admits(&mut self, x: f64) -> bool {
+        if x > self.threshold {
+            return true;
+        }
+        if x == self.threshold && self.ties > 0 {
+            self.ties -= 1;
+            return true;
+        }
+        false
+    }
+}
 
 /// Outcome of the motion that executed the previous decision.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -778,7 +830,8 @@ impl Model {
         let kidnap = self.params.kidnap_prior;
         let cost = self.params.lidar_contradiction_cost;
         let mut l_obs = 0.0;
-        let mut w = Vec::with_capacity(prior.len());
+        // (state, P(o|s)·P(p̂|s), prior): the lidar factor comes in between.
+        let mut terms = Vec::with_capacity(prior.len());
         for &(s, pr) in prior.entries() {
             let lo = self.obs.likelihood(o, s);
             l_obs += lo * pr;
@@ -788,9 +841,19 @@ impl Model {
             } else {
                 (-d2 * lost_inv2s2).exp() + kidnap
             };
-            let ll = if cost > 0.0 {
-                // Tracking: the robot is at the predicted pose. Relocalising: that pose is
-                // not trusted; each state is tried as where the robot is.
+            terms.push((s, lo * lp, pr));
+        }
+        // Tracking: the robot is at the predicted pose. Relocalising: that pose is not
+        // trusted; each state is tried as where the robot is, the most likely
+        // `LOST_LIDAR_CHECKS` of them (the others get the worst case).
+        let mut checks =
+            LidarBudget::new((!use_pose && cost > 0.0).then(|| terms.iter().map(|e| e.1 * e.2)));
+        let worst = (-cost * self.trans.len() as f64).exp();
+        let mut w = Vec::with_capacity(terms.len());
+        for (s, lolp, pr) in terms {
+            let ll = if cost <= 0.0 {
+                1.0
+            } else if checks.admits(lolp * pr) {
                 let at = if use_pose {
                     predicted
                 } else {
@@ -798,9 +861,9 @@ impl Model {
                 };
                 (-cost * f64::from(self.lidar_contradictions(s, at, input))).exp()
             } else {
-                1.0
+                worst
             };
-            w.push((s, lo * lp * ll * pr));
+            w.push((s, lolp * ll * pr));
         }
         let mut post = Belief::from_sorted_unchecked(w);
         post.normalise();
@@ -1058,6 +1121,58 @@ mod tests {
             d.pose
         );
         assert_eq!(m.stats().relocalisations, 1);
+    }
+
+    /// On a map larger than the lost step's lidar budget, the budget goes to the likely
+    /// states first. Two far states T and L look alike (view 0); the lidar contradicts L
+    /// (its map holds walls where the scan sees free space) and agrees with T. Before
+    /// them, in state order, come more than the budget of other places, equally unlikely.
+    /// The agent relocalises on T; had the ties used up the budget before T and L were
+    /// reached (both charged the worst case), it could not tell them apart.
+    #[test]
+    fn a_lost_step_on_a_large_map_checks_the_lidar_at_the_likely_states() {
+        use crate::transition_model::VERDICT_BLOCKED;
+        let mut m = Model::new(params(), 1).unwrap();
+        let fillers = LOST_LIDAR_CHECKS + 200;
+        for i in 0..fillers {
+            let s = m.add_state(
+                [-50.0 - 2.0 * (i % 40) as f64, 2.0 * (i / 40) as f64],
+                StateStatus::Visited,
+            );
+            m.observe(s, 1 + i as u32, 5.0);
+        }
+        let t = m.add_state([60.0, 0.0], StateStatus::Visited);
+        let l = m.add_state([90.0, 0.0], StateStatus::Visited);
+        m.observe(t, 0, 5.0);
+        m.observe(l, 0, 5.0);
+        m.place_at(0);
+        m.lost = Some(LostState {
+            steps: 0,
+            consistent: 0,
+            last_argmax: None,
+        });
+        m.belief = Belief::default();
+        m.last_action = None;
+        let n = (m.params.n_headings * m.params.bearings_per_heading) as usize;
+        let free = vec![10.0; n];
+        let input = StepInput {
+            observation: 0,
+            free_distance: &free,
+            sensor_range: 12.0,
+            odometry_delta: [0.0, 0.0],
+            motion: MotionOutcome::None,
+        };
+        let mut last = None;
+        for _ in 0..m.params.relocalise_steps {
+            for k in 0..3 {
+                m.trans[k].verdict[l as usize] = VERDICT_BLOCKED;
+            }
+            last = Some(m.update(&input).unwrap());
+        }
+        let d = last.unwrap();
+        assert!(m.n_states() > LOST_LIDAR_CHECKS + 2);
+        assert!(!m.is_lost(), "relocalised: {d:?}");
+        assert_eq!(d.state, t, "{d:?}");
     }
 
     /// A view that no state explains, near or far, on arrival at a visited state is a new
