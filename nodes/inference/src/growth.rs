@@ -64,7 +64,8 @@ impl Model {
                 // up to it and a robot radius past it.
                 let to = self.poses[cur as usize] - at;
                 let reach = to.norm() + rr;
-                if to.norm() > margin && reach <= range {
+                let along = off_line(at, self.poses[s as usize], self.poses[cur as usize]) <= rr;
+                if along && to.norm() > margin && reach <= range {
                     let free = free_towards(input, to).min(range);
                     if free + margin < reach {
                         n += 1;
@@ -78,9 +79,11 @@ impl Model {
             let ends_at_wall = t.verdict[cur as usize] == VERDICT_BLOCKED
                 && self.strongest_exit(cur, k).is_none_or(|e| e.1 < 0.2);
             if ends_at_wall {
-                let wall = self.poses[cur as usize] + self.headings.unit(k) * spacing - at;
+                let end = self.poses[cur as usize];
+                let wall = end + self.headings.unit(k) * spacing - at;
                 let wall_at = wall.norm() + rr;
-                if wall.norm() > margin && wall_at + margin < range {
+                let along = off_line(at, end, wall + at) <= rr;
+                if along && wall.norm() > margin && wall_at + margin < range {
                     let free = free_towards(input, wall).min(range);
                     if free > wall_at + margin {
                         n += 1;
@@ -196,6 +199,39 @@ impl Model {
         (Vector2::new(angle.cos(), angle.sin()), best.1)
     }
 
+    /// The nearest state within `r` of the place `c` that covers it as seen from the
+    /// robot: `from` itself, or a state the lidar sees (a disc could travel from the robot
+    /// to within two robot radii of it). A state behind a wall, in the next aisle or the
+    /// next room, is within `r` of places it does not cover: counting it would stop growth
+    /// at every shelf thinner than the influence radius.
+    fn nearest_in_sight(
+        &self,
+        c: Vector2<f64>,
+        r: f64,
+        from: StateId,
+        input: &StepInput,
+    ) -> Option<StateId> {
+        let origin = self.pose;
+        let range = input.sensor_range;
+        let slack = 2.0 * self.params.robot_radius;
+        let mut best: Option<(StateId, f64)> = None;
+        self.index.for_each_near(c, r, |e| {
+            let p = self.poses[e as usize];
+            let d = (p - c).norm();
+            if d > r || best.is_some_and(|(bid, bd)| d > bd || (d == bd && e > bid)) {
+                return;
+            }
+            let to = p - origin;
+            let in_sight = e == from
+                || to.norm() <= slack
+                || free_towards(input, to).min(range) + slack >= to.norm();
+            if in_sight {
+                best = Some((e, d));
+            }
+        });
+        best.map(|b| b.0)
+    }
+
     /// Grows the map around state `s` from the step's free distances; returns the number
     /// of states created. Heading `k`'s candidates lie along the freest bearing of its
     /// sector.
@@ -231,7 +267,7 @@ impl Model {
                 // The state covering the candidate place, if it lies in this heading's
                 // sector as seen from `from`; a place covered by `from` itself or by a
                 // state of another heading is not this heading's to map.
-                let nearest = self.nearest_state(c, r).map(|e| e.0);
+                let nearest = self.nearest_in_sight(c, r, from, input);
                 let existing = nearest.filter(|&e| {
                     e != from
                         && self
@@ -273,6 +309,19 @@ impl Model {
         }
         created
     }
+}
+
+/// How far `at` lies from the line through `a` and `b` (from `a` when they coincide). The
+/// lidar at `at` tests the corridor from `a` to `b` only when this is within the robot's
+/// radius: from further aside, a straight line to `b` can clip a corner (a shelf end, a
+/// door frame) that the way from `a` passes clear of.
+fn off_line(at: Vector2<f64>, a: Vector2<f64>, b: Vector2<f64>) -> f64 {
+    let d = b - a;
+    let n = d.norm();
+    if n < 1e-9 {
+        return (at - a).norm();
+    }
+    ((at - a).perp(&d) / n).abs()
 }
 
 /// The free distance along the bearing nearest to the direction of `dir`.

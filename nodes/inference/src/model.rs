@@ -893,8 +893,12 @@ impl Model {
 
     fn learn_observation(&mut self, o: u32, post: &Belief) {
         let eta = self.params.eta_a;
+        let here = post.argmax().map(|e| e.0);
         for &(s, q) in post.entries() {
-            if q >= LEARN_EPS {
+            // An imagined state learns only once the robot is believed to be there: a view
+            // taken elsewhere says nothing of what it looks like, and counting it would
+            // spend the curiosity that should take the robot there.
+            if q >= LEARN_EPS && (self.visited[s as usize] || Some(s) == here) {
                 self.obs.learn(o, s, eta * q);
             }
         }
@@ -1173,6 +1177,89 @@ mod tests {
         assert!(m.n_states() > LOST_LIDAR_CHECKS + 2);
         assert!(!m.is_lost(), "relocalised: {d:?}");
         assert_eq!(d.state, t, "{d:?}");
+    }
+
+    /// Free distances (bearing `i` at `i · 6°`): 10 m everywhere except `blocked`.
+    fn scan_with(m: &Model, blocked: &[(usize, f64)]) -> Vec<f64> {
+        let n = (m.params.n_headings * m.params.bearings_per_heading) as usize;
+        let mut free = vec![10.0; n];
+        for &(i, d) in blocked {
+            free[i] = d;
+        }
+        free
+    }
+
+    /// A state in the next aisle, behind a wall the lidar sees, does not cover the
+    /// places of this one: growth proposes the place 2 m ahead although that state lies
+    /// within the influence radius of it. In the open the same state covers the place
+    /// and nothing is created.
+    #[test]
+    fn growth_is_not_stopped_by_a_state_behind_a_wall() {
+        let grown = |wall: bool| {
+            let mut m = Model::new(params(), 1).unwrap();
+            let s = m.add_state([0.0, 0.0], StateStatus::Visited);
+            // 1.2 m from the place 2 m ahead in heading 0, at a bearing of 31°.
+            m.add_state([2.0, 1.2], StateStatus::Visited);
+            m.place_at(s);
+            // The wall: bearings 24°–42° see 0.5 m.
+            let blocked: Vec<(usize, f64)> = if wall {
+                (4..=7).map(|i| (i, 0.5)).collect()
+            } else {
+                Vec::new()
+            };
+            let free = scan_with(&m, &blocked);
+            let input = StepInput {
+                observation: 0,
+                free_distance: &free,
+                sensor_range: 12.0,
+                odometry_delta: [0.0, 0.0],
+                motion: MotionOutcome::None,
+            };
+            m.grow(s, &input);
+            (0..m.n_states() as StateId)
+                .filter(|&t| (m.poses[t as usize] - Vector2::new(2.0, 0.0)).norm() < 0.1)
+                .count()
+        };
+        assert_eq!(grown(true), 1, "the place ahead is proposed");
+        assert_eq!(grown(false), 0, "covered by the state in sight");
+    }
+
+    /// A view taken elsewhere is not learnt by an imagined state (its curiosity stays for
+    /// when the robot gets there); the state the robot is believed at learns it, imagined
+    /// or not.
+    #[test]
+    fn an_imagined_state_learns_a_view_only_where_the_robot_is() {
+        let (mut m, a, b) = two_states(false);
+        let before = m.obs.total(a);
+        m.learn_observation(3, &Belief::from_weights(vec![(a, 0.9), (b, 0.1)]));
+        assert!(m.obs.total(a) > before);
+        assert_eq!(m.obs.total(b), 0.0, "imagined b learnt a view taken at a");
+        m.learn_observation(3, &Belief::from_weights(vec![(a, 0.2), (b, 0.8)]));
+        assert!(m.obs.total(b) > 0.0, "the believed state learns");
+    }
+
+    /// The lidar tests a passage only when it looks along it: from 0.45 m aside, the
+    /// straight line to the neighbour clips a corner that the way from the state passes
+    /// clear of, and that is no contradiction; from the state itself the same reading is
+    /// one.
+    #[test]
+    fn a_passage_is_checked_only_when_looking_along_it() {
+        let (mut m, a, b) = two_states(true);
+        m.link(a, 0, b, 20.0);
+        assert!(m.trans[0].prob(a, b) >= 0.8);
+        let aside = Vector2::new(0.0, 0.45);
+        // The bearing from `aside` to b (−13°, bearing 58) and b's own (0°) seen blocked
+        // at 0.6 m.
+        let free = scan_with(&m, &[(58, 0.6), (0, 0.6)]);
+        let input = StepInput {
+            observation: 0,
+            free_distance: &free,
+            sensor_range: 12.0,
+            odometry_delta: [0.0, 0.0],
+            motion: MotionOutcome::None,
+        };
+        assert_eq!(m.lidar_contradictions(a, aside, &input), 0);
+        assert_eq!(m.lidar_contradictions(a, Vector2::zeros(), &input), 1);
     }
 
     /// A view that no state explains, near or far, on arrival at a visited state is a new

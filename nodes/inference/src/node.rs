@@ -402,6 +402,9 @@ impl InferenceNode {
         self.goal_seq += 1;
         tracing::debug!(
             step = self.stats.steps,
+            observation = obs.observation_id,
+            motion = ?motion,
+            surprise = decision.surprise,
             state = decision.state,
             confidence = decision.confidence,
             action = ?decision.action,
