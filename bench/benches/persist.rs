@@ -18,7 +18,7 @@ use std::time::Duration;
 
 use aifnav_experiments::step::{PreparedStep, prepare_step, warehouse_params};
 use aifnav_inference::MotionOutcome;
-use aifnav_inference::node::{Entry, InferenceNode, StepRecord};
+use aifnav_inference::adapter::{Entry, InferenceNode, StepRecord};
 use aifnav_inference::persist::{STEP_JOURNAL, encode_entry};
 use aifnav_perception::GrayImage;
 use aifnav_perception::store::{VIEW_JOURNAL, ViewRecord, encode};

@@ -19,7 +19,7 @@
 
 use std::hint::black_box;
 
-use aifnav_perception::ssim::{PreparedView, SsimParams, SsimScratch};
+use aifnav_perception::core::ssim::{PreparedView, SsimParams, SsimScratch};
 use aifnav_perception::{
     GrayImage, MatcherConfig, PanoramaConfig, PanoramaRef, PixelFormat, Preprocessor, ViewMemory,
 };

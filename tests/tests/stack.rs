@@ -9,7 +9,7 @@ use aifnav_launch::supervisor::{ExploreConfig, Summary, run};
 use aifnav_messages::{Belief, PanoramaHeader, PixelEncoding, Scan, StampChain};
 use aifnav_messages::{ServiceNames, Topic};
 use aifnav_sim::World;
-use aifnav_sim::map::CellState;
+use aifnav_sim::core::map::CellState;
 use aifnav_transport::Bus;
 
 /// The `aifnav` binary `cargo test` built next to this test (target/<profile>/aifnav).

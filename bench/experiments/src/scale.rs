@@ -61,14 +61,14 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use aifnav_config::RobotProfile;
-use aifnav_inference::node::InferenceNode;
+use aifnav_inference::adapter::InferenceNode;
 use aifnav_inference::persist::{CompactPolicy, Persistence};
 use aifnav_inference::{Goal, Model, StateId, StateStatus};
 use aifnav_messages::{
     Belief, GoalRequest, Mode, MotionOutcome, MotionResult, Observation, Odom, PanoramaHeader,
     PixelEncoding, Scan, StampChain,
 };
-use aifnav_perception::node::PerceptionNode;
+use aifnav_perception::adapter::PerceptionNode;
 use aifnav_perception::store::ViewStore;
 use aifnav_perception::{
     GlobalSearch, GrayImage, Lookup, PanoramaConfig, PanoramaRef, PixelFormat, Preprocessor,
@@ -106,13 +106,13 @@ pub enum ScaleError {
     #[error("perception: {0}")]
     Perception(#[from] aifnav_perception::PerceptionError),
     #[error("perception node: {0}")]
-    PerceptionNode(#[from] aifnav_perception::node::NodeError),
+    PerceptionNode(#[from] aifnav_perception::adapter::NodeError),
     #[error("{0}")]
     ViewStore(#[from] aifnav_perception::store::ViewStoreError),
     #[error("{0}")]
     ViewAppend(#[from] aifnav_perception::store::ViewAppendError),
     #[error("inference node: {0}")]
-    Inference(#[from] aifnav_inference::node::NodeError),
+    Inference(#[from] aifnav_inference::adapter::NodeError),
     #[error("goal: {0}")]
     Goal(#[from] aifnav_inference::GoalError),
     #[error("{0}")]

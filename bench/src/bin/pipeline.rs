@@ -33,12 +33,12 @@ use std::process::{Child, Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
 
 use aifnav_config::RobotProfile;
-use aifnav_inference::node::InferenceNode;
+use aifnav_inference::adapter::InferenceNode;
 use aifnav_messages::{
     Belief, Goal, Observation, Odom, PanoramaHeader, PixelEncoding, Scan, StampChain,
 };
 use aifnav_messages::{ServiceNames, Topic};
-use aifnav_perception::node::PerceptionNode;
+use aifnav_perception::adapter::PerceptionNode;
 use aifnav_runtime::now_ns;
 use aifnav_transport::{Bus, Service, Sub, waitset};
 use anyhow::{Context, anyhow, bail, ensure};

@@ -529,11 +529,11 @@ fn run_replay(a: ReplayArgs) -> anyhow::Result<()> {
 fn run_node(name: &str, args: Vec<std::ffi::OsString>) -> anyhow::Result<()> {
     let argv = std::iter::once(std::ffi::OsString::from(format!("aifnav-{name}"))).chain(args);
     match name {
-        "inference" => aifnav_inference::runner::main_with_args(argv),
+        "inference" => aifnav_inference::process::main_with_args(argv),
         "frontier" => aifnav_frontier::process::main_with_args(argv),
-        "sim" => aifnav_sim::node::main_with_args(argv),
-        "perception" => aifnav_perception::node::main_with_args(argv),
-        "control" => aifnav_control::runner::main_with_args(argv),
+        "sim" => aifnav_sim::process::main_with_args(argv),
+        "perception" => aifnav_perception::process::main_with_args(argv),
+        "control" => aifnav_control::process::main_with_args(argv),
         "gateway" => Ok(aifnav_gateway::process::main_with_args(argv)?),
         other => {
             anyhow::bail!(

@@ -1,16 +1,17 @@
 //! aifnav control: drives the robot to each goal of inference with the built-in local
 //! planner and reports the motion's outcome.
 //!
-//! - [`planner`]: the local planner, pure logic (no I/O, no clock).
-//! - [`node`]: the process around it: validation, the goal sequence, the lock-step
-//!   protocol of `aifnav_transport` and the iceoryx2 WaitSet loop. `src/main.rs` only
-//!   parses the command line.
+//! - [`core`]: the local planner, pure logic (no I/O, clock, threads or IPC).
+//! - [`adapter`]: [`ControlCore`], messages in (goal, scan, odometry, motion results),
+//!   commands and motion results out: validation, the goal sequence and the lock-step
+//!   protocol of `aifnav_transport` (clock injected).
+//! - [`process`]: the iceoryx2 process loop; `src/main.rs` only calls it.
 
 #![forbid(unsafe_code)]
 
-pub mod node;
-pub mod planner;
-pub mod runner;
+pub mod adapter;
+pub mod core;
+pub mod process;
 
-pub use node::{ControlCore, ControlNode, Exit, Mode, NodeStats, Output};
-pub use planner::{AbortReason, BlockedReason, ControlOutput, LocalPlanner, Pose, Status};
+pub use crate::adapter::{ControlCore, ControlNode, Exit, Mode, NodeStats, Output};
+pub use crate::core::{AbortReason, BlockedReason, ControlOutput, LocalPlanner, Pose, Status};

@@ -6,7 +6,9 @@ use std::f64::consts::{FRAC_PI_2, PI};
 
 use aifnav_config::LidarParams;
 use aifnav_config::RobotProfile;
-use aifnav_control::planner::{AbortReason, BlockedReason, LocalPlanner, STAY_DWELL_S, Status};
+use aifnav_control::core::planner::{
+    AbortReason, BlockedReason, LocalPlanner, STAY_DWELL_S, Status,
+};
 use aifnav_messages::{Goal, Scan, wrap_angle};
 use common::{World, integrate};
 

@@ -10,7 +10,7 @@ use aifnav_frontier::{FrontierNode, NodeError, StepTrigger};
 use aifnav_messages::{
     Belief, Goal, Mode, MotionOutcome, MotionResult, Observation, Odom, OdomFrame, Scan, StampChain,
 };
-use aifnav_sim::coverage::cspace;
+use aifnav_sim::core::coverage::cspace;
 use aifnav_sim::{CellState, Coverage, OccupancyGrid, Pose2, World};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

@@ -1,6 +1,6 @@
 //! Prints a checkpoint's map: states, edges, belief, the exploration verdict and the
 //! last plan. `cargo run --release -p aifnav-inference --example inspect -- FILE`
-use aifnav_inference::node::InferenceNode;
+use aifnav_inference::adapter::InferenceNode;
 
 fn main() -> anyhow::Result<()> {
     let path = std::env::args()

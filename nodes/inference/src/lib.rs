@@ -7,10 +7,12 @@
 //! kidnapping / relocalisation, Monte-Carlo tree search on expected free energy, goals,
 //! and versioned snapshots.
 //!
-//! The core has no I/O, no clock and no threads: [`Model::update`] is a pure function of
-//! the model and its input, deterministic given the seed. The [`node`] module is the
-//! process around it (messages, goal sequence, checkpoint files) and [`persist`] its
-//! journal of steps, used by `main.rs`.
+//! - [`core`]: the pure model (no I/O, clock, threads or IPC): [`Model::update`] is a pure
+//!   function of the model and its input, deterministic given the seed.
+//! - [`adapter`]: [`InferenceNode`], messages in, goal and belief out, the goal sequence
+//!   and checkpoints (clock injected).
+//! - [`persist`]: the step journal and checkpoint compaction of the process (file I/O).
+//! - [`process`]: the iceoryx2 process loop; `src/main.rs` only calls it.
 //!
 //! ```
 //! use aifnav_inference::{Model, MotionOutcome, StepInput};
@@ -34,27 +36,21 @@
 
 #![forbid(unsafe_code)]
 
-mod action;
-mod belief;
-mod error;
-mod growth;
-mod model;
-pub mod node;
-mod observation_model;
+pub mod adapter;
+pub mod core;
 pub mod persist;
-mod planner;
-pub mod runner;
-mod snapshot;
-mod spatial;
-mod transition_model;
+pub mod process;
 
-pub use action::Action;
-pub use belief::Belief;
-pub use error::{GoalError, NewModelError, SnapshotError, StepError};
-pub use growth::ExpansionEfe;
-pub use model::{
-    Decision, Goal, MAX_OBSERVATION_ID, Mode, Model, ModelStats, MotionOutcome, StateId,
-    StateStatus, StepInput,
+// Crate-root names of the core's modules, so the `crate::model::…` paths inside
+// core/model.rs, growth.rs and planner.rs (edited elsewhere at the time of the move)
+// resolve unchanged; to be replaced by `crate::core::` paths in a later tidy.
+pub(crate) use crate::core::{
+    action, belief, error, model, observation_model, planner, spatial, transition_model,
 };
-pub use planner::{ExplorationStatus, PlanChild};
-pub use snapshot::SNAPSHOT_VERSION;
+
+pub use crate::adapter::{InferenceNode, NodeError, journal_path};
+pub use crate::core::{
+    Action, Belief, Decision, ExpansionEfe, ExplorationStatus, Goal, GoalError, MAX_OBSERVATION_ID,
+    Mode, Model, ModelStats, MotionOutcome, NewModelError, PlanChild, SNAPSHOT_VERSION,
+    SnapshotError, StateId, StateStatus, StepError, StepInput,
+};

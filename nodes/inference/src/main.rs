@@ -1,8 +1,8 @@
-//! `aifnav-inference`: the inference node (see `aifnav_inference::runner`).
+//! `aifnav-inference`: the inference node (see `aifnav_inference::process`).
 
 #![forbid(unsafe_code)]
 
 fn main() -> anyhow::Result<()> {
     aifnav_runtime::init_logging();
-    aifnav_inference::runner::main_with_args(std::env::args_os())
+    aifnav_inference::process::main_with_args(std::env::args_os())
 }

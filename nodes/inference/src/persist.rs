@@ -53,8 +53,8 @@ use aifnav_runtime::journal::{
     self, DroppedTail, Journal, JournalAppendError, JournalOpenError, Kind,
 };
 
-pub use crate::node::journal_path;
-use crate::node::{Entry, InferenceNode, NodeError, ReplayError};
+pub use crate::adapter::journal_path;
+use crate::adapter::{Entry, InferenceNode, NodeError, ReplayError};
 
 /// Magic and version of the step journal.
 pub const STEP_JOURNAL: Kind = Kind {

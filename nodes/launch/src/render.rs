@@ -18,7 +18,7 @@ use std::sync::OnceLock;
 
 use aifnav_inference::{Model, StateStatus};
 use aifnav_messages::Belief;
-use aifnav_sim::map::{CellState, OccupancyGrid};
+use aifnav_sim::core::map::{CellState, OccupancyGrid};
 use image::{Rgb, RgbImage};
 use plotters::coord::Shift;
 use plotters::prelude::*;

@@ -390,7 +390,7 @@ pub fn check_start(
     radius: f64,
 ) -> Result<(), StartError> {
     let inside = grid.world_to_cell(pose[0], pose[1]).is_some();
-    if inside && aifnav_sim::robot::footprint_free(grid, &[], &[], pose[0], pose[1], radius) {
+    if inside && aifnav_sim::core::robot::footprint_free(grid, &[], &[], pose[0], pose[1], radius) {
         return Ok(());
     }
     let nearest = nearest_free(grid, pose[0], pose[1], radius);
@@ -423,7 +423,7 @@ pub fn nearest_free(
             if best.is_some_and(|b| b.1 <= d2) {
                 continue;
             }
-            if aifnav_sim::robot::footprint_free(grid, &[], &[], cx, cy, radius) {
+            if aifnav_sim::core::robot::footprint_free(grid, &[], &[], cx, cy, radius) {
                 best = Some(([cx, cy], d2));
             }
         }
@@ -469,7 +469,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     let views = out.join(VIEWS_FILE);
     // A new run starts from an empty map and fresh logs (a restarted node appends).
     let _ = std::fs::remove_file(&checkpoint);
-    let _ = std::fs::remove_file(aifnav_inference::node::journal_path(&checkpoint));
+    let _ = std::fs::remove_file(aifnav_inference::adapter::journal_path(&checkpoint));
     let _ = std::fs::remove_file(&views);
     for name in cfg.planner.nodes() {
         let _ = std::fs::remove_file(logs.join(format!("{name}.log")));

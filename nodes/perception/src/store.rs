@@ -36,8 +36,8 @@ use aifnav_runtime::journal::{
 };
 
 use crate::PerceptionError;
-use crate::gray::GrayImage;
-use crate::matcher::{ViewId, ViewMemory};
+use crate::core::gray::GrayImage;
+use crate::core::matcher::{ViewId, ViewMemory};
 
 /// Magic and version of the view journal.
 pub const VIEW_JOURNAL: Kind = Kind {
@@ -48,7 +48,7 @@ pub const VIEW_JOURNAL: Kind = Kind {
 const TAG_STORED: u8 = 1;
 const TAG_LOCATED: u8 = 2;
 
-/// What one match changed in the view memory (see [`crate::node::PerceptionNode`]).
+/// What one match changed in the view memory (see [`crate::adapter::PerceptionNode`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ViewChange {
     /// A new view was stored under `id`, at `pose` if known.
@@ -345,10 +345,10 @@ impl ViewStore {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::matcher::MatcherConfig;
+    use crate::core::matcher::MatcherConfig;
     use aifnav_runtime::journal::TailError;
 
-    use crate::matcher::tests::{H, W, noise};
+    use crate::core::matcher::tests::{H, W, noise};
 
     fn memory() -> ViewMemory {
         ViewMemory::new(MatcherConfig::default(), W, H).unwrap()

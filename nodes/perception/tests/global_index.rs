@@ -21,7 +21,7 @@
 use std::f64::consts::PI;
 use std::path::Path;
 
-use aifnav_perception::matcher::DEFAULT_GLOBAL_CANDIDATES;
+use aifnav_perception::core::matcher::DEFAULT_GLOBAL_CANDIDATES;
 use aifnav_perception::{
     GlobalSearch, GrayImage, MatcherConfig, PanoramaConfig, PanoramaRef, PixelFormat, Preprocessor,
     ViewMemory,

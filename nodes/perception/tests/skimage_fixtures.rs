@@ -6,7 +6,7 @@
 
 use std::path::{Path, PathBuf};
 
-use aifnav_perception::ssim::{
+use aifnav_perception::core::ssim::{
     PreparedView, SsimParams, SsimScratch, best_shift_ssim, ssim, ssim_f64,
 };
 use aifnav_perception::{GrayImage, PanoramaConfig, PanoramaRef, PixelFormat, Preprocessor};
@@ -141,7 +141,7 @@ fn symmetric_on_photographs() {
 fn preprocessing_matches_rgb2gray_and_downscale_local_mean() {
     let p = expected().preprocess;
     let bytes = std::fs::read(dir().join(&p.rgb)).unwrap();
-    let (w, h, ch, data) = aifnav_perception::gray::parse_pnm(&bytes).unwrap();
+    let (w, h, ch, data) = aifnav_perception::core::gray::parse_pnm(&bytes).unwrap();
     assert_eq!(ch, 3);
     let mut pre = Preprocessor::new(PanoramaConfig {
         out_width: p.out_width,

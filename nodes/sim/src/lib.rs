@@ -1,18 +1,14 @@
-//! `aifnav-sim`: the built-in 2-D simulator as a library (pure logic, no IPC, no clocks),
-//! and in [`node`] the simulator process around it (iceoryx2, files, wall clock).
+//! `aifnav-sim`: the built-in 2-D simulator, and the `aifnav-sim` process around it.
 //!
-//! - [`map`]: Nav2 map YAML + PGM/PNG loading with `map_server` semantics, the
-//!   [`OccupancyGrid`], and a Nav2 writer.
-//! - [`worlds`]: [`World`] (map + start / goal / landmarks), the built-in worlds
-//!   (`warehouse`, `house`, `mini_warehouse`, `tolman`) and their generators.
-//! - [`robot`]: differential drive with limits and a circular footprint that collides
-//!   with non-free cells and boxes.
-//! - [`lidar`]: exact grid ray casting (Amanatides–Woo) + ray-vs-box, the 360° lidar.
-//! - [`panorama`]: the 360° RGB panorama renderer.
-//! - [`odometry`]: drifting wheel odometry in its own frame.
-//! - [`coverage`]: c-space, reachable floor and lidar coverage.
-//! - [`sim`]: the [`Simulator`] tying it together, in lock-step simulated time.
-//! - [`node`]: the `aifnav-sim` process (the only module that does I/O).
+//! - [`core`]: the pure simulator (no IPC, threads or clocks): Nav2 maps, the built-in
+//!   worlds, the robot, lidar, panorama, odometry, coverage and the [`Simulator`].
+//! - [`config`]: the command line and the resolved configuration of the process (world,
+//!   robot profile, start pose, scenario, timing).
+//! - [`adapter`]: [`SimCore`], the simulator behind the stack's messages: the
+//!   control-tick clock, the messages of a tick, panorama captures, command validation
+//!   (no IPC; tests drive it directly).
+//! - [`output`]: the `--out DIR` files (trajectory, coverage, summary).
+//! - [`process`]: the iceoryx2 process loop; `src/main.rs` only calls it.
 //!
 //! # Frames and units
 //! SI units (metres, seconds, radians), ROS REP 103 axes. The **map frame** is the Nav2
@@ -26,25 +22,32 @@
 
 #![forbid(unsafe_code)]
 
-pub mod coverage;
-pub mod error;
-pub mod geom;
-pub mod lidar;
-pub mod map;
-pub mod node;
-pub mod odometry;
-pub mod panorama;
-pub mod robot;
-pub mod sim;
-pub mod worlds;
+pub mod adapter;
+pub mod config;
+pub mod core;
+pub mod output;
+pub mod process;
 
-pub use coverage::{Coverage, CoverageStats};
-pub use error::SimError;
-pub use geom::{BoxObstacle, Pose2, wrap_angle};
-pub use lidar::{Lidar, LidarParams, Scan};
-pub use map::{CellState, MapError, MapMeta, MapMode, OccupancyGrid, load_map};
-pub use odometry::{OdomReading, Odometry, OdometryParams};
-pub use panorama::{Panorama, PanoramaParams, PanoramaRenderer};
-pub use robot::{CmdVel, RobotParams};
-pub use sim::{Event, EventRecord, ScheduledEvent, SimParams, Simulator, Trigger};
-pub use worlds::{BUILTIN_WORLDS, World};
+// Crate-root names of the core's modules, so the `crate::map::…` paths inside files
+// edited elsewhere at the time of the move resolve unchanged (to be replaced by
+// `crate::core::` paths in a later tidy).
+pub(crate) use crate::core::{
+    coverage, error, geom, lidar, map, odometry, panorama, robot, sim, worlds,
+};
+
+pub use crate::adapter::{SimCore, StopRules, Throttle, TickMessages};
+pub use crate::config::{
+    Args, AwaitSubscribers, MIN_TRAJECTORY_HZ, Mode, NodeConfig, has_camera_section, load_scenario,
+    parse_await, parse_pose, parse_scenario, sim_params,
+};
+pub use crate::core::{
+    BUILTIN_WORLDS, BoxObstacle, CellState, CmdVel, Coverage, CoverageStats, Event, EventRecord,
+    Lidar, LidarParams, MapError, MapMeta, MapMode, OccupancyGrid, OdomReading, Odometry,
+    OdometryParams, Panorama, PanoramaParams, PanoramaRenderer, Pose2, RobotParams, Scan,
+    ScheduledEvent, SimError, SimParams, Simulator, Trigger, World, load_map, wrap_angle,
+};
+pub use crate::output::{
+    COVERAGE_FILE, COVERAGE_HEADER, OutputFiles, SUMMARY_FILE, Summary, TRAJECTORY_FILE,
+    TRAJECTORY_HEADER,
+};
+pub use crate::process::{RunSummary, StopHandle, StopReason, run};

@@ -1,8 +1,8 @@
-//! `aifnav-sim`: the simulator process (see `aifnav_sim::node`).
+//! `aifnav-sim`: the simulator process (see `aifnav_sim::process`).
 
 #![forbid(unsafe_code)]
 
 fn main() -> anyhow::Result<()> {
     aifnav_runtime::init_logging();
-    aifnav_sim::node::main_with_args(std::env::args_os())
+    aifnav_sim::process::main_with_args(std::env::args_os())
 }

@@ -1,6 +1,6 @@
 //! Nav2 map loading semantics and boundary validation.
 
-use aifnav_sim::map::{
+use aifnav_sim::core::map::{
     CellState, MapError, MapExtras, MapMode, OccupancyGrid, WRITE_FREE_THRESH, load_map,
 };
 use aifnav_sim::{Pose2, World};
@@ -36,7 +36,7 @@ fn test_image() -> Vec<u8> {
     ])
 }
 
-fn load_with(yaml: &str, image: &[u8]) -> Result<aifnav_sim::map::LoadedMap, MapError> {
+fn load_with(yaml: &str, image: &[u8]) -> Result<aifnav_sim::core::map::LoadedMap, MapError> {
     let dir = tempfile::tempdir().unwrap();
     write(dir.path(), "map.pgm", image);
     let y = write(dir.path(), "map.yaml", yaml.as_bytes());

@@ -11,7 +11,7 @@ use aifnav_messages::{
     CmdVel, MotionOutcome, MotionResult, Odom, PanoramaHeader, Scan, SimStatus, StampChain,
 };
 use aifnav_messages::{ServiceNames, Topic};
-use aifnav_sim::node::{
+use aifnav_sim::{
     COVERAGE_HEADER, Mode, NodeConfig, RunSummary, SimCore, StopHandle, StopReason,
     TRAJECTORY_HEADER, run,
 };

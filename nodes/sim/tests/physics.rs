@@ -2,7 +2,7 @@
 
 mod common;
 
-use aifnav_sim::map::CellState;
+use aifnav_sim::core::map::CellState;
 use aifnav_sim::{BoxObstacle, CmdVel, Event, Pose2, SimError, SimParams, Simulator, World};
 use common::{exact_params, room, room_world};
 

@@ -2,7 +2,7 @@
 
 mod common;
 
-use aifnav_sim::lidar::{HitTarget, Ray, cast};
+use aifnav_sim::core::lidar::{HitTarget, Ray, cast};
 use aifnav_sim::{BoxObstacle, Event, LidarParams, Pose2, SimParams, Simulator, World};
 use common::{exact_params, room, room_world};
 use rand::{Rng, SeedableRng};

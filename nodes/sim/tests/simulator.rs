@@ -194,7 +194,7 @@ fn coverage_of_an_empty_room() {
 
 #[test]
 fn floor_behind_a_gap_narrower_than_the_robot_is_not_reachable() {
-    use aifnav_sim::map::CellState;
+    use aifnav_sim::core::map::CellState;
     // 8 x 3 m, a wall at x = 4 with a 0.3 m gap (the robot is 0.4 m wide)
     let mut g = common::room(8.0, 3.0, 0.0);
     for iy in 0..g.height() {

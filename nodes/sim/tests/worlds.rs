@@ -1,8 +1,8 @@
 //! The shipped worlds: generated deterministically, committed, embedded, loadable.
 
-use aifnav_sim::coverage::{cspace, reachable_cspace};
-use aifnav_sim::map::{CellState, OccupancyGrid};
-use aifnav_sim::worlds::{self, BUILTIN_WORLDS, World};
+use aifnav_sim::core::coverage::{cspace, reachable_cspace};
+use aifnav_sim::core::map::{CellState, OccupancyGrid};
+use aifnav_sim::core::worlds::{self, BUILTIN_WORLDS, World};
 use aifnav_sim::{BoxObstacle, MapError, Pose2, SimParams, Simulator};
 use std::collections::VecDeque;
 use std::path::PathBuf;

@@ -4,8 +4,8 @@
 //! command is the start that ran).
 
 use aifnav_sim::World;
-use aifnav_sim::coverage::{cspace, reachable_cspace};
-use aifnav_sim::robot::footprint_free;
+use aifnav_sim::core::coverage::{cspace, reachable_cspace};
+use aifnav_sim::core::robot::footprint_free;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -125,7 +125,7 @@ pub fn sample_starts(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use aifnav_sim::map::{CellState, OccupancyGrid};
+    use aifnav_sim::core::map::{CellState, OccupancyGrid};
     use aifnav_sim::{Coverage, Pose2};
 
     const RULES: StartRules = StartRules {

@@ -2,7 +2,7 @@
 //! stalls, clearance to obstacles) and over runs (median and range, with runs that never
 //! reached a level counted as infinitely far).
 
-use aifnav_sim::map::OccupancyGrid;
+use aifnav_sim::core::map::OccupancyGrid;
 
 /// Median of values (`+inf` allowed); the mean of the two middle values when even.
 pub fn median(v: &[f64]) -> Option<f64> {
@@ -194,7 +194,7 @@ pub fn median_curve(curves: &[Vec<(f64, f64)>], x_max: f64, n: usize) -> Vec<(f6
 mod tests {
     use super::*;
     use aifnav_sim::Pose2;
-    use aifnav_sim::map::CellState;
+    use aifnav_sim::core::map::CellState;
 
     #[test]
     fn median_of_odd_even_and_infinite_sets() {

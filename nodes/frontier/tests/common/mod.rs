@@ -12,7 +12,7 @@ use aifnav_frontier::core::{
     Cell, Decision, Explorer, FrontierCounts, FrontierParams, MotionReport, Pose, RobotGeometry,
     ScanView, SwitchReason,
 };
-use aifnav_sim::coverage::cspace;
+use aifnav_sim::core::coverage::cspace;
 use aifnav_sim::{Coverage, Lidar, OccupancyGrid, Pose2, Scan, World};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

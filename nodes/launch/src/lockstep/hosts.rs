@@ -1,5 +1,5 @@
 //! The four node adapters of a run, each behind the glue its process loop puts around it
-//! (`nodes/*/src/node.rs`, `runner.rs`, `nodes/sim/src/node/run.rs`), without IPC: one
+//! (`nodes/*/src/adapter.rs` and `process.rs`), without IPC: one
 //! delivered [`Message`] in, the messages that process would publish out, in order.
 //!
 //! - **sim** ([`SimCore`]): `start` publishes tick 0 (odom, scan, sim_status) and captures;
@@ -18,9 +18,9 @@
 
 use aifnav_config::RobotProfile;
 use aifnav_control::{ControlCore, Mode as ControlMode, Output};
-use aifnav_inference::node::InferenceNode;
-use aifnav_perception::node::{CaptureInputs, PerceptionNode};
-use aifnav_sim::node::{NodeConfig, SimCore, StopRules};
+use aifnav_inference::adapter::InferenceNode;
+use aifnav_perception::adapter::{CaptureInputs, PerceptionNode};
+use aifnav_sim::{NodeConfig, SimCore, StopRules};
 
 use super::message::{Message, Target};
 

@@ -40,7 +40,7 @@ use std::path::{Path, PathBuf};
 use aifnav_config::RobotProfile;
 use aifnav_messages::Belief;
 use aifnav_messages::services::ServiceNames;
-use aifnav_sim::node::{Mode, NodeConfig, StopRules, has_camera_section, parse_scenario};
+use aifnav_sim::{Mode, NodeConfig, StopRules, has_camera_section, parse_scenario};
 use aifnav_sim::{Pose2, World};
 use serde::{Deserialize, Serialize};
 
@@ -188,7 +188,7 @@ pub enum RunError {
     Output(#[source] std::io::Error),
     /// Writing the inference checkpoint failed.
     #[error("writing the checkpoint: {0}")]
-    Checkpoint(#[source] aifnav_inference::node::NodeError),
+    Checkpoint(#[source] aifnav_inference::adapter::NodeError),
 }
 
 /// What a run did, as the supervisor would have seen it on the belief topic.
@@ -318,7 +318,7 @@ impl Runtime {
             .map_err(RunError::Checkpoint)?;
         // The checkpoint holds the whole run: a step journal left by an earlier
         // multi-process run in the same folder does not follow it.
-        let _ = std::fs::remove_file(aifnav_inference::node::journal_path(&checkpoint));
+        let _ = std::fs::remove_file(aifnav_inference::adapter::journal_path(&checkpoint));
         if let Some(r) = self.recorder.take() {
             self.report.recording = Some(r.finish(self.report.inputs, &reason)?);
         }

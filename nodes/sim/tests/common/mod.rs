@@ -1,7 +1,7 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
-use aifnav_sim::map::{CellState, OccupancyGrid};
+use aifnav_sim::core::map::{CellState, OccupancyGrid};
 use aifnav_sim::{OdometryParams, Pose2, SimParams, World};
 
 /// A rectangular room whose free interior is exactly [0, w] × [0, h] in the map frame

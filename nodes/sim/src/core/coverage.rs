@@ -8,7 +8,7 @@
 //! - **Seen**: reachable-floor cells crossed by a lidar beam (before its hit, within
 //!   `range_max`) in any scan so far. Seen ⊆ reachable, so coverage ≤ 100 %.
 
-use crate::map::{CellState, OccupancyGrid};
+use crate::core::map::{CellState, OccupancyGrid};
 use std::collections::VecDeque;
 
 /// Offsets (dx, dy) of the cells a disc of `radius_cells` centred on a cell centre overlaps.
@@ -215,8 +215,8 @@ impl Coverage {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geom::Pose2;
-    use crate::robot::grid_circle_collides;
+    use crate::core::geom::Pose2;
+    use crate::core::robot::grid_circle_collides;
     use rand::{Rng, SeedableRng};
 
     #[test]

@@ -13,7 +13,7 @@ use aifnav_transport::{Bus, Flow, Pub, run_loop, waitset};
 use anyhow::Context;
 use clap::Parser;
 
-use crate::node::InferenceNode;
+use crate::adapter::InferenceNode;
 use crate::persist::{CompactPolicy, Persistence};
 
 #[derive(Debug, Parser)]

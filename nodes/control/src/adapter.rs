@@ -35,7 +35,7 @@ use aifnav_messages::{ServiceNames, Topic};
 use aifnav_runtime::now_ns;
 use aifnav_transport::{Bus, Flow, IpcError, LoopExit, Pub, Sub, run_loop, waitset};
 
-use crate::planner::{LocalPlanner, Pose};
+use crate::core::planner::{LocalPlanner, Pose};
 
 /// Scans answered from the same odometry before the pose counts as lost.
 pub const MAX_ODOM_AGE_SCANS: u32 = 10;

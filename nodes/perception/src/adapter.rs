@@ -12,9 +12,9 @@ use aifnav_messages::{
 use aifnav_transport::{Bus, Flow, run_loop, waitset};
 use clap::Parser;
 
-use crate::matcher::{MatcherConfig, ViewMemory, shift_for_yaw_tolerance};
-use crate::panorama::{PanoramaConfig, PanoramaRef, PixelFormat, Preprocessor};
-use crate::sectors::{LaserScanRef, SectorComputer, SectorConfig};
+use crate::core::matcher::{MatcherConfig, ViewMemory, shift_for_yaw_tolerance};
+use crate::core::panorama::{PanoramaConfig, PanoramaRef, PixelFormat, Preprocessor};
+use crate::core::sectors::{LaserScanRef, SectorComputer, SectorConfig};
 use crate::store::{ViewChange, ViewStore};
 use crate::{GrayImage, PerceptionError};
 

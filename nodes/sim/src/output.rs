@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 
 use serde::Serialize;
 
-use crate::geom::Pose2;
+use crate::core::geom::Pose2;
 
 pub const TRAJECTORY_FILE: &str = "trajectory.csv";
 pub const COVERAGE_FILE: &str = "coverage.csv";

@@ -4,7 +4,7 @@
 //!
 //! # Descriptor
 //!
-//! A working image (`W × H`, heading-normalised, see [`crate::panorama`]) is normalised to
+//! A working image (`W × H`, heading-normalised, see [`crate::core::panorama`]) is normalised to
 //! zero mean and unit standard deviation over all its pixels, split into `B = min(8, H)`
 //! horizontal bands (band `b` = rows `[b·H/B, (b+1)·H/B)`), and each band is averaged into
 //! a profile over the `W` columns. The descriptor holds, per band, the profile's mean and
@@ -36,8 +36,8 @@
 
 use std::collections::BinaryHeap;
 
-use crate::error::{PerceptionError, Result};
-use crate::gray::GrayImage;
+use crate::core::error::{PerceptionError, Result};
+use crate::core::gray::GrayImage;
 
 /// Identifier of an indexed view (the position it was pushed at), the matcher's
 /// [`crate::ViewId`].

@@ -31,7 +31,7 @@ use std::f64::consts::TAU;
 
 use aifnav_config::ModelParams;
 
-use crate::error::{PerceptionError, Result};
+use crate::core::error::{PerceptionError, Result};
 
 /// A LaserScan-like input (the fields of `sensor_msgs/LaserScan` that matter here), in
 /// the sensor frame: radians, metres.

@@ -30,10 +30,10 @@
 //!   on the bay position along the shelf only) — repeated aisles look alike.
 //! - Boxes: cardboard with a tape band and dark edges.
 
-use crate::error::{SimError, positive};
-use crate::geom::{BoxHit, BoxObstacle, Pose2};
-use crate::lidar::{Axis, CellHit, Ray, cast_grid};
-use crate::map::{CellState, OccupancyGrid};
+use crate::core::error::{SimError, positive};
+use crate::core::geom::{BoxHit, BoxObstacle, Pose2};
+use crate::core::lidar::{Axis, CellHit, Ray, cast_grid};
+use crate::core::map::{CellState, OccupancyGrid};
 use aifnav_messages::ByteSink;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
@@ -162,8 +162,11 @@ impl PanoramaParams {
         positive("panorama.max_range", self.max_range)?;
         positive("panorama.region_size", self.region_size)?;
         positive("panorama.fog_distance", self.fog_distance)?;
-        crate::error::non_negative("panorama.fixture_min_thickness", self.fixture_min_thickness)?;
-        crate::error::non_negative("panorama.fixture_max_area", self.fixture_max_area)?;
+        crate::core::error::non_negative(
+            "panorama.fixture_min_thickness",
+            self.fixture_min_thickness,
+        )?;
+        crate::core::error::non_negative("panorama.fixture_max_area", self.fixture_max_area)?;
         Ok(())
     }
 }
@@ -671,7 +674,7 @@ fn classify_fixtures(grid: &OccupancyGrid, min_thickness: f64, max_area: f64) ->
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geom::Pose2;
+    use crate::core::geom::Pose2;
 
     #[test]
     fn fixtures_are_thick_small_islands() {

@@ -46,8 +46,8 @@
 //! scikit-image would see it. b's window statistics are computed once per call for all
 //! circular positions; a's once per [`PreparedView`].
 
-use crate::error::{PerceptionError, Result};
-use crate::gray::GrayImage;
+use crate::core::error::{PerceptionError, Result};
+use crate::core::gray::GrayImage;
 
 /// Side of the (uniform) SSIM window.
 pub const WIN: usize = 7;
@@ -652,7 +652,7 @@ pub fn ssim_f64(
     params: SsimParams,
 ) -> Result<f64> {
     params.validate()?;
-    let n = crate::gray::checked_len(width, height, 1)?;
+    let n = crate::core::gray::checked_len(width, height, 1)?;
     for img in [a, b] {
         if img.len() != n {
             return Err(PerceptionError::BufferLength {

@@ -9,7 +9,7 @@ use aifnav_messages::ServiceNames;
 use anyhow::{Context, bail};
 use clap::Parser;
 
-use super::core::StopRules;
+use crate::adapter::StopRules;
 use crate::geom::Pose2;
 use crate::odometry::OdometryParams;
 use crate::panorama::PanoramaParams;

@@ -1,6 +1,6 @@
 //! The process's state without IPC: the [`Simulator`], the control-tick clock, the
 //! messages of a tick, panorama captures, command validation and the output files.
-//! [`super::run`] puts it behind iceoryx2; tests can drive it directly.
+//! [`crate::process`] puts it behind iceoryx2; tests can drive it directly.
 
 use std::time::Instant;
 
@@ -9,11 +9,11 @@ use aifnav_messages::{
     SimStatus, StampChain,
 };
 
-use super::config::{MIN_TRAJECTORY_HZ, NodeConfig};
-use super::output::{OutputFiles, Summary};
-use crate::lidar::Scan;
-use crate::robot::CmdVel;
-use crate::sim::Simulator;
+use crate::config::{MIN_TRAJECTORY_HZ, NodeConfig};
+use crate::core::lidar::Scan;
+use crate::core::robot::CmdVel;
+use crate::core::sim::Simulator;
+use crate::output::{OutputFiles, Summary};
 
 /// The messages of one control tick; all three carry the same [`StampChain`]
 /// (`sensor_ns` = simulated time, `ingest_ns` = host time of publishing).

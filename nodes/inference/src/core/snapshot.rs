@@ -15,13 +15,13 @@ use aifnav_config::ModelParams;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
-use crate::action::{Action, Headings};
-use crate::belief::Belief;
-use crate::error::SnapshotError;
-use crate::model::{Goal, LostState, Model, ModelStats};
-use crate::observation_model::{ObsColumn, ObservationModel};
-use crate::spatial::SpatialIndex;
-use crate::transition_model::ActionCounts;
+use crate::core::action::{Action, Headings};
+use crate::core::belief::Belief;
+use crate::core::error::SnapshotError;
+use crate::core::model::{Goal, LostState, Model, ModelStats};
+use crate::core::observation_model::{ObsColumn, ObservationModel};
+use crate::core::spatial::SpatialIndex;
+use crate::core::transition_model::ActionCounts;
 
 const MAGIC: &[u8; 8] = b"AIFNAVM\0";
 /// The snapshot format this build writes and reads.
@@ -113,11 +113,11 @@ impl Model {
         s.params.validate()?;
         let n = s.poses.len();
         let nh = s.params.n_headings as usize;
-        if s.n_obs > crate::model::MAX_OBSERVATION_ID + 1 {
+        if s.n_obs > crate::core::model::MAX_OBSERVATION_ID + 1 {
             return bad(format!(
                 "{} observation ids (at most {})",
                 s.n_obs,
-                crate::model::MAX_OBSERVATION_ID + 1
+                crate::core::model::MAX_OBSERVATION_ID + 1
             ));
         }
         if s.visited.len() != n || s.obs_cols.len() != n {

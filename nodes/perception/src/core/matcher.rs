@@ -2,7 +2,7 @@
 //!
 //! Each id owns one stored view (the first image that got it) and, when known, the
 //! position where it was stored. [`ViewMemory::match_view`] compares a new view with the
-//! stored ones by shift-tolerant SSIM ([`crate::ssim`](mod@crate::ssim)):
+//! stored ones by shift-tolerant SSIM ([`crate::core::ssim`](mod@crate::core::ssim)):
 //!
 //! 1. **local**: the views stored within `local_radius` of the predicted position,
 //!    found through a uniform grid (cell = `local_radius`), nearest first;
@@ -10,7 +10,7 @@
 //!    reaches `match_threshold` (the latter can be turned off: `global_fallback`).
 //!    [`GlobalSearch::Indexed`] (default) compares only the `candidates` views nearest
 //!    to the query in the [`GlobalIndex`] of shift-invariant descriptors
-//!    ([`crate::index`]), nearest first: a view that matches nothing costs that many SSIMs
+//!    ([`crate::core::index`]), nearest first: a view that matches nothing costs that many SSIMs
 //!    plus a scan of the descriptors. [`GlobalSearch::Exhaustive`] compares all of
 //!    them, in the order of their global mean/std distance to the query (a cheap
 //!    statistic), so that a good match is usually met early and raises the bar for the
@@ -29,10 +29,10 @@
 
 use rustc_hash::FxHashMap;
 
-use crate::error::{PerceptionError, Result};
-use crate::gray::GrayImage;
-use crate::index::{Describer, GlobalIndex};
-use crate::ssim::{PreparedView, ShiftMatch, SsimParams, SsimScratch};
+use crate::core::error::{PerceptionError, Result};
+use crate::core::gray::GrayImage;
+use crate::core::index::{Describer, GlobalIndex};
+use crate::core::ssim::{PreparedView, ShiftMatch, SsimParams, SsimScratch};
 
 /// A discrete visual observation id.
 pub type ViewId = u32;

@@ -1,7 +1,7 @@
-//! The inference **process** around the core: message conversion, the goal sequence, and
-//! checkpoints. This module and [`crate::persist`] (the step journal) touch files; the
-//! model itself stays pure. The iceoryx2 loop lives in `runner.rs` and calls
-//! [`InferenceNode`].
+//! The inference **adapter** around the core: message conversion, the goal sequence, and
+//! checkpoints (the clock is injected: `now_ns`). This module and [`crate::persist`] (the
+//! step journal) touch files; the model itself stays pure. The iceoryx2 loop lives in
+//! [`crate::process`] and calls [`InferenceNode`].
 //!
 //! Every change of the model the node makes (a step, a goal set or cleared) is also an
 //! [`Entry`] with a log sequence number (lsn, 1, 2, …): with journaling on

@@ -2,9 +2,9 @@
 //!
 //! Pixel `(x, y)` is `pixels()[y * width + x]`; row 0 is the top row. Values are 0‥255;
 //! as a float image they mean `value / 255` in [0, 1], so SSIM with `data_range = 255` on
-//! the bytes equals SSIM with `data_range = 1.0` on the float image (see [`crate::ssim`](mod@crate::ssim)).
+//! the bytes equals SSIM with `data_range = 1.0` on the float image (see [`crate::core::ssim`](mod@crate::core::ssim)).
 
-use crate::error::{PerceptionError, Result};
+use crate::core::error::{PerceptionError, Result};
 
 /// An owned 8-bit grayscale image, row-major, no padding.
 #[derive(Clone, PartialEq, Eq)]

@@ -1,7 +1,7 @@
 //! Errors of the simulator (parameters, poses, scenario events). Map problems are
-//! [`crate::map::MapError`].
+//! [`crate::core::map::MapError`].
 
-use crate::geom::Pose2;
+use crate::core::geom::Pose2;
 
 /// A rejected parameter, pose or event. Each variant names the field / id and the value.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -30,8 +30,8 @@
 
 use std::f64::consts::TAU;
 
-use crate::error::{PerceptionError, Result};
-use crate::gray::{GrayImage, checked_len};
+use crate::core::error::{PerceptionError, Result};
+use crate::core::gray::{GrayImage, checked_len};
 
 /// Pixel layout of a panorama buffer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -194,11 +194,11 @@ pub struct Preprocessor {
 impl Preprocessor {
     /// Checks the config: working size at least 7×7 (the SSIM window), finite offset.
     pub fn new(cfg: PanoramaConfig) -> Result<Self> {
-        if cfg.out_width < crate::ssim::WIN || cfg.out_height < crate::ssim::WIN {
+        if cfg.out_width < crate::core::ssim::WIN || cfg.out_height < crate::core::ssim::WIN {
             return Err(PerceptionError::TooSmall {
                 width: cfg.out_width,
                 height: cfg.out_height,
-                window: crate::ssim::WIN,
+                window: crate::core::ssim::WIN,
             });
         }
         checked_len(cfg.out_width, cfg.out_height, 1)?;
@@ -453,11 +453,11 @@ mod tests {
         let a = render_at(&mut p, 0.0);
         let b = render_at(&mut p, 1.2345);
         let c = render_at(&mut p, -2.9);
-        let sab = crate::ssim::ssim(&a, &b).unwrap();
-        let sac = crate::ssim::ssim(&a, &c).unwrap();
+        let sab = crate::core::ssim::ssim(&a, &b).unwrap();
+        let sac = crate::core::ssim::ssim(&a, &c).unwrap();
         assert!(sab > 0.9 && sac > 0.9, "{sab} {sac}");
         // Without the rotation the same pair would not match.
-        let raw = crate::ssim::ssim(&a, &b.rolled(40)).unwrap();
+        let raw = crate::core::ssim::ssim(&a, &b.rolled(40)).unwrap();
         assert!(raw < sab, "{raw}");
     }
 

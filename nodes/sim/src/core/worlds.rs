@@ -16,9 +16,9 @@
 //! | `mini_warehouse` | 6 × 6 m (36 m²) | 3 racks, 0.9 m aisles; the movable box ([`mini_warehouse_box`]) is a scenario obstacle, not in the map |
 //! | `tolman` | 12.5 × 14 m | Tolman & Honzik (1930) maze as 1 m corridors in solid rock: start box at the bottom, goal box at the top; Route 1 straight up (11.75 m), Route 2 leaves it at junction 1 and rejoins at junction 2 (18.75 m), Route 3 leaves at junction 1 and enters the goal box from the side (24.75 m). Block A (landmark `block_a`, [`tolman_block_a`]) cuts Route 1 only; block B (`block_b`, [`tolman_block_b`]) cuts Routes 1 and 2. |
 
-use crate::coverage::cspace;
-use crate::geom::{BoxObstacle, Pose2};
-use crate::map::{
+use crate::core::coverage::cspace;
+use crate::core::geom::{BoxObstacle, Pose2};
+use crate::core::map::{
     CellState, LoadedMap, MapError, MapExtras, MapMeta, OccupancyGrid, load_map,
     load_map_from_memory,
 };
@@ -38,23 +38,23 @@ struct Embedded {
 const EMBEDDED: [Embedded; 4] = [
     Embedded {
         name: "warehouse",
-        yaml: include_str!("../../../configs/worlds/warehouse.yaml"),
-        pgm: include_bytes!("../../../configs/worlds/warehouse.pgm"),
+        yaml: include_str!("../../../../configs/worlds/warehouse.yaml"),
+        pgm: include_bytes!("../../../../configs/worlds/warehouse.pgm"),
     },
     Embedded {
         name: "house",
-        yaml: include_str!("../../../configs/worlds/house.yaml"),
-        pgm: include_bytes!("../../../configs/worlds/house.pgm"),
+        yaml: include_str!("../../../../configs/worlds/house.yaml"),
+        pgm: include_bytes!("../../../../configs/worlds/house.pgm"),
     },
     Embedded {
         name: "mini_warehouse",
-        yaml: include_str!("../../../configs/worlds/mini_warehouse.yaml"),
-        pgm: include_bytes!("../../../configs/worlds/mini_warehouse.pgm"),
+        yaml: include_str!("../../../../configs/worlds/mini_warehouse.yaml"),
+        pgm: include_bytes!("../../../../configs/worlds/mini_warehouse.pgm"),
     },
     Embedded {
         name: "tolman",
-        yaml: include_str!("../../../configs/worlds/tolman.yaml"),
-        pgm: include_bytes!("../../../configs/worlds/tolman.pgm"),
+        yaml: include_str!("../../../../configs/worlds/tolman.yaml"),
+        pgm: include_bytes!("../../../../configs/worlds/tolman.pgm"),
     },
 ];
 

@@ -29,7 +29,7 @@
 //! Three optional keys that Nav2 ignores carry simulator metadata: `start_pose: [x, y, yaw]`,
 //! `goal_pose: [x, y, yaw]` and `landmarks: {name: [x, y] or [x, y, yaw], ...}`.
 
-use crate::geom::Pose2;
+use crate::core::geom::Pose2;
 use serde_yaml_ng::Value;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;

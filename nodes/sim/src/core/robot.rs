@@ -2,9 +2,9 @@
 //! acceleration limits, and a circular footprint that cannot overlap any non-free cell
 //! (occupied, unknown or outside the map) nor any box.
 
-use crate::error::{SimError, non_negative, positive};
-use crate::geom::{BoxObstacle, Pose2, wrap_angle};
-use crate::map::OccupancyGrid;
+use crate::core::error::{SimError, non_negative, positive};
+use crate::core::geom::{BoxObstacle, Pose2, wrap_angle};
+use crate::core::map::OccupancyGrid;
 use serde::{Deserialize, Serialize};
 
 /// A velocity command (`geometry_msgs/Twist` in the robot frame): m/s forward, rad/s CCW.

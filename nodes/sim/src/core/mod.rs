@@ -1,0 +1,39 @@
+//! The pure core of the simulator: the 2-D world, the robot and its sensors, in lock-step
+//! simulated time (no IPC, threads or clocks).
+//!
+//! - [`map`]: Nav2 map YAML + PGM/PNG loading with `map_server` semantics, the
+//!   [`OccupancyGrid`], and a Nav2 writer (the thin file reading and writing wrappers
+//!   around the parsers live here too).
+//! - [`worlds`]: [`World`] (map + start / goal / landmarks), the built-in worlds
+//!   (`warehouse`, `house`, `mini_warehouse`, `tolman`) and their generators.
+//! - [`robot`]: differential drive with limits and a circular footprint that collides
+//!   with non-free cells and boxes.
+//! - [`lidar`]: exact grid ray casting (Amanatides–Woo) + ray-vs-box, the 360° lidar.
+//! - [`panorama`]: the 360° RGB panorama renderer.
+//! - [`odometry`]: drifting wheel odometry in its own frame.
+//! - [`coverage`]: c-space, reachable floor and lidar coverage.
+//! - [`geom`]: poses, boxes, angles.
+//! - [`sim`]: the [`Simulator`] tying it together, in lock-step simulated time.
+//! - [`error`](mod@error): the error type, [`SimError`].
+
+pub mod coverage;
+pub mod error;
+pub mod geom;
+pub mod lidar;
+pub mod map;
+pub mod odometry;
+pub mod panorama;
+pub mod robot;
+pub mod sim;
+pub mod worlds;
+
+pub use coverage::{Coverage, CoverageStats};
+pub use error::SimError;
+pub use geom::{BoxObstacle, Pose2, wrap_angle};
+pub use lidar::{Lidar, LidarParams, Scan};
+pub use map::{CellState, MapError, MapMeta, MapMode, OccupancyGrid, load_map};
+pub use odometry::{OdomReading, Odometry, OdometryParams};
+pub use panorama::{Panorama, PanoramaParams, PanoramaRenderer};
+pub use robot::{CmdVel, RobotParams};
+pub use sim::{Event, EventRecord, ScheduledEvent, SimParams, Simulator, Trigger};
+pub use worlds::{BUILTIN_WORLDS, World};
