@@ -5,7 +5,8 @@
 //! - [`adapter`]: [`ControlCore`], messages in (goal, scan, odometry, motion results),
 //!   commands and motion results out: validation, the goal sequence and the lock-step
 //!   protocol of `aifnav_transport` (clock injected).
-//! - [`process`]: the iceoryx2 process loop; `src/main.rs` only calls it.
+//! - [`process`]: [`ControlNode`], the iceoryx2 ports and WaitSet loop around the adapter;
+//!   `src/main.rs` only calls it.
 
 #![forbid(unsafe_code)]
 
@@ -13,5 +14,6 @@ pub mod adapter;
 pub mod core;
 pub mod process;
 
-pub use crate::adapter::{ControlCore, ControlNode, Exit, Mode, NodeStats, Output};
+pub use crate::adapter::{ControlCore, Mode, NodeStats, Output};
 pub use crate::core::{AbortReason, BlockedReason, ControlOutput, LocalPlanner, Pose, Status};
+pub use crate::process::{ControlNode, Exit};

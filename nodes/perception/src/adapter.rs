@@ -1,21 +1,17 @@
-//! The perception **process**: panorama (zero-copy slice) + the scan and odometry of its
-//! capture tick ([`CaptureInputs`]) ->
-//! [`Observation`]. Blocks on panorama and belief wake-ups; the scan and odometry are
-//! read when a panorama arrives. Every input is validated; a bad one is rejected,
-//! counted and logged, and the node goes on.
+//! The perception **adapter**: panorama (zero-copy slice) + the scan and odometry of its
+//! capture tick ([`CaptureInputs`]) -> [`Observation`], with the clock injected
+//! (`now_ns`). Every input is validated; a bad one is rejected, counted and logged, and
+//! the node goes on. No IPC: [`crate::process`] puts it behind iceoryx2.
 
 use aifnav_config::RobotProfile;
-use aifnav_messages::Topic;
 use aifnav_messages::{
     Belief, MessageError, Mode, Observation, Odom, PanoramaHeader, PixelEncoding, Scan,
 };
-use aifnav_transport::{Bus, Flow, run_loop, waitset};
-use clap::Parser;
 
 use crate::core::matcher::{MatcherConfig, ViewMemory, shift_for_yaw_tolerance};
 use crate::core::panorama::{PanoramaConfig, PanoramaRef, PixelFormat, Preprocessor};
 use crate::core::sectors::{LaserScanRef, SectorComputer, SectorConfig};
-use crate::store::{ViewChange, ViewStore};
+use crate::store::ViewChange;
 use crate::{GrayImage, PerceptionError};
 
 /// Why an input was rejected.
@@ -257,120 +253,6 @@ impl CaptureInputs {
             .or(self.odoms.back())?;
         Some((scan, odom))
     }
-}
-
-/// Command line of the perception node.
-#[derive(Debug, Parser)]
-#[command(name = "aifnav-perception", version, about = "aifnav perception node")]
-pub struct Args {
-    #[command(flatten)]
-    pub stack: aifnav_runtime::StackArgs,
-    /// View journal (see `aifnav_perception::store`): loaded at start if it exists, so
-    /// view ids go on from where they were; every new view is appended and synced before
-    /// the observation naming it is published. Without it views live in memory only.
-    #[arg(long)]
-    pub views: Option<std::path::PathBuf>,
-}
-
-/// Parses `argv` (program name first) and runs the node until SIGINT/SIGTERM.
-pub fn main_with_args<I, T>(argv: I) -> anyhow::Result<()>
-where
-    I: IntoIterator<Item = T>,
-    T: Into<std::ffi::OsString> + Clone,
-{
-    run(Args::parse_from(argv))
-}
-
-/// Runs the node until SIGINT/SIGTERM.
-pub fn run(args: Args) -> anyhow::Result<()> {
-    let (names, profile) = args.stack.resolve()?;
-    let mut node = PerceptionNode::new(&profile)?;
-    let mut store = match &args.views {
-        Some(path) => {
-            let (store, dropped) = ViewStore::open(path, node.memory_mut())?;
-            if let Some(d) = dropped {
-                tracing::warn!("view journal: torn or corrupt tail not loaded: {d}");
-            }
-            tracing::info!(path = %path.display(), views = node.views(), "view journal loaded");
-            Some(store)
-        }
-        None => None,
-    };
-    let bus = Bus::new(names, "perception")?;
-    let pano_sub = bus.panorama_subscriber()?;
-    let scan_sub = bus.subscriber::<Scan>(Topic::Scan)?;
-    let odom_sub = bus.subscriber::<Odom>(Topic::Odom)?;
-    let belief_sub = bus.subscriber::<Belief>(Topic::Belief)?;
-    let obs_pub = bus.publisher::<Observation>(Topic::Observation)?;
-    let ws = waitset()?;
-    let pano_guard = ws.attach_notification(pano_sub.listener())?;
-    let belief_guard = ws.attach_notification(belief_sub.listener())?;
-    // Scans and odometry are read as they come (each one validated, the last good one
-    // kept), so a bad message is always noticed even if no panorama follows it.
-    let scan_guard = ws.attach_notification(scan_sub.listener())?;
-    let odom_guard = ws.attach_notification(odom_sub.listener())?;
-    let mut manager = aifnav_runtime::readiness::ServiceManager::from_env("perception");
-    tracing::info!(pid = std::process::id(), prefix = %args.stack.prefix, robot = %profile.name, "perception node ready");
-    let mut inputs = CaptureInputs::default();
-    let exit = run_loop(
-        &ws,
-        &mut manager,
-        "matching views",
-        |wake| -> anyhow::Result<Flow> {
-            let pano = wake.from(&pano_guard);
-            if wake.from(&belief_guard) {
-                let _ = belief_sub.drain(|b| node.on_belief(&b));
-            }
-            if wake.from(&scan_guard) || pano {
-                let _ = scan_sub.drain(|s| match s.validate() {
-                    Ok(()) => inputs.push_scan(s),
-                    Err(e) => node.reject(&format!("scan: {e}")),
-                });
-            }
-            if wake.from(&odom_guard) || pano {
-                let _ = odom_sub.drain(|o| match o.validate() {
-                    Ok(()) => inputs.push_odom(o),
-                    Err(e) => node.reject(&format!("odom: {e}")),
-                });
-            }
-            if !pano {
-                return Ok(Flow::Continue);
-            }
-            let mut pending = Vec::new();
-            pano_sub.drain(|h, px| {
-                // The scan and odometry of the capture tick (see `CaptureInputs`).
-                let Some((s, o)) = inputs.at(h.stamps.sensor_ns) else {
-                    tracing::warn!("panorama before any scan and odometry: skipped");
-                    return;
-                };
-                match node.on_panorama(h, px, s, o, aifnav_runtime::now_ns()) {
-                    Ok(obs) => pending.push(obs),
-                    Err(e) => tracing::warn!("{e}"),
-                }
-            })?;
-            // Persist before anyone sees an id: every view an observation names is on
-            // disk before the observation is published (the recovery point).
-            let changes = node.take_view_changes();
-            if let Some(store) = &mut store {
-                for c in &changes {
-                    store.append(c, node.memory())?;
-                }
-            }
-            for obs in pending {
-                obs_pub.send(obs)?;
-            }
-            Ok(Flow::Continue)
-        },
-    )?;
-    let s = node.stats();
-    tracing::info!(
-        ?exit,
-        observations = s.observations,
-        views = node.views(),
-        rejected = s.rejected,
-        "perception node stopped"
-    );
-    Ok(())
 }
 
 #[cfg(test)]

@@ -1,3 +1,126 @@
-//! The perception process loop: [`PerceptionNode`](crate::PerceptionNode) behind iceoryx2.
+//! The perception process loop: [`PerceptionNode`] behind iceoryx2. Blocks on panorama
+//! and belief wake-ups (scans and odometry are read as they come, each validated, the
+//! last few kept in [`CaptureInputs`]); publishes one observation per panorama, after
+//! journaling the views it names ([`crate::store`]).
 
-pub use crate::adapter::{Args, main_with_args, run};
+use aifnav_messages::Topic;
+use aifnav_messages::{Belief, Observation, Odom, Scan};
+use aifnav_transport::{Bus, Flow, run_loop, waitset};
+use clap::Parser;
+
+use crate::adapter::{CaptureInputs, PerceptionNode};
+use crate::store::ViewStore;
+
+/// Command line of the perception node.
+#[derive(Debug, Parser)]
+#[command(name = "aifnav-perception", version, about = "aifnav perception node")]
+pub struct Args {
+    #[command(flatten)]
+    pub stack: aifnav_runtime::StackArgs,
+    /// View journal (see `aifnav_perception::store`): loaded at start if it exists, so
+    /// view ids go on from where they were; every new view is appended and synced before
+    /// the observation naming it is published. Without it views live in memory only.
+    #[arg(long)]
+    pub views: Option<std::path::PathBuf>,
+}
+
+/// Parses `argv` (program name first) and runs the node until SIGINT/SIGTERM.
+pub fn main_with_args<I, T>(argv: I) -> anyhow::Result<()>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    run(Args::parse_from(argv))
+}
+
+/// Runs the node until SIGINT/SIGTERM.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let (names, profile) = args.stack.resolve()?;
+    let mut node = PerceptionNode::new(&profile)?;
+    let mut store = match &args.views {
+        Some(path) => {
+            let (store, dropped) = ViewStore::open(path, node.memory_mut())?;
+            if let Some(d) = dropped {
+                tracing::warn!("view journal: torn or corrupt tail not loaded: {d}");
+            }
+            tracing::info!(path = %path.display(), views = node.views(), "view journal loaded");
+            Some(store)
+        }
+        None => None,
+    };
+    let bus = Bus::new(names, "perception")?;
+    let pano_sub = bus.panorama_subscriber()?;
+    let scan_sub = bus.subscriber::<Scan>(Topic::Scan)?;
+    let odom_sub = bus.subscriber::<Odom>(Topic::Odom)?;
+    let belief_sub = bus.subscriber::<Belief>(Topic::Belief)?;
+    let obs_pub = bus.publisher::<Observation>(Topic::Observation)?;
+    let ws = waitset()?;
+    let pano_guard = ws.attach_notification(pano_sub.listener())?;
+    let belief_guard = ws.attach_notification(belief_sub.listener())?;
+    // Scans and odometry are read as they come (each one validated, the last good one
+    // kept), so a bad message is always noticed even if no panorama follows it.
+    let scan_guard = ws.attach_notification(scan_sub.listener())?;
+    let odom_guard = ws.attach_notification(odom_sub.listener())?;
+    let mut manager = aifnav_runtime::readiness::ServiceManager::from_env("perception");
+    tracing::info!(pid = std::process::id(), prefix = %args.stack.prefix, robot = %profile.name, "perception node ready");
+    let mut inputs = CaptureInputs::default();
+    let exit = run_loop(
+        &ws,
+        &mut manager,
+        "matching views",
+        |wake| -> anyhow::Result<Flow> {
+            let pano = wake.from(&pano_guard);
+            if wake.from(&belief_guard) {
+                let _ = belief_sub.drain(|b| node.on_belief(&b));
+            }
+            if wake.from(&scan_guard) || pano {
+                let _ = scan_sub.drain(|s| match s.validate() {
+                    Ok(()) => inputs.push_scan(s),
+                    Err(e) => node.reject(&format!("scan: {e}")),
+                });
+            }
+            if wake.from(&odom_guard) || pano {
+                let _ = odom_sub.drain(|o| match o.validate() {
+                    Ok(()) => inputs.push_odom(o),
+                    Err(e) => node.reject(&format!("odom: {e}")),
+                });
+            }
+            if !pano {
+                return Ok(Flow::Continue);
+            }
+            let mut pending = Vec::new();
+            pano_sub.drain(|h, px| {
+                // The scan and odometry of the capture tick (see `CaptureInputs`).
+                let Some((s, o)) = inputs.at(h.stamps.sensor_ns) else {
+                    tracing::warn!("panorama before any scan and odometry: skipped");
+                    return;
+                };
+                match node.on_panorama(h, px, s, o, aifnav_runtime::now_ns()) {
+                    Ok(obs) => pending.push(obs),
+                    Err(e) => tracing::warn!("{e}"),
+                }
+            })?;
+            // Persist before anyone sees an id: every view an observation names is on
+            // disk before the observation is published (the recovery point).
+            let changes = node.take_view_changes();
+            if let Some(store) = &mut store {
+                for c in &changes {
+                    store.append(c, node.memory())?;
+                }
+            }
+            for obs in pending {
+                obs_pub.send(obs)?;
+            }
+            Ok(Flow::Continue)
+        },
+    )?;
+    let s = node.stats();
+    tracing::info!(
+        ?exit,
+        observations = s.observations,
+        views = node.views(),
+        rejected = s.rejected,
+        "perception node stopped"
+    );
+    Ok(())
+}
