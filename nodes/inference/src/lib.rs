@@ -45,7 +45,7 @@ pub mod process;
 // core/model.rs, growth.rs and planner.rs (edited elsewhere at the time of the move)
 // resolve unchanged; to be replaced by `crate::core::` paths in a later tidy.
 pub(crate) use crate::core::{
-    action, belief, error, model, observation_model, planner, spatial, transition_model,
+    action, belief, error, model, observation_model, planner, spatial, state, transition_model,
 };
 
 pub use crate::adapter::{InferenceNode, NodeError, journal_path};

@@ -8,8 +8,10 @@
 //! - `observation_model`: the Dirichlet counts of `A_o`.
 //! - `transition_model`: the Dirichlet counts of `B`, one CSC matrix per heading.
 //! - `growth`: imagined states from the lidar (SPEC §4, §5).
-//! - `planner`: Monte-Carlo tree search on expected free energy (SPEC §7).
+//! - `planner`: Monte-Carlo tree search on expected free energy (SPEC §7), on a
+//!   `PlanView` the model lends it (the planner does not import the model).
 //! - `spatial`: the uniform-grid index over state poses.
+//! - `state`: state ids, their status and goals, shared by the model and the planner.
 //! - `snapshot`: the versioned, checksummed snapshot of the whole model.
 //! - `error`: the core's errors, one enum per operation.
 
@@ -22,15 +24,14 @@ pub(crate) mod observation_model;
 pub(crate) mod planner;
 pub(crate) mod snapshot;
 pub(crate) mod spatial;
+pub(crate) mod state;
 pub(crate) mod transition_model;
 
 pub use action::Action;
 pub use belief::Belief;
 pub use error::{GoalError, NewModelError, SnapshotError, StepError};
 pub use growth::ExpansionEfe;
-pub use model::{
-    Decision, Goal, MAX_OBSERVATION_ID, Mode, Model, ModelStats, MotionOutcome, StateId,
-    StateStatus, StepInput,
-};
+pub use model::{Decision, MAX_OBSERVATION_ID, Mode, Model, ModelStats, MotionOutcome, StepInput};
 pub use planner::{ExplorationStatus, PlanChild};
 pub use snapshot::SNAPSHOT_VERSION;
+pub use state::{Goal, StateId, StateStatus};

@@ -8,11 +8,10 @@ use crate::action::{Action, Headings};
 use crate::belief::Belief;
 use crate::error::{GoalError, NewModelError, StepError};
 use crate::observation_model::ObservationModel;
+use crate::planner::PlanView;
 use crate::spatial::SpatialIndex;
+pub use crate::state::{Goal, StateId, StateStatus};
 use crate::transition_model::ActionCounts;
-
-/// Index of a state. States are only ever added; an index is stable.
-pub type StateId = u32;
 
 /// Observation ids above this are refused (they would size the model's tables).
 pub const MAX_OBSERVATION_ID: u32 = 1 << 24;
@@ -45,36 +44,6 @@ pub enum Mode {
     Explore,
     Goal,
     Lost,
-}
-
-/// Whether a state has been reached by the robot, or only predicted from the lidar.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum StateStatus {
-    Visited,
-    Imagined,
-}
-
-/// A goal: a preferred observation, a preferred pose with a radius (Gaussian), or both.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Goal {
-    pub observation: Option<u32>,
-    /// `(x, y, radius)` in the odometry frame, metres.
-    pub pose: Option<[f64; 3]>,
-}
-
-impl Goal {
-    pub fn observation(o: u32) -> Self {
-        Self {
-            observation: Some(o),
-            pose: None,
-        }
-    }
-    pub fn pose(x: f64, y: f64, radius: f64) -> Self {
-        Self {
-            observation: None,
-            pose: Some([x, y, radius]),
-        }
-    }
 }
 
 /// One step's input.
@@ -260,7 +229,7 @@ impl Model {
     }
     /// The agent's own verdict on exploration from its current belief and map.
     pub fn exploration_status(&self) -> crate::planner::ExplorationStatus {
-        crate::planner::exploration_status(self)
+        crate::planner::exploration_status(&self.plan_view())
     }
     /// The root actions of the last plan (empty when the last decision needed none).
     pub fn last_plan(&self) -> &[crate::planner::PlanChild] {
@@ -752,12 +721,23 @@ impl Model {
 
     /// `Σ_s P(· | s, heading) q(s)` as unmerged weights.
     pub(crate) fn predict_sparse(&self, q: &[(u32, f64)], k: usize) -> Vec<(u32, f64)> {
-        let mut out = Vec::with_capacity(q.len() * 3);
-        let t = &self.trans[k];
-        for &(s, p) in q {
-            t.for_each_successor(s, |to, pt| out.push((to, p * pt)));
+        self.trans[k].predict_sparse(q)
+    }
+
+    /// What the planner reads of the model.
+    pub(crate) fn plan_view(&self) -> PlanView<'_> {
+        PlanView {
+            params: &self.params,
+            seed: self.seed,
+            steps: self.stats.steps,
+            poses: &self.poses,
+            visited: &self.visited,
+            obs: &self.obs,
+            trans: &self.trans,
+            belief: &self.belief,
+            lost: self.lost.is_some(),
+            goal: self.goal,
         }
-        out
     }
 
     /// Joint posterior `Q(s) ∝ P(o|s) P(p̂|s) prior(s)` and the predictive probability of
@@ -925,7 +905,7 @@ impl Model {
             if reached {
                 self.clear_goal();
             }
-            let (a, children) = crate::planner::plan(self);
+            let (a, children) = crate::planner::plan(&self.plan_view());
             self.last_plan = children;
             a
         };
@@ -944,7 +924,7 @@ impl Model {
             pose: [self.pose.x, self.pose.y],
             surprise,
             new_states: created,
-            exploration: crate::planner::exploration_status(self),
+            exploration: crate::planner::exploration_status(&self.plan_view()),
         }
     }
 

@@ -30,8 +30,41 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rustc_hash::FxHashMap;
 
+use aifnav_config::ModelParams;
+use nalgebra::Vector2;
+
 use crate::action::Action;
-use crate::model::{Model, StateId};
+use crate::belief::Belief;
+use crate::observation_model::ObservationModel;
+use crate::state::{Goal, StateId};
+use crate::transition_model::ActionCounts;
+
+/// What the planner reads of the model ([`crate::Model`] lends it one per step): the
+/// planner depends on these parts, not on the model module.
+pub(crate) struct PlanView<'m> {
+    pub params: &'m ModelParams,
+    pub seed: u64,
+    /// Steps taken so far (seeds each step's search).
+    pub steps: u64,
+    pub poses: &'m [Vector2<f64>],
+    pub visited: &'m [bool],
+    pub obs: &'m ObservationModel,
+    pub trans: &'m [ActionCounts],
+    pub belief: &'m Belief,
+    /// The agent is lost (relocalising).
+    pub lost: bool,
+    pub goal: Option<Goal>,
+}
+
+impl PlanView<'_> {
+    fn n_states(&self) -> usize {
+        self.poses.len()
+    }
+
+    fn predict_sparse(&self, q: &[(u32, f64)], k: usize) -> Vec<(u32, f64)> {
+        self.trans[k].predict_sparse(q)
+    }
+}
 
 /// Beliefs in the tree keep at most this many states.
 const TREE_SUPPORT: usize = 6;
@@ -66,7 +99,7 @@ struct Node {
 
 /// Per-step planning context: rewards and value estimates on the local region.
 struct Context<'m> {
-    m: &'m Model,
+    m: &'m PlanView<'m>,
     epistemic_only: bool,
     /// Local index in the value-estimate region of every state (`NONE` outside it).
     local: Vec<u32>,
@@ -88,10 +121,10 @@ pub struct PlanChild {
 
 /// Plans from the model's current belief and returns the chosen action, with the
 /// statistics of every root action.
-pub(crate) fn plan(m: &Model) -> (Action, Vec<PlanChild>) {
+pub(crate) fn plan(m: &PlanView) -> (Action, Vec<PlanChild>) {
     let root_belief: Vec<(u32, f64)> = {
         let mut b = m.belief.clone();
-        b.truncate_top(if m.lost.is_some() { 64 } else { TREE_SUPPORT });
+        b.truncate_top(if m.lost { 64 } else { TREE_SUPPORT });
         b.entries().to_vec()
     };
     if root_belief.is_empty() {
@@ -105,14 +138,13 @@ pub(crate) fn plan(m: &Model) -> (Action, Vec<PlanChild>) {
         .is_some_and(|(_, p)| p >= m.params.conf_threshold);
     let mut ctx = Context {
         m,
-        epistemic_only: m.lost.is_some() && !confident,
+        epistemic_only: m.lost && !confident,
         local: Vec::new(),
         reward: Vec::new(),
         value: Vec::new(),
     };
     ctx.build_values(&root_belief);
-    let mut rng =
-        ChaCha8Rng::seed_from_u64(m.seed ^ m.stats.steps.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    let mut rng = ChaCha8Rng::seed_from_u64(m.seed ^ m.steps.wrapping_mul(0x9E37_79B9_7F4A_7C15));
     let mut tree = Tree {
         nodes: Vec::with_capacity(m.params.num_simulations as usize * 2 + 1),
         min_q: f64::INFINITY,
@@ -310,8 +342,8 @@ impl Tree {
 }
 
 /// `B_k q`, merged, pruned and truncated for the tree.
-fn predict(m: &Model, q: &[(u32, f64)], k: usize) -> Vec<(u32, f64)> {
-    let mut b = crate::belief::Belief::from_weights(m.predict_sparse(q, k));
+fn predict(m: &PlanView, q: &[(u32, f64)], k: usize) -> Vec<(u32, f64)> {
+    let mut b = Belief::from_weights(m.predict_sparse(q, k));
     b.prune(TREE_EPS);
     b.truncate_top(TREE_SUPPORT);
     b.entries().to_vec()
@@ -416,7 +448,7 @@ impl Context<'_> {
         let mut i = 0;
         while i < region.len() {
             let s = region[i];
-            for t in &m.trans {
+            for t in m.trans {
                 t.for_each_successor(s, |to, p| {
                     if to == s {
                         return;
@@ -524,14 +556,14 @@ fn best_reachable_value(adj_ptr: &[usize], adj: &[(u32, f64)], rewards: &[f64]) 
 }
 
 /// `R(s)`: Dirichlet novelty of the state's observation column plus the goal utility.
-pub(crate) fn state_reward(m: &Model, s: StateId) -> f64 {
+pub(crate) fn state_reward(m: &PlanView, s: StateId) -> f64 {
     let p = &m.params;
     let novelty = 1.0 / (2.0 * (m.obs.total(s) + p.alpha0));
     novelty + utility(m, s)
 }
 
 /// Utility of being at `s` under the goal, relative to a state that predicts nothing.
-pub(crate) fn utility(m: &Model, s: StateId) -> f64 {
+pub(crate) fn utility(m: &PlanView, s: StateId) -> f64 {
     let Some(goal) = m.goal else {
         return 0.0;
     };
@@ -588,7 +620,7 @@ pub const MAX_STATUS_SEARCH: usize = MAX_REGION;
 
 /// An upper bound of `R(s)` over every state: the novelty of a state with no
 /// observation counts plus the largest utility the goal can give anywhere.
-fn reward_bound(m: &Model) -> f64 {
+fn reward_bound(m: &PlanView) -> f64 {
     let p = &m.params;
     let novelty = 1.0 / (2.0 * p.alpha0);
     let Some(goal) = m.goal else {
@@ -613,7 +645,7 @@ fn reward_bound(m: &Model) -> f64 {
 /// `G(s) = cost(s) − R(s)`. Costs only grow along the search and `R` is bounded
 /// ([`reward_bound`]), so the search stops as soon as no farther state can have a lower
 /// `G` than the best found: its cost stays near the agent's surroundings, not the map.
-pub(crate) fn exploration_status(m: &Model) -> ExplorationStatus {
+pub(crate) fn exploration_status(m: &PlanView) -> ExplorationStatus {
     use std::cmp::Reverse;
     use std::collections::BinaryHeap;
     let mut out = ExplorationStatus {
@@ -625,7 +657,7 @@ pub(crate) fn exploration_status(m: &Model) -> ExplorationStatus {
         complete: false,
     };
     if m.belief.argmax().is_none() {
-        out.complete = m.lost.is_none();
+        out.complete = !m.lost;
         return out;
     }
     // The search starts from every state the agent may be at, `s` at the cost
@@ -643,7 +675,7 @@ pub(crate) fn exploration_status(m: &Model) -> ExplorationStatus {
         .enumerate()
         .any(|(s, &v)| !v && s != start as usize);
     if !imagined_elsewhere {
-        out.complete = m.lost.is_none();
+        out.complete = !m.lost;
         return out;
     }
     let r_max = reward_bound(m);
@@ -684,7 +716,7 @@ pub(crate) fn exploration_status(m: &Model) -> ExplorationStatus {
                 continue;
             }
         }
-        for t in &m.trans {
+        for t in m.trans {
             let mut best: Option<(StateId, f64)> = None;
             t.for_each_successor(u, |to, p| {
                 if to != u && best.is_none_or(|b| p > b.1) {
@@ -702,7 +734,7 @@ pub(crate) fn exploration_status(m: &Model) -> ExplorationStatus {
     }
     // An exhausted heap is decided too: every reachable state was scored.
     decided |= heap.is_empty();
-    out.complete = m.lost.is_none() && out.best_g >= 0.0 && decided;
+    out.complete = !m.lost && out.best_g >= 0.0 && decided;
     out
 }
 
@@ -778,7 +810,7 @@ mod tests {
         let b = m.add_state([1.0, 0.0], StateStatus::Imagined);
         m.link(a, 0, b, 0.0);
         m.place_at(a);
-        let (action, children) = plan(&m);
+        let (action, children) = plan(&m.plan_view());
         assert_eq!(action, Action::Heading(0), "{children:?}");
         let go = children
             .iter()
@@ -795,7 +827,7 @@ mod tests {
         m.mark_visited(b);
         m.observe(b, 1, 50.0);
         m.observe(a, 0, 50.0);
-        let (action, children) = plan(&m);
+        let (action, children) = plan(&m.plan_view());
         assert_eq!(action, Action::Stay, "{children:?}");
     }
 
@@ -817,7 +849,7 @@ mod tests {
         m.link(b, 0, c, 5.0);
         m.link(c, 0, d, 5.0);
         m.belief = crate::belief::Belief::from_weights(vec![(a, 0.55), (b, 0.45)]);
-        let st = exploration_status(&m);
+        let st = exploration_status(&m.plan_view());
         assert!(!st.complete, "{st:?}");
         assert_eq!(st.best_state, Some(d), "{st:?}");
         assert!(st.best_g < -2.0, "{st:?}");

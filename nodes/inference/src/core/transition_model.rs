@@ -129,6 +129,16 @@ impl ActionCounts {
         }
     }
 
+    /// `B_a q` for a sparse belief `q`: every successor `s'` of every `(s, q(s))` with
+    /// weight `q(s)·P(s'|s,a)`, in order, not merged.
+    pub fn predict_sparse(&self, q: &[(u32, f64)]) -> Vec<(u32, f64)> {
+        let mut out = Vec::with_capacity(q.len() * 3);
+        for &(s, p) in q {
+            self.for_each_successor(s, |to, pt| out.push((to, p * pt)));
+        }
+        out
+    }
+
     /// True if `s` has any successor other than itself.
     pub fn has_exit(&self, s: u32) -> bool {
         self.column(s).0.iter().any(|&r| r != s)
