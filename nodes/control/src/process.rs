@@ -5,7 +5,9 @@ use aifnav_config::{ControlBackend, RobotProfile};
 use aifnav_messages::{CmdVel, Goal, MotionResult, Odom, Scan};
 use aifnav_messages::{ServiceNames, Topic};
 use aifnav_runtime::now_ns;
-use aifnav_transport::{Bus, Flow, IpcError, LoopExit, Pub, Sub, run_loop, waitset};
+use aifnav_transport::{
+    Bus, Flow, IpcError, LoopExit, Pub, Sub, WaitSetFailure, run_loop, waitset,
+};
 use clap::Parser;
 
 use crate::adapter::{ControlCore, Mode, Output};
@@ -135,7 +137,7 @@ impl ControlNode {
     /// SIGTERM; then reports the active goal aborted.
     pub fn run(&mut self) -> Result<Exit, IpcError> {
         let ws = waitset()?;
-        let wait_err = |e| IpcError::WaitSet(format!("{e:?}"));
+        let wait_err = |e| IpcError::WaitSet(WaitSetFailure::Attach(e));
         let (io, core, out) = (&self.io, &mut self.core, &mut self.out);
         let result = {
             let _scan = ws

@@ -4,7 +4,7 @@
 
 use std::time::{Duration, Instant};
 
-use aifnav_messages::{GoalReply, GoalRequest};
+use aifnav_messages::{GoalReply, GoalRequest, MessageError};
 use iceoryx2::port::client::Client;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -12,7 +12,9 @@ use iceoryx2::port::server::Server;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
-use crate::{Bus, IpcError, MAX_NODES, Service, port_error, reason};
+use crate::{
+    Bus, IpcError, MAX_NODES, ReceiveFailure, SendFailure, Service, port_error, service_error,
+};
 
 type RequestResponseFactory = iceoryx2::service::port_factory::request_response::PortFactory<
     Service,
@@ -26,7 +28,7 @@ type RequestResponseFactory = iceoryx2::service::port_factory::request_response:
 const MAX_CLIENTS: usize = 8;
 
 /// Why a goal request got no reply.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum GoalRequestError {
     /// No server (inference) is connected to the service.
     #[error("no inference node serves `{service}`: is the stack running with this prefix?")]
@@ -38,8 +40,12 @@ pub enum GoalRequestError {
     #[error("inference left `{service}` before answering")]
     Disconnected { service: String },
     /// The reply broke its contract.
-    #[error("malformed reply on `{service}`: {reason}")]
-    BadReply { service: String, reason: String },
+    #[error("malformed reply on `{service}`: {source}")]
+    BadReply {
+        service: String,
+        #[source]
+        source: MessageError,
+    },
     /// The transport failed.
     #[error(transparent)]
     Ipc(#[from] IpcError),
@@ -48,10 +54,7 @@ pub enum GoalRequestError {
 impl Bus {
     fn goal_services(&self) -> Result<(String, RequestResponseFactory), IpcError> {
         let name = self.names().goal_service();
-        let sn = ServiceName::new(&name).map_err(|e| IpcError::Service {
-            service: name.clone(),
-            reason: reason(e),
-        })?;
+        let sn = ServiceName::new(&name).map_err(|e| service_error(&name, e))?;
         let svc = self
             .node()
             .service_builder(&sn)
@@ -62,10 +65,7 @@ impl Bus {
             .max_active_requests_per_client(2)
             .max_response_buffer_size(2)
             .open_or_create()
-            .map_err(|e| IpcError::Service {
-                service: name.clone(),
-                reason: reason(e),
-            })?;
+            .map_err(|e| service_error(&name, e))?;
         Ok((name, svc))
     }
 
@@ -125,13 +125,13 @@ impl GoalServer {
             .update_connections()
             .map_err(|e| IpcError::Receive {
                 service: self.name.clone(),
-                reason: reason(e),
+                source: ReceiveFailure::Connections(e),
             })?;
         let mut n = 0;
         loop {
             let request = self.server.receive().map_err(|e| IpcError::Receive {
                 service: self.name.clone(),
-                reason: reason(e),
+                source: e.into(),
             })?;
             let Some(request) = request else {
                 return Ok(n);
@@ -152,10 +152,10 @@ impl GoalServer {
         &self.name
     }
 
-    fn send_error(&self, e: impl std::fmt::Debug) -> IpcError {
+    fn send_error(&self, e: impl Into<SendFailure>) -> IpcError {
         IpcError::Send {
             service: self.name.clone(),
-            reason: reason(e),
+            source: e.into(),
         }
     }
 }
@@ -203,26 +203,26 @@ impl GoalClient {
             .send_copy(*request)
             .map_err(|e| IpcError::Send {
                 service: self.name.clone(),
-                reason: reason(e),
+                source: e.into(),
             })?;
         if pending.number_of_server_connections() == 0 {
             return Err(no_server());
         }
         self.notifier.notify().map_err(|e| IpcError::Send {
             service: self.name.clone(),
-            reason: reason(e),
+            source: e.into(),
         })?;
         let end = Instant::now() + timeout;
         loop {
             let response = pending.receive().map_err(|e| IpcError::Receive {
                 service: self.name.clone(),
-                reason: reason(e),
+                source: e.into(),
             })?;
             if let Some(r) = response {
                 let reply = *r.payload();
                 reply.validate().map_err(|e| GoalRequestError::BadReply {
                     service: self.name.clone(),
-                    reason: e.to_string(),
+                    source: e,
                 })?;
                 return Ok(reply);
             }

@@ -32,8 +32,13 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
+mod error;
 mod goal_service;
 mod run_loop;
+pub use error::{
+    IpcError, NodeCreateError, PortCreateError, ReceiveFailure, SendFailure, ServiceOpenError,
+    WaitSetFailure,
+};
 pub use goal_service::{GoalClient, GoalRequestError, GoalServer};
 pub use run_loop::{Flow, LoopExit, Supervision, Wake, run_loop};
 
@@ -56,37 +61,6 @@ const MAX_SUBSCRIBERS: usize = 16;
 const MAX_NODES: usize = 32;
 /// Panorama readers (perception, a gateway, a recorder, a viewer).
 const PANORAMA_SUBSCRIBERS: usize = 4;
-
-/// A transport failure: which operation, on which service, and iceoryx2's reason.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub enum IpcError {
-    /// Creating the iceoryx2 node failed.
-    #[error("cannot create iceoryx2 node `{name}`: {reason}")]
-    Node { name: String, reason: String },
-    /// Creating or opening a service failed (for example a stack with other settings
-    /// already uses the name).
-    #[error("cannot open service `{service}`: {reason}")]
-    Service { service: String, reason: String },
-    /// Creating a port (publisher, subscriber, notifier, listener) failed.
-    #[error("cannot create {port} on `{service}`: {reason}")]
-    Port {
-        port: &'static str,
-        service: String,
-        reason: String,
-    },
-    /// Sending failed.
-    #[error("cannot send on `{service}`: {reason}")]
-    Send { service: String, reason: String },
-    /// Receiving failed.
-    #[error("cannot receive on `{service}`: {reason}")]
-    Receive { service: String, reason: String },
-    /// The waitset failed.
-    #[error("waitset: {0}")]
-    WaitSet(String),
-    /// Listing the iceoryx2 nodes of this machine failed.
-    #[error("cannot list iceoryx2 nodes: {reason}")]
-    NodeList { reason: String },
-}
 
 /// What [`remove_dead_nodes`] found.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -122,7 +96,7 @@ pub fn count_nodes_named(name: &str) -> Result<NodeCount, IpcError> {
         }
         CallbackProgression::Continue
     })
-    .map_err(|e| IpcError::NodeList { reason: reason(e) })?;
+    .map_err(|source| IpcError::NodeList { source })?;
     Ok(out)
 }
 
@@ -141,19 +115,22 @@ pub fn remove_dead_nodes() -> Result<DeadNodeCleanup, IpcError> {
         }
         CallbackProgression::Continue
     })
-    .map_err(|e| IpcError::NodeList { reason: reason(e) })?;
+    .map_err(|source| IpcError::NodeList { source })?;
     Ok(out)
 }
 
-fn reason(e: impl Debug) -> String {
-    format!("{e:?}")
-}
-
-fn port_error(port: &'static str, service: &str, e: impl Debug) -> IpcError {
+fn port_error(port: &'static str, service: &str, e: impl Into<PortCreateError>) -> IpcError {
     IpcError::Port {
         port,
         service: service.to_string(),
-        reason: reason(e),
+        source: e.into(),
+    }
+}
+
+fn service_error(service: &str, e: impl Into<ServiceOpenError>) -> IpcError {
+    IpcError::Service {
+        service: service.to_string(),
+        source: e.into(),
     }
 }
 
@@ -168,16 +145,16 @@ impl Bus {
     pub fn new(names: ServiceNames, node_name: &str) -> Result<Self, IpcError> {
         // iceoryx2's own log: errors only, unless IOX2_LOG_LEVEL says otherwise.
         set_log_level_from_env_or(LogLevel::Error);
-        let err = |r| IpcError::Node {
+        let err = |e: NodeCreateError| IpcError::Node {
             name: node_name.to_string(),
-            reason: r,
+            source: e,
         };
-        let name = NodeName::new(node_name).map_err(|e| err(reason(e)))?;
+        let name = NodeName::new(node_name).map_err(|e| err(e.into()))?;
         let node = NodeBuilder::new()
             .name(&name)
             .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
             .create::<Service>()
-            .map_err(|e| err(reason(e)))?;
+            .map_err(|e| err(e.into()))?;
         Ok(Self { node, names })
     }
 
@@ -208,10 +185,7 @@ impl Bus {
     }
 
     fn event_service(&self, name: String) -> Result<(String, EventFactory), IpcError> {
-        let sn = ServiceName::new(&name).map_err(|e| IpcError::Service {
-            service: name.clone(),
-            reason: reason(e),
-        })?;
+        let sn = ServiceName::new(&name).map_err(|e| service_error(&name, e))?;
         let svc = self
             .node
             .service_builder(&sn)
@@ -220,10 +194,7 @@ impl Bus {
             .max_listeners(MAX_SUBSCRIBERS)
             .max_notifiers(MAX_PUBLISHERS * 2)
             .open_or_create()
-            .map_err(|e| IpcError::Service {
-                service: name.clone(),
-                reason: reason(e),
-            })?;
+            .map_err(|e| service_error(&name, e))?;
         Ok((name, svc))
     }
 
@@ -232,10 +203,7 @@ impl Bus {
         topic: Topic,
     ) -> Result<(String, PubSubFactory<T, ()>), IpcError> {
         let name = self.names.data(topic);
-        let sn = ServiceName::new(&name).map_err(|e| IpcError::Service {
-            service: name.clone(),
-            reason: reason(e),
-        })?;
+        let sn = ServiceName::new(&name).map_err(|e| service_error(&name, e))?;
         let svc = self
             .node
             .service_builder(&sn)
@@ -247,10 +215,7 @@ impl Bus {
             .subscriber_max_buffer_size(BUFFER)
             .enable_safe_overflow(true)
             .open_or_create()
-            .map_err(|e| IpcError::Service {
-                service: name.clone(),
-                reason: reason(e),
-            })?;
+            .map_err(|e| service_error(&name, e))?;
         Ok((name, svc))
     }
 
@@ -294,10 +259,7 @@ impl Bus {
 
     fn panorama_service(&self) -> Result<(String, PubSubFactory<[u8], PanoramaHeader>), IpcError> {
         let name = self.names.data(Topic::Panorama);
-        let sn = ServiceName::new(&name).map_err(|e| IpcError::Service {
-            service: name.clone(),
-            reason: reason(e),
-        })?;
+        let sn = ServiceName::new(&name).map_err(|e| service_error(&name, e))?;
         let svc = self
             .node
             .service_builder(&sn)
@@ -312,10 +274,7 @@ impl Bus {
             .subscriber_max_borrowed_samples(1)
             .enable_safe_overflow(true)
             .open_or_create()
-            .map_err(|e| IpcError::Service {
-                service: name.clone(),
-                reason: reason(e),
-            })?;
+            .map_err(|e| service_error(&name, e))?;
         Ok((name, svc))
     }
 
@@ -360,7 +319,7 @@ pub fn waitset() -> Result<WaitSet<Service>, IpcError> {
     WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<Service>()
-        .map_err(|e| IpcError::WaitSet(reason(e)))
+        .map_err(|e| IpcError::WaitSet(e.into()))
 }
 
 /// Publisher of one fixed-size message type, plus the event that wakes subscribers.
@@ -407,10 +366,10 @@ impl<T: Debug + Copy + ZeroCopySend + 'static> Pub<T> {
         Connections::of(self.svc.dynamic_config(), self.esvc.dynamic_config())
     }
 
-    fn send_error(&self, e: impl Debug) -> IpcError {
+    fn send_error(&self, e: impl Into<SendFailure>) -> IpcError {
         IpcError::Send {
             service: self.name.clone(),
-            reason: reason(e),
+            source: e.into(),
         }
     }
 }
@@ -443,7 +402,7 @@ impl<T: Debug + Copy + ZeroCopySend + 'static> Sub<T> {
                 Err(e) => {
                     return Err(IpcError::Receive {
                         service: self.name.clone(),
-                        reason: reason(e),
+                        source: e.into(),
                     });
                 }
             }
@@ -480,7 +439,7 @@ impl<T: Debug + Copy + ZeroCopySend + 'static> Sub<T> {
             Ok(s) => Ok(s.map(|s| *s.payload())),
             Err(e) => Err(IpcError::Receive {
                 service: self.name.clone(),
-                reason: reason(e),
+                source: e.into(),
             }),
         }
     }
@@ -552,14 +511,14 @@ impl PanoramaPub {
         len: usize,
         fill: impl FnOnce(&mut [MaybeUninit<u8>]),
     ) -> Result<(), IpcError> {
-        let err = |e: String| IpcError::Send {
+        let err = |e: SendFailure| IpcError::Send {
             service: self.name.clone(),
-            reason: e,
+            source: e,
         };
         let mut sample = self
             .publisher
             .loan_slice_uninit(len)
-            .map_err(|e| err(reason(e)))?;
+            .map_err(|e| err(e.into()))?;
         *sample.user_header_mut() = header;
         fill(sample.payload_mut());
         // SAFETY: `fill` writes every byte (its contract). A byte it skipped would still
@@ -567,8 +526,8 @@ impl PanoramaPub {
         // shared-memory segment mapped from a file (zero pages or an earlier sample's
         // pixels), so a careless filler sends old pixels, never garbage from the heap.
         let sample = unsafe { sample.assume_init() };
-        sample.send().map_err(|e| err(reason(e)))?;
-        self.notifier.notify().map_err(|e| err(reason(e)))?;
+        sample.send().map_err(|e| err(e.into()))?;
+        self.notifier.notify().map_err(|e| err(e.into()))?;
         Ok(())
     }
 }
@@ -600,7 +559,7 @@ impl PanoramaSub {
                 Err(e) => {
                     return Err(IpcError::Receive {
                         service: self.name.clone(),
-                        reason: reason(e),
+                        source: e.into(),
                     });
                 }
             }

@@ -11,7 +11,7 @@ use std::time::Duration;
 use iceoryx2::prelude::*;
 use iceoryx2::waitset::{WaitSetAttachmentId, WaitSetGuard, WaitSetRunResult};
 
-use crate::{IpcError, Service, reason};
+use crate::{IpcError, Service};
 
 /// What the loop tells whoever supervises the process (systemd's readiness protocol and
 /// watchdog, see `aifnav_runtime::readiness`). `()` tells nobody.
@@ -75,7 +75,7 @@ where
         .feed_interval()
         .map(|i| ws.attach_interval(i))
         .transpose()
-        .map_err(|e| IpcError::WaitSet(reason(e)))?;
+        .map_err(|e| IpcError::WaitSet(e.into()))?;
     supervision.ready(status);
     let outcome: Result<Flow, E> = loop {
         let mut inner: Result<Flow, E> = Ok(Flow::Continue);
@@ -88,7 +88,7 @@ where
             }
         });
         match r {
-            Err(e) => break Err(IpcError::WaitSet(reason(e)).into()),
+            Err(e) => break Err(IpcError::WaitSet(e.into()).into()),
             Ok(WaitSetRunResult::Interrupt) if !termination_requested() => continue,
             Ok(WaitSetRunResult::Interrupt | WaitSetRunResult::TerminationRequest) => {
                 break Ok(Flow::Continue);
