@@ -52,7 +52,9 @@ use aifnav_messages::{
     Belief, CmdVel, Goal, GoalReply, GoalRequest, MotionResult, Odom, Scan, ServiceNames, Topic,
 };
 use aifnav_runtime::now_ns;
-use aifnav_transport::{Bus, GoalRequestError, IpcError, PanoramaPub, Pub, Sub, waitset};
+use aifnav_transport::{
+    Bus, GoalRequestError, IpcError, PanoramaPub, Pub, Sub, WaitSetFailure, waitset,
+};
 use clap::Parser;
 use iceoryx2::prelude::CallbackProgression;
 use iceoryx2::waitset::WaitSetRunResult;
@@ -160,7 +162,13 @@ pub enum GatewayError {
     Ipc(#[from] IpcError),
     /// The WaitSet failed.
     #[error("waitset: {0}")]
-    WaitSet(String),
+    WaitSet(#[source] WaitSetFailure),
+    /// The DDS poll has no file descriptor to attach to the WaitSet.
+    #[error("waitset: the DDS poll has no valid file descriptor")]
+    NoDdsDescriptor,
+    /// The goal thread ended before it opened the goal service.
+    #[error("waitset: the goal thread ended before it opened the goal service")]
+    GoalThreadEnded,
 }
 
 /// The command line of `aifnav-gateway` / `aifnav node gateway`.
@@ -966,9 +974,7 @@ impl GoalForwarder {
             }
             Err(_) => {
                 let _ = thread.join();
-                Err(GatewayError::WaitSet(
-                    "the goal thread ended before it opened the goal service".into(),
-                ))
+                Err(GatewayError::GoalThreadEnded)
             }
         }
     }
@@ -1650,11 +1656,10 @@ pub fn run(
 
 fn event_loop(io: &mut Io<'_>, cfg: &GatewayConfig) -> Result<Exit, GatewayError> {
     let ws = waitset()?;
-    fn wait_err(e: impl std::fmt::Debug) -> GatewayError {
-        GatewayError::WaitSet(format!("{e:?}"))
+    fn wait_err(e: impl Into<WaitSetFailure>) -> GatewayError {
+        GatewayError::WaitSet(e.into())
     }
-    let dds = DdsReadiness::new(&io.ros.poll)
-        .ok_or_else(|| GatewayError::WaitSet("the DDS poll has no valid file descriptor".into()))?;
+    let dds = DdsReadiness::new(&io.ros.poll).ok_or(GatewayError::NoDdsDescriptor)?;
     let _dds = ws.attach_notification(&dds).map_err(wait_err)?;
     let _cmd = ws
         .attach_notification(io.ports.cmd.listener())

@@ -134,7 +134,7 @@ pub enum RecoverError {
         held: u64,
     },
     /// A record passed its checksum but does not decode.
-    #[error("step journal {}: record {index} at offset {offset}: {reason}", path.display())]
+    #[error("step journal {}: record {index} at offset {offset}: {source}", path.display())]
     Decode {
         /// The journal.
         path: PathBuf,
@@ -143,7 +143,8 @@ pub enum RecoverError {
         /// The record's offset.
         offset: u64,
         /// What is wrong.
-        reason: String,
+        #[source]
+        source: postcard::Error,
     },
     /// An entry does not replay.
     #[error("step journal {}: record {index} at offset {offset}: {source}", path.display())]
@@ -228,7 +229,7 @@ fn replay(
                 path: jpath.to_path_buf(),
                 index,
                 offset,
-                reason: e.to_string(),
+                source: e,
             })?;
         if lsn <= node.lsn() {
             rec.skipped += 1;
