@@ -30,6 +30,7 @@
 //! `goal_pose: [x, y, yaw]` and `landmarks: {name: [x, y] or [x, y, yaw], ...}`.
 
 use crate::core::geom::Pose2;
+use serde::Deserialize;
 use serde_yaml_ng::Value;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -60,7 +61,13 @@ pub enum MapError {
         source: std::io::Error,
     },
     #[error("{file}: not valid YAML: {message}")]
-    Yaml { file: String, message: String },
+    Yaml {
+        file: String,
+        message: String,
+        /// The parser's error, when the text is not YAML.
+        #[source]
+        source: Option<serde_yaml_ng::Error>,
+    },
     #[error("{file}: missing required key `{key}`")]
     MissingKey { file: String, key: &'static str },
     #[error("{file}: `{key}` = {value}: {reason}")]
@@ -76,11 +83,13 @@ pub enum MapError {
         image: String,
         path: PathBuf,
     },
-    #[error("{file}: cannot read image {}: {reason}", path.display())]
+    #[error("{file}: cannot read image {}: {source}", path.display())]
     ImageUnreadable {
         file: String,
         path: PathBuf,
-        reason: String,
+        /// The read error (as [`image::ImageError::IoError`]) or the decoding error.
+        #[source]
+        source: image::ImageError,
     },
     #[error("{file}: image {} is empty ({width}x{height} pixels)", path.display())]
     EmptyImage {
@@ -145,7 +154,8 @@ impl CellState {
 }
 
 /// Nav2's `mode` key.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum MapMode {
     #[default]
     Trinary,
@@ -223,17 +233,57 @@ fn show(v: &Value) -> String {
     }
 }
 
-fn number(file: &str, key: &str, v: &Value) -> Result<f64, MapError> {
-    match v {
-        Value::Number(n) => n
-            .as_f64()
-            .ok_or_else(|| invalid(file, key, show(v), "must be a number")),
-        _ => Err(invalid(file, key, show(v), "must be a number")),
+/// A value as written: of the expected type, or anything else, kept so that the error
+/// can show it as written.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum Field<T> {
+    Expected(T),
+    Other(Value),
+}
+
+/// `negate`: an integer (0 / non-zero) or a boolean, as Nav2.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum Negate {
+    Bool(bool),
+    Int(i64),
+}
+
+/// A pose `[x, y, yaw]`, or `[x, y]` (yaw 0) where allowed.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum PoseOrPoint {
+    Pose([Field<f64>; 3]),
+    Point([Field<f64>; 2]),
+}
+
+/// A map YAML: the keys of Nav2's `map_server` and aifnav's extension keys (ignored by
+/// Nav2), each `None` when absent or null. Other keys are ignored.
+#[derive(Debug, Deserialize)]
+struct MapYaml {
+    image: Option<Field<String>>,
+    resolution: Option<Field<f64>>,
+    origin: Option<Field<[Field<f64>; 3]>>,
+    negate: Option<Field<Negate>>,
+    occupied_thresh: Option<Field<f64>>,
+    free_thresh: Option<Field<f64>>,
+    mode: Option<Field<MapMode>>,
+    start_pose: Option<Field<[Field<f64>; 3]>>,
+    goal_pose: Option<Field<[Field<f64>; 3]>>,
+    /// Name → pose, in the order written (the first bad one is reported).
+    landmarks: Option<Value>,
+}
+
+fn number(file: &str, key: &str, f: Field<f64>) -> Result<f64, MapError> {
+    match f {
+        Field::Expected(x) => Ok(x),
+        Field::Other(v) => Err(invalid(file, key, show(&v), "must be a number")),
     }
 }
 
-fn finite_number(file: &str, key: &str, v: &Value) -> Result<f64, MapError> {
-    let x = number(file, key, v)?;
+fn finite_number(file: &str, key: &str, f: Field<f64>) -> Result<f64, MapError> {
+    let x = number(file, key, f)?;
     if x.is_finite() {
         Ok(x)
     } else {
@@ -241,21 +291,23 @@ fn finite_number(file: &str, key: &str, v: &Value) -> Result<f64, MapError> {
     }
 }
 
-fn pose_list(file: &str, key: &str, v: &Value, allow_two: bool) -> Result<Pose2, MapError> {
-    let seq = match v {
-        Value::Sequence(s) => s,
-        _ => {
-            return Err(invalid(
-                file,
-                key,
-                show(v),
-                "must be a list [x, y, yaw] of numbers",
-            ));
-        }
-    };
-    let ok_len = seq.len() == 3 || (allow_two && seq.len() == 2);
-    if !ok_len {
-        return Err(invalid(
+/// The pose of `[x, y, yaw]` or `[x, y]` (each element checked, `key[i]` in errors).
+fn pose_of(
+    file: &str,
+    key: &str,
+    elements: impl IntoIterator<Item = Field<f64>>,
+) -> Result<Pose2, MapError> {
+    let mut xs = [0.0; 3];
+    for (i, e) in elements.into_iter().enumerate() {
+        xs[i] = finite_number(file, &format!("{key}[{i}]"), e)?;
+    }
+    Ok(Pose2::new(xs[0], xs[1], xs[2]))
+}
+
+/// The error for a pose value that is not a list of the right length.
+fn pose_shape_error(file: &str, key: &str, v: &Value, allow_two: bool) -> MapError {
+    match v {
+        Value::Sequence(seq) => invalid(
             file,
             key,
             show(v),
@@ -264,53 +316,69 @@ fn pose_list(file: &str, key: &str, v: &Value, allow_two: bool) -> Result<Pose2,
                 if allow_two { "2 or 3" } else { "3" },
                 seq.len()
             ),
-        ));
+        ),
+        _ => invalid(file, key, show(v), "must be a list [x, y, yaw] of numbers"),
     }
-    let mut xs = [0.0; 3];
-    for (i, e) in seq.iter().enumerate() {
-        xs[i] = finite_number(file, &format!("{key}[{i}]"), e)?;
+}
+
+/// A `[x, y, yaw]` pose.
+fn pose(file: &str, key: &str, f: Field<[Field<f64>; 3]>) -> Result<Pose2, MapError> {
+    match f {
+        Field::Expected(xs) => pose_of(file, key, xs),
+        Field::Other(v) => Err(pose_shape_error(file, key, &v, false)),
     }
-    Ok(Pose2::new(xs[0], xs[1], xs[2]))
+}
+
+/// A `[x, y, yaw]` pose or an `[x, y]` point.
+fn pose_or_point(file: &str, key: &str, v: &Value) -> Result<Pose2, MapError> {
+    let f = serde_yaml_ng::from_value::<Field<PoseOrPoint>>(v.clone())
+        .unwrap_or_else(|_| Field::Other(v.clone()));
+    match f {
+        Field::Expected(PoseOrPoint::Pose(xs)) => pose_of(file, key, xs),
+        Field::Expected(PoseOrPoint::Point(xs)) => pose_of(file, key, xs),
+        Field::Other(v) => Err(pose_shape_error(file, key, &v, true)),
+    }
 }
 
 impl MapMeta {
     /// Parses and validates a map YAML. `file` names the source in errors; a relative
     /// `image` is resolved against `base_dir`.
     pub fn parse(yaml: &str, file: &str, base_dir: &Path) -> Result<MapMeta, MapError> {
-        let doc: Value = serde_yaml_ng::from_str(yaml).map_err(|e| MapError::Yaml {
+        let yaml_error = |message: String, source| MapError::Yaml {
             file: file.to_string(),
-            message: e.to_string(),
-        })?;
-        let map = match &doc {
-            Value::Mapping(m) => m,
-            Value::Null => {
-                return Err(MapError::Yaml {
-                    file: file.to_string(),
-                    message: "the document is empty".into(),
-                });
+            message,
+            source,
+        };
+        let doc: Value =
+            serde_yaml_ng::from_str(yaml).map_err(|e| yaml_error(e.to_string(), Some(e)))?;
+        let map = match doc {
+            // Only string keys name fields (an integer key is no field index).
+            Value::Mapping(m) => {
+                Value::Mapping(m.into_iter().filter(|(k, _)| k.is_string()).collect())
             }
+            Value::Null => return Err(yaml_error("the document is empty".into(), None)),
             other => {
-                return Err(MapError::Yaml {
-                    file: file.to_string(),
-                    message: format!("expected a mapping of keys, found {}", show(other)),
-                });
+                return Err(yaml_error(
+                    format!("expected a mapping of keys, found {}", show(&other)),
+                    None,
+                ));
             }
         };
-        let get = |key: &'static str| -> Result<&Value, MapError> {
-            match map.get(key) {
-                Some(Value::Null) | None => Err(MapError::MissingKey {
-                    file: file.to_string(),
-                    key,
-                }),
-                Some(v) => Ok(v),
-            }
+        // Every field takes any value (`Field::Other`), so this cannot fail on content.
+        let raw: MapYaml =
+            serde_yaml_ng::from_value(map).map_err(|e| yaml_error(e.to_string(), Some(e)))?;
+        let required = |key: &'static str| MapError::MissingKey {
+            file: file.to_string(),
+            key,
         };
 
         // image
-        let image = match get("image")? {
-            Value::String(s) if !s.trim().is_empty() => s.clone(),
-            Value::String(s) => return Err(invalid(file, "image", format!("{s:?}"), "is empty")),
-            v => return Err(invalid(file, "image", show(v), "must be a file name")),
+        let image = match raw.image.ok_or_else(|| required("image"))? {
+            Field::Expected(s) if !s.trim().is_empty() => s,
+            Field::Expected(s) => {
+                return Err(invalid(file, "image", format!("{s:?}"), "is empty"));
+            }
+            Field::Other(v) => return Err(invalid(file, "image", show(&v), "must be a file name")),
         };
         let image_path = if Path::new(&image).is_absolute() {
             PathBuf::from(&image)
@@ -319,7 +387,11 @@ impl MapMeta {
         };
 
         // resolution
-        let resolution = number(file, "resolution", get("resolution")?)?;
+        let resolution = number(
+            file,
+            "resolution",
+            raw.resolution.ok_or_else(|| required("resolution"))?,
+        )?;
         if !(resolution.is_finite() && resolution > 0.0) {
             return Err(invalid(
                 file,
@@ -330,18 +402,22 @@ impl MapMeta {
         }
 
         // origin
-        let origin = pose_list(file, "origin", get("origin")?, false)?;
+        let origin = pose(
+            file,
+            "origin",
+            raw.origin.ok_or_else(|| required("origin"))?,
+        )?;
 
         // thresholds
-        let thresh = |key: &'static str| -> Result<f64, MapError> {
-            let t = number(file, key, get(key)?)?;
+        let thresh = |key: &'static str, f: Option<Field<f64>>| -> Result<f64, MapError> {
+            let t = number(file, key, f.ok_or_else(|| required(key))?)?;
             if !(t.is_finite() && (0.0..=1.0).contains(&t)) {
                 return Err(invalid(file, key, t, "must be between 0 and 1"));
             }
             Ok(t)
         };
-        let occupied_thresh = thresh("occupied_thresh")?;
-        let free_thresh = thresh("free_thresh")?;
+        let occupied_thresh = thresh("occupied_thresh", raw.occupied_thresh)?;
+        let free_thresh = thresh("free_thresh", raw.free_thresh)?;
         if free_thresh >= occupied_thresh {
             return Err(invalid(
                 file,
@@ -352,50 +428,28 @@ impl MapMeta {
         }
 
         // negate: an integer (0 / non-zero) or a boolean, as Nav2
-        let negate = match get("negate")? {
-            Value::Bool(b) => *b,
-            v @ Value::Number(n) => match n.as_i64() {
-                Some(i) => i != 0,
-                None => {
-                    return Err(invalid(
-                        file,
-                        "negate",
-                        show(v),
-                        "must be 0, 1, true or false",
-                    ));
-                }
-            },
-            v => {
+        let negate = match raw.negate.ok_or_else(|| required("negate"))? {
+            Field::Expected(Negate::Bool(b)) => b,
+            Field::Expected(Negate::Int(i)) => i != 0,
+            Field::Other(v) => {
                 return Err(invalid(
                     file,
                     "negate",
-                    show(v),
+                    show(&v),
                     "must be 0, 1, true or false",
                 ));
             }
         };
 
         // mode (optional)
-        let mode = match map.get("mode") {
-            None | Some(Value::Null) => MapMode::Trinary,
-            Some(Value::String(s)) => match s.as_str() {
-                "trinary" => MapMode::Trinary,
-                "scale" => MapMode::Scale,
-                "raw" => MapMode::Raw,
-                _ => {
-                    return Err(invalid(
-                        file,
-                        "mode",
-                        format!("{s:?}"),
-                        "must be one of trinary, scale, raw",
-                    ));
-                }
-            },
-            Some(v) => {
+        let mode = match raw.mode {
+            None => MapMode::Trinary,
+            Some(Field::Expected(m)) => m,
+            Some(Field::Other(v)) => {
                 return Err(invalid(
                     file,
                     "mode",
-                    show(v),
+                    show(&v),
                     "must be one of trinary, scale, raw",
                 ));
             }
@@ -403,20 +457,20 @@ impl MapMeta {
 
         // extensions
         let mut extras = MapExtras::default();
-        if let Some(v) = map.get("start_pose").filter(|v| !v.is_null()) {
-            extras.start_pose = Some(pose_list(file, "start_pose", v, false)?);
+        if let Some(f) = raw.start_pose {
+            extras.start_pose = Some(pose(file, "start_pose", f)?);
         }
-        if let Some(v) = map.get("goal_pose").filter(|v| !v.is_null()) {
-            extras.goal_pose = Some(pose_list(file, "goal_pose", v, false)?);
+        if let Some(f) = raw.goal_pose {
+            extras.goal_pose = Some(pose(file, "goal_pose", f)?);
         }
-        if let Some(v) = map.get("landmarks").filter(|v| !v.is_null()) {
-            let m = match v {
+        if let Some(v) = raw.landmarks.filter(|v| !v.is_null()) {
+            let m = match &v {
                 Value::Mapping(m) => m,
                 _ => {
                     return Err(invalid(
                         file,
                         "landmarks",
-                        show(v),
+                        show(&v),
                         "must be a mapping name: [x, y, yaw]",
                     ));
                 }
@@ -433,7 +487,7 @@ impl MapMeta {
                         ));
                     }
                 };
-                let pose = pose_list(file, &format!("landmarks.{name}"), p, true)?;
+                let pose = pose_or_point(file, &format!("landmarks.{name}"), p)?;
                 extras.landmarks.insert(name, pose);
             }
         }
@@ -478,7 +532,7 @@ pub fn load_map(yaml_path: impl AsRef<Path>) -> Result<LoadedMap, MapError> {
             return Err(MapError::ImageUnreadable {
                 file,
                 path: meta.image_path.clone(),
-                reason: e.to_string(),
+                source: image::ImageError::IoError(e),
             });
         }
     };
@@ -597,7 +651,7 @@ impl OccupancyGrid {
         let img = image::load_from_memory(bytes).map_err(|e| MapError::ImageUnreadable {
             file: file.to_string(),
             path: path.clone(),
-            reason: e.to_string(),
+            source: e,
         })?;
         let (w, h) = (img.width(), img.height());
         if w == 0 || h == 0 {
