@@ -223,22 +223,24 @@ pub struct ScaleArgs {
 
 #[derive(Debug, Args)]
 pub struct ExploreArgs {
-    /// A shipped world (warehouse, house, mini_warehouse, tolman) or a Nav2 map YAML.
-    #[arg(long, default_value = "warehouse")]
-    pub world: String,
-    /// A shipped robot profile (turtlebot3_waffle, turtlebot3_lds, rosbot_xl) or a .toml.
-    #[arg(long, default_value = "turtlebot3_waffle")]
-    pub robot: String,
+    /// A shipped world (warehouse, house, mini_warehouse, tolman) or a Nav2 map YAML
+    /// (default: the scenario's, else warehouse).
+    #[arg(long)]
+    pub world: Option<String>,
+    /// A shipped robot profile (turtlebot3_waffle, turtlebot3_lds, rosbot_xl) or a .toml
+    /// (default: the scenario's, else turtlebot3_waffle).
+    #[arg(long)]
+    pub robot: Option<String>,
     /// Start pose in the map frame, `x,y[,yaw]` (metres, radians; yaw 0 when left out),
-    /// e.g. `--start -7.7,-2.8`; default: the world's. Refused at once when the robot
-    /// does not fit there.
+    /// e.g. `--start -7.7,-2.8`; default: the scenario's, else the world's. Refused at
+    /// once when the robot does not fit there.
     #[arg(long, value_parser = parse_pose, allow_hyphen_values = true)]
     pub start: Option<[f64; 3]>,
     /// Stop after driving this far, metres.
     #[arg(long, default_value_t = 400.0)]
     pub max_distance: f64,
-    /// Stop after this many agent steps (default: max(300, 4 · reachable floor /
-    /// spacing²), see `explore::step_limit`).
+    /// Stop after this many agent steps (default: the scenario's, else max(300,
+    /// 4 · reachable floor / spacing²), see `explore::step_limit`).
     #[arg(long)]
     pub max_steps: Option<u64>,
     /// Also stop once this share of the ground-truth reachable floor has been seen
@@ -265,9 +267,12 @@ pub struct ExploreArgs {
     /// and the run ends on Ctrl-C or a limit.
     #[arg(long, conflicts_with = "in_process")]
     pub hold: bool,
-    /// Scenario file for the simulator (timed obstacle and teleport events).
-    #[arg(long)]
-    pub scenario: Option<PathBuf>,
+    /// A shipped scenario (moved_box, kidnapping, kidnapping_unknown, hallucinating_lidar, odometry_drift;
+    /// `configs/scenarios/NAME.yaml`) or a scenario YAML file: timed simulator events
+    /// (boxes, teleports, lidar and odometry faults) and, optionally, the world, robot,
+    /// start pose and step limit it is meant for (the flags above override them).
+    #[arg(long, value_name = "NAME|FILE")]
+    pub scenario: Option<String>,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -454,17 +459,36 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
         );
     }
     anyhow::ensure!(a.max_steps != Some(0), "--max-steps 0: must be at least 1");
+    // A scenario is refused at once (an unknown name lists the shipped ones); its world,
+    // robot, start and step limit apply where the flags leave them out.
+    let scenario = match &a.scenario {
+        Some(s) => Some(aifnav_sim::Scenario::resolve(s).context("--scenario")?),
+        None => None,
+    };
+    let sc = scenario.as_ref();
+    let world = a
+        .world
+        .or_else(|| sc.and_then(|s| s.world.clone()))
+        .unwrap_or_else(|| "warehouse".into());
+    let robot = a
+        .robot
+        .or_else(|| sc.and_then(|s| s.robot.clone()))
+        .unwrap_or_else(|| "turtlebot3_waffle".into());
+    let start = a
+        .start
+        .or_else(|| sc.and_then(|s| s.start).map(|p| [p.x, p.y, p.yaw]));
+    let max_steps = a.max_steps.or_else(|| sc.and_then(|s| s.max_steps));
     let mut sim_args = Vec::new();
     if let Some(s) = &a.scenario {
         sim_args.push("--scenario".into());
-        sim_args.push(s.clone().into_os_string());
+        sim_args.push(s.into());
     }
     let cfg = aifnav_launch::supervisor::ExploreConfig {
-        world: a.world,
-        robot: a.robot,
-        start: a.start,
+        world,
+        robot,
+        start,
         max_distance: a.max_distance,
-        max_steps: a.max_steps,
+        max_steps,
         stop_coverage: a.stop_coverage,
         stop_on_complete: !a.hold,
         seed: a.seed,

@@ -129,12 +129,20 @@ fn killing_the_supervisor_stops_every_node_and_the_next_start_cleans_up() {
 
 #[test]
 fn a_supervisor_that_fails_stops_the_nodes_it_started() {
-    // The nodes start, then one keeps failing (the simulator gets a scenario file that
-    // does not exist and exits at once, every time) and the supervisor gives up.
+    // The nodes start, then one keeps failing (the simulator gets a scenario whose
+    // teleport lands in a wall of the world, which it refuses at start, every time) and
+    // the supervisor gives up.
     let dir = tempfile::tempdir().unwrap();
     let prefix = format!("supervisor_fail_{}/", std::process::id());
+    let scenario = dir.path().join("into_the_wall.yaml");
+    std::fs::write(
+        &scenario,
+        "- at: {time: 1.0}\n  event: {type: teleport, pose: {x: -0.3, y: -0.3, yaw: 0}}\n",
+    )
+    .unwrap();
     let out = explore(&prefix, dir.path())
-        .args(["--scenario", "/nonexistent/scenario.yaml"])
+        .arg("--scenario")
+        .arg(&scenario)
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);

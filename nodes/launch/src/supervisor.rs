@@ -764,7 +764,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
 /// Runs one exploration with the nodes in this process on the simulated clock
 /// (`crate::lockstep`), recording every node input in `run.mcap`, and writes the
 /// same results as [`run`]. Lock-step only; `timeout` and `progress` do not apply (no
-/// wall clock decides anything), and of the simulator arguments only `--scenario FILE`.
+/// wall clock decides anything), and of the simulator arguments only `--scenario NAME|FILE`.
 pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     anyhow::ensure!(!cfg.realtime, "--in-process runs in lock-step only");
     anyhow::ensure!(
@@ -779,12 +779,9 @@ pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     let mut args = cfg.sim_args.iter();
     while let Some(a) = args.next() {
         match (a.to_str(), args.next()) {
-            (Some("--scenario"), Some(path)) => {
-                let path = Path::new(path);
-                scenario = Some(
-                    std::fs::read_to_string(path)
-                        .with_context(|| format!("cannot read scenario {}", path.display()))?,
-                );
+            (Some("--scenario"), Some(name)) => {
+                let name = name.to_string_lossy();
+                scenario = Some(aifnav_sim::Scenario::source(&name)?.1);
             }
             _ => bail!("--in-process: unsupported simulator argument {a:?}"),
         }
@@ -813,6 +810,9 @@ pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     };
     let started = Instant::now();
     let r = crate::lockstep::run(&spec, &cfg.out, true)?;
+    r.first_visits
+        .write_beliefs_csv(&cfg.out.join("beliefs.csv"))
+        .context("cannot write beliefs.csv")?;
     let mut summary = Summary {
         world: world.name.clone(),
         robot: profile.name.clone(),

@@ -82,10 +82,55 @@ pub struct OdomReading {
     pub angular: f64,
 }
 
+/// A systematic odometry error (a scenario's `odometry_fault`): wheel-radius and
+/// wheel-base errors. Each step's measured motion is, before the random noise,
+/// `x, y · scale`, `yaw · turn_scale + heading_bias_per_m · distance`: a scale error makes
+/// the odometry over- or under-count distance, a heading bias bends a straight drive into
+/// an arc (unequal wheel radii), a turn scale over- or under-counts turns (wrong wheel
+/// base).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OdometryFault {
+    pub scale: f64,
+    pub turn_scale: f64,
+    pub heading_bias_per_m: f64,
+}
+
+impl OdometryFault {
+    /// Largest accepted `scale` / `turn_scale`.
+    pub const MAX_SCALE: f64 = 10.0;
+    /// Largest accepted `|heading_bias_per_m|`, radians per metre.
+    pub const MAX_HEADING_BIAS: f64 = 1.0;
+
+    pub fn validate(&self) -> Result<(), SimError> {
+        for (field, v) in [
+            ("odometry_fault.scale", self.scale),
+            ("odometry_fault.turn_scale", self.turn_scale),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v <= Self::MAX_SCALE) {
+                return Err(SimError::param(
+                    field,
+                    v,
+                    "must be a finite number in (0, 10]",
+                ));
+            }
+        }
+        let b = self.heading_bias_per_m;
+        if !(b.is_finite() && b.abs() <= Self::MAX_HEADING_BIAS) {
+            return Err(SimError::param(
+                "odometry_fault.heading_bias_per_m",
+                b,
+                "must be a finite number of radians per metre in [-1, 1]",
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// The odometry integrator.
 #[derive(Debug, Clone)]
 pub struct Odometry {
     params: OdometryParams,
+    fault: Option<OdometryFault>,
     rng: ChaCha8Rng,
     pose: Pose2,
     linear: f64,
@@ -99,6 +144,7 @@ impl Odometry {
     pub fn new(params: OdometryParams, rng: ChaCha8Rng) -> Self {
         Odometry {
             params,
+            fault: None,
             rng,
             pose: Pose2::default(),
             linear: 0.0,
@@ -113,6 +159,11 @@ impl Odometry {
         let ds = delta.x.hypot(delta.y);
         let dth = delta.yaw;
         let mut m = *delta;
+        if let Some(f) = &self.fault {
+            m.x *= f.scale;
+            m.y *= f.scale;
+            m.yaw = m.yaw * f.turn_scale + f.heading_bias_per_m * ds;
+        }
         if ds > 0.0 || dth != 0.0 {
             let p = &self.params;
             if p.trans_noise > 0.0 && ds > 0.0 {
@@ -136,6 +187,15 @@ impl Odometry {
             self.linear = sign * m.x.hypot(m.y) / dt;
             self.angular = m.yaw / dt;
         }
+    }
+
+    /// Starts (`Some`) or ends (`None`) a systematic error; see [`OdometryFault`].
+    pub fn set_fault(&mut self, fault: Option<OdometryFault>) {
+        self.fault = fault;
+    }
+    /// The systematic error in force, if any.
+    pub fn fault(&self) -> Option<&OdometryFault> {
+        self.fault.as_ref()
     }
 
     /// Pose in the odometry frame.

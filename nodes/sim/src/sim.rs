@@ -10,11 +10,11 @@ use crate::error::{SimError, positive};
 use crate::geom::{BoxObstacle, Pose2};
 use crate::lidar::{Lidar, LidarParams, Scan};
 use crate::map::OccupancyGrid;
-use crate::odometry::{OdomReading, Odometry, OdometryParams};
+use crate::odometry::{OdomReading, Odometry, OdometryFault, OdometryParams};
 use crate::panorama::{Panorama, PanoramaParams, PanoramaRenderer};
 use crate::robot::{CmdVel, DiffDrive, RobotParams, footprint_free};
 use crate::worlds::World;
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -79,6 +79,170 @@ pub enum Event {
     /// Moves the robot without notice (kidnapping): ground truth jumps, velocities drop to
     /// zero, odometry is *not* told. Rejected if the footprint would not be free.
     Teleport { pose: Pose2 },
+    /// A hallucinating lidar: for `duration` seconds (for the rest of the run when left
+    /// out), in every scan each beam whose bearing lies in `sector` (every beam when left
+    /// out) reads `range_max` with probability `fraction` (default 1), whatever it would
+    /// hit: it "sees" through walls and boxes. The draws come from a random stream of
+    /// their own (from the run's seed), so the run stays reproducible and the lidar noise
+    /// and odometry drift are those of the run without the fault. A new fault replaces
+    /// the one in force. The noise-free scan ([`Simulator::scan_noiseless`]) and the
+    /// coverage (what the lidar truly sees) are not affected.
+    LidarFault {
+        #[serde(default)]
+        sector: Option<Sector>,
+        #[serde(default = "one")]
+        fraction: f64,
+        #[serde(default)]
+        duration: Option<f64>,
+    },
+    /// A systematic odometry error ([`OdometryFault`]) for `duration` seconds (for the
+    /// rest of the run when left out): the measured translation is multiplied by `scale`
+    /// (default 1), the measured rotation by `turn_scale` (default 1), and
+    /// `heading_bias_per_m` radians (default 0) are added per metre driven. The random
+    /// drift of the profile goes on on top. A new fault replaces the one in force.
+    OdometryFault {
+        #[serde(default = "one")]
+        scale: f64,
+        #[serde(default = "one")]
+        turn_scale: f64,
+        #[serde(default)]
+        heading_bias_per_m: f64,
+        #[serde(default)]
+        duration: Option<f64>,
+    },
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// Bearings in the lidar's frame (0 = the sensor's forward axis, CCW), radians: from
+/// `from` counter-clockwise to `to` (a sector may wrap through ±π; `to - from >= 2π` is
+/// every bearing).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sector {
+    pub from: f64,
+    pub to: f64,
+}
+
+impl Sector {
+    /// Whether bearing `b` (radians, sensor frame) lies in the sector.
+    pub fn contains(&self, b: f64) -> bool {
+        let width = self.to - self.from;
+        if width >= std::f64::consts::TAU {
+            return true;
+        }
+        let width = width.rem_euclid(std::f64::consts::TAU);
+        (b - self.from).rem_euclid(std::f64::consts::TAU) <= width + 1e-12
+    }
+}
+
+fn check_duration(field: &str, d: Option<f64>) -> Result<(), SimError> {
+    match d {
+        Some(v) if !(v.is_finite() && v > 0.0) => Err(SimError::param(
+            field,
+            v,
+            "must be a finite number of seconds > 0 (leave it out for the rest of the run)",
+        )),
+        _ => Ok(()),
+    }
+}
+
+impl Event {
+    /// Checks the event's own fields (what does not depend on the world or the boxes in
+    /// it); the error names the field and the value.
+    pub fn validate(&self) -> Result<(), SimError> {
+        match self {
+            Event::AddBox { id, obstacle } => {
+                obstacle
+                    .validate()
+                    .map_err(|(field, value)| SimError::InvalidBox {
+                        id: id.clone(),
+                        field,
+                        value,
+                    })
+            }
+            Event::MoveBox { id, pose } => {
+                for (field, v) in [
+                    ("pose.x", pose.x),
+                    ("pose.y", pose.y),
+                    ("pose.yaw", pose.yaw),
+                ] {
+                    if !v.is_finite() {
+                        return Err(SimError::InvalidBox {
+                            id: id.clone(),
+                            field,
+                            value: v,
+                        });
+                    }
+                }
+                Ok(())
+            }
+            Event::RemoveBox { .. } => Ok(()),
+            Event::Teleport { pose } => {
+                if pose.is_finite() {
+                    Ok(())
+                } else {
+                    Err(SimError::PoseNotFinite {
+                        what: "teleport",
+                        pose: *pose,
+                    })
+                }
+            }
+            Event::LidarFault {
+                sector,
+                fraction,
+                duration,
+            } => {
+                if let Some(s) = sector {
+                    for (field, v) in [
+                        ("lidar_fault.sector.from", s.from),
+                        ("lidar_fault.sector.to", s.to),
+                    ] {
+                        if !(v.is_finite() && v.abs() <= 2.0 * std::f64::consts::TAU) {
+                            return Err(SimError::param(
+                                field,
+                                v,
+                                "must be a finite bearing in radians within ±4π",
+                            ));
+                        }
+                    }
+                }
+                if !(fraction.is_finite() && *fraction > 0.0 && *fraction <= 1.0) {
+                    return Err(SimError::param(
+                        "lidar_fault.fraction",
+                        fraction,
+                        "must be a probability in (0, 1]",
+                    ));
+                }
+                check_duration("lidar_fault.duration", *duration)
+            }
+            Event::OdometryFault {
+                scale,
+                turn_scale,
+                heading_bias_per_m,
+                duration,
+            } => {
+                OdometryFault {
+                    scale: *scale,
+                    turn_scale: *turn_scale,
+                    heading_bias_per_m: *heading_bias_per_m,
+                }
+                .validate()?;
+                check_duration("odometry_fault.duration", *duration)
+            }
+        }
+    }
+}
+
+/// A lidar fault in force (see [`Event::LidarFault`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct ActiveLidarFault {
+    sector: Option<Sector>,
+    fraction: f64,
+    /// Simulated time at which it ends, seconds.
+    until: Option<f64>,
 }
 
 /// When a scheduled event fires: at the start of the first physics step that begins at or
@@ -129,6 +293,7 @@ impl From<Trigger> for TriggerRepr {
 
 /// An event with its trigger.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ScheduledEvent {
     pub at: Trigger,
     pub event: Event,
@@ -157,6 +322,10 @@ pub struct Simulator {
     odom: Odometry,
     lidar: Lidar,
     lidar_rng: ChaCha8Rng,
+    fault_rng: ChaCha8Rng,
+    lidar_fault: Option<ActiveLidarFault>,
+    /// When the odometry fault in force ends, simulated seconds (`None`: never, or none).
+    odometry_fault_until: Option<f64>,
     renderer: PanoramaRenderer,
     coverage: Coverage,
     box_ids: Vec<String>,
@@ -191,6 +360,8 @@ impl Simulator {
         odom_rng.set_stream(2);
         let mut lidar_rng = ChaCha8Rng::seed_from_u64(seed);
         lidar_rng.set_stream(1);
+        let mut fault_rng = ChaCha8Rng::seed_from_u64(seed);
+        fault_rng.set_stream(3);
         let dt = 1.0 / params.rate_hz;
         Ok(Simulator {
             lidar: Lidar::new(params.lidar.clone())?,
@@ -199,6 +370,9 @@ impl Simulator {
             odom: Odometry::new(params.odometry.clone(), odom_rng),
             robot: DiffDrive::new(start),
             lidar_rng,
+            fault_rng,
+            lidar_fault: None,
+            odometry_fault_until: None,
             debounce_steps: (params.robot.collision_debounce * params.rate_hz).round() as u64,
             world,
             params,
@@ -262,6 +436,13 @@ impl Simulator {
 
     fn physics_step(&mut self, cmd: CmdVel) {
         self.fire_due_events();
+        // An odometry fault covers the physics steps that begin in its window.
+        if let Some(until) = self.odometry_fault_until
+            && self.time() >= until - 1e-6 * self.dt
+        {
+            self.odom.set_fault(None);
+            self.odometry_fault_until = None;
+        }
         let out = self.robot.step(
             cmd,
             self.dt,
@@ -323,6 +504,43 @@ impl Simulator {
             out,
         );
         out.stamp_ns = self.time_ns();
+        self.apply_lidar_fault(out);
+    }
+
+    /// Replaces the beams of the lidar fault in force by `range_max`.
+    fn apply_lidar_fault(&mut self, out: &mut Scan) {
+        let Some(f) = self.lidar_fault else {
+            return;
+        };
+        if f.until.is_some_and(|u| self.time() >= u - 1e-6 * self.dt) {
+            self.lidar_fault = None;
+            return;
+        }
+        let inc = f64::from(out.angle_increment);
+        let rmax = out.range_max;
+        for (i, r) in out.ranges.iter_mut().enumerate() {
+            let bearing = inc * i as f64;
+            if f.sector.is_some_and(|s| !s.contains(bearing)) {
+                continue;
+            }
+            if f.fraction >= 1.0 || self.fault_rng.random::<f64>() < f.fraction {
+                *r = rmax;
+            }
+        }
+    }
+
+    /// Whether a lidar fault is in force.
+    pub fn lidar_fault_active(&self) -> bool {
+        self.lidar_fault
+            .is_some_and(|f| f.until.is_none_or(|u| self.time() < u - 1e-6 * self.dt))
+    }
+
+    /// The systematic odometry error in force (for the next physics step), if any.
+    pub fn odometry_fault(&self) -> Option<&OdometryFault> {
+        match self.odometry_fault_until {
+            Some(u) if self.time() >= u - 1e-6 * self.dt => None,
+            _ => self.odom.fault(),
+        }
     }
 
     /// A noise-free scan from the true pose; no coverage, no random numbers drawn.
@@ -454,6 +672,7 @@ impl Simulator {
 
     /// Applies an event now.
     pub fn apply(&mut self, event: &Event) -> Result<(), SimError> {
+        event.validate()?;
         match event {
             Event::AddBox { id, obstacle } => {
                 obstacle
@@ -508,6 +727,33 @@ impl Simulator {
                     crate::geom::wrap_angle(pose.yaw),
                 ));
                 self.last_blocked = None;
+                Ok(())
+            }
+            Event::LidarFault {
+                sector,
+                fraction,
+                duration,
+            } => {
+                let now = self.time();
+                self.lidar_fault = Some(ActiveLidarFault {
+                    sector: *sector,
+                    fraction: *fraction,
+                    until: duration.map(|d| now + d),
+                });
+                Ok(())
+            }
+            Event::OdometryFault {
+                scale,
+                turn_scale,
+                heading_bias_per_m,
+                duration,
+            } => {
+                self.odom.set_fault(Some(OdometryFault {
+                    scale: *scale,
+                    turn_scale: *turn_scale,
+                    heading_bias_per_m: *heading_bias_per_m,
+                }));
+                self.odometry_fault_until = duration.map(|d| self.time() + d);
                 Ok(())
             }
         }

@@ -40,7 +40,7 @@ use std::path::{Path, PathBuf};
 use aifnav_config::RobotProfile;
 use aifnav_messages::Belief;
 use aifnav_messages::services::ServiceNames;
-use aifnav_sim::node::{Mode, NodeConfig, StopRules, has_camera_section, parse_scenario};
+use aifnav_sim::node::{Mode, NodeConfig, StopRules, has_camera_section};
 use aifnav_sim::{Pose2, World};
 use serde::{Deserialize, Serialize};
 
@@ -155,7 +155,11 @@ impl RunSpec {
         )
         .map_err(SpecError::Sim)?;
         if let Some(text) = &self.scenario {
-            cfg.scenario = parse_scenario(text).map_err(SpecError::Scenario)?;
+            let s = aifnav_sim::Scenario::parse("of the run", text)
+                .map_err(|e| SpecError::Scenario(e.into()))?;
+            aifnav_sim::node::check_teleports(&s, &cfg.world, cfg.params.robot.radius)
+                .map_err(SpecError::Scenario)?;
+            cfg.scenario = s.events;
         }
         cfg.out_dir = out_dir.map(Path::to_path_buf);
         cfg.stop_rules = StopRules {

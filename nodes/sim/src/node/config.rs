@@ -14,6 +14,7 @@ use crate::geom::Pose2;
 use crate::odometry::OdometryParams;
 use crate::panorama::PanoramaParams;
 use crate::robot::RobotParams;
+use crate::scenario::Scenario;
 use crate::sim::{ScheduledEvent, SimParams};
 use crate::worlds::World;
 
@@ -28,13 +29,15 @@ pub struct Args {
     #[arg(long, default_value = ServiceNames::DEFAULT_PREFIX)]
     pub prefix: String,
     /// World: a built-in name (warehouse, house, mini_warehouse, tolman) or a Nav2 map
-    /// YAML file.
-    #[arg(long, default_value = "warehouse")]
-    pub world: String,
-    /// Robot profile: a built-in name or a .toml file.
-    #[arg(long, default_value = "turtlebot3_waffle")]
-    pub robot: String,
-    /// Start pose `x,y,yaw` in the map frame (metres, radians); default: the world's.
+    /// YAML file (default: the scenario's, else warehouse).
+    #[arg(long)]
+    pub world: Option<String>,
+    /// Robot profile: a built-in name or a .toml file (default: the scenario's, else
+    /// turtlebot3_waffle).
+    #[arg(long)]
+    pub robot: Option<String>,
+    /// Start pose `x,y,yaw` in the map frame (metres, radians); default: the scenario's,
+    /// else the world's.
     #[arg(long, value_name = "X,Y,YAW", allow_hyphen_values = true, value_parser = parse_pose)]
     pub start: Option<Pose2>,
     /// Seed of the lidar noise and the odometry drift.
@@ -43,10 +46,13 @@ pub struct Args {
     /// Tick on the wall clock with the latest command instead of lock-step simulated time.
     #[arg(long)]
     pub realtime: bool,
-    /// Scenario: a YAML list of timed events (`- at: {time: 5.0}` / `{step: 100}`,
-    /// `event: {type: add_box | move_box | remove_box | teleport, ...}`).
-    #[arg(long, value_name = "FILE")]
-    pub scenario: Option<PathBuf>,
+    /// Scenario: a shipped name (moved_box, kidnapping, kidnapping_unknown, hallucinating_lidar,
+    /// odometry_drift) or a YAML file: a list of timed events (`- at: {time: 5.0}` /
+    /// `{step: 100}`, `event: {type: add_box | move_box | remove_box | teleport |
+    /// lidar_fault | odometry_fault, ...}`), or a mapping `{world, robot, start,
+    /// max_steps, events}` (the flags override its fields).
+    #[arg(long, value_name = "NAME|FILE")]
+    pub scenario: Option<String>,
     /// Directory for trajectory.csv, coverage.csv and sim_summary.json.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -64,7 +70,8 @@ pub struct Args {
     /// when a new subscriber connects (a restarted node), never on a timeout.
     #[arg(long, value_name = "TOPIC=N,...", value_parser = parse_await)]
     pub await_subscribers: Option<AwaitSubscribers>,
-    /// Lock-step: end the run once the motion of goal N has ended.
+    /// Lock-step: end the run once the motion of goal N has ended (default: the
+    /// scenario's, else none).
     #[arg(long, value_name = "N")]
     pub max_steps: Option<u64>,
     /// Lock-step: end the run once this distance has been driven, metres.
@@ -239,10 +246,25 @@ impl NodeConfig {
     /// Resolves the command line: loads the world, profile and scenario.
     pub fn from_args(args: &Args) -> anyhow::Result<Self> {
         let names = ServiceNames::new(&args.prefix).context("--prefix")?;
-        let profile = RobotProfile::resolve(&args.robot).context("--robot")?;
-        let camera_section = has_camera_section(&args.robot);
-        let mut world = World::resolve(&args.world).context("--world")?;
-        if let Some(start) = args.start {
+        let scenario = match &args.scenario {
+            Some(s) => Some(Scenario::resolve(s).context("--scenario")?),
+            None => None,
+        };
+        let sc = scenario.as_ref();
+        let robot = args
+            .robot
+            .clone()
+            .or_else(|| sc.and_then(|s| s.robot.clone()))
+            .unwrap_or_else(|| "turtlebot3_waffle".into());
+        let world_name = args
+            .world
+            .clone()
+            .or_else(|| sc.and_then(|s| s.world.clone()))
+            .unwrap_or_else(|| "warehouse".into());
+        let profile = RobotProfile::resolve(&robot).context("--robot")?;
+        let camera_section = has_camera_section(&robot);
+        let mut world = World::resolve(&world_name).context("--world")?;
+        if let Some(start) = args.start.or_else(|| sc.and_then(|s| s.start)) {
             world = world.with_start(start);
         }
         let mode = if args.realtime {
@@ -251,15 +273,17 @@ impl NodeConfig {
             Mode::LockStep
         };
         let mut cfg = Self::new(names, world, profile, camera_section, args.seed, mode)?;
-        if let Some(path) = &args.scenario {
-            cfg.scenario = load_scenario(path)?;
+        if let Some(s) = scenario.as_ref() {
+            check_teleports(s, &cfg.world, cfg.params.robot.radius)
+                .with_context(|| format!("--scenario {}", s.name))?;
+            cfg.scenario = s.events.clone();
         }
         cfg.out_dir = args.out.clone();
         cfg.max_sim_time = args.max_sim_time;
         cfg.wait_timeout = Duration::from_secs_f64(args.wait_timeout);
         cfg.await_subscribers = args.await_subscribers;
         cfg.stop_rules = StopRules {
-            max_steps: args.max_steps,
+            max_steps: args.max_steps.or_else(|| sc.and_then(|s| s.max_steps)),
             max_distance: args.max_distance,
             stop_coverage: args.stop_coverage,
             on_complete: args.stop_on_complete,
@@ -353,27 +377,33 @@ pub fn has_camera_section(name_or_path: &str) -> bool {
         .is_some_and(|t| t.contains_key("camera"))
 }
 
-/// Reads a scenario: a YAML list of [`ScheduledEvent`]s (an empty file is no events).
-pub fn load_scenario(path: &Path) -> anyhow::Result<Vec<ScheduledEvent>> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read scenario {}", path.display()))?;
-    parse_scenario(&text).with_context(|| format!("scenario {}", path.display()))
-}
-
-/// Parses a scenario's YAML text.
-pub fn parse_scenario(text: &str) -> anyhow::Result<Vec<ScheduledEvent>> {
-    if text.trim().is_empty() {
-        return Ok(Vec::new());
-    }
-    let events: Vec<ScheduledEvent> = serde_yaml_ng::from_str(text)?;
-    for (i, e) in events.iter().enumerate() {
+/// Refuses a teleport onto a pose the robot's disc does not fit at in the world's map
+/// (walls do not move; boxes may, so they are checked when the event fires).
+pub fn check_teleports(s: &Scenario, world: &World, radius: f64) -> anyhow::Result<()> {
+    for (i, e) in s.events.iter().enumerate() {
         if let crate::sim::Event::Teleport { pose } = &e.event
-            && !pose.is_finite()
+            && !crate::robot::footprint_free(&world.grid, &[], &[], pose.x, pose.y, radius)
         {
-            bail!("event {i}: teleport pose {pose:?} is not finite");
+            bail!(
+                "events[{i}]: teleport pose ({}, {}) is not free in world {}: the robot's disc of radius {radius} m overlaps a wall or unknown space",
+                pose.x,
+                pose.y,
+                world.name
+            );
         }
     }
-    Ok(events)
+    Ok(())
+}
+
+/// Reads a scenario's events: a shipped name or a YAML file (see [`Scenario`]).
+pub fn load_scenario(name_or_path: &str) -> anyhow::Result<Vec<ScheduledEvent>> {
+    Ok(Scenario::resolve(name_or_path)?.events)
+}
+
+/// Parses a scenario's YAML text (either form, see [`Scenario`]) into its events, every
+/// field checked.
+pub fn parse_scenario(text: &str) -> anyhow::Result<Vec<ScheduledEvent>> {
+    Ok(Scenario::parse("text", text)?.events)
 }
 
 #[cfg(test)]
@@ -400,8 +430,8 @@ mod tests {
     fn cli_defaults_and_start_with_minus() {
         let a = Args::parse_from(["aifnav-sim"]);
         assert_eq!(a.prefix, "aifnav/");
-        assert_eq!(a.world, "warehouse");
-        assert_eq!(a.robot, "turtlebot3_waffle");
+        assert_eq!(a.world, None);
+        assert_eq!(a.robot, None);
         assert!(!a.realtime && a.start.is_none() && a.out.is_none());
         let a = Args::parse_from(["aifnav-sim", "--start", "-1,2,-0.5", "--max-sim-time", "3"]);
         assert_eq!(a.start, Some(Pose2::new(-1.0, 2.0, -0.5)));

@@ -79,6 +79,8 @@ pub struct SimCore {
     trajectory_every_step: bool,
     scan: Scan,
     ticks: u64,
+    /// Raw odometry's position error (map frame, metres): at the last tick, largest.
+    odom_error: (f64, f64),
     captures: u64,
     rejected_cmd: Throttle,
     last_coverage: Option<(f64, f64)>,
@@ -116,6 +118,7 @@ impl SimCore {
             trajectory_every_step: cfg.control_rate_hz() < MIN_TRAJECTORY_HZ,
             scan: Scan::default(),
             ticks: 0,
+            odom_error: (0.0, 0.0),
             captures: 0,
             rejected_cmd: Throttle::default(),
             last_coverage: None,
@@ -242,6 +245,10 @@ impl SimCore {
             }
         }
         self.ticks += 1;
+        let odom = self.sim.odom_origin().compose(&self.sim.odometry().pose);
+        let truth = self.sim.ground_truth();
+        let e = (odom.x - truth.x).hypot(odom.y - truth.y);
+        self.odom_error = (e, self.odom_error.1.max(e));
         self.log_events();
         if let Some(out) = &mut self.out {
             let r = out.maybe_flush();
@@ -347,6 +354,8 @@ impl SimCore {
             seed,
             rejected_cmd_vel: self.rejected_cmd.count(),
             stop_reason: self.stop_reason.clone(),
+            odometry_error_end_m: self.odom_error.0,
+            odometry_error_max_m: self.odom_error.1,
         }
     }
 

@@ -45,8 +45,8 @@ mod output;
 mod run;
 
 pub use config::{
-    Args, AwaitSubscribers, MIN_TRAJECTORY_HZ, Mode, NodeConfig, has_camera_section, load_scenario,
-    parse_await, parse_pose, parse_scenario, sim_params,
+    Args, AwaitSubscribers, MIN_TRAJECTORY_HZ, Mode, NodeConfig, check_teleports,
+    has_camera_section, load_scenario, parse_await, parse_pose, parse_scenario, sim_params,
 };
 pub use core::{SimCore, StopRules, Throttle, TickMessages};
 pub use output::{

@@ -64,6 +64,11 @@ pub struct Summary {
     /// Why the run ended: a stop rule (`max_steps`, `max_distance`, `coverage`),
     /// `max_sim_time`, `signal` or `requested`; empty if it did not end cleanly.
     pub stop_reason: String,
+    /// Raw odometry against the ground truth (the odometry frame placed at the start
+    /// pose, map frame): position error at the last tick, metres. A teleport counts.
+    pub odometry_error_end_m: f64,
+    /// The largest position error over the run's ticks, metres.
+    pub odometry_error_max_m: f64,
 }
 
 /// The open output files.
