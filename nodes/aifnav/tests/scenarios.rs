@@ -194,11 +194,25 @@ fn moved_box_weakens_the_edges_into_the_covered_state_and_nothing_else() {
             .map_or(0.0, |e| e.2)
     };
     eprintln!("state {s}: edges into it before the move {into_before:?}, after {into_after:?}");
-    let strong: Vec<_> = into_before.iter().filter(|e| e.2 > 0.5).collect();
+    // The agent's own way in: the strongest edge into the state from the state it
+    // believed itself at just before its first visit (the edge it tries again after the
+    // move, and whose failure must weaken it; the lidar alone also weakens edges it
+    // never tries, so those do not count here).
+    let first = full.beliefs.iter().position(|b| b.state == s).unwrap();
+    let pred = full.beliefs[first - 1].state;
+    let way_in = into_before
+        .iter()
+        .filter(|e| e.0 == pred)
+        .max_by(|a, b| a.2.total_cmp(&b.2))
+        .copied()
+        .unwrap_or_else(|| panic!("no edge from state {pred} into state {s} before the move"));
+    assert!(way_in.2 > 0.5, "weak way in before the move: {way_in:?}");
+    let after = p_after(way_in.0, way_in.1);
     assert!(
-        !strong.is_empty(),
-        "no strong edge into state {s} before the move"
+        after < 0.5 && way_in.2 - after >= 0.3,
+        "the edge {way_in:?} the agent took into state {s} did not weaken after the move: {after:.2}"
     );
+    let strong: Vec<_> = into_before.iter().filter(|e| e.2 > 0.5).collect();
     let weakened: Vec<_> = strong
         .iter()
         .filter(|e| p_after(e.0, e.1) < 0.5 && e.2 - p_after(e.0, e.1) >= 0.3)
