@@ -27,6 +27,7 @@ pub mod config;
 pub mod core;
 pub mod output;
 pub mod process;
+pub mod scenario;
 
 // Crate-root names of the core's modules, so the `crate::map::…` paths inside files
 // edited elsewhere at the time of the move resolve unchanged (to be replaced by
@@ -37,17 +38,19 @@ pub(crate) use crate::core::{
 
 pub use crate::adapter::{SimCore, StopRules, Throttle, TickMessages};
 pub use crate::config::{
-    Args, AwaitSubscribers, MIN_TRAJECTORY_HZ, Mode, NodeConfig, has_camera_section, load_scenario,
-    parse_await, parse_pose, parse_scenario, sim_params,
+    Args, AwaitSubscribers, MIN_TRAJECTORY_HZ, Mode, NodeConfig, check_teleports,
+    has_camera_section, load_scenario, parse_await, parse_pose, parse_scenario, sim_params,
 };
 pub use crate::core::{
     BUILTIN_WORLDS, BoxObstacle, CellState, CmdVel, Coverage, CoverageStats, Event, EventRecord,
     Lidar, LidarParams, MapError, MapMeta, MapMode, OccupancyGrid, OdomReading, Odometry,
-    OdometryParams, Panorama, PanoramaParams, PanoramaRenderer, Pose2, RobotParams, Scan,
-    ScheduledEvent, SimError, SimParams, Simulator, Trigger, World, load_map, wrap_angle,
+    OdometryFault, OdometryParams, Panorama, PanoramaParams, PanoramaRenderer, Pose2, RobotParams,
+    Scan, ScheduledEvent, Sector, SimError, SimParams, Simulator, Trigger, World, load_map,
+    wrap_angle,
 };
 pub use crate::output::{
     COVERAGE_FILE, COVERAGE_HEADER, OutputFiles, SUMMARY_FILE, Summary, TRAJECTORY_FILE,
     TRAJECTORY_HEADER,
 };
 pub use crate::process::{RunSummary, StopHandle, StopReason, run};
+pub use crate::scenario::{BUILTIN_SCENARIOS, Scenario, ScenarioError};
