@@ -1,6 +1,6 @@
-# Kidnapping in the 20 × 14 m warehouse, whose aisles look alike. At t = 420 s, while the
-# agent revisits the fourth aisle (y ≈ 10 m), the robot is carried without notice 7 m
-# away into the first aisle (8.1, 2.55), a place the agent explored at t ≈ 160 s. What it
+# Kidnapping in the 20 × 14 m warehouse, whose aisles look alike. At t = 420 s the robot
+# is carried without notice into the first aisle (8.1, 2.55), a place the agent has
+# explored. What it
 # should show: the agent reports Lost, stops learning, relocalises on its known map and
 # resumes exploring.
 #   aifnav explore --in-process --scenario kidnapping

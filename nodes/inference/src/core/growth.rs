@@ -64,8 +64,7 @@ impl Model {
                 // up to it and a robot radius past it.
                 let to = self.poses[cur as usize] - at;
                 let reach = to.norm() + rr;
-                let along = off_line(at, self.poses[s as usize], self.poses[cur as usize]) <= rr;
-                if along && to.norm() > margin && reach <= range {
+                if to.norm() > margin && reach <= range {
                     let free = free_towards(input, to).min(range);
                     if free + margin < reach {
                         n += 1;
@@ -79,11 +78,9 @@ impl Model {
             let ends_at_wall = t.verdict[cur as usize] == VERDICT_BLOCKED
                 && self.strongest_exit(cur, k).is_none_or(|e| e.1 < 0.2);
             if ends_at_wall {
-                let end = self.poses[cur as usize];
-                let wall = end + self.headings.unit(k) * spacing - at;
+                let wall = self.poses[cur as usize] + self.headings.unit(k) * spacing - at;
                 let wall_at = wall.norm() + rr;
-                let along = off_line(at, end, wall + at) <= rr;
-                if along && wall.norm() > margin && wall_at + margin < range {
+                if wall.norm() > margin && wall_at + margin < range {
                     let free = free_towards(input, wall).min(range);
                     if free > wall_at + margin {
                         n += 1;
@@ -309,19 +306,6 @@ impl Model {
         }
         created
     }
-}
-
-/// How far `at` lies from the line through `a` and `b` (from `a` when they coincide). The
-/// lidar at `at` tests the corridor from `a` to `b` only when this is within the robot's
-/// radius: from further aside, a straight line to `b` can clip a corner (a shelf end, a
-/// door frame) that the way from `a` passes clear of.
-fn off_line(at: Vector2<f64>, a: Vector2<f64>, b: Vector2<f64>) -> f64 {
-    let d = b - a;
-    let n = d.norm();
-    if n < 1e-9 {
-        return (at - a).norm();
-    }
-    ((at - a).perp(&d) / n).abs()
 }
 
 /// The free distance along the bearing nearest to the direction of `dir`.

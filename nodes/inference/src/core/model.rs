@@ -1218,30 +1218,6 @@ mod tests {
         assert!(m.obs.total(b) > 0.0, "the believed state learns");
     }
 
-    /// The lidar tests a passage only when it looks along it: from 0.45 m aside, the
-    /// straight line to the neighbour clips a corner that the way from the state passes
-    /// clear of, and that is no contradiction; from the state itself the same reading is
-    /// one.
-    #[test]
-    fn a_passage_is_checked_only_when_looking_along_it() {
-        let (mut m, a, b) = two_states(true);
-        m.link(a, 0, b, 20.0);
-        assert!(m.trans[0].prob(a, b) >= 0.8);
-        let aside = Vector2::new(0.0, 0.45);
-        // The bearing from `aside` to b (−13°, bearing 58) and b's own (0°) seen blocked
-        // at 0.6 m.
-        let free = scan_with(&m, &[(58, 0.6), (0, 0.6)]);
-        let input = StepInput {
-            observation: 0,
-            free_distance: &free,
-            sensor_range: 12.0,
-            odometry_delta: [0.0, 0.0],
-            motion: MotionOutcome::None,
-        };
-        assert_eq!(m.lidar_contradictions(a, aside, &input), 0);
-        assert_eq!(m.lidar_contradictions(a, Vector2::zeros(), &input), 1);
-    }
-
     /// A view that no state explains, near or far, on arrival at a visited state is a new
     /// view of the place: learnt there, not a kidnapping (with nowhere to relocalise to,
     /// being lost would only stop learning until the timeout), even twice in a row and
