@@ -413,7 +413,6 @@ fn kidnapped_into_the_unknown_the_agent_falls_back_on_dead_reckoning() {
 /// through the walls, so the agent imagines places beyond the outer walls. Its failed
 /// moves must erase the edges into them, and the run must end without a collision.
 #[test]
-#[ignore = "agent falls short (measured 20 Dec): the fault creates phantom states 14 and 18 with edges of 0.86 into them; the run sees 100 % of the floor with 0 collisions but never calls exploration complete (300-step limit, 265 m); replay: aifnav explore --in-process --scenario hallucinating_lidar --out out/hl"]
 fn hallucinated_passages_are_erased_and_the_run_ends_without_collision() {
     let file = scenario_file("hallucinating_lidar");
     let full = explore(&file, &[]);

@@ -1060,6 +1060,19 @@ mod tests {
         .unwrap()
     }
 
+    /// Puts the robot on `s` and makes the agent lost, with no belief and no last action
+    /// (the state just after a kidnapping was detected).
+    fn make_lost(m: &mut Model, s: StateId) {
+        m.place_at(s);
+        m.lost = Some(LostState {
+            steps: 0,
+            consistent: 0,
+            last_argmax: None,
+        });
+        m.belief = Belief::default();
+        m.last_action = None;
+    }
+
     /// A false alarm while the odometry is right: two far-apart visited states look the
     /// same (view 0), the robot stands on A, and the agent is made lost. The odometry pose
     /// still weighs in (at the odds of a false alarm), so it relocalises on A, not on the
@@ -1072,16 +1085,8 @@ mod tests {
         let b = m.add_state([20.0, 0.0], StateStatus::Visited);
         m.observe(a, 0, 5.0);
         m.observe(b, 0, 5.0);
-        m.place_at(a);
-        m.lost = Some(LostState {
-            steps: 0,
-            consistent: 0,
-            last_argmax: None,
-        });
-        m.belief = Belief::default();
-        m.last_action = None;
-        let n = (m.params.n_headings * m.params.bearings_per_heading) as usize;
-        let free = vec![10.0; n];
+        make_lost(&mut m, a);
+        let free = scan_with(&m, &[]);
         let input = StepInput {
             observation: 0,
             free_distance: &free,
@@ -1129,16 +1134,8 @@ mod tests {
         let l = m.add_state([90.0, 0.0], StateStatus::Visited);
         m.observe(t, 0, 5.0);
         m.observe(l, 0, 5.0);
-        m.place_at(0);
-        m.lost = Some(LostState {
-            steps: 0,
-            consistent: 0,
-            last_argmax: None,
-        });
-        m.belief = Belief::default();
-        m.last_action = None;
-        let n = (m.params.n_headings * m.params.bearings_per_heading) as usize;
-        let free = vec![10.0; n];
+        make_lost(&mut m, 0);
+        let free = scan_with(&m, &[]);
         let input = StepInput {
             observation: 0,
             free_distance: &free,

@@ -605,7 +605,7 @@ pub struct ExplorationStatus {
     /// transitions (the planner's collision term), nats.
     pub collision: f64,
     /// Its information value `R(s)` (the planner's parameter information gain, plus the
-    /// goal utility), nats.
+    /// goal utility) times the probability that the move into it arrives, nats.
     pub information: f64,
     /// No reachable imagined state is worth its expected free energy (`best_g ≥ 0`), and
     /// the agent is not lost.
@@ -642,7 +642,9 @@ fn reward_bound(m: &PlanView) -> f64 {
 /// Dijkstra from the states of the belief (state `s` at cost `−ln Q(s)`) over the
 /// strongest exit of every heading, edge
 /// cost the expected collision of that action; every imagined state reached is scored
-/// `G(s) = cost(s) − R(s)`. Costs only grow along the search and `R` is bounded
+/// `G(s) = cost(s) − P(arrive | last move) · R(s)` (its information is gained only if the
+/// move into it succeeds: a place behind a wall that every try failed to reach is worth
+/// nothing, however novel). Costs only grow along the search and `R` is bounded
 /// ([`reward_bound`]), so the search stops as soon as no farther state can have a lower
 /// `G` than the best found: its cost stays near the agent's surroundings, not the map.
 pub(crate) fn exploration_status(m: &PlanView) -> ExplorationStatus {
@@ -680,6 +682,9 @@ pub(crate) fn exploration_status(m: &PlanView) -> ExplorationStatus {
     }
     let r_max = reward_bound(m);
     let mut dist: FxHashMap<StateId, f64> = FxHashMap::default();
+    // The probability that the last move of the cheapest way to a state arrives there:
+    // an imagined state's information is gained only if the move into it succeeds.
+    let mut arrive: FxHashMap<StateId, f64> = FxHashMap::default();
     // Costs are >= 0: order by their bits (a non-negative f64 orders like its bits).
     let mut heap = BinaryHeap::new();
     for &(s, q) in m.belief.entries() {
@@ -705,7 +710,7 @@ pub(crate) fn exploration_status(m: &PlanView) -> ExplorationStatus {
         }
         if u != start && !m.visited[u as usize] {
             out.reachable_imagined += 1;
-            let r = state_reward(m, u);
+            let r = state_reward(m, u) * arrive.get(&u).copied().unwrap_or(1.0);
             let g = d - r;
             if g < out.best_g {
                 (out.best_state, out.best_g, out.collision, out.information) = (Some(u), g, d, r);
@@ -724,10 +729,11 @@ pub(crate) fn exploration_status(m: &PlanView) -> ExplorationStatus {
                 }
             });
             let Some((to, _)) = best else { continue };
-            let cost = -(1.0 - t.prob(u, u).min(MAX_P_COLLISION)).ln();
-            let nd = d + cost;
+            let p_arrive = 1.0 - t.prob(u, u).min(MAX_P_COLLISION);
+            let nd = d - p_arrive.ln();
             if dist.get(&to).is_none_or(|&old| nd < old) {
                 dist.insert(to, nd);
+                arrive.insert(to, p_arrive);
                 heap.push(Reverse((nd.to_bits(), to)));
             }
         }
