@@ -1060,6 +1060,18 @@ mod tests {
         .unwrap()
     }
 
+    /// A step that sees view 0 and the free distances `free` (12 m lidar), after moving
+    /// `delta` with no motion outcome to report.
+    fn still_input(free: &[f64], delta: [f64; 2]) -> StepInput<'_> {
+        StepInput {
+            observation: 0,
+            free_distance: free,
+            sensor_range: 12.0,
+            odometry_delta: delta,
+            motion: MotionOutcome::None,
+        }
+    }
+
     /// Puts the robot on `s` and makes the agent lost, with no belief and no last action
     /// (the state just after a kidnapping was detected).
     fn make_lost(m: &mut Model, s: StateId) {
@@ -1087,13 +1099,7 @@ mod tests {
         m.observe(b, 0, 5.0);
         make_lost(&mut m, a);
         let free = scan_with(&m, &[]);
-        let input = StepInput {
-            observation: 0,
-            free_distance: &free,
-            sensor_range: 12.0,
-            odometry_delta: [0.05, 0.0],
-            motion: MotionOutcome::None,
-        };
+        let input = still_input(&free, [0.05, 0.0]);
         let mut last = None;
         for _ in 0..m.params.relocalise_steps {
             last = Some(m.update(&input).unwrap());
@@ -1136,13 +1142,7 @@ mod tests {
         m.observe(l, 0, 5.0);
         make_lost(&mut m, 0);
         let free = scan_with(&m, &[]);
-        let input = StepInput {
-            observation: 0,
-            free_distance: &free,
-            sensor_range: 12.0,
-            odometry_delta: [0.0, 0.0],
-            motion: MotionOutcome::None,
-        };
+        let input = still_input(&free, [0.0, 0.0]);
         let mut last = None;
         for _ in 0..m.params.relocalise_steps {
             for k in 0..3 {
