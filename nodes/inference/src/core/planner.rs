@@ -681,22 +681,25 @@ pub(crate) fn exploration_status(m: &PlanView) -> ExplorationStatus {
         return out;
     }
     let r_max = reward_bound(m);
-    let mut dist: FxHashMap<StateId, f64> = FxHashMap::default();
-    // The probability that the last move of the cheapest way to a state arrives there:
-    // an imagined state's information is gained only if the move into it succeeds.
-    let mut arrive: FxHashMap<StateId, f64> = FxHashMap::default();
+    // Per state: the cost of the cheapest way there, and the probability that the last
+    // move of that way arrives (an imagined state's information is gained only if the
+    // move into it succeeds; 1 for the belief's own states).
+    let mut dist: FxHashMap<StateId, (f64, f64)> = FxHashMap::default();
     // Costs are >= 0: order by their bits (a non-negative f64 orders like its bits).
     let mut heap = BinaryHeap::new();
     for &(s, q) in m.belief.entries() {
         let d = (-q.max(1e-300).ln()).max(0.0);
-        dist.insert(s, d);
+        dist.insert(s, (d, 1.0));
         heap.push(Reverse((d.to_bits(), s)));
     }
     let mut settled = 0usize;
     let mut decided = false;
     while let Some(Reverse((bits, u))) = heap.pop() {
         let d = f64::from_bits(bits);
-        if dist.get(&u).is_some_and(|&best| d > best) {
+        let Some(&(best, p_in)) = dist.get(&u) else {
+            continue;
+        };
+        if d > best {
             continue;
         }
         // Every state left costs at least `d`, so its `G` is at least `d − R_max`.
@@ -710,7 +713,7 @@ pub(crate) fn exploration_status(m: &PlanView) -> ExplorationStatus {
         }
         if u != start && !m.visited[u as usize] {
             out.reachable_imagined += 1;
-            let r = state_reward(m, u) * arrive.get(&u).copied().unwrap_or(1.0);
+            let r = state_reward(m, u) * p_in;
             let g = d - r;
             if g < out.best_g {
                 (out.best_state, out.best_g, out.collision, out.information) = (Some(u), g, d, r);
@@ -731,9 +734,8 @@ pub(crate) fn exploration_status(m: &PlanView) -> ExplorationStatus {
             let Some((to, _)) = best else { continue };
             let p_arrive = 1.0 - t.prob(u, u).min(MAX_P_COLLISION);
             let nd = d - p_arrive.ln();
-            if dist.get(&to).is_none_or(|&old| nd < old) {
-                dist.insert(to, nd);
-                arrive.insert(to, p_arrive);
+            if dist.get(&to).is_none_or(|&(old, _)| nd < old) {
+                dist.insert(to, (nd, p_arrive));
                 heap.push(Reverse((nd.to_bits(), to)));
             }
         }

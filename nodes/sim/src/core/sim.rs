@@ -670,18 +670,11 @@ impl Simulator {
 
     // ----- events ---------------------------------------------------------------------
 
-    /// Applies an event now.
+    /// Applies an event now (its own fields checked by [`Event::validate`] first).
     pub fn apply(&mut self, event: &Event) -> Result<(), SimError> {
         event.validate()?;
         match event {
             Event::AddBox { id, obstacle } => {
-                obstacle
-                    .validate()
-                    .map_err(|(field, value)| SimError::InvalidBox {
-                        id: id.clone(),
-                        field,
-                        value,
-                    })?;
                 if self.box_ids.iter().any(|b| b == id) {
                     return Err(SimError::DuplicateBox { id: id.clone() });
                 }
@@ -691,15 +684,7 @@ impl Simulator {
             }
             Event::MoveBox { id, pose } => {
                 let i = self.box_index(id)?;
-                let mut b = self.boxes[i];
-                b.pose = *pose;
-                b.validate()
-                    .map_err(|(field, value)| SimError::InvalidBox {
-                        id: id.clone(),
-                        field,
-                        value,
-                    })?;
-                self.boxes[i] = b;
+                self.boxes[i].pose = *pose;
                 Ok(())
             }
             Event::RemoveBox { id } => {
@@ -709,12 +694,6 @@ impl Simulator {
                 Ok(())
             }
             Event::Teleport { pose } => {
-                if !pose.is_finite() {
-                    return Err(SimError::PoseNotFinite {
-                        what: "teleport",
-                        pose: *pose,
-                    });
-                }
                 if !self.is_free(pose) {
                     return Err(SimError::PoseBlocked {
                         what: "teleport",
