@@ -176,6 +176,11 @@ pub struct BenchExploreArgs {
     /// Also write the short summary table between its markers in this file (README.md).
     #[arg(long)]
     pub readme: Option<PathBuf>,
+    /// Title of the RESULTS.md section to write (its own markers and per-run CSV), e.g.
+    /// "Exploration on public Nav2 maps" for runs on other maps beside the shipped
+    /// worlds' section.
+    #[arg(long, default_value = "Exploration")]
+    pub section: String,
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -683,6 +688,8 @@ fn run_bench_explore(a: BenchExploreArgs) -> anyhow::Result<()> {
         progress: !a.quiet,
         command_line,
     };
+    // Checked before any run starts: a bad title must not waste the benchmark.
+    let section = report::Section::new(&a.section)?;
     let (specs, _) = exploration::plan(&cfg)?;
     eprintln!(
         "{} runs, {} at a time; each run's files under {}",
@@ -696,6 +703,7 @@ fn run_bench_explore(a: BenchExploreArgs) -> anyhow::Result<()> {
         &a.out.join("RESULTS.md"),
         &a.out.join("results"),
         a.readme.as_deref(),
+        &section,
     )?;
     print!("{}", report::results_table(&report::group_rows(&r.results)));
     let failed: Vec<_> = r

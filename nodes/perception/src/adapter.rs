@@ -69,6 +69,7 @@ impl PerceptionNode {
             sectors: SectorComputer::new(SectorConfig::from_model(
                 &profile.model,
                 profile.lidar.mount_yaw,
+                profile.base.radius + profile.control.safety_distance,
             ))?,
             lost: false,
             stats: NodeStats::default(),

@@ -111,12 +111,7 @@ impl Model {
             while hops < self.params.node_lookahead as usize {
                 match self.strongest_exit(cur, k) {
                     Some((next, p)) if p >= 0.8 => {
-                        let to = self.poses[next as usize] - at;
-                        let reach = to.norm() + rr;
-                        if to.norm() > margin
-                            && reach <= range
-                            && free_towards(input, to).min(range) + margin < reach
-                        {
+                        if self.wall_short_of(at, next, input) {
                             walled = Some((cur, next));
                             break;
                         }
@@ -145,6 +140,48 @@ impl Model {
                 }
             }
         }
+    }
+
+    /// Whether the lidar, measured at `at`, sees a wall short of state `t` (by more than
+    /// half the spacing: control stops anywhere within its settle radius of a state), so
+    /// a disc could not reach it straight. A state out of the lidar's range, or nearer
+    /// than half the spacing, is not judged.
+    fn wall_short_of(&self, at: Vector2<f64>, t: StateId, input: &StepInput) -> bool {
+        let margin = self.params.spacing() / 2.0;
+        let to = self.poses[t as usize] - at;
+        let reach = to.norm() + self.params.robot_radius;
+        to.norm() > margin
+            && reach <= input.sensor_range
+            && free_towards(input, to).min(input.sensor_range) + margin < reach
+    }
+
+    /// The state spacing and influence radius growth uses here: the profile's
+    /// (`spacing`, `influence_radius`) in open space, down to half the spacing where the
+    /// lidar sees walls close all round (the influence radius keeps the spacing less
+    /// the robot radius). A place is as large as the space the robot
+    /// stands in: with 2 m between states a 0.9 m aisle that ends 1.7 m ahead holds no
+    /// candidate place (the next is 2 m away, behind the end wall), and its corner,
+    /// from which the next aisle is seen, lies within the influence radius of the
+    /// state the robot is on, so growth proposes nothing there. The scale is twice the
+    /// lower quartile of the free distances (in an aisle or a corridor of width `w`
+    /// about `1.1·w`; the profile's spacing in a room more than four spacings across),
+    /// never below two robot diameters (`4 · robot_radius`): a place the robot can turn
+    /// in beside its neighbour.
+    fn local_scale(&self, input: &StepInput) -> (f64, f64) {
+        let spacing = self.params.spacing();
+        let range = input.sensor_range;
+        let mut free: Vec<f64> = input.free_distance.iter().map(|d| d.min(range)).collect();
+        let q = if free.is_empty() {
+            spacing
+        } else {
+            let i = free.len() / 4;
+            *free.select_nth_unstable_by(i, f64::total_cmp).1
+        };
+        let floor = (spacing / 2.0)
+            .max(4.0 * self.params.robot_radius)
+            .min(spacing);
+        let local = (2.0 * q).clamp(floor, spacing);
+        (local, local - self.params.robot_radius)
     }
 
     /// The most probable successor of `s` in heading `k` other than itself.
@@ -198,9 +235,11 @@ impl Model {
 
     /// The nearest state within `r` of the place `c` that covers it as seen from the
     /// robot: `from` itself, or a state the lidar sees (a disc could travel from the robot
-    /// to within two robot radii of it). A state behind a wall, in the next aisle or the
+    /// to within two robot radii of it), and in either case only through space the lidar
+    /// saw free between the state and `c`. A state behind a wall, in the next aisle or the
     /// next room, is within `r` of places it does not cover: counting it would stop growth
-    /// at every shelf thinner than the influence radius.
+    /// at every shelf or wall thinner than the influence radius (a corridor beside a
+    /// room, the aisle beside the one the robot came down).
     fn nearest_in_sight(
         &self,
         c: Vector2<f64>,
@@ -222,7 +261,7 @@ impl Model {
             let in_sight = e == from
                 || to.norm() <= slack
                 || free_towards(input, to).min(range) + slack >= to.norm();
-            if in_sight {
+            if in_sight && seen_free_between(input, origin, p, c) {
                 best = Some((e, d));
             }
         });
@@ -233,9 +272,11 @@ impl Model {
     /// of states created. Heading `k`'s candidates lie along the freest bearing of its
     /// sector.
     pub(crate) fn grow(&mut self, s: StateId, input: &StepInput) -> u32 {
-        let spacing = self.params.spacing();
-        let r = self.params.influence_radius;
-        let lookahead = self.params.node_lookahead as usize;
+        let (spacing, r) = self.local_scale(input);
+        // As far ahead as at the profile's spacing: a smaller place does not shorten
+        // how far the lidar's evidence reaches.
+        let lookahead =
+            (self.params.node_lookahead as f64 * self.params.spacing() / spacing).round() as usize;
         let budget = self.params.max_new_per_step;
         let origin = self.pose;
         self.weigh_passages(s, input);
@@ -276,9 +317,15 @@ impl Model {
                 let seen = self.expansion_efe(dist, free, true);
                 if seen.p_collision >= 0.5 {
                     // Blocked: predicted-impossible evidence towards the neighbour in
-                    // this heading, if there is one.
+                    // this heading, if there is one and the lidar sees a wall short of
+                    // it. The sector's freest bearing is not the edge's direction: the
+                    // neighbour may lie along another bearing of the sector, the way the
+                    // robot just came (the edge was learnt by driving it).
                     match existing.or_else(|| self.strongest_exit(from, k).map(|e| e.0)) {
-                        Some(t) => self.predicted_blocked(from, k, t),
+                        Some(t) if self.wall_short_of(origin, t, input) => {
+                            self.predicted_blocked(from, k, t)
+                        }
+                        Some(_) => {}
                         None => self.trans[k].verdict[from as usize] = VERDICT_BLOCKED,
                     }
                     *link = None;
@@ -306,6 +353,27 @@ impl Model {
         }
         created
     }
+}
+
+/// Whether the lidar, measured at `origin`, saw the straight way from `a` to `b` free:
+/// every point of the segment (sampled every 10 cm) lies within the free distance of
+/// its bearing. A state covers a place only through open space: one in the next aisle
+/// or room, across a shelf or a wall, lies within the influence radius of places it
+/// does not cover.
+fn seen_free_between(
+    input: &StepInput,
+    origin: Vector2<f64>,
+    a: Vector2<f64>,
+    b: Vector2<f64>,
+) -> bool {
+    const STEP: f64 = 0.1;
+    let range = input.sensor_range;
+    let n = ((b - a).norm() / STEP).ceil().max(1.0) as usize;
+    (0..=n).all(|i| {
+        let p = a + (b - a) * (i as f64 / n as f64) - origin;
+        let d = p.norm();
+        d <= STEP || d <= free_towards(input, p).min(range)
+    })
 }
 
 /// The free distance along the bearing nearest to the direction of `dir`.

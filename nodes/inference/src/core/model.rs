@@ -520,7 +520,7 @@ impl Model {
         }
 
         let mut created = self.place(&mut post, predicted);
-        self.learn_step(o, &prev, &post, heading, input.motion);
+        self.learn_step(o, &prev, &post, heading, input.motion, delta.norm());
         let (am, _) = post.argmax().unwrap_or((0, 0.0));
         self.mark_visited(am);
         self.belief = post;
@@ -693,6 +693,12 @@ impl Model {
     /// Learning (step 5). A motion reported reached that left the agent where it was
     /// (the target lay within control's tolerance, or the report is wrong) did not make
     /// the transition: it counts as blocked, so the same decision cannot repeat forever.
+    /// That holds only when the robot did not get far (`moved`, the odometry's length of
+    /// the move, under half the state spacing). A robot that drove a move's length and
+    /// arrived where control aimed, while the belief stayed on the state it left, shows
+    /// that the belief did not follow, not that the way is blocked: learning "blocked"
+    /// then erases the edge the robot just drove (and the only way back to the imagined
+    /// places behind it), so the move teaches the transition model nothing.
     fn learn_step(
         &mut self,
         o: u32,
@@ -700,12 +706,16 @@ impl Model {
         post: &Belief,
         heading: Option<usize>,
         motion: MotionOutcome,
+        moved: f64,
     ) {
         self.learn_observation(o, post);
         if let Some(k) = heading {
             let stayed = prev.argmax().map(|p| p.0) == post.argmax().map(|p| p.0);
             let outcome = match motion {
-                MotionOutcome::Reached if stayed => MotionOutcome::Blocked,
+                MotionOutcome::Reached if stayed && moved < self.params.spacing() / 2.0 => {
+                    MotionOutcome::Blocked
+                }
+                MotionOutcome::Reached if stayed => MotionOutcome::None,
                 m => m,
             };
             self.learn_transition(prev, post, k, outcome);
@@ -1199,6 +1209,145 @@ mod tests {
         };
         assert_eq!(grown(true), 1, "the place ahead is proposed");
         assert_eq!(grown(false), 0, "covered by the state in sight");
+    }
+
+    /// A state the robot sees, across a shelf from the place it would cover, does not
+    /// cover it: the robot at the end of two aisles proposes the place 2 m down this one
+    /// although the state in the next aisle lies within the influence radius of it and is
+    /// in sight. Without the shelf the same state covers the place.
+    #[test]
+    fn growth_is_not_stopped_by_a_state_across_a_shelf() {
+        let grown = |shelf: bool| {
+            let mut m = Model::new(params(), 1).unwrap();
+            let s = m.add_state([0.0, 0.0], StateStatus::Visited);
+            // In the next aisle, 1.2 m from the place 2 m ahead, seen at a bearing of 31°.
+            m.add_state([2.0, 1.2], StateStatus::Visited);
+            m.place_at(s);
+            // The shelf between the aisles, along y = 0.6 from x = 1.5 on: the bearings of
+            // 12° and 18° (6° apart) end on it.
+            let blocked: Vec<(usize, f64)> = if shelf {
+                (2..=3)
+                    .map(|i| (i, 0.6 / (i as f64 * 6f64).to_radians().sin()))
+                    .collect()
+            } else {
+                Vec::new()
+            };
+            let free = scan_with(&m, &blocked);
+            m.grow(s, &still_input(&free, [0.0, 0.0]));
+            (0..m.n_states() as StateId)
+                .filter(|&t| (m.poses[t as usize] - Vector2::new(2.0, 0.0)).norm() < 0.1)
+                .count()
+        };
+        assert_eq!(grown(true), 1, "the place down this aisle is proposed");
+        assert_eq!(grown(false), 0, "covered through open floor");
+    }
+
+    /// A wall the lidar sees in a heading's sector is held against that heading's edge
+    /// only when the wall stands between the robot and the edge's target: an edge filed
+    /// under heading 11 whose target lies straight ahead (in heading 0, free) keeps its
+    /// probability; once the lidar sees the way to the target blocked too, it drops.
+    #[test]
+    fn growth_blames_an_edge_only_for_a_wall_short_of_its_target() {
+        let after = |wall_ahead: bool| {
+            let mut m = Model::new(params(), 1).unwrap();
+            let s = m.add_state([0.0, 0.0], StateStatus::Visited);
+            let t = m.add_state([2.0, 0.0], StateStatus::Visited);
+            // Learnt as the reverse of a move whose heading did not match the geometry.
+            m.link(s, 11, t, 5.0);
+            m.place_at(s);
+            let before = m.trans[11].prob(s, t);
+            // Heading 11's sector (bearings 45°–15° right of +x, 6° apart) ends at 0.5 m;
+            // ahead is free unless `wall_ahead`.
+            let mut blocked: Vec<(usize, f64)> = (52..=58).map(|i| (i, 0.5)).collect();
+            if wall_ahead {
+                blocked.extend([(59, 0.5), (0, 0.5), (1, 0.5)]);
+            }
+            let free = scan_with(&m, &blocked);
+            m.grow(s, &still_input(&free, [0.0, 0.0]));
+            (before, m.trans[11].prob(s, t))
+        };
+        let (before, kept) = after(false);
+        assert_eq!(kept, before, "no wall between the robot and the target");
+        let (before, dropped) = after(true);
+        assert!(dropped < before - 0.1, "{before} -> {dropped}");
+    }
+
+    /// A move reported reached after the robot drove a move's length, with the belief
+    /// still on the state it left, teaches the transition nothing: the belief did not
+    /// follow the robot. Only a move that got nowhere counts as blocked.
+    #[test]
+    fn a_move_the_belief_did_not_follow_is_not_learnt_as_blocked() {
+        let edge_after = |moved: f64| {
+            let (mut m, a, b) = two_states(true);
+            let before = m.trans[0].prob(a, b);
+            let here = Belief::from_weights(vec![(a, 1.0)]);
+            m.learn_step(0, &here, &here, Some(0), MotionOutcome::Reached, moved);
+            (before, m.trans[0].prob(a, b))
+        };
+        let (before, after) = edge_after(2.0);
+        assert_eq!(after, before, "drove 2 m: no evidence either way");
+        let (before, after) = edge_after(0.1);
+        assert!(
+            after < before - 0.1,
+            "got nowhere: blocked ({before} -> {after})"
+        );
+    }
+
+    /// Places are as large as the space around the robot: in a 0.9 m aisle that ends
+    /// 1.7 m ahead (its last half metre open to the side) growth proposes a place short of
+    /// the end wall, from which the side opening is seen; at the profile's 2 m spacing the
+    /// next place would lie behind the end wall. In the open the profile's spacing holds: nothing
+    /// nearer than 2 m is proposed.
+    #[test]
+    fn growth_scales_places_to_the_space_around_the_robot() {
+        let grown = |aisle: bool| {
+            let mut m = Model::new(params(), 1).unwrap();
+            let s = m.add_state([0.0, 0.0], StateStatus::Visited);
+            m.place_at(s);
+            let n = (m.params.n_headings * m.params.bearings_per_heading) as usize;
+            let free: Vec<f64> = (0..n)
+                .map(|i| {
+                    if !aisle {
+                        return 10.0;
+                    }
+                    let (y, x) = (i as f64 * std::f64::consts::TAU / n as f64).sin_cos();
+                    // Side walls at y = ±0.45, the end wall at x = 1.7 (the aisle goes
+                    // on 3 m behind), the side opening above 1.2 <= x <= 1.7.
+                    let side = if y.abs() > 1e-9 {
+                        0.45 / y.abs()
+                    } else {
+                        f64::INFINITY
+                    };
+                    let end = if x > 1e-9 {
+                        1.7 / x
+                    } else if x < -1e-9 {
+                        3.0 / -x
+                    } else {
+                        f64::INFINITY
+                    };
+                    let at_side = side * x;
+                    if side < end && !(y > 0.0 && (1.2..=1.7).contains(&at_side)) {
+                        side
+                    } else if side < end {
+                        5.0
+                    } else {
+                        end
+                    }
+                })
+                .collect();
+            m.grow(s, &still_input(&free, [0.0, 0.0]));
+            (1..m.n_states() as StateId)
+                .map(|t| m.poses[t as usize].norm())
+                .collect::<Vec<_>>()
+        };
+        // A place down the aisle, short of its end wall.
+        let aisle = grown(true);
+        assert!(aisle.iter().any(|&d| d < 1.5), "{aisle:?}");
+        let open = grown(false);
+        assert!(
+            !open.is_empty() && open.iter().all(|&d| d > 1.9),
+            "{open:?}"
+        );
     }
 
     /// A view taken elsewhere is not learnt by an imagined state (its curiosity stays for

@@ -75,15 +75,19 @@ impl Default for SectorConfig {
 }
 
 impl SectorConfig {
-    /// `n_headings`, `percentile` (`sector_percentile`), `bearings_per_heading` and the
-    /// corridor (half-width `robot_radius`) from the model parameters.
-    pub fn from_model(model: &ModelParams, mount_yaw: f64) -> Self {
+    /// `n_headings`, `percentile` (`sector_percentile`) and `bearings_per_heading` from the
+    /// model parameters; the corridor is the disc the local planner needs to drive
+    /// (`base_radius` plus its safety distance, `stop_radius`) or the model's
+    /// `robot_radius`, whichever is wider. A passage measured for a thinner disc than the
+    /// one control drives passes a door frame that stops the robot: growth then links a
+    /// place beyond the door that every move towards fails to reach.
+    pub fn from_model(model: &ModelParams, mount_yaw: f64, stop_radius: f64) -> Self {
         Self {
             n_headings: model.n_headings as usize,
             percentile: model.sector_percentile,
             mount_yaw,
             bearings_per_heading: model.bearings_per_heading as usize,
-            corridor_half_width: model.robot_radius,
+            corridor_half_width: model.robot_radius.max(stop_radius),
         }
     }
 
@@ -563,7 +567,11 @@ mod tests {
             .is_err()
         );
         let m = ModelParams::default();
-        let c = SectorConfig::from_model(&m, 0.0);
+        let c = SectorConfig::from_model(&m, 0.0, 0.0);
         assert_eq!((c.n_headings, c.percentile), (12, 0.1));
+        assert_eq!(c.corridor_half_width, m.robot_radius);
+        // The corridor is the wider of the model's margin and the disc control drives.
+        let wide = SectorConfig::from_model(&m, 0.0, m.robot_radius + 0.12);
+        assert_eq!(wide.corridor_half_width, m.robot_radius + 0.12);
     }
 }
