@@ -8,6 +8,7 @@
 
 #![forbid(unsafe_code)]
 
+pub mod dds;
 pub mod exploration;
 pub mod rooms;
 pub mod scale;

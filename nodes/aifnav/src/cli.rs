@@ -26,6 +26,9 @@ pub enum Command {
     /// Explore a world with the whole stack (simulator, perception, inference, control as
     /// separate processes) and write trajectory, coverage, map and summary.
     Explore(ExploreArgs),
+    /// Drive a real robot: the gateway (ROS 2) in the simulator's place, perception,
+    /// inference and control, supervised, until Ctrl-C; the map is kept in --out.
+    Run(RunArgs),
     /// Attach to a running stack and print the latency of each hop, live.
     Latency(LatencyArgs),
     /// Send a goal to a running stack through its goal service (a pose or a view, or
@@ -51,6 +54,33 @@ pub enum Command {
     Bench(Bench),
     /// Write the systemd units of a robot PC (one per node and aifnav.target).
     InstallUnits(InstallUnitsArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Robot profile: a shipped name (turtlebot3_waffle, turtlebot3_lds, rosbot_xl) or a
+    /// .toml file.
+    #[arg(long)]
+    pub robot: String,
+    /// Results, logs and the robot's memory (the checkpoint `model.ckpt` and the views
+    /// `views.journal`, resumed by the next run in the same folder).
+    #[arg(long, default_value = "out/run")]
+    pub out: PathBuf,
+    /// Service-name prefix of the stack's iceoryx2 services.
+    #[arg(long, default_value = "aifnav/")]
+    pub prefix: String,
+    /// DDS domain of the robot's ROS 2 graph (default: $ROS_DOMAIN_ID, else 0).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(0..=232))]
+    pub ros_domain_id: Option<u16>,
+    /// Seed of the planner.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Stop after this many seconds (default: run until Ctrl-C).
+    #[arg(long)]
+    pub timeout: Option<f64>,
+    /// No progress line.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 #[derive(Debug, Args)]
@@ -122,6 +152,35 @@ pub enum Bench {
     /// profiles from seeded start poses, in parallel, lock-step; writes the exploration
     /// section of RESULTS.md and a plot per world.
     Explore(Box<BenchExploreArgs>),
+    /// Latency side by side in one run: a 360-beam scan and a 1 MiB panorama over
+    /// iceoryx2 and over ros2-client DDS (loopback, in a network namespace of its own),
+    /// and the gateway's own added latency (DDS reception -> iceoryx2 publish).
+    Dds(DdsArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct DdsArgs {
+    /// Measured samples per series.
+    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    pub samples: u64,
+    /// Unmeasured samples before each series.
+    #[arg(long, default_value_t = 100, value_parser = clap::value_parser!(u64).range(0..=1_000_000))]
+    pub warmup: u64,
+    /// At most this many samples a second per series (lock-step below it).
+    #[arg(long, default_value_t = 50.0)]
+    pub rate: f64,
+    /// A sample not received within this many milliseconds is lost.
+    #[arg(long, default_value_t = 500, value_parser = clap::value_parser!(u64).range(1..=60_000))]
+    pub timeout_ms: u64,
+    /// Rewrite the benchmark's section in this file (bench/RESULTS.md; the rest is kept).
+    #[arg(long, value_name = "FILE")]
+    pub results: Option<PathBuf>,
+    /// Print one JSON object instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress lines.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
 #[derive(Debug, Args)]
@@ -388,6 +447,7 @@ pub fn parse_pose(s: &str) -> Result<[f64; 3], String> {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Explore(a) => run_explore(a),
+        Command::Run(a) => run_robot(a),
         Command::Latency(a) => crate::latency::run(&a.prefix, a.duration, a.every),
         Command::Replay(a) => run_replay(a),
         Command::Goal(a) => crate::goal::run(&a),
@@ -396,6 +456,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(Bench::Step(a)) => run_bench_step(a),
         Command::Bench(Bench::Scale(a)) => run_bench_scale(a),
         Command::Bench(Bench::Explore(a)) => run_bench_explore(*a),
+        Command::Bench(Bench::Dds(a)) => run_bench_dds(a),
         Command::InstallUnits(a) => run_install_units(a),
     }
 }
@@ -533,6 +594,49 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn run_robot(a: RunArgs) -> anyhow::Result<()> {
+    let timeout = match a.timeout {
+        Some(t) => {
+            positive("--timeout", t)?;
+            Some(std::time::Duration::from_secs_f64(t))
+        }
+        None => None,
+    };
+    // Refused at once, before any node starts.
+    aifnav_config::RobotProfile::resolve(&a.robot)
+        .with_context(|| format!("--robot {}", a.robot))?;
+    aifnav_messages::ServiceNames::new(&a.prefix)
+        .with_context(|| format!("--prefix {}", a.prefix))?;
+    let cfg = aifnav_launch::supervisor::RobotConfig {
+        robot: a.robot,
+        out: a.out.clone(),
+        prefix: a.prefix,
+        ros_domain_id: a.ros_domain_id,
+        seed: a.seed,
+        timeout,
+        progress: !a.quiet,
+        exe: None,
+    };
+    let s = aifnav_launch::supervisor::run_robot(&cfg)?;
+    println!(
+        "ran {} ({}): {} steps, {} states ({} visited), {} observations, {} restarts; the map is in {}",
+        s.robot,
+        s.stop_reason,
+        s.steps,
+        s.states,
+        s.visited_states,
+        s.observations,
+        s.restarts,
+        s.checkpoint.display()
+    );
+    println!(
+        "decision latency (observation -> goal): p50 {:.2} ms, p99 {:.2} ms; sensor -> goal p50 {:.2} ms",
+        s.latency_decision.p50_ms, s.latency_decision.p99_ms, s.latency_sensor_to_goal.p50_ms
+    );
+    println!("results in {}", a.out.display());
+    Ok(())
+}
+
 fn run_replay(a: ReplayArgs) -> anyhow::Result<()> {
     use aifnav_launch::replay::{ReplayOptions, ReplayOutcome, replay};
     let outcome = replay(
@@ -661,10 +765,7 @@ fn run_bench_explore(a: BenchExploreArgs) -> anyhow::Result<()> {
         || std::thread::available_parallelism().map_or(1, |n| n.get()),
         |j| j as usize,
     );
-    let command_line = std::iter::once("aifnav".to_string())
-        .chain(std::env::args().skip(1))
-        .collect::<Vec<_>>()
-        .join(" ");
+    let command_line = command_line();
     let cfg = exploration::BenchConfig {
         worlds,
         robots,
@@ -712,6 +813,43 @@ fn run_bench_explore(a: BenchExploreArgs) -> anyhow::Result<()> {
     );
     for f in &written.files {
         println!("wrote {}", f.display());
+    }
+    Ok(())
+}
+
+fn command_line() -> String {
+    std::iter::once("aifnav".to_string())
+        .chain(std::env::args().skip(1))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+fn run_bench_dds(a: DdsArgs) -> anyhow::Result<()> {
+    use aifnav_experiments::dds;
+    let cfg = dds::DdsBenchConfig {
+        samples: a.samples as usize,
+        warmup: a.warmup as usize,
+        rate_hz: a.rate,
+        timeout: std::time::Duration::from_millis(a.timeout_ms),
+        domain_id: 0,
+        progress: !a.quiet,
+    };
+    cfg.validate().context("bench dds")?;
+    // Before any thread starts: every DDS participant of the run is in it.
+    dds::enter_own_network_namespace()?;
+    let r = dds::run(&cfg).context("bench dds")?;
+    if a.json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        print!("{}", dds::table(&r));
+        println!(
+            "iceoryx2 vs DDS, 1 MiB panorama: {:.0}x at p50, {:.0}x at p99; scan: {:.1}x at p50, {:.1}x at p99",
+            r.image_ratio_p50, r.image_ratio_p99, r.scan_ratio_p50, r.scan_ratio_p99
+        );
+    }
+    if let Some(path) = &a.results {
+        dds::write_section(path, &r, &command_line())?;
+        eprintln!("wrote {}", path.display());
     }
     Ok(())
 }

@@ -13,8 +13,11 @@
 pub mod adapter;
 pub mod core;
 pub mod nav2_action;
+pub mod netns;
 pub mod process;
 pub mod ros;
 
 pub use crate::adapter::{Channel, GatewayCore, Rejected};
-pub use crate::process::{GatewayConfig, GatewayError, GatewayHandle, GatewayStats, run};
+pub use crate::process::{
+    GatewayConfig, GatewayError, GatewayHandle, GatewayStats, PublishLatency, run,
+};

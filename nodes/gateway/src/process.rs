@@ -65,8 +65,8 @@ use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token, Waker};
 use ros2_client::names::NameError;
 use ros2_client::qos::{Durability, History, Reliability, WhenFull};
 use ros2_client::{
-    Context, ContextOptions, CreateError, MessageTypeName, Name, Node, NodeCreateError, NodeName,
-    NodeOptions, Publisher, QosProfile, ServiceMapping, Subscription,
+    Context, ContextOptions, CreateError, MessageInfo, MessageTypeName, Name, Node,
+    NodeCreateError, NodeName, NodeOptions, Publisher, QosProfile, ServiceMapping, Subscription,
 };
 use serde::Serialize;
 
@@ -347,12 +347,41 @@ pub struct GatewaySummary {
     pub stats: GatewayStats,
 }
 
+/// One ROS sample's way through the gateway, recorded for benchmarks once
+/// [`GatewayHandle::record_publish_latencies`] is called: from the moment RustDDS had the
+/// whole sample (its reception stamp, `MessageInfo::received_timestamp`) to the moment the
+/// iceoryx2 send of what it became returned (the waiting in the loop, decoding, checks,
+/// translation and the publish included). Both on the host clock ([`now_ns`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PublishLatency {
+    /// [`Channel::Scan`], [`Channel::Odom`] or [`Channel::Image`] (a captured panorama).
+    pub channel: Channel,
+    /// The stack message's `stamps.sensor_ns` (the ROS header stamp): which sample it was.
+    pub sensor_ns: u64,
+    /// When RustDDS received the sample, ns since the epoch.
+    pub received_ns: u64,
+    /// When the iceoryx2 send returned, ns since the epoch.
+    pub published_ns: u64,
+}
+
+impl PublishLatency {
+    /// `published_ns - received_ns`, ns (0 if the clock stepped back).
+    pub fn added_ns(&self) -> u64 {
+        self.published_ns.saturating_sub(self.received_ns)
+    }
+}
+
+/// Most [`PublishLatency`] records kept between two takes.
+pub const MAX_LATENCY_RECORDS: usize = 1 << 20;
+
 #[derive(Debug, Default)]
 struct Shared {
     stop: AtomicBool,
     waker: Mutex<Option<Arc<Waker>>>,
     stats: Mutex<GatewayStats>,
     changed: Condvar,
+    probing: AtomicBool,
+    latencies: Mutex<Vec<PublishLatency>>,
 }
 
 /// A running gateway seen from another thread (tests, embedding): its counters, updated on
@@ -409,6 +438,50 @@ impl GatewayHandle {
                 .wait_timeout(stats, left)
                 .unwrap_or_else(PoisonError::into_inner)
                 .0;
+        }
+    }
+
+    /// From now on the loop records every published scan, odometry and capture as a
+    /// [`PublishLatency`] (at most [`MAX_LATENCY_RECORDS`] between two
+    /// [`GatewayHandle::take_publish_latencies`]).
+    pub fn record_publish_latencies(&self) {
+        self.0.probing.store(true, Ordering::SeqCst);
+    }
+
+    /// The records made since the last take.
+    pub fn take_publish_latencies(&self) -> Vec<PublishLatency> {
+        std::mem::take(
+            &mut *self
+                .0
+                .latencies
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner),
+        )
+    }
+
+    fn record_latency(&self, channel: Channel, sensor_ns: u64, info: &MessageInfo) {
+        if !self.0.probing.load(Ordering::Relaxed) {
+            return;
+        }
+        let published_ns = now_ns();
+        let Some(received_ns) = info
+            .received_timestamp()
+            .and_then(|t| u64::try_from(t.to_nanos()).ok())
+        else {
+            return;
+        };
+        let mut v = self
+            .0
+            .latencies
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner);
+        if v.len() < MAX_LATENCY_RECORDS {
+            v.push(PublishLatency {
+                channel,
+                sensor_ns,
+                received_ns,
+                published_ns,
+            });
         }
     }
 
@@ -578,7 +651,7 @@ struct RosIo {
 /// private (`~/x`, under the node's name). A relative name is resolved here: ros2-client
 /// 0.12 would put the namespace `/` in front of it as is, giving the DDS name
 /// `rq//navigate_to_pose/...` that no ROS 2 peer uses.
-fn ros_name(field: &'static str, name: &str, node_name: &str) -> Result<Name, GatewayError> {
+pub fn ros_name(field: &'static str, name: &str, node_name: &str) -> Result<Name, GatewayError> {
     let r = match name.strip_prefix("~/") {
         Some(rest) => Name::parse(&format!("/{node_name}/{rest}")),
         None if name.starts_with('/') => Name::parse(name),
@@ -591,7 +664,8 @@ fn ros_name(field: &'static str, name: &str, node_name: &str) -> Result<Name, Ga
     })
 }
 
-fn qos_profile(q: &TopicQos) -> QosProfile {
+/// The DDS QoS of a profile's `[topics.qos]` entry (benchmarks and tests use the same).
+pub fn qos_profile(q: &TopicQos) -> QosProfile {
     let reliability = match q.reliability {
         QosReliability::BestEffort => Reliability::BestEffort,
         // Never block the loop on a full send window: the publish fails and is counted.
@@ -631,7 +705,8 @@ fn ros_topic<M: RosMessage>(
     )))
 }
 
-fn subscription<M: RosMessage + 'static>(
+/// A subscription of `name` with the profile's QoS `qos`.
+pub fn subscription<M: RosMessage + 'static>(
     node: &mut Node,
     name: &Name,
     qos: &TopicQos,
@@ -641,7 +716,8 @@ fn subscription<M: RosMessage + 'static>(
         .map_err(ros_error(format!("subscribe {name} ({})", M::ros_type())))
 }
 
-fn publisher<M: RosMessage + Serialize>(
+/// A publisher of `name` with the profile's QoS `qos`.
+pub fn publisher<M: RosMessage + Serialize>(
     node: &mut Node,
     name: &Name,
     qos: &TopicQos,
@@ -1074,14 +1150,14 @@ fn take_ros<M>(
     topic: &str,
     stats: &mut GatewayStats,
     once: &mut LogOnce,
-    mut f: impl FnMut(M, &mut GatewayStats, &mut LogOnce),
+    mut f: impl FnMut(M, &MessageInfo, &mut GatewayStats, &mut LogOnce),
 ) -> bool
 where
     M: serde::de::DeserializeOwned + 'static,
 {
     for _ in 0..TAKE_LIMIT {
         match sub.take() {
-            Ok(Some((msg, _))) => f(msg, stats, once),
+            Ok(Some((msg, info))) => f(msg, &info, stats, once),
             Ok(None) => return false,
             Err(e) => ros_read_error(stats, once, topic, &e),
         }
@@ -1089,16 +1165,17 @@ where
     true
 }
 
-/// Sends a capture from the core's image, written in place in shared memory.
+/// Sends a capture from the core's image, written in place in shared memory; whether it
+/// went out.
 fn send_capture(
     core: &mut GatewayCore,
     pano: Option<&PanoramaPub>,
     stats: &mut GatewayStats,
     once: &mut LogOnce,
     capture: &Capture,
-) {
+) -> bool {
     let Some(pano) = pano else {
-        return;
+        return false;
     };
     let mut failed = None;
     let sent = pano.send_with(capture.header(), capture.len(), |buf| {
@@ -1108,14 +1185,17 @@ fn send_capture(
     });
     if let Err(e) = sent {
         ipc_error(stats, once, "panorama", &e);
+        false
     } else if let Some(r) = failed {
         log_rejected(&r);
+        false
     } else {
         tracing::debug!(
             heading = capture.header().heading,
             width = capture.header().width,
             "panorama captured"
         );
+        true
     }
 }
 
@@ -1217,6 +1297,7 @@ impl Io<'_> {
             ports,
             ros,
             tracker,
+            handle,
             ..
         } = self;
         take_ros(
@@ -1224,15 +1305,21 @@ impl Io<'_> {
             &ros.names.odom,
             &mut self.stats,
             &mut self.once,
-            |msg, stats, once| match core.on_odom(&msg, now_ns()) {
+            |msg, info, stats, once| match core.on_odom(&msg, now_ns()) {
                 Ok((odom, capture)) => {
                     if let Some(t) = tracker.as_mut() {
                         t.on_odom(&odom);
                     }
-                    if let Err(e) = ports.odom.send(odom) {
-                        ipc_error(stats, once, "odom", &e);
+                    match ports.odom.send(odom) {
+                        Ok(()) => {
+                            if let Some(h) = handle {
+                                h.record_latency(Channel::Odom, odom.stamps.sensor_ns, info);
+                            }
+                        }
+                        Err(e) => ipc_error(stats, once, "odom", &e),
                     }
                     if let Some(c) = capture {
+                        // Completed by the odometry: not a latency of the image's.
                         send_capture(core, ports.panorama.as_ref(), stats, once, &c);
                     }
                 }
@@ -1247,6 +1334,7 @@ impl Io<'_> {
             ports,
             ros,
             scan,
+            handle,
             ..
         } = self;
         take_ros(
@@ -1254,12 +1342,15 @@ impl Io<'_> {
             &ros.names.scan,
             &mut self.stats,
             &mut self.once,
-            |msg, stats, once| match core.on_scan(&msg, now_ns(), scan) {
-                Ok(_) => {
-                    if let Err(e) = ports.scan.send(**scan) {
-                        ipc_error(stats, once, "scan", &e);
+            |msg, info, stats, once| match core.on_scan(&msg, now_ns(), scan) {
+                Ok(_) => match ports.scan.send(**scan) {
+                    Ok(()) => {
+                        if let Some(h) = handle {
+                            h.record_latency(Channel::Scan, scan.stamps.sensor_ns, info);
+                        }
                     }
-                }
+                    Err(e) => ipc_error(stats, once, "scan", &e),
+                },
                 Err(r) => log_rejected(&r),
             },
         )
@@ -1267,7 +1358,11 @@ impl Io<'_> {
 
     fn take_images(&mut self) -> bool {
         let Io {
-            core, ports, ros, ..
+            core,
+            ports,
+            ros,
+            handle,
+            ..
         } = self;
         let Some(camera) = ros.camera.as_ref() else {
             return false;
@@ -1277,8 +1372,14 @@ impl Io<'_> {
             &ros.names.camera,
             &mut self.stats,
             &mut self.once,
-            |msg, stats, once| match core.on_image(msg, now_ns()) {
-                Ok(Some(c)) => send_capture(core, ports.panorama.as_ref(), stats, once, &c),
+            |msg, info, stats, once| match core.on_image(msg, now_ns()) {
+                Ok(Some(c)) => {
+                    if send_capture(core, ports.panorama.as_ref(), stats, once, &c)
+                        && let Some(h) = handle
+                    {
+                        h.record_latency(Channel::Image, c.header().stamps.sensor_ns, info);
+                    }
+                }
                 Ok(None) => {}
                 Err(r) => log_rejected(&r),
             },
@@ -1294,7 +1395,7 @@ impl Io<'_> {
             &ros.names.goal_pose,
             &mut self.stats,
             &mut self.once,
-            |msg, _, _| match core.on_goal_pose(&msg) {
+            |msg, _, _, _| match core.on_goal_pose(&msg) {
                 Ok(request) => {
                     tracing::info!(
                         x = request.x,

@@ -440,6 +440,231 @@ pub fn supervisor_node_name(pid: u32) -> String {
     format!("aifnav_supervisor_{pid}")
 }
 
+/// The progress line of a supervised run: elapsed time, steps (against the limit, if
+/// any) and `msg`; hidden when `show` is off.
+fn progress_bar(show: bool, max_steps: Option<u64>) -> indicatif::ProgressBar {
+    if !show {
+        return indicatif::ProgressBar::hidden();
+    }
+    let (b, template) = match max_steps {
+        Some(n) => (
+            indicatif::ProgressBar::new(n),
+            "{elapsed_precise} [{bar:30}] step {pos}/{len}  {msg}",
+        ),
+        None => (
+            indicatif::ProgressBar::no_length(),
+            "{elapsed_precise} step {pos}  {msg}",
+        ),
+    };
+    b.set_style(
+        indicatif::ProgressStyle::with_template(template)
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    b
+}
+
+/// What the supervisor learns from the stack's beliefs (and its own restarts).
+#[derive(Default)]
+struct BeliefLog {
+    visits: FirstVisits,
+    steps: u64,
+    states: u32,
+    observations: u32,
+    state_count_drops: u32,
+    restarts: u32,
+    complete_at_step: Option<u64>,
+    /// The planner's own verdict: nothing reachable is left to explore.
+    planner_complete: bool,
+    lat_obs: Vec<u64>,
+    lat_dec: Vec<u64>,
+    lat_all: Vec<u64>,
+}
+
+impl BeliefLog {
+    /// Takes a belief; whether exploration was declared complete with it (first time).
+    fn on_belief(&mut self, b: &Belief) -> bool {
+        self.visits.on_belief(b);
+        self.steps = self.steps.max(b.step);
+        if b.mode == aifnav_messages::Mode::Complete as u32 {
+            self.planner_complete = true;
+        }
+        if b.state_count < self.states {
+            self.state_count_drops += 1;
+        }
+        self.states = b.state_count;
+        self.observations = b.observation_count;
+        let mut newly_complete = false;
+        if b.exploration_complete()
+            && b.mode() == Ok(aifnav_messages::Mode::Explore)
+            && self.complete_at_step.is_none()
+        {
+            self.complete_at_step = Some(b.step);
+            newly_complete = true;
+        }
+        if let Some(d) = b.stamps.ingest_to_observation() {
+            self.lat_obs.push(d.as_nanos() as u64);
+        }
+        if let Some(d) = b.stamps.observation_to_decision() {
+            self.lat_dec.push(d.as_nanos() as u64);
+        }
+        if let Some(d) = b.stamps.ingest_to_decision() {
+            self.lat_all.push(d.as_nanos() as u64);
+        }
+        newly_complete
+    }
+
+    /// `complete` once the agent has called exploration complete, else `exploring`.
+    fn activity(&self) -> &'static str {
+        if self.complete_at_step.is_some() {
+            "complete"
+        } else {
+            "exploring"
+        }
+    }
+
+    /// Panorama → observation, observation → decision, panorama → decision.
+    fn latencies(&self) -> [LatencyStats; 3] {
+        [&self.lat_obs, &self.lat_dec, &self.lat_all].map(|v| LatencyStats::from_ns(v.clone()))
+    }
+}
+
+/// What the supervisor does with a node that exited.
+enum NodeExit {
+    /// Start it again (a crash).
+    Restart,
+    /// The run is over (the lock-step simulator finished).
+    Finished,
+}
+
+/// The supervision of a running stack: beliefs followed, dead nodes restarted, the
+/// progress line, until a stop reason, a finished node or SIGINT/SIGTERM.
+struct Supervision<'a> {
+    exe: &'a Path,
+    logs: &'a Path,
+    belief_sub: &'a aifnav_transport::Sub<Belief>,
+    bar: &'a indicatif::ProgressBar,
+    /// Print how to send goals once exploration is complete (`--hold`), with this prefix.
+    hold_prefix: Option<&'a str>,
+}
+
+impl Supervision<'_> {
+    /// Runs until `on_tick` (every 100 ms, after the restarts) gives a stop reason
+    /// (returned), `on_exit` says a node finished the run, or a signal (`None` both).
+    fn run(
+        &self,
+        procs: &mut Nodes,
+        log: &mut BeliefLog,
+        mut on_exit: impl FnMut(&str, std::process::ExitStatus) -> NodeExit,
+        mut on_tick: impl FnMut(&BeliefLog) -> Option<&'static str>,
+    ) -> anyhow::Result<Option<&'static str>> {
+        let ws = waitset()?;
+        let belief_guard = ws.attach_notification(self.belief_sub.listener())?;
+        let tick = ws.attach_interval(Duration::from_millis(100))?;
+        let mut failure: Option<anyhow::Error> = None;
+        let mut reason = None;
+        let result = ws.wait_and_process(|id| {
+            if id.has_event_from(&belief_guard) {
+                let _ = self.belief_sub.drain(|b| {
+                    if b.step > log.steps {
+                        // The stack makes progress: no node is failing in a row.
+                        procs.0.iter_mut().for_each(|p| p.failures = 0);
+                    }
+                    if log.on_belief(&b)
+                        && let Some(prefix) = self.hold_prefix
+                    {
+                        let line = format!(
+                            "exploration complete at step {}: holding for goals, e.g. `aifnav goal --prefix {prefix} --frame map --pose X,Y --wait` (Ctrl-C ends the run)",
+                            b.step
+                        );
+                        if self.bar.is_hidden() {
+                            println!("{line}");
+                        } else {
+                            self.bar.println(line);
+                        }
+                    }
+                });
+            }
+            if id.has_event_from(&tick) {
+                // Supervision: restart what died.
+                for p in &mut procs.0 {
+                    if let Ok(Some(code)) = p.child.try_wait() {
+                        if let NodeExit::Finished = on_exit(p.name, code) {
+                            return CallbackProgression::Stop;
+                        }
+                        p.restarts += 1;
+                        p.failures += 1;
+                        log.restarts += 1;
+                        tracing::warn!(node = p.name, %code, restarts = p.restarts, "node exited; restarting");
+                        if p.failures > 5 {
+                            failure = Some(anyhow::anyhow!(
+                                "node {} keeps failing (see {}/{}.log)",
+                                p.name,
+                                self.logs.display(),
+                                p.name
+                            ));
+                            return CallbackProgression::Stop;
+                        }
+                        match spawn(self.exe, p.name, &p.args, self.logs) {
+                            Ok(c) => p.child = c,
+                            Err(e) => {
+                                failure = Some(e);
+                                return CallbackProgression::Stop;
+                            }
+                        }
+                    }
+                }
+                if let Some(r) = on_tick(log) {
+                    reason = Some(r);
+                    return CallbackProgression::Stop;
+                }
+            }
+            CallbackProgression::Continue
+        });
+        self.bar.finish_and_clear();
+        if let Some(e) = failure {
+            return Err(e);
+        }
+        if let Err(e) = result {
+            bail!("supervisor waitset failed: {e:?}");
+        }
+        Ok(reason)
+    }
+}
+
+/// Starts `nodes` (name, arguments) in this order.
+fn start_nodes(
+    exe: &Path,
+    nodes: Vec<(&'static str, Vec<OsString>)>,
+    logs: &Path,
+) -> anyhow::Result<Nodes> {
+    let mut procs = Nodes(Vec::new());
+    for (name, args) in nodes {
+        let child = spawn(exe, name, &args, logs)?;
+        procs.0.push(NodeProc {
+            name,
+            args,
+            child,
+            restarts: 0,
+            failures: 0,
+        });
+    }
+    Ok(procs)
+}
+
+/// A stack killed earlier (SIGKILL, power cut) leaves its iceoryx2 resources behind.
+fn remove_stale_iceoryx2_nodes() {
+    match aifnav_transport::remove_dead_nodes() {
+        Ok(c) if c.removed + c.failed > 0 => tracing::info!(
+            removed = c.removed,
+            failed = c.failed,
+            "removed the stale resources of dead iceoryx2 nodes"
+        ),
+        Ok(_) => {}
+        Err(e) => tracing::warn!("cannot look for dead iceoryx2 nodes: {e}"),
+    }
+}
+
 /// Runs one exploration and writes its results into `cfg.out`.
 pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     anyhow::ensure!(
@@ -543,48 +768,18 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         }
     };
 
-    // A stack killed earlier (SIGKILL, power cut) leaves its iceoryx2 resources behind.
-    match aifnav_transport::remove_dead_nodes() {
-        Ok(c) if c.removed + c.failed > 0 => tracing::info!(
-            removed = c.removed,
-            failed = c.failed,
-            "removed the stale resources of dead iceoryx2 nodes"
-        ),
-        Ok(_) => {}
-        Err(e) => tracing::warn!("cannot look for dead iceoryx2 nodes: {e}"),
-    }
+    remove_stale_iceoryx2_nodes();
     // Listen before anything publishes.
     let bus = Bus::new(names, &supervisor_node_name(std::process::id()))?;
     let status_sub = bus.subscriber::<SimStatus>(Topic::SimStatus)?;
     let belief_sub = bus.subscriber::<Belief>(Topic::Belief)?;
+    let mut procs = start_nodes(
+        &exe,
+        cfg.planner.nodes().map(|n| (n, args_of(n))).to_vec(),
+        &logs,
+    )?;
 
-    let mut procs = Nodes(Vec::new());
-    for name in cfg.planner.nodes() {
-        let args = args_of(name);
-        let child = spawn(&exe, name, &args, &logs)?;
-        procs.0.push(NodeProc {
-            name,
-            args,
-            child,
-            restarts: 0,
-            failures: 0,
-        });
-    }
-
-    let bar = if cfg.progress {
-        let b = indicatif::ProgressBar::new(max_steps);
-        b.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{elapsed_precise} [{bar:30}] step {pos}/{len}  {msg}",
-            )
-            .expect("valid template")
-            .progress_chars("=> "),
-        );
-        b
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-
+    let bar = progress_bar(cfg.progress, Some(max_steps));
     let started = Instant::now();
     let mut sim_finished = false;
     let mut summary = Summary {
@@ -596,120 +791,51 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         max_steps,
         ..Summary::default()
     };
-    let mut visits = FirstVisits::default();
+    let mut log = BeliefLog::default();
     let mut status = SimStatus::default();
-    let mut last_states = 0u32;
-    let (mut lat_obs, mut lat_dec, mut lat_all) = (Vec::new(), Vec::new(), Vec::new());
-    let mut failure: Option<anyhow::Error> = None;
-    // The planner's own verdict: nothing reachable is left to explore.
-    let mut planner_complete = false;
-
-    let ws = waitset()?;
-    let belief_guard = ws.attach_notification(belief_sub.listener())?;
-    let tick = ws.attach_interval(Duration::from_millis(100))?;
-    let result = ws.wait_and_process(|id| {
-        if id.has_event_from(&belief_guard) {
-            let _ = belief_sub.drain(|b| {
-                visits.on_belief(&b);
-                if b.step > summary.steps {
-                    // The stack makes progress: no node is failing in a row.
-                    procs.0.iter_mut().for_each(|p| p.failures = 0);
-                }
-                summary.steps = summary.steps.max(b.step);
-                if b.mode == aifnav_messages::Mode::Complete as u32 {
-                    planner_complete = true;
-                }
-                if b.state_count < last_states {
-                    summary.state_count_drops += 1;
-                }
-                last_states = b.state_count;
-                summary.states = b.state_count;
-                summary.observations = b.observation_count;
-                if b.exploration_complete()
-                    && b.mode() == Ok(aifnav_messages::Mode::Explore)
-                    && summary.complete_at_step.is_none()
-                {
-                    summary.complete_at_step = Some(b.step);
-                    if cfg.hold {
-                        let line = format!(
-                            "exploration complete at step {}: holding for goals, e.g. `aifnav goal --prefix {prefix} --frame map --pose X,Y --wait` (Ctrl-C ends the run)",
-                            b.step
-                        );
-                        if bar.is_hidden() {
-                            println!("{line}");
-                        } else {
-                            bar.println(line);
-                        }
-                    }
-                }
-                if let Some(d) = b.stamps.ingest_to_observation() {
-                    lat_obs.push(d.as_nanos() as u64);
-                }
-                if let Some(d) = b.stamps.observation_to_decision() {
-                    lat_dec.push(d.as_nanos() as u64);
-                }
-                if let Some(d) = b.stamps.ingest_to_decision() {
-                    lat_all.push(d.as_nanos() as u64);
-                }
-            });
-        }
-        if id.has_event_from(&tick) {
+    let hold_prefix = cfg.hold.then_some(prefix.as_str());
+    let sup = Supervision {
+        exe: &exe,
+        logs: &logs,
+        belief_sub: &belief_sub,
+        bar: &bar,
+        hold_prefix,
+    };
+    let result = sup.run(
+        &mut procs,
+        &mut log,
+        |name, code| {
+            if !cfg.realtime && name == "sim" && code.success() {
+                // Lock-step: the simulator applied the stop rules and finished.
+                sim_finished = true;
+                NodeExit::Finished
+            } else {
+                NodeExit::Restart
+            }
+        },
+        |log| {
             if let Ok(Some(s)) = status_sub.latest() {
                 status = s;
             }
-            // Supervision: restart what died.
-            for p in &mut procs.0 {
-                if let Ok(Some(code)) = p.child.try_wait() {
-                    if !cfg.realtime && p.name == "sim" && code.success() {
-                        // Lock-step: the simulator applied the stop rules and finished.
-                        sim_finished = true;
-                        return CallbackProgression::Stop;
-                    }
-                    p.restarts += 1;
-                    p.failures += 1;
-                    summary.restarts += 1;
-                    tracing::warn!(node = p.name, %code, restarts = p.restarts, "node exited; restarting");
-                    if p.failures > 5 {
-                        failure = Some(anyhow::anyhow!(
-                            "node {} keeps failing (see {}/{}.log)",
-                            p.name,
-                            logs.display(),
-                            p.name
-                        ));
-                        return CallbackProgression::Stop;
-                    }
-                    match spawn(&exe, p.name, &p.args, &logs) {
-                        Ok(c) => p.child = c,
-                        Err(e) => {
-                            failure = Some(e);
-                            return CallbackProgression::Stop;
-                        }
-                    }
-                }
-            }
-            bar.set_position(summary.steps.min(max_steps));
+            bar.set_position(log.steps.min(max_steps));
             bar.set_message(format!(
                 "distance {:.1} m  coverage {:.0}%  states {}  {}",
                 status.distance,
                 100.0 * status.coverage(),
-                summary.states,
-                if summary.complete_at_step.is_some() {
-                    "complete"
-                } else {
-                    "exploring"
-                }
+                log.states,
+                log.activity()
             ));
             // In lock-step the simulator ends an active-inference run on its verdict
             // itself (at the end of that step's motion, reproducibly); the frontier
             // explorer, which sends no goal once complete, is stopped here.
-            let reason = if planner_complete
-                || (cfg.realtime && cfg.stop_on_complete && summary.complete_at_step.is_some())
+            if log.planner_complete
+                || (cfg.realtime && cfg.stop_on_complete && log.complete_at_step.is_some())
             {
                 Some("complete")
             } else if !cfg.realtime {
                 // Lock-step: the simulator applies the limits itself (see above).
                 (started.elapsed() >= cfg.timeout).then_some("timeout")
-            } else if summary.steps >= max_steps {
+            } else if log.steps >= max_steps {
                 Some("step_limit")
             } else if status.distance >= cfg.max_distance {
                 Some("distance_limit")
@@ -722,14 +848,18 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
                 Some("timeout")
             } else {
                 None
-            };
-            if let Some(r) = reason {
-                summary.stop_reason = r.to_string();
-                return CallbackProgression::Stop;
             }
-        }
-        CallbackProgression::Continue
-    });
+        },
+    );
+    summary.restarts = log.restarts;
+    summary.steps = log.steps;
+    summary.states = log.states;
+    summary.observations = log.observations;
+    summary.state_count_drops = log.state_count_drops;
+    summary.complete_at_step = log.complete_at_step;
+    if let Ok(Some(r)) = &result {
+        summary.stop_reason = r.to_string();
+    }
     bar.finish_and_clear();
     if summary.stop_reason.is_empty() {
         summary.stop_reason = "interrupted".into();
@@ -741,24 +871,205 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         &["control", "perception", cfg.planner.node(), "sim"],
         Duration::from_secs(10),
     );
-    if let Some(e) = failure {
-        return Err(e);
-    }
-    if let Err(e) = result {
-        bail!("supervisor waitset failed: {e:?}");
-    }
+    result?;
     if sim_finished {
         summary.stop_reason = String::new();
     }
     summary.wall_time_s = started.elapsed().as_secs_f64();
-    summary.latency_observation = LatencyStats::from_ns(lat_obs);
-    summary.latency_decision = LatencyStats::from_ns(lat_dec);
-    summary.latency_sensor_to_goal = LatencyStats::from_ns(lat_all);
-    visits
+    [
+        summary.latency_observation,
+        summary.latency_decision,
+        summary.latency_sensor_to_goal,
+    ] = log.latencies();
+    log.visits
         .write_beliefs_csv(&out.join("beliefs.csv"))
         .context("cannot write beliefs.csv")?;
-    write_results(cfg, &world, &checkpoint, &visits, &mut summary)?;
+    write_results(cfg, &world, &checkpoint, &log.visits, &mut summary)?;
     Ok(summary)
+}
+
+/// Settings of a run on a real robot ([`run_robot`]).
+#[derive(Debug, Clone)]
+pub struct RobotConfig {
+    /// Robot profile: a shipped name or a `.toml` file.
+    pub robot: String,
+    /// Results, logs, and the robot's memory: the inference checkpoint
+    /// ([`ROBOT_CHECKPOINT`]) and perception's views ([`VIEWS_FILE`]), kept from one run to
+    /// the next (a run resumes the map it left).
+    pub out: PathBuf,
+    /// Service prefix.
+    pub prefix: String,
+    /// DDS domain of the robot's ROS 2 graph; the gateway's own default
+    /// (`ROS_DOMAIN_ID`, else 0) when `None`.
+    pub ros_domain_id: Option<u16>,
+    /// Seed of the planner.
+    pub seed: u64,
+    /// Wall-clock limit; none when `None` (the run ends on SIGINT/SIGTERM).
+    pub timeout: Option<Duration>,
+    pub progress: bool,
+    /// The `aifnav` executable; this process's own when `None`.
+    pub exe: Option<PathBuf>,
+}
+
+/// The inference checkpoint of a robot run, in its `out` folder.
+pub const ROBOT_CHECKPOINT: &str = "model.ckpt";
+
+/// The nodes of a robot run, in start order; stopped in [`ROBOT_STOP_ORDER`].
+pub const ROBOT_NODES: [&str; 4] = ["gateway", "perception", "inference", "control"];
+/// Control first (no more motion; the gateway then sends the base its last zero command),
+/// inference last (it writes its checkpoint on SIGTERM).
+pub const ROBOT_STOP_ORDER: [&str; 4] = ["control", "gateway", "perception", "inference"];
+
+/// What `summary.json` of a robot run holds.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct RobotSummary {
+    pub robot: String,
+    pub planner: String,
+    pub prefix: String,
+    /// The agent's steps (over every run on this checkpoint).
+    pub steps: u64,
+    pub states: u32,
+    pub visited_states: usize,
+    pub observations: u32,
+    /// Beliefs received during this run.
+    pub beliefs: usize,
+    pub restarts: u32,
+    /// Times the belief's state count went down (must be 0: nothing learnt is lost).
+    pub state_count_drops: u32,
+    pub wall_time_s: f64,
+    /// `interrupted` (SIGINT/SIGTERM) or `timeout`.
+    pub stop_reason: String,
+    /// The step at which the agent declared exploration complete during this run.
+    pub complete_at_step: Option<u64>,
+    /// The checkpoint the model was left in.
+    pub checkpoint: PathBuf,
+    pub latency_observation: LatencyStats,
+    pub latency_decision: LatencyStats,
+    pub latency_sensor_to_goal: LatencyStats,
+}
+
+/// Runs the stack on a real robot: the gateway in the simulator's place, perception,
+/// inference and control (real time), supervised as [`run`] supervises an exploration
+/// (restarts, the progress line), until SIGINT/SIGTERM or the timeout. Then it stops the
+/// nodes in [`ROBOT_STOP_ORDER`] and writes `beliefs.csv` and `summary.json` into
+/// `cfg.out`, the model's figures read back from the checkpoint inference left.
+pub fn run_robot(cfg: &RobotConfig) -> anyhow::Result<RobotSummary> {
+    let profile = RobotProfile::resolve(&cfg.robot)?;
+    let names = ServiceNames::new(&cfg.prefix)?;
+    let out = &cfg.out;
+    let logs = out.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
+    let checkpoint = out.join(ROBOT_CHECKPOINT);
+    let views = out.join(VIEWS_FILE);
+    let exe = match &cfg.exe {
+        Some(e) => e.clone(),
+        None => std::env::current_exe().context("cannot find the aifnav executable")?,
+    };
+    let args_of = |name: &str| -> Vec<OsString> {
+        let mut v: Vec<OsString> = vec![
+            "--prefix".into(),
+            cfg.prefix.clone().into(),
+            "--robot".into(),
+            cfg.robot.clone().into(),
+        ];
+        match name {
+            "gateway" => {
+                if let Some(d) = cfg.ros_domain_id {
+                    v.extend(["--ros-domain-id".into(), d.to_string().into()]);
+                }
+            }
+            "inference" => v.extend([
+                "--checkpoint".into(),
+                checkpoint.clone().into(),
+                "--seed".into(),
+                cfg.seed.to_string().into(),
+            ]),
+            "perception" => v.extend(["--views".into(), views.clone().into()]),
+            "control" => v.push("--realtime".into()),
+            _ => {}
+        }
+        v
+    };
+    remove_stale_iceoryx2_nodes();
+    let bus = Bus::new(names, &supervisor_node_name(std::process::id()))?;
+    let belief_sub = bus.subscriber::<Belief>(Topic::Belief)?;
+    let mut procs = start_nodes(&exe, ROBOT_NODES.map(|n| (n, args_of(n))).to_vec(), &logs)?;
+    let bar = progress_bar(cfg.progress, None);
+    let started = Instant::now();
+    let mut log = BeliefLog::default();
+    let sup = Supervision {
+        exe: &exe,
+        logs: &logs,
+        belief_sub: &belief_sub,
+        bar: &bar,
+        hold_prefix: None,
+    };
+    let result = sup.run(
+        &mut procs,
+        &mut log,
+        |_, _| NodeExit::Restart,
+        |log| {
+            bar.set_position(log.steps);
+            bar.set_message(format!(
+                "states {}  observations {}  {}",
+                log.states,
+                log.observations,
+                log.activity()
+            ));
+            cfg.timeout
+                .is_some_and(|t| started.elapsed() >= t)
+                .then_some("timeout")
+        },
+    );
+    procs.stop_in_order(&ROBOT_STOP_ORDER, Duration::from_secs(10));
+    let reason = result?;
+    let mut summary = RobotSummary {
+        robot: profile.name.clone(),
+        planner: Planner::Aif.label().into(),
+        prefix: cfg.prefix.clone(),
+        steps: log.steps,
+        states: log.states,
+        observations: log.observations,
+        beliefs: log.visits.rows().len(),
+        restarts: log.restarts,
+        state_count_drops: log.state_count_drops,
+        wall_time_s: started.elapsed().as_secs_f64(),
+        stop_reason: reason.unwrap_or("interrupted").into(),
+        complete_at_step: log.complete_at_step,
+        checkpoint: checkpoint.clone(),
+        ..RobotSummary::default()
+    };
+    [
+        summary.latency_observation,
+        summary.latency_decision,
+        summary.latency_sensor_to_goal,
+    ] = log.latencies();
+    if let Some(node) = read_model(&checkpoint)? {
+        let model = node.model();
+        summary.steps = summary.steps.max(node.goal_seq());
+        summary.states = model.n_states() as u32;
+        summary.visited_states = model.n_visited();
+        summary.observations = model.n_observations();
+    }
+    log.visits
+        .write_beliefs_csv(&out.join("beliefs.csv"))
+        .context("cannot write beliefs.csv")?;
+    std::fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(&summary)? + "\n",
+    )
+    .context("cannot write summary.json")?;
+    Ok(summary)
+}
+
+/// The inference node a checkpoint (and the journal of the steps after it) holds; `None`
+/// if inference wrote none (it never started).
+fn read_model(
+    checkpoint: &Path,
+) -> anyhow::Result<Option<aifnav_inference::adapter::InferenceNode>> {
+    Ok(aifnav_inference::persist::read(checkpoint)
+        .context("cannot read the inference checkpoint")?
+        .map(|r| r.0))
 }
 
 /// Runs one exploration with the nodes in this process on the simulated clock
@@ -933,17 +1244,15 @@ fn write_results(
     .to_string();
 
     // The frontier explorer has no cognitive map: map.png shows its trajectory only.
-    let node = match cfg.planner {
-        // The checkpoint and the journal of the steps after it (a node killed at the
-        // end has not compacted).
-        Planner::Aif => Some(
-            aifnav_inference::persist::read(checkpoint)
-                .context("cannot read the inference checkpoint")?
-                .with_context(|| format!("inference wrote no checkpoint {}", checkpoint.display()))?
-                .0,
-        ),
-        Planner::Frontier => None,
-    };
+    let node =
+        match cfg.planner {
+            // The checkpoint and the journal of the steps after it (a node killed at the
+            // end has not compacted).
+            Planner::Aif => Some(read_model(checkpoint)?.with_context(|| {
+                format!("inference wrote no checkpoint {}", checkpoint.display())
+            })?),
+            Planner::Frontier => None,
+        };
     let model = node.as_ref().map(|n| n.model());
     if let (Some(node), Some(model)) = (&node, model) {
         // Steps over the whole run: a restarted inference counts its beliefs from 1

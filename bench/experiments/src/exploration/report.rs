@@ -575,7 +575,9 @@ fn write(path: &Path, bytes: impl AsRef<[u8]>) -> Result<(), BenchError> {
     })
 }
 
-fn update(path: &Path, begin: &str, end: &str, body: &str) -> Result<(), BenchError> {
+/// Replaces the section between `begin` and `end` in the file at `path` with `body` (see
+/// [`replace_section`]; a missing file is created).
+pub fn update_section(path: &Path, begin: &str, end: &str, body: &str) -> Result<(), BenchError> {
     let doc = match std::fs::read_to_string(path) {
         Ok(d) => d,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
@@ -625,10 +627,10 @@ pub fn write_report(
     write(&csv, runs_csv(report))?;
     w.files.push(csv);
     let rel = relative(plots_dir, results_md.parent().unwrap_or(Path::new("")));
-    update(results_md, BEGIN, END, &section(report, &rel))?;
+    update_section(results_md, BEGIN, END, &section(report, &rel))?;
     w.files.push(results_md.to_path_buf());
     if let Some(readme) = readme {
-        update(readme, SUMMARY_BEGIN, SUMMARY_END, &summary_table(report))?;
+        update_section(readme, SUMMARY_BEGIN, SUMMARY_END, &summary_table(report))?;
         w.files.push(readme.to_path_buf());
     }
     Ok(w)

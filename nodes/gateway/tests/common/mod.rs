@@ -32,8 +32,10 @@ pub const DOMAIN: u16 = 7;
 /// How long a run may wait for discovery and delivery before it fails.
 pub const DEADLINE: Duration = Duration::from_secs(30);
 
+/// The gateway crate's folder (`nodes/gateway`): this module is also included by the
+/// tests of `nodes/aifnav` (`#[path]`), whose manifest folder is its sibling.
 pub fn manifest_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../gateway")
 }
 
 /// The venv's python: `AIFNAV_PYTHON`, or the one `setup_python.sh` makes (idempotent).

@@ -13,6 +13,12 @@ tests (tests/cyclone_interop.rs). It speaks ROS 2's DDS naming: topic rt/<name>,
     cyclone_peer.py subscribe --domain 7 --topic cmd_vel --count 1
         Prints "ready" once its reader has matched a writer, then reads COUNT samples and
         prints each as one JSON line.
+    cyclone_peer.py robot --domain 7 --rate 5 --image-size 512x128 --topic pose --count 1
+        Plays a robot standing still in a round room: publishes a 360-beam scan, its
+        odometry (frame odom, child base_footprint) and a textured rgb8 camera image, all
+        stamped now, RATE times a second until its stdin closes. Prints "matched" once a
+        reader has matched each of the three, and each of the first COUNT samples read on
+        TOPIC as one JSON line.
 
 JSON has no NaN: serde_json writes a NaN float as null, and the peer reads every null
 back as NaN (no field of these messages is optional).
@@ -28,6 +34,8 @@ nothing matches or arrives before the deadline.
 import argparse
 import dataclasses
 import json
+import math
+import select
 import sys
 import time
 import typing
@@ -333,14 +341,72 @@ def subscribe(participant, name, count, deadline):
     return 0
 
 
+def robot(participant, rate, size, name, count, deadline):
+    width, height = (int(v) for v in size.split("x"))
+    writers = {}
+    for topic in ("scan", "odom", "image"):
+        dds_topic, cls, transient = TOPICS[topic]
+        writers[topic] = DataWriter(
+            participant, Topic(participant, dds_topic, cls, qos=qos(transient)), qos=qos(transient)
+        )
+    dds_topic, cls, transient = TOPICS[name]
+    reader = DataReader(participant, Topic(participant, dds_topic, cls, qos=qos(transient)),
+                        qos=qos(transient))
+    n = 360
+    inc = 2.0 * math.pi / n
+    ranges = [2.0 + 0.6 * math.sin(3.0 * i * inc) + 0.3 * math.cos(7.0 * i * inc) for i in range(n)]
+    pixels = [((x * 7 + y * 13) ^ (x * y // 5)) % 256 for y in range(height) for x in range(width)
+              for _ in range(3)]
+    end = time.monotonic() + deadline
+    matched = False
+    got = 0
+    while True:
+        now = time.time()
+        stamp = Time(sec=int(now), nanosec=int((now % 1.0) * 1e9))
+        writers["scan"].write(LaserScan(
+            header=Header(stamp=stamp, frame_id="base_scan"), angle_min=0.0,
+            angle_max=inc * (n - 1), angle_increment=inc, time_increment=0.0, scan_time=0.2,
+            range_min=0.12, range_max=12.0, ranges=ranges, intensities=[]))
+        writers["odom"].write(Odometry(
+            header=Header(stamp=stamp, frame_id="odom"), child_frame_id="base_footprint",
+            pose=PoseWithCovariance(
+                pose=Pose(position=Point(x=0.0, y=0.0, z=0.0),
+                          orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
+                covariance=[0.0] * 36),
+            twist=TwistWithCovariance(
+                twist=Twist(linear=Vector3(x=0.0, y=0.0, z=0.0),
+                            angular=Vector3(x=0.0, y=0.0, z=0.0)),
+                covariance=[0.0] * 36)))
+        writers["image"].write(Image(
+            header=Header(stamp=stamp, frame_id="camera"), height=height, width=width,
+            encoding="rgb8", is_bigendian=0, step=3 * width, data=pixels))
+        if not matched and all(
+            w.get_publication_matched_status().current_count > 0 for w in writers.values()
+        ):
+            matched = True
+            print("matched", flush=True)
+        for sample in reader.take(N=16):
+            if got < count:
+                print(json.dumps(dataclasses.asdict(sample)), flush=True)
+                got += 1
+        if not matched and time.monotonic() > end:
+            print(f"no reader matched the robot's topics within {deadline} s", file=sys.stderr)
+            return 2
+        ready, _, _ = select.select([sys.stdin], [], [], 1.0 / rate)
+        if ready and not sys.stdin.readline():
+            return 0
+
+
 def main():
     p = argparse.ArgumentParser()
-    p.add_argument("command", choices=["publish", "subscribe"])
+    p.add_argument("command", choices=["publish", "subscribe", "robot"])
     p.add_argument("--domain", type=int, default=0)
     p.add_argument("--sample", action="append", default=[], help="TOPIC=JSON (publish)")
     p.add_argument("--topic", help="topic to read (subscribe)")
     p.add_argument("--count", type=int, default=1)
     p.add_argument("--deadline", type=float, default=30.0, help="seconds")
+    p.add_argument("--rate", type=float, default=5.0, help="samples a second (robot)")
+    p.add_argument("--image-size", default="512x128", help="WIDTHxHEIGHT (robot)")
     a = p.parse_args()
     participant = DomainParticipant(a.domain)
     if a.command == "publish":
@@ -349,6 +415,8 @@ def main():
             name, _, value = s.partition("=")
             samples.append((name, None if name == WAIT else json.loads(value)))
         return publish(participant, samples, a.deadline)
+    if a.command == "robot":
+        return robot(participant, a.rate, a.image_size, a.topic, a.count, a.deadline)
     return subscribe(participant, a.topic, a.count, a.deadline)
 
 
