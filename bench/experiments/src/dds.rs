@@ -742,6 +742,11 @@ fn measure(
     out.push(series("dds", "scan", cdr_len(&laser), &m));
     // The image is cloned before the stamp is taken: a driver has its buffer ready.
     let next: std::cell::Cell<Option<Image>> = std::cell::Cell::new(None);
+    let publish_image = |p: &Publisher<Image>, stamp: u64| {
+        let mut i = next.take().unwrap_or_else(|| image.clone());
+        i.header.stamp = ros_time(stamp);
+        p.publish(i).map_err(dds("publish an Image"))
+    };
     let m = runner.series(
         "DDS image",
         Way::DdsImage,
@@ -749,11 +754,7 @@ fn measure(
             next.set(Some(image.clone()));
             Ok(())
         },
-        |stamp| {
-            let mut i = next.take().unwrap_or_else(|| image.clone());
-            i.header.stamp = ros_time(stamp);
-            image_tx.publish(i).map_err(dds("publish an Image"))
-        },
+        |stamp| publish_image(&image_tx, stamp),
     )?;
     out.push(series("dds", "image", cdr_len(&image), &m));
 
@@ -837,11 +838,7 @@ fn measure(
             next.set(Some(image.clone()));
             Ok(())
         },
-        |stamp| {
-            let mut i = next.take().unwrap_or_else(|| image.clone());
-            i.header.stamp = ros_time(stamp);
-            gw_image.publish(i).map_err(dds("publish an Image"))
-        },
+        |stamp| publish_image(&gw_image, stamp),
     )?;
     let records = handle.take_publish_latencies();
     out.push(series("gateway", "image", cdr_len(&image), &m));

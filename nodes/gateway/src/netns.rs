@@ -21,6 +21,12 @@ pub fn enter_own_network_namespace() -> Result<(), NetnsError> {
             std::io::Error::last_os_error()
         )));
     }
+    set_up_loopback()
+}
+
+/// In a fresh network namespace: brings loopback up with multicast and routes multicast
+/// to it (DDS discovery needs both).
+pub fn set_up_loopback() -> Result<(), NetnsError> {
     for args in [
         &["link", "set", "lo", "up"][..],
         &["link", "set", "lo", "multicast", "on"],

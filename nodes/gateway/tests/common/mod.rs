@@ -116,21 +116,8 @@ pub fn set_up_loopback() {
         links.lines().count() == 1 && links.contains(": lo:"),
         "not in a fresh network namespace; interfaces:\n{links}"
     );
-    for args in [
-        &["link", "set", "lo", "up"][..],
-        &["link", "set", "lo", "multicast", "on"],
-        &["route", "add", "224.0.0.0/4", "dev", "lo"],
-    ] {
-        let out = Command::new("ip")
-            .args(args)
-            .output()
-            .unwrap_or_else(|e| panic!("cannot run `ip {}`: {e}", args.join(" ")));
-        assert!(
-            out.status.success(),
-            "cannot set up loopback in the network namespace: `ip {}`: {}",
-            args.join(" "),
-            String::from_utf8_lossy(&out.stderr)
-        );
+    if let Err(e) = aifnav_gateway::netns::set_up_loopback() {
+        panic!("cannot set up loopback in the network namespace: {e}");
     }
 }
 
