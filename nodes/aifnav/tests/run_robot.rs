@@ -168,6 +168,11 @@ fn run_drives_a_cyclone_robot_and_stops_cleanly_on_sigint() {
     assert!(summary["steps"].as_u64().unwrap() >= 1, "{summary}");
     assert!(summary["observations"].as_u64().unwrap() >= 1, "{summary}");
     assert!(summary["states"].as_u64().unwrap() >= 1, "{summary}");
+    // Read back from the checkpoint inference wrote when it was stopped.
+    assert!(
+        summary["visited_states"].as_u64().unwrap() >= 1,
+        "{summary}"
+    );
     assert_eq!(summary["restarts"], 0, "{summary}");
     let ckpt = out.join("model.ckpt");
     let len = std::fs::metadata(&ckpt).map(|m| m.len()).unwrap_or(0);
