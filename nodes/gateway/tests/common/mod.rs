@@ -32,8 +32,10 @@ pub const DOMAIN: u16 = 7;
 /// How long a run may wait for discovery and delivery before it fails.
 pub const DEADLINE: Duration = Duration::from_secs(30);
 
+/// The gateway crate's folder (`nodes/gateway`): this module is also included by the
+/// tests of `nodes/aifnav` (`#[path]`), whose manifest folder is its sibling.
 pub fn manifest_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../gateway")
 }
 
 /// The venv's python: `AIFNAV_PYTHON`, or the one `setup_python.sh` makes (idempotent).
@@ -114,21 +116,8 @@ pub fn set_up_loopback() {
         links.lines().count() == 1 && links.contains(": lo:"),
         "not in a fresh network namespace; interfaces:\n{links}"
     );
-    for args in [
-        &["link", "set", "lo", "up"][..],
-        &["link", "set", "lo", "multicast", "on"],
-        &["route", "add", "224.0.0.0/4", "dev", "lo"],
-    ] {
-        let out = Command::new("ip")
-            .args(args)
-            .output()
-            .unwrap_or_else(|e| panic!("cannot run `ip {}`: {e}", args.join(" ")));
-        assert!(
-            out.status.success(),
-            "cannot set up loopback in the network namespace: `ip {}`: {}",
-            args.join(" "),
-            String::from_utf8_lossy(&out.stderr)
-        );
+    if let Err(e) = aifnav_gateway::netns::set_up_loopback() {
+        panic!("cannot set up loopback in the network namespace: {e}");
     }
 }
 
