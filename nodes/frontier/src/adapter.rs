@@ -348,6 +348,38 @@ impl FrontierNode {
     }
 }
 
+/// Logs a step's decision (at info: one line per step) with the goal it sent.
+pub fn log_step(r: &StepReport, goal: &Goal) {
+    let c = r.counts;
+    match r.decision {
+        Decision::Move(mv) => tracing::info!(
+            step = r.step,
+            seq = goal.seq,
+            waypoint = ?(goal.x, goal.y),
+            target = ?mv.target,
+            target_id = mv.target_id,
+            path_m = mv.path_length,
+            switch = ?r.switch,
+            reachable = c.reachable,
+            too_small = c.too_small,
+            unreachable = c.unreachable,
+            set_aside = c.set_aside,
+            free_m2 = r.free_area,
+            "frontier step"
+        ),
+        Decision::Wait(why) => tracing::info!(step = r.step, ?why, "frontier step: waiting"),
+        Decision::Complete => tracing::info!(
+            step = r.step,
+            frontiers = c.total,
+            too_small = c.too_small,
+            unreachable = c.unreachable,
+            set_aside = c.set_aside,
+            free_m2 = r.free_area,
+            "exploration complete: no reachable frontier of the minimum size is left"
+        ),
+    }
+}
+
 /// The tolerance of a waypoint `leg` metres away: the configured one, but never so wide
 /// that control reports the waypoint reached where the robot stands (a waypoint close by,
 /// e.g. when line of sight is short next to a wall, would be sent again and again and the

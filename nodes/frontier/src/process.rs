@@ -10,8 +10,8 @@ use aifnav_transport::{Bus, Flow, run_loop, waitset};
 use anyhow::Context;
 use clap::Parser;
 
-use crate::adapter::{FrontierNode, StepTrigger};
-use crate::core::{Decision, FrontierParams, StepReport};
+use crate::adapter::{FrontierNode, StepTrigger, log_step};
+use crate::core::FrontierParams;
 
 /// What triggers a step (`--step-on`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -46,37 +46,6 @@ where
     T: Into<std::ffi::OsString> + Clone,
 {
     run(Args::parse_from(argv))
-}
-
-fn log_step(r: &StepReport, goal: &Goal) {
-    let c = r.counts;
-    match r.decision {
-        Decision::Move(mv) => tracing::info!(
-            step = r.step,
-            seq = goal.seq,
-            waypoint = ?(goal.x, goal.y),
-            target = ?mv.target,
-            target_id = mv.target_id,
-            path_m = mv.path_length,
-            switch = ?r.switch,
-            reachable = c.reachable,
-            too_small = c.too_small,
-            unreachable = c.unreachable,
-            set_aside = c.set_aside,
-            free_m2 = r.free_area,
-            "frontier step"
-        ),
-        Decision::Wait(why) => tracing::info!(step = r.step, ?why, "frontier step: waiting"),
-        Decision::Complete => tracing::info!(
-            step = r.step,
-            frontiers = c.total,
-            too_small = c.too_small,
-            unreachable = c.unreachable,
-            set_aside = c.set_aside,
-            free_m2 = r.free_area,
-            "exploration complete: no reachable frontier of the minimum size is left"
-        ),
-    }
 }
 
 /// Runs the node until SIGINT/SIGTERM.

@@ -244,7 +244,7 @@ impl Recording {
     /// Replays the recording on fresh adapters (see the module docs).
     pub fn replay(&self, opts: ReplayOptions) -> Result<ReplayOutcome, ReplayError> {
         let cfg = self.spec.node_config(None).map_err(ReplayError::Setup)?;
-        let mut hosts = Hosts::new(&cfg).map_err(ReplayError::Build)?;
+        let mut hosts = Hosts::new(&cfg, self.spec.planner).map_err(ReplayError::Build)?;
         let corrupt = |source| ReplayError::Corrupt {
             path: self.path.clone(),
             source,

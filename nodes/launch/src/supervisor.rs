@@ -61,7 +61,8 @@ pub struct ExploreConfig {
 
 /// Who decides where to go next: the active-inference agent, or the frontier explorer
 /// that serves as its yardstick (same simulator, perception step clock and control).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Planner {
     /// The active-inference agent (node `inference`).
     #[default]
@@ -77,6 +78,11 @@ impl Planner {
             Planner::Aif => "aif",
             Planner::Frontier => "frontier",
         }
+    }
+
+    /// Whether this is the active-inference agent (the default).
+    pub fn is_aif(&self) -> bool {
+        *self == Planner::Aif
     }
 
     /// The node that plays the planner.
@@ -767,11 +773,6 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
 /// wall clock decides anything), and of the simulator arguments only `--scenario NAME|FILE`.
 pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     anyhow::ensure!(!cfg.realtime, "--in-process runs in lock-step only");
-    anyhow::ensure!(
-        cfg.planner == Planner::Aif,
-        "--in-process runs the active-inference planner only (the frontier explorer is not \
-         wired into the in-process runtime yet): drop --in-process"
-    );
     let profile = RobotProfile::resolve(&cfg.robot)?;
     let world = aifnav_sim::World::resolve(&cfg.world)
         .with_context(|| format!("cannot load world {}", cfg.world))?;
@@ -806,7 +807,9 @@ pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         }),
         max_distance: cfg.max_distance,
         stop_coverage: cfg.stop_coverage,
-        stop_on_complete: cfg.stop_on_complete,
+        // The frontier explorer's runs always end on its verdict (as `run` stops them).
+        stop_on_complete: cfg.stop_on_complete || cfg.planner == Planner::Frontier,
+        planner: cfg.planner,
     };
     let started = Instant::now();
     let r = crate::lockstep::run(&spec, &cfg.out, true)?;

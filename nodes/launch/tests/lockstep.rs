@@ -5,7 +5,8 @@ use std::path::Path;
 
 use aifnav_launch::lockstep::{Hosts, RunSpec, Runtime, Target, run};
 use aifnav_launch::record::{RECORDING_FILE, Recorder};
-use aifnav_launch::replay::{ReplayError, ReplayOptions, ReplayOutcome, replay};
+use aifnav_launch::replay::{Recording, ReplayError, ReplayOptions, ReplayOutcome, replay};
+use aifnav_launch::supervisor::{ExploreConfig, Planner, run_in_process};
 
 fn spec(seed: u64, steps: u64) -> RunSpec {
     RunSpec {
@@ -18,6 +19,7 @@ fn spec(seed: u64, steps: u64) -> RunSpec {
         max_steps: steps,
         max_distance: 400.0,
         stop_coverage: None,
+        planner: Default::default(),
     }
 }
 
@@ -33,8 +35,8 @@ fn summary_without_wall_time(dir: &Path) -> serde_json::Value {
     v
 }
 
-fn explore_config(dir: &Path, seed: u64, steps: u64) -> aifnav_launch::supervisor::ExploreConfig {
-    aifnav_launch::supervisor::ExploreConfig {
+fn explore_config(dir: &Path, seed: u64, steps: u64) -> ExploreConfig {
+    ExploreConfig {
         world: "mini_warehouse".into(),
         robot: "turtlebot3_lds".into(),
         start: None,
@@ -88,6 +90,63 @@ fn the_same_seed_gives_byte_identical_trajectory_and_summary() {
     assert_ne!(traj, read(c.path(), "trajectory.csv"));
 }
 
+fn frontier_config(dir: &Path, seed: u64, steps: u64) -> ExploreConfig {
+    ExploreConfig {
+        planner: Planner::Frontier,
+        ..explore_config(dir, seed, steps)
+    }
+}
+
+#[test]
+fn frontier_runs_in_process_are_byte_identical_and_replay() {
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let sa = run_in_process(&frontier_config(a.path(), 5, 10)).unwrap();
+    let sb = run_in_process(&frontier_config(b.path(), 5, 10)).unwrap();
+    assert_eq!((sa.planner.as_str(), sa.steps), ("frontier", 10), "{sa:?}");
+    assert_eq!(sa.stop_reason, "max_steps");
+    assert!(sa.distance_m > 1.0, "the robot hardly moved: {sa:?}");
+    assert_eq!(sb.steps, sa.steps);
+    let traj = read(a.path(), "trajectory.csv");
+    assert!(traj.lines().count() > 50, "{traj}");
+    assert_eq!(traj, read(b.path(), "trajectory.csv"));
+    assert_eq!(
+        read(a.path(), "coverage.csv"),
+        read(b.path(), "coverage.csv")
+    );
+    assert_eq!(
+        summary_without_wall_time(a.path()),
+        summary_without_wall_time(b.path())
+    );
+    // The frontier explorer keeps no checkpoint.
+    assert!(!a.path().join("model.ckpt").exists());
+    // The recording names its planner and replays bit for bit.
+    let file = a.path().join(RECORDING_FILE);
+    let rec = Recording::open(&file).unwrap();
+    assert_eq!(rec.spec.planner, Planner::Frontier);
+    match rec.replay(ReplayOptions::default()).unwrap() {
+        ReplayOutcome::Identical { inputs, recorded } => {
+            assert_eq!(inputs, recorded);
+            assert!(inputs > 100, "{inputs} inputs");
+        }
+        other => panic!("the frontier run did not replay: {other}"),
+    }
+    // Another seed is another run (the comparison can fail).
+    let c = tempfile::tempdir().unwrap();
+    run_in_process(&frontier_config(c.path(), 6, 10)).unwrap();
+    assert_ne!(traj, read(c.path(), "trajectory.csv"));
+}
+
+#[test]
+fn an_in_process_frontier_run_ends_on_its_verdict() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = run_in_process(&frontier_config(dir.path(), 1, 300)).unwrap();
+    assert_eq!(s.stop_reason, "complete", "{s:?}");
+    assert!(s.steps < 300, "{s:?}");
+    // The recording's end record keeps why the run ended.
+    let rec = Recording::open(&dir.path().join(RECORDING_FILE)).unwrap();
+    assert_eq!(rec.stop_reason, "complete");
+}
+
 #[test]
 fn a_recording_replays_bit_for_bit_and_can_stop_at_a_step() {
     let dir = tempfile::tempdir().unwrap();
@@ -130,7 +189,10 @@ fn a_replay_that_differs_names_the_step_adapter_and_message() {
     let path = dir.path().join(RECORDING_FILE);
     let cfg = spec(2, 3).node_config(Some(dir.path())).unwrap();
     let recorder = Recorder::create(&path, &spec(3, 3)).unwrap();
-    let mut rt = Runtime::new(Hosts::new(&cfg).unwrap(), Some(recorder));
+    let mut rt = Runtime::new(
+        Hosts::new(&cfg, Default::default()).unwrap(),
+        Some(recorder),
+    );
     rt.run().unwrap();
     rt.finish(dir.path(), 2).unwrap();
     match replay(&path, ReplayOptions::default()).unwrap() {

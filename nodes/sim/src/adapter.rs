@@ -63,9 +63,11 @@ pub struct StopRules {
     pub max_distance: Option<f64>,
     /// Stop once this share of the reachable floor has been seen.
     pub stop_coverage: Option<f64>,
-    /// Stop once the motion of the goal that came with the agent's verdict "exploration
-    /// complete" has ended (its belief is published before that goal, so the simulator
-    /// has it by then, whatever the timing).
+    /// Stop once the motion of the goal that came with the planner's verdict "exploration
+    /// complete" has ended (inference publishes its belief before that goal, so the
+    /// simulator has it by then, whatever the timing; in process the frontier explorer's
+    /// belief, published after its goal, still reaches the simulator before the motion
+    /// result that goal causes).
     pub on_complete: bool,
 }
 
@@ -311,13 +313,16 @@ impl SimCore {
         }
     }
 
-    /// Reads the agent's belief: remembers the first step whose belief says exploration
-    /// is complete (while exploring, not lost).
+    /// Reads the planner's belief: remembers the first step whose belief says exploration
+    /// is complete (the agent's verdict while exploring, not lost; or the frontier
+    /// explorer's mode `Complete`).
     pub fn note_belief(&mut self, b: &aifnav_messages::Belief) {
-        if self.complete_at_step.is_none()
-            && b.exploration_complete()
-            && b.mode() == Ok(aifnav_messages::Mode::Explore)
-        {
+        let complete = match b.mode() {
+            Ok(aifnav_messages::Mode::Explore) => b.exploration_complete(),
+            Ok(aifnav_messages::Mode::Complete) => true,
+            _ => false,
+        };
+        if self.complete_at_step.is_none() && complete {
             self.complete_at_step = Some(b.step);
         }
     }

@@ -1,6 +1,7 @@
-//! The four node adapters of a run, each behind the glue its process loop puts around it
-//! (`nodes/*/src/adapter.rs` and `process.rs`), without IPC: one
-//! delivered [`Message`] in, the messages that process would publish out, in order.
+//! The four node adapters of a run (the simulator, perception, a planner and control),
+//! each behind the glue its process loop puts around it (`nodes/*/src/adapter.rs` and
+//! `process.rs`), without IPC: one delivered [`Message`] in, the messages that process
+//! would publish out, in order.
 //!
 //! - **sim** ([`SimCore`]): `start` publishes tick 0 (odom, scan, sim_status) and captures;
 //!   a `motion_result` with a new seq captures (or ends the run: `max_steps`); the
@@ -11,6 +12,9 @@
 //!   with the scan and odometry of its capture tick.
 //! - **inference** ([`InferenceNode`]): records motion results, turns an observation
 //!   (which carries the odometry of its capture) into a goal and a belief.
+//! - **frontier** ([`FrontierNode`], the other planner): integrates each scan at the
+//!   odometry pose of its stamp, turns an observation into a goal and a belief (published
+//!   in that order, as its process does).
 //! - **control** ([`ControlCore`], lock-step): motion results, odometry, goals and scans,
 //!   its outputs (motion results and commands) in the order it made them.
 //!
@@ -18,11 +22,13 @@
 
 use aifnav_config::RobotProfile;
 use aifnav_control::{ControlCore, Mode as ControlMode, Output};
+use aifnav_frontier::{FrontierNode, FrontierParams, StepTrigger};
 use aifnav_inference::adapter::InferenceNode;
 use aifnav_perception::adapter::{CaptureInputs, PerceptionNode};
 use aifnav_sim::{NodeConfig, SimCore, StopRules};
 
 use super::message::{Message, Target};
+use crate::supervisor::Planner;
 
 /// Why the adapters could not be built.
 #[derive(Debug, thiserror::Error)]
@@ -36,6 +42,9 @@ pub enum BuildError {
     /// Inference refused the robot profile.
     #[error("inference: {0}")]
     Inference(#[source] aifnav_config::ConfigError),
+    /// The frontier explorer refused the robot profile.
+    #[error("frontier explorer: {0}")]
+    Frontier(#[source] aifnav_frontier::core::NewExplorerError),
 }
 
 /// A run's simulator behind the lock-step loop of its process.
@@ -229,6 +238,76 @@ impl InferenceHost {
     }
 }
 
+/// The frontier explorer behind its process loop (stepping on observations).
+pub struct FrontierHost {
+    node: FrontierNode,
+}
+
+impl FrontierHost {
+    pub fn node(&self) -> &FrontierNode {
+        &self.node
+    }
+
+    /// Publishes a step's goal and belief, in the order the process sends them.
+    fn publish(
+        &self,
+        step: Option<(aifnav_messages::Goal, aifnav_messages::Belief)>,
+        out: &mut Vec<Message>,
+    ) {
+        if let Some((goal, belief)) = step {
+            if let Some(r) = self.node.last_report() {
+                aifnav_frontier::adapter::log_step(r, &goal);
+            }
+            out.push(Message::Goal(goal));
+            out.push(Message::Belief(belief));
+        }
+    }
+
+    fn handle(&mut self, m: &Message, now_ns: u64, out: &mut Vec<Message>) {
+        let step = match m {
+            Message::Odom(o) => self.node.on_odom(o).map(|()| None),
+            Message::Scan(s) => self.node.on_scan(s, now_ns).map(|(_, step)| step),
+            Message::MotionResult(r) => self.node.on_motion_result(r, now_ns),
+            Message::Observation(obs) => self.node.on_observation(obs, now_ns),
+            other => {
+                tracing::warn!(
+                    kind = other.kind(),
+                    "the frontier explorer does not read this"
+                );
+                Ok(None)
+            }
+        };
+        match step {
+            Ok(step) => self.publish(step, out),
+            Err(e) => tracing::warn!("{e}"),
+        }
+    }
+}
+
+/// The planner of a run.
+pub enum PlannerHost {
+    Inference(InferenceHost),
+    Frontier(FrontierHost),
+}
+
+impl PlannerHost {
+    /// The planner's adapter name.
+    pub fn target(&self) -> Target {
+        match self {
+            PlannerHost::Inference(_) => Target::Inference,
+            PlannerHost::Frontier(_) => Target::Frontier,
+        }
+    }
+
+    /// The inference node, if it is the planner.
+    pub fn inference_mut(&mut self) -> Option<&mut InferenceNode> {
+        match self {
+            PlannerHost::Inference(h) => Some(h.node_mut()),
+            PlannerHost::Frontier(_) => None,
+        }
+    }
+}
+
 /// Control (lock-step) behind its process loop.
 pub struct ControlHost {
     core: ControlCore,
@@ -260,24 +339,36 @@ impl ControlHost {
 pub struct Hosts {
     pub sim: SimHost,
     pub perception: PerceptionHost,
-    pub inference: InferenceHost,
+    pub planner: PlannerHost,
     pub control: ControlHost,
 }
 
 impl Hosts {
     /// Fresh adapters: the simulator from `sim` (its output files, if any, are created),
-    /// the others from its robot profile; the planner seeded with `sim.seed`.
-    pub fn new(sim: &NodeConfig) -> Result<Self, BuildError> {
+    /// the others from its robot profile; inference seeded with `sim.seed`, the frontier
+    /// explorer on its default parameters (as `aifnav explore` starts its process).
+    pub fn new(sim: &NodeConfig, planner: Planner) -> Result<Self, BuildError> {
         let profile: &RobotProfile = &sim.profile;
+        let planner = match planner {
+            Planner::Aif => PlannerHost::Inference(InferenceHost {
+                node: InferenceNode::new(profile, sim.seed).map_err(BuildError::Inference)?,
+            }),
+            Planner::Frontier => PlannerHost::Frontier(FrontierHost {
+                node: FrontierNode::new(
+                    profile,
+                    FrontierParams::default(),
+                    StepTrigger::Observation,
+                )
+                .map_err(BuildError::Frontier)?,
+            }),
+        };
         Ok(Self {
             sim: SimHost::new(sim)?,
             perception: PerceptionHost {
                 node: PerceptionNode::new(profile).map_err(BuildError::Perception)?,
                 inputs: CaptureInputs::default(),
             },
-            inference: InferenceHost {
-                node: InferenceNode::new(profile, sim.seed).map_err(BuildError::Inference)?,
-            },
+            planner,
             control: ControlHost {
                 core: ControlCore::new(profile, ControlMode::LockStep),
                 outputs: Vec::new(),
@@ -292,10 +383,27 @@ impl Hosts {
         match target {
             Target::Sim => self.sim.handle(m, now_ns, &mut out),
             Target::Perception => self.perception.handle(m, now_ns, &mut out),
-            Target::Inference => self.inference.handle(m, now_ns, &mut out),
+            Target::Inference | Target::Frontier => match &mut self.planner {
+                PlannerHost::Inference(h) if target == Target::Inference => {
+                    h.handle(m, now_ns, &mut out)
+                }
+                PlannerHost::Frontier(h) if target == Target::Frontier => {
+                    h.handle(m, now_ns, &mut out)
+                }
+                _ => tracing::warn!(
+                    target = target.as_str(),
+                    kind = m.kind(),
+                    "no such adapter in this run"
+                ),
+            },
             Target::Control => self.control.handle(m, now_ns, &mut out),
         }
         out
+    }
+
+    /// Who reads a published message in this run (see [`subscribers`]).
+    pub fn subscribers(&self, m: &Message) -> &'static [Target] {
+        subscribers(self.planner.target(), m)
     }
 
     /// The simulated host clock now (see [`HOP_CLOCK_OFFSET_NS`]).
@@ -304,12 +412,23 @@ impl Hosts {
     }
 }
 
-/// Who reads a published message, in a fixed order (the processes' subscriptions):
-/// odom → perception, inference, control; scan → perception, control; panorama →
-/// perception; observation → inference; goal → control; belief → sim, perception; motion_result
-/// → sim, inference, control; cmd_vel → sim. `sim_status` and `start` go to no adapter.
-pub fn subscribers(m: &Message) -> &'static [Target] {
+/// Who reads a published message when `planner` plans ([`Target::Inference`] or
+/// [`Target::Frontier`]), in a fixed order (the processes' subscriptions): odom →
+/// perception, control; scan → perception, control; panorama → perception; observation →
+/// inference; goal → control; belief → sim, perception; motion_result → sim, inference,
+/// control; cmd_vel → sim. The frontier explorer reads odom and scan (after perception,
+/// before control) and observation and motion_result where inference does. `sim_status`
+/// and `start` go to no adapter.
+pub fn subscribers(planner: Target, m: &Message) -> &'static [Target] {
     use Target::*;
+    if planner == Frontier {
+        match m {
+            Message::Odom(_) | Message::Scan(_) => return &[Perception, Frontier, Control],
+            Message::Observation(_) => return &[Frontier],
+            Message::MotionResult(_) => return &[Sim, Frontier, Control],
+            _ => {}
+        }
+    }
     match m {
         Message::Odom(_) => &[Perception, Control],
         Message::Scan(_) => &[Perception, Control],

@@ -19,21 +19,24 @@ use aifnav_messages::{
 /// The message encoding named in the recording's channels.
 pub const ENCODING: &str = "aifnav-le/1";
 
-/// The adapter a message is delivered to.
+/// The adapter a message is delivered to (a run has one planner: inference or the
+/// frontier explorer).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Target {
     Sim,
     Perception,
     Inference,
     Control,
+    Frontier,
 }
 
 impl Target {
-    pub const ALL: [Target; 4] = [
+    pub const ALL: [Target; 5] = [
         Target::Sim,
         Target::Perception,
         Target::Inference,
         Target::Control,
+        Target::Frontier,
     ];
 
     pub fn as_str(self) -> &'static str {
@@ -42,6 +45,7 @@ impl Target {
             Target::Perception => "perception",
             Target::Inference => "inference",
             Target::Control => "control",
+            Target::Frontier => "frontier",
         }
     }
 

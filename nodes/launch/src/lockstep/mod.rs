@@ -1,5 +1,6 @@
-//! The in-process lock-step runtime: the simulator, perception, inference and control
-//! adapters ([`hosts`]) wired in one thread, on the simulated clock.
+//! The in-process lock-step runtime: the simulator, perception, a planner (inference, or
+//! the frontier explorer) and control adapters ([`hosts`]) wired in one thread, on the
+//! simulated clock.
 //!
 //! # Delivery
 //! Every published message goes into one first-in first-out queue, once per subscriber
@@ -10,7 +11,8 @@
 //! 1. `start`: the simulator publishes tick 0 (odom, scan, sim_status) and captures.
 //! 2. Control holds the scan while it has no goal; perception pairs the panorama with the
 //!    scan and odometry of its tick and publishes an observation; inference pairs it with
-//!    the odometry of that tick and publishes a goal, then a belief.
+//!    the odometry of that tick and publishes a belief, then a goal (the frontier
+//!    explorer, which has integrated every scan delivered before, a goal, then a belief).
 //! 3. Control answers the held scan (and every later one) with a `cmd_vel` carrying its
 //!    stamp; the simulator integrates the tick and publishes the next.
 //! 4. When the motion ends, control publishes the motion result, then the command of the
@@ -45,7 +47,8 @@ use aifnav_sim::{Pose2, World};
 use serde::{Deserialize, Serialize};
 
 use crate::record::{RecordError, Recorder};
-pub use hosts::{BuildError, Hosts, subscribers};
+use crate::supervisor::Planner;
+pub use hosts::{BuildError, Hosts, PlannerHost, subscribers};
 pub use message::{DecodeError, Message, Target};
 
 /// The checkpoint of the inference model written at the end of a run.
@@ -63,6 +66,9 @@ pub struct RunSpec {
     pub start: Option<[f64; 3]>,
     /// Seed of the simulator and the planner.
     pub seed: u64,
+    /// Who plans (absent in the recording of an active-inference run).
+    #[serde(default, skip_serializing_if = "Planner::is_aif")]
+    pub planner: Planner,
     /// The scenario's YAML text (timed obstacle and teleport events), if any.
     pub scenario: Option<String>,
     /// End after the motion of this goal.
@@ -71,7 +77,7 @@ pub struct RunSpec {
     pub max_distance: f64,
     /// End once this share of the reachable floor has been seen.
     pub stop_coverage: Option<f64>,
-    /// End once the motion of the goal that came with the agent's verdict "exploration
+    /// End once the motion of the goal that came with the planner's verdict "exploration
     /// complete" has ended.
     pub stop_on_complete: bool,
 }
@@ -275,7 +281,7 @@ impl Runtime {
             if let Message::Belief(b) = &o {
                 self.report.on_belief(b);
             }
-            for &t in subscribers(&o) {
+            for &t in self.hosts.subscribers(&o) {
                 self.queue.push_back((t, o.clone()));
             }
         }
@@ -308,21 +314,21 @@ impl Runtime {
     }
 
     /// Ends the run: the simulator's files (trajectory, coverage, `sim_summary.json`) and
-    /// the checkpoint into `out`, the recording closed.
+    /// inference's checkpoint (the frontier explorer keeps none) into `out`, the recording
+    /// closed.
     pub fn finish(mut self, out: &Path, seed: u64) -> Result<RunReport, RunError> {
         let reason = self.report.stop_reason.clone();
         let core = self.hosts.sim.core_mut();
         core.set_stop_reason(&reason);
         core.finish(seed).map_err(RunError::Output)?;
-        let checkpoint = out.join(CHECKPOINT_FILE);
-        self.hosts
-            .inference
-            .node_mut()
-            .save_checkpoint(&checkpoint)
-            .map_err(RunError::Checkpoint)?;
-        // The checkpoint holds the whole run: a step journal left by an earlier
-        // multi-process run in the same folder does not follow it.
-        let _ = std::fs::remove_file(aifnav_inference::adapter::journal_path(&checkpoint));
+        if let Some(node) = self.hosts.planner.inference_mut() {
+            let checkpoint = out.join(CHECKPOINT_FILE);
+            node.save_checkpoint(&checkpoint)
+                .map_err(RunError::Checkpoint)?;
+            // The checkpoint holds the whole run: a step journal left by an earlier
+            // multi-process run in the same folder does not follow it.
+            let _ = std::fs::remove_file(aifnav_inference::adapter::journal_path(&checkpoint));
+        }
         if let Some(r) = self.recorder.take() {
             self.report.recording = Some(r.finish(self.report.inputs, &reason)?);
         }
@@ -334,7 +340,7 @@ impl Runtime {
 /// `out` and, if `record`, the recording ([`crate::record::RECORDING_FILE`]).
 pub fn run(spec: &RunSpec, out: &Path, record: bool) -> Result<RunReport, RunError> {
     let cfg = spec.node_config(Some(out))?;
-    let hosts = Hosts::new(&cfg)?;
+    let hosts = Hosts::new(&cfg, spec.planner)?;
     let recorder = if record {
         Some(Recorder::create(
             &out.join(crate::record::RECORDING_FILE),
