@@ -41,13 +41,6 @@ pub mod core;
 pub mod persist;
 pub mod process;
 
-// Crate-root names of the core's modules, so the `crate::model::…` paths inside
-// core/model.rs, growth.rs and planner.rs (edited elsewhere at the time of the move)
-// resolve unchanged; to be replaced by `crate::core::` paths in a later tidy.
-pub(crate) use crate::core::{
-    action, belief, error, model, observation_model, planner, spatial, state, transition_model,
-};
-
 pub use crate::adapter::{InferenceNode, NodeError, journal_path};
 pub use crate::core::{
     Action, Belief, Decision, ExpansionEfe, ExplorationStatus, Goal, GoalError, MAX_OBSERVATION_ID,

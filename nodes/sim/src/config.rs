@@ -10,13 +10,13 @@ use anyhow::{Context, bail};
 use clap::Parser;
 
 use crate::adapter::StopRules;
-use crate::geom::Pose2;
-use crate::odometry::OdometryParams;
-use crate::panorama::PanoramaParams;
-use crate::robot::RobotParams;
+use crate::core::geom::Pose2;
+use crate::core::odometry::OdometryParams;
+use crate::core::panorama::PanoramaParams;
+use crate::core::robot::RobotParams;
+use crate::core::sim::{ScheduledEvent, SimParams};
+use crate::core::worlds::World;
 use crate::scenario::Scenario;
-use crate::sim::{ScheduledEvent, SimParams};
-use crate::worlds::World;
 
 /// Trajectory samples per simulated second the outputs guarantee at least.
 pub const MIN_TRAJECTORY_HZ: f64 = 10.0;
@@ -381,8 +381,8 @@ pub fn has_camera_section(name_or_path: &str) -> bool {
 /// (walls do not move; boxes may, so they are checked when the event fires).
 pub fn check_teleports(s: &Scenario, world: &World, radius: f64) -> anyhow::Result<()> {
     for (i, e) in s.events.iter().enumerate() {
-        if let crate::sim::Event::Teleport { pose } = &e.event
-            && !crate::robot::footprint_free(&world.grid, &[], &[], pose.x, pose.y, radius)
+        if let crate::core::sim::Event::Teleport { pose } = &e.event
+            && !crate::core::robot::footprint_free(&world.grid, &[], &[], pose.x, pose.y, radius)
         {
             bail!(
                 "events[{i}]: teleport pose ({}, {}) is not free in world {}: the robot's disc of radius {radius} m overlaps a wall or unknown space",

@@ -29,13 +29,6 @@ pub mod output;
 pub mod process;
 pub mod scenario;
 
-// Crate-root names of the core's modules, so the `crate::map::…` paths inside files
-// edited elsewhere at the time of the move resolve unchanged (to be replaced by
-// `crate::core::` paths in a later tidy).
-pub(crate) use crate::core::{
-    coverage, error, geom, lidar, map, odometry, panorama, robot, sim, worlds,
-};
-
 pub use crate::adapter::{SimCore, StopRules, Throttle, TickMessages};
 pub use crate::config::{
     Args, AwaitSubscribers, MIN_TRAJECTORY_HZ, Mode, NodeConfig, check_teleports,

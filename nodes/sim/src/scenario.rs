@@ -24,8 +24,8 @@ use std::path::Path;
 
 use serde::Deserialize;
 
-use crate::geom::Pose2;
-use crate::sim::ScheduledEvent;
+use crate::core::geom::Pose2;
+use crate::core::sim::ScheduledEvent;
 
 /// A shipped scenario: its name and YAML text.
 struct Embedded {
@@ -219,7 +219,7 @@ impl Scenario {
             return Err(self.invalid("max_steps", 0, "must be at least 1"));
         }
         for (i, e) in self.events.iter().enumerate() {
-            if let crate::sim::Trigger::Time(t) = e.at
+            if let crate::core::sim::Trigger::Time(t) = e.at
                 && !(t.is_finite() && t >= 0.0)
             {
                 return Err(self.invalid(
@@ -242,7 +242,7 @@ impl Scenario {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sim::{Event, Trigger};
+    use crate::core::sim::{Event, Trigger};
 
     #[test]
     fn every_shipped_scenario_parses_and_names_its_world() {
@@ -254,7 +254,7 @@ mod tests {
             let w = crate::World::resolve(s.world.as_deref().unwrap()).unwrap();
             if let Some(p) = s.start {
                 assert!(
-                    crate::robot::footprint_free(&w.grid, &[], &[], p.x, p.y, 0.2),
+                    crate::core::robot::footprint_free(&w.grid, &[], &[], p.x, p.y, 0.2),
                     "{name}: start {p:?} is not free"
                 );
             }

@@ -3,8 +3,8 @@
 
 use nalgebra::Vector2;
 
-use crate::model::{Model, StateId, StateStatus, StepInput};
-use crate::transition_model::{VERDICT_BLOCKED, VERDICT_FREE};
+use crate::core::model::{Model, StateId, StateStatus, StepInput};
+use crate::core::transition_model::{VERDICT_BLOCKED, VERDICT_FREE};
 
 /// The expected free energy of adding a state at a candidate place (the paper's
 /// `G(A_p)`): information gained by mapping unmapped space, against the expected

@@ -4,14 +4,14 @@ use aifnav_config::{ModelParams, OnGoalReached};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
-use crate::action::{Action, Headings};
-use crate::belief::Belief;
-use crate::error::{GoalError, NewModelError, StepError};
-use crate::observation_model::ObservationModel;
-use crate::planner::PlanView;
-use crate::spatial::SpatialIndex;
-pub use crate::state::{Goal, StateId, StateStatus};
-use crate::transition_model::ActionCounts;
+use crate::core::action::{Action, Headings};
+use crate::core::belief::Belief;
+use crate::core::error::{GoalError, NewModelError, StepError};
+use crate::core::observation_model::ObservationModel;
+use crate::core::planner::PlanView;
+use crate::core::spatial::SpatialIndex;
+pub use crate::core::state::{Goal, StateId, StateStatus};
+use crate::core::transition_model::ActionCounts;
 
 /// Observation ids above this are refused (they would size the model's tables).
 pub const MAX_OBSERVATION_ID: u32 = 1 << 24;
@@ -137,7 +137,7 @@ pub struct Decision {
     /// States created in this step.
     pub new_states: u32,
     /// The agent's own verdict on exploration (after this step's growth).
-    pub exploration: crate::planner::ExplorationStatus,
+    pub exploration: crate::core::planner::ExplorationStatus,
 }
 
 /// Relocalisation bookkeeping while lost.
@@ -180,7 +180,7 @@ pub struct Model {
     pub(crate) goal: Option<Goal>,
     pub(crate) goal_reached: bool,
     pub(crate) stats: ModelStats,
-    pub(crate) last_plan: Vec<crate::planner::PlanChild>,
+    pub(crate) last_plan: Vec<crate::core::planner::PlanChild>,
 }
 
 impl Model {
@@ -280,11 +280,11 @@ impl Model {
         self.goal
     }
     /// The agent's own verdict on exploration from its current belief and map.
-    pub fn exploration_status(&self) -> crate::planner::ExplorationStatus {
-        crate::planner::exploration_status(&self.plan_view())
+    pub fn exploration_status(&self) -> crate::core::planner::ExplorationStatus {
+        crate::core::planner::exploration_status(&self.plan_view())
     }
     /// The root actions of the last plan (empty when the last decision needed none).
-    pub fn last_plan(&self) -> &[crate::planner::PlanChild] {
+    pub fn last_plan(&self) -> &[crate::core::planner::PlanChild] {
         &self.last_plan
     }
     pub fn stats(&self) -> ModelStats {
@@ -749,7 +749,7 @@ impl Model {
             Some(k) if prev.len() * 8 > self.n_states() => {
                 let mut x = vec![0.0; self.n_states()];
                 prev.entries().iter().for_each(|&(s, p)| x[s as usize] = p);
-                crate::transition_model::dense_predict(&self.trans[k], &x)
+                crate::core::transition_model::dense_predict(&self.trans[k], &x)
                     .into_iter()
                     .enumerate()
                     .filter(|e| e.1 > 0.0)
@@ -972,7 +972,7 @@ impl Model {
             if reached {
                 self.clear_goal();
             }
-            let (a, children) = crate::planner::plan(&self.plan_view());
+            let (a, children) = crate::core::planner::plan(&self.plan_view());
             self.last_plan = children;
             a
         };
@@ -991,7 +991,7 @@ impl Model {
             pose: [self.pose.x, self.pose.y],
             surprise,
             new_states: created,
-            exploration: crate::planner::exploration_status(&self.plan_view()),
+            exploration: crate::core::planner::exploration_status(&self.plan_view()),
         }
     }
 
@@ -1126,7 +1126,7 @@ mod tests {
     /// reached (both charged the worst case), it could not tell them apart.
     #[test]
     fn a_lost_step_on_a_large_map_checks_the_lidar_at_the_likely_states() {
-        use crate::transition_model::VERDICT_BLOCKED;
+        use crate::core::transition_model::VERDICT_BLOCKED;
         let mut m = Model::new(params(), 1).unwrap();
         let fillers = LOST_LIDAR_CHECKS + 200;
         for i in 0..fillers {
@@ -1221,7 +1221,7 @@ mod tests {
     /// with the lidar disagreeing a little (one heading).
     #[test]
     fn a_new_view_twice_in_a_row_is_learnt_not_a_kidnapping() {
-        use crate::transition_model::VERDICT_BLOCKED;
+        use crate::core::transition_model::VERDICT_BLOCKED;
         let (mut m, a, b) = two_states(true);
         // Well-known views, so a new one is surprising (excess over the threshold).
         m.observe(a, 0, 45.0);

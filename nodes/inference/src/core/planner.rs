@@ -33,11 +33,11 @@ use rustc_hash::FxHashMap;
 use aifnav_config::ModelParams;
 use nalgebra::Vector2;
 
-use crate::action::Action;
-use crate::belief::Belief;
-use crate::observation_model::ObservationModel;
-use crate::state::{Goal, StateId};
-use crate::transition_model::ActionCounts;
+use crate::core::action::Action;
+use crate::core::belief::Belief;
+use crate::core::observation_model::ObservationModel;
+use crate::core::state::{Goal, StateId};
+use crate::core::transition_model::ActionCounts;
 
 /// What the planner reads of the model ([`crate::Model`] lends it one per step): the
 /// planner depends on these parts, not on the model module.
@@ -811,7 +811,7 @@ mod tests {
     /// outbid going); with nothing left to gain anywhere it stays.
     #[test]
     fn stay_is_worth_the_discounted_best_move_and_chosen_only_when_nothing_is_worth_more() {
-        use crate::model::{Model, StateStatus};
+        use crate::core::model::{Model, StateStatus};
         let mut m = Model::new(aifnav_config::ModelParams::default(), 3).unwrap();
         let a = m.add_state([0.0, 0.0], StateStatus::Visited);
         m.observe(a, 0, 5.0);
@@ -841,7 +841,7 @@ mod tests {
 
     #[test]
     fn the_verdict_searches_from_every_state_of_a_split_belief() {
-        use crate::model::{Model, StateStatus};
+        use crate::core::model::{Model, StateStatus};
         let params = aifnav_config::ModelParams::default();
         let mut m = Model::new(params, 1).unwrap();
         // A (visited) and B (imagined, but long believed: its novelty is spent) overlap;
@@ -856,7 +856,7 @@ mod tests {
         m.link(a, 0, b, 5.0);
         m.link(b, 0, c, 5.0);
         m.link(c, 0, d, 5.0);
-        m.belief = crate::belief::Belief::from_weights(vec![(a, 0.55), (b, 0.45)]);
+        m.belief = crate::core::belief::Belief::from_weights(vec![(a, 0.55), (b, 0.45)]);
         let st = exploration_status(&m.plan_view());
         assert!(!st.complete, "{st:?}");
         assert_eq!(st.best_state, Some(d), "{st:?}");

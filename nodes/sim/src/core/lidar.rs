@@ -9,9 +9,9 @@
 //! beam 0 looks along `mount_yaw` from the robot's heading; `mount_x` and `rate_hz` are not
 //! simulated (the sensor sits at the base centre and scans on every control tick).
 
-use crate::error::SimError;
-use crate::geom::{BoxHit, BoxObstacle, Pose2};
-use crate::map::{CellState, OccupancyGrid};
+use crate::core::error::SimError;
+use crate::core::geom::{BoxHit, BoxObstacle, Pose2};
+use crate::core::map::{CellState, OccupancyGrid};
 pub use aifnav_config::LidarParams;
 use rand::Rng;
 use rand_distr::StandardNormal;

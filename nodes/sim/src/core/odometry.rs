@@ -9,8 +9,8 @@
 //! After driving 1 m straight the position error along track has std `trans_noise`, and the
 //! heading error has std `rot_noise_per_m`.
 
-use crate::error::{SimError, non_negative};
-use crate::geom::Pose2;
+use crate::core::error::{SimError, non_negative};
+use crate::core::geom::Pose2;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;

@@ -5,15 +5,15 @@
 //! seconds; a run is reproducible from its seed (the lidar noise and the odometry drift use
 //! separate random streams, so how often the lidar is read does not change the drift).
 
-use crate::coverage::{Coverage, CoverageStats};
-use crate::error::{SimError, positive};
-use crate::geom::{BoxObstacle, Pose2};
-use crate::lidar::{Lidar, LidarParams, Scan};
-use crate::map::OccupancyGrid;
-use crate::odometry::{OdomReading, Odometry, OdometryFault, OdometryParams};
-use crate::panorama::{Panorama, PanoramaParams, PanoramaRenderer};
-use crate::robot::{CmdVel, DiffDrive, RobotParams, footprint_free};
-use crate::worlds::World;
+use crate::core::coverage::{Coverage, CoverageStats};
+use crate::core::error::{SimError, positive};
+use crate::core::geom::{BoxObstacle, Pose2};
+use crate::core::lidar::{Lidar, LidarParams, Scan};
+use crate::core::map::OccupancyGrid;
+use crate::core::odometry::{OdomReading, Odometry, OdometryFault, OdometryParams};
+use crate::core::panorama::{Panorama, PanoramaParams, PanoramaRenderer};
+use crate::core::robot::{CmdVel, DiffDrive, RobotParams, footprint_free};
+use crate::core::worlds::World;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -598,7 +598,7 @@ impl Simulator {
             ));
         }
         let p = self.robot.pose;
-        let camera = Pose2::new(p.x, p.y, crate::geom::wrap_angle(p.yaw + mount_yaw));
+        let camera = Pose2::new(p.x, p.y, crate::core::geom::wrap_angle(p.yaw + mount_yaw));
         self.renderer
             .render_slice(&self.world.grid, &self.boxes, &camera, out)?;
         Ok(self.odom.pose().yaw + mount_yaw)
@@ -703,7 +703,7 @@ impl Simulator {
                 self.robot = DiffDrive::new(Pose2::new(
                     pose.x,
                     pose.y,
-                    crate::geom::wrap_angle(pose.yaw),
+                    crate::core::geom::wrap_angle(pose.yaw),
                 ));
                 self.last_blocked = None;
                 Ok(())
