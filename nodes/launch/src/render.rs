@@ -13,7 +13,7 @@
 //! is marked and joined to it by a thin line, so drift and wrong beliefs show as long
 //! lines ([`belief_offsets`]).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use aifnav_inference::{Model, StateStatus};
@@ -28,6 +28,11 @@ const FONT: &[u8] = include_bytes!("../fonts/DejaVuSans-subset.ttf");
 /// The family name the font is registered under.
 const FAMILY: &str = "sans-serif";
 
+/// The error of a plotters drawing on the bitmap backend.
+pub type DrawError = plotters::drawing::DrawingAreaErrorKind<
+    <BitMapBackend<'static> as plotters::prelude::DrawingBackend>::ErrorType,
+>;
+
 /// Why a picture could not be drawn.
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
@@ -36,14 +41,40 @@ pub enum RenderError {
     Font,
     /// The drawing backend failed.
     #[error("drawing failed: {0}")]
-    Draw(String),
+    Draw(#[source] DrawError),
     /// A file of the run could not be read.
-    #[error("{path}: {reason}")]
-    Input { path: String, reason: String },
+    #[error("{path}: {source}")]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A file of the run does not start with the header it should.
+    #[error("{path}: expected the header {expected}")]
+    Header {
+        path: PathBuf,
+        expected: &'static str,
+    },
+    /// A field of a file of the run is not a number.
+    #[error("{path}: line {line}: {source}")]
+    Number {
+        path: PathBuf,
+        line: usize,
+        #[source]
+        source: std::num::ParseFloatError,
+    },
+    /// A line of a file of the run has the wrong number of fields.
+    #[error("{path}: line {line}: expected {expected} fields, found {found}")]
+    Fields {
+        path: PathBuf,
+        line: usize,
+        expected: usize,
+        found: usize,
+    },
 }
 
-fn draw_err(e: impl std::fmt::Display) -> RenderError {
-    RenderError::Draw(e.to_string())
+fn draw_err(e: DrawError) -> RenderError {
+    RenderError::Draw(e)
 }
 
 fn register_font() -> Result<(), RenderError> {
@@ -115,14 +146,16 @@ pub struct Pose {
 
 /// Reads `trajectory.csv` (`t,x,y,yaw`).
 pub fn read_trajectory(path: &Path) -> Result<Vec<Pose>, RenderError> {
-    let bad = |reason: String| RenderError::Input {
-        path: path.display().to_string(),
-        reason,
-    };
-    let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
+    let text = std::fs::read_to_string(path).map_err(|source| RenderError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
     let mut lines = text.lines();
     if lines.next() != Some("t,x,y,yaw") {
-        return Err(bad("expected the header t,x,y,yaw".into()));
+        return Err(RenderError::Header {
+            path: path.to_path_buf(),
+            expected: "t,x,y,yaw",
+        });
     }
     lines
         .enumerate()
@@ -131,10 +164,19 @@ pub fn read_trajectory(path: &Path) -> Result<Vec<Pose>, RenderError> {
                 .split(',')
                 .map(str::parse)
                 .collect::<Result<_, _>>()
-                .map_err(|e| bad(format!("line {}: {e}", i + 2)))?;
+                .map_err(|source| RenderError::Number {
+                    path: path.to_path_buf(),
+                    line: i + 2,
+                    source,
+                })?;
             match f.as_slice() {
                 &[t, x, y, yaw] => Ok(Pose { t, x, y, yaw }),
-                _ => Err(bad(format!("line {}: expected 4 fields", i + 2))),
+                _ => Err(RenderError::Fields {
+                    path: path.to_path_buf(),
+                    line: i + 2,
+                    expected: 4,
+                    found: f.len(),
+                }),
             }
         })
         .collect()
@@ -1046,5 +1088,40 @@ mod tests {
             .count();
         assert!(dark > 2_000, "{dark} dark pixels");
         assert!(blue > 300, "{blue} blue pixels");
+    }
+
+    #[test]
+    fn a_bad_trajectory_file_is_refused_with_its_line_and_cause() {
+        use std::error::Error as _;
+        let dir = tempfile::tempdir().unwrap();
+        let file = |name: &str, text: &str| {
+            let p = dir.path().join(name);
+            std::fs::write(&p, text).unwrap();
+            p
+        };
+        let ok = file("ok.csv", "t,x,y,yaw\n0,1,2,3\n0.05,1.5,2,3\n");
+        assert_eq!(read_trajectory(&ok).unwrap().len(), 2);
+        let e = read_trajectory(&file("h.csv", "t,x,y\n0,1,2\n")).unwrap_err();
+        assert!(matches!(e, RenderError::Header { .. }), "{e}");
+        let e = read_trajectory(&file("n.csv", "t,x,y,yaw\n0,1,2,3\n0,x,2,3\n")).unwrap_err();
+        assert!(matches!(e, RenderError::Number { line: 3, .. }), "{e}");
+        assert!(e.source().is_some(), "{e}: the parse error is its source");
+        let e = read_trajectory(&file("f.csv", "t,x,y,yaw\n0,1,2\n")).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                RenderError::Fields {
+                    line: 2,
+                    found: 3,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        let e = read_trajectory(&dir.path().join("missing.csv")).unwrap_err();
+        assert!(
+            matches!(e, RenderError::Read { .. }) && e.source().is_some(),
+            "{e}"
+        );
     }
 }

@@ -77,28 +77,41 @@ pub struct BenchConfig {
 /// Why a benchmark could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum BenchError {
+    /// A world cannot be loaded.
     #[error("world {world}: {source}")]
     World {
         world: String,
         #[source]
         source: Box<aifnav_sim::MapError>,
     },
+    /// A robot profile cannot be loaded.
     #[error("robot {robot}: {source}")]
     Robot {
         robot: String,
         #[source]
         source: Box<aifnav_config::ProfileError>,
     },
+    /// No start poses could be drawn.
     #[error(transparent)]
     Starts(#[from] StartsError),
+    /// The configuration is out of range (the message says which field and why).
     #[error("{0}")]
     Invalid(String),
+    /// A file could not be read or written.
     #[error("{path}: {source}")]
     Io {
         path: PathBuf,
         #[source]
         source: std::io::Error,
     },
+    /// The section of a file the report rewrites has broken markers.
+    #[error("{path}: {source}")]
+    Section {
+        path: PathBuf,
+        #[source]
+        source: report::SectionError,
+    },
+    /// A plot could not be drawn.
     #[error(transparent)]
     Render(#[from] aifnav_launch::render::RenderError),
 }

@@ -30,6 +30,7 @@ pub const SUMMARY_END: &str = "<!-- END exploration-summary -->";
 /// Why a section cannot be replaced.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SectionError {
+    /// A marker is there without its partner, or the two are out of order.
     #[error(
         "the marker {0:?} is there without its partner (or they are out of order): fix the file by hand"
     )]
@@ -586,8 +587,10 @@ fn update(path: &Path, begin: &str, end: &str, body: &str) -> Result<(), BenchEr
             });
         }
     };
-    let new = replace_section(&doc, begin, end, body)
-        .map_err(|e| BenchError::Invalid(format!("{}: {e}", path.display())))?;
+    let new = replace_section(&doc, begin, end, body).map_err(|source| BenchError::Section {
+        path: path.to_path_buf(),
+        source,
+    })?;
     write(path, new)
 }
 

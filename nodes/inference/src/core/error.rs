@@ -52,10 +52,13 @@ pub enum SnapshotError {
     Checksum { stored: u32, computed: u32 },
     /// The payload does not decode.
     #[error("snapshot payload does not decode: {0}")]
-    Decode(String),
+    Decode(#[source] postcard::Error),
     /// The payload decodes but is inconsistent (index out of range, NaN count...).
     #[error("snapshot is inconsistent: {0}")]
     Inconsistent(String),
+    /// The goal stored in the snapshot is refused.
+    #[error("snapshot is inconsistent: goal: {0}")]
+    Goal(#[source] GoalError),
     /// The parameters stored in the snapshot are invalid.
     #[error("snapshot parameters invalid: {0}")]
     Params(#[from] ConfigError),

@@ -103,8 +103,7 @@ impl Model {
         if computed != stored {
             return Err(SnapshotError::Checksum { stored, computed });
         }
-        let snap: SnapshotV2 =
-            postcard::from_bytes(payload).map_err(|e| SnapshotError::Decode(e.to_string()))?;
+        let snap: SnapshotV2 = postcard::from_bytes(payload).map_err(SnapshotError::Decode)?;
         Self::from_snapshot(snap)
     }
 
@@ -179,9 +178,7 @@ impl Model {
         }
         let mut model = Model::new(s.params.clone(), s.seed)?;
         if let Some(g) = s.goal {
-            model
-                .set_goal(g)
-                .map_err(|e| SnapshotError::Inconsistent(format!("goal: {e}")))?;
+            model.set_goal(g).map_err(SnapshotError::Goal)?;
         }
         let mut index = SpatialIndex::new(s.params.influence_radius);
         let poses: Vec<Vector2<f64>> = s.poses.iter().map(|p| Vector2::new(p[0], p[1])).collect();
