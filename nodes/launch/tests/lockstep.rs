@@ -57,36 +57,35 @@ fn explore_config(dir: &Path, seed: u64, steps: u64) -> ExploreConfig {
     }
 }
 
+/// Asserts that two runs wrote the same trajectory (of some length), coverage and
+/// summaries; returns the trajectory.
+fn assert_same_files(a: &Path, b: &Path) -> String {
+    let traj = read(a, "trajectory.csv");
+    assert!(traj.lines().count() > 50, "{traj}");
+    assert_eq!(traj, read(b, "trajectory.csv"));
+    for f in ["coverage.csv", "sim_summary.json"] {
+        assert_eq!(read(a, f), read(b, f), "{f} differs");
+    }
+    assert_eq!(summary_without_wall_time(a), summary_without_wall_time(b));
+    traj
+}
+
 #[test]
 fn the_same_seed_gives_byte_identical_trajectory_and_summary() {
     let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
-    let sa = aifnav_launch::supervisor::run_in_process(&explore_config(a.path(), 5, 12)).unwrap();
-    let sb = aifnav_launch::supervisor::run_in_process(&explore_config(b.path(), 5, 12)).unwrap();
+    let sa = run_in_process(&explore_config(a.path(), 5, 12)).unwrap();
+    let sb = run_in_process(&explore_config(b.path(), 5, 12)).unwrap();
     assert_eq!(sa.steps, 12, "{sa:?}");
     assert_eq!(sa.stop_reason, "max_steps");
     assert_eq!((sb.steps, sb.states), (sa.steps, sa.states));
     assert!(sa.distance_m > 1.0, "the robot hardly moved: {sa:?}");
-    let traj = read(a.path(), "trajectory.csv");
-    assert!(traj.lines().count() > 50, "{traj}");
-    assert_eq!(traj, read(b.path(), "trajectory.csv"));
-    assert_eq!(
-        read(a.path(), "coverage.csv"),
-        read(b.path(), "coverage.csv")
-    );
-    assert_eq!(
-        read(a.path(), "sim_summary.json"),
-        read(b.path(), "sim_summary.json")
-    );
-    assert_eq!(
-        summary_without_wall_time(a.path()),
-        summary_without_wall_time(b.path())
-    );
+    let traj = assert_same_files(a.path(), b.path());
     for f in ["map.png", "coverage.png", "model.ckpt", RECORDING_FILE] {
         assert!(a.path().join(f).is_file(), "{f} missing");
     }
     // Another seed is another run (the comparison can fail).
     let c = tempfile::tempdir().unwrap();
-    aifnav_launch::supervisor::run_in_process(&explore_config(c.path(), 6, 12)).unwrap();
+    run_in_process(&explore_config(c.path(), 6, 12)).unwrap();
     assert_ne!(traj, read(c.path(), "trajectory.csv"));
 }
 
@@ -106,17 +105,7 @@ fn frontier_runs_in_process_are_byte_identical_and_replay() {
     assert_eq!(sa.stop_reason, "max_steps");
     assert!(sa.distance_m > 1.0, "the robot hardly moved: {sa:?}");
     assert_eq!(sb.steps, sa.steps);
-    let traj = read(a.path(), "trajectory.csv");
-    assert!(traj.lines().count() > 50, "{traj}");
-    assert_eq!(traj, read(b.path(), "trajectory.csv"));
-    assert_eq!(
-        read(a.path(), "coverage.csv"),
-        read(b.path(), "coverage.csv")
-    );
-    assert_eq!(
-        summary_without_wall_time(a.path()),
-        summary_without_wall_time(b.path())
-    );
+    let traj = assert_same_files(a.path(), b.path());
     // The frontier explorer keeps no checkpoint.
     assert!(!a.path().join("model.ckpt").exists());
     // The recording names its planner and replays bit for bit.
