@@ -2,8 +2,6 @@
 //! messages of a tick, panorama captures, command validation and the output files.
 //! [`crate::process`] puts it behind iceoryx2; tests can drive it directly.
 
-use std::time::Instant;
-
 use aifnav_messages::{
     CmdVel as CmdVelMsg, MessageError, Odom, PanoramaHeader, PixelEncoding, Scan as ScanMsg,
     SimStatus, StampChain,
@@ -24,23 +22,26 @@ pub struct TickMessages {
     pub status: SimStatus,
 }
 
-/// Logs the first occurrence of something, then at most once every few seconds, with
-/// the running count.
+/// Logs the first occurrence of something, then at most once every few seconds of the
+/// caller's clock (`now_ns`: simulated time in the adapter, the host clock in the process
+/// loop), with the running count.
 #[derive(Debug, Default)]
 pub struct Throttle {
     count: u64,
-    last: Option<Instant>,
+    last_ns: Option<u64>,
 }
 
 impl Throttle {
-    const EVERY: std::time::Duration = std::time::Duration::from_secs(5);
+    const EVERY_NS: u64 = 5_000_000_000;
 
-    /// Counts one occurrence; true when it should be logged.
-    pub fn hit(&mut self) -> bool {
+    /// Counts one occurrence at `now_ns`; true when it should be logged.
+    pub fn hit(&mut self, now_ns: u64) -> bool {
         self.count += 1;
-        let due = self.last.is_none_or(|t| t.elapsed() >= Self::EVERY);
+        let due = self
+            .last_ns
+            .is_none_or(|t| now_ns.saturating_sub(t) >= Self::EVERY_NS);
         if due {
-            self.last = Some(Instant::now());
+            self.last_ns = Some(now_ns);
         }
         due
     }
@@ -227,7 +228,7 @@ impl SimCore {
         match c.validate() {
             Ok(()) => CmdVel::new(c.linear, c.angular),
             Err(e) => {
-                if self.rejected_cmd.hit() {
+                if self.rejected_cmd.hit(self.sim.time_ns()) {
                     tracing::warn!(
                         rejected = self.rejected_cmd.count(),
                         "rejected cmd_vel ({e}); treated as stop"
@@ -390,7 +391,7 @@ impl SimCore {
 
     fn io_result(&mut self, r: std::io::Result<()>) {
         if let Err(e) = r
-            && self.io_errors.hit()
+            && self.io_errors.hit(self.sim.time_ns())
         {
             tracing::error!(errors = self.io_errors.count(), "writing output files: {e}");
         }
@@ -409,5 +410,21 @@ impl SimCore {
             }
         }
         self.events_logged = log.len();
+    }
+}
+
+#[cfg(test)]
+mod throttle_tests {
+    use super::Throttle;
+
+    #[test]
+    fn a_throttle_logs_the_first_hit_then_once_per_five_seconds_of_its_clock() {
+        let mut t = Throttle::default();
+        assert!(t.hit(1_000));
+        assert!(!t.hit(1_000 + 4_999_999_999));
+        assert!(t.hit(1_000 + 5_000_000_000));
+        // A clock that went back (a restarted source) does not log at once.
+        assert!(!t.hit(0));
+        assert_eq!(t.count(), 4);
     }
 }

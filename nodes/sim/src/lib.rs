@@ -1,12 +1,14 @@
 //! `aifnav-sim`: the built-in 2-D simulator, and the `aifnav-sim` process around it.
 //!
-//! - [`core`]: the pure simulator (no IPC, threads or clocks): Nav2 maps, the built-in
+//! - [`core`]: the pure simulator (no I/O, IPC, threads or clocks): Nav2 maps, the built-in
 //!   worlds, the robot, lidar, panorama, odometry, coverage and the [`Simulator`].
 //! - [`config`]: the command line and the resolved configuration of the process (world,
 //!   robot profile, start pose, scenario, timing).
 //! - [`adapter`]: [`SimCore`], the simulator behind the stack's messages: the
 //!   control-tick clock, the messages of a tick, panorama captures, command validation
 //!   (no IPC; tests drive it directly).
+//! - [`map_files`]: reading a Nav2 map from disk and writing one (the core parses and
+//!   renders the bytes).
 //! - [`output`]: the `--out DIR` files (trajectory, coverage, summary).
 //! - [`process`]: the iceoryx2 process loop; `src/main.rs` only calls it.
 //!
@@ -25,6 +27,7 @@
 pub mod adapter;
 pub mod config;
 pub mod core;
+pub mod map_files;
 pub mod output;
 pub mod process;
 pub mod scenario;
@@ -38,9 +41,9 @@ pub use crate::core::{
     BUILTIN_WORLDS, BoxObstacle, CellState, CmdVel, Coverage, CoverageStats, Event, EventRecord,
     Lidar, LidarParams, MapError, MapMeta, MapMode, OccupancyGrid, OdomReading, Odometry,
     OdometryFault, OdometryParams, Panorama, PanoramaParams, PanoramaRenderer, Pose2, RobotParams,
-    Scan, ScheduledEvent, Sector, SimError, SimParams, Simulator, Trigger, World, load_map,
-    wrap_angle,
+    Scan, ScheduledEvent, Sector, SimError, SimParams, Simulator, Trigger, World, wrap_angle,
 };
+pub use crate::map_files::{load_map, write_builtin_worlds};
 pub use crate::output::{
     COVERAGE_FILE, COVERAGE_HEADER, OutputFiles, SUMMARY_FILE, Summary, TRAJECTORY_FILE,
     TRAJECTORY_HEADER,

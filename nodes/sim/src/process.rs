@@ -165,7 +165,7 @@ impl Node<'_> {
             }
         })?;
         if let Some(e) = failed {
-            if self.pano_errors.hit() {
+            if self.pano_errors.hit(aifnav_runtime::now_ns()) {
                 tracing::error!("panorama not rendered: {e}");
             }
         } else {
@@ -197,7 +197,7 @@ impl Node<'_> {
                 }
             }
             Err(e) => {
-                if rejected.hit() {
+                if rejected.hit(aifnav_runtime::now_ns()) {
                     tracing::warn!(rejected = rejected.count(), "rejected motion_result: {e}");
                 }
             }
@@ -409,7 +409,7 @@ fn lock_step(node: &mut Node<'_>, stop: Option<&StopHandle>) -> anyhow::Result<S
             node.ports.cmd.drain(|c| {
                 if answer.is_none() && c.stamps.sensor_ns == stamp {
                     answer = Some(c);
-                } else if stale.hit() {
+                } else if stale.hit(aifnav_runtime::now_ns()) {
                     tracing::debug!(
                         got = c.stamps.sensor_ns,
                         waiting_for = stamp,
@@ -507,7 +507,7 @@ fn real_time(node: &mut Node<'_>, stop: Option<&StopHandle>) -> anyhow::Result<S
         let due = (t0.elapsed().as_secs_f64() / tick.as_secs_f64()).floor() as u64;
         let mut todo = due.saturating_sub(done);
         if todo > MAX_CATCH_UP {
-            if skipped.hit() {
+            if skipped.hit(aifnav_runtime::now_ns()) {
                 tracing::warn!(
                     behind = todo,
                     "real time: {todo} ticks behind the wall clock; skipping ahead"

@@ -1,9 +1,9 @@
 //! Nav2 map loading semantics and boundary validation.
 
 use aifnav_sim::core::map::{
-    CellState, MapError, MapExtras, MapMode, OccupancyGrid, WRITE_FREE_THRESH, load_map,
+    CellState, MapError, MapExtras, MapMode, OccupancyGrid, WRITE_FREE_THRESH,
 };
-use aifnav_sim::{Pose2, World};
+use aifnav_sim::{Pose2, World, load_map};
 use std::f64::consts::FRAC_PI_2;
 use std::path::{Path, PathBuf};
 

@@ -15,7 +15,7 @@ fn worlds_dir() -> PathBuf {
 fn committed_worlds_match_their_generators() {
     let dir = worlds_dir();
     if std::env::var_os("AIFNAV_WRITE_WORLDS").is_some() {
-        worlds::write_builtin_worlds(&dir).unwrap();
+        aifnav_sim::write_builtin_worlds(&dir).unwrap();
     }
     for g in worlds::generate_all() {
         // deterministic: two runs give the same bytes
@@ -41,7 +41,7 @@ fn committed_worlds_match_their_generators() {
 #[test]
 fn written_worlds_load_back_identically() {
     let tmp = tempfile::tempdir().unwrap();
-    let paths = worlds::write_builtin_worlds(tmp.path()).unwrap();
+    let paths = aifnav_sim::write_builtin_worlds(tmp.path()).unwrap();
     assert_eq!(paths.len(), BUILTIN_WORLDS.len());
     for (g, p) in worlds::generate_all().iter().zip(&paths) {
         let w = World::load(p).unwrap();

@@ -506,40 +506,6 @@ impl MapMeta {
     }
 }
 
-/// Loads a Nav2 map from its YAML file (the image relative to the YAML's folder).
-pub fn load_map(yaml_path: impl AsRef<Path>) -> Result<LoadedMap, MapError> {
-    let yaml_path = yaml_path.as_ref();
-    let text = std::fs::read_to_string(yaml_path).map_err(|source| MapError::ReadYaml {
-        path: yaml_path.to_path_buf(),
-        source,
-    })?;
-    let file = yaml_path.display().to_string();
-    let base = yaml_path
-        .parent()
-        .map(Path::to_path_buf)
-        .unwrap_or_else(|| PathBuf::from("."));
-    let meta = MapMeta::parse(&text, &file, &base)?;
-    let bytes = match std::fs::read(&meta.image_path) {
-        Ok(b) => b,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-            return Err(MapError::ImageNotFound {
-                file,
-                image: meta.image.clone(),
-                path: meta.image_path.clone(),
-            });
-        }
-        Err(e) => {
-            return Err(MapError::ImageUnreadable {
-                file,
-                path: meta.image_path.clone(),
-                source: image::ImageError::IoError(e),
-            });
-        }
-    };
-    let grid = OccupancyGrid::from_image_bytes(&bytes, &meta, &file)?;
-    Ok(LoadedMap { meta, grid })
-}
-
 /// Loads a map from a YAML text and the image's bytes (e.g. embedded in the binary).
 pub fn load_map_from_memory(
     yaml: &str,
@@ -961,35 +927,6 @@ impl OccupancyGrid {
             }
         }
         s
-    }
-
-    /// Writes `<dir>/<stem>.pgm` and `<dir>/<stem>.yaml` (Nav2 format). Returns the paths
-    /// (yaml, pgm).
-    pub fn write_nav2(
-        &self,
-        dir: impl AsRef<Path>,
-        stem: &str,
-        extras: &MapExtras,
-    ) -> Result<(PathBuf, PathBuf), MapError> {
-        let dir = dir.as_ref();
-        std::fs::create_dir_all(dir).map_err(|source| MapError::Write {
-            path: dir.to_path_buf(),
-            source,
-        })?;
-        let pgm_name = format!("{stem}.pgm");
-        let pgm = dir.join(&pgm_name);
-        let yaml = dir.join(format!("{stem}.yaml"));
-        std::fs::write(&pgm, self.to_pgm()).map_err(|source| MapError::Write {
-            path: pgm.clone(),
-            source,
-        })?;
-        std::fs::write(&yaml, self.to_yaml(&pgm_name, extras)).map_err(|source| {
-            MapError::Write {
-                path: yaml.clone(),
-                source,
-            }
-        })?;
-        Ok((yaml, pgm))
     }
 }
 

@@ -1,9 +1,9 @@
 //! The pure core of the simulator: the 2-D world, the robot and its sensors, in lock-step
 //! simulated time (no IPC, threads or clocks).
 //!
-//! - [`map`]: Nav2 map YAML + PGM/PNG loading with `map_server` semantics, the
-//!   [`OccupancyGrid`], and a Nav2 writer (the thin file reading and writing wrappers
-//!   around the parsers live here too).
+//! - [`map`]: Nav2 map YAML + PGM/PNG parsing with `map_server` semantics, the
+//!   [`OccupancyGrid`], and its Nav2 YAML and PGM text (reading and writing the files is
+//!   [`crate::map_files`]'s).
 //! - [`worlds`]: [`World`] (map + start / goal / landmarks), the built-in worlds
 //!   (`warehouse`, `house`, `mini_warehouse`, `tolman`) and their generators.
 //! - [`robot`]: differential drive with limits and a circular footprint that collides
@@ -31,7 +31,7 @@ pub use coverage::{Coverage, CoverageStats};
 pub use error::SimError;
 pub use geom::{BoxObstacle, Pose2, wrap_angle};
 pub use lidar::{Lidar, LidarParams, Scan};
-pub use map::{CellState, MapError, MapMeta, MapMode, OccupancyGrid, load_map};
+pub use map::{CellState, MapError, MapMeta, MapMode, OccupancyGrid};
 pub use odometry::{OdomReading, Odometry, OdometryFault, OdometryParams};
 pub use panorama::{Panorama, PanoramaParams, PanoramaRenderer};
 pub use robot::{CmdVel, RobotParams};

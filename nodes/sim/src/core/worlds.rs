@@ -19,12 +19,10 @@
 use crate::core::coverage::cspace;
 use crate::core::geom::{BoxObstacle, Pose2};
 use crate::core::map::{
-    CellState, LoadedMap, MapError, MapExtras, MapMeta, OccupancyGrid, load_map,
-    load_map_from_memory,
+    CellState, LoadedMap, MapError, MapExtras, MapMeta, OccupancyGrid, load_map_from_memory,
 };
 use std::collections::BTreeMap;
 use std::f64::consts::FRAC_PI_2;
-use std::path::{Path, PathBuf};
 
 /// Names of the built-in worlds.
 pub const BUILTIN_WORLDS: [&str; 4] = ["warehouse", "house", "mini_warehouse", "tolman"];
@@ -92,31 +90,6 @@ impl World {
         let source = format!("builtin:{name}");
         let loaded = load_map_from_memory(e.yaml, e.pgm, &source)?;
         Ok(World::from_loaded(name, source, loaded))
-    }
-
-    /// Loads a Nav2 map YAML from disk.
-    pub fn load(path: impl AsRef<Path>) -> Result<World, MapError> {
-        let path = path.as_ref();
-        let loaded = load_map(path)?;
-        let name = path
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "map".into());
-        Ok(World::from_loaded(
-            &name,
-            path.display().to_string(),
-            loaded,
-        ))
-    }
-
-    /// A path ending in `.yaml` / `.yml` loads from disk; anything else is a built-in name.
-    pub fn resolve(name_or_path: &str) -> Result<World, MapError> {
-        let lower = name_or_path.to_ascii_lowercase();
-        if lower.ends_with(".yaml") || lower.ends_with(".yml") {
-            World::load(name_or_path)
-        } else {
-            World::builtin(name_or_path)
-        }
     }
 
     /// From a loaded map; the start is `start_pose` or [`default_start`].
@@ -244,10 +217,6 @@ impl GeneratedWorld {
     /// The PGM bytes, as committed.
     pub fn pgm(&self) -> Vec<u8> {
         self.grid.to_pgm()
-    }
-    /// Writes `<dir>/<name>.yaml` and `.pgm`.
-    pub fn write(&self, dir: impl AsRef<Path>) -> Result<(PathBuf, PathBuf), MapError> {
-        self.grid.write_nav2(dir, self.name, &self.extras)
     }
 }
 
@@ -482,14 +451,5 @@ pub fn generate_all() -> Vec<GeneratedWorld> {
     BUILTIN_WORLDS
         .iter()
         .map(|n| generate(n).expect("every built-in has a generator"))
-        .collect()
-}
-
-/// Writes every built-in world into `dir` (what `configs/worlds/` holds). Returns the
-/// YAML paths.
-pub fn write_builtin_worlds(dir: impl AsRef<Path>) -> Result<Vec<PathBuf>, MapError> {
-    generate_all()
-        .iter()
-        .map(|g| g.write(dir.as_ref()).map(|(yaml, _)| yaml))
         .collect()
 }
