@@ -100,6 +100,7 @@ impl Section {
 /// Why a section cannot be replaced.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SectionError {
+    /// A marker is there without its partner, or the two are out of order.
     #[error(
         "the marker {0:?} is there without its partner (or they are out of order): fix the file by hand"
     )]
@@ -659,8 +660,10 @@ pub fn update_section(path: &Path, begin: &str, end: &str, body: &str) -> Result
             });
         }
     };
-    let new = replace_section(&doc, begin, end, body)
-        .map_err(|e| BenchError::Invalid(format!("{}: {e}", path.display())))?;
+    let new = replace_section(&doc, begin, end, body).map_err(|source| BenchError::Section {
+        path: path.to_path_buf(),
+        source,
+    })?;
     write(path, new)
 }
 
