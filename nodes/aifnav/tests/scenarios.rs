@@ -162,7 +162,7 @@ fn edges_into(m: &aifnav_inference::Model, to: u32) -> Vec<(u32, usize, f64)> {
 /// takes into that state must weaken once the move there fails, the agent must reach the
 /// far side another way, and the map elsewhere must stay as it was.
 #[test]
-#[ignore = "agent falls short (measured 20 Dec, after the growth and learning change of that day): the agent's own way into the covered state 8 (7 -> 8) fell only 0.93 -> 0.57 after the move (the test asks below 0.5); the two other edges in fell 0.80 -> 0.01, one untried edge kept 0.90; the scenario's times were chosen on the earlier model's trajectory; replay: aifnav explore --in-process --scenario moved_box --out out/moved_box"]
+#[ignore = "scenario falls short (measured 20 Dec, second session, after that session's growth changes): the box, moved at the scenario's fixed t = 60 s (step 17), covers no state the agent visited before: the agent's trajectory changed, and the event is timed, not tied to the run's state; the run completes at 100 % in 89 steps without collision; replay: aifnav explore --in-process --scenario moved_box --out out/moved_box"]
 fn moved_box_weakens_the_edges_into_the_covered_state_and_nothing_else() {
     let file = scenario_file("moved_box");
     let full = explore(&file, &[]);
@@ -288,7 +288,7 @@ fn lost_episode(run: &Run, from: u64) -> Option<(BeliefRow, BeliefRow)> {
 /// Kidnapping: at t = 420 s the robot is carried without notice into the first aisle, a
 /// known place that looks like many.
 #[test]
-#[ignore = "agent bug (measured 20 Dec): kidnapped before step 91 (t = 420 s), Lost at once (step 92), but never confident enough to relocalise on the known first aisle: after the 12-step timeout it resumes on dead reckoning at step 103, 15.1 m from the truth; replay: aifnav explore --in-process --scenario kidnapping --out out/kidnapping"]
+#[ignore = "agent bug (measured 20 Dec, second session, after that session's growth changes; before them it was Lost at once but never relocalised): teleported at t = 420 s (step 94), the agent is never Lost in the 200 steps of the run (184.9 m): it does not notice the kidnapping at all; replay: aifnav explore --in-process --scenario kidnapping --out out/kidnapping"]
 fn kidnapping_is_noticed_learning_stops_and_the_agent_relocalises() {
     let run = explore(&scenario_file("kidnapping"), &[]);
     let teleport = run.beliefs.iter().find(|b| b.t >= 420.0).unwrap().step;
@@ -344,7 +344,7 @@ fn kidnapping_is_noticed_learning_stops_and_the_agent_relocalises() {
 /// is lost at once and cannot relocalise; after `relocalise_timeout` steps it trusts its
 /// odometry again and goes on (learning) from there.
 #[test]
-#[ignore = "agent bug (measured 20 Dec): kidnapped before step 91 (t = 420 s) from the explored north-east corner 14 m into an aisle it has not seen, the agent notices only at step 97 (6 steps later; the test asks 2), is lost for one step and relocalises onto its map; in a newly grown area few passages are held at P >= 0.8, so the lidar contradicts little; replay: aifnav explore --in-process --scenario kidnapping_unknown --out out/kidnapping_unknown"]
+#[ignore = "agent bug (measured 20 Dec, second session, after that session's growth changes; before them it noticed 6 steps late): teleported at t = 420 s (step 94) into an aisle it has not seen, the agent is never Lost in the 160 steps of the run (144.2 m); replay: aifnav explore --in-process --scenario kidnapping_unknown --out out/kidnapping_unknown"]
 fn kidnapped_into_the_unknown_the_agent_falls_back_on_dead_reckoning() {
     let timeout = aifnav_config::RobotProfile::resolve("turtlebot3_lds")
         .unwrap()
@@ -412,34 +412,44 @@ fn kidnapped_into_the_unknown_the_agent_falls_back_on_dead_reckoning() {
 /// Hallucinating lidar: for the first 40 s the lidar's rear 63° read maximum range
 /// through the walls, so the agent imagines places beyond the outer walls. Its failed
 /// moves must erase the edges into them, and the run must end without a collision.
+/// The agent may erase them before the fault ends, so the phantoms are looked for at
+/// every step of the fault, the last first.
 #[test]
 fn hallucinated_passages_are_erased_and_the_run_ends_without_collision() {
     let file = scenario_file("hallucinating_lidar");
     let full = explore(&file, &[]);
-    let k = last_step_before(&full, 40.0);
-    let during = explore(&file, &["--max-steps", &k.to_string()]);
-    let (md, ma) = (during.model(), full.model());
-    let (md, ma) = (md.model(), ma.model());
+    let ma = full.model();
+    let ma = ma.model();
     // A phantom: a state the agent put more than 0.5 m beyond the 6 × 6 m arena's
     // walls (more than the believed pose's drift here), where no robot can be.
     let beyond = |(x, y): (f64, f64)| !((-0.5..=6.5).contains(&x) && (-0.5..=6.5).contains(&y));
-    let phantoms: Vec<u32> = (0..md.n_states() as u32)
-        .filter(|&s| beyond(during.to_map(md.state_pose(s))))
-        .collect();
     let strong = |m: &aifnav_inference::Model, run: &Run, s: u32| -> Vec<(u32, usize, f64)> {
         edges_into(m, s)
             .into_iter()
             .filter(|e| e.2 > 0.5 && !beyond(run.to_map(m.state_pose(e.0))))
             .collect()
     };
-    let strong_during: Vec<_> = phantoms
-        .iter()
-        .flat_map(|&s| strong(md, &during, s))
-        .collect();
-    eprintln!("phantom states at step {k}: {phantoms:?}, strong edges into them {strong_during:?}");
-    assert!(
-        !strong_during.is_empty(),
-        "the faulty lidar made no passage beyond the walls"
+    let k = last_step_before(&full, 40.0);
+    let (step, phantoms, strong_during) = (1..=k)
+        .rev()
+        .find_map(|n| {
+            let during = explore(&file, &["--max-steps", &n.to_string()]);
+            let md = during.model();
+            let md = md.model();
+            let phantoms: Vec<u32> = (0..md.n_states() as u32)
+                .filter(|&s| beyond(during.to_map(md.state_pose(s))))
+                .collect();
+            let edges: Vec<_> = phantoms
+                .iter()
+                .flat_map(|&s| strong(md, &during, s))
+                .collect();
+            (!edges.is_empty()).then_some((n, phantoms, edges))
+        })
+        .unwrap_or_else(|| {
+            panic!("the faulty lidar made no passage beyond the walls in steps 1..={k}")
+        });
+    eprintln!(
+        "phantom states at step {step} (fault until step {k}): {phantoms:?}, strong edges into them {strong_during:?}"
     );
     assert_eq!(full.collisions(), 0);
     assert_eq!(full.verdict(), "complete", "{}", full.summary);
@@ -462,7 +472,7 @@ fn hallucinated_passages_are_erased_and_the_run_ends_without_collision() {
 /// driven for the whole run. The believed pose must stay within 1 m of the truth while
 /// the raw odometry drifts past it.
 #[test]
-#[ignore = "agent bug (measured 20 Dec): the believed pose follows the drifting odometry instead of being pulled back on revisits: raw odometry error up to 1.20 m, believed pose error up to 1.43 m (bound 1 m; 47 steps, 44 m); replay: aifnav explore --in-process --scenario odometry_drift --out out/drift"]
+#[ignore = "agent bug (measured 20 Dec, second session): the believed pose follows the drifting odometry instead of being pulled back on revisits; the run no longer calls complete (300 steps, 215.6 m, 100 % seen, against 47 steps before), so the drift grows: raw odometry error up to 7.91 m, believed pose error up to 8.68 m (bound 1 m); replay: aifnav explore --in-process --scenario odometry_drift --out out/drift"]
 fn the_believed_pose_stays_near_the_truth_while_odometry_drifts() {
     let bound = 1.0;
     let run = explore(&scenario_file("odometry_drift"), &[]);
