@@ -59,18 +59,11 @@ impl Model {
                     _ => break,
                 }
             }
-            if hops > 0 {
-                // The map knows the way to `cur` is free: the lidar should see free space
-                // up to it and a robot radius past it.
-                let to = self.poses[cur as usize] - at;
-                let reach = to.norm() + rr;
-                if to.norm() > margin && reach <= range {
-                    let free = free_towards(input, to).min(range);
-                    if free + margin < reach {
-                        n += 1;
-                        continue;
-                    }
-                }
+            // The map knows the way to `cur` is free: the lidar should see free space up
+            // to it and a robot radius past it.
+            if hops > 0 && self.wall_short_of(at, cur, input) {
+                n += 1;
+                continue;
             }
             // The map knows the passage ends at a wall (seen by the lidar), but the lidar
             // sees free space well past it.

@@ -1195,14 +1195,7 @@ mod tests {
                 Vec::new()
             };
             let free = scan_with(&m, &blocked);
-            let input = StepInput {
-                observation: 0,
-                free_distance: &free,
-                sensor_range: 12.0,
-                odometry_delta: [0.0, 0.0],
-                motion: MotionOutcome::None,
-            };
-            m.grow(s, &input);
+            m.grow(s, &still_input(&free, [0.0, 0.0]));
             (0..m.n_states() as StateId)
                 .filter(|&t| (m.poses[t as usize] - Vector2::new(2.0, 0.0)).norm() < 0.1)
                 .count()
