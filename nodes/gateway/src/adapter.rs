@@ -11,22 +11,23 @@
 //!   odometry is known (its yaw gives the panorama's heading). Images in between are only
 //!   checked (and counted when malformed).
 //! - Stack → ROS: [`CmdVel`] → `Twist` / `TwistStamped`; [`Belief`] →
-//!   `PoseWithCovarianceStamped`, and the states the agent believed itself in → a
-//!   `MarkerArray` (see [`BeliefOutputs`]).
+//!   `PoseWithCovarianceStamped`; inference's cognitive map ([`CognitiveMap`]) → a
+//!   `MarkerArray` (see [`GatewayCore::on_map`]).
 //!
 //! Everything that comes in is validated by [`crate::core`]; a rejected message is
 //! counted per [`Channel`] and per [`RejectKind`](crate::core::RejectKind), and
 //! [`Rejected::first_of_kind`] tells the caller to log it (once per kind).
 
-use std::collections::BTreeMap;
-
 use aifnav_config::RobotProfile;
-use aifnav_messages::{Belief, CmdVel, GoalRequest, MotionResult, Odom, PanoramaHeader, Scan};
+use aifnav_messages::{
+    Belief, CmdVel, CognitiveMap, GoalRequest, MapHeader, MapStateStatus, MotionResult, Odom,
+    PanoramaHeader, Scan,
+};
 
 use crate::core::belief::{PoseConfig, translate_belief};
 use crate::core::cmd_vel::{CmdVelConfig, RosCmdVel, translate_cmd_vel};
 use crate::core::goal::{GoalPoseConfig, translate_goal_pose};
-use crate::core::markers::{MapView, MarkerConfig, StateStatus, StateView, map_markers};
+use crate::core::markers::{EdgeView, MapView, MarkerConfig, StateStatus, StateView, map_markers};
 use crate::core::odom::{OdomConfig, translate_odom};
 use crate::core::panorama::{CameraRig, PanoramaPlan, RigConfig, RigError};
 use crate::core::scan::{ScanConfig, ScanStats, scan_into};
@@ -53,11 +54,13 @@ pub enum Channel {
     MotionResult,
     /// `geometry_msgs/PoseStamped` goals from ROS.
     GoalPose,
+    /// The stack's `map` (inference's cognitive map), bound for ROS.
+    Map,
 }
 
 impl Channel {
     /// Every channel, in counter order.
-    pub const ALL: [Channel; 7] = [
+    pub const ALL: [Channel; 8] = [
         Self::Scan,
         Self::Odom,
         Self::Image,
@@ -65,6 +68,7 @@ impl Channel {
         Self::Belief,
         Self::MotionResult,
         Self::GoalPose,
+        Self::Map,
     ];
 
     /// A stable snake-case name (for logs).
@@ -77,6 +81,7 @@ impl Channel {
             Self::Belief => "belief",
             Self::MotionResult => "motion_result",
             Self::GoalPose => "goal_pose",
+            Self::Map => "map",
         }
     }
 
@@ -180,16 +185,17 @@ pub struct CoreStats {
     pub cmd_vels: u64,
     /// Beliefs translated (one pose each).
     pub poses: u64,
-    /// Marker arrays drawn.
+    /// Marker arrays drawn (one per map message).
     pub marker_arrays: u64,
+    /// Map messages that were cut to the message's capacity (`total_states` or
+    /// `total_edges` above what they carry).
+    pub partial_maps: u64,
     /// Goal poses translated into goal requests.
     pub goal_poses: u64,
     /// NaN / `-inf` ranges of translated scans, turned into "no measurement" (REP 117).
     pub invalid_beams: u64,
     /// Scans reversed from clockwise order.
     pub reversed_scans: u64,
-    /// Believed states not drawn because the trail is full ([`MAX_TRAIL_STATES`]).
-    pub trail_overflow: u64,
     /// Rejections per kind.
     pub rejections: RejectionCounters,
     rejected: [u64; Channel::ALL.len()],
@@ -225,20 +231,6 @@ impl Capture {
     }
 }
 
-/// What a belief becomes on the ROS side.
-#[derive(Debug, Clone, PartialEq)]
-pub struct BeliefOutputs {
-    /// `/aifnav/pose`.
-    pub pose: PoseWithCovarianceStamped,
-    /// `/aifnav/map_markers`, when the drawing changed: one sphere per state the agent has
-    /// believed itself in (at the believed pose of the first such step), the believed one
-    /// highlighted. The belief carries no map, so imagined states and edges are not drawn.
-    pub markers: Option<MarkerArray>,
-}
-
-/// Most states the marker trail draws.
-pub const MAX_TRAIL_STATES: usize = 4096;
-
 /// The gateway's state between messages.
 pub struct GatewayCore {
     cfg: TranslationConfig,
@@ -249,8 +241,6 @@ pub struct GatewayCore {
     image: Option<Image>,
     capture_pending: bool,
     last_motion_seq: Option<u64>,
-    trail: BTreeMap<u32, (f64, f64)>,
-    believed: Option<u32>,
 }
 
 impl GatewayCore {
@@ -265,8 +255,6 @@ impl GatewayCore {
             image: None,
             capture_pending: true,
             last_motion_seq: None,
-            trail: BTreeMap::new(),
-            believed: None,
         })
     }
 
@@ -474,48 +462,68 @@ impl GatewayCore {
         }
     }
 
-    /// Translates a belief into the believed pose, and the markers when the trail changed.
-    pub fn on_belief(&mut self, b: &Belief, now_ns: u64) -> Result<BeliefOutputs, Rejected> {
+    /// Translates a belief into the believed pose.
+    pub fn on_belief(&mut self, b: &Belief) -> Result<PoseWithCovarianceStamped, Rejected> {
         let pose =
             translate_belief(b, &self.cfg.pose).map_err(|e| self.reject(Channel::Belief, e))?;
         self.stats.poses += 1;
-        let believed = b.most_likely().map(|(s, _)| s);
-        let mut changed = believed != self.believed;
-        if let Some(s) = believed
-            && !self.trail.contains_key(&s)
+        Ok(pose)
+    }
+
+    /// Draws a map message (its header and records, as they arrive) for RViz, stamped
+    /// `now_ns`: every state a sphere coloured by its observation (imagined ones smaller
+    /// and translucent), every edge a line whose width grows with its probability, the
+    /// believed state highlighted (see [`crate::core::markers`]). A map that fails its
+    /// validation is rejected and counted.
+    pub fn on_map(
+        &mut self,
+        header: &MapHeader,
+        payload: &[u8],
+        now_ns: u64,
+    ) -> Result<MarkerArray, Rejected> {
+        let map = CognitiveMap::decode(header, payload)
+            .map_err(|e| self.reject(Channel::Map, e.into()))?;
+        let view = map_view(&map);
+        let markers = map_markers(&view, &self.cfg.markers, now_ns)
+            .map_err(|e| self.reject(Channel::Map, e))?;
+        self.stats.marker_arrays += 1;
+        if map.states.len() < map.total_states as usize
+            || map.edges.len() < map.total_edges as usize
         {
-            if self.trail.len() < MAX_TRAIL_STATES {
-                self.trail.insert(s, (b.x, b.y));
-                changed = true;
-            } else {
-                self.stats.trail_overflow += 1;
-            }
+            self.stats.partial_maps += 1;
         }
-        self.believed = believed;
-        let markers = if changed {
-            let view = MapView {
-                states: self
-                    .trail
-                    .iter()
-                    .map(|(&id, &(x, y))| StateView {
-                        id,
-                        x,
-                        y,
-                        status: StateStatus::Visited,
-                        observation: None,
-                    })
-                    .collect(),
-                edges: Vec::new(),
-                believed: believed.filter(|s| self.trail.contains_key(s)),
-            };
-            let m = map_markers(&view, &self.cfg.markers, now_ns)
-                .map_err(|e| self.reject(Channel::Belief, e))?;
-            self.stats.marker_arrays += 1;
-            Some(m)
-        } else {
-            None
-        };
-        Ok(BeliefOutputs { pose, markers })
+        Ok(markers)
+    }
+}
+
+/// The drawing of a (validated) map message.
+pub fn map_view(map: &CognitiveMap) -> MapView {
+    MapView {
+        states: map
+            .states
+            .iter()
+            .map(|s| StateView {
+                id: s.id,
+                x: s.x,
+                y: s.y,
+                status: match s.status() {
+                    Ok(MapStateStatus::Visited) => StateStatus::Visited,
+                    // Validated: the only other code.
+                    _ => StateStatus::Imagined,
+                },
+                observation: s.observation(),
+            })
+            .collect(),
+        edges: map
+            .edges
+            .iter()
+            .map(|e| EdgeView {
+                from: e.from,
+                to: e.to,
+                probability: f64::from(e.probability),
+            })
+            .collect(),
+        believed: map.believed,
     }
 }
 
@@ -768,24 +776,114 @@ mod tests {
             ..Belief::default()
         };
         b.set_top([(1, 0.9)]);
-        let out = core.on_belief(&b, 10).unwrap();
-        assert_eq!(out.pose.pose.pose.position.x, 1.0);
-        assert_eq!(out.pose.header.frame_id, "odom");
-        let m = out.markers.expect("a new state is drawn");
-        assert!(m.markers.iter().any(|m| m.ns == NS_BELIEVED));
-        // Same state again: nothing new to draw.
-        b.x = 1.1;
-        assert!(core.on_belief(&b, 11).unwrap().markers.is_none());
-        // Another state: both drawn, at their first believed poses.
-        b.set_top([(2, 0.8), (1, 0.1)]);
-        b.x = 3.0;
-        assert!(core.on_belief(&b, 12).unwrap().markers.is_some());
-        assert_eq!(core.trail.get(&1), Some(&(1.0, 2.0)));
-        assert_eq!(core.trail.get(&2), Some(&(3.0, 2.0)));
-        assert_eq!(core.stats().marker_arrays, 2);
-        assert_eq!(core.stats().poses, 3);
+        let pose = core.on_belief(&b).unwrap();
+        assert_eq!(pose.pose.pose.position.x, 1.0);
+        assert_eq!(pose.header.frame_id, "odom");
+        assert_eq!(core.stats().poses, 1);
         b.yaw = f64::NAN;
-        assert_eq!(core.on_belief(&b, 13).unwrap_err().channel, Channel::Belief);
+        assert_eq!(core.on_belief(&b).unwrap_err().channel, Channel::Belief);
+        // A belief draws no markers: the map does.
+        assert_eq!(core.stats().marker_arrays, 0);
+    }
+
+    /// A map message of two visited states and an imagined one, two edges, the second
+    /// visited state believed.
+    fn map_message() -> CognitiveMap {
+        use aifnav_messages::{MapEdge, MapState};
+        let state = |id, status: MapStateStatus, observation, x| MapState {
+            id,
+            status: status.code(),
+            observation,
+            x,
+            y: 1.0,
+        };
+        CognitiveMap {
+            step: 9,
+            believed: Some(5),
+            total_states: 8,
+            total_edges: 2,
+            edge_floor: 0.05,
+            states: vec![
+                state(2, MapStateStatus::Visited, 0, 0.0),
+                state(5, MapStateStatus::Visited, 1, 1.0),
+                state(7, MapStateStatus::Imagined, MapState::NO_OBSERVATION, 2.0),
+            ],
+            edges: vec![
+                MapEdge {
+                    from: 2,
+                    to: 5,
+                    probability: 0.8,
+                },
+                MapEdge {
+                    from: 5,
+                    to: 7,
+                    probability: 0.2,
+                },
+            ],
+            ..CognitiveMap::default()
+        }
+    }
+
+    #[test]
+    fn a_map_message_becomes_markers_with_imagined_states_and_edges() {
+        use crate::core::markers::{NS_EDGES, NS_STATES};
+        use crate::ros::msg::visualization_msgs::Marker;
+        let mut p = profile();
+        p.topics.odom_frame = "odom_combined".into();
+        let mut core = GatewayCore::from_profile(&p).unwrap();
+        let map = map_message();
+        let m = core
+            .on_map(&map.header(), &map.payload(), 3_000_000_000)
+            .unwrap()
+            .markers;
+        assert_eq!(m[0].action, Marker::DELETEALL);
+        let states: Vec<_> = m.iter().filter(|k| k.ns == NS_STATES).collect();
+        assert_eq!(
+            states.iter().map(|k| k.id).collect::<Vec<_>>(),
+            vec![2, 5, 7]
+        );
+        assert!(states.iter().all(|k| k.r#type == Marker::SPHERE));
+        // Visited opaque, imagined translucent and smaller.
+        assert_eq!((states[0].color.a, states[1].color.a), (1.0, 1.0));
+        assert!(states[2].color.a < 1.0 && states[2].scale.x < states[1].scale.x);
+        assert_eq!(states[2].pose.position.x, 2.0);
+        let edges: Vec<_> = m.iter().filter(|k| k.ns == NS_EDGES).collect();
+        assert_eq!(edges.len(), 2);
+        assert!(edges[0].scale.x > edges[1].scale.x, "width by probability");
+        assert_eq!(
+            (edges[1].points[0].x, edges[1].points[1].x),
+            (1.0, 2.0),
+            "from state 5 to state 7"
+        );
+        let believed = m.iter().find(|k| k.ns == NS_BELIEVED).unwrap();
+        assert_eq!(believed.pose.position.x, 1.0);
+        assert!(
+            m.iter()
+                .all(|k| k.header.frame_id == "odom_combined" && k.header.stamp.sec == 3)
+        );
+        assert_eq!(core.stats().marker_arrays, 1);
+        assert_eq!(core.stats().partial_maps, 1, "8 states in the whole map");
+
+        // A map that breaks its contract draws nothing and is counted.
+        let mut bad = map_message();
+        bad.edges[1].to = 6;
+        let e = core.on_map(&bad.header(), &bad.payload(), 0).unwrap_err();
+        assert_eq!(e.channel, Channel::Map);
+        assert_eq!(
+            e.rejection.field(),
+            aifnav_messages::FieldName::at("MapEdge.to", 1)
+        );
+        let short = map.payload();
+        let e = core
+            .on_map(&map.header(), &short[..short.len() - 16], 0)
+            .unwrap_err();
+        assert_eq!(e.rejection.kind(), RejectKind::Message);
+        assert_eq!(
+            e.rejection.field(),
+            aifnav_messages::FieldName::new("MapHeader.payload")
+        );
+        assert_eq!(core.stats().rejected(Channel::Map), 2);
+        assert_eq!(core.stats().marker_arrays, 1);
     }
 
     #[test]

@@ -2,7 +2,8 @@
 //! the stack's iceoryx2 services. To perception, inference and control it is the simulator:
 //! it publishes `odom`, `scan` and `panorama` on the same services with the same message
 //! types, and takes `cmd_vel`; it also takes `motion_result` (the capture trigger, see
-//! [`crate::adapter`]) and `belief` (the believed pose and the map markers for RViz).
+//! [`crate::adapter`]), `belief` (the believed pose) and `map` (inference's cognitive map,
+//! drawn as markers for RViz).
 //!
 //! # ROS 2 side
 //! Node `aifnav_gateway` (`--node-name`) on DDS domain `--ros-domain-id`, else
@@ -12,7 +13,8 @@
 //! (`sensor_msgs/Image`: `rgb8`, `bgr8` or `mono8`); it publishes `topics.cmd_vel`
 //! (`geometry_msgs/Twist`, or `TwistStamped` with `topics.cmd_vel_stamped`), `topics.pose`
 //! (`geometry_msgs/PoseWithCovarianceStamped`) and `topics.markers`
-//! (`visualization_msgs/MarkerArray`, transient-local by default). It subscribes
+//! (`visualization_msgs/MarkerArray`, transient-local by default: one array per map
+//! message, states, edges and the believed state). It subscribes
 //! `topics.goal_pose` (`geometry_msgs/PoseStamped`, in `topics.odom_frame`) and asks
 //! inference for that goal through the stack's goal service (on a thread of its own, see
 //! [`GoalForwarder`]); inference's reply is logged and counted ([`GoalStats`]).
@@ -53,7 +55,7 @@ use aifnav_messages::{
 };
 use aifnav_runtime::now_ns;
 use aifnav_transport::{
-    Bus, GoalRequestError, IpcError, PanoramaPub, Pub, Sub, WaitSetFailure, waitset,
+    Bus, GoalRequestError, IpcError, MapSub, PanoramaPub, Pub, Sub, WaitSetFailure, waitset,
 };
 use clap::Parser;
 use iceoryx2::prelude::CallbackProgression;
@@ -522,6 +524,7 @@ struct Ports {
     cmd: Sub<CmdVel>,
     motion: Sub<MotionResult>,
     belief: Sub<Belief>,
+    map: MapSub,
     /// Nav2 mode: inference's goals in, and the motion results out.
     nav2: Option<(Sub<Goal>, Pub<MotionResult>)>,
 }
@@ -539,6 +542,7 @@ impl Ports {
             cmd: bus.subscriber(Topic::CmdVel)?,
             motion: bus.subscriber(Topic::MotionResult)?,
             belief: bus.subscriber(Topic::Belief)?,
+            map: bus.map_subscriber()?,
             nav2: if nav2 {
                 Some((
                     bus.subscriber(Topic::Goal)?,
@@ -552,7 +556,8 @@ impl Ports {
 
     /// Samples kept from before this run: a stale command must never reach a motor, an
     /// old motion result triggers nothing (the start capture stands for it), an old
-    /// belief is not this run's. Goals are kept: in Nav2 mode one without a motion result
+    /// belief is not this run's. The map is kept: the newest map is what RViz should show
+    /// (iceoryx2 delivers it with inference's next send). Goals are kept: in Nav2 mode one without a motion result
     /// is still to be driven (as the control node does after a restart).
     fn discard_history(&self, core: &mut GatewayCore) -> Result<(), IpcError> {
         self.cmd.drain(|_| {})?;
@@ -1221,6 +1226,7 @@ impl Io<'_> {
         self.take_motion_results();
         self.take_nav2();
         self.take_beliefs();
+        self.take_maps();
         self.take_cmd_vel();
         if more {
             // Samples left for the next turn: come back at once.
@@ -1616,21 +1622,51 @@ impl Io<'_> {
             once,
             ..
         } = self;
-        let r = ports.belief.drain(|b| match core.on_belief(&b, now_ns()) {
-            Ok(out) => {
-                if let Err(e) = ros.pose.publish(out.pose) {
+        let r = ports.belief.drain(|b| match core.on_belief(&b) {
+            Ok(pose) => {
+                if let Err(e) = ros.pose.publish(pose) {
                     ros_write_error(stats, once, &ros.names.pose, &e.to_string());
-                }
-                if let Some(m) = out.markers
-                    && let Err(e) = ros.markers.publish(m)
-                {
-                    ros_write_error(stats, once, &ros.names.markers, &e.to_string());
                 }
             }
             Err(r) => log_rejected(&r),
         });
         if let Err(e) = r {
             ipc_error(stats, once, "belief", &e);
+        }
+    }
+
+    /// Draws the newest pending map (older ones would be replaced at once).
+    fn take_maps(&mut self) {
+        let Io {
+            core,
+            ports,
+            ros,
+            stats,
+            once,
+            ..
+        } = self;
+        let mut newest = None;
+        let r = ports.map.drain(|h, payload| {
+            if let Some(m) = newest.replace((*h, payload.to_vec())) {
+                tracing::debug!(
+                    step = m.0.step,
+                    "map replaced by a newer one before drawing"
+                );
+            }
+        });
+        if let Err(e) = r {
+            ipc_error(stats, once, "map", &e);
+        }
+        let Some((header, payload)) = newest else {
+            return;
+        };
+        match core.on_map(&header, &payload, now_ns()) {
+            Ok(markers) => {
+                if let Err(e) = ros.markers.publish(markers) {
+                    ros_write_error(stats, once, &ros.names.markers, &e.to_string());
+                }
+            }
+            Err(r) => log_rejected(&r),
         }
     }
 
@@ -1770,6 +1806,9 @@ fn event_loop(io: &mut Io<'_>, cfg: &GatewayConfig) -> Result<Exit, GatewayError
         .map_err(wait_err)?;
     let _belief = ws
         .attach_notification(io.ports.belief.listener())
+        .map_err(wait_err)?;
+    let _map = ws
+        .attach_notification(io.ports.map.listener())
         .map_err(wait_err)?;
     let _nav2 = match &io.ports.nav2 {
         Some((goal, _)) => Some((

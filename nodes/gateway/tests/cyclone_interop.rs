@@ -20,7 +20,7 @@ use common::{
 };
 
 use aifnav_gateway::core::markers::{
-    EdgeView, MapView, MarkerConfig, StateStatus, StateView, map_markers,
+    EdgeView, MapView, MarkerConfig, NS_EDGES, NS_STATES, StateStatus, StateView, map_markers,
 };
 use aifnav_gateway::core::odom::{OdomConfig, translate_odom};
 use aifnav_gateway::core::panorama::{CameraRig, RigConfig};
@@ -273,6 +273,19 @@ fn cyclone_reads_cmd_vel_and_map_markers() {
             .collect::<Vec<_>>()
     );
     assert_eq!(got, markers);
+    // The imagined state (translucent) and the edge are among what Cyclone decoded.
+    let imagined = got
+        .markers
+        .iter()
+        .find(|m| m.ns == NS_STATES && m.id == 1)
+        .expect("the imagined state");
+    assert!(imagined.color.a < 1.0, "{imagined:?}");
+    let edge = got
+        .markers
+        .iter()
+        .find(|m| m.ns == NS_EDGES)
+        .expect("the edge");
+    assert_eq!((edge.points[1].x, edge.points[1].y), (1.5, 0.5));
     markers_peer.finish();
 
     let twist = Twist {

@@ -8,10 +8,12 @@
 //!   values sent; malformed messages (NaN ranges, `range_min > range_max`, a NaN angle
 //!   increment, a non-unit quaternion, short image data, an unknown encoding) are counted
 //!   per kind and the gateway goes on; a motion result makes the next image a capture;
-//! - commands and belief: a CmdVel and a Belief published into iceoryx2 reach the peer as a
-//!   Twist on `/cmd_vel`, a PoseWithCovarianceStamped on `/aifnav/pose` and a MarkerArray
-//!   on `/aifnav/map_markers` (transient-local: read by a peer that joins afterwards); a
-//!   NaN command is counted and not sent; on stop the gateway sends a zero Twist;
+//! - commands, belief and map: a CmdVel, a Belief and a map message published into
+//!   iceoryx2 reach the peer as a Twist on `/cmd_vel`, a PoseWithCovarianceStamped on
+//!   `/aifnav/pose` and a MarkerArray on `/aifnav/map_markers` with the map's visited and
+//!   imagined states and its edges (transient-local: read by a peer that joins
+//!   afterwards); a NaN command is counted and not sent; on stop the gateway sends a zero
+//!   Twist;
 //! - goals: PoseStamped goals from the peer reach a goal service served by the test as
 //!   pose requests with the values sent and the profile's radius; a goal in another frame,
 //!   a NaN one and one with a non-unit quaternion are counted per kind and not sent;
@@ -40,6 +42,7 @@ use aifnav_config::RobotProfile;
 use aifnav_gateway::adapter::{Channel, GatewayCore};
 use aifnav_gateway::core::RejectKind;
 use aifnav_gateway::core::belief::{PoseConfig, translate_belief};
+use aifnav_gateway::core::markers::{NS_BELIEVED, NS_EDGES, NS_STATES};
 use aifnav_gateway::core::odom::{OdomConfig, translate_odom};
 use aifnav_gateway::core::panorama::{CameraRig, RigConfig};
 use aifnav_gateway::core::scan::{ScanConfig, translate_scan};
@@ -54,8 +57,8 @@ use aifnav_gateway::ros::msg::sensor_msgs::{Image, LaserScan};
 use aifnav_gateway::ros::msg::visualization_msgs::MarkerArray;
 use aifnav_gateway::{GatewayConfig, GatewayError, GatewayHandle, GatewayStats, run};
 use aifnav_messages::{
-    Belief, CmdVel, Goal, GoalReply, GoalRequest, Mode, MotionOutcome, MotionResult, Odom,
-    PixelEncoding, Scan, ServiceNames, StampChain, Topic,
+    Belief, CmdVel, CognitiveMap, Goal, GoalReply, GoalRequest, MapEdge, MapState, MapStateStatus,
+    Mode, MotionOutcome, MotionResult, Odom, PixelEncoding, Scan, ServiceNames, StampChain, Topic,
 };
 use aifnav_transport::{Bus, GoalServer, PanoramaSub};
 use common::{
@@ -421,6 +424,7 @@ fn gateway_sends_iceoryx2_commands_and_belief_to_cyclone() {
     let belief = bus
         .publisher::<Belief>(Topic::Belief)
         .expect("belief publisher");
+    let map_pub = bus.map_publisher().expect("map publisher");
 
     // cmd_vel: the peer prints every Twist it reads, until it is killed.
     let mut cmd_peer = Peer::start(&[
@@ -491,28 +495,96 @@ fn gateway_sends_iceoryx2_commands_and_belief_to_cyclone() {
     );
     pose_peer.finish();
 
-    // The map markers, transient-local: a reader that joins afterwards still gets them.
-    gw.wait("the markers are published", |s| s.core.marker_arrays == 1);
+    // The map, as inference sends it: visited and imagined states, edges, the believed
+    // state. Its markers are transient-local: a reader that joins afterwards gets them.
+    let state = |id, status: MapStateStatus, observation, x, y| MapState {
+        id,
+        status: status.code(),
+        observation,
+        x,
+        y,
+    };
+    let map = CognitiveMap {
+        stamps: b.stamps,
+        step: 7,
+        believed: Some(3),
+        total_states: 4,
+        total_edges: 3,
+        edge_floor: 0.05,
+        states: vec![
+            state(1, MapStateStatus::Visited, 0, 0.0, 0.0),
+            state(3, MapStateStatus::Visited, 1, 1.5, -0.5),
+            state(
+                2,
+                MapStateStatus::Imagined,
+                MapState::NO_OBSERVATION,
+                2.5,
+                -0.5,
+            ),
+            state(
+                0,
+                MapStateStatus::Imagined,
+                MapState::NO_OBSERVATION,
+                1.5,
+                0.5,
+            ),
+        ],
+        edges: vec![
+            MapEdge {
+                from: 1,
+                to: 3,
+                probability: 0.9,
+            },
+            MapEdge {
+                from: 3,
+                to: 2,
+                probability: 0.3,
+            },
+            MapEdge {
+                from: 3,
+                to: 0,
+                probability: 0.05,
+            },
+        ],
+        ..CognitiveMap::default()
+    };
+    map_pub.send_map(&map).expect("send map");
+    gw.wait("the map's markers are published", |s| {
+        s.core.marker_arrays == 1
+    });
     let mut markers_peer = Peer::start(&["subscribe".into(), "--topic=markers".into()]);
     assert_eq!(markers_peer.line(), "ready");
     let mut got: MarkerArray = from_json(&markers_peer.line());
     let mut core = GatewayCore::from_profile(&profile()).expect("core");
     let mut want = core
-        .on_belief(&b, 0)
-        .expect("belief")
-        .markers
+        .on_map(&map.header(), &map.payload(), 0)
         .expect("markers");
     for m in got.markers.iter_mut().chain(want.markers.iter_mut()) {
         m.header.stamp = Time::default();
     }
     assert_eq!(got, want);
+    // What Cyclone decoded has the imagined states (translucent) and the edges.
+    let states: Vec<_> = got.markers.iter().filter(|m| m.ns == NS_STATES).collect();
+    let imagined: Vec<i32> = states
+        .iter()
+        .filter(|m| m.color.a < 1.0)
+        .map(|m| m.id)
+        .collect();
+    assert_eq!((states.len(), imagined), (4, vec![2, 0]));
+    let edges: Vec<_> = got.markers.iter().filter(|m| m.ns == NS_EDGES).collect();
+    assert_eq!(edges.len(), 3);
+    assert!(edges.iter().all(|m| m.points.len() == 2));
+    assert!(edges[0].scale.x > edges[1].scale.x && edges[1].scale.x > edges[2].scale.x);
+    assert_eq!((edges[1].points[1].x, edges[1].points[1].y), (2.5, -0.5));
+    let believed: Vec<_> = got.markers.iter().filter(|m| m.ns == NS_BELIEVED).collect();
+    assert_eq!(believed.len(), 1);
+    assert_eq!(believed[0].pose.position.x, 1.5);
     println!(
-        "Cyclone decoded MarkerArray (joined late): {} markers, namespaces {:?}",
+        "Cyclone decoded MarkerArray (joined late): {} markers, {} states ({} imagined), {} edges",
         got.markers.len(),
-        got.markers
-            .iter()
-            .map(|m| m.ns.as_str())
-            .collect::<Vec<_>>()
+        states.len(),
+        states.iter().filter(|m| m.color.a < 1.0).count(),
+        edges.len()
     );
     markers_peer.finish();
 
@@ -531,7 +603,11 @@ fn gateway_sends_iceoryx2_commands_and_belief_to_cyclone() {
     let s = &summary.stats;
     let c = &s.core;
     assert!(c.cmd_vels >= 1 && c.poses >= 1, "{c:#?}");
-    assert_eq!(c.marker_arrays, 1, "the same belief draws nothing new");
+    assert_eq!(
+        c.marker_arrays, 1,
+        "a belief draws no markers, the map does"
+    );
+    assert_eq!(c.rejected(Channel::Map), 0);
     assert_eq!(c.rejected(Channel::CmdVel), 1);
     assert_eq!(c.rejections.count(RejectKind::NotFinite), 1);
     assert_eq!((s.ros_write_errors, s.ipc_errors), (0, 0));

@@ -11,6 +11,7 @@
 //!   function of the model and its input, deterministic given the seed.
 //! - [`adapter`]: [`InferenceNode`], messages in, goal and belief out, the goal sequence
 //!   and checkpoints (clock injected).
+//! - [`map_message`]: the cognitive map as a message for the gateway, rate-limited.
 //! - [`persist`]: the step journal and checkpoint compaction of the process (file I/O).
 //! - [`process`]: the iceoryx2 process loop; `src/main.rs` only calls it.
 //!
@@ -38,6 +39,7 @@
 
 pub mod adapter;
 pub mod core;
+pub mod map_message;
 pub mod persist;
 pub mod process;
 

@@ -1,5 +1,6 @@
 //! The inference process loop: the core behind iceoryx2. Subscribes observation (which
-//! carries the odometry at its capture) and motion_result; publishes goal and belief;
+//! carries the odometry at its capture) and motion_result; publishes goal and belief, and
+//! after them the cognitive map when it changed (`[map]`, see [`crate::map_message`]);
 //! serves the goal service (set / clear the agent's goal; with `--hold` an idle agent
 //! takes no step until a goal comes); journals every step and goal change before its goal is published, compacts (checkpoint + a new
 //! journal) every N entries and on shutdown, and resumes from checkpoint + journal at
@@ -9,11 +10,12 @@ use std::path::PathBuf;
 
 use aifnav_messages::Topic;
 use aifnav_messages::{Belief, Goal, GoalStatus, MotionResult, Observation};
-use aifnav_transport::{Bus, Flow, Pub, run_loop, waitset};
+use aifnav_transport::{Bus, Flow, MapPub, Pub, run_loop, waitset};
 use anyhow::Context;
 use clap::Parser;
 
 use crate::adapter::InferenceNode;
+use crate::map_message::MapOutput;
 use crate::persist::{CompactPolicy, Persistence};
 
 #[derive(Debug, Parser)]
@@ -91,6 +93,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let _presence = bus.subscriber::<aifnav_messages::Odom>(Topic::Odom)?;
     let goal_pub = bus.publisher::<Goal>(Topic::Goal)?;
     let belief_pub = bus.publisher::<Belief>(Topic::Belief)?;
+    let map_pub = bus.map_publisher()?;
     let goal_server = bus.goal_server()?;
     let ws = waitset()?;
     let obs_guard = ws.attach_notification(obs_sub.listener())?;
@@ -102,6 +105,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut out = Outputs {
         goal_pub: &goal_pub,
         belief_pub: &belief_pub,
+        map_pub: &map_pub,
+        map: MapOutput::new(profile.map.clone()),
         last_belief: None,
     };
     // With --hold: the observation the agent has not acted on while it had nothing to do.
@@ -177,14 +182,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         tracing::info!(path = %p.display(), states = node.model().n_states(), "checkpoint written");
     }
     let exit = result?;
-    tracing::info!(?exit, steps = node.stats().steps, "inference node stopped");
+    let maps = out.map.stats();
+    tracing::info!(
+        ?exit,
+        steps = node.stats().steps,
+        maps_sent = maps.sent,
+        maps_truncated = maps.truncated,
+        "inference node stopped"
+    );
     Ok(())
 }
 
-/// Where a step's decision goes: journal, then belief, then goal.
+/// Where a step's decision goes: journal, then belief, then goal, then (when due) the map.
 struct Outputs<'a> {
     goal_pub: &'a Pub<Goal>,
     belief_pub: &'a Pub<Belief>,
+    map_pub: &'a MapPub,
+    map: MapOutput,
     /// The belief of the latest step.
     last_belief: Option<Belief>,
 }
@@ -208,6 +222,21 @@ impl Outputs<'_> {
                 self.belief_pub.send(belief)?;
                 self.goal_pub.send(goal)?;
                 self.last_belief = Some(belief);
+                // The map for the gateway, after the goal (not in the decision's latency).
+                let idle = node.is_idle(&belief);
+                if let Some(map) =
+                    self.map
+                        .after_step(node.model(), &belief, aifnav_runtime::now_ns(), idle)
+                {
+                    self.map_pub.send_map(&map)?;
+                    if map.states.len() < map.total_states as usize {
+                        tracing::debug!(
+                            sent = map.states.len(),
+                            total = map.total_states,
+                            "map cut to the message's capacity"
+                        );
+                    }
+                }
                 // The whole model now and then, while control drives (not in the
                 // decision's latency).
                 if let Some(p) = persist

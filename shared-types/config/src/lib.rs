@@ -11,8 +11,8 @@ mod topics;
 pub use model::{LearningRates, ModelParams, OnGoalReached, RateRow};
 pub use profile::{ProfileError, RobotProfile};
 pub use sections::{
-    BaseParams, CameraParams, ControlBackend, ControlParams, LidarParams, PerceptionParams,
-    SimParams, SsimKernel,
+    BaseParams, CameraParams, ControlBackend, ControlParams, LidarParams, MapParams,
+    PerceptionParams, SimParams, SsimKernel,
 };
 pub use topics::{
     QosDurability, QosReliability, RosServiceMapping, RosTopics, TopicQos, TopicsQos,

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::{
-    BaseParams, CameraParams, ConfigError, ControlParams, LidarParams, ModelParams,
+    BaseParams, CameraParams, ConfigError, ControlParams, LidarParams, MapParams, ModelParams,
     PerceptionParams, RosTopics, SimParams,
 };
 use aifnav_messages::Observation;
@@ -166,6 +166,9 @@ pub struct RobotProfile {
     /// `[topics]`: ROS 2 names.
     #[serde(default)]
     pub topics: RosTopics,
+    /// `[map]`: the cognitive map message of inference.
+    #[serde(default)]
+    pub map: MapParams,
 }
 
 impl Default for RobotProfile {
@@ -180,6 +183,7 @@ impl Default for RobotProfile {
             control: ControlParams::default(),
             sim: SimParams::default(),
             topics: RosTopics::default(),
+            map: MapParams::default(),
         }
     }
 }
@@ -284,6 +288,7 @@ impl RobotProfile {
         self.control.validate()?;
         self.sim.validate()?;
         self.topics.validate()?;
+        self.map.validate()?;
 
         // Growth needs the lidar to see at least one state spacing plus the margin.
         let reach = self.model.spacing() + self.model.robot_radius;

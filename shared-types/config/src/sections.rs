@@ -366,6 +366,41 @@ impl SimParams {
     }
 }
 
+/// `[map]`: the cognitive map inference publishes for the gateway (RViz's map markers).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MapParams {
+    /// Least time between two map messages, seconds of the host clock inference is given
+    /// (`0..=3600`; 0: after every step that changed the map). A map that did not change
+    /// (states, edges, believed state) is not sent again.
+    pub publish_period_s: f64,
+    /// Edges below this transition probability are left out of the message (`0..=1`).
+    pub edge_floor: f64,
+}
+
+impl Default for MapParams {
+    fn default() -> Self {
+        Self {
+            publish_period_s: 1.0,
+            edge_floor: 0.05,
+        }
+    }
+}
+
+impl MapParams {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        check::range_f64("map.publish_period_s", self.publish_period_s, 0.0, 3600.0)?;
+        check::range_f64("map.edge_floor", self.edge_floor, 0.0, 1.0)?;
+        Ok(())
+    }
+
+    /// [`Self::publish_period_s`] in nanoseconds.
+    pub fn publish_period_ns(&self) -> u64 {
+        (self.publish_period_s * 1e9).round() as u64
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -378,6 +413,8 @@ mod tests {
         BaseParams::default().validate().unwrap();
         ControlParams::default().validate().unwrap();
         SimParams::default().validate().unwrap();
+        MapParams::default().validate().unwrap();
+        assert_eq!(MapParams::default().publish_period_ns(), 1_000_000_000);
     }
 
     #[test]
@@ -435,5 +472,23 @@ mod tests {
         .validate()
         .unwrap_err();
         assert!(e.to_string().starts_with("sim.odom_noise_per_m"), "{e}");
+        for period in [-1.0, f64::NAN, 4000.0] {
+            let e = MapParams {
+                publish_period_s: period,
+                ..Default::default()
+            }
+            .validate()
+            .unwrap_err();
+            assert!(e.to_string().starts_with("map.publish_period_s"), "{e}");
+        }
+        for floor in [-0.1, 1.5, f64::INFINITY] {
+            let e = MapParams {
+                edge_floor: floor,
+                ..Default::default()
+            }
+            .validate()
+            .unwrap_err();
+            assert!(e.to_string().starts_with("map.edge_floor"), "{e}");
+        }
     }
 }

@@ -20,6 +20,9 @@ pub enum Topic {
     Observation,
     /// [`crate::Belief`], inference -> gateway, monitoring, `aifnav`.
     Belief,
+    /// `[u8]` records with a [`crate::MapHeader`] user header (the cognitive map),
+    /// inference -> gateway.
+    Map,
     /// [`crate::Goal`], inference -> control.
     Goal,
     /// [`crate::MotionResult`], control -> inference.
@@ -33,12 +36,13 @@ pub enum Topic {
 
 impl Topic {
     /// Every topic.
-    pub const ALL: [Topic; 9] = [
+    pub const ALL: [Topic; 10] = [
         Topic::Scan,
         Topic::Odom,
         Topic::Panorama,
         Topic::Observation,
         Topic::Belief,
+        Topic::Map,
         Topic::Goal,
         Topic::MotionResult,
         Topic::CmdVel,
@@ -53,6 +57,7 @@ impl Topic {
             Topic::Panorama => "panorama",
             Topic::Observation => "observation",
             Topic::Belief => "belief",
+            Topic::Map => "map",
             Topic::Goal => "goal",
             Topic::MotionResult => "motion_result",
             Topic::CmdVel => "cmd_vel",

@@ -4,7 +4,8 @@
 //! sends, then notifies; a subscriber's listener is attached to a [`WaitSet`] so nodes
 //! block until data arrives (no polling). All services of one stack share a prefix
 //! ([`ServiceNames`]), so stacks (and tests) run side by side. Panoramas travel as a
-//! `[u8]` slice with a [`PanoramaHeader`] user header, written in place in shared memory.
+//! `[u8]` slice with a [`PanoramaHeader`] user header, written in place in shared memory;
+//! the cognitive map the same way, records with a [`MapHeader`].
 //!
 //! # The step protocol
 //!
@@ -42,7 +43,7 @@ pub use error::{
 pub use goal_service::{GoalClient, GoalRequestError, GoalServer};
 pub use run_loop::{Flow, LoopExit, Supervision, Wake, run_loop};
 
-use aifnav_messages::PanoramaHeader;
+use aifnav_messages::{CognitiveMap, MapHeader, PanoramaHeader};
 use aifnav_messages::{ServiceNames, Topic};
 
 /// The iceoryx2 service flavour used between processes.
@@ -59,8 +60,9 @@ const HISTORY: usize = 1;
 const MAX_PUBLISHERS: usize = 4;
 const MAX_SUBSCRIBERS: usize = 16;
 const MAX_NODES: usize = 32;
-/// Panorama readers (perception, a gateway, a recorder, a viewer).
-const PANORAMA_SUBSCRIBERS: usize = 4;
+/// Readers of a slice topic: panorama (perception, a gateway, a recorder, a viewer), map
+/// (a gateway, monitoring).
+const SLICE_SUBSCRIBERS: usize = 4;
 
 /// What [`remove_dead_nodes`] found.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -257,17 +259,21 @@ impl Bus {
         })
     }
 
-    fn panorama_service(&self) -> Result<(String, PubSubFactory<[u8], PanoramaHeader>), IpcError> {
-        let name = self.names.data(Topic::Panorama);
+    /// A `[u8]` slice service with the user header `H` (panorama, map).
+    fn slice_service<H: Debug + ZeroCopySend + 'static>(
+        &self,
+        topic: Topic,
+    ) -> Result<(String, PubSubFactory<[u8], H>), IpcError> {
+        let name = self.names.data(topic);
         let sn = ServiceName::new(&name).map_err(|e| service_error(&name, e))?;
         let svc = self
             .node
             .service_builder(&sn)
             .publish_subscribe::<[u8]>()
-            .user_header::<PanoramaHeader>()
-            // Few readers and a short queue: each slot is a whole image.
+            .user_header::<H>()
+            // Few readers and a short queue: each slot is a whole image (or map).
             .max_publishers(2)
-            .max_subscribers(PANORAMA_SUBSCRIBERS)
+            .max_subscribers(SLICE_SUBSCRIBERS)
             .max_nodes(MAX_NODES)
             .history_size(HISTORY)
             .subscriber_max_buffer_size(2)
@@ -278,18 +284,23 @@ impl Bus {
         Ok((name, svc))
     }
 
-    /// The panorama publisher; slices up to `initial_max_len` bytes without reallocation
-    /// (larger ones grow the shared-memory pool by powers of two).
-    pub fn panorama_publisher(&self, initial_max_len: usize) -> Result<PanoramaPub, IpcError> {
-        let (name, svc) = self.panorama_service()?;
+    /// A publisher of `[u8]` slices with header `H` on `topic`; slices up to
+    /// `initial_max_len` bytes without reallocation (larger ones grow the shared-memory
+    /// pool by powers of two).
+    fn slice_publisher<H: Debug + ZeroCopySend + 'static>(
+        &self,
+        topic: Topic,
+        initial_max_len: usize,
+    ) -> Result<SlicePub<H>, IpcError> {
+        let (name, svc) = self.slice_service::<H>(topic)?;
         let publisher = svc
             .publisher_builder()
             .initial_max_slice_len(initial_max_len.max(1))
             .allocation_strategy(AllocationStrategy::PowerOfTwo)
             .create()
             .map_err(|e| port_error("publisher", &name, e))?;
-        let (notifier, esvc) = self.notifier(self.names.event(Topic::Panorama))?;
-        Ok(PanoramaPub {
+        let (notifier, esvc) = self.notifier(self.names.event(topic))?;
+        Ok(SlicePub {
             name,
             publisher,
             notifier,
@@ -298,19 +309,42 @@ impl Bus {
         })
     }
 
-    /// The panorama subscriber.
-    pub fn panorama_subscriber(&self) -> Result<PanoramaSub, IpcError> {
-        let (name, svc) = self.panorama_service()?;
+    fn slice_subscriber<H: Debug + ZeroCopySend + 'static>(
+        &self,
+        topic: Topic,
+    ) -> Result<SliceSub<H>, IpcError> {
+        let (name, svc) = self.slice_service::<H>(topic)?;
         let subscriber = svc
             .subscriber_builder()
             .create()
             .map_err(|e| port_error("subscriber", &name, e))?;
-        let listener = self.listener(self.names.event(Topic::Panorama))?;
-        Ok(PanoramaSub {
+        let listener = self.listener(self.names.event(topic))?;
+        Ok(SliceSub {
             name,
             subscriber,
             listener,
         })
+    }
+
+    /// The panorama publisher; slices up to `initial_max_len` bytes without reallocation
+    /// (larger ones grow the shared-memory pool by powers of two).
+    pub fn panorama_publisher(&self, initial_max_len: usize) -> Result<PanoramaPub, IpcError> {
+        self.slice_publisher(Topic::Panorama, initial_max_len)
+    }
+
+    /// The panorama subscriber.
+    pub fn panorama_subscriber(&self) -> Result<PanoramaSub, IpcError> {
+        self.slice_subscriber(Topic::Panorama)
+    }
+
+    /// The cognitive map's publisher (room for the largest map message from the start).
+    pub fn map_publisher(&self) -> Result<MapPub, IpcError> {
+        self.slice_publisher(Topic::Map, MapHeader::MAX_PAYLOAD_BYTES)
+    }
+
+    /// The cognitive map's subscriber.
+    pub fn map_subscriber(&self) -> Result<MapSub, IpcError> {
+        self.slice_subscriber(Topic::Map)
     }
 }
 
@@ -449,14 +483,20 @@ impl<T: Debug + Copy + ZeroCopySend + 'static> Sub<T> {
     }
 }
 
-/// Panorama publisher: the pixels are written in place in shared memory.
-pub struct PanoramaPub {
+/// Publisher of `[u8]` slices with a user header `H`: the bytes are written in place in
+/// shared memory.
+pub struct SlicePub<H: Debug + ZeroCopySend + 'static> {
     name: String,
-    publisher: Publisher<Service, [u8], PanoramaHeader>,
+    publisher: Publisher<Service, [u8], H>,
     notifier: Notifier<Service>,
-    svc: PubSubFactory<[u8], PanoramaHeader>,
+    svc: PubSubFactory<[u8], H>,
     esvc: EventFactory,
 }
+
+/// Panorama publisher: the pixels are written in place in shared memory.
+pub type PanoramaPub = SlicePub<PanoramaHeader>;
+/// The cognitive map's publisher ([`MapPub::send_map`]).
+pub type MapPub = SlicePub<MapHeader>;
 
 /// The ports on the other side of a topic: the subscribers a send reaches and the
 /// listeners its wake-up reaches (a node creates each subscriber's listener right after
@@ -496,18 +536,18 @@ impl Connections {
     }
 }
 
-impl PanoramaPub {
+impl<H: Debug + Copy + Default + ZeroCopySend + 'static> SlicePub<H> {
     /// Who would receive a send now (see [`Connections`]).
     pub fn connections(&self) -> Connections {
         Connections::of(self.svc.dynamic_config(), self.esvc.dynamic_config())
     }
 
-    /// Loans `len` bytes in shared memory, lets `fill` write the pixels in place and
-    /// sends them with `header`. The buffer is handed over uninitialised (clearing 1 MiB
-    /// would cost more than the send): `fill` must write every byte.
+    /// Loans `len` bytes in shared memory, lets `fill` write the bytes (pixels, records)
+    /// in place and sends them with `header`. The buffer is handed over uninitialised
+    /// (clearing 1 MiB would cost more than the send): `fill` must write every byte.
     pub fn send_with(
         &self,
-        header: PanoramaHeader,
+        header: H,
         len: usize,
         fill: impl FnOnce(&mut [MaybeUninit<u8>]),
     ) -> Result<(), IpcError> {
@@ -532,21 +572,36 @@ impl PanoramaPub {
     }
 }
 
-/// Panorama subscriber.
-pub struct PanoramaSub {
+impl MapPub {
+    /// Sends `map` (its header and records, see [`CognitiveMap::write_payload`]). The map
+    /// is not validated here: the publisher builds valid maps, the readers check them.
+    pub fn send_map(&self, map: &CognitiveMap) -> Result<(), IpcError> {
+        self.send_with(map.header(), map.payload_len(), |buf| {
+            map.write_payload(buf)
+        })
+    }
+}
+
+/// Subscriber of `[u8]` slices with a user header `H`.
+pub struct SliceSub<H: Debug + ZeroCopySend + 'static> {
     name: String,
-    subscriber: Subscriber<Service, [u8], PanoramaHeader>,
+    subscriber: Subscriber<Service, [u8], H>,
     listener: Listener<Service>,
 }
 
-impl PanoramaSub {
+/// Panorama subscriber.
+pub type PanoramaSub = SliceSub<PanoramaHeader>;
+/// The cognitive map's subscriber (decode with [`CognitiveMap::decode`]).
+pub type MapSub = SliceSub<MapHeader>;
+
+impl<H: Debug + ZeroCopySend + 'static> SliceSub<H> {
     pub fn listener(&self) -> &Listener<Service> {
         &self.listener
     }
 
-    /// Consumes wake-ups and calls `f(header, pixels)` on every pending panorama, the
-    /// pixels borrowed from shared memory (zero-copy).
-    pub fn drain(&self, mut f: impl FnMut(&PanoramaHeader, &[u8])) -> Result<usize, IpcError> {
+    /// Consumes wake-ups and calls `f(header, bytes)` on every pending sample, the bytes
+    /// borrowed from shared memory (zero-copy).
+    pub fn drain(&self, mut f: impl FnMut(&H, &[u8])) -> Result<usize, IpcError> {
         let _ = self.listener.try_wait(|_| {});
         let mut n = 0;
         loop {

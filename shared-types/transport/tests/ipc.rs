@@ -83,6 +83,49 @@ fn panorama_slice_travels_with_its_header() {
 }
 
 #[test]
+fn map_records_travel_with_their_header() {
+    use aifnav_messages::{CognitiveMap, MapEdge, MapState, MapStateStatus};
+    let names = unique_prefix("map");
+    let bus = Bus::new(names, "ipc_test_map").unwrap();
+    let sub = bus.map_subscriber().unwrap();
+    let publ = bus.map_publisher().unwrap();
+    let state = |id, status: MapStateStatus, x| MapState {
+        id,
+        status: status.code(),
+        observation: id,
+        x,
+        y: 0.5,
+    };
+    let mut map = CognitiveMap {
+        step: 3,
+        believed: Some(0),
+        total_states: 2,
+        total_edges: 1,
+        edge_floor: 0.1,
+        states: vec![
+            state(0, MapStateStatus::Visited, 0.0),
+            state(1, MapStateStatus::Imagined, 1.0),
+        ],
+        edges: vec![MapEdge {
+            from: 0,
+            to: 1,
+            probability: 0.5,
+        }],
+        ..CognitiveMap::default()
+    };
+    publ.send_map(&map).unwrap();
+    let first = map.clone();
+    map.step = 4;
+    map.states.truncate(1);
+    map.edges.clear();
+    publ.send_map(&map).unwrap();
+    let mut seen = Vec::new();
+    sub.drain(|h, bytes| seen.push(CognitiveMap::decode(h, bytes)))
+        .unwrap();
+    assert_eq!(seen, vec![Ok(first), Ok(map)]);
+}
+
+#[test]
 fn longest_prefix_makes_valid_service_names() {
     let long = ServiceNames::new(&"x".repeat(ServiceNames::MAX_PREFIX_LEN - 1)).unwrap();
     for t in Topic::ALL {
