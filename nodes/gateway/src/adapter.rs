@@ -12,11 +12,15 @@
 //!   checked (and counted when malformed).
 //! - Stack → ROS: [`CmdVel`] → `Twist` / `TwistStamped`; [`Belief`] →
 //!   `PoseWithCovarianceStamped`; inference's cognitive map ([`CognitiveMap`]) → a
-//!   `MarkerArray` (see [`GatewayCore::on_map`]).
+//!   `MarkerArray` (see [`GatewayCore::on_map`]). Until a map arrives (a planner that
+//!   sends none, such as the frontier explorer), the markers are the trail of states the
+//!   agent believed itself in (see [`BeliefOutputs`]).
 //!
 //! Everything that comes in is validated by [`crate::core`]; a rejected message is
 //! counted per [`Channel`] and per [`RejectKind`](crate::core::RejectKind), and
 //! [`Rejected::first_of_kind`] tells the caller to log it (once per kind).
+
+use std::collections::BTreeMap;
 
 use aifnav_config::RobotProfile;
 use aifnav_messages::{
@@ -190,6 +194,8 @@ pub struct CoreStats {
     /// Map messages that were cut to the message's capacity (`total_states` or
     /// `total_edges` above what they carry).
     pub partial_maps: u64,
+    /// Believed states not drawn because the trail is full ([`MAX_TRAIL_STATES`]).
+    pub trail_overflow: u64,
     /// Goal poses translated into goal requests.
     pub goal_poses: u64,
     /// NaN / `-inf` ranges of translated scans, turned into "no measurement" (REP 117).
@@ -231,6 +237,20 @@ impl Capture {
     }
 }
 
+/// What a belief becomes on the ROS side.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BeliefOutputs {
+    /// `/aifnav/pose`.
+    pub pose: PoseWithCovarianceStamped,
+    /// `/aifnav/map_markers`, while no map has arrived and the drawing changed: one sphere
+    /// per state the agent has believed itself in (at the believed pose of the first such
+    /// step), the believed one highlighted. Once a map arrives the map is drawn instead.
+    pub markers: Option<MarkerArray>,
+}
+
+/// Most states the marker trail draws.
+pub const MAX_TRAIL_STATES: usize = 4096;
+
 /// The gateway's state between messages.
 pub struct GatewayCore {
     cfg: TranslationConfig,
@@ -241,6 +261,11 @@ pub struct GatewayCore {
     image: Option<Image>,
     capture_pending: bool,
     last_motion_seq: Option<u64>,
+    /// The believed states drawn while no map has arrived.
+    trail: BTreeMap<u32, (f64, f64)>,
+    believed: Option<u32>,
+    /// Whether a map has been drawn (the trail is no longer).
+    map_seen: bool,
 }
 
 impl GatewayCore {
@@ -255,6 +280,9 @@ impl GatewayCore {
             image: None,
             capture_pending: true,
             last_motion_seq: None,
+            trail: BTreeMap::new(),
+            believed: None,
+            map_seen: false,
         })
     }
 
@@ -462,12 +490,55 @@ impl GatewayCore {
         }
     }
 
-    /// Translates a belief into the believed pose.
-    pub fn on_belief(&mut self, b: &Belief) -> Result<PoseWithCovarianceStamped, Rejected> {
+    /// Translates a belief into the believed pose, and, while no map has arrived, the
+    /// markers of the trail when it changed.
+    pub fn on_belief(&mut self, b: &Belief, now_ns: u64) -> Result<BeliefOutputs, Rejected> {
         let pose =
             translate_belief(b, &self.cfg.pose).map_err(|e| self.reject(Channel::Belief, e))?;
         self.stats.poses += 1;
-        Ok(pose)
+        let believed = b.most_likely().map(|(s, _)| s);
+        if self.map_seen {
+            return Ok(BeliefOutputs {
+                pose,
+                markers: None,
+            });
+        }
+        let mut changed = believed != self.believed;
+        if let Some(s) = believed
+            && !self.trail.contains_key(&s)
+        {
+            if self.trail.len() < MAX_TRAIL_STATES {
+                self.trail.insert(s, (b.x, b.y));
+                changed = true;
+            } else {
+                self.stats.trail_overflow += 1;
+            }
+        }
+        self.believed = believed;
+        let markers = if changed {
+            let view = MapView {
+                states: self
+                    .trail
+                    .iter()
+                    .map(|(&id, &(x, y))| StateView {
+                        id,
+                        x,
+                        y,
+                        status: StateStatus::Visited,
+                        observation: None,
+                    })
+                    .collect(),
+                edges: Vec::new(),
+                believed: believed.filter(|s| self.trail.contains_key(s)),
+            };
+            let m = map_markers(&view, &self.cfg.markers, now_ns)
+                .map_err(|e| self.reject(Channel::Belief, e))?;
+            self.stats.marker_arrays += 1;
+            Some(m)
+        } else {
+            None
+        };
+        Ok(BeliefOutputs { pose, markers })
     }
 
     /// Draws a map message (its header and records, as they arrive) for RViz, stamped
@@ -487,6 +558,9 @@ impl GatewayCore {
         let markers = map_markers(&view, &self.cfg.markers, now_ns)
             .map_err(|e| self.reject(Channel::Map, e))?;
         self.stats.marker_arrays += 1;
+        // The map replaces the trail (its DELETEALL clears the trail's markers).
+        self.map_seen = true;
+        self.trail.clear();
         if map.states.len() < map.total_states as usize
             || map.edges.len() < map.total_edges as usize
         {
@@ -776,14 +850,34 @@ mod tests {
             ..Belief::default()
         };
         b.set_top([(1, 0.9)]);
-        let pose = core.on_belief(&b).unwrap();
-        assert_eq!(pose.pose.pose.position.x, 1.0);
-        assert_eq!(pose.header.frame_id, "odom");
-        assert_eq!(core.stats().poses, 1);
+        let out = core.on_belief(&b, 10).unwrap();
+        assert_eq!(out.pose.pose.pose.position.x, 1.0);
+        assert_eq!(out.pose.header.frame_id, "odom");
+        let m = out.markers.expect("a new state is drawn");
+        assert!(m.markers.iter().any(|m| m.ns == NS_BELIEVED));
+        // Same state again: nothing new to draw.
+        b.x = 1.1;
+        assert!(core.on_belief(&b, 11).unwrap().markers.is_none());
+        // Another state: both drawn, at their first believed poses.
+        b.set_top([(2, 0.8), (1, 0.1)]);
+        b.x = 3.0;
+        assert!(core.on_belief(&b, 12).unwrap().markers.is_some());
+        assert_eq!(core.trail.get(&1), Some(&(1.0, 2.0)));
+        assert_eq!(core.trail.get(&2), Some(&(3.0, 2.0)));
+        assert_eq!(core.stats().marker_arrays, 2);
+        assert_eq!(core.stats().poses, 3);
         b.yaw = f64::NAN;
-        assert_eq!(core.on_belief(&b).unwrap_err().channel, Channel::Belief);
-        // A belief draws no markers: the map does.
-        assert_eq!(core.stats().marker_arrays, 0);
+        assert_eq!(core.on_belief(&b, 13).unwrap_err().channel, Channel::Belief);
+
+        // Once a map arrives it is drawn instead: beliefs give the pose only.
+        let map = map_message();
+        core.on_map(&map.header(), &map.payload(), 14).unwrap();
+        assert!(core.trail.is_empty());
+        b.yaw = 0.0;
+        b.set_top([(0, 0.9)]);
+        let out = core.on_belief(&b, 15).unwrap();
+        assert!(out.markers.is_none(), "a new believed state draws no trail");
+        assert_eq!(core.stats().marker_arrays, 3);
     }
 
     /// A map message of two visited states and an imagined one, two edges, the second

@@ -14,7 +14,8 @@
 //! (`geometry_msgs/Twist`, or `TwistStamped` with `topics.cmd_vel_stamped`), `topics.pose`
 //! (`geometry_msgs/PoseWithCovarianceStamped`) and `topics.markers`
 //! (`visualization_msgs/MarkerArray`, transient-local by default: one array per map
-//! message, states, edges and the believed state). It subscribes
+//! message, states, edges and the believed state; until a map arrives, the trail of
+//! believed states). It subscribes
 //! `topics.goal_pose` (`geometry_msgs/PoseStamped`, in `topics.odom_frame`) and asks
 //! inference for that goal through the stack's goal service (on a thread of its own, see
 //! [`GoalForwarder`]); inference's reply is logged and counted ([`GoalStats`]).
@@ -1622,10 +1623,16 @@ impl Io<'_> {
             once,
             ..
         } = self;
-        let r = ports.belief.drain(|b| match core.on_belief(&b) {
-            Ok(pose) => {
-                if let Err(e) = ros.pose.publish(pose) {
+        let r = ports.belief.drain(|b| match core.on_belief(&b, now_ns()) {
+            Ok(out) => {
+                if let Err(e) = ros.pose.publish(out.pose) {
                     ros_write_error(stats, once, &ros.names.pose, &e.to_string());
+                }
+                // The trail, while no map has arrived.
+                if let Some(m) = out.markers
+                    && let Err(e) = ros.markers.publish(m)
+                {
+                    ros_write_error(stats, once, &ros.names.markers, &e.to_string());
                 }
             }
             Err(r) => log_rejected(&r),

@@ -11,8 +11,8 @@
 //! - commands, belief and map: a CmdVel, a Belief and a map message published into
 //!   iceoryx2 reach the peer as a Twist on `/cmd_vel`, a PoseWithCovarianceStamped on
 //!   `/aifnav/pose` and a MarkerArray on `/aifnav/map_markers` with the map's visited and
-//!   imagined states and its edges (transient-local: read by a peer that joins
-//!   afterwards); a NaN command is counted and not sent; on stop the gateway sends a zero
+//!   imagined states and its edges in place of the belief's trail (transient-local: read
+//!   by a peer that joins afterwards); a NaN command is counted and not sent; on stop the gateway sends a zero
 //!   Twist;
 //! - goals: PoseStamped goals from the peer reach a goal service served by the test as
 //!   pose requests with the values sent and the profile's radius; a goal in another frame,
@@ -548,13 +548,27 @@ fn gateway_sends_iceoryx2_commands_and_belief_to_cyclone() {
         ],
         ..CognitiveMap::default()
     };
+    // The belief drew the trail (no map yet); the map replaces it.
+    gw.wait("the trail is drawn", |s| s.core.marker_arrays == 1);
     map_pub.send_map(&map).expect("send map");
     gw.wait("the map's markers are published", |s| {
-        s.core.marker_arrays == 1
+        s.core.marker_arrays == 2
     });
-    let mut markers_peer = Peer::start(&["subscribe".into(), "--topic=markers".into()]);
+    let mut markers_peer = Peer::start(&[
+        "subscribe".into(),
+        "--topic=markers".into(),
+        "--count=100000".into(),
+    ]);
     assert_eq!(markers_peer.line(), "ready");
+    // RustDDS may hand the late reader the trail's array too, before the map's (which
+    // replaces it: it starts with a DELETEALL); the map's is the one with edges.
     let mut got: MarkerArray = from_json(&markers_peer.line());
+    let mut skipped = 0;
+    while !got.markers.iter().any(|m| m.ns == NS_EDGES) {
+        assert!(skipped < 1, "more than the trail before the map: {got:?}");
+        skipped += 1;
+        got = from_json(&markers_peer.line());
+    }
     let mut core = GatewayCore::from_profile(&profile()).expect("core");
     let mut want = core
         .on_map(&map.header(), &map.payload(), 0)
@@ -580,13 +594,14 @@ fn gateway_sends_iceoryx2_commands_and_belief_to_cyclone() {
     assert_eq!(believed.len(), 1);
     assert_eq!(believed[0].pose.position.x, 1.5);
     println!(
-        "Cyclone decoded MarkerArray (joined late): {} markers, {} states ({} imagined), {} edges",
+        "Cyclone decoded MarkerArray (joined late, {skipped} trail array before it): {} markers, {} states ({} imagined), {} edges",
         got.markers.len(),
         states.len(),
         states.iter().filter(|m| m.color.a < 1.0).count(),
         edges.len()
     );
-    markers_peer.finish();
+    // It reads on until killed.
+    drop(markers_peer);
 
     let summary = gw.stop();
     assert_eq!(summary.exit, Exit::Requested);
@@ -604,8 +619,8 @@ fn gateway_sends_iceoryx2_commands_and_belief_to_cyclone() {
     let c = &s.core;
     assert!(c.cmd_vels >= 1 && c.poses >= 1, "{c:#?}");
     assert_eq!(
-        c.marker_arrays, 1,
-        "a belief draws no markers, the map does"
+        c.marker_arrays, 2,
+        "the trail of the same belief once, then the map"
     );
     assert_eq!(c.rejected(Channel::Map), 0);
     assert_eq!(c.rejected(Channel::CmdVel), 1);

@@ -201,7 +201,9 @@ impl PerceptionHost {
     }
 }
 
-/// Inference behind its process loop.
+/// Inference behind its process loop. The cognitive map the process also sends (for the
+/// gateway, [`aifnav_inference::map_message`]) is not published here: no gateway runs in
+/// process, and drawing it only reads the model, so runs are the same with or without it.
 pub struct InferenceHost {
     node: InferenceNode,
 }
