@@ -883,14 +883,8 @@ mod tests {
     /// A map message of two visited states and an imagined one, two edges, the second
     /// visited state believed.
     fn map_message() -> CognitiveMap {
+        use MapStateStatus::{Imagined, Visited};
         use aifnav_messages::{MapEdge, MapState};
-        let state = |id, status: MapStateStatus, observation, x| MapState {
-            id,
-            status: status.code(),
-            observation,
-            x,
-            y: 1.0,
-        };
         CognitiveMap {
             step: 9,
             believed: Some(5),
@@ -898,22 +892,11 @@ mod tests {
             total_edges: 2,
             edge_floor: 0.05,
             states: vec![
-                state(2, MapStateStatus::Visited, 0, 0.0),
-                state(5, MapStateStatus::Visited, 1, 1.0),
-                state(7, MapStateStatus::Imagined, MapState::NO_OBSERVATION, 2.0),
+                MapState::new(2, Visited, Some(0), 0.0, 1.0),
+                MapState::new(5, Visited, Some(1), 1.0, 1.0),
+                MapState::new(7, Imagined, None, 2.0, 1.0),
             ],
-            edges: vec![
-                MapEdge {
-                    from: 2,
-                    to: 5,
-                    probability: 0.8,
-                },
-                MapEdge {
-                    from: 5,
-                    to: 7,
-                    probability: 0.2,
-                },
-            ],
+            edges: vec![MapEdge::new(2, 5, 0.8), MapEdge::new(5, 7, 0.2)],
             ..CognitiveMap::default()
         }
     }

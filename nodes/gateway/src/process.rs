@@ -1128,6 +1128,12 @@ fn ipc_error(stats: &mut GatewayStats, once: &mut LogOnce, what: &str, e: &IpcEr
     }
 }
 
+fn publish_markers(ros: &RosIo, stats: &mut GatewayStats, once: &mut LogOnce, m: MarkerArray) {
+    if let Err(e) = ros.markers.publish(m) {
+        ros_write_error(stats, once, &ros.names.markers, &e.to_string());
+    }
+}
+
 fn ros_write_error(stats: &mut GatewayStats, once: &mut LogOnce, topic: &str, e: &str) {
     stats.ros_write_errors += 1;
     if once.first(&format!("ros write {topic}")) {
@@ -1629,10 +1635,8 @@ impl Io<'_> {
                     ros_write_error(stats, once, &ros.names.pose, &e.to_string());
                 }
                 // The trail, while no map has arrived.
-                if let Some(m) = out.markers
-                    && let Err(e) = ros.markers.publish(m)
-                {
-                    ros_write_error(stats, once, &ros.names.markers, &e.to_string());
+                if let Some(m) = out.markers {
+                    publish_markers(ros, stats, once, m);
                 }
             }
             Err(r) => log_rejected(&r),
@@ -1644,16 +1648,8 @@ impl Io<'_> {
 
     /// Draws the newest pending map (older ones would be replaced at once).
     fn take_maps(&mut self) {
-        let Io {
-            core,
-            ports,
-            ros,
-            stats,
-            once,
-            ..
-        } = self;
         let mut newest = None;
-        let r = ports.map.drain(|h, payload| {
+        let r = self.ports.map.drain(|h, payload| {
             if let Some(m) = newest.replace((*h, payload.to_vec())) {
                 tracing::debug!(
                     step = m.0.step,
@@ -1662,17 +1658,13 @@ impl Io<'_> {
             }
         });
         if let Err(e) = r {
-            ipc_error(stats, once, "map", &e);
+            ipc_error(&mut self.stats, &mut self.once, "map", &e);
         }
         let Some((header, payload)) = newest else {
             return;
         };
-        match core.on_map(&header, &payload, now_ns()) {
-            Ok(markers) => {
-                if let Err(e) = ros.markers.publish(markers) {
-                    ros_write_error(stats, once, &ros.names.markers, &e.to_string());
-                }
-            }
+        match self.core.on_map(&header, &payload, now_ns()) {
+            Ok(m) => publish_markers(self.ros, &mut self.stats, &mut self.once, m),
             Err(r) => log_rejected(&r),
         }
     }

@@ -497,13 +497,7 @@ fn gateway_sends_iceoryx2_commands_and_belief_to_cyclone() {
 
     // The map, as inference sends it: visited and imagined states, edges, the believed
     // state. Its markers are transient-local: a reader that joins afterwards gets them.
-    let state = |id, status: MapStateStatus, observation, x, y| MapState {
-        id,
-        status: status.code(),
-        observation,
-        x,
-        y,
-    };
+    use MapStateStatus::{Imagined, Visited};
     let map = CognitiveMap {
         stamps: b.stamps,
         step: 7,
@@ -512,39 +506,15 @@ fn gateway_sends_iceoryx2_commands_and_belief_to_cyclone() {
         total_edges: 3,
         edge_floor: 0.05,
         states: vec![
-            state(1, MapStateStatus::Visited, 0, 0.0, 0.0),
-            state(3, MapStateStatus::Visited, 1, 1.5, -0.5),
-            state(
-                2,
-                MapStateStatus::Imagined,
-                MapState::NO_OBSERVATION,
-                2.5,
-                -0.5,
-            ),
-            state(
-                0,
-                MapStateStatus::Imagined,
-                MapState::NO_OBSERVATION,
-                1.5,
-                0.5,
-            ),
+            MapState::new(1, Visited, Some(0), 0.0, 0.0),
+            MapState::new(3, Visited, Some(1), 1.5, -0.5),
+            MapState::new(2, Imagined, None, 2.5, -0.5),
+            MapState::new(0, Imagined, None, 1.5, 0.5),
         ],
         edges: vec![
-            MapEdge {
-                from: 1,
-                to: 3,
-                probability: 0.9,
-            },
-            MapEdge {
-                from: 3,
-                to: 2,
-                probability: 0.3,
-            },
-            MapEdge {
-                from: 3,
-                to: 0,
-                probability: 0.05,
-            },
+            MapEdge::new(1, 3, 0.9),
+            MapEdge::new(3, 2, 0.3),
+            MapEdge::new(3, 0, 0.05),
         ],
         ..CognitiveMap::default()
     };

@@ -80,19 +80,11 @@ pub fn map_message(
         .filter(|&s| kept(s))
         .map(|s| {
             let [x, y] = model.state_pose(s);
-            MapState {
-                id: s,
-                status: match model.state_status(s) {
-                    StateStatus::Visited => MapStateStatus::Visited,
-                    StateStatus::Imagined => MapStateStatus::Imagined,
-                }
-                .code(),
-                observation: model
-                    .state_observation(s)
-                    .unwrap_or(MapState::NO_OBSERVATION),
-                x,
-                y,
-            }
+            let status = match model.state_status(s) {
+                StateStatus::Visited => MapStateStatus::Visited,
+                StateStatus::Imagined => MapStateStatus::Imagined,
+            };
+            MapState::new(s, status, model.state_observation(s), x, y)
         })
         .collect();
     states.sort_by_key(|s| s.id);
@@ -101,14 +93,7 @@ pub fn map_message(
         .filter(|((a, b), _)| kept(*a) && kept(*b))
         .map(|(&(from, to), &probability)| {
             let near = rank[from as usize].min(rank[to as usize]);
-            (
-                near,
-                MapEdge {
-                    from,
-                    to,
-                    probability,
-                },
-            )
+            (near, MapEdge::new(from, to, probability))
         })
         .collect();
     if out_edges.len() > max_edges {
@@ -335,40 +320,30 @@ mod tests {
             .after_step(&model, &belief, 10, false)
             .expect("the first map");
         assert_eq!(first.step, 2);
-        // Not due, then due but unchanged.
-        assert!(
-            out.after_step(&model, &belief, 500_000_000, false)
-                .is_none()
-        );
-        assert!(
-            out.after_step(&model, &belief, 1_500_000_000, false)
-                .is_none()
-        );
-        assert_eq!(out.stats().unchanged, 1);
-        // Another believed state is a change; sent once the period passed (or idle).
-        let mut moved = belief;
         let other = first
             .states
             .iter()
             .find(|s| s.id != belief.state)
             .unwrap()
             .id;
+        let mut moved = belief;
         moved.set_top([(other, 0.9)]);
-        assert!(out.after_step(&model, &moved, 800_000_000, false).is_none());
-        assert_eq!(
-            out.after_step(&model, &moved, 800_000_001, true)
-                .map(|m| m.believed),
-            Some(Some(other))
-        );
-        moved.set_top([(belief.state, 0.9)]);
-        assert!(
-            out.after_step(&model, &moved, 1_000_000_000, false)
-                .is_none()
-        );
-        assert!(
-            out.after_step(&model, &moved, 1_800_000_001, false)
-                .is_some()
-        );
+        // (belief, host time, idle, the believed state of the map sent).
+        for (i, (b, t, idle, sent)) in [
+            (belief, 500_000_000, false, None),      // not due
+            (belief, 1_500_000_000, false, None),    // due, unchanged
+            (moved, 800_000_000, false, None),       // changed, not due
+            (moved, 800_000_001, true, Some(other)), // idle: sent at once
+            (belief, 1_000_000_000, false, None),
+            (belief, 1_800_000_001, false, Some(belief.state)), // a period after
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let m = out.after_step(&model, &b, t, idle);
+            assert_eq!(m.map(|m| m.believed.unwrap()), sent, "call {i}");
+        }
+        assert_eq!(out.stats().unchanged, 1);
         assert_eq!(out.stats().sent, 3);
         assert_eq!(out.stats().truncated, 0);
         // An empty model has no map to send.

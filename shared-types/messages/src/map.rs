@@ -100,6 +100,17 @@ impl MapState {
     /// `observation` of a state with none (never visited).
     pub const NO_OBSERVATION: u32 = u32::MAX;
 
+    /// A state record (`observation`: [`Self::NO_OBSERVATION`] for `None`).
+    pub fn new(id: u32, status: MapStateStatus, observation: Option<u32>, x: f64, y: f64) -> Self {
+        Self {
+            id,
+            status: status.code(),
+            observation: observation.unwrap_or(Self::NO_OBSERVATION),
+            x,
+            y,
+        }
+    }
+
     /// The status, if its code is known.
     pub fn status(&self) -> Result<MapStateStatus, MessageError> {
         MapStateStatus::try_from(self.status)
@@ -134,6 +145,15 @@ impl MapState {
 impl MapEdge {
     /// Bytes of a record: `from`, `to`, `probability`, 4 bytes of padding.
     pub const BYTES: usize = 16;
+
+    /// An edge record.
+    pub fn new(from: u32, to: u32, probability: f32) -> Self {
+        Self {
+            from,
+            to,
+            probability,
+        }
+    }
 
     fn write(&self, out: &mut (impl ByteSink + ?Sized), at: usize) {
         let mut w = Writer { out, at };
@@ -446,13 +466,7 @@ mod tests {
     use super::*;
 
     fn map() -> CognitiveMap {
-        let state = |id, status: MapStateStatus, observation, x| MapState {
-            id,
-            status: status.code(),
-            observation,
-            x,
-            y: -1.0,
-        };
+        use MapStateStatus::{Imagined, Visited};
         CognitiveMap {
             stamps: StampChain::ingest(5, 10).decided(20),
             step: 12,
@@ -461,22 +475,11 @@ mod tests {
             total_edges: 5,
             edge_floor: 0.05,
             states: vec![
-                state(4, MapStateStatus::Visited, 2, 0.0),
-                state(1, MapStateStatus::Visited, 0, 1.0),
-                state(8, MapStateStatus::Imagined, MapState::NO_OBSERVATION, 2.0),
+                MapState::new(4, Visited, Some(2), 0.0, -1.0),
+                MapState::new(1, Visited, Some(0), 1.0, -1.0),
+                MapState::new(8, Imagined, None, 2.0, -1.0),
             ],
-            edges: vec![
-                MapEdge {
-                    from: 4,
-                    to: 1,
-                    probability: 0.9,
-                },
-                MapEdge {
-                    from: 1,
-                    to: 8,
-                    probability: 0.05,
-                },
-            ],
+            edges: vec![MapEdge::new(4, 1, 0.9), MapEdge::new(1, 8, 0.05)],
             ..CognitiveMap::default()
         }
     }

@@ -89,13 +89,6 @@ fn map_records_travel_with_their_header() {
     let bus = Bus::new(names, "ipc_test_map").unwrap();
     let sub = bus.map_subscriber().unwrap();
     let publ = bus.map_publisher().unwrap();
-    let state = |id, status: MapStateStatus, x| MapState {
-        id,
-        status: status.code(),
-        observation: id,
-        x,
-        y: 0.5,
-    };
     let mut map = CognitiveMap {
         step: 3,
         believed: Some(0),
@@ -103,14 +96,10 @@ fn map_records_travel_with_their_header() {
         total_edges: 1,
         edge_floor: 0.1,
         states: vec![
-            state(0, MapStateStatus::Visited, 0.0),
-            state(1, MapStateStatus::Imagined, 1.0),
+            MapState::new(0, MapStateStatus::Visited, Some(0), 0.0, 0.5),
+            MapState::new(1, MapStateStatus::Imagined, None, 1.0, 0.5),
         ],
-        edges: vec![MapEdge {
-            from: 0,
-            to: 1,
-            probability: 0.5,
-        }],
+        edges: vec![MapEdge::new(0, 1, 0.5)],
         ..CognitiveMap::default()
     };
     publ.send_map(&map).unwrap();
