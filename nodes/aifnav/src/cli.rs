@@ -34,6 +34,9 @@ pub enum Command {
     /// Send a goal to a running stack through its goal service (a pose or a view, or
     /// clear it); with --wait, follow the agent until it reports the goal reached.
     Goal(GoalArgs),
+    /// Write the panorama the robot's camera would capture at a map pose of a world (a
+    /// PNG): a goal picture for `aifnav goal --image`.
+    Panorama(PanoramaArgs),
     /// Re-run a recording (`run.mcap` of `explore --in-process`) on fresh nodes and check
     /// that every node produces the recorded outputs, input by input.
     Replay(ReplayArgs),
@@ -369,14 +372,19 @@ pub struct ReplayArgs {
 #[derive(Debug, Args)]
 pub struct GoalArgs {
     /// Go to `x,y` (metres) in --frame.
-    #[arg(long, value_parser = parse_xy, allow_hyphen_values = true, conflicts_with_all = ["view", "clear"])]
+    #[arg(long, value_parser = parse_xy, allow_hyphen_values = true, conflicts_with_all = ["view", "clear", "image"])]
     pub pose: Option<[f64; 2]>,
     /// Reached within this distance of the pose, metres.
     #[arg(long, default_value_t = 0.75)]
     pub radius: f64,
     /// Go where perception's view ID is seen (the observation ids of `beliefs.csv`).
-    #[arg(long, value_name = "ID", conflicts_with = "clear")]
+    #[arg(long, value_name = "ID", conflicts_with_all = ["clear", "image"])]
     pub view: Option<u32>,
+    /// Go where this picture was taken: a 360° panorama (PNG or any format the `image`
+    /// crate reads; `aifnav panorama` makes one of any map pose), facing any way.
+    /// Perception matches it to a view it stored, or stores it as a place not seen yet.
+    #[arg(long, value_name = "FILE", conflicts_with = "clear")]
+    pub image: Option<std::path::PathBuf>,
     /// Drop the goal: the agent goes back to exploring.
     #[arg(long)]
     pub clear: bool,
@@ -395,6 +403,23 @@ pub struct GoalArgs {
     /// With --wait: how long to wait, seconds.
     #[arg(long, default_value_t = 300.0)]
     pub timeout: f64,
+}
+
+/// `aifnav panorama`.
+#[derive(Debug, Args)]
+pub struct PanoramaArgs {
+    /// A shipped world (warehouse, house, mini_warehouse, tolman) or a Nav2 map YAML.
+    #[arg(long, default_value = "warehouse")]
+    pub world: String,
+    /// A shipped robot profile or a .toml: its camera makes the picture.
+    #[arg(long, default_value = "turtlebot3_waffle")]
+    pub robot: String,
+    /// Map-frame pose of the robot, `x,y[,yaw]` (metres, radians).
+    #[arg(long, value_parser = parse_pose, allow_hyphen_values = true)]
+    pub pose: [f64; 3],
+    /// The PNG to write.
+    #[arg(long)]
+    pub out: std::path::PathBuf,
 }
 
 /// `aifnav goal --frame`.
@@ -448,6 +473,22 @@ pub fn parse_pose(s: &str) -> Result<[f64; 3], String> {
     }
 }
 
+fn run_panorama(a: PanoramaArgs) -> anyhow::Result<()> {
+    let [x, y, yaw] = a.pose;
+    let img = aifnav_sim::render_picture(&a.world, &a.robot, aifnav_sim::Pose2::new(x, y, yaw))?;
+    img.save(&a.out)
+        .with_context(|| format!("writing {}", a.out.display()))?;
+    println!(
+        "wrote {} ({}×{}): {} at ({x:.2}, {y:.2}, {yaw:.2}) in {}",
+        a.out.display(),
+        img.width(),
+        img.height(),
+        a.robot,
+        a.world
+    );
+    Ok(())
+}
+
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
@@ -456,6 +497,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Latency(a) => crate::latency::run(&a.prefix, a.duration, a.every),
         Command::Replay(a) => run_replay(a),
         Command::Goal(a) => crate::goal::run(&a),
+        Command::Panorama(a) => run_panorama(a),
         Command::Node { name, args } => run_node(&name, args),
         Command::Experiment(Experiment::Tolman(a)) => run_tolman(a),
         Command::Bench(Bench::Step(a)) => run_bench_step(a),

@@ -1,9 +1,14 @@
 //! `aifnav goal`: sends a goal to a running stack through the goal service and, with
-//! `--wait`, follows the agent's beliefs until it reports the goal reached.
+//! `--wait`, follows the agent's beliefs until it reports the goal reached. A goal
+//! picture (`--image`) goes to perception instead ([`Topic::GoalImage`]), which matches
+//! it to a view and sends inference that view as the goal.
 
 use std::time::{Duration, Instant};
 
-use aifnav_messages::{Belief, GoalReply, GoalRequest, GoalStatus, ServiceNames, SimStatus, Topic};
+use aifnav_messages::{
+    Belief, GoalReply, GoalRequest, GoalStatus, Mode, PanoramaHeader, PixelEncoding, ServiceNames,
+    SimStatus, StampChain, Topic,
+};
 use aifnav_transport::{Bus, GoalClient, Sub};
 use anyhow::{Context, bail};
 
@@ -28,6 +33,9 @@ pub fn run(a: &GoalArgs) -> anyhow::Result<()> {
     // Subscribed before the request, so no belief after it is missed.
     let beliefs = bus.subscriber::<Belief>(Topic::Belief)?;
     let status = bus.subscriber::<SimStatus>(Topic::SimStatus)?;
+    if let Some(path) = &a.image {
+        return run_image(a, path, timeout, &bus, &beliefs, &status);
+    }
     let sim = latest_status(&status);
     let request = request_of(a, sim.as_ref())?;
     if !client.wait_for_server(Duration::from_secs(5)) {
@@ -70,6 +78,106 @@ pub fn run(a: &GoalArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `--image`: publishes the picture to perception and follows the beliefs until the
+/// agent takes a view goal (and, with `--wait`, reaches it).
+fn run_image(
+    a: &GoalArgs,
+    path: &std::path::Path,
+    timeout: Duration,
+    bus: &Bus,
+    beliefs: &Sub<Belief>,
+    status: &Sub<SimStatus>,
+) -> anyhow::Result<()> {
+    let img = image::open(path)
+        .with_context(|| format!("--image {}", path.display()))?
+        .to_rgb8();
+    let (w, h) = img.dimensions();
+    let header = PanoramaHeader::new(
+        StampChain::ingest(0, aifnav_runtime::now_ns()),
+        0.0,
+        w,
+        h,
+        PixelEncoding::Rgb8,
+    )
+    .with_context(|| format!("--image {} ({w}×{h})", path.display()))?;
+    let pixels = img.into_raw();
+    let publisher = bus.goal_image_publisher(pixels.len())?;
+    let end = Instant::now() + Duration::from_secs(5);
+    while publisher.connections().subscribers.is_empty() {
+        if Instant::now() >= end {
+            bail!(
+                "no perception node takes goal images on `{}` (is a stack running with --prefix {}? `aifnav explore` prints its prefix)",
+                publisher.service(),
+                a.prefix
+            );
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // The beliefs so far (the history may hold one of an earlier goal, even reached):
+    // only a step after them can show this goal taken.
+    let mut before = 0;
+    beliefs.drain(|b| before = before.max(b.step))?;
+    publisher.send_with(header, pixels.len(), |buf| {
+        for (d, &s) in buf.iter_mut().zip(&pixels) {
+            d.write(s);
+        }
+    })?;
+    // Perception matches the picture, then asks inference: the first belief in goal mode
+    // after this is the agent taking it.
+    let taken = wait_belief(beliefs, timeout, |b| {
+        b.step > before && b.mode() == Ok(Mode::Goal)
+    })
+    .with_context(|| format!("the goal picture {} was not taken", path.display()))?;
+    println!(
+        "goal taken at step {}: the place of the picture {} ({w}×{h})",
+        taken.step,
+        path.display()
+    );
+    if !a.wait {
+        return Ok(());
+    }
+    let reached = if taken.goal_reached() {
+        taken
+    } else {
+        wait_reached(beliefs, taken.step, timeout)?
+    };
+    println!(
+        "goal reached at step {}: believed pose ({:.2}, {:.2}) in the agent's frame, state {}",
+        reached.step, reached.x, reached.y, reached.state
+    );
+    if let Some(s) = latest_status(status) {
+        println!(
+            "ground truth: robot at ({:.2}, {:.2}, {:.2}) in the map frame",
+            s.x, s.y, s.yaw
+        );
+    }
+    Ok(())
+}
+
+/// The first valid belief that `pred` accepts, within `timeout`.
+fn wait_belief(
+    beliefs: &Sub<Belief>,
+    timeout: Duration,
+    mut pred: impl FnMut(&Belief) -> bool,
+) -> anyhow::Result<Belief> {
+    let end = Instant::now() + timeout;
+    loop {
+        let mut found = None;
+        beliefs.drain(|b| {
+            if found.is_none() && b.validate().is_ok() && pred(&b) {
+                found = Some(b);
+            }
+        })?;
+        if let Some(b) = found {
+            return Ok(b);
+        }
+        if Instant::now() >= end {
+            bail!("no such belief within {:.0} s", timeout.as_secs_f64());
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
 /// The request `a` asks for, a map-frame pose carried into the agent's frame by the
 /// simulator's odometry origin.
 fn request_of(a: &GoalArgs, sim: Option<&SimStatus>) -> anyhow::Result<GoalRequest> {
@@ -92,7 +200,7 @@ fn request_of(a: &GoalArgs, sim: Option<&SimStatus>) -> anyhow::Result<GoalReque
         };
         GoalRequest::pose(x, y, a.radius)
     } else {
-        bail!("give one of --pose x,y, --view ID or --clear");
+        bail!("give one of --pose x,y, --view ID, --image FILE or --clear");
     };
     // The same check inference makes, before anything is sent.
     request

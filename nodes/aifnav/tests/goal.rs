@@ -1,7 +1,9 @@
 //! Goal reaching through the goal service, the way a user does it: `aifnav explore --hold`
 //! explores a shipped world and holds; `aifnav goal --frame map --pose X,Y --wait` sends a
 //! goal to the running stack and returns once the agent reports it reached; the robot's
-//! ground-truth pose is then checked against the goal independently.
+//! ground-truth pose is then checked against the goal independently. Then a goal
+//! picture (`aifnav panorama` of a place it has been, `aifnav goal --image`) takes it
+//! back there.
 
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
@@ -137,6 +139,70 @@ fn a_goal_sent_to_a_holding_stack_is_reached() {
         "the robot did not drive"
     );
     assert_eq!(after.collisions, before.collisions, "collided on the way");
+
+    // A goal picture of a place where the robot captured a view: its start pose or where
+    // it held before the pose goal, whichever is farther now, made by `aifnav panorama`
+    // facing 2 rad away from the robot's heading there (a picture may face any way).
+    // Perception matches it to the view stored there; the agent drives back and sees it
+    // again.
+    let places = [
+        (before.origin_x, before.origin_y, before.origin_yaw),
+        (before.x, before.y, before.yaw),
+    ];
+    let from_here = |p: &(f64, f64, f64)| (after.x - p.0).hypot(after.y - p.1);
+    let start = *places
+        .iter()
+        .max_by(|a, b| from_here(a).total_cmp(&from_here(b)))
+        .unwrap();
+    let far = from_here(&start);
+    assert!(far > 1.5, "the robot is only {far:.2} m from both places");
+    let picture = dir.path().join("start.png");
+    let made = aifnav()
+        .args([
+            "panorama",
+            "--world",
+            "mini_warehouse",
+            "--robot",
+            "turtlebot3_lds",
+            "--pose",
+        ])
+        .arg(format!("{},{},{}", start.0, start.1, start.2 + 2.0))
+        .arg("--out")
+        .arg(&picture)
+        .output()
+        .unwrap();
+    assert!(
+        made.status.success(),
+        "aifnav panorama failed: {}",
+        String::from_utf8_lossy(&made.stderr)
+    );
+    let sent = aifnav()
+        .args(["goal", "--prefix", &prefix, "--image"])
+        .arg(&picture)
+        .args(["--wait", "--timeout", "240"])
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&sent.stdout);
+    assert!(
+        sent.status.success(),
+        "aifnav goal --image failed: {out}{}",
+        String::from_utf8_lossy(&sent.stderr)
+    );
+    assert!(out.contains("goal reached at step"), "{out}");
+    let back = sim_status(&prefix);
+    let miss = (back.x - start.0).hypot(back.y - start.1);
+    assert!(
+        miss <= 0.5,
+        "the agent reported the picture's place reached, but the robot is at ({:.2}, {:.2}), {miss:.2} m from where it was taken ({:.2}, {:.2})",
+        back.x,
+        back.y,
+        start.0,
+        start.1
+    );
+    assert_eq!(
+        back.collisions, before.collisions,
+        "collided on the way back"
+    );
 
     // Ctrl-C ends the held run cleanly, with its results written.
     // SAFETY: kill(2) on our own child's pid.

@@ -73,6 +73,14 @@ impl Run {
     fn verdict(&self) -> &str {
         self.summary["verdict"].as_str().unwrap()
     }
+    /// Simulated time at which the scenario's `n`-th event fired (`sim_summary.json`).
+    fn fired(&self, n: usize) -> f64 {
+        let e = &self.sim["events"][n];
+        assert!(e["error"].is_null(), "event {n} was refused: {e}");
+        e["time"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("event {n} never fired: {}", self.sim["events"]))
+    }
 }
 
 /// `aifnav explore --in-process --scenario FILE` (plus `extra`), its outputs read back.
@@ -158,15 +166,16 @@ fn edges_into(m: &aifnav_inference::Model, to: u32) -> Vec<(u32, usize, f64)> {
 }
 
 /// Moved box: a pallet stored inside the middle rack is pulled out into the left side
-/// aisle at t = 60 s, onto a state the agent visited at t ≈ 21 s. The edge the agent
-/// takes into that state must weaken once the move there fails, the agent must reach the
-/// far side another way, and the map elsewhere must stay as it was.
+/// aisle (at the scenario's event: t = 60 s), onto a state the agent visited there. The edge the agent takes into that state must weaken once
+/// the move there fails, the agent must reach the far side another way, and the map
+/// elsewhere must stay as it was.
 #[test]
-#[ignore = "scenario falls short (measured 20 Dec, second session, after that session's growth changes): the box, moved at the scenario's fixed t = 60 s (step 17), covers no state the agent visited before: the agent's trajectory changed, and the event is timed, not tied to the run's state; the run completes at 100 % in 89 steps without collision; replay: aifnav explore --in-process --scenario moved_box --out out/moved_box"]
+#[ignore = "scenario falls short (measured 20 Dec, third session): the box, moved at the scenario's fixed t = 60 s (step 17), covers no state the agent visited before (the agent's states in the left side aisle are at the aisle ends; its nearest stop to the box's target is 0.64 m away, at t = 25 s). A `visited` trigger (fire once the robot has stood within R of a place and is D away) was tried: with R = 0.4 m it never fires in this run; the run completes at 100 % in 89 steps without collision; replay: aifnav explore --in-process --scenario moved_box --out out/moved_box"]
 fn moved_box_weakens_the_edges_into_the_covered_state_and_nothing_else() {
     let file = scenario_file("moved_box");
     let full = explore(&file, &[]);
-    let k0 = last_step_before(&full, 60.0);
+    let moved_at = full.fired(1);
+    let k0 = last_step_before(&full, moved_at);
     let before = explore(&file, &["--max-steps", &k0.to_string()]);
     let (mb, ma) = (before.model(), full.model());
     let (mb, ma) = (mb.model(), ma.model());
@@ -236,7 +245,7 @@ fn moved_box_weakens_the_edges_into_the_covered_state_and_nothing_else() {
     let beyond = full
         .trajectory
         .iter()
-        .any(|&(t, x, y)| t > 60.0 && x < 1.2 && (3.85..4.5).contains(&y));
+        .any(|&(t, x, y)| t > moved_at && x < 1.2 && (3.85..4.5).contains(&y));
     assert!(beyond, "the robot never reached the far side of the box");
     assert_eq!(full.collisions(), 0);
     assert_eq!(full.verdict(), "complete", "{}", full.summary);

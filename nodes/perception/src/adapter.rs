@@ -8,7 +8,7 @@ use aifnav_messages::{
     Belief, MessageError, Mode, Observation, Odom, PanoramaHeader, PixelEncoding, Scan,
 };
 
-use crate::core::matcher::{MatcherConfig, ViewMemory, shift_for_yaw_tolerance};
+use crate::core::matcher::{MatcherConfig, ViewId, ViewMemory, shift_for_yaw_tolerance};
 use crate::core::panorama::{PanoramaConfig, PanoramaRef, PixelFormat, Preprocessor};
 use crate::core::sectors::{LaserScanRef, SectorComputer, SectorConfig};
 use crate::store::ViewChange;
@@ -31,6 +31,18 @@ pub struct NodeStats {
     pub observations: u64,
     pub new_views: u64,
     pub rejected: u64,
+}
+
+/// What a goal picture matched ([`PerceptionNode::on_goal_image`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GoalImageMatch {
+    /// The view id to ask inference for.
+    pub id: ViewId,
+    /// The picture matched no stored view and was stored under `id`, without a
+    /// position: the agent has not been there (yet).
+    pub is_new: bool,
+    /// The best similarity found, if any view was compared.
+    pub similarity: Option<f64>,
 }
 
 /// Perception state between messages: the view memory and reusable buffers.
@@ -115,6 +127,99 @@ impl PerceptionNode {
         }
     }
 
+    /// Preprocesses `pixels` (validated against `header` by the caller) into the working
+    /// view, rotated as if captured facing `heading`.
+    fn preprocess(
+        &mut self,
+        header: &PanoramaHeader,
+        pixels: &[u8],
+        heading: f64,
+    ) -> Result<(), NodeError> {
+        let format = match header.encoding()? {
+            PixelEncoding::Rgb8 => PixelFormat::Rgb8,
+            PixelEncoding::Mono8 => PixelFormat::Mono8,
+        };
+        let (w, h) = (header.width as usize, header.height as usize);
+        // Column c's centre looks at heading + 2πc/W: column 0's edge is half a column
+        // clockwise of the heading.
+        if self.pre.as_ref().is_none_or(|(pw, _)| *pw != w) {
+            let cfg = PanoramaConfig {
+                column0_offset: -std::f64::consts::PI / w as f64,
+                ..self.cfg
+            };
+            self.pre = Some((w, Preprocessor::new(cfg)?));
+        }
+        let (_, pre) = self.pre.as_mut().expect("just set");
+        pre.process_into(
+            PanoramaRef::new(pixels, w, h, format)?,
+            heading,
+            &mut self.view,
+        )?;
+        Ok(())
+    }
+
+    /// A goal picture (`Topic::GoalImage`): the stored view it shows, or a new view
+    /// (stored without a position, journaled like any other) if it shows none yet. The
+    /// picture may face any way, so it is tried at headings `2·max_shift + 1` columns
+    /// apart all round (the matcher absorbs ± `max_shift` columns at each), every view
+    /// considered at each; the best match at or above the threshold wins. A bad picture
+    /// is rejected and counted.
+    pub fn on_goal_image(
+        &mut self,
+        header: &PanoramaHeader,
+        pixels: &[u8],
+    ) -> Result<GoalImageMatch, NodeError> {
+        let r = self.match_goal_image(header, pixels);
+        if r.is_err() {
+            self.stats.rejected += 1;
+        }
+        r
+    }
+
+    fn match_goal_image(
+        &mut self,
+        header: &PanoramaHeader,
+        pixels: &[u8],
+    ) -> Result<GoalImageMatch, NodeError> {
+        header.validate()?;
+        header.validate_payload(pixels.len())?;
+        let w = self.view.width();
+        let step = 2 * self.memory.config().max_shift + 1;
+        let tries = w.div_ceil(step);
+        let mut best: Option<(f64, ViewId)> = None;
+        for i in 0..tries {
+            let heading = (i * step) as f64 * std::f64::consts::TAU / w as f64;
+            self.preprocess(header, pixels, heading)?;
+            let l = self.memory.lookup(&self.view, None)?;
+            if let (Some(id), Some(score)) = (l.id, l.best_similarity)
+                && best.is_none_or(|b| score > b.0)
+            {
+                best = Some((score, id));
+            }
+        }
+        if let Some((score, id)) = best {
+            return Ok(GoalImageMatch {
+                id,
+                is_new: false,
+                similarity: Some(score),
+            });
+        }
+        self.preprocess(header, pixels, 0.0)?;
+        let m = self.memory.register_goal(&self.view)?;
+        if m.is_new {
+            self.stats.new_views += 1;
+            self.changes.push(ViewChange::Stored {
+                id: m.id,
+                pose: None,
+            });
+        }
+        Ok(GoalImageMatch {
+            id: m.id,
+            is_new: m.is_new,
+            similarity: m.best_similarity,
+        })
+    }
+
     /// One observation from a panorama, the latest scan and the odometry at capture; its
     /// observation hop is stamped at host time `now_ns`.
     pub fn on_panorama(
@@ -144,26 +249,7 @@ impl PerceptionNode {
         header.validate_payload(pixels.len())?;
         scan.validate()?;
         odom.validate()?;
-        let format = match header.encoding()? {
-            PixelEncoding::Rgb8 => PixelFormat::Rgb8,
-            PixelEncoding::Mono8 => PixelFormat::Mono8,
-        };
-        let (w, h) = (header.width as usize, header.height as usize);
-        // Column c's centre looks at heading + 2πc/W: column 0's edge is half a column
-        // clockwise of the heading.
-        if self.pre.as_ref().is_none_or(|(pw, _)| *pw != w) {
-            let cfg = PanoramaConfig {
-                column0_offset: -std::f64::consts::PI / w as f64,
-                ..self.cfg
-            };
-            self.pre = Some((w, Preprocessor::new(cfg)?));
-        }
-        let (_, pre) = self.pre.as_mut().expect("just set");
-        pre.process_into(
-            PanoramaRef::new(pixels, w, h, format)?,
-            header.heading,
-            &mut self.view,
-        )?;
+        self.preprocess(header, pixels, header.heading)?;
         let m = self
             .memory
             .match_view(&self.view, [odom.x, odom.y], self.lost)?;
@@ -324,5 +410,51 @@ mod tests {
             node.on_panorama(&h, &px, &scan(360, 3.0), &odom, 2_000)
                 .is_ok()
         );
+    }
+
+    /// A goal picture facing another way than the stored view is matched to it; a
+    /// picture of nothing stored becomes a new view without a position (journaled like
+    /// any other); a bad picture is rejected and counted.
+    #[test]
+    fn a_goal_picture_matches_its_view_whatever_way_it_faces() {
+        let p = profile();
+        let mut node = PerceptionNode::new(&p).unwrap();
+        let odom = Odom::new(StampChain::ingest(1, 1_000), 0.0, 0.0, 0.0, 0.0, 0.0);
+        let (h, px) = pano(512, 128, 3);
+        let stored = node
+            .on_panorama(&h, &px, &scan(360, 3.0), &odom, 2_000)
+            .unwrap();
+        node.take_view_changes();
+        // The same place, facing 100 columns (70°) away.
+        let w = 512usize;
+        let rolled: Vec<u8> = (0..px.len())
+            .map(|i| {
+                let (row, col, ch) = (i / (3 * w), i / 3 % w, i % 3);
+                px[3 * (row * w + (col + 100) % w) + ch]
+            })
+            .collect();
+        let m = node.on_goal_image(&h, &rolled).unwrap();
+        assert_eq!(m.id, stored.observation_id);
+        assert!(!m.is_new);
+        assert!(m.similarity.unwrap() >= p.perception.match_threshold);
+        assert!(node.take_view_changes().is_empty());
+        // A place never seen: a new view, stored without a position.
+        let (h2, px2) = pano(512, 128, 97);
+        let n = node.on_goal_image(&h2, &px2).unwrap();
+        assert!(n.is_new);
+        assert_ne!(n.id, stored.observation_id);
+        assert_eq!(
+            node.take_view_changes(),
+            vec![ViewChange::Stored {
+                id: n.id,
+                pose: None
+            }]
+        );
+        assert_eq!(node.memory().pose(n.id), None);
+        // A picture shorter than its header says: rejected, counted, nothing stored.
+        let views = node.views();
+        assert!(node.on_goal_image(&h, &px[..px.len() - 3]).is_err());
+        assert_eq!(node.stats().rejected, 1);
+        assert_eq!(node.views(), views);
     }
 }

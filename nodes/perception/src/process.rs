@@ -1,15 +1,20 @@
 //! The perception process loop: [`PerceptionNode`] behind iceoryx2. Blocks on panorama
 //! and belief wake-ups (scans and odometry are read as they come, each validated, the
 //! last few kept in [`CaptureInputs`]); publishes one observation per panorama, after
-//! journaling the views it names ([`crate::store`]).
+//! journaling the views it names ([`crate::store`]). A goal picture
+//! ([`Topic::GoalImage`]) is matched to a view (journaled if new) and sent to inference
+//! as a view goal through the goal service.
 
 use aifnav_messages::Topic;
-use aifnav_messages::{Belief, Observation, Odom, Scan};
+use aifnav_messages::{Belief, GoalRequest, Observation, Odom, Scan};
 use aifnav_transport::{Bus, Flow, run_loop, waitset};
 use clap::Parser;
 
 use crate::adapter::{CaptureInputs, PerceptionNode};
 use crate::store::ViewStore;
+
+/// How long the node waits for inference to answer a goal request.
+const GOAL_REQUEST_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2);
 
 /// Command line of the perception node.
 #[derive(Debug, Parser)]
@@ -54,7 +59,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let odom_sub = bus.subscriber::<Odom>(Topic::Odom)?;
     let belief_sub = bus.subscriber::<Belief>(Topic::Belief)?;
     let obs_pub = bus.publisher::<Observation>(Topic::Observation)?;
+    let goal_image_sub = bus.goal_image_subscriber()?;
+    let goal_client = bus.goal_client()?;
     let ws = waitset()?;
+    let goal_image_guard = ws.attach_notification(goal_image_sub.listener())?;
     let pano_guard = ws.attach_notification(pano_sub.listener())?;
     let belief_guard = ws.attach_notification(belief_sub.listener())?;
     // Scans and odometry are read as they come (each one validated, the last good one
@@ -84,6 +92,31 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     Ok(()) => inputs.push_odom(o),
                     Err(e) => node.reject(&format!("odom: {e}")),
                 });
+            }
+            if wake.from(&goal_image_guard) {
+                let mut goals = Vec::new();
+                goal_image_sub.drain(|h, px| match node.on_goal_image(h, px) {
+                    Ok(m) => goals.push(m),
+                    Err(e) => tracing::warn!("goal image: {e}"),
+                })?;
+                // Journaled before inference hears of the id.
+                if let Some(store) = &mut store {
+                    for c in &node.take_view_changes() {
+                        store.append(c, node.memory())?;
+                    }
+                }
+                for m in goals {
+                    tracing::info!(view = m.id, new = m.is_new, similarity = ?m.similarity, "goal image matched");
+                    match goal_client.request(&GoalRequest::view(m.id), GOAL_REQUEST_TIMEOUT) {
+                        Ok(r) => {
+                            tracing::info!(view = m.id, reply = ?r.status(), "goal sent to inference")
+                        }
+                        Err(e) => tracing::warn!(
+                            view = m.id,
+                            "goal image: the goal service refused or did not answer: {e}"
+                        ),
+                    }
+                }
             }
             if !pano {
                 return Ok(Flow::Continue);

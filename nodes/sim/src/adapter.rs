@@ -362,6 +362,17 @@ impl SimCore {
             stop_reason: self.stop_reason.clone(),
             odometry_error_end_m: self.odom_error.0,
             odometry_error_max_m: self.odom_error.1,
+            events: self
+                .sim
+                .event_log()
+                .iter()
+                .map(|r| crate::output::FiredEvent {
+                    time: r.time,
+                    step: r.step,
+                    event: r.event.clone(),
+                    error: r.result.as_ref().err().map(ToString::to_string),
+                })
+                .collect(),
         }
     }
 

@@ -10,6 +10,7 @@
 //! - [`map_files`]: reading a Nav2 map from disk and writing one (the core parses and
 //!   renders the bytes).
 //! - [`output`]: the `--out DIR` files (trajectory, coverage, summary).
+//! - [`picture`]: the panorama the camera would capture at a map pose (goal pictures).
 //! - [`process`]: the iceoryx2 process loop; `src/main.rs` only calls it.
 //!
 //! # Frames and units
@@ -29,6 +30,7 @@ pub mod config;
 pub mod core;
 pub mod map_files;
 pub mod output;
+pub mod picture;
 pub mod process;
 pub mod scenario;
 
@@ -41,12 +43,14 @@ pub use crate::core::{
     BUILTIN_WORLDS, BoxObstacle, CellState, CmdVel, Coverage, CoverageStats, Event, EventRecord,
     Lidar, LidarParams, MapError, MapMeta, MapMode, OccupancyGrid, OdomReading, Odometry,
     OdometryFault, OdometryParams, Panorama, PanoramaParams, PanoramaRenderer, Pose2, RobotParams,
-    Scan, ScheduledEvent, Sector, SimError, SimParams, Simulator, Trigger, World, wrap_angle,
+    Scan, ScheduledEvent, Sector, SimError, SimParams, Simulator, Trigger, VisitedTrigger, World,
+    wrap_angle,
 };
 pub use crate::map_files::{load_map, write_builtin_worlds};
 pub use crate::output::{
     COVERAGE_FILE, COVERAGE_HEADER, OutputFiles, SUMMARY_FILE, Summary, TRAJECTORY_FILE,
     TRAJECTORY_HEADER,
 };
+pub use crate::picture::{PictureError, render_picture};
 pub use crate::process::{RunSummary, StopHandle, StopReason, run};
 pub use crate::scenario::{BUILTIN_SCENARIOS, Scenario, ScenarioError};

@@ -69,6 +69,21 @@ pub struct Summary {
     pub odometry_error_end_m: f64,
     /// The largest position error over the run's ticks, metres.
     pub odometry_error_max_m: f64,
+    /// The scenario events that fired, in order.
+    pub events: Vec<FiredEvent>,
+}
+
+/// A scenario event that fired (`sim_summary.json`'s `events`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FiredEvent {
+    /// Simulated time, seconds.
+    pub time: f64,
+    /// Physics step.
+    pub step: u64,
+    /// The event, as the scenario file writes it.
+    pub event: crate::core::Event,
+    /// Why the simulator refused it, if it did (`null`: applied).
+    pub error: Option<String>,
 }
 
 /// The open output files.

@@ -228,6 +228,15 @@ impl Scenario {
                     "must be a finite number of seconds >= 0",
                 ));
             }
+            if let crate::core::sim::Trigger::Visited(v) = e.at
+                && let Err(why) = v.check()
+            {
+                return Err(self.invalid(
+                    format!("events[{i}].at.visited"),
+                    format!("{v:?}"),
+                    &why,
+                ));
+            }
             e.event.validate().map_err(|err| ScenarioError::Invalid {
                 name: self.name.clone(),
                 field: format!("events[{i}].event"),
@@ -366,6 +375,18 @@ mod tests {
             (
                 "- at: {time: 1}\n  event: {type: add_box, id: b, obstacle: {pose: {x: 0, y: 0, yaw: 0}, size_x: -1, size_y: 1}}\n",
                 "size_x",
+            ),
+            (
+                "- at: {visited: {x: 1, y: 1, radius: 0.5, away: 0.5}}\n  event: {type: teleport, pose: {x: 0, y: 0, yaw: 0}}\n",
+                "visited.away = 0.5",
+            ),
+            (
+                "- at: {visited: {x: 1, y: 1, radius: 0, away: 2}}\n  event: {type: teleport, pose: {x: 0, y: 0, yaw: 0}}\n",
+                "visited.radius = 0",
+            ),
+            (
+                "- at: {time: 1, visited: {x: 1, y: 1, radius: 0.5, away: 2}}\n  event: {type: teleport, pose: {x: 0, y: 0, yaw: 0}}\n",
+                "exactly one of",
             ),
             ("42\n", "expected a list"),
         ];

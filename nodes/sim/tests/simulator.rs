@@ -5,7 +5,7 @@ mod common;
 
 use aifnav_sim::{
     BoxObstacle, CmdVel, Event, OdometryParams, Pose2, ScheduledEvent, SimError, SimParams,
-    Simulator, Trigger, World, wrap_angle,
+    Simulator, Trigger, VisitedTrigger, World, wrap_angle,
 };
 use common::{exact_params, room_world};
 use std::f64::consts::FRAC_PI_2;
@@ -294,6 +294,56 @@ fn scheduled_events_fire_on_time() {
     assert!(log[3].result.is_ok());
     assert_eq!(log[3].step, 800);
     assert!(sim.pending_events().is_empty());
+}
+
+/// A `visited` trigger fires once the robot has stood at the place and is `away` from
+/// it, whatever the time: never while it has not stood there (driving through does not
+/// count), never while it is still near.
+#[test]
+fn a_visited_trigger_fires_once_the_robot_has_been_there_and_left() {
+    let mut sim = Simulator::new(
+        room_world(10.0, 4.0, Pose2::new(1.0, 2.0, 0.0)),
+        exact_params(),
+        0,
+    )
+    .unwrap();
+    sim.schedule(
+        Trigger::Visited(VisitedTrigger {
+            x: 4.0,
+            y: 2.0,
+            radius: 0.3,
+            away: 1.5,
+        }),
+        Event::AddBox {
+            id: "pallet".into(),
+            obstacle: BoxObstacle::axis_aligned(3.8, 1.8, 4.2, 2.2),
+        },
+    );
+    // Waiting far from the place: nothing, however long.
+    sim.step(CmdVel::STOP, 20.0);
+    assert_eq!(sim.boxes().count(), 0);
+    // Driving east through the place (x = 4) and on, without stopping: nothing.
+    for _ in 0..240 {
+        sim.step(CmdVel::new(0.5, 0.0), 0.05);
+    }
+    assert!(sim.ground_truth().x > 5.6, "x = {}", sim.ground_truth().x);
+    assert_eq!(sim.boxes().count(), 0);
+    // Back to the place, stop there, then drive east again: it fires 1.5 m past it.
+    while sim.ground_truth().x > 4.1 {
+        sim.step(CmdVel::new(-0.5, 0.0), 0.05);
+    }
+    sim.step(CmdVel::STOP, 2.0);
+    assert_eq!(sim.boxes().count(), 0, "fired while still at the place");
+    let mut fired_at = None;
+    for _ in 0..200 {
+        sim.step(CmdVel::new(0.5, 0.0), 0.05);
+        if fired_at.is_none() && sim.boxes().count() == 1 {
+            fired_at = Some(sim.ground_truth().x);
+        }
+    }
+    let x = fired_at.expect("never fired");
+    assert!((5.5..5.6).contains(&x), "fired at x = {x}");
+    assert_eq!(sim.event_log().len(), 1);
 }
 
 #[test]

@@ -32,11 +32,16 @@ pub enum Topic {
     /// [`crate::SimStatus`], sim -> `aifnav` (ground truth and run statistics;
     /// never read by the agent).
     SimStatus,
+    /// `[u8]` pixels with a [`crate::PanoramaHeader`] user header: a picture of the
+    /// place to go (`aifnav goal --image`, the gateway's `/aifnav/goal_image`) ->
+    /// perception, which matches it to a view and asks inference for that view as the
+    /// goal. The header's heading is ignored: a goal picture may face any way.
+    GoalImage,
 }
 
 impl Topic {
     /// Every topic.
-    pub const ALL: [Topic; 10] = [
+    pub const ALL: [Topic; 11] = [
         Topic::Scan,
         Topic::Odom,
         Topic::Panorama,
@@ -47,6 +52,7 @@ impl Topic {
         Topic::MotionResult,
         Topic::CmdVel,
         Topic::SimStatus,
+        Topic::GoalImage,
     ];
 
     /// The topic's name after the prefix, e.g. `"motion_result"`.
@@ -62,6 +68,7 @@ impl Topic {
             Topic::MotionResult => "motion_result",
             Topic::CmdVel => "cmd_vel",
             Topic::SimStatus => "sim_status",
+            Topic::GoalImage => "goal_image",
         }
     }
 }

@@ -337,6 +337,17 @@ impl Bus {
         self.slice_subscriber(Topic::Panorama)
     }
 
+    /// The publisher of goal pictures ([`Topic::GoalImage`]), `[u8]` pixels with a
+    /// [`PanoramaHeader`] as on the panorama topic.
+    pub fn goal_image_publisher(&self, initial_max_len: usize) -> Result<PanoramaPub, IpcError> {
+        self.slice_publisher(Topic::GoalImage, initial_max_len)
+    }
+
+    /// The subscriber of goal pictures (perception).
+    pub fn goal_image_subscriber(&self) -> Result<PanoramaSub, IpcError> {
+        self.slice_subscriber(Topic::GoalImage)
+    }
+
     /// The cognitive map's publisher (room for the largest map message from the start).
     pub fn map_publisher(&self) -> Result<MapPub, IpcError> {
         self.slice_publisher(Topic::Map, MapHeader::MAX_PAYLOAD_BYTES)
@@ -540,6 +551,10 @@ impl<H: Debug + Copy + Default + ZeroCopySend + 'static> SlicePub<H> {
     /// Who would receive a send now (see [`Connections`]).
     pub fn connections(&self) -> Connections {
         Connections::of(self.svc.dynamic_config(), self.esvc.dynamic_config())
+    }
+
+    pub fn service(&self) -> &str {
+        &self.name
     }
 
     /// Loans `len` bytes in shared memory, lets `fill` write the bytes (pixels, records)

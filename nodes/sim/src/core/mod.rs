@@ -35,5 +35,7 @@ pub use map::{CellState, MapError, MapMeta, MapMode, OccupancyGrid};
 pub use odometry::{OdomReading, Odometry, OdometryFault, OdometryParams};
 pub use panorama::{Panorama, PanoramaParams, PanoramaRenderer};
 pub use robot::{CmdVel, RobotParams};
-pub use sim::{Event, EventRecord, ScheduledEvent, Sector, SimParams, Simulator, Trigger};
+pub use sim::{
+    Event, EventRecord, ScheduledEvent, Sector, SimParams, Simulator, Trigger, VisitedTrigger,
+};
 pub use worlds::{BUILTIN_WORLDS, World};

@@ -246,13 +246,56 @@ struct ActiveLidarFault {
 }
 
 /// When a scheduled event fires: at the start of the first physics step that begins at or
-/// after this simulated time (seconds) / step number. Serialised as `{time: 5.0}` or
-/// `{step: 500}`.
+/// after this simulated time (seconds) / step number, or once the robot has been at a
+/// place and left it. Serialised as `{time: 5.0}`, `{step: 500}` or
+/// `{visited: {x: 0.6, y: 3.45, radius: 0.5, away: 1.5}}`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "TriggerRepr", into = "TriggerRepr")]
 pub enum Trigger {
     Time(f64),
     Step(u64),
+    /// The first physics step at which the robot's true position, having stood still
+    /// (where it captures its views) within `radius` of `(x, y)` (map frame, metres)
+    /// since the start, is at least `away` from it: an event tied to where the run has
+    /// been, not to the clock (a box moved onto a place the robot has visited, a
+    /// kidnapping into a part of the map it knows). Driving through the place does not
+    /// count.
+    Visited(VisitedTrigger),
+}
+
+/// See [`Trigger::Visited`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VisitedTrigger {
+    pub x: f64,
+    pub y: f64,
+    pub radius: f64,
+    pub away: f64,
+}
+
+impl VisitedTrigger {
+    /// Why the trigger can never fire sensibly, if it cannot.
+    pub fn check(&self) -> Result<(), String> {
+        if !(self.x.is_finite() && self.y.is_finite()) {
+            return Err(format!(
+                "trigger visited ({}, {}): must be finite",
+                self.x, self.y
+            ));
+        }
+        if !(self.radius.is_finite() && self.radius > 0.0) {
+            return Err(format!(
+                "trigger visited.radius = {}: must be > 0",
+                self.radius
+            ));
+        }
+        if !(self.away.is_finite() && self.away > self.radius) {
+            return Err(format!(
+                "trigger visited.away = {}: must be finite and more than the radius {}",
+                self.away, self.radius
+            ));
+        }
+        Ok(())
+    }
 }
 
 #[derive(Serialize, Deserialize)]
@@ -262,32 +305,36 @@ struct TriggerRepr {
     time: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     step: Option<u64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    visited: Option<VisitedTrigger>,
 }
 
 impl TryFrom<TriggerRepr> for Trigger {
     type Error = String;
     fn try_from(r: TriggerRepr) -> Result<Self, String> {
-        match (r.time, r.step) {
-            (Some(t), None) if t.is_finite() && t >= 0.0 => Ok(Trigger::Time(t)),
-            (Some(t), None) => Err(format!("trigger time = {t}: must be finite and >= 0")),
-            (None, Some(n)) => Ok(Trigger::Step(n)),
-            _ => Err("a trigger needs exactly one of `time` or `step`".into()),
+        match (r.time, r.step, r.visited) {
+            (Some(t), None, None) if t.is_finite() && t >= 0.0 => Ok(Trigger::Time(t)),
+            (Some(t), None, None) => Err(format!("trigger time = {t}: must be finite and >= 0")),
+            (None, Some(n), None) => Ok(Trigger::Step(n)),
+            (None, None, Some(v)) => v.check().map(|()| Trigger::Visited(v)),
+            _ => Err("a trigger needs exactly one of `time`, `step` or `visited`".into()),
         }
     }
 }
 
 impl From<Trigger> for TriggerRepr {
     fn from(t: Trigger) -> Self {
+        let mut r = TriggerRepr {
+            time: None,
+            step: None,
+            visited: None,
+        };
         match t {
-            Trigger::Time(t) => TriggerRepr {
-                time: Some(t),
-                step: None,
-            },
-            Trigger::Step(n) => TriggerRepr {
-                time: None,
-                step: Some(n),
-            },
+            Trigger::Time(t) => r.time = Some(t),
+            Trigger::Step(n) => r.step = Some(n),
+            Trigger::Visited(v) => r.visited = Some(v),
         }
+        r
     }
 }
 
@@ -331,6 +378,8 @@ pub struct Simulator {
     box_ids: Vec<String>,
     boxes: Vec<BoxObstacle>,
     schedule: Vec<ScheduledEvent>,
+    /// Per scheduled event: whether its [`Trigger::Visited`] place has been reached.
+    armed: Vec<bool>,
     log: Vec<EventRecord>,
     collisions: u64,
     blocked_steps: u64,
@@ -383,6 +432,7 @@ impl Simulator {
             box_ids: Vec::new(),
             boxes: Vec::new(),
             schedule: Vec::new(),
+            armed: Vec::new(),
             log: Vec::new(),
             collisions: 0,
             blocked_steps: 0,
@@ -772,13 +822,24 @@ impl Simulator {
         let now = self.time();
         let step = self.steps;
         let eps = 1e-6 * self.dt;
+        let here = self.robot.pose;
+        let at_rest = self.robot.linear.abs() < 1e-3 && self.robot.angular.abs() < 1e-3;
+        self.armed.resize(self.schedule.len(), false);
         let mut i = 0;
         while i < self.schedule.len() {
             let due = match self.schedule[i].at {
                 Trigger::Time(t) => !t.is_finite() || t <= now + eps,
                 Trigger::Step(n) => n <= step,
+                Trigger::Visited(v) => {
+                    let d = (here.x - v.x).hypot(here.y - v.y);
+                    if d <= v.radius && at_rest {
+                        self.armed[i] = true;
+                    }
+                    self.armed[i] && d >= v.away
+                }
             };
             if due {
+                self.armed.remove(i);
                 let ev = self.schedule.remove(i);
                 let result = if let Trigger::Time(t) = ev.at
                     && !t.is_finite()
