@@ -16,21 +16,27 @@
 //! renderer's wall textures: one of 12 colours, a second colour and one of 4 patterns per
 //! 0.5 m region): the aisles repeat the same geometry everywhere, with the same floor and
 //! ceiling, and differ only by the textures of their shelf faces — look-alike aisles.
-//! The stored views are those images preprocessed as the perception node does and stored
-//! in its [`ViewMemory`] with the state's position (ids in the model's order); the view
-//! journal is opened before and holds only the views the cases add.
+//! The stored views are those images preprocessed as the perception node does, stored
+//! in its [`ViewMemory`] with the state's position (ids in the model's order) and
+//! appended to its view journal, as the node runs with `--views`: the journal is opened
+//! with [`ViewStore::open_on_disk`], so the memory keeps only the descriptors and
+//! positions, and the full views are read back from the journal through the profile's
+//! bounded cache (`[perception] view_cache`, 1,024 views by default) when a match
+//! compares them. Storing fills the cache with the last views stored.
 //!
 //! # The cases
 //!
 //! Each sample is one step of the real code path, in the order the nodes run it:
 //! [`PerceptionNode::on_panorama`] (preprocessing, local-first matching, global index,
-//! lidar sectors), the view journal append ([`ViewStore::append`], fdatasync) of the views
+//! the reads of the compared views the cache does not hold, lidar sectors), the view
+//! journal append ([`ViewStore::append`], fdatasync) of the views
 //! it stored, [`InferenceNode::on_observation`] (infer, learn, grow, plan) and
 //! [`Persistence::record`] (the step journal entry, fdatasync). Both journals live in a
 //! folder on disk (`--dir`, default a fresh temporary folder). Before each sample the
 //! inference node is rebuilt from the model of the world (outside the timed region), and
 //! one untimed step at the start state decides where the robot goes (a temporary goal on
-//! the target steers it; perception matches that step too).
+//! the target steers it; perception matches that step too). The benchmark's own look-ups
+//! that choose and diagnose the samples ([`ViewMemory::lookup`]) leave the cache as it is.
 //!
 //! - `arrival`: the robot arrives at the neighbouring visited state it decided to go to
 //!   (a few centimetres and a degree off): a local match, a step that tracks.
@@ -53,8 +59,8 @@
 //! step is the compaction divided by 1,000.
 //!
 //! Resident memory: VmRSS of `/proc/self/status` before and after the model is built,
-//! divided by the states, and before and after the views are stored, divided by the
-//! views.
+//! divided by the states, and before and after the views are stored (descriptors,
+//! positions, record offsets and the full cache of decoded views), divided by the views.
 
 use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
@@ -69,7 +75,7 @@ use aifnav_messages::{
     PixelEncoding, Scan, StampChain,
 };
 use aifnav_perception::adapter::PerceptionNode;
-use aifnav_perception::store::ViewStore;
+use aifnav_perception::store::{ViewChange, ViewStore};
 use aifnav_perception::{
     GlobalSearch, GrayImage, Lookup, PanoramaConfig, PanoramaRef, PixelFormat, Preprocessor,
 };
@@ -150,6 +156,9 @@ pub struct ScaleConfig {
     pub dir: Option<PathBuf>,
     /// Progress messages on stderr.
     pub progress: bool,
+    /// Full views perception's cache holds (`None`: the profile's
+    /// `[perception] view_cache`).
+    pub view_cache: Option<usize>,
 }
 
 /// What one sample did (the facts the tests check).
@@ -233,6 +242,8 @@ pub struct CaseStats {
     /// Resident memory of the model per state and of the view memory per view, bytes.
     pub rss_bytes_per_state: f64,
     pub rss_bytes_per_view: f64,
+    /// Full views perception's cache held at most (the views themselves on disk).
+    pub view_cache: usize,
 }
 
 /// The whole report.
@@ -247,6 +258,10 @@ pub struct ScaleReport {
     pub rss_bytes_per_view: f64,
     /// Bytes of the global index per view (descriptors only).
     pub index_bytes_per_view: usize,
+    /// Views the cache of full views holds at most, and the bytes of images perception
+    /// held after the views were stored (the cache, full).
+    pub view_cache: usize,
+    pub view_image_bytes: usize,
     pub build_time: Duration,
     pub dir: PathBuf,
     /// Kidnappings whose place perception was not going to recognise, and why.
@@ -409,7 +424,7 @@ impl Bench {
         let changes = self.perception.take_view_changes();
         let t1 = Instant::now();
         for c in &changes {
-            self.views.append(c, self.perception.memory())?;
+            self.views.append(c, self.perception.memory_mut())?;
         }
         Ok((obs, t1 - t0, t1.elapsed()))
     }
@@ -628,7 +643,8 @@ fn median_us(mut v: Vec<Duration>) -> f64 {
     percentile(&v, 0.5).as_secs_f64() * 1e6
 }
 
-/// Renders and stores one view per visited state, in the order of their ids.
+/// Renders and stores one view per visited state, in the order of their ids, and
+/// journals them (synced once a batch).
 fn store_views(
     bench: &mut Bench,
     profile: &RobotProfile,
@@ -674,10 +690,12 @@ fn store_views(
         for part in images {
             for img in part? {
                 let s = visited[k];
-                let id = bench
-                    .perception
-                    .memory_mut()
-                    .insert(&img, Some(model.state_pose(s)))?;
+                let pose = Some(model.state_pose(s));
+                let memory = bench.perception.memory_mut();
+                let id = memory.insert(&img, pose)?;
+                bench
+                    .views
+                    .append_unsynced(&ViewChange::Stored { id, pose }, memory)?;
                 ensure(id == bench.map.observation_of(s), || {
                     format!(
                         "view {id} stored for state {s}, whose observation is {}",
@@ -687,6 +705,7 @@ fn store_views(
                 k += 1;
             }
         }
+        bench.views.sync()?;
         if progress && (b + 1) % 10 == 0 {
             eprintln!("  {k} of {} views stored", visited.len());
         }
@@ -767,6 +786,7 @@ fn stats(
         persistence_median_us: median_us(samples.iter().map(|s| s.persistence).collect()),
         rss_bytes_per_state: per_state,
         rss_bytes_per_view: per_view,
+        view_cache: 0,
     }
 }
 
@@ -806,7 +826,14 @@ pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
     ));
     let drawn = Drawn::new(&map, &profile)?;
     let mut perception = PerceptionNode::new(&profile)?;
-    let (views, dropped) = ViewStore::open(&dir.join("views.journal"), perception.memory_mut())?;
+    let view_cache = cfg
+        .view_cache
+        .unwrap_or(profile.perception.view_cache as usize);
+    let (views, dropped) = ViewStore::open_on_disk(
+        &dir.join("views.journal"),
+        view_cache,
+        perception.memory_mut(),
+    )?;
     ensure(dropped.is_none(), || {
         "a fresh view journal had a damaged tail".to_string()
     })?;
@@ -837,6 +864,7 @@ pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
     let per_state = rss1.saturating_sub(rss0) as f64 / states as f64;
     let per_view = rss3.saturating_sub(rss2) as f64 / n_views.max(1) as f64;
     let index_bytes_per_view = bench.perception.memory().index_bytes_per_view();
+    let view_image_bytes = bench.perception.memory().source_resident_bytes();
     let build_time = started.elapsed();
     say(format!(
         "world built in {:.1} s; timing {} runs per case",
@@ -1038,6 +1066,9 @@ pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
         per_state,
         per_view,
     ));
+    for l in &mut lines {
+        l.view_cache = view_cache;
+    }
     Ok(ScaleReport {
         cases: lines,
         outcomes: cases.into_iter().map(|(c, _, o)| (c, o)).collect(),
@@ -1046,6 +1077,8 @@ pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
         rss_bytes_per_state: per_state,
         rss_bytes_per_view: per_view,
         index_bytes_per_view,
+        view_cache,
+        view_image_bytes,
         build_time,
         dir,
         kidnap_misses,
@@ -1056,13 +1089,15 @@ pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
 pub fn table(r: &ScaleReport) -> String {
     let ms = |us: f64| us / 1000.0;
     let mut s = format!(
-        "{} states, {} views (world built in {:.1} s); resident memory {:.0} B per state, {:.0} B per view ({} B of it the global index)\n",
+        "{} states, {} views (world built in {:.1} s); resident memory {:.0} B per state, {:.0} B per view ({} B of it the global index, {:.0} B the cache of {} full views on disk)\n",
         r.states,
         r.views,
         r.build_time.as_secs_f64(),
         r.rss_bytes_per_state,
         r.rss_bytes_per_view,
-        r.index_bytes_per_view
+        r.index_bytes_per_view,
+        r.view_image_bytes as f64 / r.views.max(1) as f64,
+        r.view_cache
     );
     s += "case        samples  as expected  median ms  p99 ms  max ms  perception  inference  persistence (medians, ms)\n";
     for c in &r.cases {
@@ -1096,6 +1131,8 @@ mod tests {
             seed: 3,
             dir: Some(dir.path().to_path_buf()),
             progress: false,
+            // Far fewer than the views: the matches read views from the journal.
+            view_cache: Some(16),
         })
         .unwrap();
         for (case, outs) in &r.outcomes {
@@ -1105,6 +1142,13 @@ mod tests {
         }
         assert!((100..=300).contains(&r.states), "{} states", r.states);
         assert_eq!(r.views, r.states, "one view per place");
+        // Every view on disk, a full cache of 16 in memory.
+        assert_eq!((r.view_cache, r.view_image_bytes), (16, 16 * 64 * 256));
+        let first = &r.outcomes("arrival")[0];
+        assert!(
+            first.view_journal.0 >= (r.views * 64 * 256) as u64,
+            "{first:?}"
+        );
         let names: Vec<&str> = r.cases.iter().map(|c| c.case).collect();
         assert_eq!(
             names,

@@ -283,6 +283,10 @@ pub struct ScaleArgs {
     /// No progress messages.
     #[arg(long)]
     pub quiet: bool,
+    /// Full views perception's cache holds (the views are on disk, in the view journal;
+    /// default: the profile's `[perception] view_cache`).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    pub view_cache: Option<u64>,
 }
 
 #[derive(Debug, Args)]
@@ -884,6 +888,7 @@ fn run_bench_scale(a: ScaleArgs) -> anyhow::Result<()> {
         seed: a.seed,
         dir: a.dir,
         progress: !a.quiet,
+        view_cache: a.view_cache.map(|n| n as usize),
     };
     let r = scale::measure_scale(&cfg).context("scale benchmark")?;
     if a.json {

@@ -77,12 +77,13 @@ impl PerceptionNode {
         })
     }
 
-    /// The view memory (e.g. to journal a [`ViewChange`]).
+    /// The view memory.
     pub fn memory(&self) -> &ViewMemory {
         &self.memory
     }
 
-    /// The view memory, to load saved views into ([`crate::store::ViewStore::open`]).
+    /// The view memory, to load saved views into ([`crate::store::ViewStore::open`]) or
+    /// to journal a [`ViewChange`] ([`crate::store::ViewStore::append`]).
     pub fn memory_mut(&mut self) -> &mut ViewMemory {
         &mut self.memory
     }

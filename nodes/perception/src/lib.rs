@@ -2,10 +2,12 @@
 //! (SPEC §9), from the simulator's panorama, scan and odometry to an `Observation`.
 //!
 //! - [`core`]: the pure perception (no I/O, clock, threads or IPC): [`GrayImage`], SSIM,
-//!   panorama preprocessing, the [`ViewMemory`] matcher, the [`GlobalIndex`] and lidar
-//!   sectors.
+//!   panorama preprocessing, the [`ViewMemory`] matcher, the [`GlobalIndex`], the
+//!   [`ViewSource`] the matcher reads full views from, and lidar sectors.
 //! - [`adapter`]: [`PerceptionNode`], panorama + scan + odometry in, observation out.
-//! - [`store`]: the view journal the process keeps its memory in (the only file I/O).
+//! - [`store`]: the view journal the process keeps its memory in, and
+//!   [`store::JournalViews`], the view source that reads full views back from it through
+//!   a bounded cache (the only file I/O).
 //! - [`process`]: the iceoryx2 process loop; `src/main.rs` only calls it.
 //!
 //! Conventions: angles in radians, counter-clockwise, 0 = +x of the odometry frame;
@@ -19,6 +21,7 @@ pub mod process;
 pub mod store;
 
 pub use crate::adapter::{CaptureInputs, NodeError, NodeStats, PerceptionNode};
+pub use crate::core::{Access, InMemoryViews, ViewSource, ViewSourceError};
 pub use crate::core::{
     ColumnDirection, Describer, GlobalIndex, GlobalSearch, GrayImage, LaserScanRef, Lookup,
     MatchResult, MatchStats, MatcherConfig, PanoramaConfig, PanoramaRef, PerceptionError,

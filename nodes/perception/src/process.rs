@@ -19,7 +19,9 @@ pub struct Args {
     pub stack: aifnav_runtime::StackArgs,
     /// View journal (see `aifnav_perception::store`): loaded at start if it exists, so
     /// view ids go on from where they were; every new view is appended and synced before
-    /// the observation naming it is published. Without it views live in memory only.
+    /// the observation naming it is published. The full views then live on disk, read
+    /// back through a cache of the profile's `[perception] view_cache` views; only their
+    /// descriptors and positions stay in memory. Without it views live in memory only.
     #[arg(long)]
     pub views: Option<std::path::PathBuf>,
 }
@@ -39,7 +41,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut node = PerceptionNode::new(&profile)?;
     let mut store = match &args.views {
         Some(path) => {
-            let (store, dropped) = ViewStore::open(path, node.memory_mut())?;
+            let cache = profile.perception.view_cache as usize;
+            let (store, dropped) = ViewStore::open_on_disk(path, cache, node.memory_mut())?;
             if let Some(d) = dropped {
                 tracing::warn!("view journal: torn or corrupt tail not loaded: {d}");
             }
@@ -105,7 +108,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             let changes = node.take_view_changes();
             if let Some(store) = &mut store {
                 for c in &changes {
-                    store.append(c, node.memory())?;
+                    store.append(c, node.memory_mut())?;
                 }
             }
             for obs in pending {

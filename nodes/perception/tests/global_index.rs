@@ -19,7 +19,6 @@
 //! 0.995 on the walk.
 
 use std::f64::consts::PI;
-use std::path::Path;
 
 use aifnav_perception::core::matcher::DEFAULT_GLOBAL_CANDIDATES;
 use aifnav_perception::{
@@ -29,10 +28,10 @@ use aifnav_perception::{
 use aifnav_sim::{
     BUILTIN_WORLDS, CellState, OccupancyGrid, PanoramaParams, PanoramaRenderer, Pose2, World,
 };
-use serde::Deserialize;
 
-const W: usize = 256;
-const H: usize = 64;
+mod common;
+use common::{H, Rng, W, perturb, photograph_tiles};
+
 const KS: [usize; 7] = [1, 2, 4, 8, DEFAULT_GLOBAL_CANDIDATES, 32, 64];
 
 /// The matcher as the perception node configures it from the default robot profile
@@ -45,32 +44,6 @@ fn config(global: GlobalSearch) -> MatcherConfig {
         global,
         ..MatcherConfig::default()
     }
-}
-
-/// Deterministic xorshift generator (the test needs no `rand`).
-struct Rng(u64);
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-    /// Uniform in [lo, hi).
-    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * (self.next() >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
-fn perturb(img: &GrayImage, rng: &mut Rng, roll: isize, gain: f64, noise: f64) -> GrayImage {
-    let r = img.rolled(roll);
-    GrayImage::from_fn(W, H, |x, y| {
-        let n = (rng.uniform(-1.0, 1.0) + rng.uniform(-1.0, 1.0)) * noise;
-        (f64::from(r.get(x, y).unwrap()) * gain + n)
-            .round()
-            .clamp(0.0, 255.0) as u8
-    })
-    .unwrap()
 }
 
 /// A query: the image, and the predicted pose for the local-first lookup (`None`: only
@@ -146,38 +119,13 @@ fn report(name: &str, t: &Tally) -> f64 {
     t.agree[DEFAULT] as f64 / t.queries as f64
 }
 
-#[derive(Deserialize)]
-struct IndexSet {
-    tile_width: usize,
-    tile_height: usize,
-    tiles: Vec<Tile>,
-}
-
-#[derive(Deserialize)]
-struct Tile {
-    name: String,
-    role: String,
-}
-
 #[test]
 fn photographs_recall_equals_exhaustive() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
-    let set: IndexSet =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("index_set.json")).unwrap())
-            .unwrap();
-    assert_eq!((set.tile_width, set.tile_height), (W, H));
-    let atlas =
-        GrayImage::from_pgm(&std::fs::read(dir.join("index_set_256x64.pgm")).unwrap()).unwrap();
-    assert_eq!(atlas.height(), H * set.tiles.len());
-    let tile = |i: usize| {
-        GrayImage::new(W, H, atlas.pixels()[i * W * H..(i + 1) * W * H].to_vec()).unwrap()
-    };
     let mut stored = Vec::new();
     let mut queries = Vec::new();
     let mut rng = Rng(0x5EED_1DE8);
-    for (i, t) in set.tiles.iter().enumerate() {
-        let img = tile(i);
-        match t.role.as_str() {
+    for (img, role) in photograph_tiles() {
+        match role.as_str() {
             "stored" => {
                 // Made here: a heading error with light noise, and a harder one near the
                 // threshold (stronger noise and a gain change).
@@ -191,7 +139,7 @@ fn photographs_recall_equals_exhaustive() {
                 queries.push(perturb(&img, &mut rng, 0, 1.0, 0.0));
                 queries.push(img);
             }
-            other => panic!("tile {}: unknown role {other}", t.name),
+            other => panic!("unknown tile role {other}"),
         }
     }
     assert_eq!(stored.len(), 42);

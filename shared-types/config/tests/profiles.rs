@@ -144,6 +144,19 @@ fn out_of_range_value_names_the_key() {
     let err = RobotProfile::from_toml_str("name = \"n\"\n[lidar]\nrange_max = nan\n", "nan.toml")
         .unwrap_err();
     assert!(err.to_string().contains("lidar.range_max = NaN"), "{err}");
+
+    // The perception node's cache of full views on disk holds at least one.
+    let err =
+        RobotProfile::from_toml_str("name = \"n\"\n[perception]\nview_cache = 0\n", "cache.toml")
+            .unwrap_err();
+    let msg = err.to_string();
+    assert!(msg.contains("perception.view_cache = 0"), "{msg}");
+    match err.config_error() {
+        Some(aifnav_config::ConfigError::Invalid { field, .. }) => {
+            assert_eq!(field, "perception.view_cache")
+        }
+        None => panic!("expected an invalid value, got {err:?}"),
+    }
 }
 
 #[test]

@@ -48,6 +48,14 @@ pub enum PerceptionError {
     /// A PGM/PPM byte stream that cannot be parsed.
     #[error("bad PNM data: {0}")]
     BadPnm(&'static str),
+    /// The matcher's view source could not give a stored view it had to compare (e.g. its
+    /// record in the view journal is damaged or missing; the error says which file and
+    /// offset).
+    #[error("stored view {id}: {error}")]
+    ViewSource {
+        id: u32,
+        error: crate::core::views::ViewSourceError,
+    },
 }
 
 impl PerceptionError {

@@ -22,6 +22,19 @@
 //! view of this place is stored nearby) the cost depends on the number of views near the
 //! predicted pose, not on the size of the memory.
 //!
+//! # Where the full views are
+//!
+//! The memory keeps in memory, per view, only what picks the candidates: its global
+//! descriptor ([`ViewMemory::index_bytes_per_view`]), its position, and the mean and
+//! standard deviation of its pixels. The full working image of each candidate is asked
+//! of the memory's [`ViewSource`] right before it is compared ([`Access::Keep`] for a
+//! match, [`Access::Peek`] for a [`ViewMemory::lookup`], which changes nothing), and
+//! given to it when a view is stored. The default source, [`InMemoryViews`], keeps every
+//! image; the process layer supplies one that reads them from disk
+//! ([`crate::store::JournalViews`]) with [`ViewMemory::set_view_source`]. The source
+//! changes where the pixels come from, never the answers: the ids and scores are the
+//! same whichever source holds the same views.
+//!
 //! With `prune` on (default), a comparison stops as soon as it provably cannot beat
 //! `max(match_threshold, best so far)` ([`SsimScratch::best_shift_at_least`]): the
 //! matched id and its score are exact; only the reported best score of an unmatched view
@@ -33,6 +46,7 @@ use crate::core::error::{PerceptionError, Result};
 use crate::core::gray::GrayImage;
 use crate::core::index::{Describer, GlobalIndex};
 use crate::core::ssim::{PreparedView, ShiftMatch, SsimParams, SsimScratch};
+use crate::core::views::{Access, InMemoryViews, ViewSource};
 
 /// A discrete visual observation id.
 pub type ViewId = u32;
@@ -160,9 +174,9 @@ pub struct MatchResult {
     pub stats: MatchStats,
 }
 
-#[derive(Clone)]
+/// What the memory keeps of a stored view (its image is in the [`ViewSource`]).
+#[derive(Clone, Copy)]
 struct Stored {
-    image: GrayImage,
     pose: Option<[f64; 2]>,
     mean: f32,
     std: f32,
@@ -170,16 +184,17 @@ struct Stored {
 
 type Cell = (i64, i64);
 
-/// All stored views, their ids and positions, the spatial index over them and the global
-/// descriptor index (kept apart from the images: it holds
-/// [`ViewMemory::index_bytes_per_view`] bytes per view).
-#[derive(Clone)]
+/// All stored views' ids and positions, the spatial index over them, the global
+/// descriptor index ([`ViewMemory::index_bytes_per_view`] bytes per view) and the
+/// [`ViewSource`] holding their images.
 pub struct ViewMemory {
     cfg: MatcherConfig,
     width: usize,
     height: usize,
     /// Index = id.
     views: Vec<Stored>,
+    /// The full images, index = id.
+    source: Box<dyn ViewSource>,
     grid: FxHashMap<Cell, Vec<ViewId>>,
     /// Descriptor of every view, index = id.
     index: GlobalIndex,
@@ -234,6 +249,7 @@ impl ViewMemory {
             width,
             height,
             views: Vec::new(),
+            source: Box::new(InMemoryViews::default()),
             grid: FxHashMap::default(),
             index: GlobalIndex::new(describer.len())?,
             describer,
@@ -250,6 +266,10 @@ impl ViewMemory {
 
     pub fn config(&self) -> &MatcherConfig {
         &self.cfg
+    }
+    /// Width and height of the working images it stores.
+    pub fn size(&self) -> (usize, usize) {
+        (self.width, self.height)
     }
     /// Number of ids (= stored views).
     pub fn len(&self) -> usize {
@@ -269,9 +289,43 @@ impl ViewMemory {
     pub fn index_bytes_per_view(&self) -> usize {
         self.index.bytes_per_view()
     }
-    /// The stored view of `id`.
-    pub fn view(&self, id: ViewId) -> Option<&GrayImage> {
-        self.views.get(id as usize).map(|s| &s.image)
+    /// Replaces the source of the full views ([`InMemoryViews`] by default), while the
+    /// memory is empty (refused otherwise: the new source would lack the stored views).
+    pub fn set_view_source(&mut self, source: Box<dyn ViewSource>) -> Result<()> {
+        if !self.is_empty() {
+            return Err(PerceptionError::param(
+                "view source",
+                format!("{} stored views", self.len()),
+                "the source can only be replaced while the memory is empty",
+            ));
+        }
+        self.source = source;
+        Ok(())
+    }
+    /// Bytes of images the view source holds in memory ([`ViewSource::resident_bytes`]).
+    pub fn source_resident_bytes(&self) -> usize {
+        self.source.resident_bytes()
+    }
+    /// The stored view of `id` (`None` if no such view), from the view source
+    /// ([`Access::Peek`]: a cache is left as it is).
+    pub fn view(&mut self, id: ViewId) -> Result<Option<&GrayImage>> {
+        if id as usize >= self.views.len() {
+            return Ok(None);
+        }
+        self.source
+            .get(id, Access::Peek)
+            .map(Some)
+            .map_err(|error| PerceptionError::ViewSource { id, error })
+    }
+    /// Tells the view source where the process layer keeps view `id` durably
+    /// ([`ViewSource::persisted`]; e.g. the offset of its journal record).
+    pub fn persisted(&mut self, id: ViewId, location: u64) -> Result<()> {
+        if id as usize >= self.views.len() {
+            return Err(PerceptionError::param("view id", id, "no such stored view"));
+        }
+        self.source
+            .persisted(id, location)
+            .map_err(|error| PerceptionError::ViewSource { id, error })
     }
     /// Where the view of `id` was stored (`None` for a goal view not yet seen, or a view
     /// stored while lost).
@@ -301,7 +355,8 @@ impl ViewMemory {
 
     /// The search of [`ViewMemory::match_view`] without its effects: which stored view
     /// `view` matches, from `predicted_pose` (`None`: as if lost, every view is
-    /// considered). Nothing is stored and no position is assigned.
+    /// considered). Nothing is stored, no position is assigned, and the view source is
+    /// read with [`Access::Peek`] (a cache is left as it is).
     pub fn lookup(&mut self, view: &GrayImage, predicted_pose: Option<[f64; 2]>) -> Result<Lookup> {
         if let Some(p) = predicted_pose
             && !(p[0].is_finite() && p[1].is_finite())
@@ -312,7 +367,7 @@ impl ViewMemory {
                 "must be finite",
             ));
         }
-        let (best, stats) = self.search(view, predicted_pose)?;
+        let (best, stats) = self.search(view, predicted_pose, Access::Peek)?;
         let threshold = self.cfg.match_threshold;
         Ok(Lookup {
             id: best.filter(|(m, _)| m.score >= threshold).map(|(_, id)| id),
@@ -404,8 +459,8 @@ impl ViewMemory {
             .expect("descriptor of the index's length");
         debug_assert_eq!(index_id, id);
         let (mean, std) = view.mean_std();
+        self.source.put(id, view);
         self.views.push(Stored {
-            image: view.clone(),
             pose,
             mean: mean as f32,
             std: std as f32,
@@ -421,9 +476,10 @@ impl ViewMemory {
     fn compare(
         &mut self,
         id: ViewId,
+        access: Access,
         best: &mut Option<(ShiftMatch, ViewId)>,
         stats: &mut MatchStats,
-    ) {
+    ) -> Result<()> {
         let floor = if self.cfg.prune {
             best.map_or(self.cfg.match_threshold, |(b, _)| {
                 b.score.max(self.cfg.match_threshold)
@@ -432,7 +488,10 @@ impl ViewMemory {
             f64::NEG_INFINITY
         };
         let before = self.scratch.stats().windows;
-        let img = &self.views[id as usize].image;
+        let img = self
+            .source
+            .get(id, access)
+            .map_err(|error| PerceptionError::ViewSource { id, error })?;
         let r = self
             .scratch
             .best_shift_at_least(&self.query, img, self.cfg.max_shift, floor)
@@ -444,6 +503,7 @@ impl ViewMemory {
             Some(_) => {}
             None => stats.pruned += 1,
         }
+        Ok(())
     }
 
     /// The best view compared (local pass, then global pass if needed) and the work done.
@@ -451,6 +511,7 @@ impl ViewMemory {
         &mut self,
         view: &GrayImage,
         pose: Option<[f64; 2]>,
+        access: Access,
     ) -> Result<(Option<(ShiftMatch, ViewId)>, MatchStats)> {
         self.check_size(view)?;
         self.query.prepare(view)?;
@@ -488,11 +549,16 @@ impl ViewMemory {
             }
             local.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
             stats.local_candidates = local.len();
+            let mut done = Ok(());
             for &(_, id) in &local {
                 self.mark[id as usize] = generation;
-                self.compare(id, &mut best, &mut stats);
+                done = self.compare(id, access, &mut best, &mut stats);
+                if done.is_err() {
+                    break;
+                }
             }
             self.local = local;
+            done?;
         }
 
         // 2. Global pass, only when needed.
@@ -513,10 +579,11 @@ impl ViewMemory {
                             .map(|(i, s)| ((s.mean - qm).abs() + (s.std - qs).abs(), i as ViewId)),
                     );
                     order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-                    for &(_, id) in &order {
-                        self.compare(id, &mut best, &mut stats);
-                    }
+                    let done = order
+                        .iter()
+                        .try_for_each(|&(_, id)| self.compare(id, access, &mut best, &mut stats));
                     self.order = order;
+                    done?;
                 }
                 GlobalSearch::Indexed { candidates } => {
                     self.describer.describe(view, &mut self.descriptor)?;
@@ -528,10 +595,11 @@ impl ViewMemory {
                         |id| mark[id as usize] == generation,
                         &mut cands,
                     )?;
-                    for &(_, id) in &cands {
-                        self.compare(id, &mut best, &mut stats);
-                    }
+                    let done = cands
+                        .iter()
+                        .try_for_each(|&(_, id)| self.compare(id, access, &mut best, &mut stats));
                     self.candidates = cands;
+                    done?;
                 }
             }
         }
@@ -539,7 +607,7 @@ impl ViewMemory {
     }
 
     fn match_impl(&mut self, view: &GrayImage, pose: Option<[f64; 2]>) -> Result<MatchResult> {
-        let (best, stats) = self.search(view, pose)?;
+        let (best, stats) = self.search(view, pose, Access::Keep)?;
         let threshold = self.cfg.match_threshold;
         let best_similarity = best.map(|(m, _)| m.score);
         Ok(match best {

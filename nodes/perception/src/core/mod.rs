@@ -7,6 +7,8 @@
 //! - [`panorama`]: RGB8/Mono8 panorama → grayscale working image, rotated to a common
 //!   heading.
 //! - [`matcher`]: [`ViewMemory`], local-first matching of views to observation ids.
+//! - [`views`]: [`ViewSource`], where the matcher gets the full stored views it compares
+//!   ([`InMemoryViews`] here; on disk in [`crate::store`]).
 //! - [`index`]: [`GlobalIndex`], shift-invariant view descriptors and the bounded
 //!   candidate search of the matcher's global pass.
 //! - [`sectors`]: per-heading free distances from a laser scan.
@@ -19,6 +21,7 @@ pub mod matcher;
 pub mod panorama;
 pub mod sectors;
 pub mod ssim;
+pub mod views;
 
 pub use error::{PerceptionError, Result};
 pub use gray::GrayImage;
@@ -29,3 +32,4 @@ pub use matcher::{
 pub use panorama::{ColumnDirection, PanoramaConfig, PanoramaRef, PixelFormat, Preprocessor};
 pub use sectors::{LaserScanRef, SectorComputer, SectorConfig};
 pub use ssim::{PreparedView, ShiftMatch, SsimParams, SsimScratch, best_shift_ssim, ssim};
+pub use views::{Access, InMemoryViews, ViewSource, ViewSourceError};
