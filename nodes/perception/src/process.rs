@@ -105,7 +105,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 // Journaled before inference hears of the id.
                 if let Some(store) = &mut store {
                     for c in &node.take_view_changes() {
-                        store.append(c, node.memory())?;
+                        store.append(c, node.memory_mut())?;
                     }
                 }
                 for m in goals {
