@@ -122,10 +122,13 @@ fn run_image(
             d.write(s);
         }
     })?;
-    // Perception matches the picture, then asks inference: the first belief in goal mode
-    // after this is the agent taking it.
+    // Perception matches the picture, then asks inference: the first belief of a goal not
+    // yet reached is the agent taking it. A held stack hands its last belief (perhaps of
+    // an earlier goal, reached) to this subscriber only with its next one, so a reached
+    // goal says nothing here; a picture of where the robot already stands is therefore
+    // only seen taken at the timeout.
     let taken = wait_belief(beliefs, timeout, |b| {
-        b.step > before && b.mode() == Ok(Mode::Goal)
+        b.step > before && b.mode() == Ok(Mode::Goal) && !b.goal_reached()
     })
     .with_context(|| format!("the goal picture {} was not taken", path.display()))?;
     println!(
@@ -136,11 +139,7 @@ fn run_image(
     if !a.wait {
         return Ok(());
     }
-    let reached = if taken.goal_reached() {
-        taken
-    } else {
-        wait_reached(beliefs, taken.step, timeout)?
-    };
+    let reached = wait_reached(beliefs, taken.step, timeout)?;
     println!(
         "goal reached at step {}: believed pose ({:.2}, {:.2}) in the agent's frame, state {}",
         reached.step, reached.x, reached.y, reached.state

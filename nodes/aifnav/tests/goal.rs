@@ -1,9 +1,9 @@
 //! Goal reaching through the goal service, the way a user does it: `aifnav explore --hold`
 //! explores a shipped world and holds; `aifnav goal --frame map --pose X,Y --wait` sends a
 //! goal to the running stack and returns once the agent reports it reached; the robot's
-//! ground-truth pose is then checked against the goal independently. Then a goal
-//! picture (`aifnav panorama` of a place it has been, `aifnav goal --image`) takes it
-//! back there.
+//! ground-truth pose is then checked against the goal independently. A second test does
+//! the same with a goal picture (`aifnav panorama` of the start pose, `aifnav goal
+//! --image`).
 
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
@@ -140,22 +140,70 @@ fn a_goal_sent_to_a_holding_stack_is_reached() {
     );
     assert_eq!(after.collisions, before.collisions, "collided on the way");
 
-    // A goal picture of a place where the robot captured a view: its start pose or where
-    // it held before the pose goal, whichever is farther now, made by `aifnav panorama`
-    // facing 2 rad away from the robot's heading there (a picture may face any way).
-    // Perception matches it to the view stored there; the agent drives back and sees it
-    // again.
-    let places = [
-        (before.origin_x, before.origin_y, before.origin_yaw),
-        (before.x, before.y, before.yaw),
-    ];
-    let from_here = |p: &(f64, f64, f64)| (after.x - p.0).hypot(after.y - p.1);
-    let start = *places
-        .iter()
-        .max_by(|a, b| from_here(a).total_cmp(&from_here(b)))
+    // Ctrl-C ends the held run cleanly, with its results written.
+    // SAFETY: kill(2) on our own child's pid.
+    unsafe { libc::kill(explore.id() as i32, libc::SIGINT) };
+    let status = explore.wait().unwrap();
+    assert!(status.success(), "explore exited with {status}");
+    assert!(dir.path().join("summary.json").exists());
+}
+
+#[test]
+fn a_goal_picture_sent_to_a_holding_stack_takes_the_robot_to_its_place() {
+    let dir = tempfile::tempdir().unwrap();
+    let prefix = format!("goal_picture_test_{}/", std::process::id());
+    let mut explore = aifnav()
+        .args([
+            "explore",
+            "--world",
+            "mini_warehouse",
+            "--robot",
+            "turtlebot3_lds",
+            "--hold",
+            "--timeout",
+            "600",
+            "--quiet",
+            "--prefix",
+            &prefix,
+            "--out",
+        ])
+        .arg(dir.path())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
         .unwrap();
-    let far = from_here(&start);
-    assert!(far > 1.5, "the robot is only {far:.2} m from both places");
+    let (tx, rx) = mpsc::channel();
+    let stdout = explore.stdout.take().unwrap();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            let _ = tx.send(line);
+        }
+    });
+    // Lock-step: the exploration itself takes seconds; the agent then holds.
+    let holding = loop {
+        match rx.recv_timeout(Duration::from_secs(300)) {
+            Ok(l) if l.contains("holding for goals") => break l,
+            Ok(_) => {}
+            Err(e) => {
+                let _ = explore.kill();
+                panic!(
+                    "the stack never said it holds for goals ({e}): did exploration end on a limit?"
+                );
+            }
+        }
+    };
+    assert!(holding.contains(&prefix), "{holding}");
+
+    // Held: nothing moves.
+    let held = sim_status(&prefix);
+    // A goal picture of the start pose (where the robot captured its first view), made by
+    // `aifnav panorama` facing 2 rad away from the start heading (a picture may face any
+    // way). Perception matches it to that view; the agent drives back and sees it again.
+    // (A picture of a place the robot only passed is matched too, but the agent reports
+    // it reached only where its view matches again, within about 0.25 m.)
+    let start = (held.origin_x, held.origin_y, held.origin_yaw);
+    let far = (held.x - start.0).hypot(held.y - start.1);
+    assert!(far > 1.5, "the robot is only {far:.2} m from its start");
     let picture = dir.path().join("start.png");
     let made = aifnav()
         .args([
@@ -200,8 +248,8 @@ fn a_goal_sent_to_a_holding_stack_is_reached() {
         start.1
     );
     assert_eq!(
-        back.collisions, before.collisions,
-        "collided on the way back"
+        back.collisions, held.collisions,
+        "collided on the way to the start"
     );
 
     // Ctrl-C ends the held run cleanly, with its results written.
