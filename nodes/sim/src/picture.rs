@@ -18,14 +18,14 @@ pub enum PictureError {
     World {
         world: String,
         #[source]
-        source: crate::core::map::MapError,
+        source: Box<crate::core::map::MapError>,
     },
     /// The robot profile did not load.
     #[error("robot {robot:?}: {source}")]
     Robot {
         robot: String,
         #[source]
-        source: aifnav_config::ProfileError,
+        source: Box<aifnav_config::ProfileError>,
     },
     /// The pose is not on the map's free floor.
     #[error("pose ({x:.2}, {y:.2}) is {what} in world {world:?}")]
@@ -50,11 +50,11 @@ pub fn render_picture(
 ) -> Result<image::RgbImage, PictureError> {
     let w = World::resolve(world).map_err(|source| PictureError::World {
         world: world.into(),
-        source,
+        source: Box::new(source),
     })?;
     let profile = RobotProfile::resolve(robot).map_err(|source| PictureError::Robot {
         robot: robot.into(),
-        source,
+        source: Box::new(source),
     })?;
     let what = match w.grid.world_to_cell(pose.x, pose.y) {
         None => Some("off the map"),
