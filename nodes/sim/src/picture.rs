@@ -14,14 +14,14 @@ use crate::core::worlds::World;
 #[derive(Debug, thiserror::Error)]
 pub enum PictureError {
     /// The world did not load.
-    #[error("world {world:?}: {source}")]
+    #[error("world {world:?} did not load")]
     World {
         world: String,
         #[source]
         source: Box<crate::core::map::MapError>,
     },
     /// The robot profile did not load.
-    #[error("robot {robot:?}: {source}")]
+    #[error("robot profile {robot:?} did not load")]
     Robot {
         robot: String,
         #[source]
@@ -36,7 +36,7 @@ pub enum PictureError {
         what: &'static str,
     },
     /// The renderer refused its parameters.
-    #[error("renderer: {0}")]
+    #[error("the panorama renderer refused the profile's camera")]
     Render(#[from] crate::core::error::SimError),
 }
 
