@@ -32,10 +32,17 @@ fn sim_status(prefix: &str) -> SimStatus {
     panic!("no simulator status on {prefix}");
 }
 
-#[test]
-fn a_goal_sent_to_a_holding_stack_is_reached() {
+/// A lock-step exploration of the mini warehouse (3.5 m lidar) with `--hold`, on a
+/// prefix of its own, returned once the stack says it holds for goals.
+struct Held {
+    explore: std::process::Child,
+    dir: tempfile::TempDir,
+    prefix: String,
+}
+
+fn explore_and_hold(name: &str) -> Held {
     let dir = tempfile::tempdir().unwrap();
-    let prefix = format!("goal_test_{}/", std::process::id());
+    let prefix = format!("{name}_{}/", std::process::id());
     let mut explore = aifnav()
         .args([
             "explore",
@@ -77,6 +84,28 @@ fn a_goal_sent_to_a_holding_stack_is_reached() {
         }
     };
     assert!(holding.contains(&prefix), "{holding}");
+    Held {
+        explore,
+        dir,
+        prefix,
+    }
+}
+
+impl Held {
+    /// Ctrl-C ends the held run cleanly, with its results written.
+    fn stop(mut self) {
+        // SAFETY: kill(2) on our own child's pid.
+        unsafe { libc::kill(self.explore.id() as i32, libc::SIGINT) };
+        let status = self.explore.wait().unwrap();
+        assert!(status.success(), "explore exited with {status}");
+        assert!(self.dir.path().join("summary.json").exists());
+    }
+}
+
+#[test]
+fn a_goal_sent_to_a_holding_stack_is_reached() {
+    let held_run = explore_and_hold("goal_test");
+    let prefix = held_run.prefix.clone();
 
     // Held: nothing moves. Go to whichever of two far-apart aisle ends is farther away.
     let before = sim_status(&prefix);
@@ -140,59 +169,13 @@ fn a_goal_sent_to_a_holding_stack_is_reached() {
     );
     assert_eq!(after.collisions, before.collisions, "collided on the way");
 
-    // Ctrl-C ends the held run cleanly, with its results written.
-    // SAFETY: kill(2) on our own child's pid.
-    unsafe { libc::kill(explore.id() as i32, libc::SIGINT) };
-    let status = explore.wait().unwrap();
-    assert!(status.success(), "explore exited with {status}");
-    assert!(dir.path().join("summary.json").exists());
+    held_run.stop();
 }
 
 #[test]
 fn a_goal_picture_sent_to_a_holding_stack_takes_the_robot_to_its_place() {
-    let dir = tempfile::tempdir().unwrap();
-    let prefix = format!("goal_picture_test_{}/", std::process::id());
-    let mut explore = aifnav()
-        .args([
-            "explore",
-            "--world",
-            "mini_warehouse",
-            "--robot",
-            "turtlebot3_lds",
-            "--hold",
-            "--timeout",
-            "600",
-            "--quiet",
-            "--prefix",
-            &prefix,
-            "--out",
-        ])
-        .arg(dir.path())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let (tx, rx) = mpsc::channel();
-    let stdout = explore.stdout.take().unwrap();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
-            let _ = tx.send(line);
-        }
-    });
-    // Lock-step: the exploration itself takes seconds; the agent then holds.
-    let holding = loop {
-        match rx.recv_timeout(Duration::from_secs(300)) {
-            Ok(l) if l.contains("holding for goals") => break l,
-            Ok(_) => {}
-            Err(e) => {
-                let _ = explore.kill();
-                panic!(
-                    "the stack never said it holds for goals ({e}): did exploration end on a limit?"
-                );
-            }
-        }
-    };
-    assert!(holding.contains(&prefix), "{holding}");
+    let held_run = explore_and_hold("goal_picture_test");
+    let prefix = held_run.prefix.clone();
 
     // Held: nothing moves.
     let held = sim_status(&prefix);
@@ -204,7 +187,7 @@ fn a_goal_picture_sent_to_a_holding_stack_takes_the_robot_to_its_place() {
     let start = (held.origin_x, held.origin_y, held.origin_yaw);
     let far = (held.x - start.0).hypot(held.y - start.1);
     assert!(far > 1.5, "the robot is only {far:.2} m from its start");
-    let picture = dir.path().join("start.png");
+    let picture = held_run.dir.path().join("start.png");
     let made = aifnav()
         .args([
             "panorama",
@@ -252,10 +235,5 @@ fn a_goal_picture_sent_to_a_holding_stack_takes_the_robot_to_its_place() {
         "collided on the way to the start"
     );
 
-    // Ctrl-C ends the held run cleanly, with its results written.
-    // SAFETY: kill(2) on our own child's pid.
-    unsafe { libc::kill(explore.id() as i32, libc::SIGINT) };
-    let status = explore.wait().unwrap();
-    assert!(status.success(), "explore exited with {status}");
-    assert!(dir.path().join("summary.json").exists());
+    held_run.stop();
 }

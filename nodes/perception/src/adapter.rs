@@ -171,6 +171,11 @@ impl PerceptionNode {
         pixels: &[u8],
     ) -> Result<GoalImageMatch, NodeError> {
         let r = self.match_goal_image(header, pixels);
+        self.counted(r)
+    }
+
+    /// Counts a rejected input.
+    fn counted<T>(&mut self, r: Result<T, NodeError>) -> Result<T, NodeError> {
         if r.is_err() {
             self.stats.rejected += 1;
         }
@@ -232,10 +237,7 @@ impl PerceptionNode {
         now_ns: u64,
     ) -> Result<Observation, NodeError> {
         let r = self.observe(header, pixels, scan, odom, now_ns);
-        if r.is_err() {
-            self.stats.rejected += 1;
-        }
-        r
+        self.counted(r)
     }
 
     fn observe(
