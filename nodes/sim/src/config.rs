@@ -11,15 +11,11 @@ use clap::Parser;
 
 use crate::adapter::StopRules;
 use crate::core::geom::Pose2;
-use crate::core::odometry::OdometryParams;
-use crate::core::panorama::PanoramaParams;
-use crate::core::robot::RobotParams;
 use crate::core::sim::{ScheduledEvent, SimParams};
 use crate::core::worlds::World;
 use crate::scenario::Scenario;
 
-/// Trajectory samples per simulated second the outputs guarantee at least.
-pub const MIN_TRAJECTORY_HZ: f64 = 10.0;
+pub use crate::core::sim::MIN_TRAJECTORY_HZ;
 
 /// `aifnav-sim`: the built-in 2-D simulator as an iceoryx2 process.
 #[derive(Debug, Clone, Parser)]
@@ -317,51 +313,14 @@ impl NodeConfig {
 /// - `lidar` gives beams, ranges and noise; the beams are turned by `mount_yaw` (the
 ///   published scan is in the sensor frame, beam 0 along the sensor's forward axis).
 ///   The sensor sits at the base centre (`mount_x` is not simulated).
-/// - `sim.odom_noise_per_m` / `per_rad` are the odometry drift per √m / per √rad.
+/// - `sim.odom_noise_per_m` / `per_rad` are the odometry drift per √m / per √rad,
+///   `sim.odom_rot_noise_per_m` the heading drift per √m, `sim.collision_debounce_s`
+///   the contact debounce, and `[sim.render]` the panorama renderer: the simulator has
+///   no parameter the profile does not give.
 /// - The panorama is `camera.width × camera.height` if the profile has a `[camera]`
 ///   section, else `perception.panorama_width × panorama_height`.
 pub fn sim_params(profile: &RobotProfile, camera_section: bool) -> (SimParams, u32) {
-    let control = profile.control.rate_hz;
-    let physics_min = profile.sim.rate_hz.max(MIN_TRAJECTORY_HZ);
-    // The epsilon keeps exact multiples exact (100 / 20 = 5, not 6).
-    let substeps = ((physics_min / control) - 1e-9).ceil().max(1.0) as u32;
-    let b = &profile.base;
-    let robot = RobotParams {
-        radius: b.radius,
-        max_linear: b.max_linear,
-        max_reverse: b.max_linear,
-        max_angular: b.max_angular,
-        max_linear_accel: b.max_linear_accel,
-        max_angular_accel: b.max_angular_accel,
-        ..RobotParams::default()
-    };
-    let lidar = profile.lidar.clone();
-    let odometry = OdometryParams {
-        trans_noise: profile.sim.odom_noise_per_m,
-        rot_noise: profile.sim.odom_noise_per_rad,
-        ..OdometryParams::default()
-    };
-    let (width, height) = if camera_section {
-        (profile.camera.width, profile.camera.height)
-    } else {
-        (
-            profile.perception.panorama_width,
-            profile.perception.panorama_height,
-        )
-    };
-    let panorama = PanoramaParams {
-        width,
-        height,
-        ..PanoramaParams::default()
-    };
-    let params = SimParams {
-        rate_hz: control * f64::from(substeps),
-        robot,
-        lidar,
-        odometry,
-        panorama,
-    };
-    (params, substeps)
+    SimParams::from_profile(profile, camera_section)
 }
 
 /// Whether the profile `name_or_path` (as [`RobotProfile::resolve`] reads it) has a
@@ -484,6 +443,36 @@ mod tests {
         q.sim.rate_hz = 1.0;
         q.control.rate_hz = 4.0;
         assert_eq!(sim_params(&q, true).1, 3);
+    }
+
+    #[test]
+    fn every_simulator_parameter_comes_from_the_profile() {
+        let waffle = RobotProfile::builtin_toml("turtlebot3_waffle").unwrap();
+        let text = waffle
+            .replace("wall_height = 2.5", "wall_height = 3.0")
+            .replace("fog_distance = 10.0", "fog_distance = 7.0");
+        let mut p = RobotProfile::from_toml_str(&text, "test.toml").unwrap();
+        p.sim.collision_debounce_s = 0.25;
+        p.sim.odom_rot_noise_per_m = 0.0;
+        let (sp, _) = sim_params(&p, false);
+        assert_eq!(sp.panorama.wall_height, 3.0);
+        assert_eq!(sp.panorama.fog_distance, 7.0);
+        assert_eq!(sp.panorama.camera_height, p.sim.render.camera_height);
+        assert_eq!(sp.robot.collision_debounce, 0.25);
+        assert_eq!(sp.odometry.rot_noise_per_m, 0.0);
+        // The library's defaults are the default profile's, not a second set.
+        let d = RobotProfile::default();
+        assert_eq!(SimParams::default(), sim_params(&d, false).0);
+        assert_eq!(
+            SimParams::default().robot.collision_debounce,
+            d.sim.collision_debounce_s
+        );
+        // A bad render value is refused when the profile is read, naming the field.
+        let bad = waffle.replace("camera_height = 0.5", "camera_height = 9.0");
+        let e = RobotProfile::from_toml_str(&bad, "bad.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("sim.render.camera_height"), "{e}");
     }
 
     #[test]

@@ -12,7 +12,7 @@ pub use model::{LearningRates, ModelParams, OnGoalReached, RateRow};
 pub use profile::{ProfileError, RobotProfile};
 pub use sections::{
     BaseParams, CameraParams, ControlBackend, ControlParams, LidarParams, MapParams,
-    PerceptionParams, SimParams, SsimKernel,
+    PerceptionParams, RenderParams, SimParams, SsimKernel,
 };
 pub use topics::{
     QosDurability, QosReliability, RosServiceMapping, RosTopics, TopicQos, TopicsQos,

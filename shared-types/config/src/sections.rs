@@ -341,16 +341,25 @@ impl ControlParams {
     }
 }
 
-/// `[sim]`: the built-in simulator.
+/// `[sim]`: the built-in simulator. With `[base]`, `[lidar]`, `[camera]`/`[perception]`
+/// and `[control]` it is the simulator's whole parameter set: the simulator has no
+/// defaults of its own.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimParams {
-    /// Physics rate, Hz.
+    /// Physics rate, Hz (at least; rounded up to a whole number of steps per control
+    /// tick).
     pub rate_hz: f64,
     /// Standard deviation of the odometry position drift per metre driven, metres.
     pub odom_noise_per_m: f64,
     /// Standard deviation of the odometry yaw drift per radian turned, radians.
     pub odom_noise_per_rad: f64,
+    /// Standard deviation of the odometry yaw drift per metre driven, radians.
+    pub odom_rot_noise_per_m: f64,
+    /// Contacts closer together than this are one collision episode, seconds.
+    pub collision_debounce_s: f64,
+    /// How panoramas are rendered (`[sim.render]`).
+    pub render: RenderParams,
 }
 
 impl Default for SimParams {
@@ -359,6 +368,9 @@ impl Default for SimParams {
             rate_hz: 50.0,
             odom_noise_per_m: 0.02,
             odom_noise_per_rad: 0.01,
+            odom_rot_noise_per_m: 0.01,
+            collision_debounce_s: 0.5,
+            render: RenderParams::default(),
         }
     }
 }
@@ -369,6 +381,98 @@ impl SimParams {
         check::range_f64("sim.rate_hz", self.rate_hz, 1.0, 10_000.0)?;
         check::range_f64("sim.odom_noise_per_m", self.odom_noise_per_m, 0.0, 1.0)?;
         check::range_f64("sim.odom_noise_per_rad", self.odom_noise_per_rad, 0.0, 1.0)?;
+        check::range_f64(
+            "sim.odom_rot_noise_per_m",
+            self.odom_rot_noise_per_m,
+            0.0,
+            1.0,
+        )?;
+        check::range_f64(
+            "sim.collision_debounce_s",
+            self.collision_debounce_s,
+            0.0,
+            60.0,
+        )?;
+        self.render.validate()
+    }
+}
+
+/// `[sim.render]`: the simulator's panorama renderer (the image size is the camera's or
+/// perception's working size).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RenderParams {
+    /// Vertical field of view, degrees (0, 180).
+    pub vertical_fov_deg: f64,
+    /// Camera height above the floor, metres.
+    pub camera_height: f64,
+    /// Height of the map's walls, metres (above the camera).
+    pub wall_height: f64,
+    /// Farthest wall drawn, metres (beyond: floor and ceiling meet at the horizon).
+    pub max_range: f64,
+    /// Side of the square regions that share a wall texture, metres.
+    pub region_size: f64,
+    /// Distance at which colours are darkened halfway, metres.
+    pub fog_distance: f64,
+    /// A non-free component is a fixture (shelf, furniture) only if at least this thick,
+    /// metres, so thin wall pieces between doors stay structure.
+    pub fixture_min_thickness: f64,
+    /// ... and at most this large, m², so the islands a maze's corridors cut out stay
+    /// structure.
+    pub fixture_max_area: f64,
+}
+
+impl Default for RenderParams {
+    fn default() -> Self {
+        Self {
+            vertical_fov_deg: 90.0,
+            camera_height: 0.5,
+            wall_height: 2.5,
+            max_range: 50.0,
+            region_size: 2.0,
+            fog_distance: 10.0,
+            fixture_min_thickness: 0.4,
+            fixture_max_area: 6.0,
+        }
+    }
+}
+
+impl RenderParams {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        check::range_f64(
+            "sim.render.vertical_fov_deg",
+            self.vertical_fov_deg,
+            1.0,
+            179.0,
+        )?;
+        check::range_f64("sim.render.camera_height", self.camera_height, 0.01, 10.0)?;
+        check::range_f64("sim.render.wall_height", self.wall_height, 0.01, 100.0)?;
+        if self.camera_height >= self.wall_height {
+            return Err(ConfigError::invalid(
+                "sim.render.camera_height",
+                self.camera_height,
+                format!(
+                    "must be below sim.render.wall_height ({})",
+                    self.wall_height
+                ),
+            ));
+        }
+        check::range_f64("sim.render.max_range", self.max_range, 0.1, 10_000.0)?;
+        check::range_f64("sim.render.region_size", self.region_size, 0.05, 1000.0)?;
+        check::range_f64("sim.render.fog_distance", self.fog_distance, 0.1, 10_000.0)?;
+        check::range_f64(
+            "sim.render.fixture_min_thickness",
+            self.fixture_min_thickness,
+            0.0,
+            100.0,
+        )?;
+        check::range_f64(
+            "sim.render.fixture_max_area",
+            self.fixture_max_area,
+            0.0,
+            1.0e6,
+        )?;
         Ok(())
     }
 }
@@ -479,6 +583,39 @@ mod tests {
         .validate()
         .unwrap_err();
         assert!(e.to_string().starts_with("sim.odom_noise_per_m"), "{e}");
+        let e = SimParams {
+            collision_debounce_s: f64::NAN,
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert!(e.to_string().starts_with("sim.collision_debounce_s"), "{e}");
+        let e = SimParams {
+            render: RenderParams {
+                camera_height: 3.0,
+                ..Default::default()
+            },
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert!(
+            e.to_string().starts_with("sim.render.camera_height = 3"),
+            "{e}"
+        );
+        let e = SimParams {
+            render: RenderParams {
+                vertical_fov_deg: 180.0,
+                ..Default::default()
+            },
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
+        assert!(
+            e.to_string().starts_with("sim.render.vertical_fov_deg"),
+            "{e}"
+        );
         for period in [-1.0, f64::NAN, 4000.0] {
             let e = MapParams {
                 publish_period_s: period,

@@ -11,42 +11,38 @@
 
 use crate::core::error::{SimError, non_negative};
 use crate::core::geom::Pose2;
+use aifnav_config::SimParams as ProfileSim;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-fn d_trans() -> f64 {
-    0.02
-}
-fn d_rot() -> f64 {
-    0.02
-}
-fn d_rot_per_m() -> f64 {
-    0.01
-}
-
 /// Odometry drift parameters (standard deviations; 0 = perfect odometry).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct OdometryParams {
     /// Translation error, metres per √metre travelled.
-    #[serde(default = "d_trans")]
     pub trans_noise: f64,
     /// Heading error, radians per √radian turned.
-    #[serde(default = "d_rot")]
     pub rot_noise: f64,
     /// Heading error, radians per √metre travelled.
-    #[serde(default = "d_rot_per_m")]
     pub rot_noise_per_m: f64,
 }
 
 impl Default for OdometryParams {
+    /// The default profile's drift (see [`OdometryParams::from_profile`]).
     fn default() -> Self {
+        Self::from_profile(&ProfileSim::default())
+    }
+}
+
+impl OdometryParams {
+    /// The drift of a profile's `[sim]`.
+    pub fn from_profile(sim: &ProfileSim) -> Self {
         OdometryParams {
-            trans_noise: d_trans(),
-            rot_noise: d_rot(),
-            rot_noise_per_m: d_rot_per_m(),
+            trans_noise: sim.odom_noise_per_m,
+            rot_noise: sim.odom_noise_per_rad,
+            rot_noise_per_m: sim.odom_rot_noise_per_m,
         }
     }
 }

@@ -34,92 +34,66 @@ use crate::core::error::{SimError, positive};
 use crate::core::geom::{BoxHit, BoxObstacle, Pose2};
 use crate::core::lidar::{Axis, CellHit, Ray, cast_grid};
 use crate::core::map::{CellState, OccupancyGrid};
+use aifnav_config::{PerceptionParams, RenderParams};
 use aifnav_messages::ByteSink;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
 
-fn d_w() -> u32 {
-    256
-}
-fn d_h() -> u32 {
-    64
-}
-fn d_fov() -> f64 {
-    90.0
-}
-fn d_cam() -> f64 {
-    0.5
-}
-fn d_wall() -> f64 {
-    2.5
-}
-fn d_range() -> f64 {
-    50.0
-}
-fn d_region() -> f64 {
-    2.0
-}
-fn d_fog() -> f64 {
-    10.0
-}
-fn d_fix_thick() -> f64 {
-    0.4
-}
-fn d_fix_area() -> f64 {
-    6.0
-}
-
 /// Panorama parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct PanoramaParams {
     /// Columns for 360° (1..=8192).
-    #[serde(default = "d_w")]
     pub width: u32,
     /// Rows (1..=4096).
-    #[serde(default = "d_h")]
     pub height: u32,
     /// Vertical field of view, degrees (0, 180).
-    #[serde(default = "d_fov")]
     pub vertical_fov_deg: f64,
     /// Camera height above the floor, metres.
-    #[serde(default = "d_cam")]
     pub camera_height: f64,
     /// Height of the walls of the map, metres.
-    #[serde(default = "d_wall")]
     pub wall_height: f64,
     /// Farthest wall drawn, metres (beyond: floor and ceiling meet at the horizon).
-    #[serde(default = "d_range")]
     pub max_range: f64,
     /// Side of the square regions that share a wall texture, metres.
-    #[serde(default = "d_region")]
     pub region_size: f64,
     /// Distance at which colours are darkened halfway, metres.
-    #[serde(default = "d_fog")]
     pub fog_distance: f64,
     /// A non-free component is a fixture only if it is at least this thick, metres (so
     /// thin wall pieces between doors stay structure).
-    #[serde(default = "d_fix_thick")]
     pub fixture_min_thickness: f64,
     /// ... and at most this large, m² (so the islands a maze's corridors cut out stay
     /// structure).
-    #[serde(default = "d_fix_area")]
     pub fixture_max_area: f64,
 }
 
 impl Default for PanoramaParams {
+    /// The default profile's renderer at perception's default working size (see
+    /// [`PanoramaParams::from_profile`]).
     fn default() -> Self {
+        let p = PerceptionParams::default();
+        Self::from_profile(
+            &RenderParams::default(),
+            p.panorama_width,
+            p.panorama_height,
+        )
+    }
+}
+
+impl PanoramaParams {
+    /// A profile's `[sim.render]` at `width × height` pixels.
+    pub fn from_profile(render: &RenderParams, width: u32, height: u32) -> Self {
         PanoramaParams {
-            width: d_w(),
-            height: d_h(),
-            vertical_fov_deg: d_fov(),
-            camera_height: d_cam(),
-            wall_height: d_wall(),
-            max_range: d_range(),
-            region_size: d_region(),
-            fog_distance: d_fog(),
-            fixture_min_thickness: d_fix_thick(),
-            fixture_max_area: d_fix_area(),
+            width,
+            height,
+            vertical_fov_deg: render.vertical_fov_deg,
+            camera_height: render.camera_height,
+            wall_height: render.wall_height,
+            max_range: render.max_range,
+            region_size: render.region_size,
+            fog_distance: render.fog_distance,
+            fixture_min_thickness: render.fixture_min_thickness,
+            fixture_max_area: render.fixture_max_area,
         }
     }
 }

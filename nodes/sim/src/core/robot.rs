@@ -5,6 +5,7 @@
 use crate::core::error::{SimError, non_negative, positive};
 use crate::core::geom::{BoxObstacle, Pose2, wrap_angle};
 use crate::core::map::OccupancyGrid;
+use aifnav_config::{BaseParams, SimParams as ProfileSim};
 use serde::{Deserialize, Serialize};
 
 /// A velocity command (`geometry_msgs/Twist` in the robot frame): m/s forward, rad/s CCW.
@@ -27,66 +28,46 @@ impl CmdVel {
     }
 }
 
-fn d_radius() -> f64 {
-    0.2
-}
-fn d_max_linear() -> f64 {
-    0.5
-}
-fn d_max_reverse() -> f64 {
-    0.2
-}
-fn d_max_angular() -> f64 {
-    1.8
-}
-fn d_lin_acc() -> f64 {
-    1.0
-}
-fn d_ang_acc() -> f64 {
-    3.0
-}
-fn d_debounce() -> f64 {
-    0.5
-}
-
 /// The robot's body and drive limits.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct RobotParams {
     /// Footprint radius, metres.
-    #[serde(default = "d_radius")]
     pub radius: f64,
     /// Maximum forward speed, m/s.
-    #[serde(default = "d_max_linear")]
     pub max_linear: f64,
     /// Maximum reverse speed (a positive number), m/s.
-    #[serde(default = "d_max_reverse")]
     pub max_reverse: f64,
     /// Maximum turn rate, rad/s.
-    #[serde(default = "d_max_angular")]
     pub max_angular: f64,
     /// Linear acceleration (and deceleration) limit, m/s².
-    #[serde(default = "d_lin_acc")]
     pub max_linear_accel: f64,
     /// Angular acceleration limit, rad/s².
-    #[serde(default = "d_ang_acc")]
     pub max_angular_accel: f64,
     /// A collision is counted when a blocked step follows at least this long (seconds)
     /// of unblocked motion, so pushing against a wall counts once.
-    #[serde(default = "d_debounce")]
     pub collision_debounce: f64,
 }
 
 impl Default for RobotParams {
+    /// The default profile's robot (see [`RobotParams::from_profile`]).
     fn default() -> Self {
+        Self::from_profile(&BaseParams::default(), &ProfileSim::default())
+    }
+}
+
+impl RobotParams {
+    /// The body and drive limits of a profile's `[base]`, reversing as fast as it drives
+    /// forward, with `[sim]`'s collision debounce.
+    pub fn from_profile(base: &BaseParams, sim: &ProfileSim) -> Self {
         RobotParams {
-            radius: d_radius(),
-            max_linear: d_max_linear(),
-            max_reverse: d_max_reverse(),
-            max_angular: d_max_angular(),
-            max_linear_accel: d_lin_acc(),
-            max_angular_accel: d_ang_acc(),
-            collision_debounce: d_debounce(),
+            radius: base.radius,
+            max_linear: base.max_linear,
+            max_reverse: base.max_linear,
+            max_angular: base.max_angular,
+            max_linear_accel: base.max_linear_accel,
+            max_angular_accel: base.max_angular_accel,
+            collision_debounce: sim.collision_debounce_s,
         }
     }
 }

@@ -14,44 +14,65 @@ use crate::core::odometry::{OdomReading, Odometry, OdometryFault, OdometryParams
 use crate::core::panorama::{Panorama, PanoramaParams, PanoramaRenderer};
 use crate::core::robot::{CmdVel, DiffDrive, RobotParams, footprint_free};
 use crate::core::worlds::World;
+use aifnav_config::RobotProfile;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-fn d_rate() -> f64 {
-    100.0
-}
-
-/// All simulator parameters, with defaults (a small indoor robot).
+/// All simulator parameters. Their defaults are the default robot profile's (see
+/// [`SimParams::from_profile`]); fields left out of a YAML or TOML table keep them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct SimParams {
     /// Physics rate, Hz (fixed step `1 / rate_hz`).
-    #[serde(default = "d_rate")]
     pub rate_hz: f64,
-    #[serde(default)]
     pub robot: RobotParams,
-    #[serde(default)]
     pub lidar: LidarParams,
-    #[serde(default)]
     pub odometry: OdometryParams,
-    #[serde(default)]
     pub panorama: PanoramaParams,
 }
 
 impl Default for SimParams {
+    /// The default profile's simulator (see [`SimParams::from_profile`]).
     fn default() -> Self {
-        SimParams {
-            rate_hz: d_rate(),
-            robot: RobotParams::default(),
-            lidar: LidarParams::default(),
-            odometry: OdometryParams::default(),
-            panorama: PanoramaParams::default(),
-        }
+        Self::from_profile(&RobotProfile::default(), false).0
     }
 }
 
+/// Trajectory samples per simulated second the simulator guarantees at least: the physics
+/// rate is never below it.
+pub const MIN_TRAJECTORY_HZ: f64 = 10.0;
+
 impl SimParams {
+    /// The simulator of a robot profile, and the physics steps per control tick. The
+    /// profile is the one source of every parameter: `[base]` and `[sim]` for the body,
+    /// drive and drift, `[lidar]`, `[sim.render]` for the panoramas, at `[camera]`'s size
+    /// when the profile has that table (`camera_section`), else at perception's working
+    /// size. The physics rate is `[sim] rate_hz` (at least [`MIN_TRAJECTORY_HZ`]) rounded up
+    /// to a whole number of steps per `[control]` tick.
+    pub fn from_profile(profile: &RobotProfile, camera_section: bool) -> (Self, u32) {
+        let control = profile.control.rate_hz;
+        let physics_min = profile.sim.rate_hz.max(MIN_TRAJECTORY_HZ);
+        // The epsilon keeps exact multiples exact (100 / 20 = 5, not 6).
+        let substeps = ((physics_min / control) - 1e-9).ceil().max(1.0) as u32;
+        let (width, height) = if camera_section {
+            (profile.camera.width, profile.camera.height)
+        } else {
+            (
+                profile.perception.panorama_width,
+                profile.perception.panorama_height,
+            )
+        };
+        let params = SimParams {
+            rate_hz: control * f64::from(substeps),
+            robot: RobotParams::from_profile(&profile.base, &profile.sim),
+            lidar: profile.lidar.clone(),
+            odometry: OdometryParams::from_profile(&profile.sim),
+            panorama: PanoramaParams::from_profile(&profile.sim.render, width, height),
+        };
+        (params, substeps)
+    }
+
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), SimError> {
         positive("rate_hz", self.rate_hz)?;
