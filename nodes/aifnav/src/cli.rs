@@ -216,9 +216,15 @@ pub struct BenchExploreArgs {
     /// Distance limit of every run, metres.
     #[arg(long, default_value_t = 400.0)]
     pub max_distance: f64,
-    /// Wall-clock limit of one run, seconds (a run that hangs fails after it).
+    /// Wall-clock limit of one run hosted as processes (`--processes`), seconds (a run
+    /// that hangs fails after it).
     #[arg(long, default_value_t = 300.0)]
     pub timeout: f64,
+    /// Run each case as processes over iceoryx2 (as `aifnav explore` does) instead of in
+    /// this process on the simulated clock (as `aifnav explore --in-process` does, the
+    /// default: every run reproducible bit for bit and recorded).
+    #[arg(long)]
+    pub processes: bool,
     /// Free space around the robot's disc at a start pose, metres.
     #[arg(long, default_value_t = 0.3)]
     pub clearance: f64,
@@ -827,6 +833,11 @@ fn run_bench_explore(a: BenchExploreArgs) -> anyhow::Result<()> {
         max_steps: a.max_steps,
         max_distance: a.max_distance,
         timeout: std::time::Duration::from_secs_f64(a.timeout),
+        hosting: if a.processes {
+            exploration::Hosting::Processes
+        } else {
+            exploration::Hosting::InProcess
+        },
         clearance: a.clearance,
         min_separation: a.min_separation,
         stall_distance: a.stall_distance,

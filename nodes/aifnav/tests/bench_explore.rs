@@ -66,9 +66,8 @@ fn bench_explore_writes_its_section_rows_plot_and_replays() {
         assert!(cells.iter().all(|c| !c.trim().is_empty()), "{row}");
     }
     // A run below 90 % fails and is listed with its replay; one that got there is not.
-    // The agent's run is lock-step and does not see 90 % in 12 steps (69.5 %), so the
-    // failure list is exercised; the frontier explorer's run depends on process timing
-    // (it has seen 97 % in 12 steps), so its row decides what to expect.
+    // The agent's run does not see 90 % in 12 steps (69.5 %), so the failure list is
+    // exercised; the frontier explorer's row decides what to expect for it.
     for planner in ["aif", "frontier"] {
         let id = format!("mini_warehouse_turtlebot3_lds_{planner}_s1");
         let row = md
@@ -93,22 +92,33 @@ fn bench_explore_writes_its_section_rows_plot_and_replays() {
         }
         let line = failure.unwrap_or_else(|| panic!("no failure line for {id} in\n{md}"));
         assert!(
-            line.contains(&format!("`aifnav explore --planner {planner} --world mini_warehouse --robot turtlebot3_lds --start ")),
+            line.contains(&format!("`aifnav explore --in-process --planner {planner} --world mini_warehouse --robot turtlebot3_lds --start ")),
             "{line}"
         );
         assert!(line.contains("--max-steps 12"), "{line}");
     }
+    // Each run was hosted in this process and recorded for `aifnav replay`.
+    for planner in ["aif", "frontier"] {
+        let rec = dir
+            .path()
+            .join("runs")
+            .join(format!("mini_warehouse_turtlebot3_lds_{planner}_s1"))
+            .join("run.mcap");
+        assert!(rec.is_file(), "no recording {rec:?}");
+    }
+    assert!(md.contains("`aifnav explore --in-process`"), "{md}");
     let png = out.join("results").join("exploration_mini_warehouse.png");
     let img = image::open(&png).unwrap();
     assert!(img.width() >= 700 && img.height() >= 400, "{png:?}");
     let csv = std::fs::read_to_string(out.join("results").join("exploration_runs.csv")).unwrap();
     assert_eq!(csv.lines().count(), 3, "{csv}");
 
-    // Running again rewrites the section in place (one section, the rest kept).
+    // Running again, as processes, rewrites the section in place (one section, the rest
+    // kept).
     let again = Command::new(env!("CARGO_BIN_EXE_aifnav"))
         .args(["bench", "explore", "--worlds", "mini_warehouse", "--robots"])
         .args(["turtlebot3_lds", "--planners", "frontier", "--starts", "1"])
-        .args(["--max-steps", "5", "--quiet", "--out"])
+        .args(["--max-steps", "5", "--processes", "--quiet", "--out"])
         .arg(&out)
         .arg("--work")
         .arg(dir.path().join("runs"))
@@ -130,6 +140,13 @@ fn bench_explore_writes_its_section_rows_plot_and_replays() {
         !md2.contains("| mini_warehouse | turtlebot3_lds | aif |"),
         "{md2}"
     );
+    assert!(md2.contains("planner and control as processes"), "{md2}");
+    let rec = dir
+        .path()
+        .join("runs")
+        .join("mini_warehouse_turtlebot3_lds_frontier_s1")
+        .join("run.mcap");
+    assert!(!rec.exists(), "a run as processes records nothing: {rec:?}");
 }
 
 #[test]

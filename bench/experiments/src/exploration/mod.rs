@@ -1,12 +1,14 @@
 //! The exploration benchmark (`aifnav bench explore`): both planners on every world with
-//! every lidar profile, from seeded start poses, each run in lock-step (an
-//! active-inference run is deterministic, to the end of the step it declares exploration
-//! complete in; a frontier run is not yet), several runs in parallel, each with its own service
-//! prefix and output folder; then the figures of each world × profile × planner
-//! ([`report`]).
+//! every lidar profile, from seeded start poses, several runs in parallel, each with its
+//! own output folder; then the figures of each world × profile × planner ([`report`]).
 //!
-//! The runs are the supervisor's ([`aifnav_launch::supervisor::run`]): the simulator,
-//! perception, the planner and control as processes of the `aifnav` executable.
+//! By default each run hosts the nodes in this process on the simulated clock
+//! ([`aifnav_launch::supervisor::run_in_process`], the lock-step runtime), so every run,
+//! of either planner, is reproducible bit for bit and keeps its recording (`run.mcap`,
+//! replayed by `aifnav replay`). With [`Hosting::Processes`] each run is the supervisor's
+//! multi-process run instead ([`aifnav_launch::supervisor::run`]: the simulator,
+//! perception, the planner and control as processes of the `aifnav` executable, each run
+//! with its own service prefix), as a robot runs them.
 
 pub mod report;
 pub mod starts;
@@ -40,6 +42,28 @@ pub const STALL_MIN_GAIN_M2: f64 = 1.0;
 /// The start poses of each world (by name), map frame `[x, y, yaw]`.
 pub type StartPoses = BTreeMap<String, Vec<[f64; 3]>>;
 
+/// Where the nodes of each run live.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Hosting {
+    /// In the benchmark's process, on the simulated clock (`aifnav explore --in-process`):
+    /// every run reproducible bit for bit, recorded in its `run.mcap`.
+    #[default]
+    InProcess,
+    /// As processes of the `aifnav` executable over iceoryx2 (`aifnav explore`), in
+    /// lock-step; a frontier run then depends on process timing.
+    Processes,
+}
+
+impl Hosting {
+    /// The `aifnav explore` flag that hosts a run this way (empty for processes).
+    pub fn explore_flag(self) -> &'static str {
+        match self {
+            Hosting::InProcess => " --in-process",
+            Hosting::Processes => "",
+        }
+    }
+}
+
 /// Settings of a benchmark.
 #[derive(Debug, Clone)]
 pub struct BenchConfig {
@@ -57,8 +81,11 @@ pub struct BenchConfig {
     /// Step limit of every run (`None`: the supervisor's default for the world).
     pub max_steps: Option<u64>,
     pub max_distance: f64,
-    /// Wall-clock limit of one run.
+    /// Wall-clock limit of one run hosted as processes (an in-process run ends on the
+    /// simulated clock's limits only).
     pub timeout: Duration,
+    /// Where each run's nodes live.
+    pub hosting: Hosting,
     /// Clearance of the start poses beyond the robot's radius, metres.
     pub clearance: f64,
     /// Start poses at least this far apart where the floor allows, metres.
@@ -334,19 +361,22 @@ pub fn plan(cfg: &BenchConfig) -> Result<(Vec<RunSpec>, StartPoses), BenchError>
     Ok((specs, starts))
 }
 
-/// The one command that replays a run (same world, robot, planner, start, seed and
-/// limits; lock-step).
+/// The one command that replays a run (same world, robot, planner, start, seed, limits
+/// and hosting; lock-step).
 pub fn replay_command(cfg: &BenchConfig, spec: &RunSpec) -> String {
     let [x, y, yaw] = spec.start;
     let mut c = format!(
-        "aifnav explore --planner {} --world {} --robot {} --start {x},{y},{yaw} --seed {} --max-distance {} --timeout {}",
+        "aifnav explore{} --planner {} --world {} --robot {} --start {x},{y},{yaw} --seed {} --max-distance {}",
+        cfg.hosting.explore_flag(),
         spec.planner.label(),
         spec.world,
         spec.robot,
         spec.seed,
         cfg.max_distance,
-        cfg.timeout.as_secs_f64(),
     );
+    if cfg.hosting == Hosting::Processes {
+        c.push_str(&format!(" --timeout {}", cfg.timeout.as_secs_f64()));
+    }
     if let Some(n) = cfg.max_steps {
         c.push_str(&format!(" --max-steps {n}"));
     }
@@ -381,13 +411,16 @@ fn run_one(cfg: &BenchConfig, spec: &RunSpec, index: usize, world: &World) -> Ru
     let ecfg = explore_config(cfg, spec, index);
     let _ = std::fs::remove_dir_all(&ecfg.out);
     let started = Instant::now();
-    let outcome = supervisor::run(&ecfg)
-        .map_err(|e| format!("{e:#}"))
-        .and_then(|s| measure(&ecfg.out, world, &s))
-        .map(|mut m| {
-            m.wall_s = started.elapsed().as_secs_f64();
-            m
-        });
+    let outcome = match cfg.hosting {
+        Hosting::InProcess => supervisor::run_in_process(&ecfg),
+        Hosting::Processes => supervisor::run(&ecfg),
+    }
+    .map_err(|e| format!("{e:#}"))
+    .and_then(|s| measure(&ecfg.out, world, &s))
+    .map(|mut m| {
+        m.wall_s = started.elapsed().as_secs_f64();
+        m
+    });
     let failures = failures(&outcome, cfg.stall_distance);
     RunResult {
         spec: spec.clone(),
@@ -549,6 +582,7 @@ mod tests {
             max_steps: Some(20),
             max_distance: 400.0,
             timeout: Duration::from_secs(600),
+            hosting: Hosting::InProcess,
             clearance: 0.3,
             min_separation: 1.5,
             stall_distance: 30.0,
@@ -602,7 +636,7 @@ mod tests {
         let cmd = replay_command(&c, s);
         let [x, y, yaw] = s.start;
         for part in [
-            "aifnav explore --planner frontier".to_string(),
+            "aifnav explore --in-process --planner frontier".to_string(),
             format!("--world {}", s.world),
             format!("--robot {}", s.robot),
             format!("--start {x},{y},{yaw}"),
@@ -618,6 +652,16 @@ mod tests {
             .map(|v| v.parse().unwrap())
             .collect();
         assert_eq!(printed, s.start.to_vec());
+        // In-process runs end on the simulated clock only; runs as processes also on the
+        // wall clock, so their command carries the timeout.
+        assert!(!cmd.contains("--timeout"), "{cmd}");
+        let mut p = c.clone();
+        p.hosting = Hosting::Processes;
+        let cmd = replay_command(&p, s);
+        assert!(
+            cmd.starts_with("aifnav explore --planner frontier") && cmd.contains("--timeout 600"),
+            "{cmd}"
+        );
         for (k, s) in specs.iter().enumerate() {
             let cmd = replay_command(&c, s);
             let start = cmd

@@ -13,7 +13,8 @@ use image::Rgb;
 
 use super::stats::{Spread, median_curve};
 use super::{
-    BenchError, BenchReport, LEVELS, RunResult, STALL_MIN_GAIN_M2, SUCCESS_SHARE, replay_command,
+    BenchError, BenchReport, Hosting, LEVELS, RunResult, STALL_MIN_GAIN_M2, SUCCESS_SHARE,
+    replay_command,
 };
 
 /// Opens the benchmark's section of `RESULTS.md`.
@@ -390,18 +391,27 @@ pub fn section(report: &BenchReport, plots: &str, sec: &Section) -> String {
     );
     let _ = writeln!(
         s,
-        "Every world × lidar profile × planner runs from the same {} start poses per world: uniform over the floor reachable from the world's own start where the robot's disc keeps {} m from every obstacle, at least {} m apart where the floor allows (seed {}); the run from start s1 has seed {}, from s2 the next, and so on. Each run is the supervisor's lock-step run (`aifnav explore`: simulator, perception, planner and control as processes), stopped on the planner's verdict, the step limit ({}), {} m, or {} s of wall clock.\n",
+        "Every world × lidar profile × planner runs from the same {} start poses per world: uniform over the floor reachable from the world's own start where the robot's disc keeps {} m from every obstacle, at least {} m apart where the floor allows (seed {}); the run from start s1 has seed {}, from s2 the next, and so on. {}, stopped on the planner's verdict, the step limit ({}), {} m{}.\n",
         cfg.starts,
         cfg.clearance,
         cfg.min_separation,
         cfg.seed,
         cfg.seed,
+        match cfg.hosting {
+            Hosting::InProcess =>
+                "Each run is a lock-step run of the nodes in one process on the simulated clock (`aifnav explore --in-process`: simulator, perception, planner and control adapters, every input recorded in the run's `run.mcap`)",
+            Hosting::Processes =>
+                "Each run is the supervisor's lock-step run (`aifnav explore`: simulator, perception, planner and control as processes)",
+        },
         cfg.max_steps.map_or(
             "max(300, 4 · reachable floor / state spacing²)".to_string(),
             |n| format!("{n} steps")
         ),
         cfg.max_distance,
-        cfg.timeout.as_secs_f64(),
+        match cfg.hosting {
+            Hosting::InProcess => String::new(),
+            Hosting::Processes => format!(", or {} s of wall clock", cfg.timeout.as_secs_f64()),
+        },
     );
     let _ = writeln!(
         s,
@@ -442,13 +452,19 @@ pub fn section(report: &BenchReport, plots: &str, sec: &Section) -> String {
     let _ = writeln!(s, "### Failures\n");
     let _ = writeln!(
         s,
-        "A run fails when it ends below {:.0} % of the reachable floor (on a limit, or on a *complete* verdict), when it drives {} m or more without {} m² of new floor before reaching {:.0} % (stalled), when it collides, or when it does not finish. {} of {} runs failed. Each replays with its command (inside the workspace: `cargo run --release -p aifnav -- explore …`): a run of the active-inference agent gives the same trajectory (lock-step; a run that ends on its verdict ends at the same tick: the simulator stops it at the end of that step's motion); a run of the frontier explorer does not replay exactly yet (it plans on the scans that have reached it by then, which depends on process timing), so its command replays the setting, not the trajectory.\n",
+        "A run fails when it ends below {:.0} % of the reachable floor (on a limit, or on a *complete* verdict), when it drives {} m or more without {} m² of new floor before reaching {:.0} % (stalled), when it collides, or when it does not finish. {} of {} runs failed. Each replays with its command (inside the workspace: `cargo run --release -p aifnav -- explore …`){}\n",
         100.0 * SUCCESS_SHARE,
         cfg.stall_distance,
         STALL_MIN_GAIN_M2,
         100.0 * SUCCESS_SHARE,
         failed.len(),
         report.results.len(),
+        match cfg.hosting {
+            Hosting::InProcess =>
+                ", which gives the same trajectory bit for bit, for either planner; `aifnav replay <work>/<run>/run.mcap` re-runs the recorded inputs through the nodes and names the first step that differs.",
+            Hosting::Processes =>
+                ": a run of the active-inference agent gives the same trajectory (lock-step; a run that ends on its verdict ends at the same tick: the simulator stops it at the end of that step's motion); a run of the frontier explorer as processes does not replay exactly (it plans on the scans that have reached it by then, which depends on process timing), so its command replays the setting, not the trajectory.",
+        },
     );
     if !failed.is_empty() {
         s.push_str("| run | failure | replay |\n|---|---|---|\n");
