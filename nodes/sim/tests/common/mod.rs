@@ -34,10 +34,12 @@ pub fn room_world(w: f64, h: f64, start: Pose2) -> World {
 /// The tests' robot (0.5 m/s, 100 Hz physics) without any noise, with a 12 m lidar (rooms up
 /// to 12 m across).
 pub fn exact_params() -> SimParams {
-    let mut p = SimParams::default();
     // The tests' own robot and physics rate, stated here so that a change to the default
     // profile does not move the figures the tests assert.
-    p.rate_hz = 100.0;
+    let mut p = SimParams {
+        rate_hz: 100.0,
+        ..SimParams::default()
+    };
     p.robot.radius = 0.2;
     p.robot.max_linear = 0.5;
     p.robot.max_reverse = 0.2;
