@@ -1,6 +1,7 @@
 //! The robot's memory survives SIGKILL: a lock-step `aifnav explore` (four OS processes
-//! over iceoryx2) whose perception and inference are killed at seeded random moments,
-//! again and again; the supervisor restarts them and they resume from their journals.
+//! over iceoryx2) whose perception, inference and control are killed at seeded random
+//! moments, again and again; the supervisor restarts them, perception and inference
+//! resume from their journals, and control takes the current goal again.
 //!
 //! After every kill, once the restarted node is back and the run goes on, the test checks
 //! - every observation id the model holds is a view of perception's journal (the model's
@@ -187,11 +188,9 @@ fn kill_run(tag: &str, seed: u64, kills: usize, world: &str, max_steps: u64) {
             break; // the run has ended (or stalled: the asserts below say which)
         }
         std::thread::sleep(Duration::from_micros(rng.below(40_000)));
-        let node = if rng.below(2) == 0 {
-            "perception"
-        } else {
-            "inference"
-        };
+        // The simulator is not among them: restarted, it would start the world again (the
+        // robot back at its start pose), which is a different test.
+        let node = ["perception", "inference", "control"][rng.below(3) as usize];
         let pids = pids_matching(&["node", node, &prefix]);
         assert_eq!(pids.len(), 1, "{node} processes: {pids:?}");
         let (step, states) = (stack.watch.max_step, stack.watch.last_states);
