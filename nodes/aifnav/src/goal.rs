@@ -12,7 +12,65 @@ use aifnav_messages::{
 use aifnav_transport::{Bus, GoalClient, Sub};
 use anyhow::{Context, bail};
 
-use crate::cli::{GoalArgs, GoalFrame};
+use clap::Args;
+
+/// `aifnav goal`.
+#[derive(Debug, Args)]
+pub struct GoalArgs {
+    /// Go to `x,y` (metres) in --frame.
+    #[arg(long, value_parser = parse_xy, allow_hyphen_values = true, conflicts_with_all = ["view", "clear", "image"])]
+    pub pose: Option<[f64; 2]>,
+    /// Reached within this distance of the pose, metres.
+    #[arg(long, default_value_t = 0.75)]
+    pub radius: f64,
+    /// Go where perception's view ID is seen (the observation ids of `beliefs.csv`).
+    #[arg(long, value_name = "ID", conflicts_with_all = ["clear", "image"])]
+    pub view: Option<u32>,
+    /// Go where this picture was taken: a 360° panorama (PNG or any format the `image`
+    /// crate reads; `aifnav panorama` makes one of any map pose), facing any way.
+    /// Perception matches it to a view it stored, or stores it as a place not seen yet.
+    #[arg(long, value_name = "FILE", conflicts_with = "clear")]
+    pub image: Option<std::path::PathBuf>,
+    /// Drop the goal: the agent goes back to exploring.
+    #[arg(long)]
+    pub clear: bool,
+    /// Frame of --pose: `agent` (the agent's own frame: odometry, origin at the start
+    /// pose; the frame of `beliefs.csv`) or `map` (the simulator's map frame, converted
+    /// with the odometry origin the simulator publishes).
+    #[arg(long, value_enum, default_value_t = GoalFrame::Agent)]
+    pub frame: GoalFrame,
+    /// Service-name prefix of the running stack.
+    #[arg(long, default_value = "aifnav/")]
+    pub prefix: String,
+    /// Wait until the agent reports the goal reached (exit status 1 if it does not
+    /// within --timeout).
+    #[arg(long)]
+    pub wait: bool,
+    /// With --wait: how long to wait, seconds.
+    #[arg(long, default_value_t = 300.0)]
+    pub timeout: f64,
+}
+
+/// `aifnav goal --frame`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum GoalFrame {
+    Agent,
+    Map,
+}
+
+/// Parses `x,y`.
+pub fn parse_xy(s: &str) -> Result<[f64; 2], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("`{s}`: {e} (expected x,y)"))?;
+    match v.as_slice() {
+        [x, y] if x.is_finite() && y.is_finite() => Ok([*x, *y]),
+        [_, _] => Err(format!("`{s}`: expected finite numbers x,y")),
+        _ => Err(format!("`{s}`: expected two numbers x,y")),
+    }
+}
 
 /// How long to wait for a fresh simulator status (it publishes one every tick while
 /// the robot moves; a held stack publishes none, so the history sample is used).

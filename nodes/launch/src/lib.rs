@@ -10,6 +10,7 @@
 //!   (`aifnav replay FILE`).
 
 pub mod lockstep;
+pub mod planner;
 pub mod record;
 pub mod render;
 pub mod replay;

@@ -24,7 +24,8 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-use crate::lockstep::{Message, RunSpec, Target};
+use crate::lockstep::message::{Message, Target};
+use crate::lockstep::spec::RunSpec;
 
 /// The recording's file name in the output folder.
 pub const RECORDING_FILE: &str = "run.mcap";

@@ -4,6 +4,7 @@
 //! checkpoint), shows progress, and writes the run's results; or, with
 //! [`run_in_process`], runs the same nodes in this process ([`crate::lockstep`]).
 
+pub use crate::planner::Planner;
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -57,46 +58,6 @@ pub struct ExploreConfig {
     /// no step) until the goal service brings a goal, and the run ends on a signal or a
     /// limit, not on the verdict (active inference only; `stop_on_complete` is then off).
     pub hold: bool,
-}
-
-/// Who decides where to go next: the active-inference agent, or the frontier explorer
-/// that serves as its yardstick (same simulator, perception step clock and control).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Planner {
-    /// The active-inference agent (node `inference`).
-    #[default]
-    Aif,
-    /// Yamauchi's frontier exploration on an occupancy grid (node `frontier`).
-    Frontier,
-}
-
-impl Planner {
-    /// Its name on the command line (`--planner`) and in reports.
-    pub fn label(self) -> &'static str {
-        match self {
-            Planner::Aif => "aif",
-            Planner::Frontier => "frontier",
-        }
-    }
-
-    /// Whether this is the active-inference agent (the default).
-    pub fn is_aif(&self) -> bool {
-        *self == Planner::Aif
-    }
-
-    /// The node that plays the planner.
-    pub fn node(self) -> &'static str {
-        match self {
-            Planner::Aif => "inference",
-            Planner::Frontier => "frontier",
-        }
-    }
-
-    /// The nodes of a run, in start order.
-    fn nodes(self) -> [&'static str; 4] {
-        ["sim", "perception", self.node(), "control"]
-    }
 }
 
 /// Latency statistics of one hop, milliseconds.

@@ -52,9 +52,10 @@ use aifnav_runtime::journal::{
 use rustc_hash::FxHashMap;
 
 use crate::PerceptionError;
+use crate::core::error::ViewSourceError;
 use crate::core::gray::GrayImage;
 use crate::core::matcher::{ViewId, ViewMemory};
-use crate::core::views::{Access, ViewSource, ViewSourceError};
+use crate::core::views::{Access, ViewSource};
 
 /// Magic and version of the view journal.
 pub const VIEW_JOURNAL: Kind = Kind {

@@ -7,7 +7,7 @@ use aifnav_messages::{
     SimStatus, StampChain,
 };
 
-use crate::config::{MIN_TRAJECTORY_HZ, NodeConfig};
+use crate::config::{MIN_TRAJECTORY_HZ, NodeConfig, StopRules};
 use crate::core::lidar::Scan;
 use crate::core::robot::CmdVel;
 use crate::core::sim::Simulator;
@@ -49,27 +49,6 @@ impl Throttle {
     pub fn count(&self) -> u64 {
         self.count
     }
-}
-
-/// When a lock-step run ends by itself. Each rule is checked at a point of the protocol,
-/// never on the wall clock, so the same run always ends at the same tick: the distance and
-/// the coverage after every tick's sensing ([`SimCore::stop_after_tick`]), the step count
-/// when a motion result with a new sequence number arrives ([`SimCore::stop_at_step`]),
-/// instead of capturing the next step's panorama.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct StopRules {
-    /// Stop once the motion of goal `max_steps` has ended.
-    pub max_steps: Option<u64>,
-    /// Stop once the ground-truth distance driven reaches this, metres.
-    pub max_distance: Option<f64>,
-    /// Stop once this share of the reachable floor has been seen.
-    pub stop_coverage: Option<f64>,
-    /// Stop once the motion of the goal that came with the planner's verdict "exploration
-    /// complete" has ended (inference publishes its belief before that goal, so the
-    /// simulator has it by then, whatever the timing; in process the frontier explorer's
-    /// belief, published after its goal, still reaches the simulator before the motion
-    /// result that goal causes).
-    pub on_complete: bool,
 }
 
 /// The simulator with its control-tick clock and bookkeeping.

@@ -34,9 +34,9 @@ pub mod picture;
 pub mod process;
 pub mod scenario;
 
-pub use crate::adapter::{SimCore, StopRules, Throttle, TickMessages};
+pub use crate::adapter::{SimCore, Throttle, TickMessages};
 pub use crate::config::{
-    Args, AwaitSubscribers, MIN_TRAJECTORY_HZ, Mode, NodeConfig, check_teleports,
+    Args, AwaitSubscribers, MIN_TRAJECTORY_HZ, Mode, NodeConfig, StopRules, check_teleports,
     has_camera_section, load_scenario, parse_await, parse_pose, parse_scenario, sim_params,
 };
 pub use crate::core::{

@@ -28,7 +28,7 @@ use aifnav_perception::adapter::{CaptureInputs, PerceptionNode};
 use aifnav_sim::{NodeConfig, SimCore, StopRules};
 
 use super::message::{Message, Target};
-use crate::supervisor::Planner;
+use crate::planner::Planner;
 
 /// Why the adapters could not be built.
 #[derive(Debug, thiserror::Error)]

@@ -1,6 +1,8 @@
 //! The one error type of the perception library. Every variant names the numbers that
 //! disagree, so a log line is enough to find the faulty producer.
 
+use std::sync::Arc;
+
 /// Everything that can go wrong in `aifnav-perception`. Nothing in this crate panics on
 /// bad input; it returns one of these.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -52,10 +54,7 @@ pub enum PerceptionError {
     /// record in the view journal is damaged or missing; the error says which file and
     /// offset).
     #[error("stored view {id}: {error}")]
-    ViewSource {
-        id: u32,
-        error: crate::core::views::ViewSourceError,
-    },
+    ViewSource { id: u32, error: ViewSourceError },
 }
 
 impl PerceptionError {
@@ -74,3 +73,40 @@ impl PerceptionError {
 
 /// Result alias of this crate.
 pub type Result<T, E = PerceptionError> = std::result::Result<T, E>;
+
+/// Why a [`ViewSource`](crate::core::views::ViewSource) could not give a view: the source's own error, kept whole (see
+/// [`ViewSourceError::downcast_ref`]; e.g. [`ViewReadError`](crate::store::ViewReadError)
+/// names the journal file and the record's offset).
+#[derive(Debug, Clone)]
+pub struct ViewSourceError(Arc<dyn std::error::Error + Send + Sync + 'static>);
+
+impl ViewSourceError {
+    /// Wraps a source's error.
+    pub fn new(e: impl std::error::Error + Send + Sync + 'static) -> Self {
+        Self(Arc::new(e))
+    }
+    /// The source's error, if it is a `T`.
+    pub fn downcast_ref<T: std::error::Error + 'static>(&self) -> Option<&T> {
+        self.0.downcast_ref::<T>()
+    }
+}
+
+impl std::fmt::Display for ViewSourceError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl std::error::Error for ViewSourceError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        self.0.source()
+    }
+}
+
+/// Two errors are equal when they say the same (the source's error need not be
+/// comparable).
+impl PartialEq for ViewSourceError {
+    fn eq(&self, other: &Self) -> bool {
+        Arc::ptr_eq(&self.0, &other.0) || self.0.to_string() == other.0.to_string()
+    }
+}

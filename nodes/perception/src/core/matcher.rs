@@ -48,8 +48,7 @@ use crate::core::index::{Describer, GlobalIndex};
 use crate::core::ssim::{PreparedView, ShiftMatch, SsimParams, SsimScratch};
 use crate::core::views::{Access, InMemoryViews, ViewSource};
 
-/// A discrete visual observation id.
-pub type ViewId = u32;
+pub use crate::core::views::ViewId;
 
 /// Matching parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]

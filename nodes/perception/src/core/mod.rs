@@ -23,7 +23,7 @@ pub mod sectors;
 pub mod ssim;
 pub mod views;
 
-pub use error::{PerceptionError, Result};
+pub use error::{PerceptionError, Result, ViewSourceError};
 pub use gray::GrayImage;
 pub use index::{Describer, GlobalIndex};
 pub use matcher::{
@@ -32,4 +32,4 @@ pub use matcher::{
 pub use panorama::{ColumnDirection, PanoramaConfig, PanoramaRef, PixelFormat, Preprocessor};
 pub use sectors::{LaserScanRef, SectorComputer, SectorConfig};
 pub use ssim::{PreparedView, ShiftMatch, SsimParams, SsimScratch, best_shift_ssim, ssim};
-pub use views::{Access, InMemoryViews, ViewSource, ViewSourceError};
+pub use views::{Access, InMemoryViews, ViewSource};

@@ -8,10 +8,11 @@
 //! image; the process layer's [`JournalViews`](crate::store::JournalViews) reads them
 //! back from the view journal on disk through a bounded cache.
 
-use std::sync::Arc;
-
+use crate::core::error::ViewSourceError;
 use crate::core::gray::GrayImage;
-use crate::core::matcher::ViewId;
+
+/// A discrete visual observation id: the id of a stored view.
+pub type ViewId = u32;
 
 /// How the matcher wants a view ([`ViewSource::get`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -71,43 +72,6 @@ impl ViewSource for InMemoryViews {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 #[error("no view {0} was put in memory")]
 pub struct NoSuchView(pub ViewId);
-
-/// Why a [`ViewSource`] could not give a view: the source's own error, kept whole (see
-/// [`ViewSourceError::downcast_ref`]; e.g. [`ViewReadError`](crate::store::ViewReadError)
-/// names the journal file and the record's offset).
-#[derive(Debug, Clone)]
-pub struct ViewSourceError(Arc<dyn std::error::Error + Send + Sync + 'static>);
-
-impl ViewSourceError {
-    /// Wraps a source's error.
-    pub fn new(e: impl std::error::Error + Send + Sync + 'static) -> Self {
-        Self(Arc::new(e))
-    }
-    /// The source's error, if it is a `T`.
-    pub fn downcast_ref<T: std::error::Error + 'static>(&self) -> Option<&T> {
-        self.0.downcast_ref::<T>()
-    }
-}
-
-impl std::fmt::Display for ViewSourceError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        self.0.fmt(f)
-    }
-}
-
-impl std::error::Error for ViewSourceError {
-    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-        self.0.source()
-    }
-}
-
-/// Two errors are equal when they say the same (the source's error need not be
-/// comparable).
-impl PartialEq for ViewSourceError {
-    fn eq(&self, other: &Self) -> bool {
-        Arc::ptr_eq(&self.0, &other.0) || self.0.to_string() == other.0.to_string()
-    }
-}
 
 #[cfg(test)]
 mod tests {
