@@ -97,14 +97,21 @@ fn bench_explore_writes_its_section_rows_plot_and_replays() {
         );
         assert!(line.contains("--max-steps 12"), "{line}");
     }
-    // Each run was hosted in this process and recorded for `aifnav replay`.
+    // Each run was hosted in this process and recorded for `aifnav replay`; the
+    // recording is kept for a failed run only.
     for planner in ["aif", "frontier"] {
         let rec = dir
             .path()
             .join("runs")
             .join(format!("mini_warehouse_turtlebot3_lds_{planner}_s1"))
             .join("run.mcap");
-        assert!(rec.is_file(), "no recording {rec:?}");
+        let failed = md
+            .lines()
+            .any(|l| l.starts_with(&format!("| mini_warehouse_turtlebot3_lds_{planner}_s1 |")));
+        assert_eq!(rec.is_file(), failed, "{planner}: recording {rec:?}");
+        if planner == "aif" {
+            assert!(failed, "the agent's 12-step run is below 90 %");
+        }
     }
     assert!(md.contains("`aifnav explore --in-process`"), "{md}");
     let png = out.join("results").join("exploration_mini_warehouse.png");

@@ -4,8 +4,8 @@
 //!
 //! By default each run hosts the nodes in this process on the simulated clock
 //! ([`aifnav_launch::supervisor::run_in_process`], the lock-step runtime), so every run,
-//! of either planner, is reproducible bit for bit and keeps its recording (`run.mcap`,
-//! replayed by `aifnav replay`). With [`Hosting::Processes`] each run is the supervisor's
+//! of either planner, is reproducible bit for bit and is recorded (`run.mcap`, replayed
+//! by `aifnav replay`; kept for the failed runs, or for all with `keep_recordings`). With [`Hosting::Processes`] each run is the supervisor's
 //! multi-process run instead ([`aifnav_launch::supervisor::run`]: the simulator,
 //! perception, the planner and control as processes of the `aifnav` executable, each run
 //! with its own service prefix), as a robot runs them.
@@ -86,6 +86,10 @@ pub struct BenchConfig {
     pub timeout: Duration,
     /// Where each run's nodes live.
     pub hosting: Hosting,
+    /// Keep the recording (`run.mcap`) of every in-process run, not only of the failed
+    /// ones (a warehouse run's is most of a gigabyte; a run that succeeded replays from
+    /// its command).
+    pub keep_recordings: bool,
     /// Clearance of the start poses beyond the robot's radius, metres.
     pub clearance: f64,
     /// Start poses at least this far apart where the floor allows, metres.
@@ -422,6 +426,9 @@ fn run_one(cfg: &BenchConfig, spec: &RunSpec, index: usize, world: &World) -> Ru
         m
     });
     let failures = failures(&outcome, cfg.stall_distance);
+    if failures.is_empty() && !cfg.keep_recordings {
+        let _ = std::fs::remove_file(ecfg.out.join(aifnav_launch::record::RECORDING_FILE));
+    }
     RunResult {
         spec: spec.clone(),
         outcome,
@@ -583,6 +590,7 @@ mod tests {
             max_distance: 400.0,
             timeout: Duration::from_secs(600),
             hosting: Hosting::InProcess,
+            keep_recordings: false,
             clearance: 0.3,
             min_separation: 1.5,
             stall_distance: 30.0,

@@ -399,7 +399,7 @@ pub fn section(report: &BenchReport, plots: &str, sec: &Section) -> String {
         cfg.seed,
         match cfg.hosting {
             Hosting::InProcess =>
-                "Each run is a lock-step run of the nodes in one process on the simulated clock (`aifnav explore --in-process`: simulator, perception, planner and control adapters, every input recorded in the run's `run.mcap`)",
+                "Each run is a lock-step run of the nodes in one process on the simulated clock (`aifnav explore --in-process`: simulator, perception, planner and control adapters, every input recorded in the run's `run.mcap`, kept for the failed runs)",
             Hosting::Processes =>
                 "Each run is the supervisor's lock-step run (`aifnav explore`: simulator, perception, planner and control as processes)",
         },
