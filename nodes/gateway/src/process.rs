@@ -56,14 +56,12 @@ use aifnav_messages::{
 };
 use aifnav_runtime::now_ns;
 use aifnav_transport::{
-    Bus, GoalRequestError, IpcError, MapSub, PanoramaPub, Pub, Sub, WaitSetFailure, waitset,
+    Bus, Flow, GoalRequestError, IpcError, LoopExit, MapSub, PanoramaPub, Pub, Sub, WaitSetFailure,
+    run_loop, waitset,
 };
 use clap::Parser;
-use iceoryx2::prelude::CallbackProgression;
-use iceoryx2::waitset::WaitSetRunResult;
 use iceoryx2_bb_posix::file_descriptor::{FileDescriptor, FileDescriptorBased};
 use iceoryx2_bb_posix::file_descriptor_set::SynchronousMultiplexing;
-use iceoryx2_bb_posix::signal::SignalHandler;
 use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token, Waker};
 use ros2_client::names::NameError;
 use ros2_client::qos::{Durability, History, Reliability, WhenFull};
@@ -1816,13 +1814,9 @@ fn event_loop(io: &mut Io<'_>, cfg: &GatewayConfig) -> Result<Exit, GatewayError
         )),
         None => None,
     };
+    // A service manager (systemd) is told the node is up (by `run_loop`, once the ports
+    // are attached) and is fed its watchdog on every turn of the loop.
     let mut manager = aifnav_runtime::readiness::ServiceManager::from_env("gateway");
-    let _watchdog = manager
-        .feed_interval()
-        .map(|i| ws.attach_interval(i))
-        .transpose()
-        .map_err(wait_err)?;
-    manager.ready("bridging ROS 2 and the stack");
     io.stats.ready = true;
     let t = &cfg.profile.topics;
     let n = &io.ros.names;
@@ -1854,29 +1848,27 @@ fn event_loop(io: &mut Io<'_>, cfg: &GatewayConfig) -> Result<Exit, GatewayError
     );
     // Whatever arrived before the attachments.
     io.process()?;
-    let exit = loop {
-        if io.handle.is_some_and(GatewayHandle::is_stopped) {
-            break Exit::Requested;
-        }
-        match ws
-            .wait_and_process_once(|_| CallbackProgression::Continue)
-            .map_err(wait_err)?
-        {
-            WaitSetRunResult::TerminationRequest => break Exit::Signal,
-            // A signal other than SIGINT/SIGTERM (SIGSTOP/SIGCONT, a debugger) also
-            // interrupts the wait: go on unless termination was asked for.
-            WaitSetRunResult::Interrupt if SignalHandler::termination_requested() => {
-                break Exit::Signal;
+    if io.handle.is_some_and(GatewayHandle::is_stopped) {
+        manager.stopping();
+        return Ok(Exit::Requested);
+    }
+    let exit = run_loop(
+        &ws,
+        &mut manager,
+        "bridging ROS 2 and the stack",
+        |_| -> Result<Flow, GatewayError> {
+            // `GatewayHandle::stop` wakes the DDS poll, so the loop sees it at once.
+            if io.handle.is_some_and(GatewayHandle::is_stopped) {
+                return Ok(Flow::Stop);
             }
-            WaitSetRunResult::Interrupt
-            | WaitSetRunResult::AllEventsHandled
-            | WaitSetRunResult::StopRequest => {}
-        }
-        manager.feed();
-        io.process()?;
-    };
-    manager.stopping();
-    Ok(exit)
+            io.process()?;
+            Ok(Flow::Continue)
+        },
+    )?;
+    Ok(match exit {
+        LoopExit::TerminationRequest => Exit::Signal,
+        LoopExit::Stopped => Exit::Requested,
+    })
 }
 
 #[cfg(test)]
