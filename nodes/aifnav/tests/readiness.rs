@@ -2,6 +2,8 @@
 //! watchdog from its loop while idle, stops feeding when its loop stops turning (here: the
 //! process is frozen with SIGSTOP, as a deadlock would freeze it), and says STOPPING=1 on
 //! SIGTERM. The test plays systemd: it listens on the NOTIFY_SOCKET it hands the node.
+//! The same checks run for every node command below (one test each): a node with a
+//! systemd unit belongs in the list.
 
 use std::os::unix::net::UnixDatagram;
 use std::process::{Child, Command, Stdio};
@@ -56,14 +58,31 @@ fn has(msgs: &[(Instant, String)], line: &str) -> bool {
 }
 
 #[test]
-fn node_reports_ready_feeds_the_watchdog_and_a_frozen_node_is_detected() {
+fn control_reports_ready_feeds_the_watchdog_and_a_frozen_node_is_detected() {
+    check_supervised_node("control", &["node", "control"]);
+}
+
+/// The simulator as its unit runs it: in real time, alone (ready without any subscriber).
+#[test]
+fn sim_reports_ready_feeds_the_watchdog_and_a_frozen_node_is_detected() {
+    check_supervised_node(
+        "sim",
+        &["node", "sim", "--realtime", "--world", "mini_warehouse"],
+    );
+}
+
+/// Starts `aifnav ARGS --prefix <unique>` as systemd would (a NOTIFY_SOCKET, a watchdog)
+/// and checks READY=1, the watchdog fed while idle, no feed while frozen, fed again when
+/// thawed, STOPPING=1 on SIGTERM.
+fn check_supervised_node(name: &str, args: &[&str]) {
     let dir = tempfile::tempdir().unwrap();
     let sock_path = dir.path().join("notify.sock");
     let sock = UnixDatagram::bind(&sock_path).unwrap();
-    let prefix = format!("aifnav_readiness_{}/", std::process::id());
+    let prefix = format!("aifnav_readiness_{name}_{}/", std::process::id());
     let node = Node(
         Command::new(env!("CARGO_BIN_EXE_aifnav"))
-            .args(["node", "control", "--prefix", &prefix])
+            .args(args)
+            .args(["--prefix", &prefix])
             .env("NOTIFY_SOCKET", &sock_path)
             .env("WATCHDOG_USEC", WATCHDOG.as_micros().to_string())
             .stdin(Stdio::null())
@@ -77,7 +96,7 @@ fn node_reports_ready_feeds_the_watchdog_and_a_frozen_node_is_detected() {
     let start = wait_for(&sock, "READY=1", Duration::from_secs(30));
     assert!(
         has(&start, "READY=1"),
-        "no READY=1 from the node: {start:?}"
+        "{name}: no READY=1 from the node: {start:?}"
     );
     let msgs = receive_until(&sock, Instant::now() + 4 * WATCHDOG);
     let feeds: Vec<Instant> = msgs
@@ -87,7 +106,7 @@ fn node_reports_ready_feeds_the_watchdog_and_a_frozen_node_is_detected() {
         .collect();
     assert!(
         feeds.len() >= 3,
-        "an idle node feeds the watchdog at least every half period: {msgs:?}"
+        "{name}: an idle node feeds the watchdog at least every half period: {msgs:?}"
     );
 
     // Frozen: nothing comes for several periods: the watchdog would fire.
@@ -96,18 +115,21 @@ fn node_reports_ready_feeds_the_watchdog_and_a_frozen_node_is_detected() {
     let frozen = receive_until(&sock, Instant::now() + 3 * WATCHDOG);
     assert!(
         !has(&frozen, "WATCHDOG=1"),
-        "a frozen node must not feed the watchdog: {frozen:?}"
+        "{name}: a frozen node must not feed the watchdog: {frozen:?}"
     );
     // Thawed, it feeds again; on SIGTERM it says it is stopping.
     signal(&node.0, libc::SIGCONT);
     let thawed = receive_until(&sock, Instant::now() + 3 * WATCHDOG);
     assert!(
         has(&thawed, "WATCHDOG=1"),
-        "fed again after SIGCONT: {thawed:?}"
+        "{name}: fed again after SIGCONT: {thawed:?}"
     );
     signal(&node.0, libc::SIGTERM);
     let bye = wait_for(&sock, "STOPPING=1", Duration::from_secs(10));
-    assert!(has(&bye, "STOPPING=1"), "STOPPING=1 on SIGTERM: {bye:?}");
+    assert!(
+        has(&bye, "STOPPING=1"),
+        "{name}: STOPPING=1 on SIGTERM: {bye:?}"
+    );
 }
 
 /// Datagrams until one holds `line`, or `timeout` passes.

@@ -14,11 +14,21 @@
 //!   `motion_result` with a new sequence number arrives: the agent's next step.
 //! - subscribes `cmd_vel` and `motion_result`.
 //!
+//! # The loop
+//! Both modes run the one node loop, [`aifnav_transport::run_loop`], as a state machine:
+//! the first publications come before the first wait, then every wake-up of the WaitSet
+//! (a `cmd_vel` or `motion_result` arriving, the mode's interval, the watchdog's) is one
+//! turn that looks at everything pending, so which attachment woke it does not matter.
+//!
 //! # Lock-step (default)
-//! Publish tick n; block in a WaitSet until the `CmdVel` whose `stamps.sensor_ns` equals
-//! tick n's arrives (others are stale and dropped), capturing panoramas on motion results
-//! meanwhile; integrate one tick with it; repeat. Simulated time never advances without
-//! the answer; after `wait_timeout` of wall clock without one it logs and keeps waiting.
+//! Awaiting subscribers (with `--await-subscribers`) → tick 0 published, waiting for its
+//! answer → tick 1 → … Publish tick n; wait until the `CmdVel` whose `stamps.sensor_ns`
+//! equals tick n's arrives (others are stale and dropped), capturing panoramas on motion
+//! results meanwhile; integrate one tick with it; repeat. Simulated time never advances
+//! without the answer; after `wait_timeout` of wall clock without one it logs and keeps
+//! waiting. An interval on the WaitSet, restarted whenever such a wait starts, wakes the
+//! loop every `wait_timeout` (every 50 ms at most when a [`StopHandle`] is given or with
+//! the handshake), for the logs and the stop flag.
 //! With `--await-subscribers` nothing is published before the expected subscribers are
 //! connected, and a tick is re-sent (re-captured) only when a new subscriber connects, so
 //! no wall-clock timeout decides anything; `--max-steps`, `--max-distance` and
@@ -33,9 +43,20 @@
 //! few seconds and treated as a stop (in lock-step it still answers its tick). A bad
 //! `MotionResult` is dropped and counted. Nothing an input carries makes the node panic.
 //!
+//! # Service manager
+//! Started by systemd (`NOTIFY_SOCKET`, `Type=notify`), the node says `READY=1` when its
+//! loop starts: its ports are open and the first tick is out, or, with
+//! `--await-subscribers`, the handshake has begun. Ready means "the others can connect",
+//! not "the others are here": the units the handshake waits for may be ordered after
+//! this one, so a readiness that waited for them would never come. A real-time node
+//! (the shipped unit) is ready without any subscriber. It feeds `WATCHDOG=1` from the
+//! loop (which then wakes at least every half watchdog period, while it waits for an
+//! answer too) and says `STOPPING=1` on the way out, however the run ends.
+//!
 //! # Shutdown
-//! SIGINT / SIGTERM wake the WaitSet (`TerminationRequest` / `Interrupt`); the node flushes
-//! its output files, writes `sim_summary.json` and returns `Ok` (exit code 0).
+//! SIGINT / SIGTERM end the loop (a termination request); the node flushes its output
+//! files, writes `sim_summary.json` and returns `Ok` (exit code 0). Another signal that
+//! interrupts the wait (SIGSTOP / SIGCONT, a debugger) does not end the run.
 //!
 //! [`StampChain`]: aifnav_messages::StampChain
 //! [`StopRules`]: crate::adapter::StopRules
@@ -46,10 +67,13 @@ use std::time::{Duration, Instant};
 
 use aifnav_messages::Topic;
 use aifnav_messages::{Belief, CmdVel as CmdVelMsg, MotionResult, Odom, Scan, SimStatus};
-use aifnav_transport::{Bus, PanoramaPub, Pub, Sub, waitset};
+use aifnav_runtime::readiness::ServiceManager;
+use aifnav_transport::{
+    Bus, Flow, LoopExit, PanoramaPub, Pub, Service, Sub, run_loop, termination_requested, waitset,
+};
 use anyhow::Context;
-use iceoryx2::prelude::CallbackProgression;
-use iceoryx2::waitset::WaitSetRunResult;
+use iceoryx2::prelude::WaitSet;
+use iceoryx2::waitset::WaitSetGuard;
 
 use crate::adapter::{SimCore, Throttle};
 use crate::config::{Args, AwaitSubscribers, Mode, NodeConfig};
@@ -58,7 +82,7 @@ use crate::core::robot::CmdVel;
 /// Why the loop ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum StopReason {
-    /// SIGINT / SIGTERM (the waitset's `TerminationRequest` or `Interrupt`).
+    /// SIGINT / SIGTERM (a termination request).
     Signal,
     /// `--max-sim-time` reached.
     MaxSimTime,
@@ -246,16 +270,12 @@ impl Node<'_> {
     }
 }
 
-fn is_signal(r: WaitSetRunResult) -> bool {
-    matches!(
-        r,
-        WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt
-    )
-}
-
 /// Runs the simulator process until SIGINT/SIGTERM, `max_sim_time`, or `stop`. The output
-/// files are flushed and the summary written however the loop ends.
+/// files are flushed and the summary written however the loop ends. A service manager
+/// (`NOTIFY_SOCKET`) is told `READY=1`, fed `WATCHDOG=1` and told `STOPPING=1` (see the
+/// module docs).
 pub fn run(cfg: &NodeConfig, stop: Option<&StopHandle>) -> anyhow::Result<RunSummary> {
+    let mut manager = ServiceManager::from_env("sim");
     let bus = Bus::new(cfg.names.clone(), &cfg.node_name)?;
     // iceoryx2 installs its SIGINT/SIGTERM handlers on the first check: do it before the
     // slow part of the start, so a signal from now on ends the run cleanly.
@@ -307,9 +327,12 @@ pub fn run(cfg: &NodeConfig, stop: Option<&StopHandle>) -> anyhow::Result<RunSum
     );
 
     let result = match cfg.mode {
-        _ if early_signal => Ok(StopReason::Signal),
-        Mode::LockStep => lock_step(&mut node, stop),
-        Mode::RealTime => real_time(&mut node, stop),
+        _ if early_signal => {
+            manager.stopping();
+            Ok(StopReason::Signal)
+        }
+        Mode::LockStep => lock_step(&mut node, stop, &mut manager),
+        Mode::RealTime => real_time(&mut node, stop, &mut manager),
     };
     if let Ok(r) = &result {
         node.core.set_stop_reason(r.as_str());
@@ -331,205 +354,400 @@ pub fn run(cfg: &NodeConfig, stop: Option<&StopHandle>) -> anyhow::Result<RunSum
     Ok(s)
 }
 
+/// What one turn of a loop's state machine decided: go on (`None`) or end the run.
+type Turn = anyhow::Result<Option<StopReason>>;
+
+/// The loop state machine of a mode.
+trait Machine {
+    /// Before the first wait: the first publications.
+    fn start(&mut self) -> Turn;
+    /// After a wake-up of the WaitSet (an arrival, an interval, the watchdog). Whichever
+    /// woke it, a turn looks at everything, so an extra wake-up changes nothing.
+    fn on_wake(&mut self) -> Turn;
+}
+
+/// The loop of both modes: a signal during the start ends the run before anything is
+/// published; otherwise `machine.start()` and then [`run_loop`] with `machine.on_wake()`
+/// on every wake-up, until a turn ends the run or a signal arrives. `READY=1` comes when
+/// the loop starts, `STOPPING=1` on the way out.
+fn supervise(
+    ws: &WaitSet<Service>,
+    manager: &mut ServiceManager,
+    status: &str,
+    machine: &mut impl Machine,
+) -> anyhow::Result<StopReason> {
+    let early = if termination_requested() {
+        Some(StopReason::Signal)
+    } else {
+        machine.start()?
+    };
+    if let Some(r) = early {
+        manager.stopping();
+        return Ok(r);
+    }
+    let mut reason = None;
+    let exit = run_loop(ws, manager, status, |_| -> anyhow::Result<Flow> {
+        reason = machine.on_wake()?;
+        Ok(if reason.is_some() {
+            Flow::Stop
+        } else {
+            Flow::Continue
+        })
+    })?;
+    match exit {
+        LoopExit::TerminationRequest => Ok(StopReason::Signal),
+        LoopExit::Stopped => reason.context("the loop stopped without a reason"),
+    }
+}
+
+/// An interval on the WaitSet that restarts from a given moment: the loop wakes
+/// `period` after it at the latest, then every `period` (a wait with that timeout).
+struct Slice<'ws> {
+    ws: &'ws WaitSet<Service>,
+    period: Duration,
+    guard: Option<WaitSetGuard<'ws, 'static, Service>>,
+}
+
+impl<'ws> Slice<'ws> {
+    fn new(ws: &'ws WaitSet<Service>, period: Duration) -> Self {
+        Self {
+            ws,
+            period,
+            guard: None,
+        }
+    }
+
+    /// Counts the period from now.
+    fn restart(&mut self) -> anyhow::Result<()> {
+        self.guard = None;
+        self.guard = Some(self.ws.attach_interval(self.period)?);
+        Ok(())
+    }
+}
+
+/// Where a lock-step run is.
+#[derive(Debug, Clone, Copy)]
+enum Phase {
+    /// The readiness handshake (since `since`): nothing published yet.
+    Awaiting {
+        want: AwaitSubscribers,
+        since: Instant,
+    },
+    /// Tick `stamp` is out (since `since`); waiting for the `CmdVel` that answers it.
+    Waiting { stamp: u64, since: Instant },
+}
+
+/// The lock-step state machine: awaiting subscribers → waiting for the answer of tick 0 →
+/// of tick 1 → …
+struct LockStep<'n, 'a, 'ws> {
+    node: &'n mut Node<'a>,
+    stop: Option<&'n StopHandle>,
+    /// The handshake's subscribers (also after it: a new one gets the tick again).
+    want: Option<AwaitSubscribers>,
+    /// The subscriber ids of the awaited topics the current tick was sent to.
+    seen: Vec<u128>,
+    phase: Phase,
+    /// Start of the current `wait_timeout` (the wait, or its last log).
+    last_log: Instant,
+    /// Wakes the loop during a wait (the stop flag, the `wait_timeout` logs); restarted
+    /// with `last_log`.
+    slice: Slice<'ws>,
+}
+
+impl Machine for LockStep<'_, '_, '_> {
+    /// The handshake's first check, or the first tick.
+    fn start(&mut self) -> Turn {
+        match self.phase {
+            Phase::Awaiting { want, since } => {
+                self.restart_timeout()?;
+                self.awaiting(want, since)
+            }
+            Phase::Waiting { .. } => self.first_tick(),
+        }
+    }
+
+    fn on_wake(&mut self) -> Turn {
+        match self.phase {
+            Phase::Awaiting { want, since } => {
+                if self.last_log.elapsed() >= self.node.cfg.wait_timeout {
+                    self.restart_timeout()?;
+                    tracing::warn!(
+                        waited_s = since.elapsed().as_secs_f64(),
+                        "waiting for the stack's subscribers before the first tick"
+                    );
+                }
+                self.awaiting(want, since)
+            }
+            Phase::Waiting { stamp, since } => self.waiting(stamp, since),
+        }
+    }
+}
+
+impl LockStep<'_, '_, '_> {
+    fn restart_timeout(&mut self) -> anyhow::Result<()> {
+        self.last_log = Instant::now();
+        self.slice.restart()
+    }
+
+    fn stop_requested(&self) -> Option<StopReason> {
+        self.stop
+            .is_some_and(StopHandle::is_stopped)
+            .then_some(StopReason::Requested)
+    }
+
+    /// The readiness handshake: nothing is published before every expected subscriber can
+    /// receive it (iceoryx2 delivers history to a late subscriber only on the next send).
+    fn awaiting(&mut self, want: AwaitSubscribers, since: Instant) -> Turn {
+        if let Some(ids) = self.node.connected(&want) {
+            self.seen = ids;
+            tracing::info!(
+                waited_s = since.elapsed().as_secs_f64(),
+                "every expected subscriber is connected"
+            );
+            return self.first_tick();
+        }
+        Ok(self.stop_requested())
+    }
+
+    fn first_tick(&mut self) -> Turn {
+        self.node.publish_tick()?;
+        self.node.capture()?;
+        self.begin_tick()
+    }
+
+    /// Tick `n` is out: wait for its answer (unless simulated time is up).
+    fn begin_tick(&mut self) -> Turn {
+        if self.node.core.reached(self.node.cfg.max_sim_time) {
+            return Ok(Some(StopReason::MaxSimTime));
+        }
+        let stamp = self.node.core.stamp_ns();
+        self.restart_timeout()?;
+        self.phase = Phase::Waiting {
+            stamp,
+            since: self.last_log,
+        };
+        Ok(self.stop_requested())
+    }
+
+    /// Waiting for the answer of tick `stamp`: captures on motion results meanwhile,
+    /// integrates the tick with the answer, re-sends on a new subscriber or a timeout.
+    fn waiting(&mut self, stamp: u64, since: Instant) -> Turn {
+        let node = &mut *self.node;
+        if let Some(r) = node.handle_motion_results()? {
+            return Ok(Some(r));
+        }
+        // A tool that joined while the stack waits (a held agent) gets the status.
+        node.ports.status.deliver_history()?;
+        let mut answer = None;
+        let stale = &mut node.stale_cmd;
+        node.ports.cmd.drain(|c| {
+            if answer.is_none() && c.stamps.sensor_ns == stamp {
+                answer = Some(c);
+            } else if stale.hit(aifnav_runtime::now_ns()) {
+                tracing::debug!(
+                    got = c.stamps.sensor_ns,
+                    waiting_for = stamp,
+                    stale = stale.count(),
+                    "cmd_vel for another tick ignored"
+                );
+            }
+        })?;
+        if let Some(a) = answer {
+            // A result sent just before the answer is captured at this tick's pose.
+            if let Some(r) = node.handle_motion_results()? {
+                return Ok(Some(r));
+            }
+            let cmd = node.core.accept_command(&a);
+            node.core.integrate(cmd);
+            node.publish_tick()?;
+            if let Some(r) = node.core.stop_after_tick(&node.cfg.stop_rules) {
+                return Ok(Some(StopReason::Rule(r)));
+            }
+            return self.begin_tick();
+        }
+        let mut resend = match &self.want {
+            // A subscriber that was not there before (a restarted node) has seen
+            // nothing of this tick: send it again once everyone is connected.
+            Some(want) => match node.connected(want) {
+                Some(ids) if ids.iter().any(|id| !self.seen.contains(id)) => {
+                    tracing::warn!(
+                        tick = node.core.ticks(),
+                        "a new subscriber connected: re-sending the tick and re-capturing"
+                    );
+                    self.seen = ids;
+                    true
+                }
+                _ => false,
+            },
+            None => false,
+        };
+        if self.last_log.elapsed() >= self.node.cfg.wait_timeout {
+            self.restart_timeout()?;
+            tracing::warn!(
+                tick = self.node.core.ticks(),
+                stamp_ns = stamp,
+                waited_s = since.elapsed().as_secs_f64(),
+                resend = self.want.is_none(),
+                "no cmd_vel answers this tick's scan yet"
+            );
+            // Without the handshake (a simulator on its own, tests) the timeout
+            // re-sends, as a node that started late sees nothing before the next send.
+            resend |= self.want.is_none();
+        }
+        if resend {
+            // Simulated time does not move: the same tick, sensed again.
+            self.node.publish_tick()?;
+            self.node.capture()?;
+        }
+        Ok(self.stop_requested())
+    }
+}
+
 /// Lock-step: (optionally) wait for the expected subscribers, publish tick n, wait for
 /// its answer (capturing on motion results meanwhile), integrate, repeat.
-fn lock_step(node: &mut Node<'_>, stop: Option<&StopHandle>) -> anyhow::Result<StopReason> {
+fn lock_step(
+    node: &mut Node<'_>,
+    stop: Option<&StopHandle>,
+    manager: &mut ServiceManager,
+) -> anyhow::Result<StopReason> {
     let ws = waitset()?;
     let _cmd_guard = ws.attach_notification(node.ports.cmd.listener())?;
     let _motion_guard = ws.attach_notification(node.ports.motion.listener())?;
-    // The first wait installs the signal handlers: do it before anyone sees us.
-    if is_signal(
-        ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, Duration::ZERO)?,
-    ) {
-        return Ok(StopReason::Signal);
-    }
     let slice = if stop.is_some() || node.cfg.await_subscribers.is_some() {
         node.cfg.wait_timeout.min(Duration::from_millis(50))
     } else {
         node.cfg.wait_timeout
     };
     let want = node.cfg.await_subscribers;
-    // The readiness handshake: nothing is published before every expected subscriber can
-    // receive it (iceoryx2 delivers history to a late subscriber only on the next send).
-    let mut seen = Vec::new();
-    if let Some(want) = &want {
-        let since = Instant::now();
-        let mut last_log = since;
-        loop {
-            if let Some(ids) = node.connected(want) {
-                seen = ids;
-                break;
-            }
-            if stop.is_some_and(StopHandle::is_stopped) {
-                return Ok(StopReason::Requested);
-            }
-            if is_signal(
-                ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, slice)?,
-            ) {
-                return Ok(StopReason::Signal);
-            }
-            if last_log.elapsed() >= node.cfg.wait_timeout {
-                last_log = Instant::now();
-                tracing::warn!(
-                    waited_s = since.elapsed().as_secs_f64(),
-                    "waiting for the stack's subscribers before the first tick"
-                );
-            }
-        }
-        tracing::info!(
-            waited_s = since.elapsed().as_secs_f64(),
-            "every expected subscriber is connected"
-        );
-    }
-    node.publish_tick()?;
-    node.capture()?;
-    loop {
-        if node.core.reached(node.cfg.max_sim_time) {
-            return Ok(StopReason::MaxSimTime);
-        }
-        let stamp = node.core.stamp_ns();
-        let since = Instant::now();
-        let mut last_log = since;
-        let answer = loop {
-            if stop.is_some_and(StopHandle::is_stopped) {
-                return Ok(StopReason::Requested);
-            }
-            let r =
-                ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, slice)?;
-            if is_signal(r) {
-                return Ok(StopReason::Signal);
-            }
-            if let Some(r) = node.handle_motion_results()? {
-                return Ok(r);
-            }
-            // A tool that joined while the stack waits (a held agent) gets the status.
-            node.ports.status.deliver_history()?;
-            let mut answer = None;
-            let stale = &mut node.stale_cmd;
-            node.ports.cmd.drain(|c| {
-                if answer.is_none() && c.stamps.sensor_ns == stamp {
-                    answer = Some(c);
-                } else if stale.hit(aifnav_runtime::now_ns()) {
-                    tracing::debug!(
-                        got = c.stamps.sensor_ns,
-                        waiting_for = stamp,
-                        stale = stale.count(),
-                        "cmd_vel for another tick ignored"
-                    );
-                }
-            })?;
-            if let Some(a) = answer {
-                // A result sent just before the answer is captured at this tick's pose.
-                if let Some(r) = node.handle_motion_results()? {
-                    return Ok(r);
-                }
-                break a;
-            }
-            let mut resend = match &want {
-                // A subscriber that was not there before (a restarted node) has seen
-                // nothing of this tick: send it again once everyone is connected.
-                Some(want) => match node.connected(want) {
-                    Some(ids) if ids.iter().any(|id| !seen.contains(id)) => {
-                        tracing::warn!(
-                            tick = node.core.ticks(),
-                            "a new subscriber connected: re-sending the tick and re-capturing"
-                        );
-                        seen = ids;
-                        true
-                    }
-                    _ => false,
-                },
-                None => false,
-            };
-            if last_log.elapsed() >= node.cfg.wait_timeout {
-                last_log = Instant::now();
-                tracing::warn!(
-                    tick = node.core.ticks(),
-                    stamp_ns = stamp,
-                    waited_s = since.elapsed().as_secs_f64(),
-                    resend = want.is_none(),
-                    "no cmd_vel answers this tick's scan yet"
-                );
-                // Without the handshake (a simulator on its own, tests) the timeout
-                // re-sends, as a node that started late sees nothing before the next send.
-                resend |= want.is_none();
-            }
-            if resend {
-                // Simulated time does not move: the same tick, sensed again.
-                node.publish_tick()?;
-                node.capture()?;
-            }
-        };
-        let cmd = node.core.accept_command(&answer);
-        node.core.integrate(cmd);
-        node.publish_tick()?;
-        if let Some(r) = node.core.stop_after_tick(&node.cfg.stop_rules) {
-            return Ok(StopReason::Rule(r));
+    let now = Instant::now();
+    let (phase, status) = match want {
+        Some(want) => (
+            Phase::Awaiting { want, since: now },
+            "lock-step: the first tick waits for the stack's subscribers",
+        ),
+        // `start` publishes tick 0 and waits for its answer from then on.
+        None => (
+            Phase::Waiting {
+                stamp: node.core.stamp_ns(),
+                since: now,
+            },
+            "lock-step: publishing ticks",
+        ),
+    };
+    let mut machine = LockStep {
+        node,
+        stop,
+        want,
+        seen: Vec::new(),
+        phase,
+        last_log: now,
+        slice: Slice::new(&ws, slice),
+    };
+    supervise(&ws, manager, status, &mut machine)
+}
+
+/// The real-time state machine: one tick per period of wall clock with the latest fresh
+/// command.
+struct RealTime<'n, 'a> {
+    node: &'n mut Node<'a>,
+    stop: Option<&'n StopHandle>,
+    tick: Duration,
+    /// When tick 0 was published: ticks are due at `t0 + n · tick`.
+    t0: Instant,
+    /// Ticks integrated since `t0`.
+    done: u64,
+    latest: Option<(CmdVel, Instant)>,
+    skipped: Throttle,
+}
+
+impl RealTime<'_, '_> {
+    fn ended(&self) -> Option<StopReason> {
+        if self.node.core.reached(self.node.cfg.max_sim_time) {
+            Some(StopReason::MaxSimTime)
+        } else if self.stop.is_some_and(StopHandle::is_stopped) {
+            Some(StopReason::Requested)
+        } else {
+            None
         }
     }
 }
 
-/// Real time: one tick per period of wall clock with the latest fresh command.
-fn real_time(node: &mut Node<'_>, stop: Option<&StopHandle>) -> anyhow::Result<StopReason> {
-    let tick = Duration::from_secs_f64(node.core_tick_seconds());
-    let ws = waitset()?;
-    let _tick_guard = ws.attach_interval(tick)?;
-    let _cmd_guard = ws.attach_notification(node.ports.cmd.listener())?;
-    let _motion_guard = ws.attach_notification(node.ports.motion.listener())?;
-    if is_signal(
-        ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, Duration::ZERO)?,
-    ) {
-        return Ok(StopReason::Signal);
+impl Machine for RealTime<'_, '_> {
+    /// Tick 0 and the start capture; the wall clock starts.
+    fn start(&mut self) -> Turn {
+        self.node.publish_tick()?;
+        self.node.capture()?;
+        self.t0 = Instant::now();
+        Ok(self.ended())
     }
-    node.publish_tick()?;
-    node.capture()?;
-    let mut t0 = Instant::now();
-    let mut done: u64 = 0;
-    let mut latest: Option<(CmdVel, Instant)> = None;
-    let mut skipped = Throttle::default();
-    loop {
-        if node.core.reached(node.cfg.max_sim_time) {
-            return Ok(StopReason::MaxSimTime);
-        }
-        if stop.is_some_and(StopHandle::is_stopped) {
-            return Ok(StopReason::Requested);
-        }
-        let r = ws.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, tick)?;
-        if is_signal(r) {
-            return Ok(StopReason::Signal);
-        }
+
+    /// Captures on motion results, takes the newest command, integrates the ticks the
+    /// wall clock has made due.
+    fn on_wake(&mut self) -> Turn {
+        let node = &mut *self.node;
+        // A stop rule at a step does not end a real-time run.
         node.handle_motion_results()?;
         let mut newest = None;
         node.ports.cmd.drain(|c| newest = Some(c))?;
         if let Some(c) = newest {
-            latest = Some((node.core.accept_command(&c), Instant::now()));
+            self.latest = Some((node.core.accept_command(&c), Instant::now()));
         }
-        let due = (t0.elapsed().as_secs_f64() / tick.as_secs_f64()).floor() as u64;
-        let mut todo = due.saturating_sub(done);
+        let tick = self.tick;
+        let due = (self.t0.elapsed().as_secs_f64() / tick.as_secs_f64()).floor() as u64;
+        let mut todo = due.saturating_sub(self.done);
         if todo > MAX_CATCH_UP {
-            if skipped.hit(aifnav_runtime::now_ns()) {
+            if self.skipped.hit(aifnav_runtime::now_ns()) {
                 tracing::warn!(
                     behind = todo,
                     "real time: {todo} ticks behind the wall clock; skipping ahead"
                 );
             }
             // Re-anchor the clock so simulated time stays continuous.
-            t0 += tick.mul_f64((todo - 1) as f64);
+            self.t0 += tick.mul_f64((todo - 1) as f64);
             todo = 1;
         }
         for _ in 0..todo {
-            let cmd = match latest {
+            let cmd = match self.latest {
                 Some((c, at)) if at.elapsed() <= node.cfg.command_timeout => c,
                 _ => CmdVel::STOP,
             };
             node.core.integrate(cmd);
             node.publish_tick()?;
-            done += 1;
+            self.done += 1;
             if node.core.reached(node.cfg.max_sim_time) {
-                return Ok(StopReason::MaxSimTime);
+                return Ok(Some(StopReason::MaxSimTime));
             }
         }
+        Ok(self.ended())
     }
+}
+
+/// Real time: one tick per period of wall clock with the latest fresh command.
+fn real_time(
+    node: &mut Node<'_>,
+    stop: Option<&StopHandle>,
+    manager: &mut ServiceManager,
+) -> anyhow::Result<StopReason> {
+    let tick = Duration::from_secs_f64(node.core_tick_seconds());
+    let ws = waitset()?;
+    let _tick_guard = ws.attach_interval(tick)?;
+    let _cmd_guard = ws.attach_notification(node.ports.cmd.listener())?;
+    let _motion_guard = ws.attach_notification(node.ports.motion.listener())?;
+    let mut machine = RealTime {
+        node,
+        stop,
+        tick,
+        t0: Instant::now(),
+        done: 0,
+        latest: None,
+        skipped: Throttle::default(),
+    };
+    supervise(
+        &ws,
+        manager,
+        "real time: ticking on the wall clock",
+        &mut machine,
+    )
 }
 
 impl Node<'_> {

@@ -41,7 +41,7 @@ pub use error::{
     WaitSetFailure,
 };
 pub use goal_service::{GoalClient, GoalRequestError, GoalServer};
-pub use run_loop::{Flow, LoopExit, Supervision, Wake, run_loop};
+pub use run_loop::{Flow, LoopExit, Supervision, Wake, run_loop, termination_requested};
 
 use aifnav_messages::{CognitiveMap, MapHeader, PanoramaHeader};
 use aifnav_messages::{ServiceNames, Topic};

@@ -105,6 +105,9 @@ where
     }
 }
 
-fn termination_requested() -> bool {
+/// Whether SIGINT or SIGTERM has arrived (iceoryx2's handler, the one the loop obeys). A
+/// node that does work of its own before [`run_loop`] (a first publication) checks it
+/// first, so a signal during its start ends it before anyone sees it.
+pub fn termination_requested() -> bool {
     iceoryx2_bb_posix::signal::SignalHandler::termination_requested()
 }
