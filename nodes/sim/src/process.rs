@@ -26,9 +26,9 @@
 //! equals tick n's arrives (others are stale and dropped), capturing panoramas on motion
 //! results meanwhile; integrate one tick with it; repeat. Simulated time never advances
 //! without the answer; after `wait_timeout` of wall clock without one it logs and keeps
-//! waiting. An interval on the WaitSet, restarted whenever such a wait starts, wakes the
-//! loop every `wait_timeout` (every 50 ms at most when a [`StopHandle`] is given or with
-//! the handshake), for the logs and the stop flag.
+//! waiting. An interval on the WaitSet wakes a quiet wait for that check and the stop
+//! flag: every 50 ms at most when a [`StopHandle`] is given or with the handshake, else
+//! every quarter `wait_timeout` (so the log comes at most that late).
 //! With `--await-subscribers` nothing is published before the expected subscribers are
 //! connected, and a tick is re-sent (re-captured) only when a new subscriber connects, so
 //! no wall-clock timeout decides anything; `--max-steps`, `--max-distance` and
@@ -73,7 +73,6 @@ use aifnav_transport::{
 };
 use anyhow::Context;
 use iceoryx2::prelude::WaitSet;
-use iceoryx2::waitset::WaitSetGuard;
 
 use crate::adapter::{SimCore, Throttle};
 use crate::config::{Args, AwaitSubscribers, Mode, NodeConfig};
@@ -400,31 +399,6 @@ fn supervise(
     }
 }
 
-/// An interval on the WaitSet that restarts from a given moment: the loop wakes
-/// `period` after it at the latest, then every `period` (a wait with that timeout).
-struct Slice<'ws> {
-    ws: &'ws WaitSet<Service>,
-    period: Duration,
-    guard: Option<WaitSetGuard<'ws, 'static, Service>>,
-}
-
-impl<'ws> Slice<'ws> {
-    fn new(ws: &'ws WaitSet<Service>, period: Duration) -> Self {
-        Self {
-            ws,
-            period,
-            guard: None,
-        }
-    }
-
-    /// Counts the period from now.
-    fn restart(&mut self) -> anyhow::Result<()> {
-        self.guard = None;
-        self.guard = Some(self.ws.attach_interval(self.period)?);
-        Ok(())
-    }
-}
-
 /// Where a lock-step run is.
 #[derive(Debug, Clone, Copy)]
 enum Phase {
@@ -439,7 +413,7 @@ enum Phase {
 
 /// The lock-step state machine: awaiting subscribers → waiting for the answer of tick 0 →
 /// of tick 1 → …
-struct LockStep<'n, 'a, 'ws> {
+struct LockStep<'n, 'a> {
     node: &'n mut Node<'a>,
     stop: Option<&'n StopHandle>,
     /// The handshake's subscribers (also after it: a new one gets the tick again).
@@ -449,19 +423,13 @@ struct LockStep<'n, 'a, 'ws> {
     phase: Phase,
     /// Start of the current `wait_timeout` (the wait, or its last log).
     last_log: Instant,
-    /// Wakes the loop during a wait (the stop flag, the `wait_timeout` logs); restarted
-    /// with `last_log`.
-    slice: Slice<'ws>,
 }
 
-impl Machine for LockStep<'_, '_, '_> {
+impl Machine for LockStep<'_, '_> {
     /// The handshake's first check, or the first tick.
     fn start(&mut self) -> Turn {
         match self.phase {
-            Phase::Awaiting { want, since } => {
-                self.restart_timeout()?;
-                self.awaiting(want, since)
-            }
+            Phase::Awaiting { want, since } => self.awaiting(want, since),
             Phase::Waiting { .. } => self.first_tick(),
         }
     }
@@ -470,7 +438,7 @@ impl Machine for LockStep<'_, '_, '_> {
         match self.phase {
             Phase::Awaiting { want, since } => {
                 if self.last_log.elapsed() >= self.node.cfg.wait_timeout {
-                    self.restart_timeout()?;
+                    self.restart_timeout();
                     tracing::warn!(
                         waited_s = since.elapsed().as_secs_f64(),
                         "waiting for the stack's subscribers before the first tick"
@@ -483,10 +451,9 @@ impl Machine for LockStep<'_, '_, '_> {
     }
 }
 
-impl LockStep<'_, '_, '_> {
-    fn restart_timeout(&mut self) -> anyhow::Result<()> {
+impl LockStep<'_, '_> {
+    fn restart_timeout(&mut self) {
         self.last_log = Instant::now();
-        self.slice.restart()
     }
 
     fn stop_requested(&self) -> Option<StopReason> {
@@ -521,7 +488,7 @@ impl LockStep<'_, '_, '_> {
             return Ok(Some(StopReason::MaxSimTime));
         }
         let stamp = self.node.core.stamp_ns();
-        self.restart_timeout()?;
+        self.restart_timeout();
         self.phase = Phase::Waiting {
             stamp,
             since: self.last_log,
@@ -582,7 +549,7 @@ impl LockStep<'_, '_, '_> {
             None => false,
         };
         if self.last_log.elapsed() >= self.node.cfg.wait_timeout {
-            self.restart_timeout()?;
+            self.restart_timeout();
             tracing::warn!(
                 tick = self.node.core.ticks(),
                 stamp_ns = stamp,
@@ -613,11 +580,15 @@ fn lock_step(
     let ws = waitset()?;
     let _cmd_guard = ws.attach_notification(node.ports.cmd.listener())?;
     let _motion_guard = ws.attach_notification(node.ports.motion.listener())?;
+    // The wake-ups of a quiet wait: for the stop flag, and for the `wait_timeout` logs
+    // (and re-sends), which come at most one interval late. One interval for the whole
+    // run: an attachment must not change while the WaitSet runs its callbacks.
     let slice = if stop.is_some() || node.cfg.await_subscribers.is_some() {
         node.cfg.wait_timeout.min(Duration::from_millis(50))
     } else {
-        node.cfg.wait_timeout
+        node.cfg.wait_timeout / 4
     };
+    let _slice_guard = ws.attach_interval(slice)?;
     let want = node.cfg.await_subscribers;
     let now = Instant::now();
     let (phase, status) = match want {
@@ -641,7 +612,6 @@ fn lock_step(
         seen: Vec::new(),
         phase,
         last_log: now,
-        slice: Slice::new(&ws, slice),
     };
     supervise(&ws, manager, status, &mut machine)
 }
