@@ -60,7 +60,9 @@ pub enum LoopExit {
 /// Says the node is ready (`status` is the readiness line), then runs `on_wake` on every
 /// wake-up of `ws` (the attachment that fired, or the watchdog interval) until
 /// termination, [`Flow::Stop`] or the handler's first error. Attach the node's
-/// listeners before the call, and handle what arrived before them first if it matters.
+/// listeners (and intervals) before the call, and handle what arrived before them first
+/// if it matters. The handler must not attach or detach anything on `ws`: iceoryx2 runs it
+/// while it walks its deadlines, and dropping an interval's guard then panics.
 pub fn run_loop<E, F>(
     ws: &WaitSet<Service>,
     supervision: &mut impl Supervision,
