@@ -90,6 +90,9 @@ fn a_run_ending_on_the_verdict_replays_exactly() {
     for i in 0..2 {
         let multi = tempfile::tempdir().unwrap();
         let m = run(&verdict_config(multi.path(), &format!("vmulti{i}"))).unwrap();
+        // No node crashed and was restarted on the way (that would show only as a
+        // differing trajectory).
+        assert_eq!(m.restarts, 0, "{m:?}");
         assert_eq!(m.verdict, "complete", "{m:?}");
         assert_eq!(
             read(multi.path(), "trajectory.csv"),

@@ -59,7 +59,7 @@
 //! interrupts the wait (SIGSTOP / SIGCONT, a debugger) does not end the run.
 //!
 //! [`StampChain`]: aifnav_messages::StampChain
-//! [`StopRules`]: crate::adapter::StopRules
+//! [`StopRules`]: crate::config::StopRules
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -87,7 +87,7 @@ pub enum StopReason {
     MaxSimTime,
     /// The caller's stop flag was set (tests, embedding).
     Requested,
-    /// A lock-step stop rule ([`crate::adapter::StopRules`]): `max_steps`, `max_distance` or
+    /// A lock-step stop rule ([`crate::config::StopRules`]): `max_steps`, `max_distance` or
     /// `coverage`.
     Rule(&'static str),
 }
