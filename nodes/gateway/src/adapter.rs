@@ -10,6 +10,10 @@
 //!   *after* the trigger (so it was taken after the motion ended), published once the
 //!   odometry is known (its yaw gives the panorama's heading). Images in between are only
 //!   checked (and counted when malformed).
+//! - **Goal pictures**: a 360° equirectangular `sensor_msgs/Image` of the place to go
+//!   (`rgb8`, `bgr8` or `mono8`, any size the panorama message takes, facing any way)
+//!   becomes a panorama header and its pixels, checked and flipped as camera images are
+//!   (see [`GatewayCore::on_goal_image`]), for perception's goal-image topic.
 //! - Stack → ROS: [`CmdVel`] → `Twist` / `TwistStamped`; [`Belief`] →
 //!   `PoseWithCovarianceStamped`; inference's cognitive map ([`CognitiveMap`]) → a
 //!   `MarkerArray` (see [`GatewayCore::on_map`]). Until a map arrives (a planner that
@@ -60,11 +64,13 @@ pub enum Channel {
     GoalPose,
     /// The stack's `map` (inference's cognitive map), bound for ROS.
     Map,
+    /// `sensor_msgs/Image` goal pictures from ROS.
+    GoalImage,
 }
 
 impl Channel {
     /// Every channel, in counter order.
-    pub const ALL: [Channel; 8] = [
+    pub const ALL: [Channel; 9] = [
         Self::Scan,
         Self::Odom,
         Self::Image,
@@ -73,6 +79,7 @@ impl Channel {
         Self::MotionResult,
         Self::GoalPose,
         Self::Map,
+        Self::GoalImage,
     ];
 
     /// A stable snake-case name (for logs).
@@ -86,6 +93,7 @@ impl Channel {
             Self::MotionResult => "motion_result",
             Self::GoalPose => "goal_pose",
             Self::Map => "map",
+            Self::GoalImage => "goal_image",
         }
     }
 
@@ -198,6 +206,8 @@ pub struct CoreStats {
     pub trail_overflow: u64,
     /// Goal poses translated into goal requests.
     pub goal_poses: u64,
+    /// Goal pictures that passed the checks (each then written for perception).
+    pub goal_images: u64,
     /// NaN / `-inf` ranges of translated scans, turned into "no measurement" (REP 117).
     pub invalid_beams: u64,
     /// Scans reversed from clockwise order.
@@ -237,6 +247,30 @@ impl Capture {
     }
 }
 
+/// A goal picture that passed the checks: the panorama's header and payload size, to be
+/// written from the same image ([`GatewayCore::write_goal_image`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GoalPicture {
+    plan: PanoramaPlan,
+}
+
+impl GoalPicture {
+    /// The panorama's header.
+    pub fn header(&self) -> PanoramaHeader {
+        self.plan.header
+    }
+
+    /// Bytes of its pixels.
+    pub fn len(&self) -> usize {
+        self.plan.len
+    }
+
+    /// Whether the payload is empty (never for a checked picture).
+    pub fn is_empty(&self) -> bool {
+        self.plan.len == 0
+    }
+}
+
 /// What a belief becomes on the ROS side.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BeliefOutputs {
@@ -255,6 +289,8 @@ pub const MAX_TRAIL_STATES: usize = 4096;
 pub struct GatewayCore {
     cfg: TranslationConfig,
     rig: Option<CameraRig>,
+    /// Goal pictures: one 360° picture of any size.
+    goal_rig: CameraRig,
     stats: CoreStats,
     odom: Option<Odom>,
     /// The newest valid image since the capture trigger.
@@ -272,9 +308,11 @@ impl GatewayCore {
     /// A core for `cfg`; fails only on an unusable camera rig.
     pub fn new(cfg: TranslationConfig) -> Result<Self, RigError> {
         let rig = cfg.rig.as_ref().map(CameraRig::new).transpose()?;
+        let goal_rig = CameraRig::new(&RigConfig::any_picture())?;
         Ok(Self {
             cfg,
             rig,
+            goal_rig,
             stats: CoreStats::default(),
             odom: None,
             image: None,
@@ -470,6 +508,35 @@ impl GatewayCore {
             .map_err(|e| self.reject(Channel::GoalPose, e))?;
         self.stats.goal_poses += 1;
         Ok(r)
+    }
+
+    /// Checks a goal picture from ROS, stamped `now_ns` on arrival: one 360°
+    /// equirectangular image (left to right = clockwise, as a camera sees), `rgb8`, `bgr8`
+    /// or `mono8`, of any size within [`PanoramaHeader`]'s limits, with the camera images'
+    /// checks (the encoding, data of at least `height × step` bytes, a step of at least a
+    /// row, a non-zero size, the stamp). Its heading is that of a picture whose centre
+    /// looks the robot's way; perception tries every heading, so it does not matter. A
+    /// malformed picture is rejected and counted under [`Channel::GoalImage`].
+    pub fn on_goal_image(&mut self, image: &Image, now_ns: u64) -> Result<GoalPicture, Rejected> {
+        let plan = self
+            .goal_rig
+            .plan(&[image], 0.0, now_ns)
+            .map_err(|e| self.reject(Channel::GoalImage, e))?;
+        self.stats.goal_images += 1;
+        Ok(GoalPicture { plan })
+    }
+
+    /// Writes the pixels of `goal` (planned from `image`) into `out` (exactly
+    /// [`GoalPicture::len`] bytes): flipped into the panorama's column order, BGR as RGB.
+    pub fn write_goal_image<O: aifnav_messages::ByteSink + ?Sized>(
+        &mut self,
+        goal: &GoalPicture,
+        image: &Image,
+        out: &mut O,
+    ) -> Result<(), Rejected> {
+        self.goal_rig
+            .write(&goal.plan, &[image], out)
+            .map_err(|e| self.reject(Channel::GoalImage, e))
     }
 
     /// Translates a velocity command (stamped `now_ns` when `TwistStamped`).
@@ -823,6 +890,139 @@ mod tests {
         assert_eq!(core.stats().rejected(Channel::Image), 3);
         let cap = core.on_image(image(9), 3).unwrap().expect("a good image");
         assert_eq!(capture(&mut core, &cap)[5], 9);
+    }
+
+    /// A `w x h` picture in `enc` whose pixel `(row, col)` is `[row, col, 7]` (colour) or
+    /// `row * 16 + col` (mono), with `pad` bytes of `0xEE` after each row.
+    fn picture(w: u32, h: u32, enc: &str, pad: u32) -> Image {
+        let ch = if enc == "mono8" { 1 } else { 3 };
+        let step = w * ch + pad;
+        let mut data = vec![0xEE; (step * h) as usize];
+        for r in 0..h {
+            for c in 0..w {
+                let at = (r * step + c * ch) as usize;
+                if ch == 1 {
+                    data[at] = (r * 16 + c) as u8;
+                } else {
+                    data[at..at + 3].copy_from_slice(&[r as u8, c as u8, 7]);
+                }
+            }
+        }
+        Image {
+            header: header("goal_camera"),
+            height: h,
+            width: w,
+            encoding: enc.into(),
+            is_bigendian: 0,
+            step,
+            data,
+        }
+    }
+
+    fn goal_pixels(core: &mut GatewayCore, g: &GoalPicture, img: &Image) -> Vec<u8> {
+        let mut px = vec![0; g.len()];
+        core.write_goal_image(g, img, &mut px).unwrap();
+        px
+    }
+
+    #[test]
+    fn goal_pictures_of_any_size_become_flipped_panoramas_and_malformed_ones_are_counted() {
+        // A robot without a camera still takes goal pictures, of a size of their own.
+        let mut core = GatewayCore::from_profile(&RobotProfile::default()).unwrap();
+        let img = picture(5, 3, "bgr8", 2);
+        let g = core.on_goal_image(&img, 42).unwrap();
+        let h = g.header();
+        assert_eq!((h.width, h.height), (5, 3));
+        assert_eq!(h.encoding().unwrap(), PixelEncoding::Rgb8);
+        assert_eq!(
+            (h.stamps.sensor_ns, h.stamps.ingest_ns),
+            (100_000_000_005, 42)
+        );
+        assert!(h.heading.is_finite());
+        assert_eq!(g.len(), 5 * 3 * 3);
+        let px = goal_pixels(&mut core, &g, &img);
+        h.validate_payload(px.len()).unwrap();
+        // Each row reversed (column 0 is the picture's rightmost), BGR [r, c, 7] as RGB
+        // [7, c, r], the row padding dropped.
+        let want: Vec<u8> = (0..3u8)
+            .flat_map(|r| (0..5u8).rev().flat_map(move |c| [7, c, r]))
+            .collect();
+        assert_eq!(px, want);
+        let mono = picture(4, 2, "mono8", 0);
+        let g = core.on_goal_image(&mono, 43).unwrap();
+        assert_eq!(g.header().encoding().unwrap(), PixelEncoding::Mono8);
+        assert_eq!(
+            goal_pixels(&mut core, &g, &mono),
+            vec![3, 2, 1, 0, 19, 18, 17, 16]
+        );
+        let rgb = picture(2, 1, "rgb8", 0);
+        let g = core.on_goal_image(&rgb, 44).unwrap();
+        assert_eq!(goal_pixels(&mut core, &g, &rgb), vec![0, 1, 7, 0, 0, 7]);
+        assert_eq!(core.stats().goal_images, 3);
+
+        // Malformed: each rejected, counted under its own channel, logged once per kind.
+        let good = || picture(5, 3, "rgb8", 0);
+        let mut short = good();
+        short.data.truncate(44);
+        let mut short_step = good();
+        short_step.step = 14;
+        let mut zero_width = good();
+        zero_width.width = 0;
+        let mut zero_height = good();
+        zero_height.height = 0;
+        let mut bad_stamp = good();
+        bad_stamp.header.stamp.nanosec = 1_000_000_000;
+        let wide = picture(PanoramaHeader::MAX_WIDTH + 1, 1, "mono8", 0);
+        let tall = picture(1, PanoramaHeader::MAX_HEIGHT + 1, "mono8", 0);
+        let bad = [
+            (picture(5, 3, "yuv422", 0), RejectKind::UnknownEncoding),
+            (picture(5, 3, "rgba8", 0), RejectKind::UnknownEncoding),
+            (short, RejectKind::ShortImageData),
+            (short_step, RejectKind::ShortImageData),
+            (zero_width, RejectKind::SizeMismatch),
+            (zero_height, RejectKind::SizeMismatch),
+            (bad_stamp, RejectKind::BadStamp),
+            (wide, RejectKind::OverCapacity),
+            (tall, RejectKind::Message),
+        ];
+        let mut seen = std::collections::BTreeSet::new();
+        for (img, kind) in &bad {
+            let e = core.on_goal_image(img, 50).unwrap_err();
+            assert_eq!(e.channel, Channel::GoalImage);
+            assert_eq!(e.rejection.kind(), *kind, "{e}");
+            assert_eq!(e.first_of_kind, seen.insert(*kind), "{e}");
+            assert!(e.to_string().starts_with("goal_image rejected: "), "{e}");
+        }
+        let s = core.stats();
+        assert_eq!(s.rejected(Channel::GoalImage), bad.len() as u64);
+        assert_eq!(s.rejections.count(RejectKind::UnknownEncoding), 2);
+        assert_eq!(s.rejections.count(RejectKind::ShortImageData), 2);
+        assert_eq!(s.rejections.count(RejectKind::SizeMismatch), 2);
+        assert_eq!(s.rejected(Channel::Image), 0);
+        assert_eq!((s.goal_images, s.images, s.panoramas), (3, 0, 0));
+        // A buffer of the wrong size is refused, not overrun.
+        let g = core.on_goal_image(&img, 51).unwrap();
+        let e = core
+            .write_goal_image(&g, &img, &mut vec![0; g.len() - 1])
+            .unwrap_err();
+        assert_eq!(e.channel, Channel::GoalImage);
+        assert_eq!(e.rejection.kind(), RejectKind::Inconsistent);
+    }
+
+    #[test]
+    fn goal_pictures_leave_the_camera_capture_alone() {
+        let mut core = GatewayCore::from_profile(&profile()).unwrap();
+        core.on_odom(&odometry(0.0), 1).unwrap();
+        // Any size, not the camera's 16 x 8; it is no capture.
+        let g = core.on_goal_image(&picture(32, 4, "rgb8", 0), 2).unwrap();
+        assert_eq!((g.header().width, g.header().height), (32, 4));
+        assert!(core.capture_pending());
+        let cap = core
+            .on_image(image(5), 3)
+            .unwrap()
+            .expect("the camera's capture");
+        assert_eq!(capture(&mut core, &cap)[0], 5);
+        assert_eq!((core.stats().goal_images, core.stats().panoramas), (1, 1));
     }
 
     #[test]

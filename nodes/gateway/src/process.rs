@@ -18,7 +18,13 @@
 //! believed states). It subscribes
 //! `topics.goal_pose` (`geometry_msgs/PoseStamped`, in `topics.odom_frame`) and asks
 //! inference for that goal through the stack's goal service (on a thread of its own, see
-//! [`GoalForwarder`]); inference's reply is logged and counted ([`GoalStats`]).
+//! [`GoalForwarder`]); inference's reply is logged and counted ([`GoalStats`]). It
+//! subscribes `topics.goal_image` (`sensor_msgs/Image`: a 360° equirectangular goal
+//! picture, `rgb8`, `bgr8` or `mono8`, any size, facing any way) and publishes each
+//! picture that passes the checks on the stack's `goal_image` topic, where perception
+//! matches it to a stored view and asks inference for that view (as `aifnav goal --image`
+//! does). The publisher starts with room for the camera's panorama and its shared memory
+//! grows (by powers of two) for a larger picture.
 //!
 //! # One loop, no polling
 //! The loop blocks in an iceoryx2 WaitSet, like every node. The DDS subscriptions are
@@ -102,6 +108,7 @@ const TOKEN_ODOM: Token = Token(1);
 const TOKEN_CAMERA: Token = Token(2);
 const TOKEN_WAKE: Token = Token(3);
 const TOKEN_GOAL_POSE: Token = Token(4);
+const TOKEN_GOAL_IMAGE: Token = Token(5);
 /// How long the goal thread waits for inference's reply to one request.
 const GOAL_REPLY_TIMEOUT: Duration = Duration::from_secs(5);
 /// How often the loop polls Nav2's action (its replies are not in the DDS poll) and a STAY
@@ -263,6 +270,8 @@ pub struct Matched {
     pub markers_subscribers: usize,
     /// Publishers of `topics.goal_pose`.
     pub goal_pose_publishers: usize,
+    /// Publishers of `topics.goal_image`.
+    pub goal_image_publishers: usize,
 }
 
 /// What became of the goal requests made from `topics.goal_pose`.
@@ -522,6 +531,8 @@ struct Ports {
     scan: Pub<Scan>,
     odom: Pub<Odom>,
     panorama: Option<PanoramaPub>,
+    /// Goal pictures from ROS, for perception.
+    goal_image: PanoramaPub,
     cmd: Sub<CmdVel>,
     motion: Sub<MotionResult>,
     belief: Sub<Belief>,
@@ -540,6 +551,8 @@ impl Ports {
             } else {
                 None
             },
+            // Room for a picture of the camera's size; larger ones grow the pool.
+            goal_image: bus.goal_image_publisher(core.panorama_capacity())?,
             cmd: bus.subscriber(Topic::CmdVel)?,
             motion: bus.subscriber(Topic::MotionResult)?,
             belief: bus.subscriber(Topic::Belief)?,
@@ -628,6 +641,7 @@ struct RosTopicNames {
     pose: String,
     markers: String,
     goal_pose: String,
+    goal_image: String,
     navigate_to_pose: String,
 }
 
@@ -641,6 +655,7 @@ struct RosIo {
     pose: Publisher<PoseWithCovarianceStamped>,
     markers: Publisher<MarkerArray>,
     goal_pose: Subscription<PoseStamped>,
+    goal_image: Subscription<Image>,
     nav2: Option<Nav2Action>,
     /// Set by the discovery thread at each graph change (whether the action server may
     /// have appeared).
@@ -788,6 +803,7 @@ impl RosIo {
             n("topics.markers", &t.markers)?,
         );
         let goal_pose_n = n("topics.goal_pose", &t.goal_pose)?;
+        let goal_image_n = n("topics.goal_image", &t.goal_image)?;
         let nav2_n = n("topics.navigate_to_pose", &t.navigate_to_pose)?;
         let context = Context::with_options(ContextOptions::new().domain_id(cfg.domain_id))
             .map_err(ros_error(format!(
@@ -812,6 +828,7 @@ impl RosIo {
         let pose = publisher(&mut node, &pose_n, &t.qos.pose)?;
         let markers = publisher(&mut node, &markers_n, &t.qos.markers)?;
         let mut goal_pose = subscription::<PoseStamped>(&mut node, &goal_pose_n, &t.qos.goal_pose)?;
+        let mut goal_image = subscription::<Image>(&mut node, &goal_image_n, &t.qos.goal_image)?;
         let nav2 = if cfg.profile.control.backend == ControlBackend::Nav2 {
             let mapping = match t.service_mapping {
                 RosServiceMapping::Enhanced => ServiceMapping::Enhanced,
@@ -846,6 +863,8 @@ impl RosIo {
         }
         reg.register(&mut goal_pose, TOKEN_GOAL_POSE, Interest::READABLE)
             .map_err(GatewayError::Poll)?;
+        reg.register(&mut goal_image, TOKEN_GOAL_IMAGE, Interest::READABLE)
+            .map_err(GatewayError::Poll)?;
 
         let spinner = node
             .spinner()
@@ -877,6 +896,7 @@ impl RosIo {
             pose: pose_n.to_string(),
             markers: markers_n.to_string(),
             goal_pose: goal_pose_n.to_string(),
+            goal_image: goal_image_n.to_string(),
             navigate_to_pose: nav2_n.to_string(),
         };
         Ok(Self {
@@ -887,6 +907,7 @@ impl RosIo {
             pose,
             markers,
             goal_pose,
+            goal_image,
             nav2,
             graph_changed,
             node,
@@ -911,6 +932,7 @@ impl RosIo {
             pose_subscribers: self.pose.get_subscription_count(node),
             markers_subscribers: self.markers.get_subscription_count(node),
             goal_pose_publishers: self.goal_pose.get_publisher_count(node),
+            goal_image_publishers: self.goal_image.get_publisher_count(node),
         }
     }
 
@@ -925,13 +947,16 @@ impl RosIo {
             pose,
             markers,
             goal_pose,
+            goal_image,
             nav2,
             node,
             poll,
             threads,
             ..
         } = self;
-        drop((scan, odom, camera, cmd_vel, pose, markers, goal_pose, nav2));
+        drop((
+            scan, odom, camera, cmd_vel, pose, markers, goal_pose, goal_image, nav2,
+        ));
         drop(node);
         let deadline = Instant::now() + THREAD_JOIN_TIMEOUT;
         while threads.iter().any(|t| !t.is_finished()) && Instant::now() < deadline {
@@ -1227,8 +1252,11 @@ impl Io<'_> {
         self.update_matched();
         // ROS first, in causal order (odometry locates the scans and heads the panorama),
         // then the stack.
-        let more =
-            self.take_odom() | self.take_scans() | self.take_images() | self.take_goal_poses();
+        let more = self.take_odom()
+            | self.take_scans()
+            | self.take_images()
+            | self.take_goal_poses()
+            | self.take_goal_images();
         self.take_goal_outcomes();
         self.take_motion_results();
         self.take_nav2();
@@ -1295,6 +1323,12 @@ impl Io<'_> {
                 "publishers",
                 was.goal_pose_publishers,
                 now.goal_pose_publishers,
+            ),
+            (
+                &n.goal_image,
+                "publishers",
+                was.goal_image_publishers,
+                now.goal_image_publishers,
             ),
         ] {
             if before != after {
@@ -1418,6 +1452,44 @@ impl Io<'_> {
                         "goal pose from ROS: asking inference"
                     );
                     goals.forward(request);
+                }
+                Err(r) => log_rejected(&r),
+            },
+        )
+    }
+
+    /// Goal pictures from ROS to perception's goal-image topic, each written in place in
+    /// shared memory.
+    fn take_goal_images(&mut self) -> bool {
+        let Io {
+            core, ports, ros, ..
+        } = self;
+        take_ros(
+            &ros.goal_image,
+            &ros.names.goal_image,
+            &mut self.stats,
+            &mut self.once,
+            |msg, _, stats, once| match core.on_goal_image(&msg, now_ns()) {
+                Ok(goal) => {
+                    let mut failed = None;
+                    let sent = ports
+                        .goal_image
+                        .send_with(goal.header(), goal.len(), |buf| {
+                            if let Err(e) = core.write_goal_image(&goal, &msg, buf) {
+                                failed = Some(e);
+                            }
+                        });
+                    match (sent, failed) {
+                        (Err(e), _) => ipc_error(stats, once, "goal_image", &e),
+                        (Ok(()), Some(r)) => log_rejected(&r),
+                        (Ok(()), None) => tracing::info!(
+                            width = msg.width,
+                            height = msg.height,
+                            encoding = %msg.encoding,
+                            frame = %msg.header.frame_id,
+                            "goal picture from ROS: passed to perception"
+                        ),
+                    }
                 }
                 Err(r) => log_rejected(&r),
             },
@@ -1779,6 +1851,8 @@ pub fn run(
         panoramas = c.panoramas,
         cmd_vels = c.cmd_vels,
         poses = c.poses,
+        goal_poses = c.goal_poses,
+        goal_images = c.goal_images,
         rejected = c.rejections.total(),
         rejected_by_kind = ?c.rejections.nonzero().map(|(k, n)| (k.name(), n)).collect::<Vec<_>>(),
         rejected_by_channel = ?Channel::ALL.iter().map(|&ch| (ch.name(), c.rejected(ch))).filter(|&(_, n)| n > 0).collect::<Vec<_>>(),
@@ -1850,6 +1924,7 @@ fn event_loop(io: &mut Io<'_>, cfg: &GatewayConfig) -> Result<Exit, GatewayError
         pose = %n.pose,
         markers = %format!("{} {:?}", n.markers, t.qos.markers),
         goal_pose = %format!("{} {:?}", n.goal_pose, t.qos.goal_pose),
+        goal_image = %format!("{} {:?}", n.goal_image, t.qos.goal_image),
         "gateway node ready"
     );
     // Whatever arrived before the attachments.
@@ -1930,6 +2005,7 @@ mod tests {
                 &t.pose,
                 &t.markers,
                 &t.goal_pose,
+                &t.goal_image,
                 &t.navigate_to_pose,
             ] {
                 n(name).unwrap();

@@ -18,6 +18,10 @@
 //!   pose requests with the values sent and the profile's radius; a goal in another frame,
 //!   a NaN one and one with a non-unit quaternion are counted per kind and not sent;
 //!   inference's replies (accepted, rejected) are counted;
+//! - goal pictures: an Image from the peer on `/aifnav/goal_image` (larger than the
+//!   camera's) reaches the stack's goal_image topic as the flipped RGB panorama with the
+//!   picture's size; a short one and one of an unknown encoding are counted and never
+//!   published;
 //! - Nav2 mode: inference's goals reach a stand-in `navigate_to_pose` server (ros2-client's
 //!   ActionServer in this process: there is no Cyclone action server in Python) only once
 //!   it is there, with the odometry frame and the heading's quaternion; its SUCCEEDED and
@@ -805,6 +809,103 @@ fn gateway_passes_cyclone_goal_poses_to_the_goal_service() {
     );
     assert_eq!(s.core.rejections.total(), 3);
     assert_eq!((s.ros_read_errors, s.ipc_errors), (0, 0));
+}
+
+#[test]
+fn gateway_passes_cyclone_goal_images_to_perception() {
+    if ran_in_own_netns(
+        "gateway_passes_cyclone_goal_images_to_perception",
+        "goal_image got rgb8 96 x 32",
+    ) {
+        return;
+    }
+    let mut gw = Gateway::start("goal_images");
+    // Perception's side of the stack's goal_image topic (the gateway's prefix is this
+    // test's own).
+    let bus = Bus::new(gw.names.clone(), "gwtest_goal_images").expect("iceoryx2");
+    let pictures = bus.goal_image_subscriber().expect("goal_image subscriber");
+
+    // A 360° picture larger than the robot's 64 x 16 camera (the publisher's pool grows),
+    // BGR, rows padded by 4 bytes.
+    let (w, h) = (96u32, 32u32);
+    let step = w * 3 + 4;
+    let good = Image {
+        header: common::header("goal_camera"),
+        height: h,
+        width: w,
+        encoding: "bgr8".into(),
+        is_bigendian: 0,
+        step,
+        data: (0..step * h).map(|i| (i * 11 % 241) as u8).collect(),
+    };
+    let mut short = good.clone();
+    short.data.truncate(1000);
+    let yuv = Image {
+        encoding: "yuv422".into(),
+        ..good.clone()
+    };
+    let mut peer = Peer::start(&[
+        "publish".into(),
+        sample("goal_image", &short),
+        sample("goal_image", &yuv),
+        "--sample=wait".into(),
+        sample("goal_image", &good),
+    ]);
+    assert_eq!(peer.line(), "matched");
+    gw.wait(
+        "the gateway's goal image reader matches the peer's writer",
+        |s| s.matched.goal_image_publishers >= 1,
+    );
+    assert_eq!(peer.line(), "waiting");
+    let s = gw.wait("the malformed pictures are counted", |s| {
+        s.core.rejected(Channel::GoalImage) == 2
+    });
+    let c = &s.core;
+    assert_eq!(c.rejections.count(RejectKind::ShortImageData), 1, "{c:#?}");
+    assert_eq!(c.rejections.count(RejectKind::UnknownEncoding), 1, "{c:#?}");
+    assert_eq!(c.goal_images, 0);
+    let mut early = 0;
+    pictures.drain(|_, _| early += 1).expect("receive");
+    assert_eq!(early, 0, "a malformed picture reached perception's topic");
+
+    peer.go();
+    assert_eq!(peer.line(), "acked");
+    let deadline = Instant::now() + DEADLINE;
+    let (header, pixels) = next_panorama(&pictures, deadline);
+    assert_eq!((header.width, header.height), (w, h));
+    assert_eq!(header.encoding().expect("encoding"), PixelEncoding::Rgb8);
+    header.validate_payload(pixels.len()).expect("payload");
+    // Each row flipped (the panorama's column 0 is the picture's rightmost), BGR as RGB,
+    // the padding dropped.
+    let mut want = Vec::with_capacity((w * h * 3) as usize);
+    for r in 0..h as usize {
+        for c in (0..w as usize).rev() {
+            let at = r * step as usize + c * 3;
+            want.extend([good.data[at + 2], good.data[at + 1], good.data[at]]);
+        }
+    }
+    assert!(pixels == want, "goal picture pixels differ");
+    assert_eq!(header.stamps.sensor_ns, 1_765_000_000_250_000_000);
+    assert!(header.stamps.ingest_ns > 0);
+    println!(
+        "goal_image got rgb8 {} x {}, first pixels {:?}",
+        header.width,
+        header.height,
+        &pixels[..6]
+    );
+    let s = gw.wait("the good picture is counted", |s| s.core.goal_images == 1);
+    let mut more = 0;
+    pictures.drain(|_, _| more += 1).expect("receive");
+    assert_eq!(more, 0, "only the good picture reaches perception's topic");
+    peer.finish();
+
+    let s2 = gw.stop().stats;
+    assert_eq!(s2.core.goal_images, 1);
+    assert_eq!(s2.core.rejected(Channel::GoalImage), 2);
+    assert_eq!(s2.core.rejections.total(), 2);
+    assert_eq!((s2.core.images, s2.core.panoramas), (0, 0));
+    assert_eq!((s.ros_read_errors, s.ipc_errors), (0, 0));
+    assert_eq!((s2.ros_read_errors, s2.ipc_errors), (0, 0));
 }
 
 /// What the stand-in Nav2 server tells the test.

@@ -28,6 +28,10 @@ pub struct RosTopics {
     /// `geometry_msgs/PoseStamped` input: goals for the agent (RViz's "2D Goal Pose"), in
     /// `odom_frame`, passed to inference through the goal service.
     pub goal_pose: String,
+    /// `sensor_msgs/Image` input: goal pictures (a 360° equirectangular picture of the
+    /// place to go, `rgb8`, `bgr8` or `mono8`, facing any way), passed to perception,
+    /// which matches it to a stored view and asks inference for that view.
+    pub goal_image: String,
     /// Distance within which a goal from `goal_pose` counts as reached, metres
     /// (`0 < goal_radius <= 1000`, as the goal service takes; the CLI's default radius).
     pub goal_radius: f64,
@@ -54,6 +58,7 @@ impl Default for RosTopics {
             markers: "/aifnav/map_markers".into(),
             pose: "/aifnav/pose".into(),
             goal_pose: "/aifnav/goal_pose".into(),
+            goal_image: "/aifnav/goal_image".into(),
             goal_radius: 0.75,
             odom_frame: "odom".into(),
             base_frame: "base_link".into(),
@@ -173,6 +178,8 @@ pub struct TopicsQos {
     pub pose: TopicQos,
     /// `goal_pose` (read).
     pub goal_pose: TopicQos,
+    /// `goal_image` (read).
+    pub goal_image: TopicQos,
 }
 
 impl Default for TopicsQos {
@@ -185,6 +192,8 @@ impl Default for TopicsQos {
             markers: TopicQos::latched(1),
             pose: TopicQos::reliable(10),
             goal_pose: TopicQos::reliable(10),
+            // Reliable like goal_pose; a short queue, each sample a whole picture.
+            goal_image: TopicQos::reliable(2),
         }
     }
 }
@@ -200,6 +209,7 @@ impl TopicsQos {
             ("topics.qos.markers", &self.markers),
             ("topics.qos.pose", &self.pose),
             ("topics.qos.goal_pose", &self.goal_pose),
+            ("topics.qos.goal_image", &self.goal_image),
         ] {
             q.validate(field)?;
         }
@@ -261,6 +271,7 @@ impl RosTopics {
             ("topics.markers", &self.markers),
             ("topics.pose", &self.pose),
             ("topics.goal_pose", &self.goal_pose),
+            ("topics.goal_image", &self.goal_image),
         ] {
             ros_name(field, name)?;
         }
@@ -317,6 +328,13 @@ mod tests {
                 },
                 "topics.goal_pose = ".into(),
             ),
+            (
+                RosTopics {
+                    goal_image: "/aifnav/goal-image".into(),
+                    ..d()
+                },
+                "topics.goal_image = \"/aifnav/goal-image\": may only contain".into(),
+            ),
         ]
         .into_iter()
         .chain(
@@ -354,6 +372,8 @@ mod tests {
         assert_eq!(q.cmd_vel.reliability, QosReliability::Reliable);
         assert_eq!(q.markers.durability, QosDurability::TransientLocal);
         assert_eq!(q.goal_pose, TopicQos::reliable(10));
+        assert_eq!(q.goal_image, TopicQos::reliable(2));
+        assert_eq!(RosTopics::default().goal_image, "/aifnav/goal_image");
         assert_eq!(
             RosTopics::default().service_mapping,
             RosServiceMapping::Enhanced
@@ -385,6 +405,23 @@ mod tests {
         let e = bad.validate().unwrap_err();
         assert!(
             e.to_string().starts_with("topics.qos.markers.depth = 0"),
+            "{e}"
+        );
+        // The goal pictures' name and QoS, from a profile.
+        let t: Wrapper = toml::from_str(
+            "[topics]\ngoal_image = \"/robot1/goal_picture\"\n[topics.qos.goal_image]\n\
+             reliability = \"best_effort\"\ndurability = \"volatile\"\ndepth = 1\n",
+        )
+        .unwrap();
+        assert_eq!(t.topics.goal_image, "/robot1/goal_picture");
+        assert_eq!(t.topics.qos.goal_image, TopicQos::sensor(1));
+        t.topics.validate().unwrap();
+        let mut bad = RosTopics::default();
+        bad.qos.goal_image.depth = 1001;
+        let e = bad.validate().unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("topics.qos.goal_image.depth = 1001"),
             "{e}"
         );
     }

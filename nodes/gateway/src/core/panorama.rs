@@ -83,6 +83,16 @@ impl RigConfig {
             frame_id: None,
         }
     }
+
+    /// One 360° picture of any size and frame, its centre looking ahead (mount yaw 0): a
+    /// goal picture, whose heading nobody relies on (perception tries every heading).
+    pub fn any_picture() -> Self {
+        Self {
+            mount_yaws: vec![0.0],
+            image_size: None,
+            frame_id: None,
+        }
+    }
 }
 
 /// Why a camera rig configuration is unusable.
@@ -415,12 +425,7 @@ mod tests {
 
     #[test]
     fn one_camera_is_flipped() {
-        let rig = CameraRig::new(&RigConfig {
-            mount_yaws: vec![0.0],
-            image_size: None,
-            frame_id: None,
-        })
-        .unwrap();
+        let rig = CameraRig::new(&RigConfig::any_picture()).unwrap();
         let img = image(4, 2, "rgb8", 9, 2);
         let (h, px) = rig.join(&[&img], 0.0, 5).unwrap();
         assert_eq!((h.width, h.height), (4, 2));

@@ -27,8 +27,8 @@ Topics: scan (sensor_msgs/LaserScan on rt/scan), odom (nav_msgs/Odometry on rt/o
 image (sensor_msgs/Image on rt/camera/image_raw), cmd_vel (geometry_msgs/Twist on
 rt/cmd_vel), pose (geometry_msgs/PoseWithCovarianceStamped on rt/aifnav/pose), markers
 (visualization_msgs/MarkerArray on rt/aifnav/map_markers, transient-local), goal_pose
-(geometry_msgs/PoseStamped on rt/aifnav/goal_pose). Exits 2 when
-nothing matches or arrives before the deadline.
+(geometry_msgs/PoseStamped on rt/aifnav/goal_pose), goal_image (sensor_msgs/Image on
+rt/aifnav/goal_image). Exits 2 when nothing matches or arrives before the deadline.
 """
 
 import argparse
@@ -230,6 +230,7 @@ TOPICS = {
     "pose": ("rt/aifnav/pose", PoseWithCovarianceStamped, False),
     "markers": ("rt/aifnav/map_markers", MarkerArray, True),
     "goal_pose": ("rt/aifnav/goal_pose", PoseStamped, False),
+    "goal_image": ("rt/aifnav/goal_image", Image, False),
 }
 
 
