@@ -18,10 +18,10 @@
 //!   pose requests with the values sent and the profile's radius; a goal in another frame,
 //!   a NaN one and one with a non-unit quaternion are counted per kind and not sent;
 //!   inference's replies (accepted, rejected) are counted;
-//! - goal pictures: an Image from the peer on `/aifnav/goal_image` (larger than the
-//!   camera's) reaches the stack's goal_image topic as the flipped RGB panorama with the
-//!   picture's size; a short one and one of an unknown encoding are counted and never
-//!   published;
+//! - goal pictures: a 300 KB Image from the peer on `/aifnav/goal_image` (larger than the
+//!   camera's, sent in DDS fragments) reaches the stack's goal_image topic as the flipped
+//!   RGB panorama with the picture's size; a short one and one of an unknown encoding are
+//!   counted and never published;
 //! - Nav2 mode: inference's goals reach a stand-in `navigate_to_pose` server (ros2-client's
 //!   ActionServer in this process: there is no Cyclone action server in Python) only once
 //!   it is there, with the odometry frame and the heading's quaternion; its SUCCEEDED and
@@ -815,7 +815,7 @@ fn gateway_passes_cyclone_goal_poses_to_the_goal_service() {
 fn gateway_passes_cyclone_goal_images_to_perception() {
     if ran_in_own_netns(
         "gateway_passes_cyclone_goal_images_to_perception",
-        "goal_image got rgb8 96 x 32",
+        "goal_image got rgb8 640 x 160",
     ) {
         return;
     }
@@ -825,9 +825,10 @@ fn gateway_passes_cyclone_goal_images_to_perception() {
     let bus = Bus::new(gw.names.clone(), "gwtest_goal_images").expect("iceoryx2");
     let pictures = bus.goal_image_subscriber().expect("goal_image subscriber");
 
-    // A 360° picture larger than the robot's 64 x 16 camera (the publisher's pool grows),
-    // BGR, rows padded by 4 bytes.
-    let (w, h) = (96u32, 32u32);
+    // A 360° picture far larger than the robot's 64 x 16 camera (the publisher's pool
+    // grows) and than a UDP datagram (DDS sends it in fragments, reliably), BGR, rows
+    // padded by 4 bytes.
+    let (w, h) = (640u32, 160u32);
     let step = w * 3 + 4;
     let good = Image {
         header: common::header("goal_camera"),
@@ -840,18 +841,28 @@ fn gateway_passes_cyclone_goal_images_to_perception() {
     };
     let mut short = good.clone();
     short.data.truncate(1000);
+    // Small, to fit on the peer's command line.
     let yuv = Image {
+        header: common::header("goal_camera"),
+        height: 2,
+        width: 8,
         encoding: "yuv422".into(),
-        ..good.clone()
+        is_bigendian: 0,
+        step: 16,
+        data: vec![128; 32],
     };
+    let good_json = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("gwtest_goal_image_{}.json", std::process::id()));
     let mut peer = Peer::start(&[
         "publish".into(),
         sample("goal_image", &short),
         sample("goal_image", &yuv),
         "--sample=wait".into(),
-        sample("goal_image", &good),
+        common::sample_in_file("goal_image", &good, &good_json),
     ]);
     assert_eq!(peer.line(), "matched");
+    // Read by the peer before it matched.
+    let _ = std::fs::remove_file(&good_json);
     gw.wait(
         "the gateway's goal image reader matches the peer's writer",
         |s| s.matched.goal_image_publishers >= 1,

@@ -203,6 +203,14 @@ pub fn sample<M: Serialize>(topic: &str, m: &M) -> String {
     )
 }
 
+/// A `--sample` whose JSON the peer reads from `path` (written here): for samples too
+/// large for a command line.
+pub fn sample_in_file<M: Serialize>(topic: &str, m: &M, path: &std::path::Path) -> String {
+    let json = serde_json::to_string(m).expect("JSON");
+    std::fs::write(path, json).unwrap_or_else(|e| panic!("write {}: {e}", path.display()));
+    format!("--sample={topic}=@{}", path.display())
+}
+
 pub fn from_json<M: DeserializeOwned>(line: &str) -> M {
     serde_json::from_str(line).unwrap_or_else(|e| panic!("the peer's JSON {line}: {e}"))
 }

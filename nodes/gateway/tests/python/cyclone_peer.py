@@ -10,6 +10,8 @@ tests (tests/cyclone_interop.rs). It speaks ROS 2's DDS naming: topic rt/<name>,
         A bare `--sample wait` is a pause: the peer waits for the acknowledgements of what
         it wrote so far, prints "waiting" and goes on when a line arrives on its stdin (so
         the other side can also see the match, or act, before the next samples).
+        `--sample topic=@FILE` reads the sample's JSON from FILE (for samples too large
+        for a command line).
     cyclone_peer.py subscribe --domain 7 --topic cmd_vel --count 1
         Prints "ready" once its reader has matched a writer, then reads COUNT samples and
         prints each as one JSON line.
@@ -414,6 +416,10 @@ def main():
         samples = []
         for s in a.sample:
             name, _, value = s.partition("=")
+            if value.startswith("@"):
+                # Too large for a command line (a big image): the JSON is in that file.
+                with open(value[1:], encoding="utf-8") as f:
+                    value = f.read()
             samples.append((name, None if name == WAIT else json.loads(value)))
         return publish(participant, samples, a.deadline)
     if a.command == "robot":
