@@ -173,7 +173,8 @@ impl Drop for Gateway {
     }
 }
 
-/// The next panorama on `sub` (header and pixels), waiting on its listener.
+/// The next panorama on `sub` (header and pixels), waiting on its listener; also the
+/// goal-image topic's next picture (the same message).
 fn next_panorama(
     sub: &PanoramaSub,
     deadline: Instant,
@@ -192,7 +193,7 @@ fn next_panorama(
         let left = deadline.saturating_duration_since(Instant::now());
         assert!(
             !left.is_zero(),
-            "no panorama on iceoryx2 within {DEADLINE:?}"
+            "no panorama (or goal picture) on iceoryx2 within {DEADLINE:?}"
         );
         let _ = sub.listener().timed_wait(|_| {}, left);
     }

@@ -2,7 +2,8 @@
 //! clock (every stamp comes in as `now_ns`), no DDS, no iceoryx2.
 //!
 //! ROS → stack: [`scan`] (LaserScan → Scan), [`odom`] (Odometry → Odom), [`panorama`]
-//! (Images → panorama), [`goal`] (PoseStamped → a goal request). Stack → ROS: [`nav2`] (Goal → NavigateToPose goal, its result →
+//! (Images → panorama; a goal picture → a panorama, through the same checks), [`goal`]
+//! (PoseStamped → a goal request). Stack → ROS: [`nav2`] (Goal → NavigateToPose goal, its result →
 //! MotionResult), [`cmd_vel`] (CmdVel → Twist/TwistStamped), [`belief`] (Belief →
 //! PoseWithCovarianceStamped), [`markers`] (the map → MarkerArray). Everything that comes
 //! from outside is checked here; a failure is a [`Rejection`] naming the field and value,
