@@ -591,10 +591,14 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
         s.complete_at_step
             .map_or(String::new(), |k| format!(" at step {k}"))
     );
-    println!(
-        "decision latency (observation -> goal): p50 {:.2} ms, p99 {:.2} ms; sensor -> goal p50 {:.2} ms",
-        s.latency_decision.p50_ms, s.latency_decision.p99_ms, s.latency_sensor_to_goal.p50_ms
-    );
+    if s.latency_decision.samples > 0 {
+        println!(
+            "decision latency (observation -> goal): p50 {:.2} ms, p99 {:.2} ms; sensor -> goal p50 {:.2} ms",
+            s.latency_decision.p50_ms, s.latency_decision.p99_ms, s.latency_sensor_to_goal.p50_ms
+        );
+    } else {
+        println!("decision latency: not measured (in process, on the simulated clock)");
+    }
     println!("results in {}", a.out.display());
     Ok(())
 }

@@ -197,7 +197,9 @@ pub struct Summary {
     pub complete_at_step: Option<u64>,
     /// The step limit of the run.
     pub max_steps: u64,
-    /// Panorama capture to observation (perception).
+    /// Panorama capture to observation (perception). The latencies are measured on the
+    /// host clock by a run as processes; a run in process (`--in-process`) measures none
+    /// (`samples` 0): its clock is the simulated one, on which a hop takes no time.
     pub latency_observation: LatencyStats,
     /// Observation to decision (inference, including the model's compute).
     pub latency_decision: LatencyStats,
@@ -1101,9 +1103,7 @@ pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         observations: r.observations,
         state_count_drops: r.state_count_drops,
         stop_reason: r.stop_reason,
-        latency_observation: LatencyStats::from_ns(r.latency_observation_ns),
-        latency_decision: LatencyStats::from_ns(r.latency_decision_ns),
-        latency_sensor_to_goal: LatencyStats::from_ns(r.latency_sensor_to_goal_ns),
+        // No latency: on the simulated clock every hop takes no time (`samples` 0).
         ..Summary::default()
     };
     summary.wall_time_s = started.elapsed().as_secs_f64();
