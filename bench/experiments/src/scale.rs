@@ -320,14 +320,14 @@ impl Drawn {
             }
         }
         let grid = OccupancyGrid::from_data(w, h, RESOLUTION, Pose2::new(x0, y0, 0.0), data)?;
-        let params = PanoramaParams {
-            width: profile.camera.width,
-            height: profile.camera.height,
-            // Every shelf is structure, textured per 0.5 m region (see the module docs).
-            fixture_max_area: 0.0,
-            region_size: REGION,
-            ..PanoramaParams::default()
-        };
+        let mut params = PanoramaParams::from_profile(
+            &profile.sim.render,
+            profile.camera.width,
+            profile.camera.height,
+        );
+        // Every shelf is structure, textured per 0.5 m region (see the module docs).
+        params.render.fixture_max_area = 0.0;
+        params.render.region_size = REGION;
         let renderer = PanoramaRenderer::new(&grid, params)?;
         let lidar = Lidar::new(profile.lidar.clone())?;
         Ok(Self {

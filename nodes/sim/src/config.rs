@@ -475,9 +475,9 @@ mod tests {
         p.sim.collision_debounce_s = 0.25;
         p.sim.odom_rot_noise_per_m = 0.0;
         let (sp, _) = sim_params(&p, false);
-        assert_eq!(sp.panorama.wall_height, 3.0);
-        assert_eq!(sp.panorama.fog_distance, 7.0);
-        assert_eq!(sp.panorama.camera_height, p.sim.render.camera_height);
+        assert_eq!(sp.panorama.render.wall_height, 3.0);
+        assert_eq!(sp.panorama.render.fog_distance, 7.0);
+        assert_eq!(sp.panorama.render, p.sim.render);
         assert_eq!(sp.robot.collision_debounce, 0.25);
         assert_eq!(sp.odometry.rot_noise_per_m, 0.0);
         // The library's defaults are the default profile's, not a second set.

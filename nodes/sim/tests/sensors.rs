@@ -296,7 +296,7 @@ fn column_zero_looks_along_the_heading_and_columns_turn_ccw() {
 fn walls_get_smaller_with_distance() {
     // wall rows = rows that differ from a render with no wall within range
     let mut params = exact_params();
-    params.panorama.max_range = 10.0;
+    params.panorama.render.max_range = 10.0;
     let sim = Simulator::new(
         room_world(5.0, 10.0, Pose2::new(1.0, 5.0, 0.0)),
         params.clone(),

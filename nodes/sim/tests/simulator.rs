@@ -397,8 +397,8 @@ fn params_are_validated_by_name() {
         ),
         (Box::new(|p| p.panorama.width = 0), "panorama.width"),
         (
-            Box::new(|p| p.panorama.camera_height = 3.0),
-            "panorama.camera_height",
+            Box::new(|p| p.panorama.render.camera_height = 3.0),
+            "sim.render.camera_height",
         ),
     ];
     for (f, field) in cases {

@@ -30,7 +30,7 @@
 //!   on the bay position along the shelf only) — repeated aisles look alike.
 //! - Boxes: cardboard with a tape band and dark edges.
 
-use crate::core::error::{SimError, positive};
+use crate::core::error::SimError;
 use crate::core::geom::{BoxHit, BoxObstacle, Pose2};
 use crate::core::lidar::{Axis, CellHit, Ray, cast_grid};
 use crate::core::map::{CellState, OccupancyGrid};
@@ -47,24 +47,9 @@ pub struct PanoramaParams {
     pub width: u32,
     /// Rows (1..=4096).
     pub height: u32,
-    /// Vertical field of view, degrees (0, 180).
-    pub vertical_fov_deg: f64,
-    /// Camera height above the floor, metres.
-    pub camera_height: f64,
-    /// Height of the walls of the map, metres.
-    pub wall_height: f64,
-    /// Farthest wall drawn, metres (beyond: floor and ceiling meet at the horizon).
-    pub max_range: f64,
-    /// Side of the square regions that share a wall texture, metres.
-    pub region_size: f64,
-    /// Distance at which colours are darkened halfway, metres.
-    pub fog_distance: f64,
-    /// A non-free component is a fixture only if it is at least this thick, metres (so
-    /// thin wall pieces between doors stay structure).
-    pub fixture_min_thickness: f64,
-    /// ... and at most this large, m² (so the islands a maze's corridors cut out stay
-    /// structure).
-    pub fixture_max_area: f64,
+    /// How it is drawn: the robot profile's `[sim.render]` (field of view, camera and
+    /// wall heights, range, textures, fog, fixtures).
+    pub render: RenderParams,
 }
 
 impl Default for PanoramaParams {
@@ -86,14 +71,7 @@ impl PanoramaParams {
         PanoramaParams {
             width,
             height,
-            vertical_fov_deg: render.vertical_fov_deg,
-            camera_height: render.camera_height,
-            wall_height: render.wall_height,
-            max_range: render.max_range,
-            region_size: render.region_size,
-            fog_distance: render.fog_distance,
-            fixture_min_thickness: render.fixture_min_thickness,
-            fixture_max_area: render.fixture_max_area,
+            render: render.clone(),
         }
     }
 }
@@ -114,33 +92,7 @@ impl PanoramaParams {
                 "must be between 1 and 4096",
             ));
         }
-        if !(self.vertical_fov_deg.is_finite()
-            && self.vertical_fov_deg > 0.0
-            && self.vertical_fov_deg < 180.0)
-        {
-            return Err(SimError::param(
-                "panorama.vertical_fov_deg",
-                self.vertical_fov_deg,
-                "must be strictly between 0 and 180",
-            ));
-        }
-        positive("panorama.wall_height", self.wall_height)?;
-        positive("panorama.camera_height", self.camera_height)?;
-        if self.camera_height >= self.wall_height {
-            return Err(SimError::param(
-                "panorama.camera_height",
-                self.camera_height,
-                "must be below panorama.wall_height",
-            ));
-        }
-        positive("panorama.max_range", self.max_range)?;
-        positive("panorama.region_size", self.region_size)?;
-        positive("panorama.fog_distance", self.fog_distance)?;
-        crate::core::error::non_negative(
-            "panorama.fixture_min_thickness",
-            self.fixture_min_thickness,
-        )?;
-        crate::core::error::non_negative("panorama.fixture_max_area", self.fixture_max_area)?;
+        self.render.validate()?;
         Ok(())
     }
 }
@@ -249,7 +201,7 @@ impl PanoramaRenderer {
     pub fn new(grid: &OccupancyGrid, params: PanoramaParams) -> Result<Self, SimError> {
         params.validate()?;
         let h = params.height as usize;
-        let f = (h as f64 / 2.0) / (params.vertical_fov_deg.to_radians() / 2.0).tan();
+        let f = (h as f64 / 2.0) / (params.render.vertical_fov_deg.to_radians() / 2.0).tan();
         let slopes = (0..h)
             .map(|r| (h as f64 / 2.0 - r as f64 - 0.5) / f)
             .collect();
@@ -260,9 +212,13 @@ impl PanoramaRenderer {
                 (a.cos(), a.sin())
             })
             .collect();
-        let region_cells = ((params.region_size / grid.resolution()).round() as i64).max(1);
+        let region_cells = ((params.render.region_size / grid.resolution()).round() as i64).max(1);
         let mut r = PanoramaRenderer {
-            fixture: classify_fixtures(grid, params.fixture_min_thickness, params.fixture_max_area),
+            fixture: classify_fixtures(
+                grid,
+                params.render.fixture_min_thickness,
+                params.render.fixture_max_area,
+            ),
             params,
             slopes,
             dirs,
@@ -275,11 +231,11 @@ impl PanoramaRenderer {
             .iter()
             .map(|&sl| {
                 if sl < 0.0 {
-                    scale(FLOOR, r.fog_factor(p.camera_height / -sl))
+                    scale(FLOOR, r.fog_factor(p.render.camera_height / -sl))
                 } else if sl > 0.0 {
                     scale(
                         CEILING,
-                        r.fog_factor((p.wall_height - p.camera_height) / sl),
+                        r.fog_factor((p.render.wall_height - p.render.camera_height) / sl),
                     )
                 } else {
                     scale(FLOOR, r.fog_factor(f64::INFINITY))
@@ -363,8 +319,13 @@ impl PanoramaRenderer {
         for (col, &(dc, ds)) in self.dirs.iter().enumerate() {
             let dx = c * dc - s * ds;
             let dy = s * dc + c * ds;
-            let wall = cast_grid(grid, &Ray::new(pose.x, pose.y, dx, dy), p.max_range, |_| {})
-                .map(|(d, hit)| (d, self.wall_style(&hit, grid)));
+            let wall = cast_grid(
+                grid,
+                &Ray::new(pose.x, pose.y, dx, dy),
+                p.render.max_range,
+                |_| {},
+            )
+            .map(|(d, hit)| (d, self.wall_style(&hit, grid)));
             let wall_d = wall.as_ref().map_or(f64::INFINITY, |(d, _)| *d);
             box_hits.clear();
             for (i, b) in boxes.iter().enumerate() {
@@ -380,13 +341,13 @@ impl PanoramaRenderer {
             for (row, &sl) in self.slopes.iter().enumerate() {
                 let mut colr = self.background[row];
                 if let Some((d, style)) = &wall {
-                    let z = p.camera_height + sl * d;
-                    if (0.0..=p.wall_height).contains(&z) {
+                    let z = p.render.camera_height + sl * d;
+                    if (0.0..=p.render.wall_height).contains(&z) {
                         colr = scale(style.texel(z), wall_k);
                     }
                 }
                 for (t, i, hit) in &box_hits {
-                    let z = p.camera_height + sl * t;
+                    let z = p.render.camera_height + sl * t;
                     let b = &boxes[*i];
                     if (0.0..=b.height).contains(&z) {
                         colr = scale(box_texel(b, hit, z), self.fog_factor(*t));
@@ -402,7 +363,7 @@ impl PanoramaRenderer {
 
     #[inline]
     fn fog_factor(&self, d: f64) -> f64 {
-        let f = self.params.fog_distance;
+        let f = self.params.render.fog_distance;
         if d.is_finite() {
             0.3 + 0.7 * f / (f + d)
         } else {
