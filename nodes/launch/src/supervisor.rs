@@ -654,90 +654,23 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         .max_steps
         .unwrap_or_else(|| step_limit(reachable_m2, profile.model.spacing()));
     let out = &cfg.out;
-    let logs = out.join("logs");
-    std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
+    let logs = create_logs_dir(out)?;
     let checkpoint = out.join("model.ckpt");
     // Perception's views, beside the model they are the observations of.
     let views = out.join(VIEWS_FILE);
-    // A new run starts from an empty map and fresh logs (a restarted node appends).
-    let _ = std::fs::remove_file(&checkpoint);
-    let _ = std::fs::remove_file(aifnav_inference::adapter::journal_path(&checkpoint));
-    let _ = std::fs::remove_file(&views);
-    for name in cfg.planner.nodes() {
-        let _ = std::fs::remove_file(logs.join(format!("{name}.log")));
-    }
+    remove_previous_run_files(cfg, &logs, &checkpoint, &views);
     let prefix = cfg
         .prefix
         .clone()
         .unwrap_or_else(|| format!("aifnav_{}_{}/", std::process::id(), cfg.seed));
     let names = ServiceNames::new(&prefix)?;
-    let exe = match &cfg.exe {
-        Some(e) => e.clone(),
-        None => std::env::current_exe().context("cannot find the aifnav executable")?,
-    };
+    let exe = node_exe(&cfg.exe)?;
+    let sim_extra = sim_extra_args(cfg, max_steps);
+    let args_of =
+        |name: &str| explore_node_args(cfg, name, &prefix, &sim_extra, &checkpoint, &views);
 
-    let common = |extra: &[OsString]| -> Vec<OsString> {
-        let mut v: Vec<OsString> = vec![
-            "--prefix".into(),
-            prefix.clone().into(),
-            "--robot".into(),
-            cfg.robot.clone().into(),
-        ];
-        v.extend_from_slice(extra);
-        v
-    };
-    let mut sim_extra: Vec<OsString> = vec![
-        "--world".into(),
-        cfg.world.clone().into(),
-        "--seed".into(),
-        cfg.seed.to_string().into(),
-        "--out".into(),
-        out.clone().into(),
-    ];
-    if let Some([x, y, yaw]) = cfg.start {
-        sim_extra.push("--start".into());
-        sim_extra.push(format!("{x},{y},{yaw}").into());
-    }
-    if cfg.realtime {
-        // Re-send the tick and re-capture after 2 s without an answer: a node that
-        // started late or was restarted sees no history until the next send.
-        sim_extra.extend(["--wait-timeout".into(), "2".into(), "--realtime".into()]);
-    } else {
-        // Lock-step is deterministic: the simulator publishes nothing before perception,
-        // inference and control are connected (no start-up capture is lost, so no timeout
-        // re-send), and it ends the run itself at a tick the protocol fixes.
-        sim_extra.extend(lockstep_sim_args(cfg, max_steps));
-    }
-    sim_extra.extend(cfg.sim_args.iter().cloned());
-    let mut control_extra: Vec<OsString> = Vec::new();
-    if cfg.realtime {
-        control_extra.push("--realtime".into());
-    }
-    let args_of = |name: &str| -> Vec<OsString> {
-        match name {
-            "sim" => common(&sim_extra),
-            "inference" => {
-                let mut v: Vec<OsString> = vec![
-                    "--checkpoint".into(),
-                    checkpoint.clone().into(),
-                    "--seed".into(),
-                    cfg.seed.to_string().into(),
-                ];
-                if cfg.hold {
-                    v.push("--hold".into());
-                }
-                common(&v)
-            }
-            "perception" => common(&["--views".into(), views.clone().into()]),
-            "control" => common(&control_extra),
-            // The frontier explorer keeps no checkpoint and draws no random numbers.
-            _ => common(&[]),
-        }
-    };
-
-    remove_stale_iceoryx2_nodes();
     // Listen before anything publishes.
-    let bus = Bus::new(names, &supervisor_node_name(std::process::id()))?;
+    let bus = open_supervisor_bus(names)?;
     let status_sub = bus.subscriber::<SimStatus>(Topic::SimStatus)?;
     let belief_sub = bus.subscriber::<Belief>(Topic::Belief)?;
     let mut procs = start_nodes(
@@ -792,38 +725,10 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
                 log.states,
                 log.activity()
             ));
-            // In lock-step the simulator ends an active-inference run on its verdict
-            // itself (at the end of that step's motion, reproducibly); the frontier
-            // explorer, which sends no goal once complete, is stopped here.
-            if log.planner_complete
-                || (cfg.realtime && cfg.stop_on_complete && log.complete_at_step.is_some())
-            {
-                Some("complete")
-            } else if !cfg.realtime {
-                // Lock-step: the simulator applies the limits itself (see above).
-                (started.elapsed() >= cfg.timeout).then_some("timeout")
-            } else if log.steps >= max_steps {
-                Some("step_limit")
-            } else if status.distance >= cfg.max_distance {
-                Some("distance_limit")
-            } else if cfg
-                .stop_coverage
-                .is_some_and(|c| status.reachable_m2 > 0.0 && status.coverage() >= c)
-            {
-                Some("coverage")
-            } else if started.elapsed() >= cfg.timeout {
-                Some("timeout")
-            } else {
-                None
-            }
+            explore_stop_reason(cfg, log, &status, started, max_steps)
         },
     );
-    summary.restarts = log.restarts;
-    summary.steps = log.steps;
-    summary.states = log.states;
-    summary.observations = log.observations;
-    summary.state_count_drops = log.state_count_drops;
-    summary.complete_at_step = log.complete_at_step;
+    copy_log_counts(&log, &mut summary);
     if let Ok(Some(r)) = &result {
         summary.stop_reason = r.to_string();
     }
@@ -853,6 +758,154 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         .context("cannot write beliefs.csv")?;
     write_results(cfg, &world, &checkpoint, &log.visits, &mut summary)?;
     Ok(summary)
+}
+
+/// Creates `out/logs` (and `out`) and returns its path.
+fn create_logs_dir(out: &Path) -> anyhow::Result<PathBuf> {
+    let logs = out.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
+    Ok(logs)
+}
+
+/// The `aifnav` executable the nodes run: `exe`, else this process's own.
+fn node_exe(exe: &Option<PathBuf>) -> anyhow::Result<PathBuf> {
+    Ok(match exe {
+        Some(e) => e.clone(),
+        None => std::env::current_exe().context("cannot find the aifnav executable")?,
+    })
+}
+
+/// Removes stale iceoryx2 nodes, then opens the supervisor's own bus on `names`.
+fn open_supervisor_bus(names: ServiceNames) -> anyhow::Result<Bus> {
+    remove_stale_iceoryx2_nodes();
+    Ok(Bus::new(names, &supervisor_node_name(std::process::id()))?)
+}
+
+/// Removes what a previous run left in `out` (model, journal, views, node logs).
+fn remove_previous_run_files(cfg: &ExploreConfig, logs: &Path, checkpoint: &Path, views: &Path) {
+    // A new run starts from an empty map and fresh logs (a restarted node appends).
+    let _ = std::fs::remove_file(checkpoint);
+    let _ = std::fs::remove_file(aifnav_inference::adapter::journal_path(checkpoint));
+    let _ = std::fs::remove_file(views);
+    for name in cfg.planner.nodes() {
+        let _ = std::fs::remove_file(logs.join(format!("{name}.log")));
+    }
+}
+
+/// The simulator's own arguments (world, seed, out, start, clock mode, extras).
+fn sim_extra_args(cfg: &ExploreConfig, max_steps: u64) -> Vec<OsString> {
+    let mut sim_extra: Vec<OsString> = vec![
+        "--world".into(),
+        cfg.world.clone().into(),
+        "--seed".into(),
+        cfg.seed.to_string().into(),
+        "--out".into(),
+        cfg.out.clone().into(),
+    ];
+    if let Some([x, y, yaw]) = cfg.start {
+        sim_extra.push("--start".into());
+        sim_extra.push(format!("{x},{y},{yaw}").into());
+    }
+    if cfg.realtime {
+        // Re-send the tick and re-capture after 2 s without an answer: a node that
+        // started late or was restarted sees no history until the next send.
+        sim_extra.extend(["--wait-timeout".into(), "2".into(), "--realtime".into()]);
+    } else {
+        // Lock-step is deterministic: the simulator publishes nothing before perception,
+        // inference and control are connected (no start-up capture is lost, so no timeout
+        // re-send), and it ends the run itself at a tick the protocol fixes.
+        sim_extra.extend(lockstep_sim_args(cfg, max_steps));
+    }
+    sim_extra.extend(cfg.sim_args.iter().cloned());
+    sim_extra
+}
+
+/// The command-line arguments of node `name` in an exploration.
+fn explore_node_args(
+    cfg: &ExploreConfig,
+    name: &str,
+    prefix: &str,
+    sim_extra: &[OsString],
+    checkpoint: &Path,
+    views: &Path,
+) -> Vec<OsString> {
+    let common = |extra: &[OsString]| -> Vec<OsString> {
+        let mut v: Vec<OsString> = vec![
+            "--prefix".into(),
+            prefix.to_owned().into(),
+            "--robot".into(),
+            cfg.robot.clone().into(),
+        ];
+        v.extend_from_slice(extra);
+        v
+    };
+    let mut control_extra: Vec<OsString> = Vec::new();
+    if cfg.realtime {
+        control_extra.push("--realtime".into());
+    }
+    match name {
+        "sim" => common(sim_extra),
+        "inference" => {
+            let mut v: Vec<OsString> = vec![
+                "--checkpoint".into(),
+                checkpoint.to_owned().into(),
+                "--seed".into(),
+                cfg.seed.to_string().into(),
+            ];
+            if cfg.hold {
+                v.push("--hold".into());
+            }
+            common(&v)
+        }
+        "perception" => common(&["--views".into(), views.to_owned().into()]),
+        "control" => common(&control_extra),
+        // The frontier explorer keeps no checkpoint and draws no random numbers.
+        _ => common(&[]),
+    }
+}
+
+/// Why the supervisor ends an exploration now, if it does (`None`: go on).
+fn explore_stop_reason(
+    cfg: &ExploreConfig,
+    log: &BeliefLog,
+    status: &SimStatus,
+    started: Instant,
+    max_steps: u64,
+) -> Option<&'static str> {
+    // In lock-step the simulator ends an active-inference run on its verdict
+    // itself (at the end of that step's motion, reproducibly); the frontier
+    // explorer, which sends no goal once complete, is stopped here.
+    if log.planner_complete
+        || (cfg.realtime && cfg.stop_on_complete && log.complete_at_step.is_some())
+    {
+        Some("complete")
+    } else if !cfg.realtime {
+        // Lock-step: the simulator applies the limits itself (see above).
+        (started.elapsed() >= cfg.timeout).then_some("timeout")
+    } else if log.steps >= max_steps {
+        Some("step_limit")
+    } else if status.distance >= cfg.max_distance {
+        Some("distance_limit")
+    } else if cfg
+        .stop_coverage
+        .is_some_and(|c| status.reachable_m2 > 0.0 && status.coverage() >= c)
+    {
+        Some("coverage")
+    } else if started.elapsed() >= cfg.timeout {
+        Some("timeout")
+    } else {
+        None
+    }
+}
+
+/// Copies the belief log's counts (restarts, steps, states, …) into `summary`.
+fn copy_log_counts(log: &BeliefLog, summary: &mut Summary) {
+    summary.restarts = log.restarts;
+    summary.steps = log.steps;
+    summary.states = log.states;
+    summary.observations = log.observations;
+    summary.state_count_drops = log.state_count_drops;
+    summary.complete_at_step = log.complete_at_step;
 }
 
 /// Settings of a run on a real robot ([`run_robot`]).
@@ -924,41 +977,12 @@ pub fn run_robot(cfg: &RobotConfig) -> anyhow::Result<RobotSummary> {
     let profile = RobotProfile::resolve(&cfg.robot)?;
     let names = ServiceNames::new(&cfg.prefix)?;
     let out = &cfg.out;
-    let logs = out.join("logs");
-    std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
+    let logs = create_logs_dir(out)?;
     let checkpoint = out.join(ROBOT_CHECKPOINT);
     let views = out.join(VIEWS_FILE);
-    let exe = match &cfg.exe {
-        Some(e) => e.clone(),
-        None => std::env::current_exe().context("cannot find the aifnav executable")?,
-    };
-    let args_of = |name: &str| -> Vec<OsString> {
-        let mut v: Vec<OsString> = vec![
-            "--prefix".into(),
-            cfg.prefix.clone().into(),
-            "--robot".into(),
-            cfg.robot.clone().into(),
-        ];
-        match name {
-            "gateway" => {
-                if let Some(d) = cfg.ros_domain_id {
-                    v.extend(["--ros-domain-id".into(), d.to_string().into()]);
-                }
-            }
-            "inference" => v.extend([
-                "--checkpoint".into(),
-                checkpoint.clone().into(),
-                "--seed".into(),
-                cfg.seed.to_string().into(),
-            ]),
-            "perception" => v.extend(["--views".into(), views.clone().into()]),
-            "control" => v.push("--realtime".into()),
-            _ => {}
-        }
-        v
-    };
-    remove_stale_iceoryx2_nodes();
-    let bus = Bus::new(names, &supervisor_node_name(std::process::id()))?;
+    let exe = node_exe(&cfg.exe)?;
+    let args_of = |name: &str| robot_node_args(cfg, name, &checkpoint, &views);
+    let bus = open_supervisor_bus(names)?;
     let belief_sub = bus.subscriber::<Belief>(Topic::Belief)?;
     let mut procs = start_nodes(&exe, ROBOT_NODES.map(|n| (n, args_of(n))).to_vec(), &logs)?;
     let bar = progress_bar(cfg.progress, None);
@@ -990,6 +1014,59 @@ pub fn run_robot(cfg: &RobotConfig) -> anyhow::Result<RobotSummary> {
     );
     procs.stop_in_order(&ROBOT_STOP_ORDER, Duration::from_secs(10));
     let reason = result?;
+    let summary = robot_summary(cfg, &profile, &log, started, reason, &checkpoint)?;
+    log.visits
+        .write_beliefs_csv(&out.join("beliefs.csv"))
+        .context("cannot write beliefs.csv")?;
+    std::fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(&summary)? + "\n",
+    )
+    .context("cannot write summary.json")?;
+    Ok(summary)
+}
+
+/// The command-line arguments of node `name` in a robot run.
+fn robot_node_args(
+    cfg: &RobotConfig,
+    name: &str,
+    checkpoint: &Path,
+    views: &Path,
+) -> Vec<OsString> {
+    let mut v: Vec<OsString> = vec![
+        "--prefix".into(),
+        cfg.prefix.clone().into(),
+        "--robot".into(),
+        cfg.robot.clone().into(),
+    ];
+    match name {
+        "gateway" => {
+            if let Some(d) = cfg.ros_domain_id {
+                v.extend(["--ros-domain-id".into(), d.to_string().into()]);
+            }
+        }
+        "inference" => v.extend([
+            "--checkpoint".into(),
+            checkpoint.to_owned().into(),
+            "--seed".into(),
+            cfg.seed.to_string().into(),
+        ]),
+        "perception" => v.extend(["--views".into(), views.to_owned().into()]),
+        "control" => v.push("--realtime".into()),
+        _ => {}
+    }
+    v
+}
+
+/// The summary of a robot run: the belief log's figures, then the checkpoint's model.
+fn robot_summary(
+    cfg: &RobotConfig,
+    profile: &RobotProfile,
+    log: &BeliefLog,
+    started: Instant,
+    reason: Option<&'static str>,
+    checkpoint: &Path,
+) -> anyhow::Result<RobotSummary> {
     let mut summary = RobotSummary {
         robot: profile.name.clone(),
         planner: Planner::Aif.label().into(),
@@ -1003,7 +1080,7 @@ pub fn run_robot(cfg: &RobotConfig) -> anyhow::Result<RobotSummary> {
         wall_time_s: started.elapsed().as_secs_f64(),
         stop_reason: reason.unwrap_or("interrupted").into(),
         complete_at_step: log.complete_at_step,
-        checkpoint: checkpoint.clone(),
+        checkpoint: checkpoint.to_owned(),
         ..RobotSummary::default()
     };
     [
@@ -1011,21 +1088,13 @@ pub fn run_robot(cfg: &RobotConfig) -> anyhow::Result<RobotSummary> {
         summary.latency_decision,
         summary.latency_sensor_to_goal,
     ] = log.latencies();
-    if let Some(node) = read_model(&checkpoint)? {
+    if let Some(node) = read_model(checkpoint)? {
         let model = node.model();
         summary.steps = summary.steps.max(node.goal_seq());
         summary.states = model.n_states() as u32;
         summary.visited_states = model.n_visited();
         summary.observations = model.n_observations();
     }
-    log.visits
-        .write_beliefs_csv(&out.join("beliefs.csv"))
-        .context("cannot write beliefs.csv")?;
-    std::fs::write(
-        out.join("summary.json"),
-        serde_json::to_string_pretty(&summary)? + "\n",
-    )
-    .context("cannot write summary.json")?;
     Ok(summary)
 }
 
@@ -1181,31 +1250,8 @@ fn write_results(
 ) -> anyhow::Result<()> {
     let visits = trace.visits();
     let out = &cfg.out;
-    let sim: SimSummary = serde_json::from_str(
-        &std::fs::read_to_string(out.join("sim_summary.json"))
-            .context("the simulator wrote no sim_summary.json")?,
-    )
-    .context("invalid sim_summary.json")?;
-    summary.distance_m = sim.distance_m;
-    summary.covered_m2 = sim.covered_m2;
-    summary.reachable_m2 = sim.reachable_m2;
-    summary.coverage = if sim.reachable_m2 > 0.0 {
-        sim.covered_m2 / sim.reachable_m2
-    } else {
-        0.0
-    };
-    summary.collisions = sim.collisions;
-    summary.sim_time_s = sim.sim_time_s;
-    if summary.stop_reason.is_empty() {
-        summary.stop_reason = sim.stop_reason;
-    }
-    // In lock-step the simulator ends the run on the limits, under its own names.
-    summary.verdict = match summary.stop_reason.as_str() {
-        "max_steps" => "step_limit",
-        "max_distance" => "distance_limit",
-        other => other,
-    }
-    .to_string();
+    let sim = read_sim_summary(out)?;
+    apply_sim_summary(summary, &sim);
 
     // The frontier explorer has no cognitive map: map.png shows its trajectory only.
     let node =
@@ -1246,6 +1292,75 @@ fn write_results(
         "{}, {}, planner {}, seed {}",
         summary.world, summary.robot, summary.planner, summary.seed
     );
+    let odometry: Vec<[f64; 2]> = if model.is_none() {
+        trace.rows().iter().map(|r| [r.x, r.y]).collect()
+    } else {
+        Vec::new()
+    };
+    let picture = MapPicture {
+        title: format!("Map frame: {run}"),
+        subtitle: map_subtitle(summary),
+        model,
+        origin,
+        trajectory: &trajectory,
+        visits,
+        odometry: &odometry,
+    };
+    map_image(&world.grid, &picture)?
+        .save(out.join("map.png"))
+        .context("cannot write map.png")?;
+    let coverage = read_csv_pairs(&out.join("coverage.csv"), "distance_m", "covered_m2")?;
+    coverage_image(
+        &format!("Floor seen against distance driven: {run}"),
+        &coverage,
+        sim.reachable_m2,
+    )?
+    .save(out.join("coverage.png"))
+    .context("cannot write coverage.png")?;
+    std::fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(summary)? + "\n",
+    )
+    .context("cannot write summary.json")?;
+    Ok(())
+}
+
+/// Reads the simulator's `sim_summary.json` in `out`.
+fn read_sim_summary(out: &Path) -> anyhow::Result<SimSummary> {
+    serde_json::from_str(
+        &std::fs::read_to_string(out.join("sim_summary.json"))
+            .context("the simulator wrote no sim_summary.json")?,
+    )
+    .context("invalid sim_summary.json")
+}
+
+/// Takes the simulator's figures into `summary`, and its stop reason and verdict when
+/// the supervisor gave none.
+fn apply_sim_summary(summary: &mut Summary, sim: &SimSummary) {
+    summary.distance_m = sim.distance_m;
+    summary.covered_m2 = sim.covered_m2;
+    summary.reachable_m2 = sim.reachable_m2;
+    summary.coverage = if sim.reachable_m2 > 0.0 {
+        sim.covered_m2 / sim.reachable_m2
+    } else {
+        0.0
+    };
+    summary.collisions = sim.collisions;
+    summary.sim_time_s = sim.sim_time_s;
+    if summary.stop_reason.is_empty() {
+        summary.stop_reason = sim.stop_reason.clone();
+    }
+    // In lock-step the simulator ends the run on the limits, under its own names.
+    summary.verdict = match summary.stop_reason.as_str() {
+        "max_steps" => "step_limit",
+        "max_distance" => "distance_limit",
+        other => other,
+    }
+    .to_string();
+}
+
+/// The lines under `map.png`'s title: what the run did, then its position errors.
+fn map_subtitle(summary: &Summary) -> Vec<String> {
     let mut subtitle = vec![format!(
         "{} steps, {:.0} m driven, {:.1} % of the reachable floor ({:.0} m²) seen, verdict {}",
         summary.steps,
@@ -1271,35 +1386,5 @@ fn write_results(
     if !errors.is_empty() {
         subtitle.push(errors.join("; "));
     }
-    let odometry: Vec<[f64; 2]> = if model.is_none() {
-        trace.rows().iter().map(|r| [r.x, r.y]).collect()
-    } else {
-        Vec::new()
-    };
-    let picture = MapPicture {
-        title: format!("Map frame: {run}"),
-        subtitle,
-        model,
-        origin,
-        trajectory: &trajectory,
-        visits,
-        odometry: &odometry,
-    };
-    map_image(&world.grid, &picture)?
-        .save(out.join("map.png"))
-        .context("cannot write map.png")?;
-    let coverage = read_csv_pairs(&out.join("coverage.csv"), "distance_m", "covered_m2")?;
-    coverage_image(
-        &format!("Floor seen against distance driven: {run}"),
-        &coverage,
-        sim.reachable_m2,
-    )?
-    .save(out.join("coverage.png"))
-    .context("cannot write coverage.png")?;
-    std::fs::write(
-        out.join("summary.json"),
-        serde_json::to_string_pretty(summary)? + "\n",
-    )
-    .context("cannot write summary.json")?;
-    Ok(())
+    subtitle
 }
