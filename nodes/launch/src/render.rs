@@ -589,26 +589,10 @@ pub fn map_image(grid: &OccupancyGrid, pic: &MapPicture<'_>) -> Result<RgbImage,
     let mut cv = Canvas {
         img: RgbImage::from_pixel(width, height, Rgb([255, 255, 255])),
     };
-    for iy in 0..h {
-        for ix in 0..w {
-            let c = match grid.state(i64::from(ix), i64::from(iy)) {
-                CellState::Free => Rgb([250, 250, 250]),
-                CellState::Occupied => Rgb([60, 60, 60]),
-                CellState::Unknown => Rgb([200, 200, 205]),
-            };
-            let x0 = view.left as i64 + i64::from(ix * scale);
-            let y0 = view.top as i64 + i64::from((h - 1 - iy) * scale);
-            cv.rect(x0, y0, x0 + i64::from(scale), y0 + i64::from(scale), c);
-        }
-    }
+    draw_cells(&mut cv, grid, &view, scale);
     let px = |x: f64, y: f64| view.px(grid, x, y);
-    let draw_path = |cv: &mut Canvas| {
-        for p in pic.trajectory.windows(2) {
-            cv.line(px(p[0].x, p[0].y), px(p[1].x, p[1].y), 1.5, TRAJECTORY);
-        }
-    };
     if pic.model.is_none() {
-        draw_path(&mut cv);
+        draw_trajectory(&mut cv, grid, &view, pic.trajectory);
     }
     if !pic.odometry.is_empty() {
         for p in pic.odometry.windows(2) {
@@ -618,42 +602,7 @@ pub fn map_image(grid: &OccupancyGrid, pic: &MapPicture<'_>) -> Result<RgbImage,
     }
     let r_state = (0.9 * view.scale).clamp(4.0, 6.0);
     if let Some(model) = pic.model {
-        let (layout, _) = state_layout(model, pic.origin, pic.trajectory, pic.visits);
-        let state_px = |s: u32| {
-            let (x, y) = layout[s as usize];
-            px(x, y)
-        };
-        let n = model.n_states() as u32;
-        for s in 0..n {
-            let a = state_px(s);
-            model.for_each_edge(s, |_, to, p| {
-                if to != s && p >= 0.1 {
-                    let b = state_px(to);
-                    let shade = (200.0 - 170.0 * p).clamp(0.0, 255.0) as u8;
-                    cv.line(a, b, 1.0 + 3.0 * p, Rgb([shade, shade, shade]));
-                }
-            });
-        }
-        // The path over the edges, under the states.
-        draw_path(&mut cv);
-        for o in belief_offsets(model, pic.origin, pic.trajectory, pic.visits) {
-            let (b, t) = (px(o.believed.0, o.believed.1), px(o.truth.0, o.truth.1));
-            cv.faint_line(t, b, OFFSET, 0.55);
-            cv.ring(b.0, b.1, 2.5, 1.2, OFFSET);
-        }
-        for s in 0..n {
-            let (x, y) = state_px(s);
-            match model.state_status(s) {
-                StateStatus::Visited => {
-                    let c = model
-                        .state_observation(s)
-                        .map_or(Rgb([0, 0, 0]), observation_colour);
-                    cv.disc(x, y, r_state + 1.0, INK);
-                    cv.disc(x, y, r_state, c);
-                }
-                StateStatus::Imagined => cv.ring(x, y, r_state, 1.5, IMAGINED),
-            }
-        }
+        draw_model(&mut cv, grid, &view, model, pic, r_state);
     }
     if let (Some(first), Some(last)) = (pic.trajectory.first(), pic.trajectory.last()) {
         cv.end_marker(px(last.x, last.y));
@@ -669,7 +618,97 @@ pub fn map_image(grid: &OccupancyGrid, pic: &MapPicture<'_>) -> Result<RgbImage,
     cv.rect(0, 0, map_l, i64::from(height), white);
     cv.rect(map_r, 0, i64::from(width), i64::from(height), white);
 
-    // Scale bar, bottom left of the map.
+    let bar = draw_scale_bar(&mut cv, grid, &view, h * scale);
+    let ly = f64::from(TITLE_BAND + h * scale) + 14.0;
+    let labels = draw_legend_samples(&mut cv, pic.model.is_some(), ly, width, r_state);
+    draw_map_text(&mut cv, pic, &bar, &labels)?;
+    Ok(cv.img)
+}
+
+/// Paints each occupancy cell as a `scale`-pixel square (free, occupied or unknown).
+fn draw_cells(cv: &mut Canvas, grid: &OccupancyGrid, view: &MapView, scale: u32) {
+    let (w, h) = (grid.width() as u32, grid.height() as u32);
+    for iy in 0..h {
+        for ix in 0..w {
+            let c = match grid.state(i64::from(ix), i64::from(iy)) {
+                CellState::Free => Rgb([250, 250, 250]),
+                CellState::Occupied => Rgb([60, 60, 60]),
+                CellState::Unknown => Rgb([200, 200, 205]),
+            };
+            let x0 = view.left as i64 + i64::from(ix * scale);
+            let y0 = view.top as i64 + i64::from((h - 1 - iy) * scale);
+            cv.rect(x0, y0, x0 + i64::from(scale), y0 + i64::from(scale), c);
+        }
+    }
+}
+
+/// Draws the ground-truth trajectory as a thin blue line.
+fn draw_trajectory(cv: &mut Canvas, grid: &OccupancyGrid, view: &MapView, trajectory: &[Pose]) {
+    let px = |x: f64, y: f64| view.px(grid, x, y);
+    for p in trajectory.windows(2) {
+        cv.line(px(p[0].x, p[0].y), px(p[1].x, p[1].y), 1.5, TRAJECTORY);
+    }
+}
+
+/// Draws the cognitive map: edges, the trajectory over them, belief offsets, then states.
+fn draw_model(
+    cv: &mut Canvas,
+    grid: &OccupancyGrid,
+    view: &MapView,
+    model: &Model,
+    pic: &MapPicture<'_>,
+    r_state: f64,
+) {
+    let px = |x: f64, y: f64| view.px(grid, x, y);
+    let (layout, _) = state_layout(model, pic.origin, pic.trajectory, pic.visits);
+    let state_px = |s: u32| {
+        let (x, y) = layout[s as usize];
+        px(x, y)
+    };
+    let n = model.n_states() as u32;
+    for s in 0..n {
+        let a = state_px(s);
+        model.for_each_edge(s, |_, to, p| {
+            if to != s && p >= 0.1 {
+                let b = state_px(to);
+                let shade = (200.0 - 170.0 * p).clamp(0.0, 255.0) as u8;
+                cv.line(a, b, 1.0 + 3.0 * p, Rgb([shade, shade, shade]));
+            }
+        });
+    }
+    // The path over the edges, under the states.
+    draw_trajectory(cv, grid, view, pic.trajectory);
+    for o in belief_offsets(model, pic.origin, pic.trajectory, pic.visits) {
+        let (b, t) = (px(o.believed.0, o.believed.1), px(o.truth.0, o.truth.1));
+        cv.faint_line(t, b, OFFSET, 0.55);
+        cv.ring(b.0, b.1, 2.5, 1.2, OFFSET);
+    }
+    for s in 0..n {
+        let (x, y) = state_px(s);
+        match model.state_status(s) {
+            StateStatus::Visited => {
+                let c = model
+                    .state_observation(s)
+                    .map_or(Rgb([0, 0, 0]), observation_colour);
+                cv.disc(x, y, r_state + 1.0, INK);
+                cv.disc(x, y, r_state, c);
+            }
+            StateStatus::Imagined => cv.ring(x, y, r_state, 1.5, IMAGINED),
+        }
+    }
+}
+
+/// The scale bar as drawn: its length in metres and pixels, its left end and ticks.
+struct ScaleBar {
+    bar_m: f64,
+    bar_px: f64,
+    bx: f64,
+    by: f64,
+    ticks: i64,
+}
+
+/// Draws the scale bar at the bottom left of the map (`map_h`: the map's height, pixels).
+fn draw_scale_bar(cv: &mut Canvas, grid: &OccupancyGrid, view: &MapView, map_h: u32) -> ScaleBar {
     let metres = grid.width() as f64 * grid.resolution();
     let bar_m = [10.0, 5.0, 2.0, 1.0]
         .into_iter()
@@ -678,7 +717,7 @@ pub fn map_image(grid: &OccupancyGrid, pic: &MapPicture<'_>) -> Result<RgbImage,
     let px_per_m = view.scale / grid.resolution();
     let bar_px = bar_m * px_per_m;
     let bx = view.left + 12.0;
-    let by = view.top + f64::from(h * scale) - 14.0;
+    let by = view.top + f64::from(map_h) - 14.0;
     cv.rect(
         bx as i64 - 6,
         by as i64 - 26,
@@ -698,9 +737,24 @@ pub fn map_image(grid: &OccupancyGrid, pic: &MapPicture<'_>) -> Result<RgbImage,
         let x = bx + bar_px * k as f64 / ticks as f64;
         cv.rect(x as i64, by as i64 - 6, x as i64 + 2, by as i64 + 3, INK);
     }
+    ScaleBar {
+        bar_m,
+        bar_px,
+        bx,
+        by,
+        ticks,
+    }
+}
 
-    // Legend samples (the text follows through plotters).
-    let ly = f64::from(TITLE_BAND + h * scale) + 14.0;
+/// Draws the legend samples from row `ly`; returns their labels (the text follows
+/// through plotters).
+fn draw_legend_samples(
+    cv: &mut Canvas,
+    with_model: bool,
+    ly: f64,
+    width: u32,
+    r_state: f64,
+) -> Vec<(f64, f64, String)> {
     let col = [16.0, f64::from(width) / 2.0 + 8.0];
     let row = |k: u32| ly + 22.0 * f64::from(k) + 8.0;
     let mut labels: Vec<(f64, f64, String)> = Vec::new();
@@ -709,7 +763,7 @@ pub fn map_image(grid: &OccupancyGrid, pic: &MapPicture<'_>) -> Result<RgbImage,
     cv.start_marker((col[1] + 8.0, row(0)), 0.0);
     cv.end_marker((col[1] + 30.0, row(0)));
     labels.push((col[1], row(0), "start (heading) · end".into()));
-    if pic.model.is_some() {
+    if with_model {
         cv.disc(col[0] + 12.0, row(1), r_state + 1.0, INK);
         cv.disc(col[0] + 12.0, row(1), r_state, observation_colour(7));
         labels.push((
@@ -749,7 +803,23 @@ pub fn map_image(grid: &OccupancyGrid, pic: &MapPicture<'_>) -> Result<RgbImage,
             "the planner's odometry path, carried from the start (its map's frame)".into(),
         ));
     }
+    labels
+}
 
+/// Writes the title, the subtitle, the scale bar's figures and the legend's labels.
+fn draw_map_text(
+    cv: &mut Canvas,
+    pic: &MapPicture<'_>,
+    bar: &ScaleBar,
+    labels: &[(f64, f64, String)],
+) -> Result<(), RenderError> {
+    let ScaleBar {
+        bar_m,
+        bar_px,
+        bx,
+        by,
+        ticks,
+    } = *bar;
     let title = pic.title.clone();
     let subtitle: Vec<String> = pic.subtitle.iter().take(2).cloned().collect();
     with_plotters(&mut cv.img, |root| {
@@ -770,13 +840,13 @@ pub fn map_image(grid: &OccupancyGrid, pic: &MapPicture<'_>) -> Result<RgbImage,
             let x1 = bx + bar_px / ticks as f64;
             text(root, "1", (x1 as i32 - 3, sy), 12, INK)?;
         }
-        for (x, y, s) in &labels {
+        for (x, y, s) in labels {
             // The sample takes the first 40 pixels of the entry.
             text(root, s, (*x as i32 + 40, *y as i32 - 8), 13, INK)?;
         }
         Ok(())
     })?;
-    Ok(cv.img)
+    Ok(())
 }
 
 /// One curve of a coverage chart: `(distance driven m, floor seen %)`.
@@ -814,11 +884,43 @@ pub struct CoverageChart {
     pub markers: Vec<Marker>,
 }
 
+/// A coverage chart's drawing context: % of the reachable floor on the left axis, m² on
+/// the right.
+type ChartCtx<'a, 'b> = plotters::chart::DualCoordChartContext<
+    'a,
+    BitMapBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
 fn draw_chart(
     area: &DrawingArea<BitMapBackend<'_>, Shift>,
     c: &CoverageChart,
 ) -> Result<(), RenderError> {
     let x_max = c.x_max.max(1.0);
+    let mut chart = chart_with_axes(area, c, x_max)?;
+    draw_levels(&mut chart, c, x_max)?;
+    draw_curves(&mut chart, c)?;
+    draw_markers(&mut chart, area, c)?;
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .margin(12)
+        .background_style(WHITE.mix(0.9))
+        .border_style(RGBColor(140, 140, 140))
+        .label_font(font(13, INK))
+        .draw()
+        .map_err(draw_err)?;
+    Ok(())
+}
+
+/// Builds the chart on `area` and draws its caption, mesh and axes (the m² axis when the
+/// reachable floor is given).
+fn chart_with_axes<'a, 'b>(
+    area: &'a DrawingArea<BitMapBackend<'b>, Shift>,
+    c: &CoverageChart,
+    x_max: f64,
+) -> Result<ChartCtx<'a, 'b>, RenderError> {
     let y_max = 105.0;
     let mut builder = ChartBuilder::on(area);
     builder
@@ -856,6 +958,15 @@ fn draw_chart(
             .draw()
             .map_err(draw_err)?;
     }
+    Ok(chart)
+}
+
+/// Draws the dashed reference levels, one legend entry for them all.
+fn draw_levels(
+    chart: &mut ChartCtx<'_, '_>,
+    c: &CoverageChart,
+    x_max: f64,
+) -> Result<(), RenderError> {
     for (k, &l) in c.levels.iter().enumerate() {
         let style = RGBColor(150, 150, 150).stroke_width(1);
         let s = chart
@@ -872,6 +983,11 @@ fn draw_chart(
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
         }
     }
+    Ok(())
+}
+
+/// Draws the curves, each labelled in the legend if it has a label.
+fn draw_curves(chart: &mut ChartCtx<'_, '_>, c: &CoverageChart) -> Result<(), RenderError> {
     for curve in &c.curves {
         let style = rgb(curve.colour)
             .mix(curve.opacity)
@@ -884,6 +1000,15 @@ fn draw_chart(
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
         }
     }
+    Ok(())
+}
+
+/// Draws the markers as dots with their notes beside them.
+fn draw_markers(
+    chart: &mut ChartCtx<'_, '_>,
+    area: &DrawingArea<BitMapBackend<'_>, Shift>,
+    c: &CoverageChart,
+) -> Result<(), RenderError> {
     for m in &c.markers {
         let colour = rgb(m.colour);
         chart
@@ -897,15 +1022,6 @@ fn draw_chart(
         ))
         .map_err(draw_err)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .margin(12)
-        .background_style(WHITE.mix(0.9))
-        .border_style(RGBColor(140, 140, 140))
-        .label_font(font(13, INK))
-        .draw()
-        .map_err(draw_err)?;
     Ok(())
 }
 
