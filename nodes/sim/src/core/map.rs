@@ -344,154 +344,20 @@ impl MapMeta {
     /// Parses and validates a map YAML. `file` names the source in errors; a relative
     /// `image` is resolved against `base_dir`.
     pub fn parse(yaml: &str, file: &str, base_dir: &Path) -> Result<MapMeta, MapError> {
-        let yaml_error = |message: String, source| MapError::Yaml {
-            file: file.to_string(),
-            message,
-            source,
-        };
-        let doc: Value =
-            serde_yaml_ng::from_str(yaml).map_err(|e| yaml_error(e.to_string(), Some(e)))?;
-        let map = match doc {
-            // Only string keys name fields (an integer key is no field index).
-            Value::Mapping(m) => {
-                Value::Mapping(m.into_iter().filter(|(k, _)| k.is_string()).collect())
-            }
-            Value::Null => return Err(yaml_error("the document is empty".into(), None)),
-            other => {
-                return Err(yaml_error(
-                    format!("expected a mapping of keys, found {}", show(&other)),
-                    None,
-                ));
-            }
-        };
-        // Every field takes any value (`Field::Other`), so this cannot fail on content.
-        let raw: MapYaml =
-            serde_yaml_ng::from_value(map).map_err(|e| yaml_error(e.to_string(), Some(e)))?;
-        let required = |key: &'static str| MapError::MissingKey {
-            file: file.to_string(),
-            key,
-        };
-
-        // image
-        let image = match raw.image.ok_or_else(|| required("image"))? {
-            Field::Expected(s) if !s.trim().is_empty() => s,
-            Field::Expected(s) => {
-                return Err(invalid(file, "image", format!("{s:?}"), "is empty"));
-            }
-            Field::Other(v) => return Err(invalid(file, "image", show(&v), "must be a file name")),
-        };
-        let image_path = if Path::new(&image).is_absolute() {
-            PathBuf::from(&image)
-        } else {
-            base_dir.join(&image)
-        };
-
-        // resolution
-        let resolution = number(
-            file,
-            "resolution",
-            raw.resolution.ok_or_else(|| required("resolution"))?,
-        )?;
-        if !(resolution.is_finite() && resolution > 0.0) {
-            return Err(invalid(
-                file,
-                "resolution",
-                resolution,
-                "must be a finite number > 0 (metres per pixel)",
-            ));
-        }
-
+        let raw = parse_map_yaml(yaml, file)?;
+        let (image, image_path) = image_field(file, base_dir, raw.image)?;
+        let resolution = resolution_field(file, raw.resolution)?;
         // origin
         let origin = pose(
             file,
             "origin",
-            raw.origin.ok_or_else(|| required("origin"))?,
+            raw.origin.ok_or_else(|| required(file, "origin"))?,
         )?;
-
-        // thresholds
-        let thresh = |key: &'static str, f: Option<Field<f64>>| -> Result<f64, MapError> {
-            let t = number(file, key, f.ok_or_else(|| required(key))?)?;
-            if !(t.is_finite() && (0.0..=1.0).contains(&t)) {
-                return Err(invalid(file, key, t, "must be between 0 and 1"));
-            }
-            Ok(t)
-        };
-        let occupied_thresh = thresh("occupied_thresh", raw.occupied_thresh)?;
-        let free_thresh = thresh("free_thresh", raw.free_thresh)?;
-        if free_thresh >= occupied_thresh {
-            return Err(invalid(
-                file,
-                "free_thresh",
-                free_thresh,
-                &format!("must be smaller than occupied_thresh ({occupied_thresh})"),
-            ));
-        }
-
-        // negate: an integer (0 / non-zero) or a boolean, as Nav2
-        let negate = match raw.negate.ok_or_else(|| required("negate"))? {
-            Field::Expected(Negate::Bool(b)) => b,
-            Field::Expected(Negate::Int(i)) => i != 0,
-            Field::Other(v) => {
-                return Err(invalid(
-                    file,
-                    "negate",
-                    show(&v),
-                    "must be 0, 1, true or false",
-                ));
-            }
-        };
-
-        // mode (optional)
-        let mode = match raw.mode {
-            None => MapMode::Trinary,
-            Some(Field::Expected(m)) => m,
-            Some(Field::Other(v)) => {
-                return Err(invalid(
-                    file,
-                    "mode",
-                    show(&v),
-                    "must be one of trinary, scale, raw",
-                ));
-            }
-        };
-
-        // extensions
-        let mut extras = MapExtras::default();
-        if let Some(f) = raw.start_pose {
-            extras.start_pose = Some(pose(file, "start_pose", f)?);
-        }
-        if let Some(f) = raw.goal_pose {
-            extras.goal_pose = Some(pose(file, "goal_pose", f)?);
-        }
-        if let Some(v) = raw.landmarks.filter(|v| !v.is_null()) {
-            let m = match &v {
-                Value::Mapping(m) => m,
-                _ => {
-                    return Err(invalid(
-                        file,
-                        "landmarks",
-                        show(&v),
-                        "must be a mapping name: [x, y, yaw]",
-                    ));
-                }
-            };
-            for (k, p) in m {
-                let name = match k {
-                    Value::String(s) => s.clone(),
-                    other => {
-                        return Err(invalid(
-                            file,
-                            "landmarks",
-                            show(other),
-                            "landmark names must be strings",
-                        ));
-                    }
-                };
-                let pose = pose_or_point(file, &format!("landmarks.{name}"), p)?;
-                extras.landmarks.insert(name, pose);
-            }
-        }
-
+        let (occupied_thresh, free_thresh) =
+            threshold_fields(file, raw.occupied_thresh, raw.free_thresh)?;
+        let negate = negate_field(file, raw.negate)?;
+        let mode = mode_field(file, raw.mode)?;
+        let extras = extension_fields(file, raw.start_pose, raw.goal_pose, raw.landmarks)?;
         Ok(MapMeta {
             image,
             image_path,
@@ -504,6 +370,180 @@ impl MapMeta {
             extras,
         })
     }
+}
+
+/// The error for a required key that is missing.
+fn required(file: &str, key: &'static str) -> MapError {
+    MapError::MissingKey {
+        file: file.to_string(),
+        key,
+    }
+}
+
+/// Parses the YAML text into its raw fields (a mapping of string keys; any values).
+fn parse_map_yaml(yaml: &str, file: &str) -> Result<MapYaml, MapError> {
+    let yaml_error = |message: String, source| MapError::Yaml {
+        file: file.to_string(),
+        message,
+        source,
+    };
+    let doc: Value =
+        serde_yaml_ng::from_str(yaml).map_err(|e| yaml_error(e.to_string(), Some(e)))?;
+    let map = match doc {
+        // Only string keys name fields (an integer key is no field index).
+        Value::Mapping(m) => Value::Mapping(m.into_iter().filter(|(k, _)| k.is_string()).collect()),
+        Value::Null => return Err(yaml_error("the document is empty".into(), None)),
+        other => {
+            return Err(yaml_error(
+                format!("expected a mapping of keys, found {}", show(&other)),
+                None,
+            ));
+        }
+    };
+    // Every field takes any value (`Field::Other`), so this cannot fail on content.
+    serde_yaml_ng::from_value(map).map_err(|e| yaml_error(e.to_string(), Some(e)))
+}
+
+/// Validates `image` (a non-empty file name) and resolves it against `base_dir`.
+fn image_field(
+    file: &str,
+    base_dir: &Path,
+    f: Option<Field<String>>,
+) -> Result<(String, PathBuf), MapError> {
+    let image = match f.ok_or_else(|| required(file, "image"))? {
+        Field::Expected(s) if !s.trim().is_empty() => s,
+        Field::Expected(s) => {
+            return Err(invalid(file, "image", format!("{s:?}"), "is empty"));
+        }
+        Field::Other(v) => return Err(invalid(file, "image", show(&v), "must be a file name")),
+    };
+    let image_path = if Path::new(&image).is_absolute() {
+        PathBuf::from(&image)
+    } else {
+        base_dir.join(&image)
+    };
+    Ok((image, image_path))
+}
+
+/// Validates `resolution` (finite, > 0 metres per pixel).
+fn resolution_field(file: &str, f: Option<Field<f64>>) -> Result<f64, MapError> {
+    let resolution = number(
+        file,
+        "resolution",
+        f.ok_or_else(|| required(file, "resolution"))?,
+    )?;
+    if !(resolution.is_finite() && resolution > 0.0) {
+        return Err(invalid(
+            file,
+            "resolution",
+            resolution,
+            "must be a finite number > 0 (metres per pixel)",
+        ));
+    }
+    Ok(resolution)
+}
+
+/// Validates `occupied_thresh` and `free_thresh` (each in [0, 1], free below occupied).
+fn threshold_fields(
+    file: &str,
+    occupied: Option<Field<f64>>,
+    free: Option<Field<f64>>,
+) -> Result<(f64, f64), MapError> {
+    let thresh = |key: &'static str, f: Option<Field<f64>>| -> Result<f64, MapError> {
+        let t = number(file, key, f.ok_or_else(|| required(file, key))?)?;
+        if !(t.is_finite() && (0.0..=1.0).contains(&t)) {
+            return Err(invalid(file, key, t, "must be between 0 and 1"));
+        }
+        Ok(t)
+    };
+    let occupied_thresh = thresh("occupied_thresh", occupied)?;
+    let free_thresh = thresh("free_thresh", free)?;
+    if free_thresh >= occupied_thresh {
+        return Err(invalid(
+            file,
+            "free_thresh",
+            free_thresh,
+            &format!("must be smaller than occupied_thresh ({occupied_thresh})"),
+        ));
+    }
+    Ok((occupied_thresh, free_thresh))
+}
+
+/// Validates `negate`: an integer (0 / non-zero) or a boolean, as Nav2.
+fn negate_field(file: &str, f: Option<Field<Negate>>) -> Result<bool, MapError> {
+    Ok(match f.ok_or_else(|| required(file, "negate"))? {
+        Field::Expected(Negate::Bool(b)) => b,
+        Field::Expected(Negate::Int(i)) => i != 0,
+        Field::Other(v) => {
+            return Err(invalid(
+                file,
+                "negate",
+                show(&v),
+                "must be 0, 1, true or false",
+            ));
+        }
+    })
+}
+
+/// Validates the optional `mode` (trinary when absent).
+fn mode_field(file: &str, f: Option<Field<MapMode>>) -> Result<MapMode, MapError> {
+    Ok(match f {
+        None => MapMode::Trinary,
+        Some(Field::Expected(m)) => m,
+        Some(Field::Other(v)) => {
+            return Err(invalid(
+                file,
+                "mode",
+                show(&v),
+                "must be one of trinary, scale, raw",
+            ));
+        }
+    })
+}
+
+/// Validates the extensions: `start_pose`, `goal_pose` and the `landmarks` mapping.
+fn extension_fields(
+    file: &str,
+    start_pose: Option<Field<[Field<f64>; 3]>>,
+    goal_pose: Option<Field<[Field<f64>; 3]>>,
+    landmarks: Option<Value>,
+) -> Result<MapExtras, MapError> {
+    let mut extras = MapExtras::default();
+    if let Some(f) = start_pose {
+        extras.start_pose = Some(pose(file, "start_pose", f)?);
+    }
+    if let Some(f) = goal_pose {
+        extras.goal_pose = Some(pose(file, "goal_pose", f)?);
+    }
+    if let Some(v) = landmarks.filter(|v| !v.is_null()) {
+        let m = match &v {
+            Value::Mapping(m) => m,
+            _ => {
+                return Err(invalid(
+                    file,
+                    "landmarks",
+                    show(&v),
+                    "must be a mapping name: [x, y, yaw]",
+                ));
+            }
+        };
+        for (k, p) in m {
+            let name = match k {
+                Value::String(s) => s.clone(),
+                other => {
+                    return Err(invalid(
+                        file,
+                        "landmarks",
+                        show(other),
+                        "landmark names must be strings",
+                    ));
+                }
+            };
+            let pose = pose_or_point(file, &format!("landmarks.{name}"), p)?;
+            extras.landmarks.insert(name, pose);
+        }
+    }
+    Ok(extras)
 }
 
 /// Loads a map from a YAML text and the image's bytes (e.g. embedded in the binary).
@@ -605,100 +645,17 @@ impl OccupancyGrid {
 
     /// Decodes a PGM/PNG image with the thresholds and mode of `meta` (Nav2 semantics).
     pub fn from_image_bytes(bytes: &[u8], meta: &MapMeta, file: &str) -> Result<Self, MapError> {
-        let path = meta.image_path.clone();
-        if bytes.is_empty() {
-            return Err(MapError::EmptyImage {
-                file: file.to_string(),
-                path,
-                width: 0,
-                height: 0,
-            });
-        }
-        let img = image::load_from_memory(bytes).map_err(|e| MapError::ImageUnreadable {
-            file: file.to_string(),
-            path: path.clone(),
-            source: e,
-        })?;
+        let img = decode_map_image(bytes, meta.image_path.clone(), file)?;
         let (w, h) = (img.width(), img.height());
-        if w == 0 || h == 0 {
-            return Err(MapError::EmptyImage {
-                file: file.to_string(),
-                path,
-                width: w,
-                height: h,
-            });
-        }
-        if u64::from(w) * u64::from(h) > MAX_PIXELS {
-            return Err(MapError::ImageTooLarge {
-                file: file.to_string(),
-                path,
-                width: w,
-                height: h,
-            });
-        }
         let color = img.color();
         let has_alpha = color.has_alpha();
         let sixteen = color.bytes_per_pixel() / color.channel_count() >= 2;
         let (width, height) = (w as usize, h as usize);
         let mut data = vec![OCC_UNKNOWN; width * height];
-        // Pixels as RGBA in [0, max].
-        let (pixels, max): (Vec<[u32; 4]>, f64) = if sixteen {
-            let buf = img.to_rgba16();
-            (
-                buf.pixels().map(|p| p.0.map(u32::from)).collect::<Vec<_>>(),
-                65535.0,
-            )
-        } else {
-            let buf = img.to_rgba8();
-            (
-                buf.pixels().map(|p| p.0.map(u32::from)).collect::<Vec<_>>(),
-                255.0,
-            )
-        };
-        let max_u = max as u32;
+        let (pixels, max) = rgba_pixels(&img, sixteen);
         for row in 0..height {
             for col in 0..width {
-                let [r, g, b, a] = pixels[row * width + col];
-                let trinary_alpha = meta.mode == MapMode::Trinary && has_alpha;
-                let (sum, n) = if trinary_alpha {
-                    (r + g + b + a, 4.0)
-                } else {
-                    (r + g + b, 3.0)
-                };
-                let shade = f64::from(sum) / n / max;
-                let occ = if meta.negate { shade } else { 1.0 - shade };
-                let v: i8 = match meta.mode {
-                    MapMode::Trinary => {
-                        if meta.occupied_thresh < occ {
-                            OCC_OCCUPIED
-                        } else if occ < meta.free_thresh {
-                            OCC_FREE
-                        } else {
-                            OCC_UNKNOWN
-                        }
-                    }
-                    MapMode::Scale => {
-                        if has_alpha && a != max_u {
-                            OCC_UNKNOWN
-                        } else if meta.occupied_thresh < occ {
-                            OCC_OCCUPIED
-                        } else if occ < meta.free_thresh {
-                            OCC_FREE
-                        } else {
-                            ((occ - meta.free_thresh) / (meta.occupied_thresh - meta.free_thresh)
-                                * 100.0)
-                                .round_ties_even() as i8
-                        }
-                    }
-                    MapMode::Raw => {
-                        let pct = (shade * 255.0).round();
-                        if (0.0..=100.0).contains(&pct) {
-                            pct as i8
-                        } else {
-                            OCC_UNKNOWN
-                        }
-                    }
-                };
+                let v = cell_value(meta, pixels[row * width + col], has_alpha, max);
                 data[width * (height - row - 1) + col] = v;
             }
         }
@@ -927,6 +884,106 @@ impl OccupancyGrid {
             }
         }
         s
+    }
+}
+
+/// Decodes the image's bytes, refusing an empty, unreadable or too large image.
+fn decode_map_image(
+    bytes: &[u8],
+    path: PathBuf,
+    file: &str,
+) -> Result<image::DynamicImage, MapError> {
+    if bytes.is_empty() {
+        return Err(MapError::EmptyImage {
+            file: file.to_string(),
+            path,
+            width: 0,
+            height: 0,
+        });
+    }
+    let img = image::load_from_memory(bytes).map_err(|e| MapError::ImageUnreadable {
+        file: file.to_string(),
+        path: path.clone(),
+        source: e,
+    })?;
+    let (w, h) = (img.width(), img.height());
+    if w == 0 || h == 0 {
+        return Err(MapError::EmptyImage {
+            file: file.to_string(),
+            path,
+            width: w,
+            height: h,
+        });
+    }
+    if u64::from(w) * u64::from(h) > MAX_PIXELS {
+        return Err(MapError::ImageTooLarge {
+            file: file.to_string(),
+            path,
+            width: w,
+            height: h,
+        });
+    }
+    Ok(img)
+}
+
+/// The image's pixels as RGBA in [0, max], and max (16 or 8 bits a channel).
+fn rgba_pixels(img: &image::DynamicImage, sixteen: bool) -> (Vec<[u32; 4]>, f64) {
+    if sixteen {
+        let buf = img.to_rgba16();
+        (
+            buf.pixels().map(|p| p.0.map(u32::from)).collect::<Vec<_>>(),
+            65535.0,
+        )
+    } else {
+        let buf = img.to_rgba8();
+        (
+            buf.pixels().map(|p| p.0.map(u32::from)).collect::<Vec<_>>(),
+            255.0,
+        )
+    }
+}
+
+/// The occupancy value of one RGBA pixel under `meta`'s mode, thresholds and negation.
+fn cell_value(meta: &MapMeta, [r, g, b, a]: [u32; 4], has_alpha: bool, max: f64) -> i8 {
+    let max_u = max as u32;
+    let trinary_alpha = meta.mode == MapMode::Trinary && has_alpha;
+    let (sum, n) = if trinary_alpha {
+        (r + g + b + a, 4.0)
+    } else {
+        (r + g + b, 3.0)
+    };
+    let shade = f64::from(sum) / n / max;
+    let occ = if meta.negate { shade } else { 1.0 - shade };
+    match meta.mode {
+        MapMode::Trinary => {
+            if meta.occupied_thresh < occ {
+                OCC_OCCUPIED
+            } else if occ < meta.free_thresh {
+                OCC_FREE
+            } else {
+                OCC_UNKNOWN
+            }
+        }
+        MapMode::Scale => {
+            if has_alpha && a != max_u {
+                OCC_UNKNOWN
+            } else if meta.occupied_thresh < occ {
+                OCC_OCCUPIED
+            } else if occ < meta.free_thresh {
+                OCC_FREE
+            } else {
+                ((occ - meta.free_thresh) / (meta.occupied_thresh - meta.free_thresh) * 100.0)
+                    .round_ties_even() as i8
+            }
+        }
+        MapMode::Raw => {
+            let pct = (shade * 255.0).round();
+            if (0.0..=100.0).contains(&pct) {
+                pct as i8
+            } else {
+                OCC_UNKNOWN
+            }
+        }
     }
 }
 
