@@ -794,17 +794,7 @@ fn stats(
 pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
     let started = Instant::now();
     let profile = RobotProfile::builtin(ROBOT)?;
-    let tmp;
-    let dir = match &cfg.dir {
-        Some(d) => {
-            std::fs::create_dir_all(d)?;
-            d.clone()
-        }
-        None => {
-            tmp = tempfile::Builder::new().prefix("aifnav-scale").tempdir()?;
-            tmp.path().to_path_buf()
-        }
-    };
+    let (dir, _tmp) = scale_dir(cfg)?;
     let say = |m: String| {
         if cfg.progress {
             eprintln!("{m}");
@@ -814,57 +804,16 @@ pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
         let _ = std::fs::remove_file(dir.join(f));
     }
 
-    let rss0 = rss_bytes();
-    let (model, map) = scale_model(profile.model.clone(), cfg.states, cfg.seed);
-    let rss1 = rss_bytes();
-    let states = model.n_states();
-    say(format!(
-        "{states} states ({} visited) on a {} × {} lattice; drawing the world",
-        model.n_visited(),
-        map.cols,
-        map.rows
-    ));
-    let drawn = Drawn::new(&map, &profile)?;
-    let mut perception = PerceptionNode::new(&profile)?;
-    let view_cache = cfg
-        .view_cache
-        .unwrap_or(profile.perception.view_cache as usize);
-    let (views, dropped) = ViewStore::open_on_disk(
-        &dir.join("views.journal"),
+    let BuiltWorld {
+        mut bench,
+        states,
+        n_views,
+        per_state,
+        per_view,
+        index_bytes_per_view,
+        view_image_bytes,
         view_cache,
-        perception.memory_mut(),
-    )?;
-    ensure(dropped.is_none(), || {
-        "a fresh view journal had a damaged tail".to_string()
-    })?;
-    let ckpt = dir.join("model.ckpt");
-    let (persist, restored, _) = Persistence::open(&ckpt, CompactPolicy::default(), || {
-        InferenceNode::with_model(model.clone())
-    })?;
-    drop(restored);
-    let mut bench = Bench {
-        profile: profile.clone(),
-        map,
-        model,
-        drawn,
-        perception,
-        views,
-        persist,
-        pre: preprocessor(&profile)?,
-        clock: 1,
-        rng: ChaCha8Rng::seed_from_u64(cfg.seed),
-    };
-    say(format!(
-        "rendering and storing {} views",
-        bench.model.n_visited()
-    ));
-    let rss2 = rss_bytes();
-    let n_views = store_views(&mut bench, &profile, cfg.progress)?;
-    let rss3 = rss_bytes();
-    let per_state = rss1.saturating_sub(rss0) as f64 / states as f64;
-    let per_view = rss3.saturating_sub(rss2) as f64 / n_views.max(1) as f64;
-    let index_bytes_per_view = bench.perception.memory().index_bytes_per_view();
-    let view_image_bytes = bench.perception.memory().source_resident_bytes();
+    } = build_world(cfg, &profile, &dir, &say)?;
     let build_time = started.elapsed();
     say(format!(
         "world built in {:.1} s; timing {} runs per case",
@@ -880,165 +829,23 @@ pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
     let mut cases: Vec<(&'static str, Vec<Sample>, Vec<Outcome>)> = Vec::new();
     let iterations = cfg.iterations.max(1);
 
-    // (a) Arrival at a known place.
-    let (mut samples, mut outs) = (Vec::new(), Vec::new());
-    for _ in 0..iterations {
-        let (mut node, goal, here) = bench.prepare(from, to)?;
-        let before = bench.before(&node);
-        let at = bench.jitter(bench.model.state_pose(to), here.yaw);
-        let (obs, belief, _, s) = bench.step(
-            &mut node,
-            &goal,
-            MotionOutcome::Reached,
-            At {
-                truth: at,
-                odom: at,
-            },
-            SPACING,
-        )?;
-        samples.push(s);
-        outs.push(bench.outcome(&node, &obs, &belief, (bench.view_of(to), to), before));
-    }
+    let (samples, outs) = time_arrival(&mut bench, from, to, iterations)?;
     cases.push(("arrival", samples, outs));
-
-    // (c) Kidnapped to a far place: the kidnapped step and the next (lost) one.
-    let targets = kidnap_targets(&bench.model, &bench.map, to);
-    ensure(!targets.is_empty(), || {
-        "no far kidnapping target on this floor".to_string()
-    })?;
-    let (mut samples, mut outs) = (Vec::new(), Vec::new());
-    let mut kidnap_misses = Vec::new();
-    for i in 0..iterations {
-        let t = targets[i % targets.len()];
-        let (mut node, goal, here) = bench.prepare(from, to)?;
-        let q = bench.model.state_pose(to);
-        let odom = Pose2::new(q[0], q[1], here.yaw);
-        let truth = bench.jitter(bench.model.state_pose(t), here.yaw);
-        let at = At { truth, odom };
-        if let Some(why) = bench.diagnose_kidnap(&truth, &odom, bench.view_of(t))? {
-            kidnap_misses.push(format!("lost: run {i}, kidnapped to state {t}: {why}"));
-        }
-        let before = bench.before(&node);
-        let (obs, belief, next, s) =
-            bench.step(&mut node, &goal, MotionOutcome::Reached, at, SPACING)?;
-        samples.push(s);
-        let mut o = bench.outcome(&node, &obs, &belief, (bench.view_of(t), t), before);
-        o.expect_lost = true;
-        outs.push(o);
-        // The robot did not move (its decision while lost is not carried out).
-        let before = bench.before(&node);
-        let (obs, belief, _, s) = bench.step(&mut node, &next, MotionOutcome::Blocked, at, 0.0)?;
-        samples.push(s);
-        outs.push(bench.outcome(&node, &obs, &belief, (bench.view_of(t), t), before));
-    }
+    let (samples, outs, kidnap_misses) = time_lost(&mut bench, from, to, iterations)?;
     for m in &kidnap_misses {
         say(m.clone());
     }
     cases.push(("lost", samples, outs));
-
-    // (d) A goal set far away, then the arrival step.
-    let pq = bench.model.state_pose(to);
-    let far = (0..bench.model.n_states() as StateId)
-        .filter(|&s| bench.model.state_status(s) == StateStatus::Visited)
-        .max_by(|&a, &b| {
-            let d = |s: StateId| {
-                let p = bench.model.state_pose(s);
-                (p[0] - pq[0]).hypot(p[1] - pq[1])
-            };
-            d(a).total_cmp(&d(b)).then(b.cmp(&a))
-        })
-        .expect("visited states");
-    let fp = bench.model.state_pose(far);
-    let (mut samples, mut outs) = (Vec::new(), Vec::new());
-    for _ in 0..iterations {
-        let (mut node, goal, here) = bench.prepare(from, to)?;
-        let before = bench.before(&node);
-        let t0 = Instant::now();
-        let reply = node.on_goal_request(&GoalRequest::pose(fp[0], fp[1], 0.75));
-        bench.persist.record(&mut node)?;
-        let request = t0.elapsed();
-        ensure(
-            reply.status() == Ok(aifnav_messages::GoalStatus::Accepted),
-            || format!("goal request refused: {}", reply.reason()),
-        )?;
-        let at = bench.jitter(pq, here.yaw);
-        let (obs, belief, next, mut s) = bench.step(
-            &mut node,
-            &goal,
-            MotionOutcome::Reached,
-            At {
-                truth: at,
-                odom: at,
-            },
-            SPACING,
-        )?;
-        s.total += request;
-        s.persistence += request;
-        samples.push(s);
-        let mut o = bench.outcome(&node, &obs, &belief, (bench.view_of(to), to), before);
-        let d = |x: f64, y: f64| (x - fp[0]).hypot(y - fp[1]);
-        o.toward_goal = d(next.x, next.y) < d(at.x, at.y);
-        outs.push(o);
-    }
+    let (samples, outs) = time_goal(&mut bench, from, to, iterations)?;
     cases.push(("goal", samples, outs));
-
-    // (b) A new place at the frontier: last, so that the other cases see only the
-    // world's views.
-    let pairs = frontier_pairs(&bench.model, &bench.map);
-    let (mut samples, mut outs) = (Vec::new(), Vec::new());
-    let known = bench.model.n_states() as StateId;
-    let mut recognised = 0usize;
-    for &(f, site) in &pairs {
-        if samples.len() == iterations {
-            break;
-        }
-        let (mut node, goal, here) = bench.try_prepare(f, site)?;
-        let g = goal.target_state;
-        if g < known {
-            // The planner went to a known place: another frontier place.
-            continue;
-        }
-        let at = bench.jitter([goal.x, goal.y], here.yaw);
-        if bench.recognised(&at)? {
-            // Perception would take it for a stored view (a look-alike): not new to it.
-            recognised += 1;
-            continue;
-        }
-        let before = bench.before(&node);
-        let (obs, belief, _, s) = bench.step(
-            &mut node,
-            &goal,
-            MotionOutcome::Reached,
-            At {
-                truth: at,
-                odom: at,
-            },
-            SPACING,
-        )?;
-        samples.push(s);
-        outs.push(bench.outcome(&node, &obs, &belief, (None, g), before));
-    }
+    let (samples, outs, recognised) = time_new_place(&mut bench, iterations)?;
     if recognised > 0 {
         say(format!(
             "new_place: {recognised} frontier place(s) skipped: perception matches their view with a stored one"
         ));
     }
     cases.insert(1, ("new_place", samples, outs));
-
-    // Compaction (outside the step: after the goal is published, every 1,000 entries).
-    let mut node = bench.node(from);
-    let compactions: Vec<Sample> = (0..iterations.min(3))
-        .map(|_| -> Result<Sample, ScaleError> {
-            let t0 = Instant::now();
-            bench.persist.compact(&mut node)?;
-            let d = t0.elapsed();
-            Ok(Sample {
-                total: d,
-                persistence: d,
-                ..Sample::default()
-            })
-        })
-        .collect::<Result<_, ScaleError>>()?;
+    let compactions = time_compaction(&mut bench, from, iterations)?;
 
     for (case, _, outs) in &cases {
         for (i, o) in outs
@@ -1083,6 +890,292 @@ pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
         dir,
         kidnap_misses,
     })
+}
+
+/// The folder of the run's files: `cfg.dir` (created), else a temporary one (kept alive
+/// by the returned guard).
+fn scale_dir(cfg: &ScaleConfig) -> Result<(PathBuf, Option<tempfile::TempDir>), ScaleError> {
+    Ok(match &cfg.dir {
+        Some(d) => {
+            std::fs::create_dir_all(d)?;
+            (d.clone(), None)
+        }
+        None => {
+            let tmp = tempfile::Builder::new().prefix("aifnav-scale").tempdir()?;
+            (tmp.path().to_path_buf(), Some(tmp))
+        }
+    })
+}
+
+/// The built world and what building it measured.
+struct BuiltWorld {
+    bench: Bench,
+    states: usize,
+    n_views: usize,
+    per_state: f64,
+    per_view: f64,
+    index_bytes_per_view: usize,
+    view_image_bytes: usize,
+    view_cache: usize,
+}
+
+/// Builds the model, draws the world, opens the stores in `dir` and stores the views,
+/// measuring the memory per state and per view.
+fn build_world(
+    cfg: &ScaleConfig,
+    profile: &RobotProfile,
+    dir: &Path,
+    say: &dyn Fn(String),
+) -> Result<BuiltWorld, ScaleError> {
+    let rss0 = rss_bytes();
+    let (model, map) = scale_model(profile.model.clone(), cfg.states, cfg.seed);
+    let rss1 = rss_bytes();
+    let states = model.n_states();
+    say(format!(
+        "{states} states ({} visited) on a {} × {} lattice; drawing the world",
+        model.n_visited(),
+        map.cols,
+        map.rows
+    ));
+    let drawn = Drawn::new(&map, profile)?;
+    let mut perception = PerceptionNode::new(profile)?;
+    let view_cache = cfg
+        .view_cache
+        .unwrap_or(profile.perception.view_cache as usize);
+    let (views, dropped) = ViewStore::open_on_disk(
+        &dir.join("views.journal"),
+        view_cache,
+        perception.memory_mut(),
+    )?;
+    ensure(dropped.is_none(), || {
+        "a fresh view journal had a damaged tail".to_string()
+    })?;
+    let ckpt = dir.join("model.ckpt");
+    let (persist, restored, _) = Persistence::open(&ckpt, CompactPolicy::default(), || {
+        InferenceNode::with_model(model.clone())
+    })?;
+    drop(restored);
+    let mut bench = Bench {
+        profile: profile.clone(),
+        map,
+        model,
+        drawn,
+        perception,
+        views,
+        persist,
+        pre: preprocessor(profile)?,
+        clock: 1,
+        rng: ChaCha8Rng::seed_from_u64(cfg.seed),
+    };
+    say(format!(
+        "rendering and storing {} views",
+        bench.model.n_visited()
+    ));
+    let rss2 = rss_bytes();
+    let n_views = store_views(&mut bench, profile, cfg.progress)?;
+    let rss3 = rss_bytes();
+    let per_state = rss1.saturating_sub(rss0) as f64 / states as f64;
+    let per_view = rss3.saturating_sub(rss2) as f64 / n_views.max(1) as f64;
+    let index_bytes_per_view = bench.perception.memory().index_bytes_per_view();
+    let view_image_bytes = bench.perception.memory().source_resident_bytes();
+    Ok(BuiltWorld {
+        bench,
+        states,
+        n_views,
+        per_state,
+        per_view,
+        index_bytes_per_view,
+        view_image_bytes,
+        view_cache,
+    })
+}
+
+/// (a) Times the arrival at a known place (`from` → `to`).
+fn time_arrival(
+    bench: &mut Bench,
+    from: StateId,
+    to: StateId,
+    iterations: usize,
+) -> Result<(Vec<Sample>, Vec<Outcome>), ScaleError> {
+    let (mut samples, mut outs) = (Vec::new(), Vec::new());
+    for _ in 0..iterations {
+        let (mut node, goal, here) = bench.prepare(from, to)?;
+        let before = bench.before(&node);
+        let at = bench.jitter(bench.model.state_pose(to), here.yaw);
+        let (obs, belief, _, s) = bench.step(
+            &mut node,
+            &goal,
+            MotionOutcome::Reached,
+            At {
+                truth: at,
+                odom: at,
+            },
+            SPACING,
+        )?;
+        samples.push(s);
+        outs.push(bench.outcome(&node, &obs, &belief, (bench.view_of(to), to), before));
+    }
+    Ok((samples, outs))
+}
+
+/// (c) Times a kidnapping to a far place: the kidnapped step and the next (lost) one;
+/// also returns why the views of the kidnapped places were not found, if they were not.
+fn time_lost(
+    bench: &mut Bench,
+    from: StateId,
+    to: StateId,
+    iterations: usize,
+) -> Result<(Vec<Sample>, Vec<Outcome>, Vec<String>), ScaleError> {
+    let targets = kidnap_targets(&bench.model, &bench.map, to);
+    ensure(!targets.is_empty(), || {
+        "no far kidnapping target on this floor".to_string()
+    })?;
+    let (mut samples, mut outs) = (Vec::new(), Vec::new());
+    let mut kidnap_misses = Vec::new();
+    for i in 0..iterations {
+        let t = targets[i % targets.len()];
+        let (mut node, goal, here) = bench.prepare(from, to)?;
+        let q = bench.model.state_pose(to);
+        let odom = Pose2::new(q[0], q[1], here.yaw);
+        let truth = bench.jitter(bench.model.state_pose(t), here.yaw);
+        let at = At { truth, odom };
+        if let Some(why) = bench.diagnose_kidnap(&truth, &odom, bench.view_of(t))? {
+            kidnap_misses.push(format!("lost: run {i}, kidnapped to state {t}: {why}"));
+        }
+        let before = bench.before(&node);
+        let (obs, belief, next, s) =
+            bench.step(&mut node, &goal, MotionOutcome::Reached, at, SPACING)?;
+        samples.push(s);
+        let mut o = bench.outcome(&node, &obs, &belief, (bench.view_of(t), t), before);
+        o.expect_lost = true;
+        outs.push(o);
+        // The robot did not move (its decision while lost is not carried out).
+        let before = bench.before(&node);
+        let (obs, belief, _, s) = bench.step(&mut node, &next, MotionOutcome::Blocked, at, 0.0)?;
+        samples.push(s);
+        outs.push(bench.outcome(&node, &obs, &belief, (bench.view_of(t), t), before));
+    }
+    Ok((samples, outs, kidnap_misses))
+}
+
+/// (d) Times a goal set far away (the visited state farthest from `to`), then the
+/// arrival step.
+fn time_goal(
+    bench: &mut Bench,
+    from: StateId,
+    to: StateId,
+    iterations: usize,
+) -> Result<(Vec<Sample>, Vec<Outcome>), ScaleError> {
+    let pq = bench.model.state_pose(to);
+    let far = (0..bench.model.n_states() as StateId)
+        .filter(|&s| bench.model.state_status(s) == StateStatus::Visited)
+        .max_by(|&a, &b| {
+            let d = |s: StateId| {
+                let p = bench.model.state_pose(s);
+                (p[0] - pq[0]).hypot(p[1] - pq[1])
+            };
+            d(a).total_cmp(&d(b)).then(b.cmp(&a))
+        })
+        .expect("visited states");
+    let fp = bench.model.state_pose(far);
+    let (mut samples, mut outs) = (Vec::new(), Vec::new());
+    for _ in 0..iterations {
+        let (mut node, goal, here) = bench.prepare(from, to)?;
+        let before = bench.before(&node);
+        let t0 = Instant::now();
+        let reply = node.on_goal_request(&GoalRequest::pose(fp[0], fp[1], 0.75));
+        bench.persist.record(&mut node)?;
+        let request = t0.elapsed();
+        ensure(
+            reply.status() == Ok(aifnav_messages::GoalStatus::Accepted),
+            || format!("goal request refused: {}", reply.reason()),
+        )?;
+        let at = bench.jitter(pq, here.yaw);
+        let (obs, belief, next, mut s) = bench.step(
+            &mut node,
+            &goal,
+            MotionOutcome::Reached,
+            At {
+                truth: at,
+                odom: at,
+            },
+            SPACING,
+        )?;
+        s.total += request;
+        s.persistence += request;
+        samples.push(s);
+        let mut o = bench.outcome(&node, &obs, &belief, (bench.view_of(to), to), before);
+        let d = |x: f64, y: f64| (x - fp[0]).hypot(y - fp[1]);
+        o.toward_goal = d(next.x, next.y) < d(at.x, at.y);
+        outs.push(o);
+    }
+    Ok((samples, outs))
+}
+
+/// (b) Times the arrival at a new place at the frontier: last, so that the other cases
+/// see only the world's views; also returns how many frontier places perception took for
+/// a stored view (skipped).
+fn time_new_place(
+    bench: &mut Bench,
+    iterations: usize,
+) -> Result<(Vec<Sample>, Vec<Outcome>, usize), ScaleError> {
+    let pairs = frontier_pairs(&bench.model, &bench.map);
+    let (mut samples, mut outs) = (Vec::new(), Vec::new());
+    let known = bench.model.n_states() as StateId;
+    let mut recognised = 0usize;
+    for &(f, site) in &pairs {
+        if samples.len() == iterations {
+            break;
+        }
+        let (mut node, goal, here) = bench.try_prepare(f, site)?;
+        let g = goal.target_state;
+        if g < known {
+            // The planner went to a known place: another frontier place.
+            continue;
+        }
+        let at = bench.jitter([goal.x, goal.y], here.yaw);
+        if bench.recognised(&at)? {
+            // Perception would take it for a stored view (a look-alike): not new to it.
+            recognised += 1;
+            continue;
+        }
+        let before = bench.before(&node);
+        let (obs, belief, _, s) = bench.step(
+            &mut node,
+            &goal,
+            MotionOutcome::Reached,
+            At {
+                truth: at,
+                odom: at,
+            },
+            SPACING,
+        )?;
+        samples.push(s);
+        outs.push(bench.outcome(&node, &obs, &belief, (None, g), before));
+    }
+    Ok((samples, outs, recognised))
+}
+
+/// Times the compaction (outside the step: after the goal is published, every 1,000
+/// entries), at most 3 times.
+fn time_compaction(
+    bench: &mut Bench,
+    from: StateId,
+    iterations: usize,
+) -> Result<Vec<Sample>, ScaleError> {
+    let mut node = bench.node(from);
+    (0..iterations.min(3))
+        .map(|_| -> Result<Sample, ScaleError> {
+            let t0 = Instant::now();
+            bench.persist.compact(&mut node)?;
+            let d = t0.elapsed();
+            Ok(Sample {
+                total: d,
+                persistence: d,
+                ..Sample::default()
+            })
+        })
+        .collect::<Result<_, ScaleError>>()
 }
 
 /// The report as a text table.
