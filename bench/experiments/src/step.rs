@@ -360,7 +360,37 @@ fn build_warehouse(
     };
     let mut model = Model::new(params, seed).expect("valid warehouse parameters");
 
-    // Sites with a state, and the frontier: the +x side holding ~15 % of the states.
+    let sites = state_sites(cols, rows);
+    let frontier_x = frontier_x(&sites, cols, one_view);
+    let (site_state, state_site, state_obs) = add_site_states(
+        &mut model, &mut rng, &sites, cols, rows, frontier_x, one_view,
+    );
+
+    let mut map = WarehouseMap {
+        cols,
+        rows,
+        n_states: model.n_states(),
+        n_visited: model.n_visited(),
+        n_observation_ids: model.n_observations(),
+        current: 0,
+        observation: 0,
+        free_distance: Vec::new(),
+        sensor_range: SENSOR_RANGE,
+        site_state,
+        state_site,
+        state_obs,
+    };
+    link_lattice(&mut model, &map);
+    let current = robot_start(&model, &map);
+    model.place_at(current);
+    map.current = current;
+    map.observation = map.observation_of(current);
+    map.free_distance = map.free_distance_at(model.state_pose(current));
+    (model, map)
+}
+
+/// The lattice sites that hold a state (all but the shelves), row by row.
+fn state_sites(cols: i32, rows: i32) -> Vec<(i32, i32)> {
     let mut sites: Vec<(i32, i32)> = Vec::new();
     for r in 0..rows {
         for c in 0..cols {
@@ -369,23 +399,43 @@ fn build_warehouse(
             }
         }
     }
+    sites
+}
+
+/// Where the frontier starts (x, m): the +x side holding ~15 % of the states, or the
+/// frontier column of a one-view-per-place floor.
+fn frontier_x(sites: &[(i32, i32)], cols: i32, one_view: bool) -> f64 {
     let mut xs: Vec<f64> = sites
         .iter()
         .map(|&(c, r)| WarehouseMap::site_pose(c, r)[0])
         .collect();
     xs.sort_by(f64::total_cmp);
-    let frontier_x = if one_view {
+    if one_view {
         WarehouseMap::site_pose(frontier_column(cols), 0)[0]
     } else {
         xs[((xs.len() as f64 * VISITED_SHARE).round() as usize).min(xs.len() - 1)]
-    };
+    }
+}
 
+/// Adds a state per site (visited before `frontier_x`, imagined beyond, none beyond in
+/// one-view layouts) with its observations; returns site → state, state → site and
+/// state → observation.
+#[allow(clippy::type_complexity)]
+fn add_site_states(
+    model: &mut Model,
+    rng: &mut ChaCha8Rng,
+    sites: &[(i32, i32)],
+    cols: i32,
+    rows: i32,
+    frontier_x: f64,
+    one_view: bool,
+) -> (Vec<Option<StateId>>, Vec<(i32, i32)>, Vec<Option<u32>>) {
     let n_ids = (sites.len() / 8).max(2) as u32;
     let mut site_state = vec![None; (cols * rows) as usize];
     let mut state_site = Vec::with_capacity(sites.len());
     let mut state_obs = Vec::with_capacity(sites.len());
     let mut next_view = 0u32;
-    for &(c, r) in &sites {
+    for &(c, r) in sites {
         let pose = WarehouseMap::site_pose(c, r);
         let visited = pose[0] < frontier_x;
         if one_view && !visited {
@@ -429,23 +479,11 @@ fn build_warehouse(
             None
         });
     }
+    (site_state, state_site, state_obs)
+}
 
-    let mut map = WarehouseMap {
-        cols,
-        rows,
-        n_states: model.n_states(),
-        n_visited: model.n_visited(),
-        n_observation_ids: model.n_observations(),
-        current: 0,
-        observation: 0,
-        free_distance: Vec::new(),
-        sensor_range: SENSOR_RANGE,
-        site_state,
-        state_site,
-        state_obs,
-    };
-
-    // Links in the six lattice headings.
+/// Links each state to its neighbours in the six lattice headings.
+fn link_lattice(model: &mut Model, map: &WarehouseMap) {
     for s in 0..map.n_states as StateId {
         let from_visited = model.state_status(s) == StateStatus::Visited;
         for k in (0..N_HEADINGS).step_by(2) {
@@ -461,9 +499,12 @@ fn build_warehouse(
             model.link(s, k, to, extra);
         }
     }
+}
 
-    // The robot: at the visited state nearest the middle whose six neighbours are
-    // visited (an open aisle crossing, away from the frontier when the floor allows).
+/// The robot's state: the visited state nearest the middle whose six neighbours are
+/// visited (an open aisle crossing, away from the frontier when the floor allows).
+fn robot_start(model: &Model, map: &WarehouseMap) -> StateId {
+    let (cols, rows) = (map.cols, map.rows);
     let centre = [f64::from(cols), SQRT3_2 * f64::from(rows - 1)];
     let dist2 = |s: StateId| {
         let p = model.state_pose(s);
@@ -481,14 +522,9 @@ fn build_warehouse(
             .filter(|&s| pred(s))
             .min_by(|&a, &b| dist2(a).total_cmp(&dist2(b)).then(a.cmp(&b)))
     };
-    let current = best(&interior)
+    best(&interior)
         .or_else(|| best(&|s| model.state_status(s) == StateStatus::Visited))
-        .expect("the map has a visited state");
-    model.place_at(current);
-    map.current = current;
-    map.observation = map.observation_of(current);
-    map.free_distance = map.free_distance_at(model.state_pose(current));
-    (model, map)
+        .expect("the map has a visited state")
 }
 
 /// A model ready for the benchmarked step, and that step's input.
