@@ -21,11 +21,12 @@ use serde::{Deserialize, Serialize};
 use aifnav_config::RobotProfile;
 use aifnav_messages::{
     Belief as BeliefMsg, Goal as GoalMsg, GoalCommand, GoalReply, GoalRequest, MessageError,
-    Mode as ModeMsg, MotionOutcome as Outcome, MotionResult, Observation,
+    Mode as ModeMsg, MotionOutcome as Outcome, MotionResult, Observation, StampChain,
 };
 
 use crate::{
-    Action, Goal, GoalError, Mode, Model, MotionOutcome, SnapshotError, StepError, StepInput,
+    Action, Decision, Goal, GoalError, Mode, Model, MotionOutcome, SnapshotError, StepError,
+    StepInput,
 };
 
 /// Checkpoint format 1: magic, goal sequence, odometry at the last capture, model snapshot.
@@ -376,14 +377,7 @@ impl InferenceNode {
                 expected,
             });
         }
-        // The outcome of the motion towards the last goal, if it has been reported.
-        let motion = match self.latest_motion {
-            Some(m) if m.seq == self.goal_seq && self.goal_seq > 0 => match m.outcome()? {
-                Outcome::Reached => MotionOutcome::Reached,
-                Outcome::Blocked | Outcome::Aborted => MotionOutcome::Blocked,
-            },
-            _ => MotionOutcome::None,
-        };
+        let motion = self.motion_outcome()?;
         let here = [odom_x, odom_y];
         let delta = match self.last_odom {
             Some(p) => [here[0] - p[0], here[1] - p[1]],
@@ -429,6 +423,32 @@ impl InferenceNode {
         }
 
         let stamps = obs.stamps.decided(now_ns);
+        let goal = self.goal_message(&decision, stamps, here, odom_yaw);
+        let belief = self.belief_message(&decision, stamps, odom_yaw);
+        Ok((goal, belief))
+    }
+
+    /// The outcome of the motion towards the last goal, if it has been reported.
+    fn motion_outcome(&self) -> Result<MotionOutcome, NodeError> {
+        Ok(match self.latest_motion {
+            Some(m) if m.seq == self.goal_seq && self.goal_seq > 0 => match m.outcome()? {
+                Outcome::Reached => MotionOutcome::Reached,
+                Outcome::Blocked | Outcome::Aborted => MotionOutcome::Blocked,
+            },
+            _ => MotionOutcome::None,
+        })
+    }
+
+    /// The goal of `decision` in the odometry frame: its target offset added to the
+    /// odometry pose `here` at capture, facing the action's heading (STAY: `odom_yaw`).
+    fn goal_message(
+        &self,
+        decision: &Decision,
+        stamps: StampChain,
+        here: [f64; 2],
+        odom_yaw: f64,
+    ) -> GoalMsg {
+        let expected = self.model.params().n_headings;
         let offset = [
             decision.target_pose[0] - decision.pose[0],
             decision.target_pose[1] - decision.pose[1],
@@ -440,7 +460,7 @@ impl InferenceNode {
             ),
             Action::Stay => (GoalMsg::STAY, odom_yaw),
         };
-        let goal = GoalMsg {
+        GoalMsg {
             stamps,
             seq: self.goal_seq,
             x: here[0] + offset[0],
@@ -449,7 +469,12 @@ impl InferenceNode {
             tolerance: decision.tolerance,
             target_state: decision.target_state,
             action,
-        };
+        }
+    }
+
+    /// The belief message of `decision` (pose in the believed frame, the model's top
+    /// states, mode and verdict flags).
+    fn belief_message(&self, decision: &Decision, stamps: StampChain, odom_yaw: f64) -> BeliefMsg {
         let mut belief = BeliefMsg {
             stamps,
             step: self.stats.steps,
@@ -478,7 +503,7 @@ impl InferenceNode {
                 .into_iter()
                 .map(|(s, p)| (s, p as f32)),
         );
-        Ok((goal, belief))
+        belief
     }
 
     /// The checkpoint's bytes (format 2): magic, goal sequence, odometry at the last

@@ -10,7 +10,7 @@ use std::path::PathBuf;
 
 use aifnav_messages::Topic;
 use aifnav_messages::{Belief, Goal, GoalStatus, MotionResult, Observation};
-use aifnav_transport::{Bus, Flow, MapPub, Pub, run_loop, waitset};
+use aifnav_transport::{Bus, Flow, GoalServer, MapPub, Pub, Sub, run_loop, waitset};
 use anyhow::Context;
 use clap::Parser;
 
@@ -57,32 +57,7 @@ where
 /// Runs the node until SIGINT/SIGTERM.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (names, profile) = args.stack.resolve()?;
-    let (mut node, mut persist) = match &args.checkpoint {
-        Some(p) => {
-            let fresh = InferenceNode::new(&profile, args.seed)?;
-            let policy = CompactPolicy {
-                every: args.snapshot_every,
-                bytes: args.snapshot_bytes,
-            };
-            let (persist, n, rec) = Persistence::open(p, policy, move || fresh)?;
-            if let Some(d) = &rec.dropped {
-                tracing::warn!("step journal: torn or corrupt tail not loaded: {d}");
-            }
-            if rec.checkpoint {
-                tracing::info!(
-                    path = %p.display(),
-                    states = n.model().n_states(),
-                    goal_seq = n.goal_seq(),
-                    checkpoint_lsn = rec.checkpoint_lsn,
-                    replayed = rec.replayed,
-                    skipped = rec.skipped,
-                    "resumed from checkpoint and journal"
-                );
-            }
-            (n, Some(persist))
-        }
-        None => (InferenceNode::new(&profile, args.seed)?, None),
-    };
+    let (mut node, mut persist) = open_node(&args, &profile)?;
     let bus = Bus::new(names, "inference")?;
     let obs_sub = bus.subscriber::<Observation>(Topic::Observation)?;
     let motion_sub = bus.subscriber::<MotionResult>(Topic::MotionResult)?;
@@ -117,18 +92,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "inferring and planning",
         |wake| -> anyhow::Result<Flow> {
             if wake.from(&goal_guard) {
-                let mut taken = false;
-                goal_server.serve(|r| {
-                    let reply = node.on_goal_request(r);
-                    match reply.status() {
-                        Ok(GoalStatus::Accepted) => {
-                            tracing::info!(request = ?r, step = reply.step, "goal request taken");
-                            taken = true;
-                        }
-                        _ => tracing::warn!(request = ?r, reason = reply.reason(), "goal request rejected"),
-                    }
-                    reply
-                })?;
+                let taken = serve_goal_requests(&goal_server, &mut node)?;
                 // The goal change is journaled like a step (recovery replays it).
                 if let Some(p) = &mut persist {
                     p.record(&mut node)?;
@@ -139,11 +103,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 }
             }
             if wake.from(&motion_guard) {
-                motion_sub.drain(|m| {
-                    if let Err(e) = node.on_motion_result(&m) {
-                        tracing::warn!("{e}");
-                    }
-                })?;
+                drain_motion(&motion_sub, &mut node)?;
             }
             if !wake.from(&obs_guard) {
                 return Ok(Flow::Continue);
@@ -156,11 +116,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 return Ok(Flow::Continue);
             };
             // Motion results up to the capture come first.
-            motion_sub.drain(|m| {
-                if let Err(e) = node.on_motion_result(&m) {
-                    tracing::warn!("{e}");
-                }
-            })?;
+            drain_motion(&motion_sub, &mut node)?;
             if args.hold && out.last_belief.is_some_and(|b| node.is_idle(&b)) {
                 if held.is_none() {
                     tracing::info!(
@@ -190,6 +146,67 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         maps_truncated = maps.truncated,
         "inference node stopped"
     );
+    Ok(())
+}
+
+/// The node, restored from checkpoint and journal when `--checkpoint` names one (with
+/// its persistence), else fresh.
+fn open_node(
+    args: &Args,
+    profile: &aifnav_config::RobotProfile,
+) -> anyhow::Result<(InferenceNode, Option<Persistence>)> {
+    Ok(match &args.checkpoint {
+        Some(p) => {
+            let fresh = InferenceNode::new(profile, args.seed)?;
+            let policy = CompactPolicy {
+                every: args.snapshot_every,
+                bytes: args.snapshot_bytes,
+            };
+            let (persist, n, rec) = Persistence::open(p, policy, move || fresh)?;
+            if let Some(d) = &rec.dropped {
+                tracing::warn!("step journal: torn or corrupt tail not loaded: {d}");
+            }
+            if rec.checkpoint {
+                tracing::info!(
+                    path = %p.display(),
+                    states = n.model().n_states(),
+                    goal_seq = n.goal_seq(),
+                    checkpoint_lsn = rec.checkpoint_lsn,
+                    replayed = rec.replayed,
+                    skipped = rec.skipped,
+                    "resumed from checkpoint and journal"
+                );
+            }
+            (n, Some(persist))
+        }
+        None => (InferenceNode::new(profile, args.seed)?, None),
+    })
+}
+
+/// Answers the pending goal requests; true when one was accepted.
+fn serve_goal_requests(goal_server: &GoalServer, node: &mut InferenceNode) -> anyhow::Result<bool> {
+    let mut taken = false;
+    goal_server.serve(|r| {
+        let reply = node.on_goal_request(r);
+        match reply.status() {
+            Ok(GoalStatus::Accepted) => {
+                tracing::info!(request = ?r, step = reply.step, "goal request taken");
+                taken = true;
+            }
+            _ => tracing::warn!(request = ?r, reason = reply.reason(), "goal request rejected"),
+        }
+        reply
+    })?;
+    Ok(taken)
+}
+
+/// Hands every pending motion result to the node (a rejected one is logged).
+fn drain_motion(motion_sub: &Sub<MotionResult>, node: &mut InferenceNode) -> anyhow::Result<()> {
+    motion_sub.drain(|m| {
+        if let Err(e) = node.on_motion_result(&m) {
+            tracing::warn!("{e}");
+        }
+    })?;
     Ok(())
 }
 

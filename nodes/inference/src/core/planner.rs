@@ -29,6 +29,8 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rustc_hash::FxHashMap;
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
 
 use aifnav_config::ModelParams;
 use nalgebra::Vector2;
@@ -122,11 +124,7 @@ pub struct PlanChild {
 /// Plans from the model's current belief and returns the chosen action, with the
 /// statistics of every root action.
 pub(crate) fn plan(m: &PlanView) -> (Action, Vec<PlanChild>) {
-    let root_belief: Vec<(u32, f64)> = {
-        let mut b = m.belief.clone();
-        b.truncate_top(if m.lost { 64 } else { TREE_SUPPORT });
-        b.entries().to_vec()
-    };
+    let root_belief = root_belief(m);
     if root_belief.is_empty() {
         return (Action::Stay, Vec::new());
     }
@@ -145,113 +143,38 @@ pub(crate) fn plan(m: &PlanView) -> (Action, Vec<PlanChild>) {
     };
     ctx.build_values(&root_belief);
     let mut rng = ChaCha8Rng::seed_from_u64(m.seed ^ m.steps.wrapping_mul(0x9E37_79B9_7F4A_7C15));
-    let mut tree = Tree {
-        nodes: Vec::with_capacity(m.params.num_simulations as usize * 2 + 1),
-        min_q: f64::INFINITY,
-        max_q: f64::NEG_INFINITY,
-    };
-    let main = argmax(&root_belief);
-    tree.nodes.push(Node {
-        belief: root_belief,
-        main,
-        depth: 0,
-        visits: 0,
-        value_sum: 0.0,
-        reward: 0.0,
-        children: Vec::new(),
-        expanded: false,
-        parent: NONE,
-        estimate: 0.0,
-    });
+    let mut tree = Tree::with_root(m, root_belief);
     let gamma = m.params.gamma;
-    let depth_limit = m.params.lookahead;
-    let c = m.params.c_ucb;
-    let mut path_states: Vec<StateId> = Vec::with_capacity(depth_limit as usize + 1);
+    let mut path_states: Vec<StateId> = Vec::with_capacity(m.params.lookahead as usize + 1);
     for _ in 0..m.params.num_simulations {
-        // Selection.
-        let mut node = 0u32;
-        path_states.clear();
-        path_states.push(tree.nodes[0].main);
-        let leaf_value;
-        loop {
-            if tree.nodes[node as usize].depth >= depth_limit {
-                leaf_value = 0.0;
-                break;
-            }
-            if !tree.nodes[node as usize].expanded {
-                tree.expand(node, &ctx, &path_states, &mut rng);
-            }
-            let n = &tree.nodes[node as usize];
-            if n.children.is_empty() {
-                leaf_value = 0.0;
-                break;
-            }
-            // An unvisited child (the expansion ordered them best first), else UCB.
-            let next = n
-                .children
-                .iter()
-                .find(|ch| tree.nodes[ch.1 as usize].visits == 0)
-                .map(|ch| ch.1);
-            if let Some(child) = next {
-                node = child;
-                let ch = &tree.nodes[child as usize];
-                leaf_value = ctx.leaf_value(&ch.belief);
-                path_states.push(ch.main);
-                tree.nodes[child as usize].estimate = leaf_value;
-                break;
-            }
-            let ln_n = (n.visits.max(1) as f64).ln();
-            let span = (tree.max_q - tree.min_q).max(1e-9);
-            let mut best = (NONE, f64::NEG_INFINITY);
-            for &(_, ch) in &n.children {
-                let cn = &tree.nodes[ch as usize];
-                let q = (cn.value_sum / cn.visits as f64 - tree.min_q) / span;
-                let u = q + c * (ln_n / cn.visits as f64).sqrt();
-                if u > best.1 {
-                    best = (ch, u);
-                }
-            }
-            node = best.0;
-            path_states.push(tree.nodes[node as usize].main);
-        }
-        // Backup of the discounted return.
-        let mut ret = leaf_value;
-        let mut cur = node;
-        while cur != 0 {
-            let n = &mut tree.nodes[cur as usize];
-            ret = n.reward + gamma * ret;
-            n.visits += 1;
-            n.value_sum += ret;
-            let q = n.value_sum / n.visits as f64;
-            tree.min_q = tree.min_q.min(q);
-            tree.max_q = tree.max_q.max(q);
-            cur = n.parent;
-        }
-        tree.nodes[0].visits += 1;
+        let (node, leaf_value) = tree.select(&ctx, &mut path_states, &mut rng);
+        tree.backup(node, leaf_value, gamma);
     }
-    let root = &tree.nodes[0];
-    let mut children: Vec<PlanChild> = root
-        .children
+    let mut children = tree.root_children(gamma);
+    value_stay(&mut children, gamma);
+    // The first action of the best path found (ties by visits).
+    let best = children
         .iter()
-        .map(|&(action, ch)| {
-            let n = &tree.nodes[ch as usize];
-            PlanChild {
-                action,
-                visits: n.visits,
-                value: if n.visits > 0 {
-                    tree.best_path(ch, gamma)
-                } else {
-                    f64::NEG_INFINITY
-                },
-                reward: n.reward,
-            }
-        })
-        .collect();
-    // STAY leaves the belief as it is, so at the root its value is `r + γ V(root)`: staying
-    // one step and then making the best move, or staying for good. Its simulated
-    // subtree would only repeat the root's one step later, and its sampling noise could
-    // let "stay, then go" outbid "go" step after step (an agent standing still beside a
-    // place it means to explore).
+        .max_by(|x, y| x.value.total_cmp(&y.value).then(x.visits.cmp(&y.visits)))
+        .map_or(Action::Stay, |c| c.action);
+    (best, children)
+}
+
+/// The root's belief: the model's, truncated for the tree (wider while lost).
+fn root_belief(m: &PlanView) -> Vec<(u32, f64)> {
+    let mut b = m.belief.clone();
+    b.truncate_top(if m.lost { 64 } else { TREE_SUPPORT });
+    b.entries().to_vec()
+}
+
+/// Sets STAY's root value to `r + γ·max(best move, staying for good)`.
+///
+/// STAY leaves the belief as it is, so at the root its value is `r + γ V(root)`: staying
+/// one step and then making the best move, or staying for good. Its simulated
+/// subtree would only repeat the root's one step later, and its sampling noise could
+/// let "stay, then go" outbid "go" step after step (an agent standing still beside a
+/// place it means to explore).
+fn value_stay(children: &mut [PlanChild], gamma: f64) {
     let best_move = children
         .iter()
         .filter(|c| c.action != Action::Stay)
@@ -261,12 +184,6 @@ pub(crate) fn plan(m: &PlanView) -> (Action, Vec<PlanChild>) {
         let r = stay.reward;
         stay.value = r + gamma * best_move.max(r / (1.0 - gamma));
     }
-    // The first action of the best path found (ties by visits).
-    let best = children
-        .iter()
-        .max_by(|x, y| x.value.total_cmp(&y.value).then(x.visits.cmp(&y.visits)))
-        .map_or(Action::Stay, |c| c.action);
-    (best, children)
 }
 
 struct Tree {
@@ -276,6 +193,133 @@ struct Tree {
 }
 
 impl Tree {
+    /// A tree holding only the root, at `root_belief`.
+    fn with_root(m: &PlanView, root_belief: Vec<(u32, f64)>) -> Tree {
+        let mut tree = Tree {
+            nodes: Vec::with_capacity(m.params.num_simulations as usize * 2 + 1),
+            min_q: f64::INFINITY,
+            max_q: f64::NEG_INFINITY,
+        };
+        let main = argmax(&root_belief);
+        tree.nodes.push(Node {
+            belief: root_belief,
+            main,
+            depth: 0,
+            visits: 0,
+            value_sum: 0.0,
+            reward: 0.0,
+            children: Vec::new(),
+            expanded: false,
+            parent: NONE,
+            estimate: 0.0,
+        });
+        tree
+    }
+
+    /// Selection of one simulation: descends from the root (expanding on the way) to a
+    /// leaf and returns it with its value; `path_states` gets the states along the path.
+    fn select(
+        &mut self,
+        ctx: &Context,
+        path_states: &mut Vec<StateId>,
+        rng: &mut ChaCha8Rng,
+    ) -> (u32, f64) {
+        let depth_limit = ctx.m.params.lookahead;
+        let c = ctx.m.params.c_ucb;
+        let mut node = 0u32;
+        path_states.clear();
+        path_states.push(self.nodes[0].main);
+        let leaf_value;
+        loop {
+            if self.nodes[node as usize].depth >= depth_limit {
+                leaf_value = 0.0;
+                break;
+            }
+            if !self.nodes[node as usize].expanded {
+                self.expand(node, ctx, path_states, rng);
+            }
+            let n = &self.nodes[node as usize];
+            if n.children.is_empty() {
+                leaf_value = 0.0;
+                break;
+            }
+            // An unvisited child (the expansion ordered them best first), else UCB.
+            let next = n
+                .children
+                .iter()
+                .find(|ch| self.nodes[ch.1 as usize].visits == 0)
+                .map(|ch| ch.1);
+            if let Some(child) = next {
+                node = child;
+                let ch = &self.nodes[child as usize];
+                leaf_value = ctx.leaf_value(&ch.belief);
+                path_states.push(ch.main);
+                self.nodes[child as usize].estimate = leaf_value;
+                break;
+            }
+            node = self.ucb_child(node, c);
+            path_states.push(self.nodes[node as usize].main);
+        }
+        (node, leaf_value)
+    }
+
+    /// The child of the (fully visited) `node` with the best UCB1 score, values
+    /// normalised over the tree.
+    fn ucb_child(&self, node: u32, c: f64) -> u32 {
+        let n = &self.nodes[node as usize];
+        let ln_n = (n.visits.max(1) as f64).ln();
+        let span = (self.max_q - self.min_q).max(1e-9);
+        let mut best = (NONE, f64::NEG_INFINITY);
+        for &(_, ch) in &n.children {
+            let cn = &self.nodes[ch as usize];
+            let q = (cn.value_sum / cn.visits as f64 - self.min_q) / span;
+            let u = q + c * (ln_n / cn.visits as f64).sqrt();
+            if u > best.1 {
+                best = (ch, u);
+            }
+        }
+        best.0
+    }
+
+    /// Backup of the discounted return from `node` (whose leaf value is `leaf_value`)
+    /// up to the root.
+    fn backup(&mut self, node: u32, leaf_value: f64, gamma: f64) {
+        let mut ret = leaf_value;
+        let mut cur = node;
+        while cur != 0 {
+            let n = &mut self.nodes[cur as usize];
+            ret = n.reward + gamma * ret;
+            n.visits += 1;
+            n.value_sum += ret;
+            let q = n.value_sum / n.visits as f64;
+            self.min_q = self.min_q.min(q);
+            self.max_q = self.max_q.max(q);
+            cur = n.parent;
+        }
+        self.nodes[0].visits += 1;
+    }
+
+    /// The statistics of every root action (value: the best path found through it).
+    fn root_children(&self, gamma: f64) -> Vec<PlanChild> {
+        let root = &self.nodes[0];
+        root.children
+            .iter()
+            .map(|&(action, ch)| {
+                let n = &self.nodes[ch as usize];
+                PlanChild {
+                    action,
+                    visits: n.visits,
+                    value: if n.visits > 0 {
+                        self.best_path(ch, gamma)
+                    } else {
+                        f64::NEG_INFINITY
+                    },
+                    reward: n.reward,
+                }
+            })
+            .collect()
+    }
+
     /// Discounted return of the best path through the visited part of the subtree.
     fn best_path(&self, node: u32, gamma: f64) -> f64 {
         let n = &self.nodes[node as usize];
@@ -648,8 +692,6 @@ fn reward_bound(m: &PlanView) -> f64 {
 /// ([`reward_bound`]), so the search stops as soon as no farther state can have a lower
 /// `G` than the best found: its cost stays near the agent's surroundings, not the map.
 pub(crate) fn exploration_status(m: &PlanView) -> ExplorationStatus {
-    use std::cmp::Reverse;
-    use std::collections::BinaryHeap;
     let mut out = ExplorationStatus {
         reachable_imagined: 0,
         best_state: None,
@@ -681,17 +723,7 @@ pub(crate) fn exploration_status(m: &PlanView) -> ExplorationStatus {
         return out;
     }
     let r_max = reward_bound(m);
-    // Per state: the cost of the cheapest way there, and the probability that the last
-    // move of that way arrives (an imagined state's information is gained only if the
-    // move into it succeeds; 1 for the belief's own states).
-    let mut dist: FxHashMap<StateId, (f64, f64)> = FxHashMap::default();
-    // Costs are >= 0: order by their bits (a non-negative f64 orders like its bits).
-    let mut heap = BinaryHeap::new();
-    for &(s, q) in m.belief.entries() {
-        let d = (-q.max(1e-300).ln()).max(0.0);
-        dist.insert(s, (d, 1.0));
-        heap.push(Reverse((d.to_bits(), s)));
-    }
+    let (mut dist, mut heap) = status_search_start(m);
     let mut settled = 0usize;
     let mut decided = false;
     while let Some(Reverse((bits, u))) = heap.pop() {
@@ -724,26 +756,52 @@ pub(crate) fn exploration_status(m: &PlanView) -> ExplorationStatus {
                 continue;
             }
         }
-        for t in m.trans {
-            let mut best: Option<(StateId, f64)> = None;
-            t.for_each_successor(u, |to, p| {
-                if to != u && best.is_none_or(|b| p > b.1) {
-                    best = Some((to, p));
-                }
-            });
-            let Some((to, _)) = best else { continue };
-            let p_arrive = 1.0 - t.prob(u, u).min(MAX_P_COLLISION);
-            let nd = d - p_arrive.ln();
-            if dist.get(&to).is_none_or(|&(old, _)| nd < old) {
-                dist.insert(to, (nd, p_arrive));
-                heap.push(Reverse((nd.to_bits(), to)));
-            }
-        }
+        relax_exits(m, u, d, &mut dist, &mut heap);
     }
     // An exhausted heap is decided too: every reachable state was scored.
     decided |= heap.is_empty();
     out.complete = !m.lost && out.best_g >= 0.0 && decided;
     out
+}
+
+/// Per state: the cost of the cheapest way there, and the probability that the last
+/// move of that way arrives (an imagined state's information is gained only if the
+/// move into it succeeds; 1 for the belief's own states).
+type StatusDist = FxHashMap<StateId, (f64, f64)>;
+/// The search's queue: costs are >= 0, ordered by their bits (a non-negative f64 orders
+/// like its bits).
+type StatusHeap = BinaryHeap<Reverse<(u64, StateId)>>;
+
+/// The status search's start: every state of the belief, `s` at the cost `−ln Q(s)`.
+fn status_search_start(m: &PlanView) -> (StatusDist, StatusHeap) {
+    let mut dist: StatusDist = FxHashMap::default();
+    let mut heap = BinaryHeap::new();
+    for &(s, q) in m.belief.entries() {
+        let d = (-q.max(1e-300).ln()).max(0.0);
+        dist.insert(s, (d, 1.0));
+        heap.push(Reverse((d.to_bits(), s)));
+    }
+    (dist, heap)
+}
+
+/// Relaxes the strongest exit of every heading from `u` (reached at cost `d`), edge
+/// cost the expected collision of that action.
+fn relax_exits(m: &PlanView, u: StateId, d: f64, dist: &mut StatusDist, heap: &mut StatusHeap) {
+    for t in m.trans {
+        let mut best: Option<(StateId, f64)> = None;
+        t.for_each_successor(u, |to, p| {
+            if to != u && best.is_none_or(|b| p > b.1) {
+                best = Some((to, p));
+            }
+        });
+        let Some((to, _)) = best else { continue };
+        let p_arrive = 1.0 - t.prob(u, u).min(MAX_P_COLLISION);
+        let nd = d - p_arrive.ln();
+        if dist.get(&to).is_none_or(|&(old, _)| nd < old) {
+            dist.insert(to, (nd, p_arrive));
+            heap.push(Reverse((nd.to_bits(), to)));
+        }
+    }
 }
 
 #[cfg(test)]
