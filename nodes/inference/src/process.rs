@@ -118,25 +118,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             // Motion results up to the capture come first.
             drain_motion(&motion_sub, &mut node)?;
             if args.hold && out.last_belief.is_some_and(|b| node.is_idle(&b)) {
-                if held.is_none() {
-                    tracing::info!(
-                        step = node.stats().steps,
-                        "nothing left to do: holding until a goal arrives (aifnav goal)"
-                    );
-                }
-                held = Some(obs);
+                hold(&mut held, obs, &node);
                 return Ok(Flow::Continue);
             }
             out.step(&mut node, persist.as_mut(), &obs)?;
             Ok(Flow::Continue)
         },
     );
-    if let (Some(p), Some(persist)) = (&args.checkpoint, &mut persist) {
-        persist
-            .compact(&mut node)
-            .with_context(|| "final checkpoint on shutdown")?;
-        tracing::info!(path = %p.display(), states = node.model().n_states(), "checkpoint written");
-    }
+    final_checkpoint(&args, persist.as_mut(), &mut node)?;
     let exit = result?;
     let maps = out.map.stats();
     tracing::info!(
@@ -146,6 +135,33 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         maps_truncated = maps.truncated,
         "inference node stopped"
     );
+    Ok(())
+}
+
+/// With `--hold`, the agent idle: keeps `obs` (the newest) unacted on until a goal
+/// comes, saying so when the holding starts.
+fn hold(held: &mut Option<Observation>, obs: Observation, node: &InferenceNode) {
+    if held.is_none() {
+        tracing::info!(
+            step = node.stats().steps,
+            "nothing left to do: holding until a goal arrives (aifnav goal)"
+        );
+    }
+    *held = Some(obs);
+}
+
+/// On shutdown with `--checkpoint`: compacts (a full checkpoint, then an empty journal).
+fn final_checkpoint(
+    args: &Args,
+    persist: Option<&mut Persistence>,
+    node: &mut InferenceNode,
+) -> anyhow::Result<()> {
+    if let (Some(p), Some(persist)) = (&args.checkpoint, persist) {
+        persist
+            .compact(node)
+            .with_context(|| "final checkpoint on shutdown")?;
+        tracing::info!(path = %p.display(), states = node.model().n_states(), "checkpoint written");
+    }
     Ok(())
 }
 
