@@ -431,12 +431,7 @@ impl LocalPlanner {
     ) -> ControlOutput {
         let t = self.tuning;
         let (x, y, yaw) = pose;
-        let start = *m.started.get_or_insert(now);
-        if let Some((px, py, _)) = m.prev_pose {
-            m.distance += (x - px).hypot(y - py);
-        }
-        m.prev_pose = Some(pose);
-        let elapsed = now - start;
+        let elapsed = odometer(m, pose, now);
 
         if m.goal.is_stay() {
             if elapsed >= STAY_DWELL_S {
@@ -462,16 +457,7 @@ impl LocalPlanner {
             return self.finish(m, s);
         }
 
-        // Progress towards the target resets the blocked timer.
-        // (The first update sets the reference: best_distance starts infinite.)
-        if d <= m.best_distance - t.min_progress {
-            m.best_distance = d;
-            m.best_bearing = bearing.abs();
-            m.progress_at = now;
-        } else if m.turning && bearing.abs() <= m.best_bearing - ANGULAR_PROGRESS_RAD {
-            m.best_bearing = bearing.abs();
-            m.progress_at = now;
-        }
+        note_progress(m, d, bearing, now, t.min_progress);
         let stalled = now - m.progress_at >= t.blocked_timeout;
 
         if !self.collect_points(scan) {
@@ -483,10 +469,7 @@ impl LocalPlanner {
                 });
                 return self.finish(m, s);
             }
-            self.last_cmd = (0.0, 0.0);
-            let mut out = self.output((0.0, 0.0), Status::Driving, m.distance);
-            out.distance_to_goal = Some(d);
-            return out;
+            return self.hold(m, d, None);
         }
 
         let range = self.scan_range;
@@ -499,25 +482,7 @@ impl LocalPlanner {
         let choice = self.choose(yaw, bearing, progress, usable, prev, range);
 
         let Some(theta) = choice else {
-            // The goal direction is obstructed and no detour exists: stop, confirm, report.
-            let since = *m.obstructed_since.get_or_insert(now);
-            if now - since >= t.obstruction_confirm {
-                let s = stopped(Status::Blocked {
-                    reason: BlockedReason::Obstructed,
-                });
-                return self.finish(m, s);
-            }
-            if stalled {
-                let s = stopped(Status::Blocked {
-                    reason: BlockedReason::NoProgress,
-                });
-                return self.finish(m, s);
-            }
-            self.last_cmd = (0.0, 0.0);
-            let mut out = self.output((0.0, 0.0), Status::Driving, m.distance);
-            out.distance_to_goal = Some(d);
-            out.clearance_ahead = Some(clearance);
-            return out;
+            return self.obstructed(m, now, stalled, d, d <= accept, clearance);
         };
         m.obstructed_since = None;
         if stalled {
@@ -527,8 +492,66 @@ impl LocalPlanner {
             return self.finish(m, s);
         }
         m.prev_direction = Some(wrap_angle(theta + yaw));
+        let cmd = self.drive_command(m, theta, d, clearance, dt);
+        self.last_cmd = cmd;
+        let mut out = self.output(cmd, Status::Driving, m.distance);
+        out.distance_to_goal = Some(d);
+        out.clearance_ahead = Some(clearance);
+        out.heading = Some(theta);
+        out
+    }
 
-        // Turn in place above the threshold (with hysteresis), else drive and steer.
+    /// The goal direction is obstructed and no detour exists: stop, confirm, report
+    /// (`within`: stopping here is within the goal's own tolerance, so it is reached).
+    fn obstructed(
+        &mut self,
+        m: &mut Motion,
+        now: f64,
+        stalled: bool,
+        d: f64,
+        within: bool,
+        clearance: f64,
+    ) -> ControlOutput {
+        let t = self.tuning;
+        let stopped = |reason: Status| if within { Status::Reached } else { reason };
+        let since = *m.obstructed_since.get_or_insert(now);
+        if now - since >= t.obstruction_confirm {
+            let s = stopped(Status::Blocked {
+                reason: BlockedReason::Obstructed,
+            });
+            return self.finish(m, s);
+        }
+        if stalled {
+            let s = stopped(Status::Blocked {
+                reason: BlockedReason::NoProgress,
+            });
+            return self.finish(m, s);
+        }
+        self.hold(m, d, Some(clearance))
+    }
+
+    /// Stands still while driving: a zero command, with the distance to the goal (and
+    /// the clearance ahead, when known).
+    fn hold(&mut self, m: &Motion, d: f64, clearance: Option<f64>) -> ControlOutput {
+        self.last_cmd = (0.0, 0.0);
+        let mut out = self.output((0.0, 0.0), Status::Driving, m.distance);
+        out.distance_to_goal = Some(d);
+        out.clearance_ahead = clearance;
+        out
+    }
+
+    /// The command towards direction `theta` (robot frame) at distance `d` with
+    /// `clearance` ahead: turn in place above the threshold (with hysteresis), else
+    /// drive and steer; slewed from the last command.
+    fn drive_command(
+        &self,
+        m: &mut Motion,
+        theta: f64,
+        d: f64,
+        clearance: f64,
+        dt: f64,
+    ) -> (f64, f64) {
+        let t = self.tuning;
         let err = theta;
         if err.abs() > t.turn_in_place || clearance <= 0.0 {
             m.turning = true;
@@ -553,16 +576,10 @@ impl LocalPlanner {
                 .max(0.0)
                 * align
         };
-        let cmd = (
+        (
             slew(linear, self.last_cmd.0, t.max_linear_accel * dt),
             slew(angular, self.last_cmd.1, t.max_angular_accel * dt),
-        );
-        self.last_cmd = cmd;
-        let mut out = self.output(cmd, Status::Driving, m.distance);
-        out.distance_to_goal = Some(d);
-        out.clearance_ahead = Some(clearance);
-        out.heading = Some(theta);
-        out
+        )
     }
 
     /// The direction to travel (robot frame): see the module docs for the order.
@@ -577,6 +594,21 @@ impl LocalPlanner {
         prev: Option<f64>,
         range: f64,
     ) -> Option<f64> {
+        self.collect_candidates(yaw, bearing, progress, usable, prev, range);
+        self.pick_candidate(bearing, usable, prev)
+    }
+
+    /// Fills `candidates`: the goal bearing, then the fixed grid, each within the detour
+    /// fan with what it needs and its free lengths.
+    fn collect_candidates(
+        &mut self,
+        yaw: f64,
+        bearing: f64,
+        progress: f64,
+        usable: f64,
+        prev: Option<f64>,
+        range: f64,
+    ) {
         let t = &self.tuning;
         let fan = MAX_DETOUR_DEG.to_radians();
         let step = CANDIDATE_STEP_DEG.to_radians();
@@ -619,6 +651,11 @@ impl LocalPlanner {
         for k in 0..n {
             push(wrap_angle(k as f64 * step - yaw), &self.points);
         }
+    }
+
+    /// The direction among `candidates`, in the order of the module docs.
+    fn pick_candidate(&self, bearing: f64, usable: f64, prev: Option<f64>) -> Option<f64> {
+        let step = CANDIDATE_STEP_DEG.to_radians();
         // The side of the goal bearing the previous choice was on (detours commit to one).
         let prev_side = prev
             .map(|p| wrap_angle(p - bearing))
@@ -746,6 +783,32 @@ fn free_along(points: &[[f64; 2]], theta: f64, radius: f64, cap: f64) -> f64 {
         }
     }
     best
+}
+
+/// Adds the way since the last pose to the motion's distance; returns the time since
+/// the motion started (its first update).
+fn odometer(m: &mut Motion, pose: Pose, now: f64) -> f64 {
+    let (x, y, _) = pose;
+    let start = *m.started.get_or_insert(now);
+    if let Some((px, py, _)) = m.prev_pose {
+        m.distance += (x - px).hypot(y - py);
+    }
+    m.prev_pose = Some(pose);
+    now - start
+}
+
+/// Progress towards the target resets the blocked timer: `d` closer by `min_progress`,
+/// or (turning) the bearing closer by [`ANGULAR_PROGRESS_RAD`]. The first update sets
+/// the reference: `best_distance` starts infinite.
+fn note_progress(m: &mut Motion, d: f64, bearing: f64, now: f64, min_progress: f64) {
+    if d <= m.best_distance - min_progress {
+        m.best_distance = d;
+        m.best_bearing = bearing.abs();
+        m.progress_at = now;
+    } else if m.turning && bearing.abs() <= m.best_bearing - ANGULAR_PROGRESS_RAD {
+        m.best_bearing = bearing.abs();
+        m.progress_at = now;
+    }
 }
 
 /// Rate-limits speeding up by `max_step`; slowing down (and reversing through zero) is
