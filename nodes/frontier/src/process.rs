@@ -51,19 +51,8 @@ where
 /// Runs the node until SIGINT/SIGTERM.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (names, profile) = args.stack.resolve()?;
-    let params = match &args.frontier_config {
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("--frontier-config {}", p.display()))?;
-            FrontierParams::from_toml(&text)
-                .with_context(|| format!("--frontier-config {}", p.display()))?
-        }
-        None => FrontierParams::default(),
-    };
-    let trigger = match args.step_on {
-        StepOn::Observation => StepTrigger::Observation,
-        StepOn::MotionResult => StepTrigger::MotionResult,
-    };
+    let params = load_params(&args)?;
+    let trigger = step_trigger(&args.step_on);
     let mut node = FrontierNode::new(&profile, params, trigger)?;
     let bus = Bus::new(names, "frontier")?;
     let obs_sub = bus.subscriber::<Observation>(Topic::Observation)?;
@@ -138,4 +127,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "frontier node stopped"
     );
     Ok(())
+}
+
+/// The explorer's parameters: `--frontier-config`'s file, else the defaults.
+fn load_params(args: &Args) -> anyhow::Result<FrontierParams> {
+    Ok(match &args.frontier_config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("--frontier-config {}", p.display()))?;
+            FrontierParams::from_toml(&text)
+                .with_context(|| format!("--frontier-config {}", p.display()))?
+        }
+        None => FrontierParams::default(),
+    })
+}
+
+/// The message that triggers a step, as `--step-on` names it.
+fn step_trigger(step_on: &StepOn) -> StepTrigger {
+    match step_on {
+        StepOn::Observation => StepTrigger::Observation,
+        StepOn::MotionResult => StepTrigger::MotionResult,
+    }
 }

@@ -352,19 +352,7 @@ impl Explorer {
         pose.validate()?;
         self.stats.steps += 1;
         let step = self.stats.steps;
-        let mut switch = None;
-        if let (Some(MotionReport::Blocked | MotionReport::Aborted), Some(c)) =
-            (motion, self.commit)
-        {
-            let reason = if motion == Some(MotionReport::Blocked) {
-                SetAsideReason::Blocked
-            } else {
-                SetAsideReason::Aborted
-            };
-            self.set_aside_goal(c.goal, reason, c.attempts);
-            self.commit = None;
-            switch = Some(SwitchReason::SetAside);
-        }
+        let mut switch = self.note_motion(motion);
         let free_area = self.grid.counts().0 as f64 * self.params.resolution.powi(2);
         let report = |decision, counts, switch| StepReport {
             step,
@@ -394,92 +382,7 @@ impl Explorer {
         loop {
             let cl = self.classify(&field);
             let goal_of = |k: usize| cl.frontiers[k].goal.map(|(g, _)| g);
-            let best = cl
-                .cost
-                .iter()
-                .enumerate()
-                .filter_map(|(k, c)| c.map(|c| (k, c)))
-                .min_by(|a, b| a.1.total_cmp(&b.1));
-            let committed = self.commit.and_then(|c| {
-                cl.frontiers
-                    .iter()
-                    .enumerate()
-                    .filter(|(k, _)| cl.cost[*k].is_some())
-                    .map(|(k, f)| {
-                        let d = f
-                            .cells
-                            .iter()
-                            .map(|&i| dist(self.point(i), c.goal))
-                            .fold(f64::INFINITY, f64::min);
-                        (k, d)
-                    })
-                    .filter(|&(_, d)| d <= self.params.match_radius)
-                    .min_by(|a, b| a.1.total_cmp(&b.1))
-                    .map(|(k, _)| (k, c))
-            });
-            // The frontier to go for, and whether it continues the commitment.
-            let (chosen, attempts, reason) = match (committed, best) {
-                (Some((k, c)), Some(_)) => {
-                    let kc = cl.cost[k].unwrap_or(f64::INFINITY);
-                    let margin = self
-                        .params
-                        .hysteresis_abs
-                        .max(self.params.hysteresis_rel * kc);
-                    // The cheapest other candidate, except the one just abandoned.
-                    let back = |f: &Frontier| {
-                        self.abandoned.is_some_and(|a| {
-                            f.cells
-                                .iter()
-                                .any(|&i| dist(self.point(i), a) <= self.params.match_radius)
-                        })
-                    };
-                    let other = cl
-                        .cost
-                        .iter()
-                        .enumerate()
-                        .filter_map(|(j, cj)| cj.map(|cj| (j, cj)))
-                        .filter(|&(j, _)| j != k && !back(&cl.frontiers[j]))
-                        .min_by(|a, b| a.1.total_cmp(&b.1));
-                    match other {
-                        Some((b, bc)) if bc < kc - margin => {
-                            self.stats.switches_better += 1;
-                            self.abandoned = Some(c.goal);
-                            (Some(b), 0, Some(SwitchReason::Better))
-                        }
-                        _ => (Some(k), c.attempts, None),
-                    }
-                }
-                (None, Some((b, _))) => {
-                    self.abandoned = None;
-                    let r = if self.commit.is_some() {
-                        SwitchReason::Vanished
-                    } else {
-                        switch.unwrap_or(SwitchReason::First)
-                    };
-                    (Some(b), 0, Some(r))
-                }
-                _ => {
-                    // No candidate: retry the cheapest frontier whose goal may be retried.
-                    let retry = cl
-                        .frontiers
-                        .iter()
-                        .enumerate()
-                        .filter_map(|(k, f)| {
-                            let j = cl.shadow[k]?;
-                            let e = self.set_aside[j];
-                            (e.attempts < self.params.max_attempts).then_some((k, j, f.goal?.1))
-                        })
-                        .min_by(|a, b| a.2.total_cmp(&b.2));
-                    match retry {
-                        Some((k, j, _)) => {
-                            let e = self.set_aside.remove(j);
-                            self.stats.retries += 1;
-                            (Some(k), e.attempts, Some(SwitchReason::Retry))
-                        }
-                        None => (None, 0, None),
-                    }
-                }
-            };
+            let (chosen, attempts, reason) = self.choose_frontier(&cl, switch);
             // Candidates and retried frontiers always have a goal point.
             let Some((k, goal)) = chosen.and_then(|k| Some((k, goal_of(k)?))) else {
                 self.commit = None;
@@ -494,18 +397,7 @@ impl Explorer {
                 switch = Some(SwitchReason::SetAside);
                 continue;
             }
-            let id = match (reason, self.commit) {
-                (None, Some(c)) => c.id,
-                _ => {
-                    self.next_id += 1;
-                    self.next_id
-                }
-            };
-            self.commit = Some(Commit {
-                id,
-                goal: target,
-                attempts,
-            });
+            let id = self.commit_to(reason, target, attempts);
             if reason.is_some() {
                 switch = reason;
             }
@@ -526,6 +418,161 @@ impl Explorer {
                 cl.cost[k].or(cl.frontiers[k].goal.map(|g| g.1)),
             );
             return Ok(report(Decision::Move(mv), counts, switch));
+        }
+    }
+
+    /// The frontier to go for, and whether it continues the commitment: chosen
+    /// frontier, attempts, reason (`None`: the commitment goes on). `switch` is the
+    /// step's reason so far.
+    fn choose_frontier(
+        &mut self,
+        cl: &Classified,
+        switch: Option<SwitchReason>,
+    ) -> (Option<usize>, u32, Option<SwitchReason>) {
+        let best = cl
+            .cost
+            .iter()
+            .enumerate()
+            .filter_map(|(k, c)| c.map(|c| (k, c)))
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        let committed = self.committed_frontier(cl);
+        match (committed, best) {
+            (Some((k, c)), Some(_)) => self.keep_or_switch(cl, k, c),
+            (None, Some((b, _))) => {
+                self.abandoned = None;
+                let r = if self.commit.is_some() {
+                    SwitchReason::Vanished
+                } else {
+                    switch.unwrap_or(SwitchReason::First)
+                };
+                (Some(b), 0, Some(r))
+            }
+            // No candidate: retry the cheapest frontier whose goal may be retried.
+            _ => self.retry_set_aside(cl),
+        }
+    }
+
+    /// Commits to the goal point `target` (the same id when the commitment goes on, a
+    /// new one on a switch); returns the id.
+    fn commit_to(
+        &mut self,
+        reason: Option<SwitchReason>,
+        target: (f64, f64),
+        attempts: u32,
+    ) -> u32 {
+        let id = match (reason, self.commit) {
+            (None, Some(c)) => c.id,
+            _ => {
+                self.next_id += 1;
+                self.next_id
+            }
+        };
+        self.commit = Some(Commit {
+            id,
+            goal: target,
+            attempts,
+        });
+        id
+    }
+
+    /// A blocked or aborted motion sets the committed goal aside (and ends the
+    /// commitment): the step's switch reason then.
+    fn note_motion(&mut self, motion: Option<MotionReport>) -> Option<SwitchReason> {
+        if let (Some(MotionReport::Blocked | MotionReport::Aborted), Some(c)) =
+            (motion, self.commit)
+        {
+            let reason = if motion == Some(MotionReport::Blocked) {
+                SetAsideReason::Blocked
+            } else {
+                SetAsideReason::Aborted
+            };
+            self.set_aside_goal(c.goal, reason, c.attempts);
+            self.commit = None;
+            return Some(SwitchReason::SetAside);
+        }
+        None
+    }
+
+    /// The candidate frontier that continues the commitment: the nearest within
+    /// `match_radius` of the committed goal, with the commitment.
+    fn committed_frontier(&self, cl: &Classified) -> Option<(usize, Commit)> {
+        self.commit.and_then(|c| {
+            cl.frontiers
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| cl.cost[*k].is_some())
+                .map(|(k, f)| {
+                    let d = f
+                        .cells
+                        .iter()
+                        .map(|&i| dist(self.point(i), c.goal))
+                        .fold(f64::INFINITY, f64::min);
+                    (k, d)
+                })
+                .filter(|&(_, d)| d <= self.params.match_radius)
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .map(|(k, _)| (k, c))
+        })
+    }
+
+    /// Keeps the committed frontier `k`, unless another candidate (not the one just
+    /// abandoned) is cheaper by the hysteresis margin: chosen frontier, attempts, reason.
+    fn keep_or_switch(
+        &mut self,
+        cl: &Classified,
+        k: usize,
+        c: Commit,
+    ) -> (Option<usize>, u32, Option<SwitchReason>) {
+        let kc = cl.cost[k].unwrap_or(f64::INFINITY);
+        let margin = self
+            .params
+            .hysteresis_abs
+            .max(self.params.hysteresis_rel * kc);
+        // The cheapest other candidate, except the one just abandoned.
+        let back = |f: &Frontier| {
+            self.abandoned.is_some_and(|a| {
+                f.cells
+                    .iter()
+                    .any(|&i| dist(self.point(i), a) <= self.params.match_radius)
+            })
+        };
+        let other = cl
+            .cost
+            .iter()
+            .enumerate()
+            .filter_map(|(j, cj)| cj.map(|cj| (j, cj)))
+            .filter(|&(j, _)| j != k && !back(&cl.frontiers[j]))
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        match other {
+            Some((b, bc)) if bc < kc - margin => {
+                self.stats.switches_better += 1;
+                self.abandoned = Some(c.goal);
+                (Some(b), 0, Some(SwitchReason::Better))
+            }
+            _ => (Some(k), c.attempts, None),
+        }
+    }
+
+    /// No candidate: retries the cheapest frontier whose set-aside goal may be retried
+    /// (taking it off the set-aside list): chosen frontier, attempts, reason.
+    fn retry_set_aside(&mut self, cl: &Classified) -> (Option<usize>, u32, Option<SwitchReason>) {
+        let retry = cl
+            .frontiers
+            .iter()
+            .enumerate()
+            .filter_map(|(k, f)| {
+                let j = cl.shadow[k]?;
+                let e = self.set_aside[j];
+                (e.attempts < self.params.max_attempts).then_some((k, j, f.goal?.1))
+            })
+            .min_by(|a, b| a.2.total_cmp(&b.2));
+        match retry {
+            Some((k, j, _)) => {
+                let e = self.set_aside.remove(j);
+                self.stats.retries += 1;
+                (Some(k), e.attempts, Some(SwitchReason::Retry))
+            }
+            None => (None, 0, None),
         }
     }
 

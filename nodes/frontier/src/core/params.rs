@@ -151,6 +151,14 @@ impl FrontierParams {
 
     /// Checks every field.
     pub fn validate(&self) -> Result<(), ParamsError> {
+        self.validate_grid()?;
+        self.validate_costs()?;
+        self.validate_goals()?;
+        Ok(())
+    }
+
+    /// The occupancy grid: resolution, extent, log-odds updates, clamps, thresholds.
+    fn validate_grid(&self) -> Result<(), ParamsError> {
         let p = self;
         check(
             "frontier.resolution",
@@ -200,6 +208,12 @@ impl FrontierParams {
             p.free_threshold < 0.0 && p.free_threshold >= p.log_odds_miss,
             "must be < 0 and at least frontier.log_odds_miss (one crossing must be able to clear a cell)",
         )?;
+        Ok(())
+    }
+
+    /// Path costs and frontier selection: inflation, clearance, size, goal radius, gain.
+    fn validate_costs(&self) -> Result<(), ParamsError> {
+        let p = self;
         check(
             "frontier.inflation_margin",
             p.inflation_margin,
@@ -236,6 +250,12 @@ impl FrontierParams {
             p.gain_weight >= 0.0,
             "must be >= 0",
         )?;
+        Ok(())
+    }
+
+    /// Waypoints, goal tolerance, commitment (matching, hysteresis) and set-aside goals.
+    fn validate_goals(&self) -> Result<(), ParamsError> {
+        let p = self;
         check(
             "frontier.waypoint_spacing",
             p.waypoint_spacing,
