@@ -7,7 +7,7 @@
 
 use aifnav_messages::Topic;
 use aifnav_messages::{Belief, GoalRequest, Observation, Odom, Scan};
-use aifnav_transport::{Bus, Flow, run_loop, waitset};
+use aifnav_transport::{Bus, Flow, GoalClient, PanoramaSub, Pub, run_loop, waitset};
 use clap::Parser;
 
 use crate::adapter::{CaptureInputs, PerceptionNode};
@@ -44,18 +44,7 @@ where
 pub fn run(args: Args) -> anyhow::Result<()> {
     let (names, profile) = args.stack.resolve()?;
     let mut node = PerceptionNode::new(&profile)?;
-    let mut store = match &args.views {
-        Some(path) => {
-            let cache = profile.perception.view_cache as usize;
-            let (store, dropped) = ViewStore::open_on_disk(path, cache, node.memory_mut())?;
-            if let Some(d) = dropped {
-                tracing::warn!("view journal: torn or corrupt tail not loaded: {d}");
-            }
-            tracing::info!(path = %path.display(), views = node.views(), "view journal loaded");
-            Some(store)
-        }
-        None => None,
-    };
+    let mut store = open_views(&args, &profile, &mut node)?;
     let bus = Bus::new(names, "perception")?;
     let pano_sub = bus.panorama_subscriber()?;
     let scan_sub = bus.subscriber::<Scan>(Topic::Scan)?;
@@ -97,56 +86,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 });
             }
             if wake.from(&goal_image_guard) {
-                let mut goals = Vec::new();
-                goal_image_sub.drain(|h, px| match node.on_goal_image(h, px) {
-                    Ok(m) => goals.push(m),
-                    Err(e) => tracing::warn!("goal image: {e}"),
-                })?;
-                // Journaled before inference hears of the id.
-                if let Some(store) = &mut store {
-                    for c in &node.take_view_changes() {
-                        store.append(c, node.memory_mut())?;
-                    }
-                }
-                for m in goals {
-                    tracing::info!(view = m.id, new = m.is_new, similarity = ?m.similarity, "goal image matched");
-                    match goal_client.request(&GoalRequest::view(m.id), GOAL_REQUEST_TIMEOUT) {
-                        Ok(r) => {
-                            tracing::info!(view = m.id, reply = ?r.status(), "goal sent to inference")
-                        }
-                        Err(e) => tracing::warn!(
-                            view = m.id,
-                            "goal image: the goal service refused or did not answer: {e}"
-                        ),
-                    }
-                }
+                take_goal_images(&goal_image_sub, &goal_client, &mut node, store.as_mut())?;
             }
             if !pano {
                 return Ok(Flow::Continue);
             }
-            let mut pending = Vec::new();
-            pano_sub.drain(|h, px| {
-                // The scan and odometry of the capture tick (see `CaptureInputs`).
-                let Some((s, o)) = inputs.at(h.stamps.sensor_ns) else {
-                    tracing::warn!("panorama before any scan and odometry: skipped");
-                    return;
-                };
-                match node.on_panorama(h, px, s, o, aifnav_runtime::now_ns()) {
-                    Ok(obs) => pending.push(obs),
-                    Err(e) => tracing::warn!("{e}"),
-                }
-            })?;
-            // Persist before anyone sees an id: every view an observation names is on
-            // disk before the observation is published (the recovery point).
-            let changes = node.take_view_changes();
-            if let Some(store) = &mut store {
-                for c in &changes {
-                    store.append(c, node.memory_mut())?;
-                }
-            }
-            for obs in pending {
-                obs_pub.send(obs)?;
-            }
+            take_panoramas(&pano_sub, &inputs, &mut node, store.as_mut(), &obs_pub)?;
             Ok(Flow::Continue)
         },
     )?;
@@ -158,5 +103,94 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         rejected = s.rejected,
         "perception node stopped"
     );
+    Ok(())
+}
+
+/// The view store, its journal loaded into the node's memory, when `--views` names one.
+fn open_views(
+    args: &Args,
+    profile: &aifnav_config::RobotProfile,
+    node: &mut PerceptionNode,
+) -> anyhow::Result<Option<ViewStore>> {
+    Ok(match &args.views {
+        Some(path) => {
+            let cache = profile.perception.view_cache as usize;
+            let (store, dropped) = ViewStore::open_on_disk(path, cache, node.memory_mut())?;
+            if let Some(d) = dropped {
+                tracing::warn!("view journal: torn or corrupt tail not loaded: {d}");
+            }
+            tracing::info!(path = %path.display(), views = node.views(), "view journal loaded");
+            Some(store)
+        }
+        None => None,
+    })
+}
+
+/// Turns the pending panoramas into observations (each with the scan and odometry of its
+/// capture tick), journals their new views, then publishes the observations.
+fn take_panoramas(
+    pano_sub: &PanoramaSub,
+    inputs: &CaptureInputs,
+    node: &mut PerceptionNode,
+    store: Option<&mut ViewStore>,
+    obs_pub: &Pub<Observation>,
+) -> anyhow::Result<()> {
+    let mut pending = Vec::new();
+    pano_sub.drain(|h, px| {
+        // The scan and odometry of the capture tick (see `CaptureInputs`).
+        let Some((s, o)) = inputs.at(h.stamps.sensor_ns) else {
+            tracing::warn!("panorama before any scan and odometry: skipped");
+            return;
+        };
+        match node.on_panorama(h, px, s, o, aifnav_runtime::now_ns()) {
+            Ok(obs) => pending.push(obs),
+            Err(e) => tracing::warn!("{e}"),
+        }
+    })?;
+    // Persist before anyone sees an id: every view an observation names is on
+    // disk before the observation is published (the recovery point).
+    let changes = node.take_view_changes();
+    if let Some(store) = store {
+        for c in &changes {
+            store.append(c, node.memory_mut())?;
+        }
+    }
+    for obs in pending {
+        obs_pub.send(obs)?;
+    }
+    Ok(())
+}
+
+/// Matches the pending goal images, journals their views, then asks inference (the goal
+/// service) to take each one as the goal.
+fn take_goal_images(
+    goal_image_sub: &PanoramaSub,
+    goal_client: &GoalClient,
+    node: &mut PerceptionNode,
+    store: Option<&mut ViewStore>,
+) -> anyhow::Result<()> {
+    let mut goals = Vec::new();
+    goal_image_sub.drain(|h, px| match node.on_goal_image(h, px) {
+        Ok(m) => goals.push(m),
+        Err(e) => tracing::warn!("goal image: {e}"),
+    })?;
+    // Journaled before inference hears of the id.
+    if let Some(store) = store {
+        for c in &node.take_view_changes() {
+            store.append(c, node.memory_mut())?;
+        }
+    }
+    for m in goals {
+        tracing::info!(view = m.id, new = m.is_new, similarity = ?m.similarity, "goal image matched");
+        match goal_client.request(&GoalRequest::view(m.id), GOAL_REQUEST_TIMEOUT) {
+            Ok(r) => {
+                tracing::info!(view = m.id, reply = ?r.status(), "goal sent to inference")
+            }
+            Err(e) => tracing::warn!(
+                view = m.id,
+                "goal image: the goal service refused or did not answer: {e}"
+            ),
+        }
+    }
     Ok(())
 }

@@ -526,83 +526,110 @@ impl ViewMemory {
 
         // 1. Local pass.
         if let Some(p) = pose {
-            let r = self.cfg.local_radius;
-            let (lo, hi) = (
-                self.cell([p[0] - r, p[1] - r]),
-                self.cell([p[0] + r, p[1] + r]),
-            );
-            let mut local = std::mem::take(&mut self.local);
-            local.clear();
-            for cx in lo.0..=hi.0 {
-                for cy in lo.1..=hi.1 {
-                    for &id in self.grid.get(&(cx, cy)).into_iter().flatten() {
-                        let q = self.views[id as usize]
-                            .pose
-                            .expect("indexed views have a pose");
-                        let d2 = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2);
-                        if d2 <= r * r {
-                            local.push((d2, id));
-                        }
-                    }
-                }
-            }
-            local.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-            stats.local_candidates = local.len();
-            let mut done = Ok(());
-            for &(_, id) in &local {
-                self.mark[id as usize] = generation;
-                done = self.compare(id, access, &mut best, &mut stats);
-                if done.is_err() {
-                    break;
-                }
-            }
-            self.local = local;
-            done?;
+            self.local_pass(p, generation, access, &mut best, &mut stats)?;
         }
 
         // 2. Global pass, only when needed.
         let no_local_match = best.is_none_or(|(b, _)| b.score < threshold);
         if no_local_match && (pose.is_none() || self.cfg.global_fallback) {
             stats.global_search = true;
-            match self.cfg.global {
-                GlobalSearch::Exhaustive => {
-                    let (qm, qs) = self.query.mean_std();
-                    let (qm, qs) = (qm as f32, qs as f32);
-                    let mut order = std::mem::take(&mut self.order);
-                    order.clear();
-                    order.extend(
-                        self.views
-                            .iter()
-                            .enumerate()
-                            .filter(|&(i, _)| self.mark[i] != generation)
-                            .map(|(i, s)| ((s.mean - qm).abs() + (s.std - qs).abs(), i as ViewId)),
-                    );
-                    order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-                    let done = order
-                        .iter()
-                        .try_for_each(|&(_, id)| self.compare(id, access, &mut best, &mut stats));
-                    self.order = order;
-                    done?;
-                }
-                GlobalSearch::Indexed { candidates } => {
-                    self.describer.describe(view, &mut self.descriptor)?;
-                    let mut cands = std::mem::take(&mut self.candidates);
-                    let mark = &self.mark;
-                    self.index.nearest(
-                        &self.descriptor,
-                        candidates,
-                        |id| mark[id as usize] == generation,
-                        &mut cands,
-                    )?;
-                    let done = cands
-                        .iter()
-                        .try_for_each(|&(_, id)| self.compare(id, access, &mut best, &mut stats));
-                    self.candidates = cands;
-                    done?;
+            self.global_pass(view, generation, access, &mut best, &mut stats)?;
+        }
+        Ok((best, stats))
+    }
+
+    /// The local pass: compares the views indexed within `local_radius` of `p`, nearest
+    /// first, marking each with `generation`.
+    fn local_pass(
+        &mut self,
+        p: [f64; 2],
+        generation: u32,
+        access: Access,
+        best: &mut Option<(ShiftMatch, ViewId)>,
+        stats: &mut MatchStats,
+    ) -> Result<()> {
+        let r = self.cfg.local_radius;
+        let (lo, hi) = (
+            self.cell([p[0] - r, p[1] - r]),
+            self.cell([p[0] + r, p[1] + r]),
+        );
+        let mut local = std::mem::take(&mut self.local);
+        local.clear();
+        for cx in lo.0..=hi.0 {
+            for cy in lo.1..=hi.1 {
+                for &id in self.grid.get(&(cx, cy)).into_iter().flatten() {
+                    let q = self.views[id as usize]
+                        .pose
+                        .expect("indexed views have a pose");
+                    let d2 = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2);
+                    if d2 <= r * r {
+                        local.push((d2, id));
+                    }
                 }
             }
         }
-        Ok((best, stats))
+        local.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        stats.local_candidates = local.len();
+        let mut done = Ok(());
+        for &(_, id) in &local {
+            self.mark[id as usize] = generation;
+            done = self.compare(id, access, best, stats);
+            if done.is_err() {
+                break;
+            }
+        }
+        self.local = local;
+        done
+    }
+
+    /// The global pass over the views the local pass did not mark: every one (ordered by
+    /// mean and deviation) or the index's nearest candidates.
+    fn global_pass(
+        &mut self,
+        view: &GrayImage,
+        generation: u32,
+        access: Access,
+        best: &mut Option<(ShiftMatch, ViewId)>,
+        stats: &mut MatchStats,
+    ) -> Result<()> {
+        match self.cfg.global {
+            GlobalSearch::Exhaustive => {
+                let (qm, qs) = self.query.mean_std();
+                let (qm, qs) = (qm as f32, qs as f32);
+                let mut order = std::mem::take(&mut self.order);
+                order.clear();
+                order.extend(
+                    self.views
+                        .iter()
+                        .enumerate()
+                        .filter(|&(i, _)| self.mark[i] != generation)
+                        .map(|(i, s)| ((s.mean - qm).abs() + (s.std - qs).abs(), i as ViewId)),
+                );
+                order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                let done = order
+                    .iter()
+                    .try_for_each(|&(_, id)| self.compare(id, access, best, stats));
+                self.order = order;
+                done?;
+            }
+            GlobalSearch::Indexed { candidates } => {
+                self.describer.describe(view, &mut self.descriptor)?;
+                let mut cands = std::mem::take(&mut self.candidates);
+                let mark = &self.mark;
+                self.index.nearest(
+                    &self.descriptor,
+                    candidates,
+                    |id| mark[id as usize] == generation,
+                    &mut cands,
+                )?;
+                let done = cands
+                    .iter()
+                    .try_for_each(|&(_, id)| self.compare(id, access, best, stats));
+                self.candidates = cands;
+                done?;
+            }
+        }
+        Ok(())
     }
 
     fn match_impl(&mut self, view: &GrayImage, pose: Option<[f64; 2]>) -> Result<MatchResult> {
