@@ -1018,6 +1018,10 @@ fn time_arrival(
     Ok((samples, outs))
 }
 
+/// The samples and outcomes of the lost case, and why kidnapped places' views were not
+/// found (where they were not).
+type LostTimings = (Vec<Sample>, Vec<Outcome>, Vec<String>);
+
 /// (c) Times a kidnapping to a far place: the kidnapped step and the next (lost) one;
 /// also returns why the views of the kidnapped places were not found, if they were not.
 fn time_lost(
@@ -1025,7 +1029,7 @@ fn time_lost(
     from: StateId,
     to: StateId,
     iterations: usize,
-) -> Result<(Vec<Sample>, Vec<Outcome>, Vec<String>), ScaleError> {
+) -> Result<LostTimings, ScaleError> {
     let targets = kidnap_targets(&bench.model, &bench.map, to);
     ensure(!targets.is_empty(), || {
         "no far kidnapping target on this floor".to_string()
