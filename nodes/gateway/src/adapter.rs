@@ -893,29 +893,12 @@ mod tests {
     }
 
     /// A `w x h` picture in `enc` whose pixel `(row, col)` is `[row, col, 7]` (colour) or
-    /// `row * 16 + col` (mono), with `pad` bytes of `0xEE` after each row.
+    /// `row * 16 + col` (mono), with `pad` bytes of `0xEE` after each row, from a goal
+    /// camera.
     fn picture(w: u32, h: u32, enc: &str, pad: u32) -> Image {
-        let ch = if enc == "mono8" { 1 } else { 3 };
-        let step = w * ch + pad;
-        let mut data = vec![0xEE; (step * h) as usize];
-        for r in 0..h {
-            for c in 0..w {
-                let at = (r * step + c * ch) as usize;
-                if ch == 1 {
-                    data[at] = (r * 16 + c) as u8;
-                } else {
-                    data[at..at + 3].copy_from_slice(&[r as u8, c as u8, 7]);
-                }
-            }
-        }
         Image {
             header: header("goal_camera"),
-            height: h,
-            width: w,
-            encoding: enc.into(),
-            is_bigendian: 0,
-            step,
-            data,
+            ..crate::core::panorama::tests::image(w, h, enc, 7, pad)
         }
     }
 

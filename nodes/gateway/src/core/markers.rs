@@ -134,28 +134,7 @@ pub fn map_markers(
         stamp: Time::from_nanos(now_ns),
         frame_id: cfg.frame_id.clone(),
     };
-    let mut at: HashMap<u32, Point> = HashMap::with_capacity(view.states.len());
-    for (i, s) in view.states.iter().enumerate() {
-        check::finite(FieldName::at("MapView.states.x", i), s.x)?;
-        check::finite(FieldName::at("MapView.states.y", i), s.y)?;
-        if at
-            .insert(
-                s.id,
-                Point {
-                    x: s.x,
-                    y: s.y,
-                    z: 0.0,
-                },
-            )
-            .is_some()
-        {
-            return Err(Rejection::Inconsistent {
-                field: FieldName::at("MapView.states.id", i),
-                value: s.id.into(),
-                reason: "a state with this id came earlier".into(),
-            });
-        }
-    }
+    let at = state_positions(view)?;
     let lookup = |field: FieldName, id: u32| {
         at.get(&id).copied().ok_or(Rejection::Inconsistent {
             field,
@@ -176,26 +155,7 @@ pub fn map_markers(
         ..Marker::default()
     });
     for s in &view.states {
-        let imagined = s.status == StateStatus::Imagined;
-        let d = if imagined {
-            0.7 * cfg.state_diameter
-        } else {
-            cfg.state_diameter
-        };
-        let mut color = observation_colour(s.observation);
-        color.a = if imagined { 0.3 } else { 1.0 };
-        markers.push(Marker {
-            ns: NS_STATES.into(),
-            id: s.id as i32,
-            r#type: Marker::SPHERE,
-            pose: Pose {
-                position: at[&s.id],
-                ..Pose::default()
-            },
-            scale: Vector3 { x: d, y: d, z: d },
-            color,
-            ..base.clone()
-        });
+        markers.push(state_marker(s, at[&s.id], cfg, &base));
     }
     for (i, e) in view.edges.iter().enumerate() {
         let p = check::finite(FieldName::at("MapView.edges.probability", i), e.probability)?;
@@ -229,26 +189,83 @@ pub fn map_markers(
     }
     if let Some(id) = view.believed {
         let position = lookup(FieldName::new("MapView.believed"), id)?;
-        let d = 1.8 * cfg.state_diameter;
-        markers.push(Marker {
-            ns: NS_BELIEVED.into(),
-            id: 0,
-            r#type: Marker::SPHERE,
-            pose: Pose {
-                position,
-                ..Pose::default()
-            },
-            scale: Vector3 { x: d, y: d, z: d },
-            color: ColorRGBA {
-                r: 1.0,
-                g: 0.85,
-                b: 0.0,
-                a: 0.5,
-            },
-            ..base
-        });
+        markers.push(believed_marker(position, cfg, base));
     }
     Ok(MarkerArray { markers })
+}
+
+/// Every state's position by id (finite, and no id twice).
+fn state_positions(view: &MapView) -> Result<HashMap<u32, Point>, Rejection> {
+    let mut at: HashMap<u32, Point> = HashMap::with_capacity(view.states.len());
+    for (i, s) in view.states.iter().enumerate() {
+        check::finite(FieldName::at("MapView.states.x", i), s.x)?;
+        check::finite(FieldName::at("MapView.states.y", i), s.y)?;
+        if at
+            .insert(
+                s.id,
+                Point {
+                    x: s.x,
+                    y: s.y,
+                    z: 0.0,
+                },
+            )
+            .is_some()
+        {
+            return Err(Rejection::Inconsistent {
+                field: FieldName::at("MapView.states.id", i),
+                value: s.id.into(),
+                reason: "a state with this id came earlier".into(),
+            });
+        }
+    }
+    Ok(at)
+}
+
+/// The sphere of state `s` at `position`: smaller and faint when imagined, coloured by
+/// its observation.
+fn state_marker(s: &StateView, position: Point, cfg: &MarkerConfig, base: &Marker) -> Marker {
+    let imagined = s.status == StateStatus::Imagined;
+    let d = if imagined {
+        0.7 * cfg.state_diameter
+    } else {
+        cfg.state_diameter
+    };
+    let mut color = observation_colour(s.observation);
+    color.a = if imagined { 0.3 } else { 1.0 };
+    Marker {
+        ns: NS_STATES.into(),
+        id: s.id as i32,
+        r#type: Marker::SPHERE,
+        pose: Pose {
+            position,
+            ..Pose::default()
+        },
+        scale: Vector3 { x: d, y: d, z: d },
+        color,
+        ..base.clone()
+    }
+}
+
+/// The larger, translucent sphere on the believed state (at `position`).
+fn believed_marker(position: Point, cfg: &MarkerConfig, base: Marker) -> Marker {
+    let d = 1.8 * cfg.state_diameter;
+    Marker {
+        ns: NS_BELIEVED.into(),
+        id: 0,
+        r#type: Marker::SPHERE,
+        pose: Pose {
+            position,
+            ..Pose::default()
+        },
+        scale: Vector3 { x: d, y: d, z: d },
+        color: ColorRGBA {
+            r: 1.0,
+            g: 0.85,
+            b: 0.0,
+            a: 0.5,
+        },
+        ..base
+    }
 }
 
 #[cfg(test)]

@@ -384,7 +384,7 @@ fn flip_row<O: ByteSink + ?Sized>(src: &[u8], out: &mut O, at: usize, enc: RosEn
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::core::RejectKind;
     use crate::ros::msg::builtin_interfaces::Time;

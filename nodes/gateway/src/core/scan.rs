@@ -49,62 +49,10 @@ pub fn scan_into(
     let inc = check::finite(f("LaserScan.angle_increment"), ros.angle_increment.into())?;
     let range_min = check::finite(f("LaserScan.range_min"), ros.range_min.into())?;
     let range_max = check::finite(f("LaserScan.range_max"), ros.range_max.into())?;
-    if range_min < 0.0 {
-        return Err(Rejection::OutOfRange {
-            field: f("LaserScan.range_min"),
-            value: range_min,
-            expected: ">= 0",
-        });
-    }
-    if range_min >= range_max {
-        return Err(Rejection::RangeOrder {
-            field: f("LaserScan.range_min"),
-            range_min,
-            range_max,
-        });
-    }
+    check_range_limits(range_min, range_max)?;
     let n = ros.ranges.len();
-    if n == 0 {
-        return Err(Rejection::OutOfRange {
-            field: f("LaserScan.ranges"),
-            value: 0.0,
-            expected: "at least one range",
-        });
-    }
-    if n > Scan::MAX_BEAMS {
-        return Err(Rejection::OverCapacity {
-            field: f("LaserScan.ranges"),
-            value: n,
-            capacity: Scan::MAX_BEAMS,
-        });
-    }
-    let increment_field = f("LaserScan.angle_increment");
-    if inc == 0.0 {
-        return Err(Rejection::AngleIncrement {
-            field: increment_field,
-            value: inc,
-            reason: "must not be 0".into(),
-        });
-    }
-    let sweep = angle_max - angle_min;
-    if n > 1 && sweep != 0.0 && sweep.signum() != inc.signum() {
-        return Err(Rejection::AngleIncrement {
-            field: increment_field,
-            value: inc,
-            reason: format!("its sign disagrees with angle_max - angle_min = {sweep}"),
-        });
-    }
-    // The last beam should lie near angle_max; drivers differ by about one increment.
-    let last = angle_min + (n - 1) as f64 * inc;
-    if n > 1 && (last - angle_max).abs() > 1.5 * inc.abs() + 1e-3 {
-        return Err(Rejection::Inconsistent {
-            field: increment_field,
-            value: inc,
-            reason: format!(
-                "{n} beams from angle_min = {angle_min} end at {last}, not near angle_max = {angle_max}"
-            ),
-        });
-    }
+    check_beam_count(n)?;
+    let last = check_angles(angle_min, angle_max, inc, n)?;
     let reversed = inc < 0.0;
     let (start, step) = if reversed {
         (last, -inc)
@@ -148,6 +96,77 @@ pub fn scan_into(
     out._reserved = 0;
     out.validate()?;
     Ok(stats)
+}
+
+/// `range_min` is at least 0 and below `range_max`.
+fn check_range_limits(range_min: f64, range_max: f64) -> Result<(), Rejection> {
+    if range_min < 0.0 {
+        return Err(Rejection::OutOfRange {
+            field: FieldName::new("LaserScan.range_min"),
+            value: range_min,
+            expected: ">= 0",
+        });
+    }
+    if range_min >= range_max {
+        return Err(Rejection::RangeOrder {
+            field: FieldName::new("LaserScan.range_min"),
+            range_min,
+            range_max,
+        });
+    }
+    Ok(())
+}
+
+/// At least one range, and no more than a [`Scan`] holds.
+fn check_beam_count(n: usize) -> Result<(), Rejection> {
+    if n == 0 {
+        return Err(Rejection::OutOfRange {
+            field: FieldName::new("LaserScan.ranges"),
+            value: 0.0,
+            expected: "at least one range",
+        });
+    }
+    if n > Scan::MAX_BEAMS {
+        return Err(Rejection::OverCapacity {
+            field: FieldName::new("LaserScan.ranges"),
+            value: n,
+            capacity: Scan::MAX_BEAMS,
+        });
+    }
+    Ok(())
+}
+
+/// The angle increment is not 0, agrees in sign with the sweep, and `n` beams from
+/// `angle_min` end near `angle_max`; returns the last beam's angle.
+fn check_angles(angle_min: f64, angle_max: f64, inc: f64, n: usize) -> Result<f64, Rejection> {
+    let increment_field = FieldName::new("LaserScan.angle_increment");
+    if inc == 0.0 {
+        return Err(Rejection::AngleIncrement {
+            field: increment_field,
+            value: inc,
+            reason: "must not be 0".into(),
+        });
+    }
+    let sweep = angle_max - angle_min;
+    if n > 1 && sweep != 0.0 && sweep.signum() != inc.signum() {
+        return Err(Rejection::AngleIncrement {
+            field: increment_field,
+            value: inc,
+            reason: format!("its sign disagrees with angle_max - angle_min = {sweep}"),
+        });
+    }
+    // The last beam should lie near angle_max; drivers differ by about one increment.
+    let last = angle_min + (n - 1) as f64 * inc;
+    if n > 1 && (last - angle_max).abs() > 1.5 * inc.abs() + 1e-3 {
+        return Err(Rejection::Inconsistent {
+            field: increment_field,
+            value: inc,
+            reason: format!(
+                "{n} beams from angle_min = {angle_min} end at {last}, not near angle_max = {angle_max}"
+            ),
+        });
+    }
+    Ok(last)
 }
 
 /// [`scan_into`] a fresh [`Scan`].
