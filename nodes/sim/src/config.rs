@@ -200,7 +200,7 @@ pub struct NodeConfig {
     /// The world, with the start pose applied.
     pub world: World,
     pub profile: RobotProfile,
-    /// The library's parameters, mapped from the profile (see [`sim_params`]).
+    /// The library's parameters, mapped from the profile (see [`SimParams::from_profile`]).
     pub params: SimParams,
     /// Physics steps per control tick (`params.rate_hz = control.rate_hz · substeps`).
     pub substeps: u32,
@@ -235,7 +235,7 @@ impl NodeConfig {
         seed: u64,
         mode: Mode,
     ) -> anyhow::Result<Self> {
-        let (params, substeps) = sim_params(&profile, camera_section);
+        let (params, substeps) = SimParams::from_profile(&profile, camera_section);
         params
             .validate()
             .context("robot profile does not map onto valid simulator parameters")?;
@@ -321,26 +321,6 @@ impl NodeConfig {
     pub fn panorama_size(&self) -> (u32, u32) {
         (self.params.panorama.width, self.params.panorama.height)
     }
-}
-
-/// Maps a robot profile onto the library's parameters; returns them and the physics steps
-/// per control tick.
-///
-/// - Physics runs at a whole multiple of `control.rate_hz`, the smallest at or above
-///   `max(sim.rate_hz, 10 Hz)`, so every control tick is a whole number of physics steps
-///   (50 Hz physics with 20 Hz control becomes 60 Hz: 3 steps a tick).
-/// - `base` gives the footprint radius and the limits (reverse as fast as forward).
-/// - `lidar` gives beams, ranges and noise; the beams are turned by `mount_yaw` (the
-///   published scan is in the sensor frame, beam 0 along the sensor's forward axis).
-///   The sensor sits at the base centre (`mount_x` is not simulated).
-/// - `sim.odom_noise_per_m` / `per_rad` are the odometry drift per √m / per √rad,
-///   `sim.odom_rot_noise_per_m` the heading drift per √m, `sim.collision_debounce_s`
-///   the contact debounce, and `[sim.render]` the panorama renderer: the simulator has
-///   no parameter the profile does not give.
-/// - The panorama is `camera.width × camera.height` if the profile has a `[camera]`
-///   section, else `perception.panorama_width × panorama_height`.
-pub fn sim_params(profile: &RobotProfile, camera_section: bool) -> (SimParams, u32) {
-    SimParams::from_profile(profile, camera_section)
 }
 
 /// Whether the profile `name_or_path` (as [`RobotProfile::resolve`] reads it) has a
@@ -440,7 +420,7 @@ mod tests {
     fn waffle_maps_onto_sim_params() {
         let p = RobotProfile::builtin("turtlebot3_waffle").unwrap();
         assert!(has_camera_section("turtlebot3_waffle"));
-        let (sp, sub) = sim_params(&p, true);
+        let (sp, sub) = SimParams::from_profile(&p, true);
         sp.validate().unwrap();
         assert_eq!(sub, 3, "50 Hz physics, 20 Hz control -> 3 steps of 1/60 s");
         assert!((sp.rate_hz - 60.0).abs() < 1e-12);
@@ -449,20 +429,23 @@ mod tests {
         let mut turned = p.clone();
         turned.lidar.mount_yaw = 0.5;
         turned.camera.mount_yaw = -0.25;
-        assert_eq!(sim_params(&turned, true).0.lidar.mount_yaw, 0.5);
+        assert_eq!(
+            SimParams::from_profile(&turned, true).0.lidar.mount_yaw,
+            0.5
+        );
         assert_eq!(sp.robot.radius, 0.22);
         assert_eq!(sp.robot.max_linear, 0.26);
         assert_eq!(sp.odometry.trans_noise, 0.02);
         assert_eq!((sp.panorama.width, sp.panorama.height), (512, 128));
-        let (sp, _) = sim_params(&p, false);
+        let (sp, _) = SimParams::from_profile(&p, false);
         assert_eq!((sp.panorama.width, sp.panorama.height), (256, 64));
         // Exact multiples stay exact; slow control keeps >= 10 Hz physics.
         let mut q = p.clone();
         q.sim.rate_hz = 100.0;
-        assert_eq!(sim_params(&q, true).1, 5);
+        assert_eq!(SimParams::from_profile(&q, true).1, 5);
         q.sim.rate_hz = 1.0;
         q.control.rate_hz = 4.0;
-        assert_eq!(sim_params(&q, true).1, 3);
+        assert_eq!(SimParams::from_profile(&q, true).1, 3);
     }
 
     #[test]
@@ -474,7 +457,7 @@ mod tests {
         let mut p = RobotProfile::from_toml_str(&text, "test.toml").unwrap();
         p.sim.collision_debounce_s = 0.25;
         p.sim.odom_rot_noise_per_m = 0.0;
-        let (sp, _) = sim_params(&p, false);
+        let (sp, _) = SimParams::from_profile(&p, false);
         assert_eq!(sp.panorama.render.wall_height, 3.0);
         assert_eq!(sp.panorama.render.fog_distance, 7.0);
         assert_eq!(sp.panorama.render, p.sim.render);
@@ -482,7 +465,7 @@ mod tests {
         assert_eq!(sp.odometry.rot_noise_per_m, 0.0);
         // The library's defaults are the default profile's, not a second set.
         let d = RobotProfile::default();
-        assert_eq!(SimParams::default(), sim_params(&d, false).0);
+        assert_eq!(SimParams::default(), SimParams::from_profile(&d, false).0);
         assert_eq!(
             SimParams::default().robot.collision_debounce,
             d.sim.collision_debounce_s

@@ -37,7 +37,7 @@ pub mod scenario;
 pub use crate::adapter::{SimCore, Throttle, TickMessages};
 pub use crate::config::{
     Args, AwaitSubscribers, MIN_TRAJECTORY_HZ, Mode, NodeConfig, StopRules, check_teleports,
-    has_camera_section, load_scenario, parse_await, parse_pose, parse_scenario, sim_params,
+    has_camera_section, load_scenario, parse_await, parse_pose, parse_scenario,
 };
 pub use crate::core::{
     BUILTIN_WORLDS, BoxObstacle, CellState, CmdVel, Coverage, CoverageStats, Event, EventRecord,

@@ -4,10 +4,11 @@
 
 use aifnav_config::RobotProfile;
 
-use crate::config::{has_camera_section, sim_params};
+use crate::config::has_camera_section;
 use crate::core::geom::Pose2;
 use crate::core::map::CellState;
 use crate::core::panorama::PanoramaRenderer;
+use crate::core::sim::SimParams;
 use crate::core::worlds::World;
 
 /// Why a picture could not be made.
@@ -69,7 +70,7 @@ pub fn render_picture(
             what,
         });
     }
-    let (params, _) = sim_params(&profile, has_camera_section(robot));
+    let (params, _) = SimParams::from_profile(&profile, has_camera_section(robot));
     let renderer = PanoramaRenderer::new(&w.grid, params.panorama)?;
     let camera = Pose2::new(
         pose.x,

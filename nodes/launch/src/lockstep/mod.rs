@@ -86,11 +86,6 @@ pub struct RunReport {
     pub state_count_drops: u32,
     /// Which rule ended the run (`max_steps`, `max_distance`, `coverage`, `max_sim_time`).
     pub stop_reason: String,
-    /// Per belief, in simulated ns: capture to observation, observation to decision,
-    /// capture to decision.
-    pub latency_observation_ns: Vec<u64>,
-    pub latency_decision_ns: Vec<u64>,
-    pub latency_sensor_to_goal_ns: Vec<u64>,
     /// The recording, if one was written.
     pub recording: Option<PathBuf>,
     /// The first step the agent believed to be in each state.
@@ -106,15 +101,6 @@ impl RunReport {
         }
         self.states = b.state_count;
         self.observations = b.observation_count;
-        if let Some(d) = b.stamps.ingest_to_observation() {
-            self.latency_observation_ns.push(d.as_nanos() as u64);
-        }
-        if let Some(d) = b.stamps.observation_to_decision() {
-            self.latency_decision_ns.push(d.as_nanos() as u64);
-        }
-        if let Some(d) = b.stamps.ingest_to_decision() {
-            self.latency_sensor_to_goal_ns.push(d.as_nanos() as u64);
-        }
     }
 }
 

@@ -44,12 +44,22 @@ impl Default for SimParams {
 pub const MIN_TRAJECTORY_HZ: f64 = 10.0;
 
 impl SimParams {
-    /// The simulator of a robot profile, and the physics steps per control tick. The
-    /// profile is the one source of every parameter: `[base]` and `[sim]` for the body,
-    /// drive and drift, `[lidar]`, `[sim.render]` for the panoramas, at `[camera]`'s size
-    /// when the profile has that table (`camera_section`), else at perception's working
-    /// size. The physics rate is `[sim] rate_hz` (at least [`MIN_TRAJECTORY_HZ`]) rounded up
-    /// to a whole number of steps per `[control]` tick.
+    /// The simulator of a robot profile, and the physics steps per control tick. The profile
+    /// is the one source of every parameter.
+    ///
+    /// - Physics runs at a whole multiple of `control.rate_hz`, the smallest at or above
+    ///   `sim.rate_hz` and [`MIN_TRAJECTORY_HZ`], so every control tick is a whole number
+    ///   of physics steps (50 Hz physics with 20 Hz control becomes 60 Hz: 3 a tick).
+    /// - `base` gives the footprint radius and the limits (reverse as fast as forward).
+    /// - `lidar` gives beams, ranges and noise; the beams are turned by `mount_yaw` (the
+    ///   published scan is in the sensor frame, beam 0 along the sensor's forward axis).
+    ///   The sensor sits at the base centre (`mount_x` is not simulated).
+    /// - `sim.odom_noise_per_m` / `per_rad` are the odometry drift per √m / per √rad,
+    ///   `sim.odom_rot_noise_per_m` the heading drift per √m, `sim.collision_debounce_s`
+    ///   the contact debounce, and `[sim.render]` the panorama renderer: the simulator has
+    ///   no parameter the profile does not give.
+    /// - The panorama is `camera.width × camera.height` if the profile has a `[camera]`
+    ///   section, else `perception.panorama_width × panorama_height`.
     pub fn from_profile(profile: &RobotProfile, camera_section: bool) -> (Self, u32) {
         let control = profile.control.rate_hz;
         let physics_min = profile.sim.rate_hz.max(MIN_TRAJECTORY_HZ);
