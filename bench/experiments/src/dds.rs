@@ -101,6 +101,49 @@ pub enum DdsBenchError {
     /// A worker thread.
     #[error("thread: {0}")]
     Thread(String),
+    /// The real-time scheduling policy could not be set.
+    #[error(
+        "SCHED_FIFO priority {priority}: {source} (needs root, CAP_SYS_NICE or an \
+         RLIMIT_RTPRIO of at least {priority})"
+    )]
+    Scheduling {
+        /// The priority asked for.
+        priority: i32,
+        /// What `sched_setscheduler` said.
+        source: std::io::Error,
+    },
+}
+
+/// The CPU scheduling a run's threads have.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Scheduling {
+    /// The default time-sharing policy (`SCHED_OTHER`), as the nodes run unless told.
+    Default,
+    /// Real-time first-in first-out at this priority (1–99), as a robot PC would give the
+    /// gateway (`CPUSchedulingPolicy=fifo` in its systemd unit, or `chrt -f`).
+    Fifo(i32),
+}
+
+impl std::fmt::Display for Scheduling {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Default => f.write_str("SCHED_OTHER (the default)"),
+            Self::Fifo(p) => write!(f, "SCHED_FIFO priority {p}"),
+        }
+    }
+}
+
+/// Sets the calling thread's scheduling; threads it starts afterwards inherit it.
+fn set_scheduling(s: Scheduling) -> Result<(), DdsBenchError> {
+    let fifo = match s {
+        Scheduling::Default => None,
+        Scheduling::Fifo(p) => Some(p),
+    };
+    aifnav_gateway::sched::set_thread_fifo(fifo).map_err(|source| DdsBenchError::Scheduling {
+        priority: fifo.unwrap_or(0),
+        source,
+    })
 }
 
 /// Settings of one run.
@@ -118,6 +161,9 @@ pub struct DdsBenchConfig {
     pub domain_id: u16,
     /// Progress on stderr.
     pub progress: bool,
+    /// Also measure every series a second time with every thread of the run under
+    /// `SCHED_FIFO` at this priority (1–99), after the run under the default policy.
+    pub sched_fifo: Option<i32>,
 }
 
 impl Default for DdsBenchConfig {
@@ -129,6 +175,7 @@ impl Default for DdsBenchConfig {
             timeout: Duration::from_millis(500),
             domain_id: 0,
             progress: false,
+            sched_fifo: None,
         }
     }
 }
@@ -154,6 +201,11 @@ impl DdsBenchConfig {
         }
         if self.domain_id > aifnav_gateway::process::MAX_DOMAIN_ID {
             return bad("domain_id", self.domain_id.to_string(), "must be 0..=232");
+        }
+        if let Some(p) = self.sched_fifo
+            && !(1..=99).contains(&p)
+        {
+            return bad("sched_fifo", p.to_string(), "must be a priority in 1..=99");
         }
         Ok(())
     }
@@ -194,6 +246,8 @@ pub struct DdsBenchReport {
     pub load_before: Option<[f64; 3]>,
     pub load_after: Option<[f64; 3]>,
     pub wall_time_s: f64,
+    /// The scheduling every thread of the run had.
+    pub scheduling: Scheduling,
 }
 
 impl DdsBenchReport {
@@ -572,6 +626,25 @@ fn ratio(a: f64, b: f64) -> f64 {
 }
 
 /// Runs the benchmark. DDS must be confined first ([`enter_own_network_namespace`]).
+/// [`run`] under the default scheduling and then, with [`DdsBenchConfig::sched_fifo`],
+/// once more with every thread of the run under `SCHED_FIFO` (set on the calling thread,
+/// inherited by every thread the run starts; the calling thread's policy is restored
+/// afterwards): the two runs side by side, in one invocation.
+pub fn run_all(cfg: &DdsBenchConfig) -> Result<Vec<DdsBenchReport>, DdsBenchError> {
+    cfg.validate()?;
+    let mut reports = vec![run(cfg)?];
+    if let Some(p) = cfg.sched_fifo {
+        set_scheduling(Scheduling::Fifo(p))?;
+        let r = run(cfg);
+        set_scheduling(Scheduling::Default)?;
+        let mut r = r?;
+        r.scheduling = Scheduling::Fifo(p);
+        reports.push(r);
+    }
+    Ok(reports)
+}
+
+/// One run of every series, under the calling thread's scheduling.
 pub fn run(cfg: &DdsBenchConfig) -> Result<DdsBenchReport, DdsBenchError> {
     cfg.validate()?;
     let started = Instant::now();
@@ -874,6 +947,7 @@ fn measure(
         load_before: None,
         load_after: None,
         wall_time_s: 0.0,
+        scheduling: Scheduling::Default,
     })
 }
 
@@ -954,8 +1028,8 @@ fn fmt_load(l: Option<[f64; 3]>) -> String {
     })
 }
 
-/// The section of `bench/RESULTS.md` (between [`BEGIN`] and [`END`]).
-pub fn section(r: &DdsBenchReport, command_line: &str) -> String {
+/// One run's paragraph, table and verdict.
+fn run_text(r: &DdsBenchReport) -> String {
     let ga = |p| r.get("gateway_added", p).map(|s| s.latency.p99_ms);
     let target = |v: Option<f64>| match v {
         Some(ms) if ms <= 1.0 => format!("{} (met)", fmt_ms(ms)),
@@ -968,27 +1042,14 @@ pub fn section(r: &DdsBenchReport, command_line: &str) -> String {
         "not met"
     };
     format!(
-        "## Latency: iceoryx2 against ros2-client DDS, and the gateway\n\n\
-         Written by `aifnav bench dds` (issue 8, item 5; `bench/experiments/src/dds.rs` says \
-         what each row measures). Regenerate with:\n\n\
-         ```sh\n{command_line}\n```\n\n\
-         One run, in a network namespace of its own (loopback only), every series one after \
-         the other in one process on the host clock: {samples} samples per row after {warmup} \
-         of warm-up, lock-step at {rate} Hz at most (a sample is sent once the one before \
-         arrived). One-way latency from the clock reading just before the publish to the \
-         subscriber holding the sample (DDS: the decoded message; iceoryx2: the sample in \
-         shared memory). The gateway rows run the real gateway (its own DDS participant, in \
-         a thread); its own part is recorded by its loop for each sample, from RustDDS's \
-         reception stamp to the return of the iceoryx2 send. Load average (1, 5, 15 min) \
-         before: {lb}, after: {la}; {wall:.0} s.\n\n\
+        "### Threads under {sched}\n\n\
+         Load average (1, 5, 15 min) before: {lb}, after: {la}; {wall:.0} s.\n\n\
          {table}\n\
          Against issue 8's targets, in this run: the gateway adds at most 1 ms p99: scan \
          {gs}, panorama {gi}; iceoryx2 at least 100 times faster than DDS on the 1 MiB \
          panorama: {ip50:.0}× at p50, {ip99:.0}× at p99 ({ratio_verdict} at p50); on the \
          scan {sp50:.1}× at p50, {sp99:.1}× at p99.\n",
-        samples = r.samples,
-        warmup = r.warmup,
-        rate = r.rate_hz,
+        sched = r.scheduling,
         lb = fmt_load(r.load_before),
         la = fmt_load(r.load_after),
         wall = r.wall_time_s,
@@ -1002,11 +1063,55 @@ pub fn section(r: &DdsBenchReport, command_line: &str) -> String {
     )
 }
 
+/// The section of `bench/RESULTS.md` (between [`BEGIN`] and [`END`]): the runs of one
+/// invocation ([`run_all`]).
+pub fn section(reports: &[DdsBenchReport], command_line: &str) -> String {
+    let Some(first) = reports.first() else {
+        return String::new();
+    };
+    let mut out = format!(
+        "## Latency: iceoryx2 against ros2-client DDS, and the gateway\n\n\
+         Written by `aifnav bench dds` (issue 8, item 5; `bench/experiments/src/dds.rs` says \
+         what each row measures). Regenerate with:\n\n\
+         ```sh\n{command_line}\n```\n\n\
+         {runs} in one invocation, in a network namespace of its own (loopback only), every \
+         series one after the other in one process on the host clock: {samples} samples per \
+         row after {warmup} of warm-up, lock-step at {rate} Hz at most (a sample is sent once \
+         the one before arrived). One-way latency from the clock reading just before the \
+         publish to the subscriber holding the sample (DDS: the decoded message; iceoryx2: \
+         the sample in shared memory). The gateway rows run the real gateway (its own DDS \
+         participant, in a thread); its own part is recorded by its loop for each sample, \
+         from RustDDS's reception stamp to the return of the iceoryx2 send.{fifo}\n\n",
+        runs = if reports.len() == 1 {
+            "One run".to_string()
+        } else {
+            format!("{} runs", reports.len())
+        },
+        samples = first.samples,
+        warmup = first.warmup,
+        rate = first.rate_hz,
+        fifo = if reports.len() > 1 {
+            " The second run repeats every series with every thread of the process \
+             (publishers, subscribers, the gateway and RustDDS's own threads) under the \
+             real-time policy, as `CPUSchedulingPolicy=fifo` in the gateway's systemd unit \
+             gives it on a robot PC."
+        } else {
+            ""
+        },
+    );
+    for r in reports {
+        out.push_str(&run_text(r));
+        out.push('\n');
+    }
+    out.pop();
+    out
+}
+
 /// Rewrites the section in `path` (created if missing; the rest of the file is kept).
 pub fn write_section(
     path: &Path,
-    r: &DdsBenchReport,
+    reports: &[DdsBenchReport],
     command_line: &str,
 ) -> Result<(), crate::exploration::BenchError> {
-    crate::exploration::report::update_section(path, BEGIN, END, &section(r, command_line))
+    crate::exploration::report::update_section(path, BEGIN, END, &section(reports, command_line))
 }

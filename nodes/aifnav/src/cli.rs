@@ -179,12 +179,16 @@ pub struct DdsArgs {
     /// Rewrite the benchmark's section in this file (bench/RESULTS.md; the rest is kept).
     #[arg(long, value_name = "FILE")]
     pub results: Option<PathBuf>,
-    /// Print one JSON object instead of the table.
+    /// Print one JSON object per run instead of the tables.
     #[arg(long)]
     pub json: bool,
     /// No progress lines.
     #[arg(long)]
     pub quiet: bool,
+    /// Measure every series a second time with every thread under SCHED_FIFO at this
+    /// priority (1-99; needs root or CAP_SYS_NICE), as a robot PC runs the gateway.
+    #[arg(long, value_name = "PRIORITY", value_parser = clap::value_parser!(i32).range(1..=99))]
+    pub sched_fifo: Option<i32>,
 }
 
 #[derive(Debug, Args)]
@@ -851,22 +855,26 @@ fn run_bench_dds(a: DdsArgs) -> anyhow::Result<()> {
         timeout: std::time::Duration::from_millis(a.timeout_ms),
         domain_id: 0,
         progress: !a.quiet,
+        sched_fifo: a.sched_fifo,
     };
     cfg.validate().context("bench dds")?;
     // Before any thread starts: every DDS participant of the run is in it.
     dds::enter_own_network_namespace()?;
-    let r = dds::run(&cfg).context("bench dds")?;
-    if a.json {
-        println!("{}", serde_json::to_string(&r)?);
-    } else {
-        print!("{}", dds::table(&r));
-        println!(
-            "iceoryx2 vs DDS, 1 MiB panorama: {:.0}x at p50, {:.0}x at p99; scan: {:.1}x at p50, {:.1}x at p99",
-            r.image_ratio_p50, r.image_ratio_p99, r.scan_ratio_p50, r.scan_ratio_p99
-        );
+    let reports = dds::run_all(&cfg).context("bench dds")?;
+    for r in &reports {
+        if a.json {
+            println!("{}", serde_json::to_string(r)?);
+        } else {
+            println!("threads under {}:", r.scheduling);
+            print!("{}", dds::table(r));
+            println!(
+                "iceoryx2 vs DDS, 1 MiB panorama: {:.0}x at p50, {:.0}x at p99; scan: {:.1}x at p50, {:.1}x at p99",
+                r.image_ratio_p50, r.image_ratio_p99, r.scan_ratio_p50, r.scan_ratio_p99
+            );
+        }
     }
     if let Some(path) = &a.results {
-        dds::write_section(path, &r, &command_line())?;
+        dds::write_section(path, &reports, &command_line())?;
         eprintln!("wrote {}", path.display());
     }
     Ok(())

@@ -67,7 +67,16 @@ struct NodeUnit {
     /// Inference (checkpoint, step journal) and perception (view journal) keep their
     /// files in /var/lib/aifnav.
     state: bool,
+    /// Real-time scheduling (`SCHED_FIFO` at this priority), set by systemd before the
+    /// node starts and inherited by every thread it makes (`RestrictRealtime=yes` still
+    /// forbids the node to raise it further). The gateway has it: on a loaded machine
+    /// preemption, not its work, makes its p99 (`aifnav bench dds --sched-fifo`).
+    realtime_priority: Option<u8>,
 }
+
+/// The gateway's `SCHED_FIFO` priority: above every time-shared task, below the kernel's
+/// own real-time threads (50 and up) and the robot's drivers if they run at more.
+const REALTIME_PRIORITY: u8 = 20;
 
 const NODES: [NodeUnit; 5] = [
     NodeUnit {
@@ -77,6 +86,7 @@ const NODES: [NodeUnit; 5] = [
         after: "network-online.target",
         network: true,
         state: false,
+        realtime_priority: Some(REALTIME_PRIORITY),
     },
     NodeUnit {
         node: "sim",
@@ -85,6 +95,7 @@ const NODES: [NodeUnit; 5] = [
         after: "",
         network: false,
         state: false,
+        realtime_priority: None,
     },
     NodeUnit {
         node: "perception",
@@ -93,6 +104,7 @@ const NODES: [NodeUnit; 5] = [
         after: "",
         network: false,
         state: true,
+        realtime_priority: None,
     },
     NodeUnit {
         node: "inference",
@@ -101,6 +113,7 @@ const NODES: [NodeUnit; 5] = [
         after: "aifnav-perception.service",
         network: false,
         state: true,
+        realtime_priority: None,
     },
     NodeUnit {
         node: "control",
@@ -111,6 +124,7 @@ const NODES: [NodeUnit; 5] = [
         after: "aifnav-inference.service",
         network: false,
         state: false,
+        realtime_priority: None,
     },
 ];
 
@@ -182,6 +196,10 @@ fn node_unit(n: &NodeUnit, paths: &UnitPaths) -> String {
     if n.state {
         let _ = writeln!(s, "StateDirectory=aifnav");
         let _ = writeln!(s, "StateDirectoryMode=0750");
+    }
+    if let Some(p) = n.realtime_priority {
+        let _ = writeln!(s, "CPUSchedulingPolicy=fifo");
+        let _ = writeln!(s, "CPUSchedulingPriority={p}");
     }
     s.push_str(HARDENING);
     if n.network {
@@ -335,7 +353,8 @@ mod tests {
     }
 
     #[test]
-    fn only_the_gateway_has_the_network_and_only_inference_and_perception_a_state_directory() {
+    fn only_the_gateway_has_the_network_and_real_time_and_only_inference_and_perception_a_state_directory()
+     {
         for (name, text) in units(&UnitPaths::system_default(), Bridge::Gateway) {
             if name == "aifnav.target" {
                 continue;
@@ -349,6 +368,11 @@ mod tests {
                 text.contains("StateDirectory=aifnav"),
                 name == "aifnav-inference.service" || name == "aifnav-perception.service",
                 "{name}"
+            );
+            assert_eq!(
+                text.contains("CPUSchedulingPolicy=fifo\nCPUSchedulingPriority=20\n"),
+                name == "aifnav-gateway.service",
+                "only the gateway runs real-time: {name}"
             );
             assert!(
                 !text

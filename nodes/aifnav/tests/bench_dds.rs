@@ -1,7 +1,8 @@
 //! `aifnav bench dds` on a tiny sample count: it runs (in a network namespace it makes
 //! itself, so it needs root like the gateway's DDS tests), prints well-formed figures for
-//! every path and payload, and rewrites its section of a results file, keeping the rest.
-//! No timing is asserted.
+//! every path and payload, under the default scheduling and again under SCHED_FIFO
+//! (`--sched-fifo`), and rewrites its section of a results file, keeping the rest. No
+//! timing is asserted.
 
 use std::process::Command;
 
@@ -26,6 +27,8 @@ fn bench_dds_runs_and_writes_its_section() {
             "100",
             "--json",
             "--quiet",
+            "--sched-fifo",
+            "10",
             "--results",
         ])
         .arg(&results)
@@ -38,7 +41,38 @@ fn bench_dds_runs_and_writes_its_section() {
         "aifnav bench dds failed ({}; it needs CAP_SYS_ADMIN for its network namespace):\n{stdout}\n{stderr}",
         out.status
     );
-    let r: serde_json::Value = serde_json::from_str(stdout.trim()).expect("one JSON object");
+    let runs: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
+        .collect();
+    assert_eq!(runs.len(), 2, "a run per scheduling: {stdout}");
+    assert_eq!(runs[0]["scheduling"], "default");
+    assert_eq!(runs[1]["scheduling"], serde_json::json!({"fifo": 10}));
+    for r in &runs {
+        check_run(r);
+    }
+    let md = std::fs::read_to_string(&results).unwrap();
+    assert!(md.starts_with("# Results\n\nkept above\n"), "{md}");
+    assert!(md.contains("## Other\nkept below\n"), "{md}");
+    assert!(md.contains("<!-- BEGIN dds-latency"), "{md}");
+    assert!(md.contains("<!-- END dds-latency -->"), "{md}");
+    assert!(md.contains("aifnav bench dds --samples 20"), "{md}");
+    assert!(md.contains("### Threads under SCHED_OTHER"), "{md}");
+    assert!(
+        md.contains("### Threads under SCHED_FIFO priority 10"),
+        "{md}"
+    );
+    assert_eq!(
+        md.matches("| path | payload | p50 | p99 | max | received / sent |")
+            .count(),
+        2,
+        "{md}"
+    );
+    assert_eq!(md.matches("| iceoryx2 (the stack's").count(), 4, "{md}");
+}
+
+/// One run's figures: every path and payload, each sample sent received or lost.
+fn check_run(r: &serde_json::Value) {
     assert_eq!(r["samples"], 20);
     let series = r["series"].as_array().expect("series");
     let mut seen = Vec::new();
@@ -74,15 +108,4 @@ fn bench_dds_runs_and_writes_its_section() {
     let mut want_sorted = want.clone();
     want_sorted.sort();
     assert_eq!(sorted, want_sorted);
-    let md = std::fs::read_to_string(&results).unwrap();
-    assert!(md.starts_with("# Results\n\nkept above\n"), "{md}");
-    assert!(md.contains("## Other\nkept below\n"), "{md}");
-    assert!(md.contains("<!-- BEGIN dds-latency"), "{md}");
-    assert!(md.contains("<!-- END dds-latency -->"), "{md}");
-    assert!(md.contains("aifnav bench dds --samples 20"), "{md}");
-    assert!(
-        md.contains("| path | payload | p50 | p99 | max | received / sent |"),
-        "{md}"
-    );
-    assert_eq!(md.matches("| iceoryx2 (the stack's").count(), 2, "{md}");
 }

@@ -9,7 +9,10 @@
 //!   start and after each new motion result, and it is the first valid image that arrives
 //!   *after* the trigger (so it was taken after the motion ended), published once the
 //!   odometry is known (its yaw gives the panorama's heading). Images in between are only
-//!   checked (and counted when malformed).
+//!   checked (and counted when malformed). With a rig of several cameras
+//!   (`camera.mount_yaws`, `topics.cameras`) the capture waits for an image of every
+//!   camera since the trigger (each camera's newest) and joins them side by side in the
+//!   order of their mount yaw.
 //! - **Goal pictures**: a 360° equirectangular `sensor_msgs/Image` of the place to go
 //!   (`rgb8`, `bgr8` or `mono8`, any size the panorama message takes, facing any way)
 //!   becomes a panorama header and its pixels, checked and flipped as camera images are
@@ -156,9 +159,17 @@ impl TranslationConfig {
                 frame_id: Some(t.odom_frame.clone()),
                 ..OdomConfig::default()
             },
-            rig: c
-                .panoramic
-                .then(|| RigConfig::panoramic(c.mount_yaw, c.width, c.height)),
+            rig: c.panoramic.then(|| {
+                if c.mount_yaws.is_empty() {
+                    RigConfig::panoramic(c.mount_yaw, c.width, c.height)
+                } else {
+                    RigConfig {
+                        mount_yaws: c.mount_yaws.clone(),
+                        image_size: Some((c.width, c.height)),
+                        frame_id: None,
+                    }
+                }
+            }),
             cmd_vel: CmdVelConfig {
                 stamped: t.cmd_vel_stamped,
                 frame_id: t.base_frame.clone(),
@@ -293,8 +304,9 @@ pub struct GatewayCore {
     goal_rig: CameraRig,
     stats: CoreStats,
     odom: Option<Odom>,
-    /// The newest valid image since the capture trigger.
-    image: Option<Image>,
+    /// Per camera (in configuration order): its newest valid image since the capture
+    /// trigger.
+    images: Vec<Option<Image>>,
     capture_pending: bool,
     last_motion_seq: Option<u64>,
     /// The believed states drawn while no map has arrived.
@@ -308,6 +320,7 @@ impl GatewayCore {
     /// A core for `cfg`; fails only on an unusable camera rig.
     pub fn new(cfg: TranslationConfig) -> Result<Self, RigError> {
         let rig = cfg.rig.as_ref().map(CameraRig::new).transpose()?;
+        let cameras = rig.as_ref().map_or(0, CameraRig::cameras);
         let goal_rig = CameraRig::new(&RigConfig::any_picture())?;
         Ok(Self {
             cfg,
@@ -315,7 +328,7 @@ impl GatewayCore {
             goal_rig,
             stats: CoreStats::default(),
             odom: None,
-            image: None,
+            images: vec![None; cameras],
             capture_pending: true,
             last_motion_seq: None,
             trail: BTreeMap::new(),
@@ -408,38 +421,60 @@ impl GatewayCore {
         Ok((odom, capture))
     }
 
-    /// Checks a camera image; returns the capture it completes, if one was pending.
-    pub fn on_image(&mut self, image: Image, now_ns: u64) -> Result<Option<Capture>, Rejected> {
+    /// Number of cameras the gateway captures from (0 without a camera): the entries of
+    /// `topics.cameras`, or 1 for a 360° camera on `topics.camera`.
+    pub fn cameras(&self) -> usize {
+        self.images.len()
+    }
+
+    /// Checks an image of camera `camera` (its index in `topics.cameras`; 0 for a 360°
+    /// camera); returns the capture it completes, if one was pending: the capture takes
+    /// each camera's newest image since the trigger, once every camera has sent one.
+    pub fn on_image(
+        &mut self,
+        camera: usize,
+        image: Image,
+        now_ns: u64,
+    ) -> Result<Option<Capture>, Rejected> {
         let Some(rig) = &self.rig else {
             return Ok(None);
         };
+        if camera >= self.images.len() {
+            let e = Rejection::Inconsistent {
+                field: aifnav_messages::FieldName::new("Image"),
+                value: camera as f64,
+                reason: format!("camera index out of the {} configured", self.images.len()),
+            };
+            return Err(self.reject(Channel::Image, e));
+        }
         // Checked on arrival, whether or not it is captured.
-        let yaw = self.odom.map_or(0.0, |o| o.yaw);
-        if let Err(e) = rig.plan(&[&image], yaw, now_ns) {
+        if let Err(e) = rig.check(&image) {
             return Err(self.reject(Channel::Image, e));
         }
         self.stats.images += 1;
         if self.capture_pending {
-            self.image = Some(image);
+            self.images[camera] = Some(image);
         }
         Ok(self.try_capture(now_ns))
     }
 
-    /// A pending capture, if its image and the odometry are there.
+    /// A pending capture, if every camera's image and the odometry are there.
     fn try_capture(&mut self, now_ns: u64) -> Option<Capture> {
-        if !self.capture_pending || self.odom.is_none() {
+        if !self.capture_pending {
             return None;
         }
-        let (rig, image, odom) = (self.rig.as_ref()?, self.image.as_ref()?, self.odom?);
-        match rig.plan(&[image], odom.yaw, now_ns) {
+        let (rig, odom) = (self.rig.as_ref()?, self.odom?);
+        let images: Option<Vec<&Image>> = self.images.iter().map(Option::as_ref).collect();
+        match rig.plan(&images?, odom.yaw, now_ns) {
             Ok(plan) => {
                 self.capture_pending = false;
                 Some(Capture { plan })
             }
             Err(e) => {
-                // The image passed on arrival; only the odometry's yaw is new here, and it
-                // is finite. Count it anyway and wait for the next image.
-                self.image = None;
+                // Each image passed on arrival; what is new here is their joining (a
+                // colour camera beside a mono one) or the odometry's yaw. Count it and wait
+                // for new images.
+                self.images.iter_mut().for_each(|i| *i = None);
                 let _ = self.reject(Channel::Image, e);
                 None
             }
@@ -453,15 +488,16 @@ impl GatewayCore {
         capture: &Capture,
         out: &mut O,
     ) -> Result<(), Rejected> {
-        let r = match (&self.rig, &self.image) {
-            (Some(rig), Some(image)) => rig.write(&capture.plan, &[image], out),
+        let images: Option<Vec<&Image>> = self.images.iter().map(Option::as_ref).collect();
+        let r = match (&self.rig, images) {
+            (Some(rig), Some(images)) => rig.write(&capture.plan, &images, out),
             _ => Err(Rejection::Inconsistent {
                 field: aifnav_messages::FieldName::new("PanoramaHeader.payload"),
                 value: out.len() as f64,
                 reason: "no image to write the capture from".into(),
             }),
         };
-        self.image = None;
+        self.images.iter_mut().for_each(|i| *i = None);
         match r {
             Ok(()) => {
                 self.stats.panoramas += 1;
@@ -484,8 +520,8 @@ impl GatewayCore {
         self.last_motion_seq = Some(m.seq);
         self.capture_pending = true;
         self.stats.captures_triggered += 1;
-        // Only an image taken after the trigger is its capture.
-        self.image = None;
+        // Only images taken after the trigger make its capture.
+        self.images.iter_mut().for_each(|i| *i = None);
         Ok(true)
     }
 
@@ -818,7 +854,7 @@ mod tests {
         // Image first.
         let mut core = GatewayCore::from_profile(&profile()).unwrap();
         assert!(core.capture_pending());
-        assert!(core.on_image(image(1), 1).unwrap().is_none());
+        assert!(core.on_image(0, image(1), 1).unwrap().is_none());
         let (_, cap) = core.on_odom(&odometry(1.0), 2).unwrap();
         let cap = cap.expect("the odometry completes the capture");
         let h = cap.header();
@@ -831,14 +867,14 @@ mod tests {
         assert_eq!(capture(&mut core, &cap), vec![1; 16 * 8 * 3]);
         assert!(!core.capture_pending());
         // Later images are checked, not captured.
-        assert!(core.on_image(image(2), 3).unwrap().is_none());
+        assert!(core.on_image(0, image(2), 3).unwrap().is_none());
         assert_eq!(core.stats().images, 2);
         assert_eq!(core.stats().panoramas, 1);
 
         // Odometry first.
         let mut core = GatewayCore::from_profile(&profile()).unwrap();
         assert!(core.on_odom(&odometry(0.0), 1).unwrap().1.is_none());
-        let cap = core.on_image(image(3), 2).unwrap().expect("capture");
+        let cap = core.on_image(0, image(3), 2).unwrap().expect("capture");
         assert_eq!(capture(&mut core, &cap)[0], 3);
     }
 
@@ -847,18 +883,18 @@ mod tests {
         let mut core = GatewayCore::from_profile(&profile()).unwrap();
         core.seen_motion_result(&motion(4));
         core.on_odom(&odometry(0.0), 1).unwrap();
-        let cap = core.on_image(image(1), 2).unwrap().unwrap();
+        let cap = core.on_image(0, image(1), 2).unwrap().unwrap();
         capture(&mut core, &cap);
         // A result seen before the start is not new.
         assert!(!core.on_motion_result(&motion(4)).unwrap());
-        assert!(core.on_image(image(2), 3).unwrap().is_none());
+        assert!(core.on_image(0, image(2), 3).unwrap().is_none());
         // A new one: the image received before it is not its capture, the next one is.
         assert!(core.on_motion_result(&motion(5)).unwrap());
         assert!(core.capture_pending());
         assert_eq!(core.stats().captures_triggered, 1);
         assert!(!core.on_motion_result(&motion(5)).unwrap());
         let cap = core
-            .on_image(image(7), 4)
+            .on_image(0, image(7), 4)
             .unwrap()
             .expect("capture after the trigger");
         assert_eq!(capture(&mut core, &cap)[0], 7);
@@ -868,27 +904,99 @@ mod tests {
     }
 
     #[test]
+    fn a_camera_rig_joins_each_cameras_newest_image_after_the_trigger_in_yaw_order() {
+        // Camera 0 looks left, camera 1 right: the panorama starts with camera 1.
+        let p = RobotProfile::from_toml_str(
+            "name = \"rig\"\n[camera]\npanoramic = true\nwidth = 16\nheight = 8\n\
+             mount_yaws = [1.5707963267948966, -1.5707963267948966]\n\
+             [topics]\ncameras = [\"/left/image_raw\", \"/right/image_raw\"]\n",
+            "rig.toml",
+        )
+        .unwrap();
+        let mut core = GatewayCore::from_profile(&p).unwrap();
+        assert_eq!(core.cameras(), 2);
+        assert_eq!(core.panorama_capacity(), 2 * 16 * 8 * 3);
+        let halves = |px: &[u8]| (px[0], px[16 * 3], px[32 * 3 * 8 - 1]);
+        core.on_odom(&odometry(0.0), 1).unwrap();
+        assert!(
+            core.on_image(1, image(5), 2).unwrap().is_none(),
+            "camera 0 missing"
+        );
+        let cap = core
+            .on_image(0, image(3), 3)
+            .unwrap()
+            .expect("both cameras in");
+        let h = cap.header();
+        assert_eq!((h.width, h.height), (32, 8));
+        assert!(
+            wrap_angle(h.heading - (-PI + PI / 32.0)).abs() < 1e-12,
+            "{}",
+            h.heading
+        );
+        assert_eq!(halves(&capture(&mut core, &cap)), (5, 3, 3));
+
+        // After a trigger: each camera's newest image since it.
+        assert!(
+            core.on_image(1, image(1), 4).unwrap().is_none(),
+            "before the trigger"
+        );
+        assert!(core.on_motion_result(&motion(1)).unwrap());
+        assert!(core.on_image(0, image(7), 5).unwrap().is_none());
+        assert!(core.on_image(0, image(8), 6).unwrap().is_none());
+        let cap = core.on_image(1, image(9), 7).unwrap().expect("capture");
+        assert_eq!(halves(&capture(&mut core, &cap)), (9, 8, 8));
+
+        // A camera the profile does not have.
+        let e = core.on_image(2, image(1), 8).unwrap_err();
+        assert_eq!(e.rejection.kind(), RejectKind::Inconsistent);
+        // A mono camera beside a colour one cannot be joined: counted, and the capture waits
+        // for new images.
+        assert!(core.on_motion_result(&motion(2)).unwrap());
+        let mono = Image {
+            encoding: "mono8".into(),
+            step: 16,
+            data: vec![4; 16 * 8],
+            ..image(0)
+        };
+        assert!(core.on_image(0, mono, 9).unwrap().is_none());
+        let before = core.stats().rejected(Channel::Image);
+        assert!(core.on_image(1, image(2), 10).unwrap().is_none());
+        assert_eq!(core.stats().rejected(Channel::Image), before + 1);
+        assert!(core.capture_pending());
+        assert!(
+            core.on_image(1, image(2), 11).unwrap().is_none(),
+            "camera 0 dropped"
+        );
+        let cap = core.on_image(0, image(6), 12).unwrap().expect("capture");
+        assert_eq!(halves(&capture(&mut core, &cap)), (2, 6, 6));
+        assert_eq!(core.stats().panoramas, 3);
+    }
+
+    #[test]
     fn malformed_images_are_counted_and_never_captured() {
         let mut core = GatewayCore::from_profile(&profile()).unwrap();
         core.on_odom(&odometry(0.0), 1).unwrap();
         let mut short = image(1);
         short.data.truncate(10);
-        let e = core.on_image(short, 2).unwrap_err();
+        let e = core.on_image(0, short, 2).unwrap_err();
         assert_eq!(e.rejection.kind(), RejectKind::ShortImageData);
         let mut yuv = image(1);
         yuv.encoding = "yuv422".into();
-        let e = core.on_image(yuv, 2).unwrap_err();
+        let e = core.on_image(0, yuv, 2).unwrap_err();
         assert_eq!(e.rejection.kind(), RejectKind::UnknownEncoding);
         assert!(e.first_of_kind);
         let mut wide = image(1);
         wide.width = 32;
         assert_eq!(
-            core.on_image(wide, 2).unwrap_err().rejection.kind(),
+            core.on_image(0, wide, 2).unwrap_err().rejection.kind(),
             RejectKind::SizeMismatch
         );
         assert!(core.capture_pending());
         assert_eq!(core.stats().rejected(Channel::Image), 3);
-        let cap = core.on_image(image(9), 3).unwrap().expect("a good image");
+        let cap = core
+            .on_image(0, image(9), 3)
+            .unwrap()
+            .expect("a good image");
         assert_eq!(capture(&mut core, &cap)[5], 9);
     }
 
@@ -1001,7 +1109,7 @@ mod tests {
         assert_eq!((g.header().width, g.header().height), (32, 4));
         assert!(core.capture_pending());
         let cap = core
-            .on_image(image(5), 3)
+            .on_image(0, image(5), 3)
             .unwrap()
             .expect("the camera's capture");
         assert_eq!(capture(&mut core, &cap)[0], 5);

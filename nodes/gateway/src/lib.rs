@@ -8,7 +8,9 @@
 //!   simulator's capture protocol (clock injected, no DDS or iceoryx2);
 //! - [`nav2_action`]: Nav2's `navigate_to_pose` action client, polled from the loop;
 //! - [`process`]: the node: ros2-client and iceoryx2 in one WaitSet loop; `src/main.rs`
-//!   and `aifnav node gateway` only call it.
+//!   and `aifnav node gateway` only call it;
+//! - [`netns`] and [`sched`]: a network namespace and real-time scheduling of the calling
+//!   thread, for benchmarks that run the gateway as a robot PC would.
 
 pub mod adapter;
 pub mod core;
@@ -16,6 +18,7 @@ pub mod nav2_action;
 pub mod netns;
 pub mod process;
 pub mod ros;
+pub mod sched;
 
 pub use crate::adapter::{Channel, GatewayCore, Rejected};
 pub use crate::process::{

@@ -10,7 +10,9 @@
 //! `ROS_DOMAIN_ID`, else 0. Topic names and QoS come from the robot profile's `[topics]`
 //! (`[topics.qos]`): it subscribes `topics.scan` (`sensor_msgs/LaserScan`), `topics.odom`
 //! (`nav_msgs/Odometry`) and, when `camera.panoramic`, `topics.camera`
-//! (`sensor_msgs/Image`: `rgb8`, `bgr8` or `mono8`); it publishes `topics.cmd_vel`
+//! (`sensor_msgs/Image`: `rgb8`, `bgr8` or `mono8`), or every camera of a rig on
+//! `topics.cameras` (one image of each, joined in the order of `camera.mount_yaws`, makes
+//! the panorama; see [`crate::adapter`]); it publishes `topics.cmd_vel`
 //! (`geometry_msgs/Twist`, or `TwistStamped` with `topics.cmd_vel_stamped`), `topics.pose`
 //! (`geometry_msgs/PoseWithCovarianceStamped`) and `topics.markers`
 //! (`visualization_msgs/MarkerArray`, transient-local by default: one array per map
@@ -258,7 +260,8 @@ pub struct Matched {
     pub scan_publishers: usize,
     /// Publishers of `topics.odom`.
     pub odom_publishers: usize,
-    /// Publishers of `topics.camera` (0 without a camera).
+    /// Publishers of `topics.camera`, or of the least matched of `topics.cameras` (0
+    /// without a camera).
     pub camera_publishers: usize,
     /// Subscribers of `topics.cmd_vel`.
     pub cmd_vel_subscribers: usize,
@@ -634,7 +637,9 @@ impl SynchronousMultiplexing for DdsReadiness {}
 struct RosTopicNames {
     scan: String,
     odom: String,
+    /// The camera topics, joined for logs ("" without a camera).
     camera: String,
+    cameras: Vec<String>,
     cmd_vel: String,
     pose: String,
     markers: String,
@@ -648,7 +653,9 @@ struct RosTopicNames {
 struct RosIo {
     scan: Subscription<LaserScan>,
     odom: Subscription<Odometry>,
-    camera: Option<Subscription<Image>>,
+    /// One per camera, in `topics.cameras` order (or the one on `topics.camera`); none
+    /// without a camera.
+    cameras: Vec<Subscription<Image>>,
     cmd_vel: CmdVelPub,
     pose: Publisher<PoseWithCovarianceStamped>,
     markers: Publisher<MarkerArray>,
@@ -790,11 +797,16 @@ impl RosIo {
                 source,
             })?;
         let n = |field, name: &str| ros_name(field, name, &cfg.node_name);
-        let (scan_n, odom_n, camera_n) = (
-            n("topics.scan", &t.scan)?,
-            n("topics.odom", &t.odom)?,
-            n("topics.camera", &t.camera)?,
-        );
+        let (scan_n, odom_n) = (n("topics.scan", &t.scan)?, n("topics.odom", &t.odom)?);
+        let camera_n: Vec<Name> = match (core.has_camera(), t.cameras.is_empty()) {
+            (false, _) => Vec::new(),
+            (true, true) => vec![n("topics.camera", &t.camera)?],
+            (true, false) => t
+                .cameras
+                .iter()
+                .map(|c| n("topics.cameras", c))
+                .collect::<Result<_, _>>()?,
+        };
         let (cmd_n, pose_n, markers_n) = (
             n("topics.cmd_vel", &t.cmd_vel)?,
             n("topics.pose", &t.pose)?,
@@ -813,11 +825,10 @@ impl RosIo {
             .map_err(GatewayError::Node)?;
         let mut scan = subscription::<LaserScan>(&mut node, &scan_n, &t.qos.scan)?;
         let mut odom = subscription::<Odometry>(&mut node, &odom_n, &t.qos.odom)?;
-        let mut camera = if core.has_camera() {
-            Some(subscription::<Image>(&mut node, &camera_n, &t.qos.camera)?)
-        } else {
-            None
-        };
+        let mut cameras = camera_n
+            .iter()
+            .map(|c| subscription::<Image>(&mut node, c, &t.qos.camera))
+            .collect::<Result<Vec<_>, _>>()?;
         let cmd_vel = if t.cmd_vel_stamped {
             CmdVelPub::Stamped(publisher(&mut node, &cmd_n, &t.qos.cmd_vel)?)
         } else {
@@ -855,7 +866,7 @@ impl RosIo {
             .map_err(GatewayError::Poll)?;
         reg.register(&mut odom, TOKEN_ODOM, Interest::READABLE)
             .map_err(GatewayError::Poll)?;
-        if let Some(c) = camera.as_mut() {
+        for c in &mut cameras {
             reg.register(c, TOKEN_CAMERA, Interest::READABLE)
                 .map_err(GatewayError::Poll)?;
         }
@@ -889,7 +900,12 @@ impl RosIo {
         let names = RosTopicNames {
             scan: scan_n.to_string(),
             odom: odom_n.to_string(),
-            camera: camera_n.to_string(),
+            camera: camera_n
+                .iter()
+                .map(Name::to_string)
+                .collect::<Vec<_>>()
+                .join(", "),
+            cameras: camera_n.iter().map(Name::to_string).collect(),
             cmd_vel: cmd_n.to_string(),
             pose: pose_n.to_string(),
             markers: markers_n.to_string(),
@@ -900,7 +916,7 @@ impl RosIo {
         Ok(Self {
             scan,
             odom,
-            camera,
+            cameras,
             cmd_vel,
             pose,
             markers,
@@ -923,9 +939,11 @@ impl RosIo {
             scan_publishers: self.scan.get_publisher_count(node),
             odom_publishers: self.odom.get_publisher_count(node),
             camera_publishers: self
-                .camera
-                .as_ref()
-                .map_or(0, |c| c.get_publisher_count(node)),
+                .cameras
+                .iter()
+                .map(|c| c.get_publisher_count(node))
+                .min()
+                .unwrap_or(0),
             cmd_vel_subscribers: self.cmd_vel.subscription_count(node),
             pose_subscribers: self.pose.get_subscription_count(node),
             markers_subscribers: self.markers.get_subscription_count(node),
@@ -940,7 +958,7 @@ impl RosIo {
         let Self {
             scan,
             odom,
-            camera,
+            cameras,
             cmd_vel,
             pose,
             markers,
@@ -953,7 +971,7 @@ impl RosIo {
             ..
         } = self;
         drop((
-            scan, odom, camera, cmd_vel, pose, markers, goal_pose, goal_image, nav2,
+            scan, odom, cameras, cmd_vel, pose, markers, goal_pose, goal_image, nav2,
         ));
         drop(node);
         let deadline = Instant::now() + THREAD_JOIN_TIMEOUT;
@@ -1409,26 +1427,27 @@ impl Io<'_> {
             handle,
             ..
         } = self;
-        let Some(camera) = ros.camera.as_ref() else {
-            return false;
-        };
-        take_ros(
-            camera,
-            &ros.names.camera,
-            &mut self.stats,
-            &mut self.once,
-            |msg, info, stats, once| match core.on_image(msg, now_ns()) {
-                Ok(Some(c)) => {
-                    if send_capture(core, ports.panorama.as_ref(), stats, once, &c)
-                        && let Some(h) = handle
-                    {
-                        h.record_latency(Channel::Image, c.header().stamps.sensor_ns, info);
+        let mut more = false;
+        for (i, (camera, name)) in ros.cameras.iter().zip(&ros.names.cameras).enumerate() {
+            more |= take_ros(
+                camera,
+                name,
+                &mut self.stats,
+                &mut self.once,
+                |msg, info, stats, once| match core.on_image(i, msg, now_ns()) {
+                    Ok(Some(c)) => {
+                        if send_capture(core, ports.panorama.as_ref(), stats, once, &c)
+                            && let Some(h) = handle
+                        {
+                            h.record_latency(Channel::Image, c.header().stamps.sensor_ns, info);
+                        }
                     }
-                }
-                Ok(None) => {}
-                Err(r) => log_rejected(&r),
-            },
-        )
+                    Ok(None) => {}
+                    Err(r) => log_rejected(&r),
+                },
+            );
+        }
+        more
     }
 
     fn take_goal_poses(&mut self) -> bool {

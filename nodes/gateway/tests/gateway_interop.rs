@@ -8,6 +8,9 @@
 //!   values sent; malformed messages (NaN ranges, `range_min > range_max`, a NaN angle
 //!   increment, a non-unit quaternion, short image data, an unknown encoding) are counted
 //!   per kind and the gateway goes on; a motion result makes the next image a capture;
+//! - a camera rig: three cameras on topics of their own are joined, one image of each
+//!   since the trigger, into one panorama in the order of their mount yaw; a mono camera
+//!   beside colour ones is counted and the capture waits for the next images;
 //! - commands, belief and map: a CmdVel, a Belief and a map message published into
 //!   iceoryx2 reach the peer as a Twist on `/cmd_vel`, a PoseWithCovarianceStamped on
 //!   `/aifnav/pose` and a MarkerArray on `/aifnav/map_markers` with the map's visited and
@@ -411,6 +414,153 @@ fn gateway_publishes_cyclone_sensors_into_iceoryx2_as_the_simulator_does() {
     let s = summary.stats;
     assert_eq!((s.ros_read_errors, s.ipc_errors), (0, 0));
     assert_eq!(s.core.rejections.total(), 5);
+}
+
+/// A rig of three cameras a third of a turn apart (front, left, right), 32 × 16 each.
+const RIG_PROFILE: &str = r#"
+name = "cyclone_rig"
+
+[camera]
+panoramic = true
+width = 32
+height = 16
+mount_yaws = [0.0, 2.0943951023931953, -2.0943951023931953]
+
+[topics]
+cameras = ["/rig/front/image_raw", "/rig/left/image_raw", "/rig/right/image_raw"]
+
+[topics.qos.camera]
+reliability = "best_effort"
+durability = "volatile"
+depth = 8
+"#;
+
+/// A 32 × 16 camera image in `enc` whose bytes depend on `k`.
+fn rig_image(enc: &str, k: u32) -> Image {
+    let (w, h) = (32u32, 16u32);
+    let ch = if enc == "mono8" { 1 } else { 3 };
+    Image {
+        encoding: enc.into(),
+        width: w,
+        height: h,
+        step: w * ch,
+        data: (0..w * h * ch)
+            .map(|i| ((i * 7 + k * 31) % 251) as u8)
+            .collect(),
+        ..camera_image()
+    }
+}
+
+#[test]
+fn gateway_joins_a_rig_of_cyclone_cameras_into_one_panorama() {
+    if ran_in_own_netns(
+        "gateway_joins_a_rig_of_cyclone_cameras_into_one_panorama",
+        "rig capture: 96 x 16",
+    ) {
+        return;
+    }
+    let profile = RobotProfile::from_toml_str(RIG_PROFILE, "cyclone_rig.toml").expect("rig");
+    let rig_cfg = RigConfig {
+        mount_yaws: profile.camera.mount_yaws.clone(),
+        image_size: Some((32, 16)),
+        frame_id: None,
+    };
+    let mut gw = Gateway::start_with("rig", profile);
+    let bus = Bus::new(gw.names.clone(), "gwtest_rig").expect("iceoryx2");
+    let panoramas = bus.panorama_subscriber().expect("panorama subscriber");
+    let motion = bus
+        .publisher::<MotionResult>(Topic::MotionResult)
+        .expect("motion_result publisher");
+    // Round 1 (the start capture): one image of each camera, bgr8 and rgb8 mixed.
+    let first = [
+        rig_image("bgr8", 1),
+        rig_image("rgb8", 2),
+        rig_image("bgr8", 3),
+    ];
+    // Round 2, after a motion result: a mono front camera beside colour ones cannot be
+    // joined; round 3 then makes the step's capture.
+    let mixed = [
+        rig_image("mono8", 4),
+        rig_image("rgb8", 5),
+        rig_image("rgb8", 6),
+    ];
+    let third = [
+        rig_image("rgb8", 7),
+        rig_image("rgb8", 8),
+        rig_image("bgr8", 9),
+    ];
+    let topics = ["rig_front", "rig_left", "rig_right"];
+    let mut args = vec![
+        "publish".into(),
+        "--sample=wait".into(),
+        sample("odom", &odometry()),
+    ];
+    for (round, images) in [&first, &mixed, &third].into_iter().enumerate() {
+        if round > 0 {
+            args.push("--sample=wait".into());
+        }
+        // Left and right first: the capture waits for the front camera.
+        for i in [1, 2, 0] {
+            args.push(sample(topics[i], &images[i]));
+        }
+    }
+    let mut peer = Peer::start(&args);
+    assert_eq!(peer.line(), "matched");
+    gw.wait("the gateway's three camera readers match the peer", |s| {
+        s.matched.camera_publishers >= 1 && s.matched.odom_publishers >= 1
+    });
+    assert_eq!(peer.line(), "waiting");
+    peer.go();
+    let deadline = Instant::now() + DEADLINE;
+    let (header, pixels) = next_panorama(&panoramas, deadline);
+    let rig = CameraRig::new(&rig_cfg).expect("rig");
+    let odom_yaw = 0.75;
+    let joined = |images: &[Image; 3], ingest_ns| {
+        rig.join(&[&images[0], &images[1], &images[2]], odom_yaw, ingest_ns)
+            .expect("join")
+    };
+    let (want_header, want_pixels) = joined(&first, header.stamps.ingest_ns);
+    assert_eq!(header, want_header);
+    assert_eq!((header.width, header.height), (96, 16));
+    assert!(pixels == want_pixels, "rig panorama pixels differ");
+    println!(
+        "rig capture: {} x {} heading {:.3}",
+        header.width, header.height, header.heading
+    );
+
+    // The next step: the mixed round is counted and dropped, the third is the capture.
+    let goal = Goal {
+        seq: 1,
+        ..Goal::default()
+    };
+    let result = MotionResult::for_goal(&goal, MotionOutcome::Reached, (0.0, 0.0, 0.75), 0.4, 1);
+    motion.send(result).expect("send motion_result");
+    gw.wait("the motion result arms a capture", |s| {
+        s.core.captures_triggered == 1
+    });
+    assert_eq!(peer.line(), "waiting");
+    peer.go();
+    gw.wait("the mono camera beside colour ones is counted", |s| {
+        s.core.rejected(Channel::Image) == 1 && s.core.images == 6
+    });
+    assert_eq!(peer.line(), "waiting");
+    peer.go();
+    assert_eq!(peer.line(), "acked");
+    let s = gw.wait("the third round is the step's capture", |s| {
+        s.core.panoramas == 2 && s.core.images == 9
+    });
+    assert_eq!(s.core.rejections.count(RejectKind::Inconsistent), 1);
+    let (header, pixels) = next_panorama(&panoramas, deadline);
+    let (want_header, want_pixels) = joined(&third, header.stamps.ingest_ns);
+    assert_eq!(header, want_header);
+    assert!(
+        pixels == want_pixels,
+        "the step's rig panorama pixels differ"
+    );
+    peer.finish();
+    let summary = gw.stop();
+    assert_eq!(summary.exit, Exit::Requested);
+    assert_eq!(summary.stats.core.panoramas, 2);
 }
 
 #[test]

@@ -290,6 +290,19 @@ impl RobotProfile {
         self.topics.validate()?;
         self.map.validate()?;
 
+        // A camera rig names a topic per camera.
+        let (yaws, topics) = (&self.camera.mount_yaws, &self.topics.cameras);
+        if yaws.len() != topics.len() {
+            return Err(ConfigError::invalid(
+                "topics.cameras",
+                format!("{} topics", topics.len()),
+                format!(
+                    "must name one topic per entry of camera.mount_yaws ({} entries)",
+                    yaws.len()
+                ),
+            ));
+        }
+
         // Growth needs the lidar to see at least one state spacing plus the margin.
         let reach = self.model.spacing() + self.model.robot_radius;
         if self.lidar.range_max <= reach {
@@ -382,6 +395,27 @@ mod tests {
                 .to_string()
                 .starts_with("control.goal_tolerance")
         );
+        // A rig names one topic per camera.
+        let rig = "name = \"rig\"\n[camera]\npanoramic = true\nwidth = 320\nheight = 120\n\
+                   mount_yaws = [0.0, 3.14159265358979]\n[topics]\n";
+        let p = RobotProfile::from_toml_str(
+            &format!("{rig}cameras = [\"/front/image_raw\", \"/back/image_raw\"]\n"),
+            "rig.toml",
+        )
+        .unwrap();
+        assert_eq!(p.topics.cameras.len(), 2);
+        let e = RobotProfile::from_toml_str(
+            &format!("{rig}cameras = [\"/front/image_raw\"]\n"),
+            "rig.toml",
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("topics.cameras"), "{e}");
+        let e = RobotProfile::from_toml_str(
+            &format!("{rig}cameras = [\"/front/image_raw\", \"/front/image_raw\"]\n"),
+            "rig.toml",
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("topics.cameras[1]"), "{e}");
         let p = RobotProfile {
             name: "a b".into(),
             ..Default::default()

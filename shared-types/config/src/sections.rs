@@ -161,15 +161,24 @@ impl LidarParams {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CameraParams {
-    /// Whether the robot has a 360° camera (the gateway subscribes `topics.camera`). The
+    /// Whether the robot sees all round: one 360° camera (the gateway subscribes
+    /// `topics.camera`) or a rig of cameras (`mount_yaws`, on `topics.cameras`). The
     /// simulator renders panoramas either way.
     pub panoramic: bool,
-    /// Width of the raw equirectangular image, pixels.
+    /// Width of the raw equirectangular image, pixels; of each camera's image in a rig.
     pub width: u32,
-    /// Height of the raw image, pixels.
+    /// Height of the raw image (of each camera's image in a rig), pixels.
     pub height: u32,
-    /// Yaw of the image's column 0 relative to the robot's forward axis, radians.
+    /// Yaw of the image's column 0 relative to the robot's forward axis, radians (one
+    /// 360° camera).
     pub mount_yaw: f64,
+    /// A rig of cameras instead of one 360° camera: per entry of `topics.cameras`, the
+    /// direction its image's centre looks in, relative to the robot's forward axis,
+    /// radians counter-clockwise. The cameras must be evenly spaced, each covering
+    /// `2π / N` of the panorama (`width` columns); the gateway joins one image of each,
+    /// taken after the same motion, in the order of these yaws. Empty (the default): one
+    /// 360° camera.
+    pub mount_yaws: Vec<f64>,
     /// Panoramas per second (the simulator renders one per step in lock-step mode).
     pub rate_hz: f64,
 }
@@ -181,6 +190,7 @@ impl Default for CameraParams {
             width: 1024,
             height: 256,
             mount_yaw: 0.0,
+            mount_yaws: Vec::new(),
             rate_hz: 5.0,
         }
     }
@@ -191,21 +201,79 @@ impl CameraParams {
     pub fn validate(&self) -> Result<(), ConfigError> {
         check::range_u32("camera.width", self.width, 16, PanoramaHeader::MAX_WIDTH)?;
         check::range_u32("camera.height", self.height, 8, PanoramaHeader::MAX_HEIGHT)?;
-        let bytes = self.width as usize * self.height as usize * 3;
+        let cameras = self.mount_yaws.len().max(1);
+        let width = self.width as usize * cameras;
+        if width > PanoramaHeader::MAX_WIDTH as usize {
+            return Err(ConfigError::invalid(
+                "camera.width",
+                self.width,
+                format!(
+                    "{cameras} cameras of {} columns make {width}, more than the panorama maximum of {}",
+                    self.width,
+                    PanoramaHeader::MAX_WIDTH
+                ),
+            ));
+        }
+        let bytes = width * self.height as usize * 3;
         if bytes > PanoramaHeader::MAX_PAYLOAD_BYTES {
             return Err(ConfigError::invalid(
                 "camera.height",
                 self.height,
                 format!(
-                    "{} x {} RGB is {bytes} bytes, more than the panorama maximum of {}",
-                    self.width,
+                    "{width} x {} RGB is {bytes} bytes, more than the panorama maximum of {}",
                     self.height,
                     PanoramaHeader::MAX_PAYLOAD_BYTES
                 ),
             ));
         }
         check::range_f64("camera.mount_yaw", self.mount_yaw, -TAU, TAU)?;
+        self.validate_rig()?;
         check::positive("camera.rate_hz", self.rate_hz)?;
+        Ok(())
+    }
+
+    /// Columns of the panorama the camera gives: `width`, times the cameras of a rig.
+    pub fn panorama_width(&self) -> u32 {
+        self.width * self.mount_yaws.len().max(1) as u32
+    }
+
+    /// The rig's yaws: finite, within ±2π, evenly spaced (to 1 mrad), at most 16 cameras.
+    fn validate_rig(&self) -> Result<(), ConfigError> {
+        const MAX_CAMERAS: usize = 16;
+        const SPACING_TOLERANCE: f64 = 1e-3;
+        let yaws = &self.mount_yaws;
+        if yaws.len() > MAX_CAMERAS {
+            return Err(ConfigError::invalid(
+                "camera.mount_yaws",
+                format!("{} entries", yaws.len()),
+                format!("at most {MAX_CAMERAS} cameras"),
+            ));
+        }
+        for (i, &y) in yaws.iter().enumerate() {
+            if !(-TAU..=TAU).contains(&y) {
+                return Err(ConfigError::invalid(
+                    "camera.mount_yaws",
+                    format!("[{i}] = {y}"),
+                    "must be finite and within -2π..2π rad",
+                ));
+            }
+        }
+        let wrap = |a: f64| (a + std::f64::consts::PI).rem_euclid(TAU) - std::f64::consts::PI;
+        let mut sorted: Vec<f64> = yaws.iter().map(|&y| wrap(y)).collect();
+        sorted.sort_by(f64::total_cmp);
+        let spacing = TAU / yaws.len().max(1) as f64;
+        for (k, y) in sorted.iter().enumerate() {
+            if wrap(y - sorted[0] - k as f64 * spacing).abs() > SPACING_TOLERANCE {
+                return Err(ConfigError::invalid(
+                    "camera.mount_yaws",
+                    format!("{yaws:?}"),
+                    format!(
+                        "the cameras must be evenly spaced, {spacing:.4} rad apart, each covering 2π / {}",
+                        yaws.len()
+                    ),
+                ));
+            }
+        }
         Ok(())
     }
 }
@@ -526,6 +594,34 @@ mod tests {
         SimParams::default().validate().unwrap();
         MapParams::default().validate().unwrap();
         assert_eq!(MapParams::default().publish_period_ns(), 1_000_000_000);
+    }
+
+    #[test]
+    fn a_camera_rig_must_be_evenly_spaced_and_fit_a_panorama() {
+        use std::f64::consts::FRAC_PI_2;
+        let rig = |yaws: Vec<f64>, width: u32| CameraParams {
+            panoramic: true,
+            width,
+            height: 240,
+            mount_yaws: yaws,
+            ..Default::default()
+        };
+        // Four cameras a quarter turn apart, in any order and any wrap.
+        let four = vec![0.0, FRAC_PI_2, -FRAC_PI_2, 2.0 * FRAC_PI_2];
+        rig(four.clone(), 640).validate().unwrap();
+        rig(vec![0.3, 0.3 + 2.0 * FRAC_PI_2], 640)
+            .validate()
+            .unwrap();
+        for (yaws, width, field) in [
+            (vec![0.0, 1.0, 2.0], 640, "camera.mount_yaws"),
+            (vec![0.0, f64::NAN], 640, "camera.mount_yaws"),
+            (vec![0.0; 17], 16, "camera.mount_yaws"),
+            // 4 x 2100 columns exceed the panorama's 8192.
+            (four, 2100, "camera.width"),
+        ] {
+            let e = rig(yaws.clone(), width).validate().unwrap_err();
+            assert!(e.to_string().starts_with(field), "{yaws:?}: {e}");
+        }
     }
 
     #[test]

@@ -17,6 +17,10 @@ pub struct RosTopics {
     pub cmd_vel: String,
     /// `sensor_msgs/Image` input: the 360° camera's equirectangular image.
     pub camera: String,
+    /// `sensor_msgs/Image` inputs of a camera rig, one per entry of `camera.mount_yaws`
+    /// (same order), all with `qos.camera`; empty (the default): the one 360° camera on
+    /// `camera`.
+    pub cameras: Vec<String>,
     /// Nav2 `nav2_msgs/action/NavigateToPose` action name.
     pub navigate_to_pose: String,
     /// How ROS 2 services (and so actions) map onto DDS: the peers' RMW decides.
@@ -53,6 +57,7 @@ impl Default for RosTopics {
             odom: "/odom".into(),
             cmd_vel: "/cmd_vel".into(),
             camera: "/camera/image_raw".into(),
+            cameras: Vec::new(),
             navigate_to_pose: "navigate_to_pose".into(),
             service_mapping: RosServiceMapping::Enhanced,
             markers: "/aifnav/map_markers".into(),
@@ -274,6 +279,17 @@ impl RosTopics {
             ("topics.goal_image", &self.goal_image),
         ] {
             ros_name(field, name)?;
+        }
+        for (i, name) in self.cameras.iter().enumerate() {
+            let field = format!("topics.cameras[{i}]");
+            ros_name(&field, name)?;
+            if self.cameras[..i].contains(name) {
+                return Err(ConfigError::invalid(
+                    field,
+                    format!("{name:?}"),
+                    "each camera needs a topic of its own",
+                ));
+            }
         }
         // The goal service's own bounds (`GoalRequest::MAX_RADIUS`).
         crate::check::positive("topics.goal_radius", self.goal_radius)?;

@@ -199,6 +199,63 @@ impl CameraRig {
         self.order.len()
     }
 
+    /// Checks one camera's image on its own (frame, stamp, encoding, size, step and data
+    /// length), as [`CameraRig::plan`] checks each: with a configured image size, that
+    /// size; without, any non-zero size. Returns its encoding.
+    pub fn check(&self, img: &Image) -> Result<RosEncoding, Rejection> {
+        let size = self.image_size.unwrap_or((img.width, img.height));
+        self.check_one(img, size).map(|(enc, _)| enc)
+    }
+
+    /// One image against the size `(width, height)`: its encoding and sensor stamp.
+    fn check_one(
+        &self,
+        img: &Image,
+        (ew, eh): (u32, u32),
+    ) -> Result<(RosEncoding, u64), Rejection> {
+        let f = FieldName::new;
+        check::frame(
+            f("Image.header.frame_id"),
+            &img.header.frame_id,
+            self.frame_id.as_deref(),
+        )?;
+        let stamp = check::stamp(f("Image.header.stamp"), img.header.stamp)?;
+        let enc = RosEncoding::parse(&img.encoding).ok_or_else(|| Rejection::UnknownEncoding {
+            field: f("Image.encoding"),
+            value: img.encoding.clone(),
+        })?;
+        if img.width != ew || img.height != eh || img.width == 0 || img.height == 0 {
+            return Err(Rejection::SizeMismatch {
+                field: f("Image.width"),
+                actual_width: img.width,
+                actual_height: img.height,
+                expected_width: ew.max(1),
+                expected_height: eh.max(1),
+            });
+        }
+        let row = img.width as usize * enc.channels();
+        if (img.step as usize) < row {
+            return Err(Rejection::ShortImageData {
+                field: f("Image.step"),
+                actual: img.step as usize,
+                expected: row,
+                height: 1,
+                step: img.step,
+            });
+        }
+        let needed = img.step as usize * img.height as usize;
+        if img.data.len() < needed {
+            return Err(Rejection::ShortImageData {
+                field: f("Image.data"),
+                actual: img.data.len(),
+                expected: needed,
+                height: img.height,
+                step: img.step,
+            });
+        }
+        Ok((enc, stamp))
+    }
+
     /// Checks `images` (one per camera, in configuration order) taken while the robot's
     /// odometry yaw was `robot_yaw`; `now_ns` is the ingest stamp.
     pub fn plan(
@@ -220,47 +277,8 @@ impl CameraRig {
         let mut sensor_ns = u64::MAX;
         let (w0, h0) = (images[0].width, images[0].height);
         for img in images {
-            check::frame(
-                f("Image.header.frame_id"),
-                &img.header.frame_id,
-                self.frame_id.as_deref(),
-            )?;
-            sensor_ns = sensor_ns.min(check::stamp(f("Image.header.stamp"), img.header.stamp)?);
-            let enc =
-                RosEncoding::parse(&img.encoding).ok_or_else(|| Rejection::UnknownEncoding {
-                    field: f("Image.encoding"),
-                    value: img.encoding.clone(),
-                })?;
-            let (ew, eh) = self.image_size.unwrap_or((w0, h0));
-            if img.width != ew || img.height != eh || img.width == 0 || img.height == 0 {
-                return Err(Rejection::SizeMismatch {
-                    field: f("Image.width"),
-                    actual_width: img.width,
-                    actual_height: img.height,
-                    expected_width: ew.max(1),
-                    expected_height: eh.max(1),
-                });
-            }
-            let row = img.width as usize * enc.channels();
-            if (img.step as usize) < row {
-                return Err(Rejection::ShortImageData {
-                    field: f("Image.step"),
-                    actual: img.step as usize,
-                    expected: row,
-                    height: 1,
-                    step: img.step,
-                });
-            }
-            let needed = img.step as usize * img.height as usize;
-            if img.data.len() < needed {
-                return Err(Rejection::ShortImageData {
-                    field: f("Image.data"),
-                    actual: img.data.len(),
-                    expected: needed,
-                    height: img.height,
-                    step: img.step,
-                });
-            }
+            let (enc, stamp) = self.check_one(img, self.image_size.unwrap_or((w0, h0)))?;
+            sensor_ns = sensor_ns.min(stamp);
             if let Some(first) = encodings.first()
                 && RosEncoding::pixel_encoding(*first) != enc.pixel_encoding()
             {

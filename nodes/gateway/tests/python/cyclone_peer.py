@@ -30,7 +30,8 @@ image (sensor_msgs/Image on rt/camera/image_raw), cmd_vel (geometry_msgs/Twist o
 rt/cmd_vel), pose (geometry_msgs/PoseWithCovarianceStamped on rt/aifnav/pose), markers
 (visualization_msgs/MarkerArray on rt/aifnav/map_markers, transient-local), goal_pose
 (geometry_msgs/PoseStamped on rt/aifnav/goal_pose), goal_image (sensor_msgs/Image on
-rt/aifnav/goal_image). Exits 2 when nothing matches or arrives before the deadline.
+rt/aifnav/goal_image), rig_front, rig_left, rig_right (sensor_msgs/Image on
+rt/rig/<name>/image_raw: a camera rig). Exits 2 when nothing matches or arrives before the deadline.
 """
 
 import argparse
@@ -233,6 +234,10 @@ TOPICS = {
     "markers": ("rt/aifnav/map_markers", MarkerArray, True),
     "goal_pose": ("rt/aifnav/goal_pose", PoseStamped, False),
     "goal_image": ("rt/aifnav/goal_image", Image, False),
+    # A rig of three cameras (the rig test's profile names these topics).
+    "rig_front": ("rt/rig/front/image_raw", Image, False),
+    "rig_left": ("rt/rig/left/image_raw", Image, False),
+    "rig_right": ("rt/rig/right/image_raw", Image, False),
 }
 
 

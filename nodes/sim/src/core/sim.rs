@@ -58,15 +58,16 @@ impl SimParams {
     ///   `sim.odom_rot_noise_per_m` the heading drift per √m, `sim.collision_debounce_s`
     ///   the contact debounce, and `[sim.render]` the panorama renderer: the simulator has
     ///   no parameter the profile does not give.
-    /// - The panorama is `camera.width × camera.height` if the profile has a `[camera]`
-    ///   section, else `perception.panorama_width × panorama_height`.
+    /// - The panorama is `camera.width × camera.height` (of a rig: its cameras side by
+    ///   side, `camera.panorama_width()` columns) if the profile has a `[camera]` section,
+    ///   else `perception.panorama_width × panorama_height`.
     pub fn from_profile(profile: &RobotProfile, camera_section: bool) -> (Self, u32) {
         let control = profile.control.rate_hz;
         let physics_min = profile.sim.rate_hz.max(MIN_TRAJECTORY_HZ);
         // The epsilon keeps exact multiples exact (100 / 20 = 5, not 6).
         let substeps = ((physics_min / control) - 1e-9).ceil().max(1.0) as u32;
         let (width, height) = if camera_section {
-            (profile.camera.width, profile.camera.height)
+            (profile.camera.panorama_width(), profile.camera.height)
         } else {
             (
                 profile.perception.panorama_width,
