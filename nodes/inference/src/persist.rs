@@ -474,6 +474,23 @@ mod tests {
         (node, states, goals)
     }
 
+    /// A checkpoint round trip changes nothing the model goes on with: the same run with
+    /// a compaction after every step, after every fourth, and never, publishes the same
+    /// goals and ends in the same state (what lets a compaction run beside the live node).
+    #[test]
+    fn compactions_do_not_change_the_run() {
+        let dir = tempfile::tempdir().unwrap();
+        let runs: Vec<_> = [1, 4, 1000]
+            .into_iter()
+            .map(|every| run(&dir.path().join(format!("c{every}.ckpt")), every, 40))
+            .collect();
+        for (node, states, goals) in &runs[1..] {
+            assert_eq!(goals, &runs[0].2);
+            assert_eq!(states, &runs[0].1);
+            assert_eq!(node.lsn(), runs[0].0.lsn());
+        }
+    }
+
     /// Recovery (checkpoint + replay of the journal) is the live node bit for bit, at
     /// every step and with compactions in between; and the recovered node goes on
     /// exactly as the live one.

@@ -193,6 +193,13 @@ pub trait ByteSink {
     }
     /// Writes byte `i` (panics out of bounds, like indexing).
     fn set(&mut self, i: usize, v: u8);
+    /// Writes `src` at `at..at + src.len()` (panics out of bounds, like indexing); one
+    /// copy where the sink allows it.
+    fn write_at(&mut self, at: usize, src: &[u8]) {
+        for (k, &v) in src.iter().enumerate() {
+            self.set(at + k, v);
+        }
+    }
 }
 
 impl ByteSink for [u8] {
@@ -201,6 +208,9 @@ impl ByteSink for [u8] {
     }
     fn set(&mut self, i: usize, v: u8) {
         self[i] = v;
+    }
+    fn write_at(&mut self, at: usize, src: &[u8]) {
+        self[at..at + src.len()].copy_from_slice(src);
     }
 }
 
@@ -211,6 +221,9 @@ impl ByteSink for Vec<u8> {
     fn set(&mut self, i: usize, v: u8) {
         self[i] = v;
     }
+    fn write_at(&mut self, at: usize, src: &[u8]) {
+        self[at..at + src.len()].copy_from_slice(src);
+    }
 }
 
 impl ByteSink for [std::mem::MaybeUninit<u8>] {
@@ -220,11 +233,32 @@ impl ByteSink for [std::mem::MaybeUninit<u8>] {
     fn set(&mut self, i: usize, v: u8) {
         self[i].write(v);
     }
+    fn write_at(&mut self, at: usize, src: &[u8]) {
+        for (d, &v) in self[at..at + src.len()].iter_mut().zip(src) {
+            d.write(v);
+        }
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_sink_writes_a_slice_where_it_is_told() {
+        let src = [7u8, 8, 9];
+        let mut bytes = vec![0u8; 6];
+        bytes.write_at(2, &src);
+        assert_eq!(bytes, [0, 0, 7, 8, 9, 0]);
+        let mut slice = [0u8; 6];
+        slice[..].write_at(3, &src);
+        assert_eq!(slice, [0, 0, 0, 7, 8, 9]);
+        let mut uninit = [std::mem::MaybeUninit::new(0u8); 6];
+        uninit[..].write_at(1, &src);
+        // SAFETY: every element was initialised by `new` or `write_at`.
+        let got: Vec<u8> = uninit.iter().map(|b| unsafe { b.assume_init() }).collect();
+        assert_eq!(got, [0, 7, 8, 9, 0, 0]);
+    }
 
     #[test]
     fn payload_length_is_checked() {

@@ -345,6 +345,7 @@ impl CameraRig {
         let w = plan.header.width as usize / self.order.len();
         let cam_row = w * out_ch;
         let out_row = plan.header.width as usize * out_ch;
+        let mut scratch = Vec::with_capacity(cam_row);
         for (slot, &cam) in self.order.iter().enumerate() {
             let img = images[cam];
             let enc = plan.encodings[cam];
@@ -361,7 +362,7 @@ impl CameraRig {
                         step: img.step,
                     });
                 };
-                flip_row(src, out, at, enc);
+                flip_row(src, out, at, enc, &mut scratch);
             }
         }
         Ok(())
@@ -381,24 +382,37 @@ impl CameraRig {
     }
 }
 
-/// One row reversed left to right, BGR turned into RGB, written at `out[at..]`.
-fn flip_row<O: ByteSink + ?Sized>(src: &[u8], out: &mut O, at: usize, enc: RosEncoding) {
+/// One row reversed left to right, BGR turned into RGB, written at `out[at..]` in one
+/// copy from `scratch` (a buffer reused between rows).
+fn flip_row<O: ByteSink + ?Sized>(
+    src: &[u8],
+    out: &mut O,
+    at: usize,
+    enc: RosEncoding,
+    scratch: &mut Vec<u8>,
+) {
+    scratch.clear();
+    scratch.resize(src.len(), 0);
     match enc {
         RosEncoding::Mono8 => {
-            for (k, s) in src.iter().rev().enumerate() {
-                out.set(at + k, *s);
+            for (d, s) in scratch.iter_mut().zip(src.iter().rev()) {
+                *d = *s;
             }
         }
-        RosEncoding::Rgb8 | RosEncoding::Bgr8 => {
-            let bgr = enc == RosEncoding::Bgr8;
-            for (k, s) in src.chunks_exact(3).rev().enumerate() {
-                let (r, b) = if bgr { (s[2], s[0]) } else { (s[0], s[2]) };
-                out.set(at + 3 * k, r);
-                out.set(at + 3 * k + 1, s[1]);
-                out.set(at + 3 * k + 2, b);
+        RosEncoding::Rgb8 => {
+            for (d, s) in scratch.chunks_exact_mut(3).zip(src.chunks_exact(3).rev()) {
+                d.copy_from_slice(s);
+            }
+        }
+        RosEncoding::Bgr8 => {
+            for (d, s) in scratch.chunks_exact_mut(3).zip(src.chunks_exact(3).rev()) {
+                d[0] = s[2];
+                d[1] = s[1];
+                d[2] = s[0];
             }
         }
     }
+    out.write_at(at, scratch);
 }
 
 #[cfg(test)]
