@@ -366,6 +366,20 @@ pub struct ExploreArgs {
     /// (Yamauchi's frontier explorer, the yardstick; same simulator and control).
     #[arg(long, value_enum, default_value_t = PlannerArg::Aif)]
     pub planner: PlannerArg,
+    /// A closed loop over ROS 2: the simulator as a ROS 2 robot (its scans, odometry and
+    /// panoramas published over DDS, `/cmd_vel` taken from DDS) and the gateway in front
+    /// of the pipeline. Real time (implied).
+    #[arg(long, conflicts_with_all = ["in_process", "hold"])]
+    pub via_ros2: bool,
+    /// With --via-ros2: Nav2 mode. The gateway sends the agent's goals to a stand-in
+    /// `navigate_to_pose` server (the built-in controller behind the action), which drives
+    /// the robot over DDS.
+    #[arg(long, requires = "via_ros2")]
+    pub nav2: bool,
+    /// With --via-ros2: the DDS domain of the loop (default 77, away from ROS 2's
+    /// default 0 and the low ids robots usually have).
+    #[arg(long, requires = "via_ros2", value_parser = clap::value_parser!(u16).range(0..=232))]
+    pub ros_domain_id: Option<u16>,
 }
 
 /// `--planner`.
@@ -570,6 +584,23 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
     };
     let s = if a.in_process {
         aifnav_launch::supervisor::run_in_process(&cfg)?
+    } else if a.via_ros2 {
+        anyhow::ensure!(
+            a.planner == PlannerArg::Aif,
+            "--via-ros2 runs the active-inference agent (--planner aif)"
+        );
+        if !a.realtime {
+            eprintln!(
+                "--via-ros2 runs in real time (--realtime implied): DDS gives the lock-step simulator no handshake to wait on"
+            );
+        }
+        let ros2 = aifnav_launch::supervisor::ViaRos2 {
+            nav2: a.nav2,
+            domain_id: a
+                .ros_domain_id
+                .unwrap_or(aifnav_launch::supervisor::VIA_ROS2_DEFAULT_DOMAIN_ID),
+        };
+        aifnav_launch::supervisor::run_via_ros2(&cfg, ros2)?
     } else {
         aifnav_launch::supervisor::run(&cfg)?
     };
@@ -598,6 +629,20 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
         );
     } else {
         println!("decision latency: not measured (in process, on the simulated clock)");
+    }
+    if let Some(d) = &s.dds {
+        println!(
+            "over DDS (domain {}{}): gateway {}, robot {}{}",
+            d.domain_id,
+            if d.nav2 { ", nav2 mode" } else { "" },
+            d.gateway,
+            d.robot,
+            if d.nav2 {
+                format!(", navigate_to_pose server {}", d.nav2_server)
+            } else {
+                String::new()
+            }
+        );
     }
     println!("results in {}", a.out.display());
     Ok(())
@@ -672,9 +717,11 @@ fn run_node(name: &str, args: Vec<std::ffi::OsString>) -> anyhow::Result<()> {
         "perception" => aifnav_perception::process::main_with_args(argv),
         "control" => aifnav_control::process::main_with_args(argv),
         "gateway" => Ok(aifnav_gateway::process::main_with_args(argv)?),
+        "sim-ros2" => Ok(aifnav_ros2_robot::sim_bridge::main_with_args(argv)?),
+        "nav2-stand-in" => Ok(aifnav_ros2_robot::nav2_server::main_with_args(argv)?),
         other => {
             anyhow::bail!(
-                "unknown node `{other}` (expected sim, gateway, perception, inference, frontier or control)"
+                "unknown node `{other}` (expected sim, gateway, perception, inference, frontier, control, sim-ros2 or nav2-stand-in)"
             )
         }
     }

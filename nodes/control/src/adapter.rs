@@ -246,6 +246,15 @@ impl ControlCore {
         self.answer(scan, valid, out, now_ns);
     }
 
+    /// Drops the active goal without a motion result (its requester canceled it, e.g. a
+    /// `navigate_to_pose` cancel); the next scan is answered with a stop. Returns the goal.
+    pub fn cancel(&mut self) -> Option<Goal> {
+        let g = self.planner.cancel()?;
+        self.reported_seq = self.reported_seq.max(g.seq);
+        tracing::info!(seq = g.seq, "goal canceled");
+        Some(g)
+    }
+
     /// Ends the run: the active goal is reported aborted; in real time a last stop.
     pub fn shutdown(&mut self, out: &mut Vec<Output>, now_ns: u64) {
         if let Some(g) = self.planner.goal().copied() {

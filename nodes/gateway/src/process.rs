@@ -195,6 +195,73 @@ pub struct Args {
     /// Name of the gateway's ROS node.
     #[arg(long, default_value = DEFAULT_NODE_NAME)]
     pub node_name: String,
+    /// On the way out, write the run's counters ([`GatewayCounters`]) as JSON here.
+    #[arg(long, value_name = "FILE")]
+    pub stats_file: Option<std::path::PathBuf>,
+}
+
+/// The counters a run writes with `--stats-file` (what came in over DDS, what went out).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
+pub struct GatewayCounters {
+    /// LaserScans translated and published.
+    pub scans: u64,
+    /// Odometry messages translated and published.
+    pub odoms: u64,
+    /// Camera images that passed the checks.
+    pub images: u64,
+    /// Captures published as panoramas.
+    pub panoramas: u64,
+    /// Commands sent on `topics.cmd_vel`.
+    pub cmd_vels: u64,
+    /// Commands not forwarded because Nav2 drives.
+    pub cmd_vels_dropped: u64,
+    /// ROS messages rejected by the checks.
+    pub rejected: u64,
+    /// ROS samples that did not decode.
+    pub ros_read_errors: u64,
+    /// ROS publishes that failed.
+    pub ros_write_errors: u64,
+    /// iceoryx2 errors.
+    pub ipc_errors: u64,
+    /// Nav2 mode: stack goals sent to `navigate_to_pose`.
+    pub nav2_goals: u64,
+    /// Nav2 mode: goals the server accepted.
+    pub nav2_accepted: u64,
+    /// Nav2 mode: feedback messages.
+    pub nav2_feedbacks: u64,
+    /// Nav2 mode: results received.
+    pub nav2_results: u64,
+    /// Nav2 mode: motion results published.
+    pub nav2_motion_results: u64,
+}
+
+impl From<&GatewayStats> for GatewayCounters {
+    fn from(s: &GatewayStats) -> Self {
+        let c = &s.core;
+        Self {
+            scans: c.scans,
+            odoms: c.odoms,
+            images: c.images,
+            panoramas: c.panoramas,
+            cmd_vels: c.cmd_vels,
+            cmd_vels_dropped: s.cmd_vels_dropped,
+            rejected: c.rejections.total(),
+            ros_read_errors: s.ros_read_errors,
+            ros_write_errors: s.ros_write_errors,
+            ipc_errors: s.ipc_errors,
+            nav2_goals: s.nav2.goals,
+            nav2_accepted: s.nav2.accepted,
+            nav2_feedbacks: s.nav2.feedbacks,
+            nav2_results: s.nav2.results,
+            nav2_motion_results: s.nav2.motion_results,
+        }
+    }
+}
+
+/// Writes `value` as pretty JSON to `path` (a node's `--stats-file`).
+pub fn write_stats_file<T: Serialize>(path: &std::path::Path, value: &T) -> std::io::Result<()> {
+    let text = serde_json::to_string_pretty(value).map_err(std::io::Error::other)?;
+    std::fs::write(path, text + "\n")
 }
 
 /// Everything a run needs.
@@ -520,7 +587,12 @@ where
 {
     let args = Args::parse_from(argv);
     let cfg = GatewayConfig::from_args(&args)?;
-    run(&cfg, None)?;
+    let summary = run(&cfg, None)?;
+    if let Some(path) = &args.stats_file
+        && let Err(e) = write_stats_file(path, &GatewayCounters::from(&summary.stats))
+    {
+        tracing::warn!("cannot write {}: {e}", path.display());
+    }
     Ok(())
 }
 
@@ -613,10 +685,12 @@ impl CmdVelPub {
 /// The DDS side's readiness as one file descriptor for the WaitSet: mio's epoll instance,
 /// readable while a registered subscription (or the waker) has an event not yet taken.
 #[derive(Debug)]
-struct DdsReadiness(FileDescriptor);
+pub struct DdsReadiness(FileDescriptor);
 
 impl DdsReadiness {
-    fn new(poll: &Poll) -> Option<Self> {
+    /// The poll's epoll descriptor, to attach to an iceoryx2 WaitSet (`None`: no valid
+    /// descriptor).
+    pub fn new(poll: &Poll) -> Option<Self> {
         FileDescriptor::non_owning_new(poll.as_raw_fd()).map(Self)
     }
 }
@@ -750,7 +824,7 @@ pub fn publisher<M: RosMessage + Serialize>(
 /// DDS participant's, the spinner's) inherit the mask and the signals go to the loop's
 /// thread, whose wait they interrupt. A signal that arrives meanwhile stays pending and is
 /// taken when the mask is restored.
-fn with_termination_signals_blocked<T>(f: impl FnOnce() -> T) -> T {
+pub fn with_termination_signals_blocked<T>(f: impl FnOnce() -> T) -> T {
     // SAFETY: plain libc calls on stack-allocated signal sets; pthread_sigmask only
     // changes this thread's mask, and the old one is restored below.
     let old = unsafe {

@@ -210,6 +210,63 @@ pub struct Summary {
     pub state_position_error: Option<StateErrorStats>,
     /// The odometry's drift from the ground truth (`None`: no belief on record).
     pub odometry_drift: Option<DriftStats>,
+    /// `--via-ros2`: what went over DDS (`None` for a run over iceoryx2 only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dds: Option<DdsSummary>,
+}
+
+/// A closed loop over ROS 2 ([`run_via_ros2`]): the simulator as a ROS 2 robot on a
+/// service prefix of its own, the gateway in front of the pipeline, DDS between them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ViaRos2 {
+    /// Nav2 mode: the gateway sends the agent's goals to a stand-in `navigate_to_pose`
+    /// server (node `nav2-stand-in`, the built-in controller behind the action) on the
+    /// robot's side; no control node in the pipeline.
+    pub nav2: bool,
+    /// The DDS domain of the loop.
+    pub domain_id: u16,
+}
+
+/// The DDS domain of `--via-ros2` by default: away from ROS 2's default 0 and the low ids
+/// robots are usually given, so a loop on a lab's network does not talk to its robots.
+pub const VIA_ROS2_DEFAULT_DOMAIN_ID: u16 = 77;
+
+/// What went over DDS in a `--via-ros2` run: each node's counters as it wrote them with
+/// `--stats-file` (`null` if a node wrote none).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct DdsSummary {
+    /// The DDS domain.
+    pub domain_id: u16,
+    /// Nav2 mode.
+    pub nav2: bool,
+    /// The gateway (`aifnav_gateway::process::GatewayCounters`): scans, odometry and
+    /// images received, captures published, commands sent.
+    pub gateway: serde_json::Value,
+    /// The robot's side (`sim-ros2`, `aifnav_ros2_robot::sim_bridge::BridgeCounters`):
+    /// scans, odometry and images published, commands received.
+    pub robot: serde_json::Value,
+    /// Nav2 mode: the stand-in server (`aifnav_ros2_robot::nav2_server::ServerCounters`).
+    pub nav2_server: serde_json::Value,
+}
+
+/// The `--stats-file` of node `name` in `out`.
+fn stats_file(out: &Path, name: &str) -> PathBuf {
+    out.join(format!("{name}_stats.json"))
+}
+
+/// A `--stats-file` read back (`null` when missing or not JSON, with a warning).
+fn read_stats(out: &Path, name: &str) -> serde_json::Value {
+    let path = stats_file(out, name);
+    match std::fs::read_to_string(&path)
+        .map_err(anyhow::Error::from)
+        .and_then(|t| Ok(serde_json::from_str(&t)?))
+    {
+        Ok(v) => v,
+        Err(e) => {
+            tracing::warn!("no counters from node {name} ({}): {e}", path.display());
+            serde_json::Value::Null
+        }
+    }
 }
 
 struct NodeProc {
@@ -636,6 +693,82 @@ fn remove_stale_iceoryx2_nodes() {
 
 /// Runs one exploration and writes its results into `cfg.out`.
 pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
+    run_with(cfg, None)
+}
+
+/// Runs one exploration as [`run`] does, but as a closed loop over ROS 2: the simulator
+/// is a ROS 2 robot (node `sim` on a service prefix of its own, the pipeline's prefix
+/// with `_robot`, streaming its camera, and node `sim-ros2` publishing its scans,
+/// odometry and panoramas over DDS and taking `/cmd_vel` from DDS), and the gateway stands
+/// in front of perception, inference and control (or, with `ros2.nav2`, in front of
+/// perception and inference, sending goals to node `nav2-stand-in`). Every sensor message
+/// and command of the robot goes through DDS; the supervisor still reads the simulator's
+/// ground truth and coverage from its own iceoryx2 topics (instrumentation, not the
+/// robot's data path). Real time only: lock-step through DDS would need the simulator to
+/// wait for answers that DDS gives no handshake for, so `cfg.realtime` is taken as on.
+/// The profile the nodes get is written to `cfg.out/robot.toml`: the simulated robot has
+/// a 360° camera (`camera.panoramic = true`: the simulator renders one), and in Nav2 mode
+/// `control.backend = "nav2"`. Each DDS node writes its counters, which `summary.json`
+/// gets as `dds`.
+pub fn run_via_ros2(cfg: &ExploreConfig, ros2: ViaRos2) -> anyhow::Result<Summary> {
+    run_with(cfg, Some(ros2))
+}
+
+/// The robot profile of a `--via-ros2` run, written to `out/robot.toml`; its path.
+fn write_ros2_profile(
+    profile: &RobotProfile,
+    ros2: ViaRos2,
+    out: &Path,
+) -> anyhow::Result<PathBuf> {
+    let mut p = profile.clone();
+    p.camera.panoramic = true;
+    if ros2.nav2 {
+        p.control.backend = aifnav_config::ControlBackend::Nav2;
+    }
+    let text = toml::to_string(&p).context("cannot write the robot profile as TOML")?;
+    let path = out.join("robot.toml");
+    // Checked as every node will read it.
+    RobotProfile::from_toml_str(&text, &path.display().to_string())
+        .context("the robot profile written for --via-ros2 does not read back")?;
+    std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(path)
+}
+
+/// The iceoryx2 prefix of the simulated robot in a `--via-ros2` run with pipeline prefix
+/// `prefix`.
+pub fn robot_prefix(prefix: &str) -> String {
+    format!("{}_robot/", prefix.trim_end_matches('/'))
+}
+
+/// The nodes of a `--via-ros2` run in start order (robot side first).
+fn ros2_nodes(ros2: ViaRos2) -> Vec<&'static str> {
+    let mut v = vec!["sim", "sim-ros2"];
+    if ros2.nav2 {
+        v.push("nav2-stand-in");
+    }
+    v.extend(["gateway", "perception", "inference"]);
+    if !ros2.nav2 {
+        v.push("control");
+    }
+    v
+}
+
+fn run_with(cfg: &ExploreConfig, ros2: Option<ViaRos2>) -> anyhow::Result<Summary> {
+    let realtime_cfg;
+    let cfg = match ros2 {
+        Some(_) => {
+            anyhow::ensure!(
+                cfg.planner == Planner::Aif,
+                "--via-ros2 runs the active-inference agent (the frontier explorer needs no gateway test)"
+            );
+            realtime_cfg = ExploreConfig {
+                realtime: true,
+                ..cfg.clone()
+            };
+            &realtime_cfg
+        }
+        None => cfg,
+    };
     anyhow::ensure!(
         !cfg.hold || cfg.planner == Planner::Aif,
         "--hold needs the active-inference planner: the frontier explorer takes no goals"
@@ -660,24 +793,67 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     let checkpoint = out.join("model.ckpt");
     // Perception's views, beside the model they are the observations of.
     let views = out.join(VIEWS_FILE);
-    remove_previous_run_files(cfg, &logs, &checkpoint, &views);
+    let node_names: Vec<&'static str> = match ros2 {
+        Some(r) => ros2_nodes(r),
+        None => cfg.planner.nodes().to_vec(),
+    };
+    remove_previous_run_files(&node_names, &logs, &checkpoint, &views);
     let prefix = cfg
         .prefix
         .clone()
         .unwrap_or_else(|| format!("aifnav_{}_{}/", std::process::id(), cfg.seed));
     let names = ServiceNames::new(&prefix)?;
     let exe = node_exe(&cfg.exe)?;
-    let sim_extra = sim_extra_args(cfg, max_steps);
-    let args_of =
-        |name: &str| explore_node_args(cfg, name, &prefix, &sim_extra, &checkpoint, &views);
+    let ros2_cfg;
+    let (node_cfg, sim_prefix) = match ros2 {
+        Some(r) => {
+            for n in ["gateway", "sim-ros2", "nav2-stand-in"] {
+                let _ = std::fs::remove_file(stats_file(out, n));
+            }
+            let path = write_ros2_profile(&profile, r, out)?;
+            ros2_cfg = ExploreConfig {
+                robot: path.display().to_string(),
+                ..cfg.clone()
+            };
+            (&ros2_cfg, robot_prefix(&prefix))
+        }
+        None => (cfg, prefix.clone()),
+    };
+    let mut sim_extra = sim_extra_args(node_cfg, max_steps);
+    if ros2.is_some() {
+        sim_extra.push("--camera-stream".into());
+    }
+    let args_of = |name: &str| match ros2 {
+        Some(r) => ros2_node_args(
+            node_cfg,
+            r,
+            name,
+            &prefix,
+            &sim_prefix,
+            &sim_extra,
+            &checkpoint,
+            &views,
+        ),
+        None => explore_node_args(node_cfg, name, &prefix, &sim_extra, &checkpoint, &views),
+    };
 
     // Listen before anything publishes.
     let bus = open_supervisor_bus(names)?;
-    let status_sub = bus.subscriber::<SimStatus>(Topic::SimStatus)?;
+    let sim_bus = match ros2 {
+        Some(_) => Some(Bus::new(
+            ServiceNames::new(&sim_prefix)?,
+            &format!("{}_robot", supervisor_node_name(std::process::id())),
+        )?),
+        None => None,
+    };
+    let status_sub = sim_bus
+        .as_ref()
+        .unwrap_or(&bus)
+        .subscriber::<SimStatus>(Topic::SimStatus)?;
     let belief_sub = bus.subscriber::<Belief>(Topic::Belief)?;
     let mut procs = start_nodes(
         &exe,
-        cfg.planner.nodes().map(|n| (n, args_of(n))).to_vec(),
+        node_names.iter().map(|&n| (n, args_of(n))).collect(),
         &logs,
     )?;
 
@@ -742,10 +918,31 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     // Stop control first (no more motion), then the rest; inference writes its final
     // checkpoint and the simulator flushes its files on SIGTERM.
     procs.stop_in_order(
-        &["control", "perception", cfg.planner.node(), "sim"],
+        &[
+            "control",
+            "nav2-stand-in",
+            "gateway",
+            "sim-ros2",
+            "perception",
+            cfg.planner.node(),
+            "sim",
+        ],
         Duration::from_secs(10),
     );
     result?;
+    if let Some(r) = ros2 {
+        summary.dds = Some(DdsSummary {
+            domain_id: r.domain_id,
+            nav2: r.nav2,
+            gateway: read_stats(out, "gateway"),
+            robot: read_stats(out, "sim-ros2"),
+            nav2_server: if r.nav2 {
+                read_stats(out, "nav2-stand-in")
+            } else {
+                serde_json::Value::Null
+            },
+        });
+    }
     if sim_finished {
         summary.stop_reason = String::new();
     }
@@ -783,13 +980,13 @@ fn open_supervisor_bus(names: ServiceNames) -> anyhow::Result<Bus> {
     Ok(Bus::new(names, &supervisor_node_name(std::process::id()))?)
 }
 
-/// Removes what a previous run left in `out` (model, journal, views, node logs).
-fn remove_previous_run_files(cfg: &ExploreConfig, logs: &Path, checkpoint: &Path, views: &Path) {
+/// Removes what a previous run left in `out` (model, journal, views, the logs of `nodes`).
+fn remove_previous_run_files(nodes: &[&str], logs: &Path, checkpoint: &Path, views: &Path) {
     // A new run starts from an empty map and fresh logs (a restarted node appends).
     let _ = std::fs::remove_file(checkpoint);
     let _ = std::fs::remove_file(aifnav_inference::adapter::journal_path(checkpoint));
     let _ = std::fs::remove_file(views);
-    for name in cfg.planner.nodes() {
+    for name in nodes {
         let _ = std::fs::remove_file(logs.join(format!("{name}.log")));
     }
 }
@@ -863,6 +1060,40 @@ fn explore_node_args(
         "control" => common(&control_extra),
         // The frontier explorer keeps no checkpoint and draws no random numbers.
         _ => common(&[]),
+    }
+}
+
+/// The command-line arguments of node `name` in a `--via-ros2` run: the simulator and
+/// its ROS 2 side on `sim_prefix`, the pipeline on `prefix`, the DDS nodes on
+/// `ros2.domain_id` with their counters in `cfg.out`.
+#[allow(clippy::too_many_arguments)]
+fn ros2_node_args(
+    cfg: &ExploreConfig,
+    ros2: ViaRos2,
+    name: &str,
+    prefix: &str,
+    sim_prefix: &str,
+    sim_extra: &[OsString],
+    checkpoint: &Path,
+    views: &Path,
+) -> Vec<OsString> {
+    let dds = |prefix: &str| -> Vec<OsString> {
+        vec![
+            "--prefix".into(),
+            prefix.to_owned().into(),
+            "--robot".into(),
+            cfg.robot.clone().into(),
+            "--ros-domain-id".into(),
+            ros2.domain_id.to_string().into(),
+            "--stats-file".into(),
+            stats_file(&cfg.out, name).into(),
+        ]
+    };
+    match name {
+        "sim" => explore_node_args(cfg, name, sim_prefix, sim_extra, checkpoint, views),
+        "sim-ros2" => dds(sim_prefix),
+        "nav2-stand-in" | "gateway" => dds(prefix),
+        _ => explore_node_args(cfg, name, prefix, sim_extra, checkpoint, views),
     }
 }
 

@@ -79,6 +79,11 @@ pub struct Args {
     /// verdict "exploration complete" has ended.
     #[arg(long)]
     pub stop_on_complete: bool,
+    /// Real time: stream panoramas at the profile's `camera.rate_hz` of simulated time
+    /// (as a robot's camera streams), besides the captures on motion results. For the
+    /// simulator as a ROS 2 robot, whose camera topic a gateway takes its captures from.
+    #[arg(long, requires = "realtime")]
+    pub camera_stream: bool,
 }
 
 /// Minimum subscribers per published topic before the first publish (see
@@ -221,6 +226,9 @@ pub struct NodeConfig {
     pub stop_rules: StopRules,
     /// Real time: a command older than this is replaced by a stop.
     pub command_timeout: Duration,
+    /// Real time: also capture every this many ticks (`--camera-stream`: the profile's
+    /// `camera.rate_hz`); `None`: only at start and on motion results.
+    pub camera_every_ticks: Option<u64>,
 }
 
 impl NodeConfig {
@@ -256,6 +264,7 @@ impl NodeConfig {
             await_subscribers: None,
             stop_rules: StopRules::default(),
             command_timeout: Duration::from_millis(500),
+            camera_every_ticks: None,
         })
     }
 
@@ -304,6 +313,12 @@ impl NodeConfig {
             stop_coverage: args.stop_coverage,
             on_complete: args.stop_on_complete,
         };
+        if args.camera_stream {
+            cfg.camera_every_ticks = Some(camera_every_ticks(
+                cfg.control_rate_hz(),
+                cfg.profile.camera.rate_hz,
+            )?);
+        }
         Ok(cfg)
     }
 
@@ -321,6 +336,15 @@ impl NodeConfig {
     pub fn panorama_size(&self) -> (u32, u32) {
         (self.params.panorama.width, self.params.panorama.height)
     }
+}
+
+/// Control ticks between two frames of a camera streaming at `camera_hz` (at least 1).
+pub fn camera_every_ticks(control_hz: f64, camera_hz: f64) -> anyhow::Result<u64> {
+    anyhow::ensure!(
+        camera_hz.is_finite() && camera_hz > 0.0,
+        "--camera-stream: camera.rate_hz = {camera_hz} must be a positive rate"
+    );
+    Ok(((control_hz / camera_hz).round() as u64).max(1))
 }
 
 /// Whether the profile `name_or_path` (as [`RobotProfile::resolve`] reads it) has a

@@ -36,7 +36,10 @@
 //!
 //! # Real time (`--realtime`)
 //! A WaitSet interval ticks on the wall clock; each tick integrates the latest valid
-//! command, or a stop if none arrived in the last 0.5 s.
+//! command, or a stop if none arrived in the last 0.5 s. With `--camera-stream` it also
+//! captures a panorama every `camera.rate_hz` of simulated time, as a robot's camera
+//! streams (the simulator as a ROS 2 robot: a gateway takes its captures from that
+//! stream).
 //!
 //! # Bad input
 //! A `CmdVel` failing `validate()` (NaN, ±inf) is rejected, counted, logged at most every
@@ -684,6 +687,13 @@ impl Machine for RealTime<'_, '_> {
             node.core.integrate(cmd);
             node.publish_tick()?;
             self.done += 1;
+            if node
+                .cfg
+                .camera_every_ticks
+                .is_some_and(|k| node.core.ticks().is_multiple_of(k))
+            {
+                node.capture()?;
+            }
             if node.core.reached(node.cfg.max_sim_time) {
                 return Ok(Some(StopReason::MaxSimTime));
             }
