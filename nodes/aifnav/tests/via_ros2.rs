@@ -25,9 +25,10 @@ use serde_json::Value;
 
 /// How far below the iceoryx2-only run's coverage a run over ROS 2 may end, as a share of
 /// the reachable floor. Real time varies the trajectory: at 16 m the runs measured on 23
-/// December saw 94.5 and 98.5 % (plain) and 100.0 and 100.0 % (Nav2 mode) against the
-/// iceoryx2-only run's 97.9 %; a loop that never moves stays at the start's 32.5 %.
-const COVERAGE_MARGIN: f64 = 0.10;
+/// December saw 94.5, 98.5 and 91.0 % (plain) and 100.0 and 100.0 % (Nav2 mode)
+/// against the iceoryx2-only run's 97.9 %; a loop that never moves stays at the start's
+/// 32.5 %.
+const COVERAGE_MARGIN: f64 = 0.15;
 /// Metres each run drives.
 const DISTANCE: &str = "16";
 /// Wall-clock limit of a run over ROS 2 (about 100 s are needed), seconds.

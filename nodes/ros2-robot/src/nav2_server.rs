@@ -26,6 +26,7 @@
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use aifnav_config::{RobotProfile, RosServiceMapping};
@@ -582,6 +583,7 @@ fn service_mapping(m: RosServiceMapping) -> ServiceMapping {
 fn serve<R: NavResult>(
     cfg: &ServerConfig,
     node: &mut RosNode,
+    stop: Option<&AtomicBool>,
 ) -> Result<ServerCounters, RobotError> {
     let t = &cfg.profile.topics;
     let n = |field, name: &str| ros_name(field, name, &cfg.node_name);
@@ -645,7 +647,9 @@ fn serve<R: NavResult>(
         logged: [false; 4],
     };
     let mut events = Events::with_capacity(16);
-    while !aifnav_transport::termination_requested() {
+    while !aifnav_transport::termination_requested()
+        && !stop.is_some_and(|s| s.load(Ordering::SeqCst))
+    {
         match poll.poll(&mut events, Some(SIGNAL_CHECK)) {
             Ok(()) => {}
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
@@ -687,15 +691,16 @@ fn serve<R: NavResult>(
     Ok(c)
 }
 
-/// Runs the server until SIGINT/SIGTERM; returns its counters.
-pub fn run(cfg: &ServerConfig) -> Result<ServerCounters, RobotError> {
+/// Runs the server until SIGINT/SIGTERM, or until `stop` is set (seen within
+/// [`SIGNAL_CHECK`]); returns its counters.
+pub fn run(cfg: &ServerConfig, stop: Option<&AtomicBool>) -> Result<ServerCounters, RobotError> {
     // iceoryx2's SIGINT/SIGTERM handler, the one the loop obeys, is installed on the
     // first check: before the DDS threads start.
     let _ = aifnav_transport::termination_requested();
     let mut node = RosNode::open(cfg.domain_id, &cfg.node_name)?;
     let r = match Distro::DEFAULT {
-        Distro::Jazzy => serve::<jazzy::NavigateToPoseResult>(cfg, &mut node),
-        Distro::Humble => serve::<humble::NavigateToPoseResult>(cfg, &mut node),
+        Distro::Jazzy => serve::<jazzy::NavigateToPoseResult>(cfg, &mut node, stop),
+        Distro::Humble => serve::<humble::NavigateToPoseResult>(cfg, &mut node, stop),
     };
     node.shutdown();
     r
@@ -720,7 +725,7 @@ where
         domain_id: domain_id(args.ros_domain_id)?,
         node_name: args.node_name.clone(),
     };
-    let counters = run(&cfg)?;
+    let counters = run(&cfg, None)?;
     if let Some(path) = &args.stats_file
         && let Err(e) = aifnav_gateway::process::write_stats_file(path, &counters)
     {
