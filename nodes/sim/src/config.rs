@@ -394,6 +394,28 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_camera_stream_captures_every_few_ticks_and_needs_real_time() {
+        assert_eq!(camera_every_ticks(20.0, 5.0).unwrap(), 4);
+        assert_eq!(camera_every_ticks(20.0, 30.0).unwrap(), 1);
+        assert!(camera_every_ticks(20.0, 0.0).is_err());
+        let parse =
+            |v: &[&str]| Args::try_parse_from(std::iter::once("sim").chain(v.iter().copied()));
+        assert!(
+            parse(&["--camera-stream"]).is_err(),
+            "lock-step has no camera stream"
+        );
+        let cfg = NodeConfig::from_args(
+            &parse(&["--realtime", "--camera-stream", "--world", "mini_warehouse"]).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(
+            cfg.camera_every_ticks,
+            Some(4),
+            "turtlebot3_waffle: 20 Hz ticks, 5 Hz camera"
+        );
+    }
+
+    #[test]
     fn poses_parse_and_reject_garbage() {
         assert_eq!(
             parse_pose("1,-2.5,0.3").unwrap(),
