@@ -1619,3 +1619,58 @@ fn map_subtitle(summary: &Summary) -> Vec<String> {
     }
     subtitle
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_via_ros2_run_puts_the_robot_on_its_own_prefix_with_a_360_camera() {
+        assert_eq!(robot_prefix("aifnav_12_1/"), "aifnav_12_1_robot/");
+        ServiceNames::new(&robot_prefix("a/b/")).expect("a valid prefix");
+        assert_eq!(
+            ros2_nodes(ViaRos2 {
+                nav2: false,
+                domain_id: 77
+            }),
+            [
+                "sim",
+                "sim-ros2",
+                "gateway",
+                "perception",
+                "inference",
+                "control"
+            ]
+        );
+        let nav2 = ViaRos2 {
+            nav2: true,
+            domain_id: 77,
+        };
+        assert_eq!(
+            ros2_nodes(nav2),
+            [
+                "sim",
+                "sim-ros2",
+                "nav2-stand-in",
+                "gateway",
+                "perception",
+                "inference"
+            ]
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let shipped = RobotProfile::builtin("turtlebot3_lds").unwrap();
+        assert!(!shipped.camera.panoramic);
+        let path = write_ros2_profile(&shipped, nav2, dir.path()).unwrap();
+        let p = RobotProfile::resolve(&path.display().to_string()).unwrap();
+        assert!(p.camera.panoramic);
+        assert_eq!(p.control.backend, aifnav_config::ControlBackend::Nav2);
+        assert_eq!(
+            (p.name.as_str(), p.lidar.range_max),
+            ("turtlebot3_lds", 3.5)
+        );
+        // The simulator renders the camera's size only when the profile has a [camera].
+        assert!(aifnav_sim::config::has_camera_section(
+            &path.display().to_string()
+        ));
+    }
+}
