@@ -368,7 +368,7 @@ impl Explorer {
                 switch,
             ));
         }
-        let Some(field) = CostField::new(&self.grid, &self.params, &self.robot, pose.x, pose.y)
+        let Some(mut field) = CostField::new(&self.grid, &self.params, &self.robot, pose.x, pose.y)
         else {
             return Ok(report(
                 Decision::Wait(WaitReason::OutsideMap),
@@ -378,6 +378,7 @@ impl Explorer {
         };
         let here = (pose.x, pose.y);
         let there = self.params.goal_tolerance.max(2.0 * self.params.resolution);
+        let mut escaping = false;
         // Each pass either decides or sets one more goal aside; the list is finite.
         loop {
             let cl = self.classify(&field);
@@ -385,6 +386,19 @@ impl Explorer {
             let (chosen, attempts, reason) = self.choose_frontier(&cl, switch);
             // Candidates and retried frontiers always have a goal point.
             let Some((k, goal)) = chosen.and_then(|k| Some((k, goal_of(k)?))) else {
+                // Frontiers left but none reachable: the robot may stand on an island of
+                // traversable cells (the way it came mapped narrower since). Plan once more
+                // with an escape zone over the free cells around it before calling the
+                // exploration complete.
+                if !escaping
+                    && cl.counts.unreachable > 0
+                    && let Some(f) =
+                        CostField::escaping(&self.grid, &self.params, &self.robot, pose.x, pose.y)
+                {
+                    field = f;
+                    escaping = true;
+                    continue;
+                }
                 self.commit = None;
                 return Ok(report(Decision::Complete, cl.counts, switch));
             };

@@ -13,7 +13,12 @@
 //! - **Escape zone**: when the robot itself stands on a non-traversable cell (too close to
 //!   a wall, or on unmapped floor), the non-occupied cells within the inflation radius +
 //!   one goal radius of it that are free or unknown are traversable at a high cost, so it
-//!   can always leave.
+//!   can always leave; a zone that reaches no traversable cell is widened over observed
+//!   free cells where the robot's disc fits (doubling, up to [`MAX_ESCAPE`]), so the robot can leave the way it came
+//!   (driving up to unknown space can leave it more than a goal radius from any cell with
+//!   the full clearance). A robot on an island of traversable cells (the passage it came
+//!   by since mapped narrower than the inflation radius) gets the widest zone over free
+//!   cells when no frontier is reachable otherwise ([`CostField::escaping`]).
 //! - **Cost** of a step between 8-neighbours: its length times
 //!   `1 + clearance_weight · ((band − e) / band)²` for an excess clearance `e` (beyond the
 //!   inflation radius) below `clearance_band`: paths keep off walls where there is room.
@@ -32,6 +37,9 @@ const FAR: f64 = 1e18;
 const HALF_DIAGONAL: f64 = std::f64::consts::FRAC_1_SQRT_2;
 /// Cost multiplier inside the escape zone.
 const ESCAPE_FACTOR: f64 = 10.0;
+/// Largest escape zone, metres: the zone is widened (doubling, over observed free cells)
+/// up to this until it reaches a traversable cell.
+const MAX_ESCAPE: f64 = 3.0;
 
 /// 1-D squared distance transform of `f` into `d` (Felzenszwalb & Huttenlocher).
 fn edt_1d(f: &[f64], d: &mut [f64], v: &mut [usize], z: &mut [f64]) {
@@ -188,6 +196,8 @@ pub struct CostField {
     /// Predecessor on the cheapest path (`usize::MAX` for the start or unreached).
     prev: Vec<usize>,
     start: usize,
+    /// See [`CostField::escape_radius`].
+    escape_radius: f64,
 }
 
 impl CostField {
@@ -198,6 +208,30 @@ impl CostField {
         robot: &RobotGeometry,
         x: f64,
         y: f64,
+    ) -> Option<Self> {
+        Self::build(grid, params, robot, (x, y), false)
+    }
+
+    /// [`CostField::new`] with an escape zone of [`MAX_ESCAPE`] over the free cells around
+    /// the robot whether or not it stands on a traversable cell: for a robot on an island
+    /// of traversable cells (a passage it came through has since been mapped narrower
+    /// than the inflation radius), so that it can leave the way it came.
+    pub fn escaping(
+        grid: &Grid,
+        params: &FrontierParams,
+        robot: &RobotGeometry,
+        x: f64,
+        y: f64,
+    ) -> Option<Self> {
+        Self::build(grid, params, robot, (x, y), true)
+    }
+
+    fn build(
+        grid: &Grid,
+        params: &FrontierParams,
+        robot: &RobotGeometry,
+        (x, y): (f64, f64),
+        island: bool,
     ) -> Option<Self> {
         let (w, h) = (grid.width(), grid.height());
         if w == 0 || h == 0 {
@@ -242,26 +276,7 @@ impl CostField {
             }
         }
         let start = grid.index(sx, sy);
-        if passage[start] != Passage::Open {
-            let n = (escape / res).ceil() as i64;
-            for dy in -n..=n {
-                for dx in -n..=n {
-                    let (ix, iy) = (sx + dx, sy + dy);
-                    if !grid.in_bounds(ix, iy) {
-                        continue;
-                    }
-                    let (px, py) = grid.center(ix, iy);
-                    let i = grid.index(ix, iy);
-                    if (px - cx).hypot(py - cy) <= escape
-                        && passage[i] == Passage::Blocked
-                        && matches!(grid.cell_at(i), Cell::Free | Cell::Unknown)
-                    {
-                        passage[i] = Passage::Escape;
-                    }
-                }
-            }
-            passage[start] = Passage::Escape;
-        }
+        let stuck = passage[start] != Passage::Open;
         let mut field = Self {
             w: w as i64,
             h: h as i64,
@@ -271,9 +286,80 @@ impl CostField {
             cost: vec![f64::INFINITY; w * h],
             prev: vec![usize::MAX; w * h],
             start,
+            escape_radius: 0.0,
         };
+        if stuck {
+            field.passage[start] = Passage::Escape;
+            field.mark_escape(grid, (sx, sy), (cx, cy), escape, None);
+        }
+        // Beyond the base zone only free cells where the robot's disc fits.
+        let fits = Some(robot.radius);
+        if island {
+            field.mark_escape(grid, (sx, sy), (cx, cy), MAX_ESCAPE, fits);
+        }
         field.dijkstra(inflation, params);
+        // An escape zone that reaches no traversable cell (the robot drove up to unknown
+        // space, or drift put it by a wall) is widened over observed free floor, so the
+        // robot can always leave the way it came instead of finding nothing reachable.
+        let mut radius = escape;
+        while stuck && radius < MAX_ESCAPE && !field.reaches_open() {
+            radius = (2.0 * radius).min(MAX_ESCAPE);
+            field.mark_escape(grid, (sx, sy), (cx, cy), radius, fits);
+            field.cost.fill(f64::INFINITY);
+            field.prev.fill(usize::MAX);
+            field.dijkstra(inflation, params);
+        }
         Some(field)
+    }
+
+    /// Makes the blocked cells within `radius` of the robot's cell centre `(cx, cy)`
+    /// passable at the escape cost: with `fits = None` the free and unknown ones, with
+    /// `Some(r)` the free ones whose clearance is at least `r`.
+    fn mark_escape(
+        &mut self,
+        grid: &Grid,
+        (sx, sy): (i64, i64),
+        (cx, cy): (f64, f64),
+        radius: f64,
+        fits: Option<f64>,
+    ) {
+        let n = (radius / self.res).ceil() as i64;
+        for dy in -n..=n {
+            for dx in -n..=n {
+                let (ix, iy) = (sx + dx, sy + dy);
+                if !grid.in_bounds(ix, iy) {
+                    continue;
+                }
+                let (px, py) = grid.center(ix, iy);
+                let i = grid.index(ix, iy);
+                let cell = grid.cell_at(i);
+                let usable = match fits {
+                    None => matches!(cell, Cell::Free | Cell::Unknown),
+                    Some(r) => cell == Cell::Free && self.clearance[i] >= r,
+                };
+                if (px - cx).hypot(py - cy) <= radius
+                    && self.passage[i] == Passage::Blocked
+                    && usable
+                {
+                    self.passage[i] = Passage::Escape;
+                }
+            }
+        }
+        self.escape_radius = radius;
+    }
+
+    /// Whether the cost field reaches a traversable (not escape) cell.
+    pub fn reaches_open(&self) -> bool {
+        self.passage
+            .iter()
+            .zip(&self.cost)
+            .any(|(p, c)| *p == Passage::Open && c.is_finite())
+    }
+
+    /// Radius of the escape zone around the robot, metres (0 when the robot stands on a
+    /// traversable cell).
+    pub fn escape_radius(&self) -> f64 {
+        self.escape_radius
     }
 
     fn factor(&self, i: usize, inflation: f64, params: &FrontierParams) -> f64 {
@@ -498,6 +584,67 @@ mod tests {
             let n = (bx - ax).abs().max((by - ay).abs()) as usize;
             prop_assert!(cells.len() > n);
         }
+    }
+
+    /// A robot at the far end of a narrow wedge of observed floor (a lidar fan into the
+    /// unknown), more than the base escape radius from any cell with full clearance, can
+    /// still plan back along the wedge: its escape zone widens over the free cells.
+    #[test]
+    fn a_robot_far_from_traversable_floor_escapes_along_free_cells() {
+        use crate::core::grid::{Pose, ScanView};
+        let p = FrontierParams::default();
+        let robot = RobotGeometry {
+            radius: 0.15,
+            safety_distance: 0.0,
+            lidar_x: 0.0,
+            lidar_yaw: 0.0,
+            n_headings: 12,
+        };
+        let mut g = Grid::new(&p);
+        let n = 720;
+        let inc = std::f64::consts::TAU / n as f64;
+        // A free disc of 1.5 m around the origin, then a 4° wedge out to 3.3 m along +x.
+        for (range_max, half_width) in [(1.5, std::f64::consts::PI), (3.3, 2f64.to_radians())] {
+            let ranges: Vec<f32> = (0..n)
+                .map(|i| {
+                    let a = i as f64 * inc;
+                    let a = if a > std::f64::consts::PI {
+                        a - std::f64::consts::TAU
+                    } else {
+                        a
+                    };
+                    if a.abs() <= half_width {
+                        f32::INFINITY
+                    } else {
+                        f32::NAN
+                    }
+                })
+                .collect();
+            let scan = ScanView {
+                ranges: &ranges,
+                angle_min: 0.0,
+                angle_increment: inc,
+                range_min: 0.1,
+                range_max,
+            };
+            g.integrate(&scan, Pose::default(), &robot).unwrap();
+        }
+        let (rx, ry) = (3.0, 0.0);
+        assert_eq!(g.cell_at_point(rx, ry), Cell::Free);
+        let field = CostField::new(&g, &p, &robot, rx, ry).unwrap();
+        let base = robot.inflation_radius(&p) + p.goal_radius;
+        let (sx, sy) = g.cell_of(rx, ry);
+        assert!(
+            field.escape_radius() > base,
+            "the base zone ({base} m) reaches traversable floor: the test's premise fails"
+        );
+        assert!(field.reaches_open());
+        let (ox, oy) = g.cell_of(0.0, 0.0);
+        let origin = g.index(ox, oy);
+        assert_eq!(field.passage(origin), Passage::Open);
+        assert!(field.cost(origin).is_finite());
+        let path = field.path(origin).expect("a path back to the disc");
+        assert_eq!(path[0], field.start());
     }
 
     #[test]
