@@ -32,6 +32,8 @@ pub enum Command {
     Run(RunArgs),
     /// Attach to a running stack and print the latency of each hop, live.
     Latency(LatencyArgs),
+    /// Draw `latency.png` of an `explore` run's folder again from its `latency.csv`.
+    LatencyPlot(LatencyPlotArgs),
     /// Send a goal to a running stack through its goal service (a pose or a view, or
     /// clear it); with --wait, follow the agent until it reports the goal reached.
     Goal(GoalArgs),
@@ -58,6 +60,59 @@ pub enum Command {
     Bench(Bench),
     /// Write the systemd units of a robot PC (one per node and aifnav.target).
     InstallUnits(InstallUnitsArgs),
+    /// Make worlds: Nav2 maps (YAML + PGM) that `explore --world FILE.yaml` takes.
+    #[command(subcommand)]
+    World(WorldCommand),
+}
+
+/// `aifnav world …`.
+#[derive(Debug, Subcommand)]
+pub enum WorldCommand {
+    /// Generate a world of any size, deterministic from a seed.
+    Generate(GenerateArgs),
+}
+
+/// What `aifnav world generate` can make.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum WorldKind {
+    /// Blocks of racks with aisles (most alike), cross and main aisles, a loading area
+    /// with pillars and pallets, an office.
+    Warehouse,
+}
+
+#[derive(Debug, Args)]
+pub struct GenerateArgs {
+    /// The kind of world.
+    #[arg(value_enum)]
+    pub kind: WorldKind,
+    /// Floor size, `WIDTHxDEPTH` in metres (each side 20–200), e.g. `100x100`.
+    #[arg(long, value_parser = parse_size)]
+    pub size: (f64, f64),
+    /// Seed of the layout's variations.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// The map's YAML file (ending in .yaml); the PGM is written beside it, same stem.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// `WIDTHxDEPTH`, metres, both positive and finite.
+fn parse_size(s: &str) -> Result<(f64, f64), String> {
+    let (a, b) = s
+        .split_once(['x', 'X', '×'])
+        .ok_or_else(|| format!("{s:?}: expected WIDTHxDEPTH in metres, e.g. 100x100"))?;
+    let side = |v: &str| -> Result<f64, String> {
+        let x: f64 = v
+            .trim()
+            .parse()
+            .map_err(|_| format!("{s:?}: {v:?} is not a number of metres"))?;
+        if x.is_finite() && x > 0.0 {
+            Ok(x)
+        } else {
+            Err(format!("{s:?}: {v:?} must be a positive number of metres"))
+        }
+    };
+    Ok((side(a)?, side(b)?))
 }
 
 #[derive(Debug, Args)]
@@ -414,6 +469,12 @@ pub struct LatencyArgs {
     pub every: f64,
 }
 
+#[derive(Debug, Args)]
+pub struct LatencyPlotArgs {
+    /// The run's output folder (`explore --out`), with `latency.csv` and `summary.json`.
+    pub dir: PathBuf,
+}
+
 /// Parses `x,y,yaw` or `x,y` (yaw 0).
 pub fn parse_pose(s: &str) -> Result<[f64; 3], String> {
     let v: Vec<f64> = s
@@ -453,6 +514,14 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Explore(a) => run_explore(a),
         Command::Run(a) => run_robot(a),
         Command::Latency(a) => crate::latency::run(&a.prefix, a.duration, a.every),
+        Command::LatencyPlot(a) => {
+            let n = aifnav_launch::decisions::redraw(&a.dir)?;
+            println!(
+                "wrote {} ({n} decisions)",
+                a.dir.join("latency.png").display()
+            );
+            Ok(())
+        }
         Command::Replay(a) => run_replay(a),
         Command::Goal(a) => crate::goal::run(&a),
         Command::Panorama(a) => run_panorama(a),
@@ -463,7 +532,64 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(Bench::Explore(a)) => run_bench_explore(*a),
         Command::Bench(Bench::Dds(a)) => run_bench_dds(a),
         Command::InstallUnits(a) => run_install_units(a),
+        Command::World(WorldCommand::Generate(a)) => run_world_generate(a),
     }
+}
+
+fn run_world_generate(a: GenerateArgs) -> anyhow::Result<()> {
+    use aifnav_sim::core::worlds::{WarehouseSpec, generate_warehouse};
+    let is_yaml = a
+        .out
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("yaml") || e.eq_ignore_ascii_case("yml"));
+    anyhow::ensure!(
+        is_yaml,
+        "--out {}: must name the map's YAML file (ending in .yaml); its PGM goes beside it",
+        a.out.display()
+    );
+    let stem = a
+        .out
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .with_context(|| format!("--out {}: no usable file name", a.out.display()))?;
+    let dir = match a.out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let WorldKind::Warehouse = a.kind;
+    let (width, height) = a.size;
+    let map = generate_warehouse(&WarehouseSpec {
+        width,
+        height,
+        seed: a.seed,
+    })
+    .context("--size")?;
+    let (yaml, pgm) = map.grid.write_nav2(&dir, stem, &map.extras)?;
+    // Read back as `explore --world` will, and report what the robot can reach.
+    let world = aifnav_sim::World::resolve(&yaml.display().to_string())
+        .with_context(|| format!("the written map {} does not load", yaml.display()))?;
+    let start = world.start;
+    let reachable = aifnav_sim::Coverage::new(
+        &world.grid,
+        start.x,
+        start.y,
+        aifnav_config::RobotProfile::resolve("turtlebot3_lds")?
+            .base
+            .radius,
+    )
+    .stats()
+    .reachable_m2;
+    println!(
+        "wrote {} and {}: a {width} × {height} m warehouse (seed {}), {} × {} cells, {reachable:.0} m² reachable from the start ({:.1}, {:.1}) by a TurtleBot3",
+        yaml.display(),
+        pgm.display(),
+        a.seed,
+        world.grid.width(),
+        world.grid.height(),
+        start.x,
+        start.y,
+    );
+    Ok(())
 }
 
 fn run_install_units(a: InstallUnitsArgs) -> anyhow::Result<()> {
@@ -599,8 +725,33 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
     } else {
         println!("decision latency: not measured (in process, on the simulated clock)");
     }
+    match &s.decision_record {
+        Some(r) => println!(
+            "latency.png: {} decisions, {} -> {} states; panorama -> goal p50/p99 {:.2}/{:.2} ms over the first tenth, {:.2}/{:.2} ms over the last; VmRSS inference {:.0} -> {:.0} MB, perception {:.0} -> {:.0} MB",
+            r.decisions,
+            r.states_first,
+            r.states_last,
+            r.first_tenth.latency.p50_ms,
+            r.first_tenth.latency.p99_ms,
+            r.last_tenth.latency.p50_ms,
+            r.last_tenth.latency.p99_ms,
+            mb(r.rss_planner_first_kb),
+            mb(r.rss_planner_last_kb),
+            mb(r.rss_perception_first_kb),
+            mb(r.rss_perception_last_kb),
+        ),
+        None if a.in_process => println!(
+            "latency.png: not drawn (in process the clock is simulated and the nodes share one process: no latency, no memory of a node's own)"
+        ),
+        None => println!("latency.png: no decision was recorded"),
+    }
     println!("results in {}", a.out.display());
     Ok(())
+}
+
+/// KiB as MB (NaN when not measured).
+fn mb(kb: Option<u64>) -> f64 {
+    kb.map_or(f64::NAN, |k| k as f64 / 1024.0)
 }
 
 fn run_robot(a: RunArgs) -> anyhow::Result<()> {

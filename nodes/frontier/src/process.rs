@@ -110,12 +110,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     Err(e) => tracing::warn!("{e}"),
                 }
             }
-            for (step, report) in out {
+            for ((mut goal, mut belief), report) in out {
                 if let Some(r) = report {
-                    log_step(&r, &step.0);
+                    log_step(&r, &goal);
                 }
-                goal_pub.send(step.0)?;
-                belief_pub.send(step.1)?;
+                // The decision hop is stamped when it is published, after the compute.
+                let decided = now_ns();
+                goal.stamps = goal.stamps.decided(decided);
+                belief.stamps = belief.stamps.decided(decided);
+                goal_pub.send(goal)?;
+                belief_pub.send(belief)?;
             }
             Ok(Flow::Continue)
         },

@@ -244,12 +244,17 @@ impl Outputs<'_> {
         obs: &Observation,
     ) -> anyhow::Result<()> {
         match node.on_observation(obs, aifnav_runtime::now_ns()) {
-            Ok((goal, belief)) => {
+            Ok((mut goal, mut belief)) => {
                 // Persist before anyone sees the decision: a crash after this point
                 // loses nothing that was published.
                 if let Some(p) = persist.as_deref_mut() {
                     p.record(node)?;
                 }
+                // The decision hop is stamped when it is published, after the model's
+                // compute and the journal (the adapter stamps the observation's arrival).
+                let decided = aifnav_runtime::now_ns();
+                goal.stamps = goal.stamps.decided(decided);
+                belief.stamps = belief.stamps.decided(decided);
                 // The belief before its goal: whoever acts on the goal's outcome (the
                 // simulator's stop on the verdict) has the belief by then.
                 self.belief_pub.send(belief)?;

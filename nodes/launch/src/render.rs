@@ -73,7 +73,7 @@ pub enum RenderError {
     },
 }
 
-fn draw_err(e: DrawError) -> RenderError {
+pub(crate) fn draw_err(e: DrawError) -> RenderError {
     RenderError::Draw(e)
 }
 
@@ -85,7 +85,7 @@ fn register_font() -> Result<(), RenderError> {
 }
 
 /// Draws on `img` through plotters (text, charts) and writes the result back.
-fn with_plotters(
+pub(crate) fn with_plotters(
     img: &mut RgbImage,
     f: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), RenderError>,
 ) -> Result<(), RenderError> {
@@ -97,16 +97,16 @@ fn with_plotters(
     root.present().map_err(draw_err)
 }
 
-fn rgb(c: Rgb<u8>) -> RGBColor {
+pub(crate) fn rgb(c: Rgb<u8>) -> RGBColor {
     RGBColor(c[0], c[1], c[2])
 }
 
 /// A text style of the embedded font, `px` pixels high.
-fn font(px: u32, c: Rgb<u8>) -> TextStyle<'static> {
+pub(crate) fn font(px: u32, c: Rgb<u8>) -> TextStyle<'static> {
     (FAMILY, px).into_font().color(&rgb(c))
 }
 
-fn text(
+pub(crate) fn text(
     root: &DrawingArea<BitMapBackend<'_>, Shift>,
     s: &str,
     at: (i32, i32),
@@ -519,7 +519,7 @@ const ODOMETRY: Rgb<u8> = Rgb([240, 150, 40]);
 const OFFSET: Rgb<u8> = Rgb([215, 40, 40]);
 const START: Rgb<u8> = Rgb([20, 150, 60]);
 const END: Rgb<u8> = Rgb([200, 40, 200]);
-const INK: Rgb<u8> = Rgb([20, 20, 20]);
+pub(crate) const INK: Rgb<u8> = Rgb([20, 20, 20]);
 const IMAGINED: Rgb<u8> = Rgb([140, 140, 140]);
 
 /// Where the map is drawn in the picture: pixels per cell, and the map's top-left corner.

@@ -18,6 +18,7 @@ use anyhow::{Context, bail};
 use iceoryx2::prelude::CallbackProgression;
 use serde::Serialize;
 
+use crate::decisions::{Decision, Memory, RecordSummary};
 use crate::render::{
     FirstVisits, FrameOrigin, MapPicture, Pose, belief_offsets, coverage_image, map_image, pose_at,
     read_trajectory,
@@ -210,6 +211,9 @@ pub struct Summary {
     pub state_position_error: Option<StateErrorStats>,
     /// The odometry's drift from the ground truth (`None`: no belief on record).
     pub odometry_drift: Option<DriftStats>,
+    /// The per-decision record of `latency.csv` and `latency.png`, summed up (`None`:
+    /// a run in process, which measures no latency; see [`crate::decisions`]).
+    pub decision_record: Option<RecordSummary>,
 }
 
 struct NodeProc {
@@ -288,6 +292,20 @@ fn terminate(p: &mut NodeProc, grace: Duration) {
 struct Nodes(Vec<NodeProc>);
 
 impl Nodes {
+    /// `d` with the resident memory of perception, the planner and all nodes, now.
+    fn with_memory(&self, mut d: Decision) -> Decision {
+        let of = |p: &NodeProc| Memory::of_pid(p.child.id());
+        let named = |names: &[&str]| self.0.iter().find(|p| names.contains(&p.name)).and_then(of);
+        d.perception = named(&["perception"]);
+        d.planner = named(&["inference", "frontier"]);
+        d.nodes_rss_kb = self
+            .0
+            .iter()
+            .map(|p| of(p).map(|m| m.rss_kb))
+            .sum::<Option<u64>>();
+        d
+    }
+
     /// Stops the nodes in this order (SIGTERM, then SIGKILL after `grace`).
     fn stop_in_order(&mut self, order: &[&str], grace: Duration) {
         for name in order {
@@ -448,6 +466,8 @@ struct BeliefLog {
     lat_obs: Vec<u64>,
     lat_dec: Vec<u64>,
     lat_all: Vec<u64>,
+    /// One entry a decision with the whole stamp chain, the nodes' memory read with it.
+    decisions: Vec<Decision>,
 }
 
 impl BeliefLog {
@@ -538,6 +558,9 @@ impl Supervision<'_> {
                     if b.step > log.steps {
                         // The stack makes progress: no node is failing in a row.
                         procs.0.iter_mut().for_each(|p| p.failures = 0);
+                    }
+                    if let Some(d) = Decision::of_belief(&b) {
+                        log.decisions.push(procs.with_memory(d));
                     }
                     if log.on_belief(&b)
                         && let Some(prefix) = self.hold_prefix
@@ -758,6 +781,17 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     log.visits
         .write_beliefs_csv(&out.join("beliefs.csv"))
         .context("cannot write beliefs.csv")?;
+    summary.decision_record = RecordSummary::of(&log.decisions);
+    crate::decisions::write(
+        out,
+        &crate::decisions::title(
+            &summary.world,
+            &summary.robot,
+            &summary.planner,
+            summary.seed,
+        ),
+        &log.decisions,
+    )?;
     write_results(cfg, &world, &checkpoint, &log.visits, &mut summary)?;
     Ok(summary)
 }
@@ -1132,6 +1166,10 @@ pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
     }
     std::fs::create_dir_all(&cfg.out)
         .with_context(|| format!("cannot create {}", cfg.out.display()))?;
+    // A run in process measures no latency: no record of an earlier run may stay.
+    for f in [crate::decisions::LATENCY_CSV, crate::decisions::LATENCY_PNG] {
+        let _ = std::fs::remove_file(cfg.out.join(f));
+    }
     let spec = crate::lockstep::RunSpec {
         world: cfg.world.clone(),
         robot: cfg.robot.clone(),
@@ -1172,7 +1210,8 @@ pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         observations: r.observations,
         state_count_drops: r.state_count_drops,
         stop_reason: r.stop_reason,
-        // No latency: on the simulated clock every hop takes no time (`samples` 0).
+        // No latency: on the simulated clock every hop takes no time (`samples` 0), and
+        // no `latency.csv` / `latency.png` (`decision_record` stays `None`).
         ..Summary::default()
     };
     summary.wall_time_s = started.elapsed().as_secs_f64();

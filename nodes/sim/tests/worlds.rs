@@ -207,3 +207,62 @@ fn mini_warehouse_box_closes_its_aisle() {
     assert!((open - 4.55).abs() < 0.1, "{open}");
     assert!(closed > open + 3.0, "{closed}");
 }
+
+/// `aifnav world generate warehouse`: deterministic from its seed, refused outside its
+/// sizes, a Nav2 map that loads back, with a free start from which most of the floor
+/// is reachable.
+#[test]
+fn generated_warehouses_are_deterministic_loadable_and_mostly_reachable() {
+    use aifnav_sim::core::worlds::{GenerateError, WarehouseSpec, generate_warehouse};
+    let spec = |width, height, seed| WarehouseSpec {
+        width,
+        height,
+        seed,
+    };
+    let a = generate_warehouse(&spec(100.0, 100.0, 1)).unwrap();
+    let b = generate_warehouse(&spec(100.0, 100.0, 1)).unwrap();
+    let c = generate_warehouse(&spec(100.0, 100.0, 2)).unwrap();
+    assert!(a.grid.to_pgm() == b.grid.to_pgm(), "same seed, same map");
+    assert!(
+        a.grid.to_pgm() != c.grid.to_pgm(),
+        "another seed, another map"
+    );
+    // 100 m of floor, 0.4 m of wall and margin on each side, 0.05 m cells.
+    assert_eq!((a.grid.width(), a.grid.height()), (2016, 2016));
+    for (w, h) in [(19.9, 50.0), (50.0, 200.5), (f64::NAN, 50.0), (-1.0, 30.0)] {
+        let e = generate_warehouse(&spec(w, h, 1)).unwrap_err();
+        assert!(matches!(e, GenerateError::Size { .. }), "{e}");
+        assert!(e.to_string().contains("between 20 and 200 m"), "{e}");
+    }
+    // Written and read back as `explore --world FILE.yaml` reads it.
+    let dir = tempfile::tempdir().unwrap();
+    let (yaml, _) = a.grid.write_nav2(dir.path(), "big", &a.extras).unwrap();
+    let world = World::load(&yaml).unwrap();
+    assert_eq!(world.grid.to_pgm(), a.grid.to_pgm());
+    let start = world.start;
+    assert_eq!((start.x, start.y), (1.0, 1.2), "the YAML's start pose");
+    let radius = 0.27;
+    assert!(aifnav_sim::core::robot::footprint_free(
+        &world.grid,
+        &[],
+        &[],
+        start.x,
+        start.y,
+        radius
+    ));
+    let reach = aifnav_sim::Coverage::new(&world.grid, start.x, start.y, radius)
+        .stats()
+        .reachable_m2;
+    let free = world
+        .grid
+        .cells()
+        .iter()
+        .filter(|c| **c == CellState::Free)
+        .count() as f64
+        * 0.05
+        * 0.05;
+    assert!(
+        reach > 0.9 * free && free > 6000.0,
+        "{reach:.0} m² reachable of {free:.0} m² free"
+    );
+}

@@ -435,6 +435,116 @@ fn gen_tolman() -> GeneratedWorld {
     }
 }
 
+/// The sides a [`generate_warehouse`] floor may have, metres.
+pub const WAREHOUSE_SIDES: std::ops::RangeInclusive<f64> = 20.0..=200.0;
+
+/// A warehouse floor of any size: what `aifnav world generate warehouse` writes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WarehouseSpec {
+    /// Floor width (x), metres.
+    pub width: f64,
+    /// Floor depth (y), metres.
+    pub height: f64,
+    /// Seed of the layout's variations (aisle widths, block widths, passages through
+    /// racks, pallets); the same seed and size give the same map, byte for byte.
+    pub seed: u64,
+}
+
+/// Why a warehouse could not be generated.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GenerateError {
+    /// A side outside [`WAREHOUSE_SIDES`] (or not a number).
+    #[error(
+        "a warehouse of {width} × {height} m: each side must be between {} and {} m",
+        WAREHOUSE_SIDES.start(),
+        WAREHOUSE_SIDES.end()
+    )]
+    Size { width: f64, height: f64 },
+}
+
+/// Generates a warehouse of `spec.width` × `spec.height` m (0.05 m cells, the floor's
+/// lower-left corner at (0, 0), outer walls as the built-in worlds'): a loading area
+/// 4 m deep along the south wall with pillars every 10 m and some pallets, an office
+/// in the south-east corner with a door, then blocks of racks 0.8 m deep running east
+/// to west, separated by 2.4 m cross aisles (north to south), in bands separated by
+/// 3 m main aisles, with a 1.5 m aisle along the north wall and a 2 m one along each
+/// side wall. Each block's aisle width (1.5, 1.8 or 2.1 m) and width (12–20 m), the
+/// occasional 1.2 m passage through a rack and the pallets come from `spec.seed`; most
+/// aisles look alike. Start pose in the loading area's west end, goal in the office.
+pub fn generate_warehouse(spec: &WarehouseSpec) -> Result<GeneratedMap, GenerateError> {
+    use rand::{Rng, SeedableRng};
+    let (w, h) = (spec.width, spec.height);
+    if !(WAREHOUSE_SIDES.contains(&w) && WAREHOUSE_SIDES.contains(&h)) {
+        return Err(GenerateError::Size {
+            width: w,
+            height: h,
+        });
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(spec.seed);
+    let mut c = Canvas::new(w, h);
+    c.building(w, h);
+    // Loading area (y < 4): pillars every 10 m, pallets (1.2 × 0.8 m) here and there.
+    let mut x = 10.0;
+    while x < w - 8.0 {
+        c.wall(x - 0.2, 2.6, x + 0.2, 3.0);
+        x += 10.0;
+    }
+    let pallets = (w / 12.0).round() as usize;
+    for _ in 0..pallets {
+        let px = rng.random_range(4.0..(w - 10.0));
+        let py = rng.random_range(0.6..1.6);
+        c.wall(px, py, px + 1.2, py + 0.8);
+    }
+    // Office in the south-east corner, door on its west side.
+    let (ox, oy) = (w - 6.0, 4.0);
+    c.wall(ox, 0.0, ox + 0.15, oy);
+    c.wall(ox, oy - 0.15, w, oy);
+    c.free(ox, 1.2, ox + 0.15, 2.2);
+    // Racks: bands of blocks between y = 5 and the 1.5 m aisle along the north wall.
+    let (y_lo, y_hi) = (5.0, h - 1.5);
+    let bands = ((y_hi - y_lo) / 30.0).ceil().max(1.0) as usize;
+    let band_h = (y_hi - y_lo - 3.0 * (bands as f64 - 1.0)) / bands as f64;
+    for b in 0..bands {
+        let band_y0 = y_lo + b as f64 * (band_h + 3.0);
+        let band_y1 = band_y0 + band_h;
+        let mut bx = 2.0;
+        while bx < w - 2.0 - 6.0 {
+            let block_w = rng.random_range(12.0..20.0f64).min(w - 2.0 - bx);
+            let aisle = [1.5, 1.8, 2.1][rng.random_range(0..3usize)];
+            let mut y = band_y0;
+            while y + 0.8 <= band_y1 {
+                // Now and then a passage through the rack.
+                if rng.random_bool(0.15) && block_w > 6.0 {
+                    let gx = rng.random_range((bx + 1.5)..(bx + block_w - 2.7));
+                    c.wall(bx, y, gx, y + 0.8);
+                    c.wall(gx + 1.2, y, bx + block_w, y + 0.8);
+                } else {
+                    c.wall(bx, y, bx + block_w, y + 0.8);
+                }
+                y += 0.8 + aisle;
+            }
+            bx += block_w + 2.4;
+        }
+    }
+    let start = Pose2::new(1.0, 1.2, 0.0);
+    let goal = Pose2::new(w - 3.0, 2.0, 0.0);
+    let mut extras = extras(start, Some(goal), &[("office", w - 3.0, 2.0, 0.0)]);
+    extras
+        .landmarks
+        .insert("loading_area".into(), Pose2::new(w / 2.0, 1.0, 0.0));
+    Ok(GeneratedMap {
+        grid: c.into_grid(),
+        extras,
+    })
+}
+
+/// A generated map: grid and YAML extensions (start, goal, landmarks).
+#[derive(Debug, Clone)]
+pub struct GeneratedMap {
+    pub grid: OccupancyGrid,
+    pub extras: MapExtras,
+}
+
 /// Generates a built-in world by name.
 pub fn generate(name: &str) -> Option<GeneratedWorld> {
     match name {
