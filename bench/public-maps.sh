@@ -6,6 +6,9 @@
 #   nav2_depot, nav2_tb3_sandbox  ros-navigation/navigation2, nav2_bringup/maps (Apache-2.0)
 #   aws_house                     aws-robotics/aws-robomaker-small-house-world (MIT-0)
 #   aws_warehouse                 aws-robotics/aws-robomaker-small-warehouse-world, map 005 (MIT-0)
+#   nav2_warehouse                ros-navigation/navigation2, nav2_bringup/maps/warehouse (Apache-2.0;
+#                                 30 × 50 m, 0.03 m cells: the long run's public map, README
+#                                 "A long run"; the exploration section's runs so far did not include it)
 #
 # Then:
 #   aifnav bench explore --section "Exploration on public Nav2 maps" \
@@ -36,3 +39,4 @@ fetch nav2_depot "$nav2" nav2_bringup/maps/depot
 fetch nav2_tb3_sandbox "$nav2" nav2_bringup/maps/tb3_sandbox
 fetch aws_house "$house" maps/turtlebot3_waffle_pi/map
 fetch aws_warehouse "$warehouse" maps/005/map
+fetch nav2_warehouse "$nav2" nav2_bringup/maps/warehouse

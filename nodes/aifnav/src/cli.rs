@@ -32,7 +32,8 @@ pub enum Command {
     Run(RunArgs),
     /// Attach to a running stack and print the latency of each hop, live.
     Latency(LatencyArgs),
-    /// Draw `latency.png` of an `explore` run's folder again from its `latency.csv`.
+    /// Draw `latency.png` of an `explore` run's folder again from its `latency.csv` and
+    /// print the record's figures (JSON, as `summary.json`'s `decision_record`).
     LatencyPlot(LatencyPlotArgs),
     /// Send a goal to a running stack through its goal service (a pose or a view, or
     /// clear it); with --wait, follow the agent until it reports the goal reached.
@@ -515,11 +516,10 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Run(a) => run_robot(a),
         Command::Latency(a) => crate::latency::run(&a.prefix, a.duration, a.every),
         Command::LatencyPlot(a) => {
-            let n = aifnav_launch::decisions::redraw(&a.dir)?;
-            println!(
-                "wrote {} ({n} decisions)",
-                a.dir.join("latency.png").display()
-            );
+            let r = aifnav_launch::decisions::redraw(&a.dir)?;
+            println!("wrote {}", a.dir.join("latency.png").display());
+            // The record's figures, as `summary.json`'s `decision_record`.
+            println!("{}", serde_json::to_string_pretty(&r)?);
             Ok(())
         }
         Command::Replay(a) => run_replay(a),
@@ -727,12 +727,15 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
     }
     match &s.decision_record {
         Some(r) => println!(
-            "latency.png: {} decisions, {} -> {} states; panorama -> goal p50/p99 {:.2}/{:.2} ms over the first tenth, {:.2}/{:.2} ms over the last; VmRSS inference {:.0} -> {:.0} MB, perception {:.0} -> {:.0} MB",
+            "latency.png: {} decisions, {} -> {} states, the map grew for the first {}; panorama -> goal p50/p99 {:.2}/{:.2} ms over the first tenth of the growth, {:.2}/{:.2} ms over its last tenth, {:.2}/{:.2} ms over the run's last tenth; VmRSS inference {:.1} -> {:.1} MiB, perception {:.1} -> {:.1} MiB",
             r.decisions,
             r.states_first,
             r.states_last,
-            r.first_tenth.latency.p50_ms,
-            r.first_tenth.latency.p99_ms,
+            r.growth_decisions,
+            r.growth_first_tenth.latency.p50_ms,
+            r.growth_first_tenth.latency.p99_ms,
+            r.growth_last_tenth.latency.p50_ms,
+            r.growth_last_tenth.latency.p99_ms,
             r.last_tenth.latency.p50_ms,
             r.last_tenth.latency.p99_ms,
             mb(r.rss_planner_first_kb),
@@ -749,7 +752,7 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// KiB as MB (NaN when not measured).
+/// KiB as MiB (NaN when not measured).
 fn mb(kb: Option<u64>) -> f64 {
     kb.map_or(f64::NAN, |k| k as f64 / 1024.0)
 }

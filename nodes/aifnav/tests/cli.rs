@@ -226,3 +226,52 @@ fn bench_scale_prints_one_json_line_per_case() {
     assert!(dir.path().join("views.journal").metadata().unwrap().len() > 16 * 1024);
     assert!(dir.path().join("model.ckpt").exists());
 }
+
+#[test]
+fn world_generate_writes_a_map_explore_takes_and_refuses_bad_arguments() {
+    let dir = tempfile::tempdir().unwrap();
+    let yaml = dir.path().join("wh.yaml");
+    let out = aifnav()
+        .args([
+            "world",
+            "generate",
+            "warehouse",
+            "--size",
+            "40x30",
+            "--seed",
+            "3",
+        ])
+        .arg("--out")
+        .arg(&yaml)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(dir.path().join("wh.pgm").exists());
+    let world = aifnav_sim::World::resolve(yaml.to_str().unwrap()).unwrap();
+    // 40 × 30 m of floor plus 0.4 m of wall and margin each side, 0.05 m cells.
+    assert_eq!((world.grid.width(), world.grid.height()), (816, 616));
+    let refused = |size: &str, out: &str, message: &str| {
+        let o = aifnav()
+            .args(["world", "generate", "warehouse", "--size", size, "--out"])
+            .arg(dir.path().join(out))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && err.contains(message),
+            "{size} {out}: {err}"
+        );
+    };
+    refused("10x30", "a.yaml", "each side must be between 20 and 200 m");
+    refused("40", "a.yaml", "expected WIDTHxDEPTH in metres");
+    refused("40xfar", "a.yaml", "\"far\" is not a number of metres");
+    refused("40x30", "a.png", "must name the map's YAML file");
+    assert!(
+        !dir.path().join("a.pgm").exists(),
+        "nothing written when refused"
+    );
+}

@@ -234,6 +234,12 @@ pub struct RecordSummary {
     pub first_tenth: Stretch,
     /// … and over the last tenth.
     pub last_tenth: Stretch,
+    /// Decisions until the model first held its final number of states (the map's
+    /// growth; what follows adds no state).
+    pub growth_decisions: usize,
+    /// Panorama to goal over the first and the last tenth of the growth.
+    pub growth_first_tenth: Stretch,
+    pub growth_last_tenth: Stretch,
     /// Resident memory (`VmRSS`) at the first and the last decision, KiB.
     pub rss_perception_first_kb: Option<u64>,
     pub rss_perception_last_kb: Option<u64>,
@@ -245,32 +251,45 @@ pub struct RecordSummary {
     /// decision, per state added, bytes (`None` when no state was added).
     pub planner_bytes_per_state: Option<f64>,
     pub perception_bytes_per_state: Option<f64>,
+    /// Perception's growth per distinct view added, bytes.
+    pub perception_bytes_per_view: Option<f64>,
 }
 
 impl RecordSummary {
     /// Of a record (`None` when it is empty).
     pub fn of(decisions: &[Decision]) -> Option<RecordSummary> {
         let (first, last) = (decisions.first()?, decisions.last()?);
-        let tenth = decisions.len().div_ceil(10).max(1);
-        let added = f64::from(last.states.saturating_sub(first.states));
-        let per_state = |a: Option<Memory>, b: Option<Memory>| {
+        let tenth = |n: usize| n.div_ceil(10).max(1);
+        let all = tenth(decisions.len());
+        let growth = decisions
+            .iter()
+            .position(|d| d.states == last.states)
+            .map_or(decisions.len(), |i| i + 1);
+        let g = tenth(growth);
+        let per = |added: u32, a: Option<Memory>, b: Option<Memory>| {
             let (a, b) = (a?, b?);
-            (added > 0.0).then(|| (b.rss_kb as f64 - a.rss_kb as f64) * 1024.0 / added)
+            (added > 0).then(|| (b.rss_kb as f64 - a.rss_kb as f64) * 1024.0 / f64::from(added))
         };
+        let states_added = last.states.saturating_sub(first.states);
+        let views_added = last.observations.saturating_sub(first.observations);
         Some(RecordSummary {
             decisions: decisions.len(),
             states_first: first.states,
             states_last: last.states,
-            first_tenth: Stretch::of(&decisions[..tenth]),
-            last_tenth: Stretch::of(&decisions[decisions.len() - tenth..]),
+            first_tenth: Stretch::of(&decisions[..all]),
+            last_tenth: Stretch::of(&decisions[decisions.len() - all..]),
+            growth_decisions: growth,
+            growth_first_tenth: Stretch::of(&decisions[..g]),
+            growth_last_tenth: Stretch::of(&decisions[growth - g..growth]),
             rss_perception_first_kb: first.perception.map(|m| m.rss_kb),
             rss_perception_last_kb: last.perception.map(|m| m.rss_kb),
             rss_planner_first_kb: first.planner.map(|m| m.rss_kb),
             rss_planner_last_kb: last.planner.map(|m| m.rss_kb),
             rss_nodes_first_kb: first.nodes_rss_kb,
             rss_nodes_last_kb: last.nodes_rss_kb,
-            planner_bytes_per_state: per_state(first.planner, last.planner),
-            perception_bytes_per_state: per_state(first.perception, last.perception),
+            planner_bytes_per_state: per(states_added, first.planner, last.planner),
+            perception_bytes_per_state: per(states_added, first.perception, last.perception),
+            perception_bytes_per_view: per(views_added, first.perception, last.perception),
         })
     }
 }
@@ -294,8 +313,8 @@ pub fn title(world: &str, robot: &str, planner: &str, seed: u64) -> String {
 }
 
 /// Draws `latency.png` of a run's folder `out` again from its `latency.csv` (the title
-/// from its `summary.json`); returns the number of decisions.
-pub fn redraw(out: &Path) -> anyhow::Result<usize> {
+/// from its `summary.json`); returns the record's summary.
+pub fn redraw(out: &Path) -> anyhow::Result<Option<RecordSummary>> {
     use anyhow::Context;
     #[derive(serde::Deserialize)]
     struct Run {
@@ -317,7 +336,7 @@ pub fn redraw(out: &Path) -> anyhow::Result<usize> {
     )?
     .save(out.join(LATENCY_PNG))
     .with_context(|| format!("cannot write {LATENCY_PNG}"))?;
-    Ok(decisions.len())
+    Ok(RecordSummary::of(&decisions))
 }
 
 /// The window of the running median and p99: the last `window(n)` decisions.
@@ -490,7 +509,7 @@ fn memory_chart(
     chart
         .configure_mesh()
         .x_desc(x_desc)
-        .y_desc("resident memory (MB)")
+        .y_desc("resident memory (MiB)")
         .x_label_formatter(&|v| format!("{v:.0}"))
         .y_label_formatter(&|v| format!("{v:.0}"))
         .label_style(font(13, INK))
@@ -672,6 +691,16 @@ mod tests {
         // 2 KiB per state added to the planner, 1 KiB to perception.
         assert_eq!(s.planner_bytes_per_state, Some(2048.0));
         assert_eq!(s.perception_bytes_per_state, Some(1024.0));
+        assert_eq!(s.growth_decisions, 50, "the states grew to the end");
+        assert_eq!(s.perception_bytes_per_view, Some(2048.0));
+        // A stall after the growth: the growth's stretches end where the states stop.
+        let mut stalled = d.clone();
+        stalled.extend((51..=100).map(|i| decision(i, 500, 1.0)));
+        let s = RecordSummary::of(&stalled).unwrap();
+        assert_eq!((s.decisions, s.growth_decisions), (100, 50));
+        assert_eq!(s.growth_last_tenth.states_to, 500);
+        assert_eq!(s.growth_last_tenth.latency.p50_ms, 9.8);
+        assert_eq!(s.last_tenth.latency.p50_ms, 1.0);
         assert!(RecordSummary::of(&[]).is_none());
     }
 
