@@ -374,10 +374,22 @@ const NODES: Rgb<u8> = Rgb([20, 20, 20]);
 /// `latency.png`, four panels: at the top the decision latency (panorama to goal, ms)
 /// of every decision with its running median and p99, and the resident memory (MB) of
 /// perception, the planner and the four nodes together, both against the number of
-/// states in the model (against the step for a planner without states: the frontier
-/// explorer); below, the same latency over the run (against the step, which goes on
-/// once the map stops growing) and the map's growth (states and distinct views).
+/// states in the model (against the decision for a planner without states: the
+/// frontier explorer); below, the same latency over the run (against the decision, one
+/// a step, which goes on once the map stops growing) and the map's growth (states and
+/// distinct views).
 pub fn latency_image(title: &str, decisions: &[Decision]) -> Result<RgbImage, RenderError> {
+    // Drawn in the record's order, the decision's number for its step: a restarted
+    // inference counts its steps from 1 again, the record goes on.
+    let numbered: Vec<Decision> = decisions
+        .iter()
+        .enumerate()
+        .map(|(i, d)| Decision {
+            step: i as u64 + 1,
+            ..*d
+        })
+        .collect();
+    let decisions = numbered.as_slice();
     let by_states = decisions.iter().any(|d| d.states > 0);
     let x_of = |d: &Decision| {
         if by_states {
@@ -389,7 +401,7 @@ pub fn latency_image(title: &str, decisions: &[Decision]) -> Result<RgbImage, Re
     let x_desc = if by_states {
         "states in the model (visited and imagined)"
     } else {
-        "step (this planner keeps no states)"
+        "decision, one a step (this planner keeps no states)"
     };
     let x_max = decisions.iter().map(x_of).fold(1.0, f64::max) * 1.02;
     let step_of = |d: &Decision| d.step as f64;
@@ -401,7 +413,7 @@ pub fn latency_image(title: &str, decisions: &[Decision]) -> Result<RgbImage, Re
         text(root, title, (14, 10), 19, INK)?;
         let body = root.margin(head, 0, 0, 0);
         let panels = body.split_evenly((2, 2));
-        let by = if by_states { "states" } else { "step" };
+        let by = if by_states { "states" } else { "decisions" };
         latency_chart(
             &panels[0],
             &format!("Decision latency, panorama to goal, against {by} ({n} decisions)"),
@@ -416,7 +428,7 @@ pub fn latency_image(title: &str, decisions: &[Decision]) -> Result<RgbImage, Re
             "Decision latency, panorama to goal, over the run",
             decisions,
             &step_of,
-            "step",
+            "decision, one a step",
             step_max,
         )?;
         growth_chart(&panels[3], decisions, step_max)
@@ -542,7 +554,7 @@ fn memory_chart(
     legend(&mut chart, SeriesLabelPosition::UpperLeft)
 }
 
-/// The model's states and perception's stored views against the step.
+/// The model's states and perception's stored views against the decision.
 fn growth_chart(area: &Area<'_>, decisions: &[Decision], x_max: f64) -> Result<(), RenderError> {
     let y_max = decisions
         .iter()
@@ -558,7 +570,7 @@ fn growth_chart(area: &Area<'_>, decisions: &[Decision], x_max: f64) -> Result<(
         .map_err(draw_err)?;
     chart
         .configure_mesh()
-        .x_desc("step")
+        .x_desc("decision, one a step")
         .y_desc("count")
         .x_label_formatter(&|v| format!("{v:.0}"))
         .y_label_formatter(&|v| format!("{v:.0}"))
