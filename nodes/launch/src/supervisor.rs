@@ -535,6 +535,9 @@ struct Supervision<'a> {
     bar: &'a indicatif::ProgressBar,
     /// Print how to send goals once exploration is complete (`--hold`), with this prefix.
     hold_prefix: Option<&'a str>,
+    /// Keep the per-decision record (`latency.csv`; an exploration's, not a robot run's,
+    /// which may last for days).
+    record_decisions: bool,
 }
 
 impl Supervision<'_> {
@@ -559,7 +562,9 @@ impl Supervision<'_> {
                         // The stack makes progress: no node is failing in a row.
                         procs.0.iter_mut().for_each(|p| p.failures = 0);
                     }
-                    if let Some(d) = Decision::of_belief(&b) {
+                    if self.record_decisions
+                        && let Some(d) = Decision::of_belief(&b)
+                    {
                         log.decisions.push(procs.with_memory(d));
                     }
                     if log.on_belief(&b)
@@ -725,6 +730,7 @@ pub fn run(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         belief_sub: &belief_sub,
         bar: &bar,
         hold_prefix,
+        record_decisions: true,
     };
     let result = sup.run(
         &mut procs,
@@ -1030,6 +1036,7 @@ pub fn run_robot(cfg: &RobotConfig) -> anyhow::Result<RobotSummary> {
         belief_sub: &belief_sub,
         bar: &bar,
         hold_prefix: None,
+        record_decisions: false,
     };
     let result = sup.run(
         &mut procs,
