@@ -726,23 +726,35 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
         println!("decision latency: not measured (in process, on the simulated clock)");
     }
     match &s.decision_record {
-        Some(r) => println!(
-            "latency.png: {} decisions, {} -> {} states, the map grew for the first {}; panorama -> goal p50/p99 {:.2}/{:.2} ms over the first tenth of the growth, {:.2}/{:.2} ms over its last tenth, {:.2}/{:.2} ms over the run's last tenth; VmRSS inference {:.1} -> {:.1} MiB, perception {:.1} -> {:.1} MiB",
-            r.decisions,
-            r.states_first,
-            r.states_last,
-            r.growth_decisions,
-            r.growth_first_tenth.latency.p50_ms,
-            r.growth_first_tenth.latency.p99_ms,
-            r.growth_last_tenth.latency.p50_ms,
-            r.growth_last_tenth.latency.p99_ms,
-            r.last_tenth.latency.p50_ms,
-            r.last_tenth.latency.p99_ms,
-            mb(r.rss_planner_first_kb),
-            mb(r.rss_planner_last_kb),
-            mb(r.rss_perception_first_kb),
-            mb(r.rss_perception_last_kb),
-        ),
+        Some(r) => {
+            let latency = |l: &aifnav_launch::supervisor::LatencyStats| {
+                format!("{:.2}/{:.2} ms", l.p50_ms, l.p99_ms)
+            };
+            // Stretches of the map's growth only for a planner that keeps states.
+            let growth = if r.states_last > 0 {
+                format!(
+                    "{} -> {} states, the map grew for the first {}; panorama -> goal p50/p99 {} over the first tenth of the growth, {} over its last tenth, ",
+                    r.states_first,
+                    r.states_last,
+                    r.growth_decisions,
+                    latency(&r.growth_first_tenth.latency),
+                    latency(&r.growth_last_tenth.latency),
+                )
+            } else {
+                "panorama -> goal p50/p99 ".into()
+            };
+            println!(
+                "latency.png: {} decisions, {growth}{} over the run's first tenth, {} over its last; VmRSS {} {:.1} -> {:.1} MiB, perception {:.1} -> {:.1} MiB",
+                r.decisions,
+                latency(&r.first_tenth.latency),
+                latency(&r.last_tenth.latency),
+                s.planner,
+                mb(r.rss_planner_first_kb),
+                mb(r.rss_planner_last_kb),
+                mb(r.rss_perception_first_kb),
+                mb(r.rss_perception_last_kb),
+            );
+        }
         None if a.in_process => println!(
             "latency.png: not drawn (in process the clock is simulated and the nodes share one process: no latency, no memory of a node's own)"
         ),

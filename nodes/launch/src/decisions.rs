@@ -307,8 +307,14 @@ pub fn write(out: &Path, title: &str, decisions: &[Decision]) -> anyhow::Result<
 
 /// The title of `latency.png`.
 pub fn title(world: &str, robot: &str, planner: &str, seed: u64) -> String {
+    // The frontier explorer keeps no states: its record is drawn against the decision.
+    let against = if planner == "frontier" {
+        "the decision"
+    } else {
+        "states"
+    };
     format!(
-        "Decision latency and resident memory against states: {world}, {robot}, planner {planner}, seed {seed}"
+        "Decision latency and resident memory against {against}: {world}, {robot}, planner {planner}, seed {seed}"
     )
 }
 
@@ -533,7 +539,7 @@ fn memory_chart(
     type Pick = fn(&Decision) -> Option<u64>;
     let series: [(&str, Rgb<u8>, Pick); 3] = [
         ("the four nodes together", NODES, |d| d.nodes_rss_kb),
-        ("planner (inference)", PLANNER, |d| {
+        ("the planner node (inference or frontier)", PLANNER, |d| {
             d.planner.map(|m| m.rss_kb)
         }),
         ("perception", PERCEPTION, |d| d.perception.map(|m| m.rss_kb)),
@@ -559,7 +565,7 @@ fn growth_chart(area: &Area<'_>, decisions: &[Decision], x_max: f64) -> Result<(
     let y_max = decisions
         .iter()
         .map(|d| f64::from(d.states.max(d.observations)))
-        .fold(1.0, f64::max)
+        .fold(10.0, f64::max)
         * 1.3;
     let mut chart = ChartBuilder::on(area)
         .caption("Growth of the map over the run", font(16, INK))
