@@ -633,7 +633,6 @@ mod tests {
         assert_eq!(g.cell_at_point(rx, ry), Cell::Free);
         let field = CostField::new(&g, &p, &robot, rx, ry).unwrap();
         let base = robot.inflation_radius(&p) + p.goal_radius;
-        let (sx, sy) = g.cell_of(rx, ry);
         assert!(
             field.escape_radius() > base,
             "the base zone ({base} m) reaches traversable floor: the test's premise fails"
