@@ -295,7 +295,10 @@ mod tests {
         );
         let odom = Odom::new(header.stamps, 0.0, 0.0, yaw, 0.0, 0.0);
         core.on_odom(&odometry(&odom, &frames), 1).unwrap();
-        let capture = core.on_image(0, img, 2).unwrap().expect("the start capture");
+        let capture = core
+            .on_image(0, img, 2)
+            .unwrap()
+            .expect("the start capture");
         assert!((capture.header().heading - header.heading).abs() < 1e-9);
         let mut out = vec![0u8; capture.len()];
         core.write_capture(&capture, &mut out[..]).unwrap();
