@@ -711,8 +711,7 @@ impl SynchronousMultiplexing for DdsReadiness {}
 struct RosTopicNames {
     scan: String,
     odom: String,
-    /// The camera topics, joined for logs ("" without a camera).
-    camera: String,
+    /// The camera topics (none without a camera).
     cameras: Vec<String>,
     cmd_vel: String,
     pose: String,
@@ -974,11 +973,6 @@ impl RosIo {
         let names = RosTopicNames {
             scan: scan_n.to_string(),
             odom: odom_n.to_string(),
-            camera: camera_n
-                .iter()
-                .map(Name::to_string)
-                .collect::<Vec<_>>()
-                .join(", "),
             cameras: camera_n.iter().map(Name::to_string).collect(),
             cmd_vel: cmd_n.to_string(),
             pose: pose_n.to_string(),
@@ -1385,7 +1379,7 @@ impl Io<'_> {
                 now.odom_publishers,
             ),
             (
-                &n.camera,
+                &n.cameras.join(", "),
                 "publishers",
                 was.camera_publishers,
                 now.camera_publishers,
@@ -1988,7 +1982,7 @@ fn event_loop(io: &mut Io<'_>, cfg: &GatewayConfig) -> Result<Exit, GatewayError
     let t = &cfg.profile.topics;
     let n = &io.ros.names;
     let camera = if io.core.has_camera() {
-        format!("{} {:?}", n.camera, t.qos.camera)
+        format!("{} {:?}", n.cameras.join(", "), t.qos.camera)
     } else {
         "none (camera.panoramic = false)".into()
     };

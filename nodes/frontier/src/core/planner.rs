@@ -13,12 +13,11 @@
 //! - **Escape zone**: when the robot itself stands on a non-traversable cell (too close to
 //!   a wall, or on unmapped floor), the non-occupied cells within the inflation radius +
 //!   one goal radius of it that are free or unknown are traversable at a high cost, so it
-//!   can always leave; a zone that reaches no traversable cell is widened over observed
-//!   free cells where the robot's disc fits (doubling, up to [`MAX_ESCAPE`]), so the robot can leave the way it came
-//!   (driving up to unknown space can leave it more than a goal radius from any cell with
-//!   the full clearance). A robot on an island of traversable cells (the passage it came
-//!   by since mapped narrower than the inflation radius) gets the widest zone over free
-//!   cells when no frontier is reachable otherwise ([`CostField::escaping`]).
+//!   can always leave. When no frontier is reachable otherwise (the robot on an island of
+//!   traversable cells, the passage it came by since mapped narrower than the inflation
+//!   radius; or so far from traversable floor that the base zone does not reach it), the
+//!   explorer plans once more with [`CostField::escaping`]: free cells where the robot's
+//!   disc fits, within [`MAX_ESCAPE`], are traversable at the escape cost too.
 //! - **Cost** of a step between 8-neighbours: its length times
 //!   `1 + clearance_weight · ((band − e) / band)²` for an excess clearance `e` (beyond the
 //!   inflation radius) below `clearance_band`: paths keep off walls where there is room.
@@ -37,8 +36,7 @@ const FAR: f64 = 1e18;
 const HALF_DIAGONAL: f64 = std::f64::consts::FRAC_1_SQRT_2;
 /// Cost multiplier inside the escape zone.
 const ESCAPE_FACTOR: f64 = 10.0;
-/// Largest escape zone, metres: the zone is widened (doubling, over observed free cells)
-/// up to this until it reaches a traversable cell.
+/// Radius of the escape zone of [`CostField::escaping`], metres.
 const MAX_ESCAPE: f64 = 3.0;
 
 /// 1-D squared distance transform of `f` into `d` (Felzenszwalb & Huttenlocher).
@@ -196,8 +194,6 @@ pub struct CostField {
     /// Predecessor on the cheapest path (`usize::MAX` for the start or unreached).
     prev: Vec<usize>,
     start: usize,
-    /// See [`CostField::escape_radius`].
-    escape_radius: f64,
 }
 
 impl CostField {
@@ -286,29 +282,16 @@ impl CostField {
             cost: vec![f64::INFINITY; w * h],
             prev: vec![usize::MAX; w * h],
             start,
-            escape_radius: 0.0,
         };
         if stuck {
             field.passage[start] = Passage::Escape;
             field.mark_escape(grid, (sx, sy), (cx, cy), escape, None);
         }
-        // Beyond the base zone only free cells where the robot's disc fits.
-        let fits = Some(robot.radius);
         if island {
-            field.mark_escape(grid, (sx, sy), (cx, cy), MAX_ESCAPE, fits);
+            // Beyond the base zone only free cells where the robot's disc fits.
+            field.mark_escape(grid, (sx, sy), (cx, cy), MAX_ESCAPE, Some(robot.radius));
         }
         field.dijkstra(inflation, params);
-        // An escape zone that reaches no traversable cell (the robot drove up to unknown
-        // space, or drift put it by a wall) is widened over observed free floor, so the
-        // robot can always leave the way it came instead of finding nothing reachable.
-        let mut radius = escape;
-        while stuck && radius < MAX_ESCAPE && !field.reaches_open() {
-            radius = (2.0 * radius).min(MAX_ESCAPE);
-            field.mark_escape(grid, (sx, sy), (cx, cy), radius, fits);
-            field.cost.fill(f64::INFINITY);
-            field.prev.fill(usize::MAX);
-            field.dijkstra(inflation, params);
-        }
         Some(field)
     }
 
@@ -345,7 +328,6 @@ impl CostField {
                 }
             }
         }
-        self.escape_radius = radius;
     }
 
     /// Whether the cost field reaches a traversable (not escape) cell.
@@ -354,12 +336,6 @@ impl CostField {
             .iter()
             .zip(&self.cost)
             .any(|(p, c)| *p == Passage::Open && c.is_finite())
-    }
-
-    /// Radius of the escape zone around the robot, metres (0 when the robot stands on a
-    /// traversable cell).
-    pub fn escape_radius(&self) -> f64 {
-        self.escape_radius
     }
 
     fn factor(&self, i: usize, inflation: f64, params: &FrontierParams) -> f64 {
@@ -587,8 +563,9 @@ mod tests {
     }
 
     /// A robot at the far end of a narrow wedge of observed floor (a lidar fan into the
-    /// unknown), more than the base escape radius from any cell with full clearance, can
-    /// still plan back along the wedge: its escape zone widens over the free cells.
+    /// unknown), more than the base escape radius from any cell with full clearance,
+    /// reaches nothing traversable on the plain field, and plans back along the wedge's
+    /// free cells on the escaping one.
     #[test]
     fn a_robot_far_from_traversable_floor_escapes_along_free_cells() {
         use crate::core::grid::{Pose, ScanView};
@@ -631,12 +608,12 @@ mod tests {
         }
         let (rx, ry) = (3.0, 0.0);
         assert_eq!(g.cell_at_point(rx, ry), Cell::Free);
-        let field = CostField::new(&g, &p, &robot, rx, ry).unwrap();
-        let base = robot.inflation_radius(&p) + p.goal_radius;
+        let plain = CostField::new(&g, &p, &robot, rx, ry).unwrap();
         assert!(
-            field.escape_radius() > base,
-            "the base zone ({base} m) reaches traversable floor: the test's premise fails"
+            !plain.reaches_open(),
+            "the base escape zone reaches traversable floor: the test's premise fails"
         );
+        let field = CostField::escaping(&g, &p, &robot, rx, ry).unwrap();
         assert!(field.reaches_open());
         let (ox, oy) = g.cell_of(0.0, 0.0);
         let origin = g.index(ox, oy);
