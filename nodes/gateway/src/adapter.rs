@@ -483,7 +483,7 @@ impl GatewayCore {
 
     /// Writes the pixels of `capture` (from the image it was planned on) into `out`
     /// (exactly [`Capture::len`] bytes), then forgets the image.
-    pub fn write_capture<O: aifnav_messages::ByteSink + ?Sized>(
+    pub fn write_capture<O: crate::core::panorama::PixelSink + ?Sized>(
         &mut self,
         capture: &Capture,
         out: &mut O,
@@ -564,7 +564,7 @@ impl GatewayCore {
 
     /// Writes the pixels of `goal` (planned from `image`) into `out` (exactly
     /// [`GoalPicture::len`] bytes): flipped into the panorama's column order, BGR as RGB.
-    pub fn write_goal_image<O: aifnav_messages::ByteSink + ?Sized>(
+    pub fn write_goal_image<O: crate::core::panorama::PixelSink + ?Sized>(
         &mut self,
         goal: &GoalPicture,
         image: &Image,

@@ -12,8 +12,9 @@
 //! [`CameraRig::write`] fills a buffer of exactly that size.
 
 use std::f64::consts::{PI, TAU};
+use std::mem::MaybeUninit;
 
-use aifnav_messages::{ByteSink, FieldName, PanoramaHeader, PixelEncoding, StampChain, wrap_angle};
+use aifnav_messages::{FieldName, PanoramaHeader, PixelEncoding, StampChain, wrap_angle};
 use serde::{Deserialize, Serialize};
 
 use super::reject::{Rejection, check};
@@ -323,8 +324,9 @@ impl CameraRig {
     }
 
     /// Writes the panorama `plan` describes into `out` (exactly `plan.len` bytes), from the
-    /// same `images` that were planned.
-    pub fn write<O: ByteSink + ?Sized>(
+    /// same `images` that were planned: every byte once, straight into `out` (a loan in
+    /// shared memory, or a buffer), row by row, without an intermediate buffer.
+    pub fn write<O: PixelSink + ?Sized>(
         &self,
         plan: &PanoramaPlan,
         images: &[&Image],
@@ -341,11 +343,22 @@ impl CameraRig {
                 ),
             });
         }
+        match out.pixels_mut() {
+            PixelsMut::Init(o) => self.write_rows(plan, images, o),
+            PixelsMut::Uninit(o) => self.write_rows(plan, images, o),
+        }
+    }
+
+    fn write_rows<E: Byte>(
+        &self,
+        plan: &PanoramaPlan,
+        images: &[&Image],
+        out: &mut [E],
+    ) -> Result<(), Rejection> {
         let out_ch = plan.header.encoding().map_or(1, |e| e.channels() as usize);
         let w = plan.header.width as usize / self.order.len();
         let cam_row = w * out_ch;
         let out_row = plan.header.width as usize * out_ch;
-        let mut scratch = Vec::with_capacity(cam_row);
         for (slot, &cam) in self.order.iter().enumerate() {
             let img = images[cam];
             let enc = plan.encodings[cam];
@@ -353,7 +366,7 @@ impl CameraRig {
             for r in 0..plan.header.height as usize {
                 let src = img.data.get(r * step..r * step + w * enc.channels());
                 let at = r * out_row + slot * cam_row;
-                let (Some(src), true) = (src, at + cam_row <= out.len()) else {
+                let (Some(src), Some(dst)) = (src, out.get_mut(at..at + cam_row)) else {
                     return Err(Rejection::ShortImageData {
                         field: FieldName::new("Image.data"),
                         actual: img.data.len(),
@@ -362,7 +375,7 @@ impl CameraRig {
                         step: img.step,
                     });
                 };
-                flip_row(src, out, at, enc, &mut scratch);
+                flip_row(src, dst, enc);
             }
         }
         Ok(())
@@ -382,37 +395,132 @@ impl CameraRig {
     }
 }
 
-/// One row reversed left to right, BGR turned into RGB, written at `out[at..]` in one
-/// copy from `scratch` (a buffer reused between rows).
-fn flip_row<O: ByteSink + ?Sized>(
-    src: &[u8],
-    out: &mut O,
-    at: usize,
-    enc: RosEncoding,
-    scratch: &mut Vec<u8>,
-) {
-    scratch.clear();
-    scratch.resize(src.len(), 0);
+/// Where a panorama's pixels are written ([`CameraRig::write`]): a buffer of bytes, or
+/// one not initialised yet (a sample loaned in shared memory, see the transport's
+/// `PanoramaPub::send_with`), which the writer initialises, every byte once.
+pub trait PixelSink {
+    /// Bytes.
+    fn len(&self) -> usize;
+    /// Whether there are none.
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// The bytes, to be written in place.
+    fn pixels_mut(&mut self) -> PixelsMut<'_>;
+}
+
+/// The bytes of a [`PixelSink`].
+pub enum PixelsMut<'a> {
+    /// Initialised bytes (a buffer).
+    Init(&'a mut [u8]),
+    /// Bytes not initialised yet (a loan).
+    Uninit(&'a mut [MaybeUninit<u8>]),
+}
+
+impl PixelSink for [u8] {
+    fn len(&self) -> usize {
+        <[u8]>::len(self)
+    }
+    fn pixels_mut(&mut self) -> PixelsMut<'_> {
+        PixelsMut::Init(self)
+    }
+}
+
+impl PixelSink for Vec<u8> {
+    fn len(&self) -> usize {
+        Vec::len(self)
+    }
+    fn pixels_mut(&mut self) -> PixelsMut<'_> {
+        PixelsMut::Init(self)
+    }
+}
+
+impl PixelSink for [MaybeUninit<u8>] {
+    fn len(&self) -> usize {
+        <[MaybeUninit<u8>]>::len(self)
+    }
+    fn pixels_mut(&mut self) -> PixelsMut<'_> {
+        PixelsMut::Uninit(self)
+    }
+}
+
+/// An output byte, initialised or not: the flip is monomorphised for each.
+trait Byte: Sized {
+    /// `dst = src` (as long).
+    fn copy(dst: &mut [Self], src: &[u8]);
+    fn set(&mut self, v: u8);
+}
+
+impl Byte for u8 {
+    #[inline(always)]
+    fn copy(dst: &mut [u8], src: &[u8]) {
+        dst.copy_from_slice(src);
+    }
+    #[inline(always)]
+    fn set(&mut self, v: u8) {
+        *self = v;
+    }
+}
+
+impl Byte for MaybeUninit<u8> {
+    #[inline(always)]
+    fn copy(dst: &mut [Self], src: &[u8]) {
+        dst.write_copy_of_slice(src);
+    }
+    #[inline(always)]
+    fn set(&mut self, v: u8) {
+        self.write(v);
+    }
+}
+
+/// Bytes a block of the `rgb8` flip: 4 pixels, in a register pair.
+const RGB_BLOCK: usize = 12;
+/// Bytes a block of the byte-reversing flip (`mono8`, `bgr8`).
+const MONO_BLOCK: usize = 16;
+
+/// One row reversed left to right, BGR turned into RGB, written into `dst` (as long as
+/// `src`) in one pass: whole blocks of pixels from the end of `src` to the start of `dst`
+/// (each block reversed in registers and stored at once), then the bytes left over (the
+/// first ones of `src`, the last ones of `dst`) one by one. A `bgr8` row reversed byte by
+/// byte is the `rgb8` row reversed pixel by pixel (each pixel's bytes turn around too),
+/// so `bgr8` goes the way of `mono8`.
+fn flip_row<E: Byte>(src: &[u8], dst: &mut [E], enc: RosEncoding) {
+    debug_assert_eq!(src.len(), dst.len());
     match enc {
-        RosEncoding::Mono8 => {
-            for (d, s) in scratch.iter_mut().zip(src.iter().rev()) {
-                *d = *s;
+        RosEncoding::Mono8 | RosEncoding::Bgr8 => {
+            let mut out = dst.chunks_exact_mut(MONO_BLOCK);
+            for (d, s) in out.by_ref().zip(src.rchunks_exact(MONO_BLOCK)) {
+                let mut block = [0u8; MONO_BLOCK];
+                block.copy_from_slice(s);
+                E::copy(d, &u128::from_le_bytes(block).to_be_bytes());
+            }
+            let rest = out.into_remainder();
+            let n = rest.len();
+            for (d, &v) in rest.iter_mut().zip(src[..n].iter().rev()) {
+                d.set(v);
             }
         }
         RosEncoding::Rgb8 => {
-            for (d, s) in scratch.chunks_exact_mut(3).zip(src.chunks_exact(3).rev()) {
-                d.copy_from_slice(s);
+            const PIXEL: u128 = 0xFF_FFFF;
+            let mut out = dst.chunks_exact_mut(RGB_BLOCK);
+            for (d, s) in out.by_ref().zip(src.rchunks_exact(RGB_BLOCK)) {
+                let mut block = [0u8; 16];
+                block[..RGB_BLOCK].copy_from_slice(s);
+                // Pixels a, b, c, d (24 bits each, a lowest) become d, c, b, a.
+                let v = u128::from_le_bytes(block);
+                let o = ((v >> 72) & PIXEL)
+                    | (((v >> 48) & PIXEL) << 24)
+                    | (((v >> 24) & PIXEL) << 48)
+                    | ((v & PIXEL) << 72);
+                E::copy(d, &o.to_le_bytes()[..RGB_BLOCK]);
             }
-        }
-        RosEncoding::Bgr8 => {
-            for (d, s) in scratch.chunks_exact_mut(3).zip(src.chunks_exact(3).rev()) {
-                d[0] = s[2];
-                d[1] = s[1];
-                d[2] = s[0];
+            let rest = out.into_remainder();
+            let n = rest.len();
+            for (o, i) in rest.chunks_exact_mut(3).zip(src[..n].chunks_exact(3).rev()) {
+                E::copy(o, i);
             }
         }
     }
-    out.write_at(at, scratch);
 }
 
 #[cfg(test)]
@@ -470,6 +578,63 @@ pub(crate) mod tests {
         let c0 = h.column_direction(0.0);
         assert!((wrap_angle(c0 - (-PI + PI / 4.0))).abs() < 1e-12, "{c0}");
         assert_eq!(h.stamps.sensor_ns, 1_000_000_009);
+    }
+
+    /// The flip written the plain way: pixel by pixel, BGR swapped, cameras side by side.
+    fn reference(rig: &CameraRig, images: &[&Image]) -> Vec<u8> {
+        let mut out = Vec::new();
+        let h = images[0].height as usize;
+        for r in 0..h {
+            for &cam in &rig.order {
+                let img = images[cam];
+                let enc = RosEncoding::parse(&img.encoding).unwrap();
+                let ch = enc.channels();
+                let row = &img.data[r * img.step as usize..];
+                for c in (0..img.width as usize).rev() {
+                    let px = &row[c * ch..c * ch + ch];
+                    match enc {
+                        RosEncoding::Bgr8 => out.extend([px[2], px[1], px[0]]),
+                        _ => out.extend_from_slice(px),
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn the_one_pass_flip_is_the_plain_flip_into_either_sink() {
+        for enc in ["rgb8", "bgr8", "mono8"] {
+            for cameras in [1usize, 2, 4] {
+                for w in 1..=7u32 {
+                    for pad in [0u32, 1, 3] {
+                        let yaws = (0..cameras)
+                            .map(|k| 0.2 + k as f64 * TAU / cameras as f64)
+                            .collect();
+                        let rig = CameraRig::new(&RigConfig {
+                            mount_yaws: yaws,
+                            image_size: None,
+                            frame_id: None,
+                        })
+                        .unwrap();
+                        let imgs: Vec<Image> = (0..cameras)
+                            .map(|k| image(w, 3, enc, k as u8, pad))
+                            .collect();
+                        let refs: Vec<&Image> = imgs.iter().collect();
+                        let want = reference(&rig, &refs);
+                        let (_, got) = rig.join(&refs, 0.0, 5).unwrap();
+                        assert_eq!(got, want, "{enc}, {cameras} cameras, width {w}, pad {pad}");
+                        let plan = rig.plan(&refs, 0.0, 5).unwrap();
+                        let mut loan = vec![MaybeUninit::<u8>::uninit(); plan.len];
+                        rig.write(&plan, &refs, &mut loan[..]).unwrap();
+                        // SAFETY: `write` returned Ok, so it wrote every byte of the plan.
+                        let loan: Vec<u8> =
+                            loan.iter().map(|b| unsafe { b.assume_init() }).collect();
+                        assert_eq!(loan, want, "{enc} into a loan");
+                    }
+                }
+            }
+        }
     }
 
     #[test]
