@@ -566,23 +566,60 @@ impl<H: Debug + Copy + Default + ZeroCopySend + 'static> SlicePub<H> {
         len: usize,
         fill: impl FnOnce(&mut [MaybeUninit<u8>]),
     ) -> Result<(), IpcError> {
-        let err = |e: SendFailure| IpcError::Send {
-            service: self.name.clone(),
-            source: e,
-        };
-        let mut sample = self
+        let mut loan = self.loan(len)?;
+        fill(loan.payload_mut());
+        loan.send(header)
+    }
+
+    /// Loans `len` bytes in shared memory to be written in place and sent with
+    /// [`SliceLoan::send`] (the header given then, so it can be stamped after the
+    /// bytes are written). Dropping the loan sends nothing.
+    pub fn loan(&self, len: usize) -> Result<SliceLoan<'_, H>, IpcError> {
+        let sample = self
             .publisher
             .loan_slice_uninit(len)
-            .map_err(|e| err(e.into()))?;
-        *sample.user_header_mut() = header;
-        fill(sample.payload_mut());
-        // SAFETY: `fill` writes every byte (its contract). A byte it skipped would still
-        // not be an undefined value at the machine level: the payload lives in a
-        // shared-memory segment mapped from a file (zero pages or an earlier sample's
-        // pixels), so a careless filler sends old pixels, never garbage from the heap.
-        let sample = unsafe { sample.assume_init() };
-        sample.send().map_err(|e| err(e.into()))?;
-        self.notifier.notify().map_err(|e| err(e.into()))?;
+            .map_err(|e| self.send_error(e.into()))?;
+        Ok(SliceLoan {
+            publisher: self,
+            sample,
+        })
+    }
+
+    fn send_error(&self, source: SendFailure) -> IpcError {
+        IpcError::Send {
+            service: self.name.clone(),
+            source,
+        }
+    }
+}
+
+/// A slice loaned in shared memory ([`SlicePub::loan`]): the writer fills it in place
+/// (a camera driver writing its pixels into shared memory), then sends it with its
+/// header, which it can stamp after the bytes are written.
+pub struct SliceLoan<'a, H: Debug + ZeroCopySend + 'static> {
+    publisher: &'a SlicePub<H>,
+    sample: iceoryx2::sample_mut_uninit::SampleMutUninit<Service, [MaybeUninit<u8>], H>,
+}
+
+impl<H: Debug + Copy + Default + ZeroCopySend + 'static> SliceLoan<'_, H> {
+    /// The loaned bytes, uninitialised: the writer must write every byte before
+    /// [`SliceLoan::send`].
+    pub fn payload_mut(&mut self) -> &mut [MaybeUninit<u8>] {
+        self.sample.payload_mut()
+    }
+
+    /// Sends the bytes with `header` and wakes the subscribers. Every byte must have
+    /// been written (the contract of [`SlicePub::send_with`]'s `fill`).
+    pub fn send(mut self, header: H) -> Result<(), IpcError> {
+        *self.sample.user_header_mut() = header;
+        // SAFETY: the writer wrote every byte (this method's contract). A byte it skipped
+        // would still not be an undefined value at the machine level: the payload lives
+        // in a shared-memory segment mapped from a file (zero pages or an earlier
+        // sample's bytes), so a careless writer sends old bytes, never heap garbage.
+        let sample = unsafe { self.sample.assume_init() };
+        let p = self.publisher;
+        sample.send().map_err(|e| p.send_error(e.into()))?;
+        p.notifier.notify().map_err(|e| p.send_error(e.into()))?;
         Ok(())
     }
 }
