@@ -1081,8 +1081,13 @@ fn run_bench_dds(a: DdsArgs) -> anyhow::Result<()> {
             println!("threads under {}:", r.scheduling);
             print!("{}", dds::table(r));
             println!(
-                "iceoryx2 vs DDS, 1 MiB panorama: {:.0}x at p50, {:.0}x at p99; scan: {:.1}x at p50, {:.1}x at p99",
-                r.image_ratio_p50, r.image_ratio_p99, r.scan_ratio_p50, r.scan_ratio_p99
+                "iceoryx2 vs DDS, 1 MiB panorama: pixels written in place before the stamp {:.0}x at p50, {:.0}x at p99; written after the stamp {:.0}x at p50, {:.0}x at p99; scan: {:.1}x at p50, {:.1}x at p99",
+                r.image_in_place_ratio_p50,
+                r.image_in_place_ratio_p99,
+                r.image_ratio_p50,
+                r.image_ratio_p99,
+                r.scan_ratio_p50,
+                r.scan_ratio_p99
             );
         }
     }

@@ -68,7 +68,7 @@ fn bench_dds_runs_and_writes_its_section() {
         2,
         "{md}"
     );
-    assert_eq!(md.matches("| iceoryx2 (the stack's").count(), 4, "{md}");
+    assert_eq!(md.matches("| iceoryx2 (the stack's").count(), 6, "{md}");
 }
 
 /// One run's figures: every path and payload, each sample sent received or lost.
@@ -94,7 +94,7 @@ fn check_run(r: &serde_json::Value) {
             );
             assert!(0.0 < p50 && p50 <= p99 && p99 <= max, "{s}");
         }
-        if path == "iceoryx2" {
+        if path.starts_with("iceoryx2") {
             // Shared memory loses nothing.
             assert_eq!(lost, 0, "{s}");
         }
@@ -102,6 +102,7 @@ fn check_run(r: &serde_json::Value) {
     let want: Vec<String> = ["iceoryx2", "dds", "gateway", "gateway_added"]
         .iter()
         .flat_map(|p| ["scan", "image"].map(|x| format!("{p}/{x}")))
+        .chain(["iceoryx2_in_place/image".to_string()])
         .collect();
     let mut sorted = seen.clone();
     sorted.sort();
