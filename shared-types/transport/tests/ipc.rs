@@ -83,6 +83,38 @@ fn panorama_slice_travels_with_its_header() {
 }
 
 #[test]
+fn a_loan_written_in_place_goes_out_with_the_header_given_at_the_send() {
+    let names = unique_prefix("loan");
+    let bus = Bus::new(names, "ipc_test_loan").unwrap();
+    let sub = bus.panorama_subscriber().unwrap();
+    let publ = bus.panorama_publisher(8 * 4 * 3).unwrap();
+    let header = |sensor_ns| {
+        PanoramaHeader::new(
+            StampChain::ingest(sensor_ns, sensor_ns),
+            0.0,
+            8,
+            4,
+            PixelEncoding::Rgb8,
+        )
+        .unwrap()
+    };
+    // A loan dropped unsent sends nothing.
+    drop(publ.loan(8 * 4 * 3).unwrap());
+    let mut loan = publ.loan(8 * 4 * 3).unwrap();
+    for (i, b) in loan.payload_mut().iter_mut().enumerate() {
+        b.write(i as u8);
+    }
+    // Stamped after the bytes were written.
+    loan.send(header(11)).unwrap();
+    let mut seen = Vec::new();
+    sub.drain(|hdr, px| seen.push((hdr.stamps.sensor_ns, px.to_vec())))
+        .unwrap();
+    assert_eq!(seen.len(), 1);
+    assert_eq!(seen[0].0, 11);
+    assert_eq!(seen[0].1, (0..96u8).collect::<Vec<_>>());
+}
+
+#[test]
 fn map_records_travel_with_their_header() {
     use aifnav_messages::{CognitiveMap, MapEdge, MapState, MapStateStatus};
     let names = unique_prefix("map");
