@@ -11,7 +11,11 @@ use crate::config::{MIN_TRAJECTORY_HZ, NodeConfig, StopRules};
 use crate::core::lidar::Scan;
 use crate::core::robot::CmdVel;
 use crate::core::sim::Simulator;
-use crate::output::{OutputFiles, Summary};
+use crate::output::{COVERAGE_FILE, OutputFiles, Summary, TRAJECTORY_FILE};
+use crate::resume::{self, Identity, ResumePoint, TickState};
+
+/// Longest time between two syncs of the resume point, wall clock.
+const SYNC_EVERY: std::time::Duration = std::time::Duration::from_secs(1);
 
 /// The messages of one control tick; all three carry the same [`StampChain`]
 /// (`sensor_ns` = simulated time, `ingest_ns` = host time of publishing).
@@ -49,6 +53,14 @@ impl Throttle {
     pub fn count(&self) -> u64 {
         self.count
     }
+
+    /// A throttle that has counted `count` occurrences (a resumed run's).
+    pub fn with_count(count: u64) -> Self {
+        Self {
+            count,
+            last_ns: None,
+        }
+    }
 }
 
 /// The simulator with its control-tick clock and bookkeeping.
@@ -75,22 +87,89 @@ pub struct SimCore {
     stop_reason: String,
     /// The first step whose belief said exploration is complete ([`Self::note_belief`]).
     complete_at_step: Option<u64>,
+    /// The sequence number of the last motion result captured for.
+    last_motion_seq: Option<u64>,
+    /// The resume point kept (`--resume`).
+    resume: Option<ResumePoint>,
+    /// When the resume point was last made durable.
+    last_sync: std::time::Instant,
+    /// The run was resumed: the state it was resumed from.
+    resumed: Option<TickState>,
 }
 
 impl SimCore {
     /// The simulator at the configured start, time 0, with the scenario scheduled and the
     /// output files (if any) created, the first trajectory row written.
+    ///
+    /// With `cfg.resume`, a resume point that exists is continued from instead (see
+    /// [`crate::resume`]): the simulator, the counters and the output files as they were
+    /// at its newest tick; a damaged one, or one of another run, is refused. Either way a
+    /// new snapshot is written, and every tick is journaled from then on
+    /// ([`Self::persist_tick`]).
     pub fn new(cfg: &NodeConfig) -> anyhow::Result<Self> {
         use anyhow::Context;
         let mut sim = Simulator::new(cfg.world.clone(), cfg.params.clone(), cfg.seed)
             .with_context(|| format!("world {}", cfg.world.name))?;
         sim.schedule_all(cfg.scenario.iter().cloned());
-        let out = match &cfg.out_dir {
-            Some(d) => Some(
+        let identity = Identity::of(cfg);
+        let cells = cfg.world.grid.len();
+        let loaded = match &cfg.resume {
+            Some(p) => resume::load(p, &identity, cells)?.map(|l| (p, l)),
+            None => None,
+        };
+        let mut restored = None;
+        let out = match (&cfg.out_dir, &loaded) {
+            (Some(d), None) => Some(
                 OutputFiles::create(d)
                     .with_context(|| format!("cannot create output files in {}", d.display()))?,
             ),
-            None => None,
+            (None, None) => None,
+            (dir, Some((path, l))) => {
+                let len = |name: &str| {
+                    dir.as_ref()
+                        .map(|d| std::fs::metadata(d.join(name)).map_or(0, |m| m.len()))
+                };
+                let (traj, cov) = (len(TRAJECTORY_FILE), len(COVERAGE_FILE));
+                let fits = |s: &TickState| {
+                    traj.is_none_or(|t| s.trajectory.bytes <= t)
+                        && cov.is_none_or(|c| s.coverage.bytes <= c)
+                };
+                let (state, seen, left) = l.newest(fits).ok_or_else(|| {
+                    resume::ResumeError::Outputs {
+                        path: path.to_path_buf(),
+                        reason: format!(
+                            "its snapshot needs {} bytes of {TRAJECTORY_FILE} and {} of {COVERAGE_FILE}, the files have {traj:?} and {cov:?} (not this run's files)",
+                            l.snapshot.0.trajectory.bytes, l.snapshot.0.coverage.bytes
+                        ),
+                    }
+                })?;
+                if let Some(d) = &l.dropped {
+                    tracing::warn!("resume journal: a torn or corrupt end dropped: {d}");
+                }
+                if l.stale_journal {
+                    tracing::warn!(
+                        "resume journal of an older snapshot ignored (a crash inside a compaction)"
+                    );
+                }
+                if left > 0 {
+                    tracing::warn!(
+                        records = left,
+                        "resume journal: the newest records' output rows are missing (lost with a power cut?): resuming before them"
+                    );
+                }
+                sim.restore(&state.sim, &seen)
+                    .with_context(|| format!("resume point {}: refused", path.display()))?;
+                let out = match dir {
+                    Some(d) => Some(
+                        OutputFiles::resume(d, state.trajectory, state.coverage).with_context(
+                            || format!("resume point {}: the output files", path.display()),
+                        )?,
+                    ),
+                    None => None,
+                };
+                restored = Some((l.epoch, state));
+                out
+            }
         };
         let mut core = Self {
             sim,
@@ -112,9 +191,142 @@ impl SimCore {
             mode: cfg.mode.as_str().to_owned(),
             stop_reason: String::new(),
             complete_at_step: None,
+            last_motion_seq: None,
+            resume: None,
+            last_sync: std::time::Instant::now(),
+            resumed: None,
         };
-        core.record_trajectory();
+        let epoch = match restored {
+            Some((epoch, s)) => {
+                core.ticks = s.ticks;
+                core.captures = s.captures;
+                core.odom_error = s.odom_error;
+                core.rejected_cmd = Throttle::with_count(s.rejected_cmd);
+                core.last_coverage = s.last_coverage;
+                core.complete_at_step = s.complete_at_step;
+                core.last_motion_seq = s.last_motion_seq;
+                // Fired before the resume point: logged by the process that fired them.
+                core.events_logged = core.sim.event_log().len();
+                let gt = core.sim.ground_truth();
+                tracing::info!(
+                    tick = s.ticks,
+                    sim_time = core.sim.time(),
+                    distance = core.sim.distance_travelled(),
+                    covered_m2 = core.sim.coverage().seen_m2,
+                    pose = %format!("{:.3},{:.3},{:.3}", gt.x, gt.y, gt.yaw),
+                    "resumed the world from its resume point"
+                );
+                core.resumed = Some(s);
+                epoch
+            }
+            None => {
+                core.record_trajectory();
+                0
+            }
+        };
+        if let Some(path) = &cfg.resume {
+            core.sim.track_new_coverage(true);
+            if let Some(out) = &mut core.out {
+                out.sync()?;
+            }
+            let state = core.tick_state();
+            let seen = core.sim.coverage_tracker().seen_cells();
+            core.resume = Some(ResumePoint::start(
+                path,
+                identity,
+                cells,
+                epoch,
+                &state,
+                &seen,
+                cfg.resume_policy,
+            )?);
+        }
         Ok(core)
+    }
+
+    /// The state a resume point keeps now (see [`TickState`]).
+    fn tick_state(&self) -> TickState {
+        let (trajectory, coverage) = self
+            .out
+            .as_ref()
+            .map(OutputFiles::positions)
+            .unwrap_or_default();
+        TickState {
+            ticks: self.ticks,
+            sim: self.sim.state(),
+            captures: self.captures,
+            odom_error: self.odom_error,
+            rejected_cmd: self.rejected_cmd.count(),
+            last_coverage: self.last_coverage,
+            complete_at_step: self.complete_at_step,
+            last_motion_seq: self.last_motion_seq,
+            trajectory,
+            coverage,
+        }
+    }
+
+    /// With a resume point: journals the tick just integrated (call after
+    /// [`Self::integrate`], before publishing the tick): the output files are flushed to
+    /// the OS, the record appended, and every second made durable; now and then a new
+    /// snapshot ([`resume::CompactPolicy`]). An error means the tick must not be
+    /// published (a restart would not find it).
+    pub fn persist_tick(&mut self) -> anyhow::Result<()> {
+        if self.resume.is_none() {
+            return Ok(());
+        }
+        if let Some(out) = &mut self.out {
+            out.flush()?;
+        }
+        let state = self.tick_state();
+        let new = self.sim.take_new_coverage();
+        let Some(rp) = self.resume.as_mut() else {
+            return Ok(());
+        };
+        rp.append(&state, &new)?;
+        if rp.due(self.ticks) {
+            if let Some(out) = &mut self.out {
+                out.sync()?;
+            }
+            let seen = self.sim.coverage_tracker().seen_cells();
+            if let Some(rp) = self.resume.as_mut() {
+                rp.compact(&state, &seen)?;
+            }
+            self.last_sync = std::time::Instant::now();
+        } else if self.last_sync.elapsed() >= SYNC_EVERY {
+            self.make_durable()?;
+        }
+        Ok(())
+    }
+
+    /// With a resume point: makes the output files and every journaled tick durable
+    /// (call before a capture: what the agent learns from it is never ahead of the
+    /// world after a power cut).
+    pub fn make_durable(&mut self) -> anyhow::Result<()> {
+        let Some(rp) = self.resume.as_mut() else {
+            return Ok(());
+        };
+        if let Some(out) = &mut self.out {
+            out.sync()?;
+        }
+        rp.sync()?;
+        self.last_sync = std::time::Instant::now();
+        Ok(())
+    }
+
+    /// The state the run was resumed from, if it was.
+    pub fn resumed(&self) -> Option<&TickState> {
+        self.resumed.as_ref()
+    }
+
+    /// Notes the sequence number of the motion result captured for (kept by the resume
+    /// point).
+    pub fn set_last_motion_seq(&mut self, seq: Option<u64>) {
+        self.last_motion_seq = seq;
+    }
+
+    /// The resume point kept, if any.
+    pub fn resume_point(&self) -> Option<&ResumePoint> {
+        self.resume.as_ref()
     }
 
     pub fn simulator(&self) -> &Simulator {

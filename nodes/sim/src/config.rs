@@ -84,6 +84,12 @@ pub struct Args {
     /// simulator as a ROS 2 robot, whose camera topic a gateway takes its captures from.
     #[arg(long, requires = "realtime")]
     pub camera_stream: bool,
+    /// Keep a resume point in FILE (and FILE.journal) and, if it exists, continue the
+    /// world from it: the pose, odometry, time, random streams, coverage and output files
+    /// where the last process left them (see `aifnav_sim::resume`). A resume point of
+    /// another run (world, robot, seed, ...) or a damaged one is refused.
+    #[arg(long, value_name = "FILE")]
+    pub resume: Option<PathBuf>,
 }
 
 /// Minimum subscribers per published topic before the first publish (see
@@ -229,6 +235,10 @@ pub struct NodeConfig {
     /// Real time: also capture every this many ticks (`--camera-stream`: the profile's
     /// `camera.rate_hz`); `None`: only at start and on motion results.
     pub camera_every_ticks: Option<u64>,
+    /// The resume point (`--resume`): kept every tick, continued from at start.
+    pub resume: Option<PathBuf>,
+    /// When the resume point writes a new snapshot.
+    pub resume_policy: crate::resume::CompactPolicy,
 }
 
 impl NodeConfig {
@@ -265,6 +275,8 @@ impl NodeConfig {
             stop_rules: StopRules::default(),
             command_timeout: Duration::from_millis(500),
             camera_every_ticks: None,
+            resume: None,
+            resume_policy: crate::resume::CompactPolicy::default(),
         })
     }
 
@@ -304,6 +316,7 @@ impl NodeConfig {
             cfg.scenario = s.events.clone();
         }
         cfg.out_dir = args.out.clone();
+        cfg.resume = args.resume.clone();
         cfg.max_sim_time = args.max_sim_time;
         cfg.wait_timeout = Duration::from_secs_f64(args.wait_timeout);
         cfg.await_subscribers = args.await_subscribers;

@@ -12,6 +12,7 @@
 //! - [`output`]: the `--out DIR` files (trajectory, coverage, summary).
 //! - [`picture`]: the panorama the camera would capture at a map pose (goal pictures).
 //! - [`process`]: the iceoryx2 process loop; `src/main.rs` only calls it.
+//! - [`resume`]: the resume point (`--resume`): a restarted process continues the world.
 //!
 //! # Frames and units
 //! SI units (metres, seconds, radians), ROS REP 103 axes. The **map frame** is the Nav2
@@ -32,6 +33,7 @@ pub mod map_files;
 pub mod output;
 pub mod picture;
 pub mod process;
+pub mod resume;
 pub mod scenario;
 
 pub use crate::adapter::{SimCore, Throttle, TickMessages};

@@ -86,11 +86,37 @@ pub struct FiredEvent {
     pub error: Option<String>,
 }
 
+/// A writer that counts the bytes it was given.
+struct Counted<W> {
+    inner: W,
+    bytes: u64,
+}
+
+impl<W: Write> Write for Counted<W> {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        let n = self.inner.write(buf)?;
+        self.bytes += n as u64;
+        Ok(n)
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        self.inner.flush()
+    }
+}
+
+type CsvWriter = BufWriter<Counted<File>>;
+
+/// Where a CSV file is: its length in bytes and its rows (header not counted).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, Serialize)]
+pub struct CsvPosition {
+    pub bytes: u64,
+    pub rows: u64,
+}
+
 /// The open output files.
 pub struct OutputFiles {
     dir: PathBuf,
-    trajectory: BufWriter<File>,
-    coverage: BufWriter<File>,
+    trajectory: CsvWriter,
+    coverage: CsvWriter,
     last_flush: Instant,
     trajectory_rows: u64,
     coverage_rows: u64,
@@ -101,8 +127,12 @@ impl OutputFiles {
     /// ones).
     pub fn create(dir: &Path) -> io::Result<Self> {
         std::fs::create_dir_all(dir)?;
-        let open = |name: &str, header: &str| -> io::Result<BufWriter<File>> {
-            let mut w = BufWriter::with_capacity(64 << 10, File::create(dir.join(name))?);
+        let open = |name: &str, header: &str| -> io::Result<CsvWriter> {
+            let file = Counted {
+                inner: File::create(dir.join(name))?,
+                bytes: 0,
+            };
+            let mut w = BufWriter::with_capacity(64 << 10, file);
             writeln!(w, "{header}")?;
             w.flush()?;
             Ok(w)
@@ -115,6 +145,73 @@ impl OutputFiles {
             trajectory_rows: 0,
             coverage_rows: 0,
         })
+    }
+
+    /// Opens the CSV files of a run to go on at `trajectory` and `coverage` (a resume
+    /// point's positions): each is cut to that length and written after it. A file shorter
+    /// than its position, or whose header is not this version's, is refused (the resume
+    /// point does not belong to it).
+    pub fn resume(dir: &Path, trajectory: CsvPosition, coverage: CsvPosition) -> io::Result<Self> {
+        let open = |name: &str, header: &str, at: CsvPosition| -> io::Result<CsvWriter> {
+            let path = dir.join(name);
+            let mut f = std::fs::OpenOptions::new()
+                .read(true)
+                .write(true)
+                .open(&path)
+                .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
+            let len = f.metadata()?.len();
+            if len < at.bytes {
+                return Err(io::Error::other(format!(
+                    "{} is {len} bytes, shorter than the {} the resume point needs",
+                    path.display(),
+                    at.bytes
+                )));
+            }
+            let mut head = vec![0u8; header.len() + 1];
+            io::Read::read_exact(&mut f, &mut head).map_err(|e| {
+                io::Error::new(e.kind(), format!("{}: no header: {e}", path.display()))
+            })?;
+            if head[..header.len()] != *header.as_bytes() || head[header.len()] != b'\n' {
+                return Err(io::Error::other(format!(
+                    "{}: the header is not `{header}`",
+                    path.display()
+                )));
+            }
+            f.set_len(at.bytes)?;
+            io::Seek::seek(&mut f, io::SeekFrom::Start(at.bytes))?;
+            let file = Counted {
+                inner: f,
+                bytes: at.bytes,
+            };
+            Ok(BufWriter::with_capacity(64 << 10, file))
+        };
+        Ok(Self {
+            trajectory: open(TRAJECTORY_FILE, TRAJECTORY_HEADER, trajectory)?,
+            coverage: open(COVERAGE_FILE, COVERAGE_HEADER, coverage)?,
+            dir: dir.to_owned(),
+            last_flush: Instant::now(),
+            trajectory_rows: trajectory.rows,
+            coverage_rows: coverage.rows,
+        })
+    }
+
+    /// Where the two CSV files are (trajectory, coverage), buffered rows included.
+    pub fn positions(&self) -> (CsvPosition, CsvPosition) {
+        let at = |w: &CsvWriter, rows| CsvPosition {
+            bytes: w.get_ref().bytes + w.buffer().len() as u64,
+            rows,
+        };
+        (
+            at(&self.trajectory, self.trajectory_rows),
+            at(&self.coverage, self.coverage_rows),
+        )
+    }
+
+    /// Flushes both CSV files and makes them durable (`fdatasync`).
+    pub fn sync(&mut self) -> io::Result<()> {
+        self.flush()?;
+        self.trajectory.get_ref().inner.sync_data()?;
+        self.coverage.get_ref().inner.sync_data()
     }
 
     pub fn dir(&self) -> &Path {

@@ -181,6 +181,8 @@ impl Node<'_> {
 
     /// Captures a panorama at the current pose, rendered in place in shared memory.
     fn capture(&mut self) -> anyhow::Result<()> {
+        // The world the agent will learn from is durable first (a resume point's).
+        self.core.make_durable()?;
         let header = self.core.panorama_header(aifnav_runtime::now_ns())?;
         let len = self.core.panorama_len();
         let mut failed = None;
@@ -236,6 +238,7 @@ impl Node<'_> {
                 return Ok(Some(StopReason::Rule(r)));
             }
             self.capture()?;
+            self.core.set_last_motion_seq(self.last_motion_seq);
         }
         Ok(None)
     }
@@ -310,6 +313,19 @@ pub fn run(cfg: &NodeConfig, stop: Option<&StopHandle>) -> anyhow::Result<RunSum
             *last = Some(m.seq);
         }
     })?;
+    // Resumed: a motion result that came while no simulator ran may end the run (the
+    // step limit), as it would have; otherwise the start capture stands for it.
+    let mut resumed_stop = None;
+    if let Some(seen) = node.core.resumed().map(|s| s.last_motion_seq) {
+        let core = &mut node.core;
+        node.ports.belief.drain(|b| core.note_belief(&b))?;
+        if node.last_motion_seq != seen {
+            resumed_stop = node
+                .last_motion_seq
+                .and_then(|seq| node.core.stop_at_step(&cfg.stop_rules, seq))
+                .map(StopReason::Rule);
+        }
+    }
 
     let (w, h) = cfg.panorama_size();
     let start = cfg.world.start;
@@ -332,6 +348,10 @@ pub fn run(cfg: &NodeConfig, stop: Option<&StopHandle>) -> anyhow::Result<RunSum
         _ if early_signal => {
             manager.stopping();
             Ok(StopReason::Signal)
+        }
+        Mode::LockStep if resumed_stop.is_some() => {
+            manager.stopping();
+            resumed_stop.context("a stop rule")
         }
         Mode::LockStep => lock_step(&mut node, stop, &mut manager),
         Mode::RealTime => real_time(&mut node, stop, &mut manager),
@@ -481,6 +501,12 @@ impl LockStep<'_, '_> {
 
     fn first_tick(&mut self) -> Turn {
         self.node.publish_tick()?;
+        // Resumed at a tick whose sensing may have ended the run.
+        if self.node.core.resumed().is_some()
+            && let Some(r) = self.node.core.stop_after_tick(&self.node.cfg.stop_rules)
+        {
+            return Ok(Some(StopReason::Rule(r)));
+        }
         self.node.capture()?;
         self.begin_tick()
     }
@@ -529,6 +555,7 @@ impl LockStep<'_, '_> {
             }
             let cmd = node.core.accept_command(&a);
             node.core.integrate(cmd);
+            node.core.persist_tick()?;
             node.publish_tick()?;
             if let Some(r) = node.core.stop_after_tick(&node.cfg.stop_rules) {
                 return Ok(Some(StopReason::Rule(r)));
@@ -685,6 +712,7 @@ impl Machine for RealTime<'_, '_> {
                 _ => CmdVel::STOP,
             };
             node.core.integrate(cmd);
+            node.core.persist_tick()?;
             node.publish_tick()?;
             self.done += 1;
             if node

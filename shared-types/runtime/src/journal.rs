@@ -295,6 +295,29 @@ pub fn parse(path: &Path, kind: Kind, bytes: &[u8]) -> Result<Contents, JournalO
     })
 }
 
+/// The bytes of a whole journal of `kind` following `base` with `records` (the file
+/// [`Journal::create`] and [`Journal::append`] would leave), for a file written at once
+/// with [`write_atomic`]: a snapshot whose every record is checksummed. Panics on a
+/// record larger than [`MAX_RECORD`].
+pub fn image(kind: Kind, base: u64, records: &[&[u8]]) -> Vec<u8> {
+    let total: usize = records
+        .iter()
+        .map(|r| r.len() + RECORD_OVERHEAD as usize)
+        .sum();
+    let mut out = Vec::with_capacity(HEADER_LEN as usize + total);
+    out.extend_from_slice(&header_bytes(kind, base));
+    for r in records {
+        let len = u32::try_from(r.len())
+            .ok()
+            .filter(|&l| l <= MAX_RECORD)
+            .expect("a journal record of at most MAX_RECORD bytes");
+        out.extend_from_slice(&len.to_le_bytes());
+        out.extend_from_slice(&crc32fast::hash(r).to_le_bytes());
+        out.extend_from_slice(r);
+    }
+    out
+}
+
 /// Syncs the folder holding `path` (so a rename or a new file in it is durable).
 pub fn sync_parent(path: &Path) -> std::io::Result<()> {
     let dir = match path.parent() {
@@ -462,6 +485,21 @@ impl Journal {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_image_reads_back_as_the_journal_appends_would_have_written() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("j");
+        let mut j = Journal::create(&path, KIND, 9).unwrap();
+        j.append(b"one").unwrap();
+        j.append(b"").unwrap();
+        j.append(b"three").unwrap();
+        let img = image(KIND, 9, &[b"one", b"", b"three"]);
+        assert_eq!(std::fs::read(&path).unwrap(), img);
+        let c = parse(&path, KIND, &img).unwrap();
+        assert_eq!(c.records, vec![b"one".to_vec(), vec![], b"three".to_vec()]);
+        assert!(c.dropped.is_none());
+    }
 
     const KIND: Kind = Kind {
         magic: *b"AIFTEST\0",

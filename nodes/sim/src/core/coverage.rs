@@ -163,6 +163,9 @@ pub struct Coverage {
     seen_count: usize,
     reachable_count: usize,
     cell_area: f64,
+    /// Cells newly seen since the last [`Coverage::take_new`], when tracking (a resume
+    /// point journals them); `None`: not tracked.
+    new_cells: Option<Vec<u32>>,
 }
 
 impl Coverage {
@@ -178,7 +181,52 @@ impl Coverage {
             seen_count: 0,
             reachable_count,
             cell_area: grid.cell_area(),
+            new_cells: None,
         }
+    }
+
+    /// Starts (or stops) keeping the cells newly seen, for [`Coverage::take_new`].
+    pub fn track_new(&mut self, on: bool) {
+        self.new_cells = on.then(Vec::new);
+    }
+
+    /// The cells newly seen since the last call (grid indices, in the order seen); empty
+    /// when not tracking.
+    pub fn take_new(&mut self) -> Vec<u32> {
+        self.new_cells
+            .as_mut()
+            .map(std::mem::take)
+            .unwrap_or_default()
+    }
+
+    /// The seen cells (grid indices, ascending).
+    pub fn seen_cells(&self) -> Vec<u32> {
+        self.seen
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| **s)
+            .map(|(i, _)| i as u32)
+            .collect()
+    }
+
+    /// Marks `cells` (grid indices) seen, as [`Coverage::mark`] would have (a resume
+    /// point's). A cell outside the grid or not reachable floor is refused: the cells are
+    /// of another map or start, and nothing is marked.
+    pub fn restore_seen(&mut self, cells: &[u32]) -> Result<(), u32> {
+        if let Some(&bad) = cells
+            .iter()
+            .find(|&&c| !self.reachable.get(c as usize).copied().unwrap_or(false))
+        {
+            return Err(bad);
+        }
+        for &c in cells {
+            let i = c as usize;
+            if !self.seen[i] {
+                self.seen[i] = true;
+                self.seen_count += 1;
+            }
+        }
+        Ok(())
     }
 
     /// Marks a cell as seen (no effect unless it is reachable floor).
@@ -187,6 +235,9 @@ impl Coverage {
         if self.reachable[index] && !self.seen[index] {
             self.seen[index] = true;
             self.seen_count += 1;
+            if let Some(n) = &mut self.new_cells {
+                n.push(index as u32);
+            }
         }
     }
 

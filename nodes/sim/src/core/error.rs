@@ -26,6 +26,10 @@ pub enum SimError {
         field: &'static str,
         value: f64,
     },
+    /// An error from before a resume point (a refused scenario event), its message as it
+    /// was.
+    #[error("{0}")]
+    Restored(String),
 }
 
 /// A profile section's error (`section.field = value: reason`) as the simulator's.

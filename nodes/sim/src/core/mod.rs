@@ -32,10 +32,11 @@ pub use error::SimError;
 pub use geom::{BoxObstacle, Pose2, wrap_angle};
 pub use lidar::{Lidar, LidarParams, Scan};
 pub use map::{CellState, MapError, MapMeta, MapMode, OccupancyGrid};
-pub use odometry::{OdomReading, Odometry, OdometryFault, OdometryParams};
+pub use odometry::{OdomReading, Odometry, OdometryFault, OdometryParams, OdometryState};
 pub use panorama::{Panorama, PanoramaParams, PanoramaRenderer};
 pub use robot::{CmdVel, RobotParams};
 pub use sim::{
-    Event, EventRecord, ScheduledEvent, Sector, SimParams, Simulator, Trigger, VisitedTrigger,
+    Event, EventRecord, FiredState, LidarFaultState, ScheduledEvent, Sector, SimParams, SimState,
+    Simulator, Trigger, VisitedTrigger,
 };
 pub use worlds::{BUILTIN_WORLDS, World};

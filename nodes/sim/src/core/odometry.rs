@@ -122,6 +122,21 @@ impl OdometryFault {
     }
 }
 
+/// What an [`Odometry`] has accumulated (a resume point's part): its pose, last
+/// velocities, distance and angle, the fault in force and the position of its random
+/// stream (ChaCha8 words drawn), so the drift goes on exactly as it would have.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct OdometryState {
+    pub pose: Pose2,
+    pub linear: f64,
+    pub angular: f64,
+    pub distance: f64,
+    pub turned: f64,
+    /// `[scale, turn_scale, heading_bias_per_m]` of the fault in force.
+    pub fault: Option<[f64; 3]>,
+    pub rng_word_pos: u128,
+}
+
 /// The odometry integrator.
 #[derive(Debug, Clone)]
 pub struct Odometry {
@@ -183,6 +198,56 @@ impl Odometry {
             self.linear = sign * m.x.hypot(m.y) / dt;
             self.angular = m.yaw / dt;
         }
+    }
+
+    /// What it has accumulated (see [`OdometryState`]).
+    pub fn state(&self) -> OdometryState {
+        OdometryState {
+            pose: self.pose,
+            linear: self.linear,
+            angular: self.angular,
+            distance: self.distance,
+            turned: self.turned,
+            fault: self
+                .fault
+                .map(|f| [f.scale, f.turn_scale, f.heading_bias_per_m]),
+            rng_word_pos: self.rng.get_word_pos(),
+        }
+    }
+
+    /// Takes up `s` (of an odometry with the same parameters and random stream).
+    pub fn restore(&mut self, s: &OdometryState) -> Result<(), SimError> {
+        let fault = s
+            .fault
+            .map(|[scale, turn_scale, heading_bias_per_m]| OdometryFault {
+                scale,
+                turn_scale,
+                heading_bias_per_m,
+            });
+        if let Some(f) = &fault {
+            f.validate()?;
+        }
+        for (field, v) in [
+            ("odometry.pose.x", s.pose.x),
+            ("odometry.pose.y", s.pose.y),
+            ("odometry.pose.yaw", s.pose.yaw),
+            ("odometry.linear", s.linear),
+            ("odometry.angular", s.angular),
+            ("odometry.distance", s.distance),
+            ("odometry.turned", s.turned),
+        ] {
+            if !v.is_finite() {
+                return Err(SimError::param(field, v, "must be finite"));
+            }
+        }
+        self.pose = s.pose;
+        self.linear = s.linear;
+        self.angular = s.angular;
+        self.distance = s.distance;
+        self.turned = s.turned;
+        self.fault = fault;
+        self.rng.set_word_pos(s.rng_word_pos);
+        Ok(())
     }
 
     /// Starts (`Some`) or ends (`None`) a systematic error; see [`OdometryFault`].

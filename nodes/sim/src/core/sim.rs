@@ -388,6 +388,53 @@ pub struct EventRecord {
     pub result: Result<(), SimError>,
 }
 
+/// A lidar fault in force, as a resume point keeps it (see [`Event::LidarFault`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LidarFaultState {
+    /// `[from, to]` of the sector, if any.
+    pub sector: Option<[f64; 2]>,
+    pub fraction: f64,
+    pub until: Option<f64>,
+}
+
+/// A fired scenario event, as a resume point keeps it: its index in the schedule (the
+/// order [`Simulator::schedule`] got them), when it fired, and why it was refused.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FiredState {
+    pub index: u32,
+    pub step: u64,
+    pub time: f64,
+    pub error: Option<String>,
+}
+
+/// Everything of a [`Simulator`] that changes once it runs, but the seen floor
+/// ([`Coverage::seen_cells`]): with the same world, parameters, seed and schedule,
+/// [`Simulator::restore`] continues the run exactly where it was (the random streams go
+/// on from the words already drawn).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SimState {
+    pub steps: u64,
+    pub accum: f64,
+    pub pose: Pose2,
+    pub linear: f64,
+    pub angular: f64,
+    pub odometry: crate::core::odometry::OdometryState,
+    pub lidar_rng_word_pos: u128,
+    pub fault_rng_word_pos: u128,
+    pub lidar_fault: Option<LidarFaultState>,
+    pub odometry_fault_until: Option<f64>,
+    /// The boxes in the world, with their ids.
+    pub boxes: Vec<(String, BoxObstacle)>,
+    /// The events still waiting: their schedule index and whether their visited place has
+    /// been reached.
+    pub pending: Vec<(u32, bool)>,
+    pub fired: Vec<FiredState>,
+    pub collisions: u64,
+    pub blocked_steps: u64,
+    pub last_blocked: Option<u64>,
+    pub rejected_inputs: u64,
+}
+
 /// The simulator.
 #[derive(Debug, Clone)]
 pub struct Simulator {
@@ -412,7 +459,13 @@ pub struct Simulator {
     schedule: Vec<ScheduledEvent>,
     /// Per scheduled event: whether its [`Trigger::Visited`] place has been reached.
     armed: Vec<bool>,
+    /// Per scheduled event: its index in the order scheduled.
+    schedule_ids: Vec<u32>,
+    /// Events scheduled so far.
+    scheduled: u32,
     log: Vec<EventRecord>,
+    /// Per fired event: its index in the order scheduled.
+    log_ids: Vec<u32>,
     collisions: u64,
     blocked_steps: u64,
     last_blocked: Option<u64>,
@@ -465,7 +518,10 @@ impl Simulator {
             boxes: Vec::new(),
             schedule: Vec::new(),
             armed: Vec::new(),
+            schedule_ids: Vec::new(),
+            scheduled: 0,
             log: Vec::new(),
+            log_ids: Vec::new(),
             collisions: 0,
             blocked_steps: 0,
             last_blocked: None,
@@ -830,11 +886,15 @@ impl Simulator {
     /// Schedules an event (see [`Trigger`]); the outcome goes to [`Simulator::event_log`].
     pub fn schedule(&mut self, at: Trigger, event: Event) {
         self.schedule.push(ScheduledEvent { at, event });
+        self.schedule_ids.push(self.scheduled);
+        self.scheduled += 1;
     }
 
     /// Schedules several events.
     pub fn schedule_all(&mut self, events: impl IntoIterator<Item = ScheduledEvent>) {
-        self.schedule.extend(events);
+        for e in events {
+            self.schedule(e.at, e.event);
+        }
     }
 
     /// Events still waiting.
@@ -872,6 +932,7 @@ impl Simulator {
             };
             if due {
                 self.armed.remove(i);
+                self.log_ids.push(self.schedule_ids.remove(i));
                 let ev = self.schedule.remove(i);
                 let result = if let Trigger::Time(t) = ev.at
                     && !t.is_finite()
@@ -903,6 +964,164 @@ impl Simulator {
     /// A box by id.
     pub fn box_by_id(&self, id: &str) -> Option<&BoxObstacle> {
         self.box_index(id).ok().map(|i| &self.boxes[i])
+    }
+
+    // ----- resume points --------------------------------------------------------------
+
+    /// What has changed since [`Simulator::new`] (see [`SimState`]).
+    pub fn state(&self) -> SimState {
+        let mut armed = self.armed.clone();
+        armed.resize(self.schedule.len(), false);
+        SimState {
+            steps: self.steps,
+            accum: self.accum,
+            pose: self.robot.pose,
+            linear: self.robot.linear,
+            angular: self.robot.angular,
+            odometry: self.odom.state(),
+            lidar_rng_word_pos: self.lidar_rng.get_word_pos(),
+            fault_rng_word_pos: self.fault_rng.get_word_pos(),
+            lidar_fault: self.lidar_fault.map(|f| LidarFaultState {
+                sector: f.sector.map(|s| [s.from, s.to]),
+                fraction: f.fraction,
+                until: f.until,
+            }),
+            odometry_fault_until: self.odometry_fault_until,
+            boxes: self
+                .box_ids
+                .iter()
+                .cloned()
+                .zip(self.boxes.iter().copied())
+                .collect(),
+            pending: self.schedule_ids.iter().copied().zip(armed).collect(),
+            fired: self
+                .log_ids
+                .iter()
+                .zip(&self.log)
+                .map(|(&index, r)| FiredState {
+                    index,
+                    step: r.step,
+                    time: r.time,
+                    error: r.result.as_ref().err().map(ToString::to_string),
+                })
+                .collect(),
+            collisions: self.collisions,
+            blocked_steps: self.blocked_steps,
+            last_blocked: self.last_blocked,
+            rejected_inputs: self.rejected_inputs,
+        }
+    }
+
+    /// Continues a run from `state` and the floor it had seen (`seen`, grid indices):
+    /// call on a simulator just made by [`Simulator::new`] with the run's world,
+    /// parameters and seed, and given the run's whole schedule. Refuses (changing
+    /// nothing) a state that cannot be this run's: an event index not scheduled, a seen
+    /// cell that is not reachable floor, a pose or number that is not finite.
+    pub fn restore(&mut self, state: &SimState, seen: &[u32]) -> Result<(), SimError> {
+        if self.steps != 0 || !self.log.is_empty() {
+            return Err(SimError::param(
+                "resume",
+                self.steps,
+                "a simulator is restored before its first step",
+            ));
+        }
+        for (field, v) in [
+            ("accum", state.accum),
+            ("pose.x", state.pose.x),
+            ("pose.y", state.pose.y),
+            ("pose.yaw", state.pose.yaw),
+            ("linear", state.linear),
+            ("angular", state.angular),
+        ] {
+            if !v.is_finite() {
+                return Err(SimError::param(field, v, "must be finite"));
+            }
+        }
+        let n = self.scheduled;
+        let mut used = vec![false; n as usize];
+        for i in state
+            .pending
+            .iter()
+            .map(|p| p.0)
+            .chain(state.fired.iter().map(|f| f.index))
+        {
+            if i >= n || std::mem::replace(&mut used[i as usize], true) {
+                return Err(SimError::param(
+                    "scenario event index",
+                    i,
+                    format!("not one of the {n} scheduled events (or twice)"),
+                ));
+            }
+        }
+        if used.iter().any(|u| !u) {
+            return Err(SimError::param(
+                "scenario events",
+                state.pending.len() + state.fired.len(),
+                format!("the run scheduled {n}"),
+            ));
+        }
+        let mut odom = self.odom.clone();
+        odom.restore(&state.odometry)?;
+        let mut coverage = self.coverage.clone();
+        coverage
+            .restore_seen(seen)
+            .map_err(|c| SimError::param("coverage cell", c, "is not reachable floor"))?;
+        let by_id: Vec<ScheduledEvent> = self.schedule.clone();
+        self.schedule = state
+            .pending
+            .iter()
+            .map(|p| by_id[p.0 as usize].clone())
+            .collect();
+        self.armed = state.pending.iter().map(|p| p.1).collect();
+        self.schedule_ids = state.pending.iter().map(|p| p.0).collect();
+        self.log = state
+            .fired
+            .iter()
+            .map(|f| EventRecord {
+                step: f.step,
+                time: f.time,
+                event: by_id[f.index as usize].event.clone(),
+                result: f
+                    .error
+                    .clone()
+                    .map_or(Ok(()), |e| Err(SimError::Restored(e))),
+            })
+            .collect();
+        self.log_ids = state.fired.iter().map(|f| f.index).collect();
+        self.odom = odom;
+        self.coverage = coverage;
+        self.steps = state.steps;
+        self.accum = state.accum;
+        self.robot = DiffDrive {
+            pose: state.pose,
+            linear: state.linear,
+            angular: state.angular,
+        };
+        self.lidar_rng.set_word_pos(state.lidar_rng_word_pos);
+        self.fault_rng.set_word_pos(state.fault_rng_word_pos);
+        self.lidar_fault = state.lidar_fault.map(|f| ActiveLidarFault {
+            sector: f.sector.map(|[from, to]| Sector { from, to }),
+            fraction: f.fraction,
+            until: f.until,
+        });
+        self.odometry_fault_until = state.odometry_fault_until;
+        self.box_ids = state.boxes.iter().map(|b| b.0.clone()).collect();
+        self.boxes = state.boxes.iter().map(|b| b.1).collect();
+        self.collisions = state.collisions;
+        self.blocked_steps = state.blocked_steps;
+        self.last_blocked = state.last_blocked;
+        self.rejected_inputs = state.rejected_inputs;
+        Ok(())
+    }
+
+    /// Keeps the floor cells newly seen for [`Simulator::take_new_coverage`] (on) or not.
+    pub fn track_new_coverage(&mut self, on: bool) {
+        self.coverage.track_new(on);
+    }
+
+    /// The floor cells newly seen since the last call (see [`Coverage::take_new`]).
+    pub fn take_new_coverage(&mut self) -> Vec<u32> {
+        self.coverage.take_new()
     }
 
     // ----- coverage -------------------------------------------------------------------
