@@ -1,7 +1,8 @@
 //! The supervisor behind `aifnav explore`: launches the simulator, perception, the planner
 //! (inference, or the frontier explorer) and control as separate OS processes over
 //! iceoryx2, supervises them (a crashed node is restarted; inference resumes from its
-//! checkpoint), shows progress, and writes the run's results; or, with
+//! checkpoint, perception from its view journal, the simulator from its resume point),
+//! shows progress, and writes the run's results; or, with
 //! [`run_in_process`], runs the same nodes in this process ([`crate::lockstep`]).
 
 pub use crate::planner::Planner;
@@ -479,6 +480,12 @@ pub fn nearest_free(
 /// perception node loads it and its view ids go on.
 pub const VIEWS_FILE: &str = "views.journal";
 
+/// The simulator's resume point in a run's output folder (and its journal,
+/// `sim.ckpt.journal`): a restarted simulator continues the world from it (the robot's
+/// pose, odometry, time, random streams, coverage and output files), so a crashed
+/// simulator costs the run nothing (see `aifnav_sim::resume`).
+pub const SIM_RESUME_FILE: &str = "sim.ckpt";
+
 /// The iceoryx2 node name of the supervisor with this process id.
 pub fn supervisor_node_name(pid: u32) -> String {
     format!("aifnav_supervisor_{pid}")
@@ -826,6 +833,9 @@ fn run_with(cfg: &ExploreConfig, ros2: Option<ViaRos2>) -> anyhow::Result<Summar
         None => cfg.planner.nodes().to_vec(),
     };
     remove_previous_run_files(&node_names, &logs, &checkpoint, &views);
+    let sim_resume = out.join(SIM_RESUME_FILE);
+    let _ = std::fs::remove_file(&sim_resume);
+    let _ = std::fs::remove_file(aifnav_sim::resume::journal_path(&sim_resume));
     let prefix = cfg
         .prefix
         .clone()
@@ -1040,6 +1050,9 @@ fn sim_extra_args(cfg: &ExploreConfig, max_steps: u64) -> Vec<OsString> {
         cfg.seed.to_string().into(),
         "--out".into(),
         cfg.out.clone().into(),
+        // A restarted simulator continues the world where it was.
+        "--resume".into(),
+        cfg.out.join(SIM_RESUME_FILE).into(),
     ];
     if let Some([x, y, yaw]) = cfg.start {
         sim_extra.push("--start".into());
