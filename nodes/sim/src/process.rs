@@ -56,6 +56,15 @@
 //! loop (which then wakes at least every half watchdog period, while it waits for an
 //! answer too) and says `STOPPING=1` on the way out, however the run ends.
 //!
+//! # Resume point (`--resume FILE`)
+//!
+//! Every integrated tick is journaled ([`SimCore::persist_tick`]) before it is published,
+//! and the journal made durable before every capture ([`crate::resume`]). A process
+//! started on an existing resume point continues the world there: it publishes that tick
+//! again (re-sensed with the same random numbers) and captures, as after any start; a
+//! motion result that arrived while no simulator ran and reaches `--max-steps` ends the
+//! run, as it would have. A damaged or foreign resume point fails the start.
+//!
 //! # Shutdown
 //! SIGINT / SIGTERM end the loop (a termination request); the node flushes its output
 //! files, writes `sim_summary.json` and returns `Ok` (exit code 0). Another signal that

@@ -387,8 +387,10 @@ pub fn load(path: &Path, run: &Identity, cells: usize) -> Result<Option<Loaded>,
             c.base
         )));
     }
-    let mut next = loaded.snapshot.0.ticks + 1;
-    for (index, (payload, offset)) in c.records.iter().zip(&c.offsets).enumerate() {
+    let first = loaded.snapshot.0.ticks + 1;
+    for (next, (index, (payload, offset))) in
+        (first..).zip(c.records.iter().zip(&c.offsets).enumerate())
+    {
         let (s, new): (TickState, Vec<u32>) = postcard::from_bytes(payload).map_err(|e| {
             jerr(format!(
                 "record {index} at offset {offset} does not decode: {e}"
@@ -405,7 +407,6 @@ pub fn load(path: &Path, run: &Identity, cells: usize) -> Result<Option<Loaded>,
                 "record {index} at offset {offset}: coverage cell {bad} outside the map's {cells}"
             )));
         }
-        next += 1;
         loaded.records.push((s, new));
     }
     loaded.dropped = c.dropped;
