@@ -495,7 +495,7 @@ impl Model {
         let surprise = -l_obs.max(1e-300).ln();
 
         // 6. surprise and kidnapping.
-        if self.lost.is_none() && self.kidnapped(o, surprise, predicted, &prior, input) {
+        if self.lost.is_none() && self.kidnapped(o, surprise, predicted, &post, input) {
             let global = self.relocalisation_prior(&Belief::default(), None);
             post = self.posterior(&global, o, predicted, false, input).0;
         }
@@ -547,15 +547,22 @@ impl Model {
         o: u32,
         surprise: f64,
         predicted: Vector2<f64>,
-        prior: &Belief,
+        post: &Belief,
         input: &StepInput,
     ) -> bool {
         let excess = surprise - (self.obs.n_obs() as f64).ln();
         let contradicted = excess > self.params.surprise_threshold;
         let far = contradicted && self.far_explanation(o, predicted, surprise);
         // The lidar as a second modality: the expected number of headings in which it
-        // contradicts the map at the predicted states.
-        let lidar: f64 = prior
+        // contradicts the map at the states the posterior holds. The posterior weighs the
+        // odometry pose and the lidar itself against the transition prediction: when the
+        // move did not arrive where the transition model predicted (a stale or misplaced
+        // edge) and a state under the odometry pose agrees with the lidar, the robot is
+        // where it believes, and the transition model's error is learnt as such. Judged on
+        // the prior alone, that prediction would call the robot lost, a lost step learns
+        // nothing, and the same move would be chosen and "lost" again forever. When no
+        // state near the pose agrees with the lidar the posterior keeps the contradiction.
+        let lidar: f64 = post
             .entries()
             .iter()
             .filter(|e| e.1 >= 0.05)
@@ -1263,6 +1270,58 @@ mod tests {
         assert_eq!(kept, before, "no wall between the robot and the target");
         let (before, dropped) = after(true);
         assert!(dropped < before - 0.1, "{before} -> {dropped}");
+    }
+
+    /// A move the transition model predicted, that the odometry pose, the view and the
+    /// lidar all reject, is the transition model's error, not a kidnapping. The robot is
+    /// sent from A towards B, control reports it reached without the robot moving (B lay
+    /// within its tolerance), and the lidar sees walls at 1 m all round: B's five
+    /// passages all end behind them (A's one passage, to B, too). Judged on the
+    /// transition prediction (B, with the walls contradicting its passages) the agent
+    /// would call itself lost, learn nothing, and be sent to B again at the next step,
+    /// forever (measured in a warehouse run before this was fixed). The posterior, which
+    /// weighs the pose and the lidar, holds A: the agent is not lost, and the move that got
+    /// nowhere is learnt as blocked.
+    #[test]
+    fn a_move_the_pose_and_the_lidar_reject_is_learnt_not_a_kidnapping() {
+        let (mut m, a, b) = two_states(true);
+        m.link(a, 0, b, 5.0);
+        for (k, to) in [
+            (0, [4.0, 0.0]),
+            (2, [3.7, 1.0]),
+            (3, [2.0, 2.0]),
+            (9, [2.0, -2.0]),
+        ] {
+            let t = m.add_state(to, StateStatus::Visited);
+            m.observe(t, 2 + k as u32, 5.0);
+            m.link(b, k, t, 5.0);
+        }
+        let t = m.add_state([3.7, -1.0], StateStatus::Visited);
+        m.link(b, 10, t, 5.0);
+        let prior = Belief::from_weights(m.predict_sparse(m.belief.entries(), 0));
+        assert!(
+            prior.argmax().unwrap().0 == b,
+            "the move predicts B: {prior:?}"
+        );
+        let before = m.trans[0].prob(a, b);
+        let n = (m.params.n_headings * m.params.bearings_per_heading) as usize;
+        let walls = vec![1.0; n];
+        let d = m
+            .update(&StepInput {
+                observation: 0,
+                free_distance: &walls,
+                sensor_range: 12.0,
+                odometry_delta: [0.02, 0.0],
+                motion: MotionOutcome::Reached,
+            })
+            .unwrap();
+        assert_ne!(d.mode, Mode::Lost, "a stale edge called a kidnapping");
+        assert_eq!(d.state, a);
+        let after = m.trans[0].prob(a, b);
+        assert!(
+            after < before - 0.1,
+            "A → B learnt as blocked: {before} -> {after}"
+        );
     }
 
     /// A move reported reached after the robot drove a move's length, with the belief
