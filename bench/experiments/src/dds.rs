@@ -778,14 +778,7 @@ fn measure(
             Way::IoxImage,
             |_| Ok(()),
             |stamp| {
-                let h = PanoramaHeader::new(
-                    StampChain::ingest(stamp, stamp),
-                    0.0,
-                    IMAGE_WIDTH,
-                    IMAGE_HEIGHT,
-                    PixelEncoding::Rgb8,
-                )
-                .map_err(|e| DdsBenchError::Dds(e.to_string()))?;
+                let h = image_header(stamp)?;
                 Ok(pano_pub.send_with(h, pixels.len(), |buf| {
                     buf.write_copy_of_slice(&pixels);
                 })?)
@@ -812,14 +805,7 @@ fn measure(
                 Ok(())
             },
             |stamp| {
-                let h = PanoramaHeader::new(
-                    StampChain::ingest(stamp, stamp),
-                    0.0,
-                    IMAGE_WIDTH,
-                    IMAGE_HEIGHT,
-                    PixelEncoding::Rgb8,
-                )
-                .map_err(|e| DdsBenchError::Dds(e.to_string()))?;
+                let h = image_header(stamp)?;
                 let l = loan
                     .borrow_mut()
                     .take()
@@ -1179,4 +1165,16 @@ pub fn write_section(
     command_line: &str,
 ) -> Result<(), crate::exploration::BenchError> {
     crate::exploration::report::update_section(path, BEGIN, END, &section(reports, command_line))
+}
+
+/// The header of the benchmark's panorama, stamped at `stamp`.
+fn image_header(stamp: u64) -> Result<PanoramaHeader, DdsBenchError> {
+    PanoramaHeader::new(
+        StampChain::ingest(stamp, stamp),
+        0.0,
+        IMAGE_WIDTH,
+        IMAGE_HEIGHT,
+        PixelEncoding::Rgb8,
+    )
+    .map_err(|e| DdsBenchError::Dds(e.to_string()))
 }

@@ -68,7 +68,7 @@ use std::time::{Duration, Instant};
 
 use aifnav_config::RobotProfile;
 use aifnav_inference::adapter::InferenceNode;
-use aifnav_inference::persist::{CompactPolicy, Persistence};
+use aifnav_inference::persist::{DEFAULT_COMPACTION, Persistence};
 use aifnav_inference::{Goal, Model, StateId, StateStatus};
 use aifnav_messages::{
     Belief, GoalRequest, Mode, MotionOutcome, MotionResult, Observation, Odom, PanoramaHeader,
@@ -951,7 +951,7 @@ fn build_world(
         "a fresh view journal had a damaged tail".to_string()
     })?;
     let ckpt = dir.join("model.ckpt");
-    let (persist, restored, _) = Persistence::open(&ckpt, CompactPolicy::default(), || {
+    let (persist, restored, _) = Persistence::open(&ckpt, DEFAULT_COMPACTION, || {
         InferenceNode::with_model(model.clone())
     })?;
     drop(restored);

@@ -62,23 +62,13 @@ pub const STEP_JOURNAL: Kind = Kind {
     version: 1,
 };
 
-/// When to write a checkpoint and restart the journal.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct CompactPolicy {
-    /// After this many journal entries (≥ 1).
-    pub every: u64,
-    /// When the journal file reaches this many bytes.
-    pub bytes: u64,
-}
+pub use aifnav_runtime::journal::CompactPolicy;
 
-impl Default for CompactPolicy {
-    fn default() -> Self {
-        Self {
-            every: 1000,
-            bytes: 16 << 20,
-        }
-    }
-}
+/// Inference's compaction: a checkpoint every 1,000 steps or 16 MiB of step journal.
+pub const DEFAULT_COMPACTION: CompactPolicy = CompactPolicy {
+    every: 1000,
+    bytes: 16 << 20,
+};
 
 /// What recovery found.
 #[derive(Debug, Clone, PartialEq, Eq, Default)]

@@ -276,7 +276,7 @@ impl NodeConfig {
             command_timeout: Duration::from_millis(500),
             camera_every_ticks: None,
             resume: None,
-            resume_policy: crate::resume::CompactPolicy::default(),
+            resume_policy: crate::resume::DEFAULT_COMPACTION,
         })
     }
 

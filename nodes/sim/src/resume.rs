@@ -195,23 +195,13 @@ pub struct TickState {
     pub coverage: CsvPosition,
 }
 
-/// When to write a new snapshot and restart the journal.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct CompactPolicy {
-    /// After this many ticks.
-    pub every: u64,
-    /// When the journal reaches this many bytes.
-    pub bytes: u64,
-}
+pub use aifnav_runtime::journal::CompactPolicy;
 
-impl Default for CompactPolicy {
-    fn default() -> Self {
-        Self {
-            every: 20_000,
-            bytes: 16 << 20,
-        }
-    }
-}
+/// The simulator's compaction: a snapshot every 20,000 ticks or 16 MiB of tick journal.
+pub const DEFAULT_COMPACTION: CompactPolicy = CompactPolicy {
+    every: 20_000,
+    bytes: 16 << 20,
+};
 
 /// Why a resume point is refused (the simulator must not start on it) or cannot be
 /// kept.

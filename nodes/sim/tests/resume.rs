@@ -166,7 +166,7 @@ fn a_killed_simulator_resumes_the_same_world_bit_for_bit() {
     assert!(want_files.2["events"].as_array().unwrap().len() >= 5);
     assert!(want_files.2["collisions"].as_u64().is_some());
     for (kills, policy) in [
-        (vec![1, 37, 38, 52, 53, 90, 121], CompactPolicy::default()),
+        (vec![1, 37, 38, 52, 53, 90, 121], resume::DEFAULT_COMPACTION),
         // Snapshots every 16 ticks: kills on both sides of compactions.
         (
             vec![16, 17, 50, 64, 150],

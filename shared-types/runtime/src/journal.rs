@@ -31,6 +31,18 @@ use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
+/// When a journaling node writes a new snapshot (its checkpoint) and starts its journal
+/// afresh: whichever comes first. Each node has its own default (inference:
+/// `aifnav_inference::persist::DEFAULT_COMPACTION`, the simulator:
+/// `aifnav_sim::resume::DEFAULT_COMPACTION`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CompactPolicy {
+    /// After this many journal records (≥ 1): inference's steps, the simulator's ticks.
+    pub every: u64,
+    /// When the journal file reaches this many bytes.
+    pub bytes: u64,
+}
+
 /// Bytes of the journal header.
 pub const HEADER_LEN: u64 = 24;
 /// Bytes before each record's payload (length and CRC).
