@@ -84,17 +84,7 @@ fn explore(out: &Path, extra: &[&str], netns: bool) -> Value {
         "--quiet",
     ];
     let mut cmd = if netns {
-        let mut c = Command::new("unshare");
-        c.args([
-            "--net",
-            "--",
-            "sh",
-            "-c",
-            "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo && exec \"$@\"",
-            "netns",
-            aifnav,
-        ]);
-        c
+        aifnav_gateway::netns::command_in_own_netns(aifnav)
     } else {
         Command::new(aifnav)
     };

@@ -1,7 +1,11 @@
 //! A network namespace of this process's own, for DDS that must not reach a real network
 //! (benchmarks; the interop tests make theirs with `unshare --net`).
 
+use std::ffi::OsStr;
 use std::process::Command;
+
+/// What [`set_up_loopback`] does, as a shell line for [`command_in_own_netns`].
+const LOOPBACK_SHELL: &str = "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo && exec \"$@\"";
 
 /// Why the namespace could not be made.
 #[derive(Debug, thiserror::Error)]
@@ -45,4 +49,16 @@ pub fn set_up_loopback() -> Result<(), NetnsError> {
         }
     }
     Ok(())
+}
+
+/// A command that runs `program` in a new network namespace with loopback set up as
+/// [`set_up_loopback`] sets it up (`unshare --net`, then `ip`): for a test that starts a
+/// whole DDS stack (or re-runs itself) where nothing can reach a real network. Add the
+/// program's arguments to it. Needs CAP_SYS_ADMIN (root); when it is missing, `unshare`
+/// fails and says "unshare failed" on stderr.
+pub fn command_in_own_netns(program: impl AsRef<OsStr>) -> Command {
+    let mut c = Command::new("unshare");
+    c.args(["--net", "--", "sh", "-c", LOOPBACK_SHELL, "netns"])
+        .arg(program);
+    c
 }

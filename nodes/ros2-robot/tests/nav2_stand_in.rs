@@ -7,7 +7,6 @@
 //! until its cancel, answered, ends it CANCELED; a goal the robot never gets closer to ends
 //! ABORTED (blocked) after `control.blocked_timeout_s`; a goal in another frame is refused.
 
-use std::process::Command;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -39,20 +38,13 @@ fn ran_in_own_netns(name: &str) -> bool {
         return false;
     }
     let exe = std::env::current_exe().expect("the test binary");
-    let out = Command::new("unshare")
-        .args([
-            "--net",
-            "--",
-            "sh",
-            "-c",
-            "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo && exec \"$@\"",
-            "netns",
-        ])
-        .arg(&exe)
+    let out = aifnav_gateway::netns::command_in_own_netns(&exe)
         .args([name, "--exact", "--nocapture", "--test-threads=1"])
         .env(IN_NETNS, "1")
         .output()
-        .unwrap_or_else(|e| panic!("cannot create a network namespace: `unshare` did not run: {e}"));
+        .unwrap_or_else(|e| {
+            panic!("cannot create a network namespace: `unshare` did not run: {e}")
+        });
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
