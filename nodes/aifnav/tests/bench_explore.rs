@@ -156,6 +156,47 @@ fn bench_explore_writes_its_section_rows_plot_and_replays() {
     assert!(!rec.exists(), "a run as processes records nothing: {rec:?}");
 }
 
+/// A robot profile given as a file, whose `name` is no built-in profile's, is measured
+/// like a built-in one: the benchmark reads the file it was given, not the name the run's
+/// summary holds (every such run failed with "unknown robot profile" before).
+#[test]
+fn bench_explore_measures_a_robot_profile_given_as_a_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let shipped = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../configs/robots/turtlebot3_lds.toml"),
+    )
+    .unwrap();
+    let renamed = shipped.replace("name = \"turtlebot3_lds\"", "name = \"lds_copy\"");
+    assert_ne!(renamed, shipped);
+    let profile = dir.path().join("lds_copy.toml");
+    std::fs::write(&profile, renamed).unwrap();
+    let out = dir.path().join("bench");
+    let run = Command::new(env!("CARGO_BIN_EXE_aifnav"))
+        .args(["bench", "explore", "--worlds", "mini_warehouse", "--robots"])
+        .arg(&profile)
+        .args(["--planners", "aif", "--starts", "1", "--max-steps", "6"])
+        .args(["--quiet", "--out"])
+        .arg(&out)
+        .arg("--work")
+        .arg(dir.path().join("runs"))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "{}\n{stdout}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let csv = std::fs::read_to_string(out.join("results").join("exploration_runs.csv")).unwrap();
+    let row = csv
+        .lines()
+        .find(|l| l.starts_with("mini_warehouse_lds_copy_aif_s1,"))
+        .unwrap_or_else(|| panic!("no row of the profile's run: {csv}"));
+    assert!(!row.contains("did not finish"), "{row}");
+    assert!(row.contains(",lds_copy,aif,"), "{row}");
+}
+
 #[test]
 fn bench_explore_refuses_bad_inputs_before_running() {
     let dir = tempfile::tempdir().unwrap();

@@ -420,7 +420,7 @@ fn run_one(cfg: &BenchConfig, spec: &RunSpec, index: usize, world: &World) -> Ru
         Hosting::Processes => supervisor::run(&ecfg),
     }
     .map_err(|e| format!("{e:#}"))
-    .and_then(|s| measure(&ecfg.out, world, &s))
+    .and_then(|s| measure(&ecfg.out, world, &spec.robot, &s))
     .map(|mut m| {
         m.wall_s = started.elapsed().as_secs_f64();
         m
@@ -437,7 +437,15 @@ fn run_one(cfg: &BenchConfig, spec: &RunSpec, index: usize, world: &World) -> Ru
 }
 
 /// The figures of a finished run from its files.
-fn measure(out: &Path, world: &World, s: &supervisor::Summary) -> Result<RunMetrics, String> {
+///
+/// `robot` is the profile as the run was given it (a built-in name or a file): the
+/// summary holds only the profile's own `name`, which need not resolve.
+fn measure(
+    out: &Path,
+    world: &World,
+    robot: &str,
+    s: &supervisor::Summary,
+) -> Result<RunMetrics, String> {
     let samples = supervisor::read_csv_pairs(&out.join("coverage.csv"), "distance_m", "covered_m2")
         .map_err(|e| format!("{e:#}"))?;
     let reach = s.reachable_m2;
@@ -446,7 +454,7 @@ fn measure(out: &Path, world: &World, s: &supervisor::Summary) -> Result<RunMetr
         .iter()
         .map(|p| (p.x, p.y))
         .collect();
-    let radius = RobotProfile::resolve(&s.robot)
+    let radius = RobotProfile::resolve(robot)
         .map_err(|e| e.to_string())?
         .base
         .radius;
