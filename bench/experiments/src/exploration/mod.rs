@@ -160,6 +160,9 @@ pub struct RunSpec {
     pub robot: String,
     /// The profile's name.
     pub robot_name: String,
+    /// The profile's `base.radius`, metres: the disc whose clearance the run is measured
+    /// by (read with the profile when the benchmark is planned).
+    pub robot_radius: f64,
     pub planner: Planner,
     /// Index of the start pose, from 0.
     pub start_index: usize,
@@ -352,6 +355,7 @@ pub fn plan(cfg: &BenchConfig) -> Result<(Vec<RunSpec>, StartPoses), BenchError>
                         world_name: world.name.clone(),
                         robot: r.clone(),
                         robot_name: profile.name.clone(),
+                        robot_radius: profile.base.radius,
                         planner,
                         start_index: k,
                         start,
@@ -420,7 +424,7 @@ fn run_one(cfg: &BenchConfig, spec: &RunSpec, index: usize, world: &World) -> Ru
         Hosting::Processes => supervisor::run(&ecfg),
     }
     .map_err(|e| format!("{e:#}"))
-    .and_then(|s| measure(&ecfg.out, world, &spec.robot, &s))
+    .and_then(|s| measure(&ecfg.out, world, spec.robot_radius, &s))
     .map(|mut m| {
         m.wall_s = started.elapsed().as_secs_f64();
         m
@@ -436,14 +440,13 @@ fn run_one(cfg: &BenchConfig, spec: &RunSpec, index: usize, world: &World) -> Ru
     }
 }
 
-/// The figures of a finished run from its files.
-///
-/// `robot` is the profile as the run was given it (a built-in name or a file): the
-/// summary holds only the profile's own `name`, which need not resolve.
+/// The figures of a finished run from its files; `radius` is the robot's (the profile
+/// the run was given, read when the benchmark was planned: the summary holds only the
+/// profile's own `name`, which need not be a built-in profile's).
 fn measure(
     out: &Path,
     world: &World,
-    robot: &str,
+    radius: f64,
     s: &supervisor::Summary,
 ) -> Result<RunMetrics, String> {
     let samples = supervisor::read_csv_pairs(&out.join("coverage.csv"), "distance_m", "covered_m2")
@@ -454,10 +457,6 @@ fn measure(
         .iter()
         .map(|p| (p.x, p.y))
         .collect();
-    let radius = RobotProfile::resolve(robot)
-        .map_err(|e| e.to_string())?
-        .base
-        .radius;
     Ok(RunMetrics {
         steps: s.steps,
         distance_m: s.distance_m,

@@ -791,6 +791,7 @@ mod tests {
             world_name: world.into(),
             robot: "r".into(),
             robot_name: "r".into(),
+            robot_radius: 0.2,
             planner,
             start_index: k,
             start: [1.0, 2.0, 0.5],
