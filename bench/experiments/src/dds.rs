@@ -27,6 +27,14 @@
 //!    the gateway had it (its reception stamp) to the moment the gateway's iceoryx2 send
 //!    returned ([`aifnav_gateway::PublishLatency`], recorded by the gateway's loop itself).
 //!
+//! 5. **Subscribers spinning**: the direct iceoryx2 rows (the scan, the in-place panorama)
+//!    and the direct DDS rows again, with the subscriber's thread busy-polling (`receive`
+//!    or `take` in a loop) instead of sleeping until woken (a WaitSet on the port's
+//!    event; mio for DDS): the transports without a sleeping thread's wake-up, which on
+//!    this machine costs most of iceoryx2's one-way time. Under the default scheduling
+//!    only: under `SCHED_FIFO` the kernel's real-time bandwidth limit stalls a thread that
+//!    never sleeps.
+//!
 //! Every series is lock-step at `rate_hz` at most: a sample is sent once the one before
 //! arrived (or was given up after `timeout`, counted as lost), so latencies do not queue.
 //! Warm-up samples (discovery, page faults, first fragments) are sent and not counted.
@@ -37,7 +45,7 @@
 
 use std::collections::BTreeSet;
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::sync::{Arc, mpsc};
 use std::time::{Duration, Instant};
 
@@ -253,6 +261,14 @@ pub struct DdsBenchReport {
     /// The same for the scan.
     pub scan_ratio_p50: f64,
     pub scan_ratio_p99: f64,
+    /// The in-place panorama's ratios with both subscribers busy-polling (spinning)
+    /// instead of sleeping until woken: the transports without the thread wake-up
+    /// (`None` in a run without those rows: the one under `SCHED_FIFO`).
+    pub image_spin_ratio_p50: Option<f64>,
+    pub image_spin_ratio_p99: Option<f64>,
+    /// The same for the scan.
+    pub scan_spin_ratio_p50: Option<f64>,
+    pub scan_spin_ratio_p99: Option<f64>,
     /// `/proc/loadavg` (1, 5, 15 min) before and after the run.
     pub load_before: Option<[f64; 3]>,
     pub load_after: Option<[f64; 3]>,
@@ -271,6 +287,12 @@ impl DdsBenchReport {
 }
 
 pub use aifnav_gateway::netns::enter_own_network_namespace;
+
+/// Which receiver busy-polls (spins) instead of sleeping until woken: nobody, the
+/// iceoryx2 receiver's direct ports, or the DDS receiver.
+const SPIN_NONE: u8 = 0;
+const SPIN_IOX: u8 = 1;
+const SPIN_DDS: u8 = 2;
 
 /// Which way a sample went.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -410,6 +432,7 @@ fn iox_receiver(
     direct: ServiceNames,
     gateway: ServiceNames,
     stop: Arc<AtomicBool>,
+    spin: Arc<AtomicU8>,
     tx: mpsc::Sender<Arrival>,
     ready: mpsc::Sender<Result<(), DdsBenchError>>,
 ) {
@@ -442,30 +465,37 @@ fn iox_receiver(
         ws.attach_notification(gp.listener()),
         ws.attach_interval(Duration::from_millis(50)),
     );
-    let _ = ws.wait_and_process(|_| {
-        let push = |way, sensor_ns| {
-            let _ = tx.send(Arrival {
-                way,
-                sensor_ns,
-                at_ns: now_ns(),
-            });
-        };
+    let push = |way, sensor_ns| {
+        let _ = tx.send(Arrival {
+            way,
+            sensor_ns,
+            at_ns: now_ns(),
+        });
+    };
+    let direct = || {
         let _ = ds.drain(|s| push(Way::IoxScan, s.stamps.sensor_ns));
         let _ = dp.drain(|h, px| {
             std::hint::black_box((px.first(), px.last()));
             push(Way::IoxImage, h.stamps.sensor_ns)
         });
-        let _ = gs.drain(|s| push(Way::GatewayScan, s.stamps.sensor_ns));
-        let _ = gp.drain(|h, px| {
-            std::hint::black_box((px.first(), px.last()));
-            push(Way::GatewayImage, h.stamps.sensor_ns)
-        });
-        if stop.load(Ordering::SeqCst) {
-            CallbackProgression::Stop
-        } else {
-            CallbackProgression::Continue
+    };
+    while !stop.load(Ordering::SeqCst) {
+        if spin.load(Ordering::Relaxed) == SPIN_IOX {
+            // Busy-polling: the sample is taken as soon as it is in shared memory.
+            direct();
+            std::hint::spin_loop();
+            continue;
         }
-    });
+        let _ = ws.wait_and_process_once(|_| {
+            direct();
+            let _ = gs.drain(|s| push(Way::GatewayScan, s.stamps.sensor_ns));
+            let _ = gp.drain(|h, px| {
+                std::hint::black_box((px.first(), px.last()));
+                push(Way::GatewayImage, h.stamps.sensor_ns)
+            });
+            CallbackProgression::Continue
+        });
+    }
     drop(guards);
 }
 
@@ -474,6 +504,7 @@ fn dds_receiver(
     domain_id: u16,
     profile: RobotProfile,
     stop: Arc<AtomicBool>,
+    spin: Arc<AtomicU8>,
     tx: mpsc::Sender<Arrival>,
     ready: mpsc::Sender<Result<(), DdsBenchError>>,
 ) {
@@ -508,7 +539,10 @@ fn dds_receiver(
     };
     let mut events = Events::with_capacity(8);
     while !stop.load(Ordering::SeqCst) {
-        if let Err(e) = poll.poll(&mut events, Some(Duration::from_millis(50)))
+        if spin.load(Ordering::Relaxed) == SPIN_DDS {
+            // Busy-polling: `take` as soon as RustDDS has the sample in its reader.
+            std::hint::spin_loop();
+        } else if let Err(e) = poll.poll(&mut events, Some(Duration::from_millis(50)))
             && e.kind() != std::io::ErrorKind::Interrupted
         {
             return;
@@ -643,10 +677,10 @@ fn ratio(a: f64, b: f64) -> f64 {
 /// afterwards): the two runs side by side, in one invocation.
 pub fn run_all(cfg: &DdsBenchConfig) -> Result<Vec<DdsBenchReport>, DdsBenchError> {
     cfg.validate()?;
-    let mut reports = vec![run(cfg)?];
+    let mut reports = vec![run(cfg, true)?];
     if let Some(p) = cfg.sched_fifo {
         set_scheduling(Scheduling::Fifo(p))?;
-        let r = run(cfg);
+        let r = run(cfg, false);
         set_scheduling(Scheduling::Default)?;
         let mut r = r?;
         r.scheduling = Scheduling::Fifo(p);
@@ -655,8 +689,11 @@ pub fn run_all(cfg: &DdsBenchConfig) -> Result<Vec<DdsBenchReport>, DdsBenchErro
     Ok(reports)
 }
 
-/// One run of every series, under the calling thread's scheduling.
-pub fn run(cfg: &DdsBenchConfig) -> Result<DdsBenchReport, DdsBenchError> {
+/// One run of every series, under the calling thread's scheduling; `spinning`: with the
+/// rows whose subscriber busy-polls (not under `SCHED_FIFO`: the kernel's real-time
+/// bandwidth limit, 950 ms of every second by default, stalls a real-time thread that
+/// never sleeps for the rest of the second: 42 ms p99 measured).
+pub fn run(cfg: &DdsBenchConfig, spinning: bool) -> Result<DdsBenchReport, DdsBenchError> {
     cfg.validate()?;
     let started = Instant::now();
     let load_before = load_average();
@@ -665,6 +702,7 @@ pub fn run(cfg: &DdsBenchConfig) -> Result<DdsBenchReport, DdsBenchError> {
     let direct = ServiceNames::new(&format!("aifnav_bench_dds/{tag}/iox/"))?;
     let gw_names = ServiceNames::new(&format!("aifnav_bench_dds/{tag}/gw/"))?;
     let stop = Arc::new(AtomicBool::new(false));
+    let spin = Arc::new(AtomicU8::new(SPIN_NONE));
     let (tx, rx) = mpsc::channel();
 
     let spawn = |name: &str, f: Box<dyn FnOnce() + Send>| {
@@ -675,24 +713,31 @@ pub fn run(cfg: &DdsBenchConfig) -> Result<DdsBenchReport, DdsBenchError> {
     };
     let (ready_tx, ready) = mpsc::channel();
     let iox_rx = {
-        let (d, g, s, t, r) = (
+        let (d, g, s, sp, t, r) = (
             direct.clone(),
             gw_names.clone(),
             Arc::clone(&stop),
+            Arc::clone(&spin),
             tx.clone(),
             ready_tx.clone(),
         );
         spawn(
             "bench-iox-rx",
-            Box::new(move || iox_receiver(d, g, s, t, r)),
+            Box::new(move || iox_receiver(d, g, s, sp, t, r)),
         )?
     };
     let dds_rx = {
-        let (p, s, t, r) = (profile.clone(), Arc::clone(&stop), tx, ready_tx);
+        let (p, s, sp, t, r) = (
+            profile.clone(),
+            Arc::clone(&stop),
+            Arc::clone(&spin),
+            tx,
+            ready_tx,
+        );
         let domain = cfg.domain_id;
         spawn(
             "bench-dds-rx",
-            Box::new(move || dds_receiver(domain, p, s, t, r)),
+            Box::new(move || dds_receiver(domain, p, s, sp, t, r)),
         )?
     };
     for _ in 0..2 {
@@ -718,7 +763,8 @@ pub fn run(cfg: &DdsBenchConfig) -> Result<DdsBenchReport, DdsBenchError> {
             .map_err(|e| DdsBenchError::Thread(e.to_string()))?
     };
 
-    let result = measure(cfg, &profile, &direct, &gw_names, &handle, &rx);
+    let spin = spinning.then_some(&*spin);
+    let result = measure(cfg, &profile, &direct, &gw_names, &handle, &rx, spin);
     stop.store(true, Ordering::SeqCst);
     handle.stop();
     let gw = gateway
@@ -741,6 +787,7 @@ fn measure(
     gw_names: &ServiceNames,
     handle: &GatewayHandle,
     rx: &mpsc::Receiver<Arrival>,
+    spin: Option<&AtomicU8>,
 ) -> Result<DdsBenchReport, DdsBenchError> {
     let mut runner = Runner {
         cfg,
@@ -763,15 +810,11 @@ fn measure(
         wait_until("the iceoryx2 subscribers", || {
             scan_pub.connections().at_least(1) && pano_pub.connections().at_least(1)
         })?;
-        let m = runner.series(
-            "iceoryx2 scan",
-            Way::IoxScan,
-            |_| Ok(()),
-            |stamp| {
-                scan.stamps = StampChain::ingest(stamp, stamp);
-                Ok(scan_pub.send(*scan)?)
-            },
-        )?;
+        let mut send_scan = |stamp| {
+            scan.stamps = StampChain::ingest(stamp, stamp);
+            Ok(scan_pub.send(*scan)?)
+        };
+        let m = runner.series("iceoryx2 scan", Way::IoxScan, |_| Ok(()), &mut send_scan)?;
         out.push(series("iceoryx2", "scan", size_of::<Scan>(), &m));
         let m = runner.series(
             "iceoryx2 panorama",
@@ -795,23 +838,25 @@ fn measure(
         // read after it, so only the transport is timed (send, wake-up, the subscriber
         // holding the sample), as the DDS rows time theirs from a ready message.
         let loan = std::cell::RefCell::new(None);
+        let fill_loan = |_| {
+            let mut l = pano_pub.loan(pixels.len())?;
+            l.payload_mut().write_copy_of_slice(&pixels);
+            *loan.borrow_mut() = Some(l);
+            Ok(())
+        };
+        let send_loan = |stamp| {
+            let h = image_header(stamp)?;
+            let l = loan
+                .borrow_mut()
+                .take()
+                .ok_or_else(|| DdsBenchError::Thread("no loan prepared".into()))?;
+            Ok(l.send(h)?)
+        };
         let m = runner.series(
             "iceoryx2 panorama, written in place before the stamp",
             Way::IoxImage,
-            |_| {
-                let mut l = pano_pub.loan(pixels.len())?;
-                l.payload_mut().write_copy_of_slice(&pixels);
-                *loan.borrow_mut() = Some(l);
-                Ok(())
-            },
-            |stamp| {
-                let h = image_header(stamp)?;
-                let l = loan
-                    .borrow_mut()
-                    .take()
-                    .ok_or_else(|| DdsBenchError::Thread("no loan prepared".into()))?;
-                Ok(l.send(h)?)
-            },
+            &fill_loan,
+            &send_loan,
         )?;
         out.push(series(
             "iceoryx2_in_place",
@@ -819,6 +864,36 @@ fn measure(
             pixels.len() + size_of::<PanoramaHeader>(),
             &m,
         ));
+        // The scan and the in-place panorama again, the subscriber busy-polling: the
+        // transport without the wake-up of a sleeping thread.
+        if let Some(spin) = spin {
+            spin.store(SPIN_IOX, Ordering::SeqCst);
+            let m = runner
+                .series(
+                    "iceoryx2 scan, subscriber spinning",
+                    Way::IoxScan,
+                    |_| Ok(()),
+                    &mut send_scan,
+                )
+                .and_then(|scan_m| {
+                    let image_m = runner.series(
+                        "iceoryx2 panorama, written in place before the stamp, subscriber spinning",
+                        Way::IoxImage,
+                        &fill_loan,
+                        &send_loan,
+                    )?;
+                    Ok((scan_m, image_m))
+                });
+            spin.store(SPIN_NONE, Ordering::SeqCst);
+            let (scan_m, image_m) = m?;
+            out.push(series("iceoryx2_spin", "scan", size_of::<Scan>(), &scan_m));
+            out.push(series(
+                "iceoryx2_in_place_spin",
+                "image",
+                pixels.len() + size_of::<PanoramaHeader>(),
+                &image_m,
+            ));
+        }
     }
 
     // 2. ros2-client DDS, participant to participant.
@@ -853,16 +928,37 @@ fn measure(
         i.header.stamp = ros_time(stamp);
         p.publish(i).map_err(dds("publish an Image"))
     };
-    let m = runner.series(
-        "DDS image",
-        Way::DdsImage,
-        |_| {
-            next.set(Some(image.clone()));
-            Ok(())
-        },
-        |stamp| publish_image(&image_tx, stamp),
-    )?;
+    let ready_image = |_| {
+        next.set(Some(image.clone()));
+        Ok(())
+    };
+    let send_image = |stamp| publish_image(&image_tx, stamp);
+    let m = runner.series("DDS image", Way::DdsImage, &ready_image, &send_image)?;
     out.push(series("dds", "image", cdr_len(&image), &m));
+    // Both again with the DDS subscriber busy-polling `take`.
+    if let Some(spin) = spin {
+        spin.store(SPIN_DDS, Ordering::SeqCst);
+        let m = runner
+            .series(
+                "DDS scan, subscriber spinning",
+                Way::DdsScan,
+                |_| Ok(()),
+                |stamp| publish_scan(&scan_tx, stamp),
+            )
+            .and_then(|scan_m| {
+                let image_m = runner.series(
+                    "DDS image, subscriber spinning",
+                    Way::DdsImage,
+                    &ready_image,
+                    &send_image,
+                )?;
+                Ok((scan_m, image_m))
+            });
+        spin.store(SPIN_NONE, Ordering::SeqCst);
+        let (scan_m, image_m) = m?;
+        out.push(series("dds_spin", "scan", cdr_len(&laser), &scan_m));
+        out.push(series("dds_spin", "image", cdr_len(&image), &image_m));
+    }
 
     // 3 and 4. Through the gateway.
     let t = &profile.topics;
@@ -962,6 +1058,9 @@ fn measure(
             .map(|s| s.latency)
             .unwrap_or_default()
     };
+    let spun = |f: fn(&LatencyStats) -> f64, a: &str, b: &str, payload: &str| {
+        spin.map(|_| ratio(f(&p(a, payload)), f(&p(b, payload))))
+    };
     let (ii, iw, di, is, ds) = (
         p("iceoryx2", "image"),
         p("iceoryx2_in_place", "image"),
@@ -979,6 +1078,10 @@ fn measure(
         image_in_place_ratio_p99: ratio(di.p99_ms, iw.p99_ms),
         scan_ratio_p50: ratio(ds.p50_ms, is.p50_ms),
         scan_ratio_p99: ratio(ds.p99_ms, is.p99_ms),
+        image_spin_ratio_p50: spun(|l| l.p50_ms, "dds_spin", "iceoryx2_in_place_spin", "image"),
+        image_spin_ratio_p99: spun(|l| l.p99_ms, "dds_spin", "iceoryx2_in_place_spin", "image"),
+        scan_spin_ratio_p50: spun(|l| l.p50_ms, "dds_spin", "iceoryx2_spin", "scan"),
+        scan_spin_ratio_p99: spun(|l| l.p99_ms, "dds_spin", "iceoryx2_spin", "scan"),
         series: out,
         load_before: None,
         load_after: None,
@@ -1031,8 +1134,14 @@ fn describe(s: &Series) -> (&'static str, String) {
         ("iceoryx2_in_place", _) => {
             "iceoryx2 (the stack's `panorama` port, pixels written in place before the stamp)"
         }
+        ("iceoryx2_spin", _) => "iceoryx2 (the stack's `scan` port), subscriber spinning",
+        ("iceoryx2_in_place_spin", _) => {
+            "iceoryx2 (`panorama`, pixels written in place before the stamp), subscriber spinning"
+        }
         ("dds", "scan") => "ros2-client DDS, `LaserScan`",
         ("dds", _) => "ros2-client DDS, `Image`",
+        ("dds_spin", "scan") => "ros2-client DDS, `LaserScan`, subscriber spinning",
+        ("dds_spin", _) => "ros2-client DDS, `Image`, subscriber spinning",
         ("gateway", _) => "through the gateway: DDS publish → iceoryx2 subscriber",
         _ => "the gateway's own part: DDS reception → iceoryx2 send returned",
     };
@@ -1091,7 +1200,7 @@ fn run_text(r: &DdsBenchReport) -> String {
          panorama, judged on the row with the pixels written in place before the stamp: \
          {wp50:.0}× at p50, {wp99:.0}× at p99 ({ratio_verdict} at p50); with the pixels \
          written after the stamp (the copy into shared memory timed too) {ip50:.0}× at p50, \
-         {ip99:.0}× at p99; on the scan {sp50:.1}× at p50, {sp99:.1}× at p99.\n",
+         {ip99:.0}× at p99; on the scan {sp50:.1}× at p50, {sp99:.1}× at p99.{spinning}\n",
         sched = r.scheduling,
         lb = fmt_load(r.load_before),
         la = fmt_load(r.load_after),
@@ -1105,6 +1214,23 @@ fn run_text(r: &DdsBenchReport) -> String {
         ip99 = r.image_ratio_p99,
         sp50 = r.scan_ratio_p50,
         sp99 = r.scan_ratio_p99,
+        spinning = match (
+            r.image_spin_ratio_p50,
+            r.image_spin_ratio_p99,
+            r.scan_spin_ratio_p50,
+            r.scan_spin_ratio_p99,
+        ) {
+            (Some(wp50), Some(wp99), Some(sp50), Some(sp99)) => format!(
+                " With both subscribers spinning (busy-polling instead of sleeping until \
+                 woken, so the wake-up of a thread is not timed): the in-place panorama \
+                 {wp50:.0}× at p50, {wp99:.0}× at p99 ({} at p50); the scan {sp50:.1}× at \
+                 p50, {sp99:.1}× at p99.",
+                if wp50 >= 100.0 { "met" } else { "not met" }
+            ),
+            _ => " No spinning rows in this run: a real-time thread that never sleeps is \
+                  stalled by the kernel's real-time bandwidth limit."
+                .into(),
+        },
     )
 }
 
@@ -1132,7 +1258,12 @@ pub fn section(reports: &[DdsBenchReport], command_line: &str) -> String {
          place in the loan before it, as a camera driver that captures into shared memory \
          has them; the DDS rows likewise start from a message that is ready. The 100× target \
          is judged on the second: it times the same thing as the DDS row, the transport \
-         of an image that exists.{fifo}\n\n",
+         of an image that exists. The rows \"subscriber spinning\" repeat the direct rows \
+         with the subscriber's thread busy-polling (iceoryx2: `receive` in a loop; DDS: \
+         `take` in a loop, RustDDS's own threads as before) instead of sleeping until \
+         woken (iceoryx2: a WaitSet on the port's event; DDS: mio): they time the \
+         transports without the wake-up of a sleeping thread, at the price of a core \
+         kept busy while they wait; they run under the default scheduling only.{fifo}\n\n",
         runs = if reports.len() == 1 {
             "One run".to_string()
         } else {

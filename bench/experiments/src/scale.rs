@@ -496,7 +496,8 @@ impl Bench {
             driven,
             self.tick(),
         ))?;
-        let t0 = Instant::now();
+        // The capture (the simulator drawing the panorama and the scan) is not timed: a
+        // camera and a lidar deliver them.
         let (obs, perception, view_journal) = self.perceive(at)?;
         let t1 = Instant::now();
         let (next, belief) = node.on_observation(&obs, self.tick())?;
@@ -504,15 +505,16 @@ impl Bench {
         self.persist.record(node)?;
         let t3 = Instant::now();
         self.perception.on_belief(&belief);
+        let (inference, persistence) = (t2 - t1, view_journal + (t3 - t2));
         Ok((
             obs,
             belief,
             next,
             Sample {
-                total: (t1 - t0) + (t3 - t1),
+                total: perception + inference + persistence,
                 perception,
-                inference: t2 - t1,
-                persistence: view_journal + (t3 - t2),
+                inference,
+                persistence,
             },
         ))
     }

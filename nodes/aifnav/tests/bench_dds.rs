@@ -48,9 +48,8 @@ fn bench_dds_runs_and_writes_its_section() {
     assert_eq!(runs.len(), 2, "a run per scheduling: {stdout}");
     assert_eq!(runs[0]["scheduling"], "default");
     assert_eq!(runs[1]["scheduling"], serde_json::json!({"fifo": 10}));
-    for r in &runs {
-        check_run(r);
-    }
+    check_run(&runs[0], true);
+    check_run(&runs[1], false);
     let md = std::fs::read_to_string(&results).unwrap();
     assert!(md.starts_with("# Results\n\nkept above\n"), "{md}");
     assert!(md.contains("## Other\nkept below\n"), "{md}");
@@ -68,11 +67,13 @@ fn bench_dds_runs_and_writes_its_section() {
         2,
         "{md}"
     );
-    assert_eq!(md.matches("| iceoryx2 (the stack's").count(), 6, "{md}");
+    // The spinning rows in the run under the default scheduling only.
+    assert_eq!(md.matches("| iceoryx2 (the stack's").count(), 7, "{md}");
+    assert_eq!(md.matches("subscriber spinning |").count(), 4, "{md}");
 }
 
 /// One run's figures: every path and payload, each sample sent received or lost.
-fn check_run(r: &serde_json::Value) {
+fn check_run(r: &serde_json::Value, spinning: bool) {
     assert_eq!(r["samples"], 20);
     let series = r["series"].as_array().expect("series");
     let mut seen = Vec::new();
@@ -103,7 +104,21 @@ fn check_run(r: &serde_json::Value) {
         .iter()
         .flat_map(|p| ["scan", "image"].map(|x| format!("{p}/{x}")))
         .chain(["iceoryx2_in_place/image".to_string()])
+        .chain(
+            [
+                "iceoryx2_spin/scan",
+                "iceoryx2_in_place_spin/image",
+                "dds_spin/scan",
+                "dds_spin/image",
+            ]
+            .into_iter()
+            .filter(|_| spinning)
+            .map(String::from),
+        )
         .collect();
+    for key in ["image_spin_ratio_p50", "scan_spin_ratio_p99"] {
+        assert_eq!(r[key].is_number(), spinning, "{key}: {}", r[key]);
+    }
     let mut sorted = seen.clone();
     sorted.sort();
     let mut want_sorted = want.clone();

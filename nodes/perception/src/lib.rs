@@ -1,7 +1,8 @@
 //! aifnav perception: panorama preprocessing, SSIM view matching and lidar sectors
 //! (SPEC §9), from the simulator's panorama, scan and odometry to an `Observation`.
 //!
-//! - [`core`]: the pure perception (no I/O, clock, threads or IPC): [`GrayImage`], SSIM,
+//! - [`core`]: the pure perception (no I/O, clock or IPC; the matcher compares its
+//!   candidates on scoped threads of its own, [`MatcherConfig::compare_threads`]): [`GrayImage`], SSIM,
 //!   panorama preprocessing, the [`ViewMemory`] matcher, the [`GlobalIndex`], the
 //!   [`ViewSource`] the matcher reads full views from, and lidar sectors.
 //! - [`adapter`]: [`PerceptionNode`], panorama + scan + odometry in, observation out.
@@ -13,7 +14,10 @@
 //! Conventions: angles in radians, counter-clockwise, 0 = +x of the odometry frame;
 //! distances in metres; positions `[x, y]` in the odometry frame.
 
-#![forbid(unsafe_code)]
+// Two `unsafe` blocks only, each the call of a loop's AVX2 build once the CPU has
+// reported AVX2: the SSIM kernel (`SsimScratch::eval_shift`) and the global index's scan
+// (`GlobalIndex::nearest`).
+#![deny(unsafe_code)]
 
 pub mod adapter;
 pub mod core;

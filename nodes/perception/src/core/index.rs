@@ -149,6 +149,7 @@ impl Describer {
 }
 
 /// L1 distance between two descriptors of the same length.
+#[inline(always)]
 pub fn distance(a: &[u8], b: &[u8]) -> u32 {
     a.iter()
         .zip(b)
@@ -233,6 +234,33 @@ impl GlobalIndex {
         if k == 0 {
             return Ok(());
         }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has just reported AVX2.
+            #[allow(unsafe_code)]
+            unsafe {
+                self.scan_avx2(query, k, &mut skip)
+            };
+            out.extend(self.heap.drain());
+            out.sort_unstable();
+            return Ok(());
+        }
+        self.scan(query, k, &mut skip);
+        out.extend(self.heap.drain());
+        out.sort_unstable();
+        Ok(())
+    }
+
+    /// [`Self::scan`] compiled for AVX2 (the same integer sums, more bytes per instruction).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn scan_avx2(&mut self, query: &[u8], k: usize, skip: &mut impl FnMut(IndexId) -> bool) {
+        self.scan(query, k, skip)
+    }
+
+    /// The `k` nearest descriptors not skipped, into the heap (unordered).
+    #[inline(always)]
+    fn scan(&mut self, query: &[u8], k: usize, skip: &mut impl FnMut(IndexId) -> bool) {
         let heap = &mut self.heap;
         heap.clear();
         for (i, d) in self.data.chunks_exact(self.len).enumerate() {
@@ -249,9 +277,6 @@ impl GlobalIndex {
             }
             heap.push((dist, id));
         }
-        out.extend(heap.drain());
-        out.sort_unstable();
-        Ok(())
     }
 }
 
@@ -314,6 +339,41 @@ mod tests {
         let mut ix = GlobalIndex::new(21).unwrap();
         assert!(ix.push(&[0; 20]).is_err());
         assert!(ix.nearest(&[0; 22], 3, |_| false, &mut Vec::new()).is_err());
+    }
+
+    /// The AVX2 build of the scan finds the portable build's candidates, in the same order.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_scan_finds_the_same_candidates() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("this CPU has no AVX2: nothing to compare");
+            return;
+        }
+        let mut d = Describer::new(64, 16).unwrap();
+        let mut ix = GlobalIndex::new(d.len()).unwrap();
+        let mut v = Vec::new();
+        for i in 0..500 {
+            d.describe(&noise(64, 16, 3000 + i % 350), &mut v).unwrap();
+            ix.push(&v).unwrap();
+        }
+        d.describe(&noise(64, 16, 3007), &mut v).unwrap();
+        for k in [1, 16, 600] {
+            let mut skip = |id: IndexId| id % 7 == 3;
+            ix.scan(&v, k, &mut skip);
+            let mut portable: Vec<_> = ix.heap.drain().collect();
+            // SAFETY: AVX2 was detected above.
+            #[allow(unsafe_code)]
+            unsafe {
+                ix.scan_avx2(&v, k, &mut skip)
+            };
+            let mut avx2: Vec<_> = ix.heap.drain().collect();
+            portable.sort_unstable();
+            avx2.sort_unstable();
+            assert_eq!(portable, avx2, "k = {k}");
+            assert_eq!(portable.len(), k.min(500 - 71));
+            // The query's picture is stored twice (ids 7 and 357): both at distance 0.
+            assert_eq!(portable[..k.min(2)], [(0, 7), (0, 357)][..k.min(2)]);
+        }
     }
 
     #[test]

@@ -72,6 +72,13 @@ pub struct MatcherConfig {
     pub global: GlobalSearch,
     /// SSIM constants (default [`SsimParams::U8`]).
     pub ssim: SsimParams,
+    /// Threads that compare candidates side by side (default 2, at least 1; 1 compares
+    /// them on the caller's thread): the local pass's after the nearest (compared first,
+    /// on its own: at a known place it is usually the match), and the indexed global
+    /// pass's. The answer and the work counted do not depend on it: the candidates of a
+    /// batch are compared against the same bar (the threshold, or the best score before
+    /// the batch if higher), then the results are taken in candidate order.
+    pub compare_threads: usize,
 }
 
 /// Candidates of the global pass by default. Each costs one SSIM shift search (on
@@ -104,6 +111,7 @@ impl Default for MatcherConfig {
                 candidates: DEFAULT_GLOBAL_CANDIDATES,
             },
             ssim: SsimParams::U8,
+            compare_threads: 2,
         }
     }
 }
@@ -202,6 +210,11 @@ pub struct ViewMemory {
     descriptor: Vec<u8>,
     candidates: Vec<(u32, ViewId)>,
     scratch: SsimScratch,
+    /// One more scratch per extra thread of the global pass.
+    workers: Vec<SsimScratch>,
+    /// The global candidates' images, and their results (score, windows evaluated).
+    fetched: Vec<GrayImage>,
+    results: Vec<(Option<ShiftMatch>, u64)>,
     query: PreparedView,
     /// Reused buffers: local candidates (distance², id), global order (key, id), and
     /// per-view marks of the current match.
@@ -240,6 +253,13 @@ impl ViewMemory {
             ));
         }
         check_global(cfg.global)?;
+        if cfg.compare_threads == 0 {
+            return Err(PerceptionError::param(
+                "compare_threads",
+                cfg.compare_threads,
+                "must be >= 1",
+            ));
+        }
         // Validates the size against the SSIM window.
         PreparedView::new(&GrayImage::filled(width, height, 0)?)?;
         let describer = Describer::new(width, height)?;
@@ -255,6 +275,11 @@ impl ViewMemory {
             descriptor: Vec::new(),
             candidates: Vec::new(),
             scratch: SsimScratch::new(cfg.ssim)?,
+            workers: (1..cfg.compare_threads)
+                .map(|_| SsimScratch::new(cfg.ssim))
+                .collect::<Result<_>>()?,
+            fetched: Vec::new(),
+            results: Vec::new(),
             query: PreparedView::default(),
             local: Vec::new(),
             order: Vec::new(),
@@ -505,6 +530,86 @@ impl ViewMemory {
         Ok(())
     }
 
+    /// Compares candidates, the most likely first: with `first_alone` the first on its
+    /// own (the local pass's nearest view: at a known place it is usually the match, and
+    /// its score then raises the bar), then the others on up to `compare_threads` threads,
+    /// each against the bar of `best` at that point (not raised by the others, so the work
+    /// does not depend on the split), then taken in order as [`Self::compare`] takes them
+    /// (a later candidate replaces the best only with a strictly higher score). The
+    /// matched id, score and shift are those of comparing them one after the other.
+    fn compare_side_by_side(
+        &mut self,
+        cands: &[(u32, ViewId)],
+        first_alone: bool,
+        access: Access,
+        best: &mut Option<(ShiftMatch, ViewId)>,
+        stats: &mut MatchStats,
+    ) -> Result<()> {
+        let cands = match cands.split_first() {
+            Some((&(_, first), rest)) if first_alone => {
+                self.compare(first, access, best, stats)?;
+                rest
+            }
+            _ => cands,
+        };
+        let floor = if self.cfg.prune {
+            best.map_or(self.cfg.match_threshold, |(b, _)| {
+                b.score.max(self.cfg.match_threshold)
+            })
+        } else {
+            f64::NEG_INFINITY
+        };
+        let n = cands.len();
+        self.fetched.truncate(n);
+        for (k, &(_, id)) in cands.iter().enumerate() {
+            let img = self
+                .source
+                .get(id, access)
+                .map_err(|error| PerceptionError::ViewSource { id, error })?;
+            match self.fetched.get_mut(k) {
+                Some(slot) => slot.clone_from(img),
+                None => self.fetched.push(img.clone()),
+            }
+        }
+        self.results.clear();
+        self.results.resize(n, (None, 0));
+        let (query, max_shift) = (&self.query, self.cfg.max_shift);
+        let run = |scratch: &mut SsimScratch,
+                   imgs: &[GrayImage],
+                   out: &mut [(Option<ShiftMatch>, u64)]| {
+            for (img, out) in imgs.iter().zip(out) {
+                let before = scratch.stats().windows;
+                let r = scratch
+                    .best_shift_at_least(query, img, max_shift, floor)
+                    .expect("sizes checked on entry");
+                *out = (r, scratch.stats().windows - before);
+            }
+        };
+        let chunk = n.div_ceil(1 + self.workers.len()).max(1);
+        let mut imgs = self.fetched.chunks(chunk);
+        let mut outs = self.results.chunks_mut(chunk);
+        match (imgs.next(), outs.next()) {
+            (Some(first), Some(first_out)) if n > chunk => std::thread::scope(|scope| {
+                for ((scratch, imgs), out) in self.workers.iter_mut().zip(imgs).zip(outs) {
+                    scope.spawn(move || run(scratch, imgs, out));
+                }
+                run(&mut self.scratch, first, first_out);
+            }),
+            (Some(first), Some(first_out)) => run(&mut self.scratch, first, first_out),
+            _ => {}
+        }
+        for (&(r, windows), &(_, id)) in self.results.iter().zip(cands) {
+            stats.comparisons += 1;
+            stats.windows += windows;
+            match r {
+                Some(m) if best.is_none_or(|(b, _)| m.score > b.score) => *best = Some((m, id)),
+                Some(_) => {}
+                None => stats.pruned += 1,
+            }
+        }
+        Ok(())
+    }
+
     /// The best view compared (local pass, then global pass if needed) and the work done.
     fn search(
         &mut self,
@@ -570,14 +675,15 @@ impl ViewMemory {
         }
         local.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         stats.local_candidates = local.len();
-        let mut done = Ok(());
         for &(_, id) in &local {
             self.mark[id as usize] = generation;
-            done = self.compare(id, access, best, stats);
-            if done.is_err() {
-                break;
-            }
         }
+        // Nearest first (at a known place it is usually the match).
+        let mut cands = std::mem::take(&mut self.candidates);
+        cands.clear();
+        cands.extend(local.iter().map(|&(_, id)| (0, id)));
+        let done = self.compare_side_by_side(&cands, true, access, best, stats);
+        self.candidates = cands;
         self.local = local;
         done
     }
@@ -622,9 +728,9 @@ impl ViewMemory {
                     |id| mark[id as usize] == generation,
                     &mut cands,
                 )?;
-                let done = cands
-                    .iter()
-                    .try_for_each(|&(_, id)| self.compare(id, access, best, stats));
+                // All side by side: the global pass runs mostly for a new place, where
+                // none matches and a first comparison on its own would only add its time.
+                let done = self.compare_side_by_side(&cands, false, access, best, stats);
                 self.candidates = cands;
                 done?;
             }
@@ -845,6 +951,89 @@ pub(crate) mod tests {
             out
         };
         assert_eq!(run(true), run(false));
+    }
+
+    /// Candidates (local and global) compared on 1, 2, 3 or 16 threads: the same answers
+    /// and the same work counted; and the answers (id, score, shift) are those of the
+    /// search without pruning, which compares every candidate in full one after the other.
+    #[test]
+    fn compare_threads_change_neither_answers_nor_work() {
+        let views: Vec<GrayImage> = (0..40).map(|i| noise(500 + i)).collect();
+        let run = |compare_threads: usize, prune: bool| {
+            let mut m = ViewMemory::new(
+                MatcherConfig {
+                    compare_threads,
+                    prune,
+                    ..MatcherConfig::default()
+                },
+                W,
+                H,
+            )
+            .unwrap();
+            let mut out = Vec::new();
+            // Four views 0.3 m apart per place, places 10 m apart: a local pass has
+            // several candidates, a query far from its place needs the global pass.
+            let at = |i: usize| [(i / 4) as f64 * 10.0 + (i % 4) as f64 * 0.3, 0.0];
+            for (i, v) in views.iter().enumerate() {
+                assert!(m.match_view(v, at(i), false).unwrap().is_new);
+            }
+            for (i, v) in views.iter().enumerate() {
+                let q = perturbed(&v.rolled(3), i as u64);
+                let [x, y] = at(i);
+                // At its place, kidnapped (predicted far from it), lost, and a new view.
+                let r = match i % 4 {
+                    0 => m.match_view(&q, [x, y], false),
+                    1 => m.match_view(&q, [x + 5.0, 50.0], false),
+                    2 => m.match_view(&q, [0.0, 0.0], true),
+                    _ => m.match_view(&noise(900 + i as u64), [x, y + 0.2], false),
+                }
+                .unwrap();
+                out.push(r);
+            }
+            out
+        };
+        let one = run(1, true);
+        let global_matches = one
+            .iter()
+            .filter(|r| !r.is_new && r.stats.global_search && r.stats.comparisons > 1)
+            .count();
+        let local_matches = one
+            .iter()
+            .filter(|r| !r.is_new && !r.stats.global_search && r.stats.local_candidates >= 3)
+            .count();
+        assert!(
+            global_matches >= 18,
+            "{global_matches} matches found globally"
+        );
+        assert!(
+            local_matches >= 8,
+            "{local_matches} matches among local candidates"
+        );
+        assert!(one.iter().filter(|r| r.is_new).count() >= 8);
+        for threads in [2, 3, 16] {
+            assert_eq!(run(threads, true), one, "{threads} threads");
+        }
+        let full = run(2, false);
+        for (a, b) in one.iter().zip(&full) {
+            assert_eq!(a.is_new, b.is_new);
+            if !a.is_new {
+                assert_eq!(
+                    (a.id, a.shift, a.best_similarity),
+                    (b.id, b.shift, b.best_similarity)
+                );
+            }
+        }
+        assert!(
+            ViewMemory::new(
+                MatcherConfig {
+                    compare_threads: 0,
+                    ..MatcherConfig::default()
+                },
+                W,
+                H
+            )
+            .is_err()
+        );
     }
 
     #[test]

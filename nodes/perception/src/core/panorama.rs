@@ -242,6 +242,31 @@ impl Preprocessor {
         if !yaw.is_finite() {
             return Err(PerceptionError::param("yaw", yaw, "must be finite"));
         }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has just reported AVX2.
+            #[allow(unsafe_code)]
+            return unsafe { self.resample_avx2(pano, yaw, out) };
+        }
+        self.resample(pano, yaw, out)
+    }
+
+    /// [`Self::resample`] compiled for AVX2 (the same f32 operations in the same order:
+    /// the same pixels bit for bit).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn resample_avx2(
+        &mut self,
+        pano: PanoramaRef<'_>,
+        yaw: f64,
+        out: &mut GrayImage,
+    ) -> Result<()> {
+        self.resample(pano, yaw, out)
+    }
+
+    /// The resampling of a validated panorama.
+    #[inline(always)]
+    fn resample(&mut self, pano: PanoramaRef<'_>, yaw: f64, out: &mut GrayImage) -> Result<()> {
         let (w, h) = (pano.width, pano.height);
         let (wo, ho) = (self.cfg.out_width, self.cfg.out_height);
 
@@ -358,6 +383,60 @@ mod tests {
             }
         }
         data
+    }
+
+    /// The AVX2 build of the resampling gives the portable build's working image bit for
+    /// bit, for both pixel formats, both column directions, down- and upsampling.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_build_resamples_bit_for_bit_alike() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("this CPU has no AVX2: nothing to compare");
+            return;
+        }
+        for (w, h, out_width, out_height, dir, mono) in [
+            (512, 128, 256, 64, ColumnDirection::CounterClockwise, false),
+            (1000, 90, 256, 64, ColumnDirection::Clockwise, false),
+            (333, 61, 256, 64, ColumnDirection::CounterClockwise, true),
+            (100, 20, 256, 64, ColumnDirection::Clockwise, true),
+        ] {
+            let rgb = render(w, h, 0.3, dir, 29);
+            let data: Vec<u8> = if mono {
+                rgb.chunks_exact(3).map(|p| p[0] ^ p[1]).collect()
+            } else {
+                rgb
+            };
+            let format = if mono {
+                PixelFormat::Mono8
+            } else {
+                PixelFormat::Rgb8
+            };
+            let pano = PanoramaRef::new(&data, w, h, format).unwrap();
+            let cfg = PanoramaConfig {
+                out_width,
+                out_height,
+                direction: dir,
+                ..PanoramaConfig::default()
+            };
+            let (mut a, mut b) = (
+                Preprocessor::new(cfg).unwrap(),
+                Preprocessor::new(cfg).unwrap(),
+            );
+            let (mut ia, mut ib) = (
+                GrayImage::filled(1, 1, 0).unwrap(),
+                GrayImage::filled(1, 1, 0).unwrap(),
+            );
+            for yaw in [0.0, 1.234, -2.5] {
+                a.resample(pano, yaw, &mut ia).unwrap();
+                // SAFETY: AVX2 was detected above.
+                #[allow(unsafe_code)]
+                unsafe { b.resample_avx2(pano, yaw, &mut ib) }.unwrap();
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(a.working()), bits(b.working()), "{w}x{h} yaw {yaw}");
+                assert_eq!(ia, ib);
+                assert!(a.working().iter().any(|&x| x > 0.05));
+            }
+        }
     }
 
     #[test]

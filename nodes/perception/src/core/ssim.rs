@@ -183,7 +183,7 @@ fn hsum7(v: &[i32], out: &mut [i32]) {
 
 /// Vertical running sums of `x` and `x²` over 7 rows, for window row `i`: `img` is
 /// row-major with row stride `stride`, the first `vs.len()` columns of each row are summed.
-#[inline]
+#[inline(always)]
 fn vertical_step(img: &[u8], stride: usize, i: usize, vs: &mut [i32], vss: &mut [i32]) {
     let w = vs.len();
     if i == 0 {
@@ -241,6 +241,7 @@ impl WindowStats {
 
     /// Computes the next window row of `img` (row stride `stride`, at least `len + 6`
     /// columns readable per row).
+    #[inline(always)]
     fn next_row(&mut self, img: &[u8], stride: usize) {
         let (i, len) = (self.rows, self.len);
         vertical_step(img, stride, i, &mut self.vs, &mut self.vss);
@@ -381,11 +382,36 @@ impl PreparedView {
     }
 }
 
+/// The instruction set the kernel's loops are compiled for. Both give the same result
+/// bit for bit: the same IEEE operations in the same order (no fused multiply-add), only
+/// more lanes per instruction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kernel {
+    /// The x86-64 baseline (SSE2), or whatever the build targets elsewhere.
+    Portable,
+    /// AVX2 (x86-64 only, detected at run time): four f64 lanes, eight i32 lanes.
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+}
+
+impl Kernel {
+    /// The widest kernel this CPU runs.
+    fn detect() -> Kernel {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            return Kernel::Avx2;
+        }
+        Kernel::Portable
+    }
+}
+
 /// Reusable buffers (and constants) for the SSIM kernel: create one per thread and keep
 /// it; after the first call at a given size nothing allocates.
 #[derive(Clone)]
 pub struct SsimScratch {
     params: SsimParams,
+    /// Chosen once, when the scratch is made.
+    kernel: Kernel,
     c1n: f64,
     c2n: f64,
     /// Image size the b-side buffers are laid out for.
@@ -413,6 +439,7 @@ impl SsimScratch {
         let n = f64::from(NP);
         Ok(Self {
             params,
+            kernel: Kernel::detect(),
             c1n: params.c1() * n * n,
             c2n: params.c2() * n * (n - 1.0),
             w: 0,
@@ -561,7 +588,27 @@ impl SsimScratch {
 
     /// Mean SSIM of `a` against `roll(b, shift)`; `None` once it provably cannot reach
     /// `bar`. Requires `prepare_b`.
+    #[allow(unsafe_code)]
     fn eval_shift(&mut self, a: &PreparedView, shift: i32, bar: f64) -> Option<f64> {
+        match self.kernel {
+            Kernel::Portable => self.eval_shift_impl(a, shift, bar),
+            // SAFETY: `Kernel::Avx2` is chosen only when the CPU reports AVX2.
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => unsafe { self.eval_shift_avx2(a, shift, bar) },
+        }
+    }
+
+    /// [`Self::eval_shift_impl`] compiled for AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn eval_shift_avx2(&mut self, a: &PreparedView, shift: i32, bar: f64) -> Option<f64> {
+        self.eval_shift_impl(a, shift, bar)
+    }
+
+    /// The kernel's body, inlined (with everything it calls) into each instruction set's
+    /// entry point.
+    #[inline(always)]
+    fn eval_shift_impl(&mut self, a: &PreparedView, shift: i32, bar: f64) -> Option<f64> {
         let (w, h) = (self.w, self.h);
         let (wv, hv) = (w - EDGE, h - EDGE);
         // roll(b, s)[c] = b[(c − s) mod w] = bext[c + off].
@@ -770,6 +817,53 @@ mod tests {
                 let float =
                     ssim_f64(&to_f64(&a), &to_f64(other), w, h, SsimParams::UNIT_FLOAT).unwrap();
                 assert!((fast - float).abs() < 1e-12, "{w}x{h}: {fast} vs {float}");
+            }
+        }
+    }
+
+    /// The AVX2 build of the kernel gives the portable build's every score bit for bit
+    /// (every shift in full, and the pruned search's answers), on sizes whose window rows
+    /// are and are not a multiple of the vector width.
+    #[test]
+    fn every_kernel_build_scores_bit_for_bit_alike() {
+        let kernels = [Kernel::Portable, Kernel::detect()];
+        if kernels[1] == Kernel::Portable {
+            eprintln!("this CPU has no AVX2: only the portable kernel to compare");
+        }
+        for (w, h, seed) in [
+            (256, 64, 1),
+            (64, 16, 2),
+            (37, 23, 3),
+            (7, 7, 4),
+            (101, 9, 5),
+        ] {
+            let a = PreparedView::new(&scene(w, h, seed)).unwrap();
+            let near = GrayImage::from_fn(w, h, |x, y| {
+                let v = scene(w, h, seed).rolled(3).get(x, y).unwrap();
+                v.saturating_add(pseudo_random(w, h, seed + 10).get(x, y).unwrap() % 16)
+            })
+            .unwrap();
+            for b in [pseudo_random(w, h, seed + 20), near] {
+                let runs: Vec<_> = kernels
+                    .iter()
+                    .map(|&k| {
+                        let mut sc = SsimScratch::new(SsimParams::U8).unwrap();
+                        sc.kernel = k;
+                        let mut profile = Vec::new();
+                        sc.shift_profile(&a, &b, 9, &mut profile).unwrap();
+                        let pruned: Vec<_> = [0.0, 0.3, 0.6, 0.9]
+                            .map(|f| sc.best_shift_at_least(&a, &b, 9, f).unwrap())
+                            .into();
+                        (profile, pruned, sc.stats())
+                    })
+                    .collect();
+                let bits = |p: &[(i32, f64)]| -> Vec<(i32, u64)> {
+                    p.iter().map(|&(s, v)| (s, v.to_bits())).collect()
+                };
+                assert_eq!(bits(&runs[0].0), bits(&runs[1].0), "{w}x{h} profile");
+                assert_eq!(runs[0].1, runs[1].1, "{w}x{h} pruned answers");
+                assert_eq!(runs[0].2, runs[1].2, "{w}x{h} work done");
+                assert!(runs[0].0.iter().all(|&(_, v)| v.is_finite() && v <= 1.0));
             }
         }
     }
