@@ -294,6 +294,19 @@ const SPIN_NONE: u8 = 0;
 const SPIN_IOX: u8 = 1;
 const SPIN_DDS: u8 = 2;
 
+/// Runs `f` with receiver `who` busy-polling, then puts every receiver back to sleeping
+/// until woken (also when `f` fails).
+fn with_spinning<T>(
+    spin: &AtomicU8,
+    who: u8,
+    f: impl FnOnce() -> Result<T, DdsBenchError>,
+) -> Result<T, DdsBenchError> {
+    spin.store(who, Ordering::SeqCst);
+    let r = f();
+    spin.store(SPIN_NONE, Ordering::SeqCst);
+    r
+}
+
 /// Which way a sample went.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Way {
@@ -867,25 +880,21 @@ fn measure(
         // The scan and the in-place panorama again, the subscriber busy-polling: the
         // transport without the wake-up of a sleeping thread.
         if let Some(spin) = spin {
-            spin.store(SPIN_IOX, Ordering::SeqCst);
-            let m = runner
-                .series(
+            let (scan_m, image_m) = with_spinning(spin, SPIN_IOX, || {
+                let scan_m = runner.series(
                     "iceoryx2 scan, subscriber spinning",
                     Way::IoxScan,
                     |_| Ok(()),
                     &mut send_scan,
-                )
-                .and_then(|scan_m| {
-                    let image_m = runner.series(
-                        "iceoryx2 panorama, written in place before the stamp, subscriber spinning",
-                        Way::IoxImage,
-                        &fill_loan,
-                        &send_loan,
-                    )?;
-                    Ok((scan_m, image_m))
-                });
-            spin.store(SPIN_NONE, Ordering::SeqCst);
-            let (scan_m, image_m) = m?;
+                )?;
+                let image_m = runner.series(
+                    "iceoryx2 panorama, written in place before the stamp, subscriber spinning",
+                    Way::IoxImage,
+                    &fill_loan,
+                    &send_loan,
+                )?;
+                Ok((scan_m, image_m))
+            })?;
             out.push(series("iceoryx2_spin", "scan", size_of::<Scan>(), &scan_m));
             out.push(series(
                 "iceoryx2_in_place_spin",
@@ -937,25 +946,21 @@ fn measure(
     out.push(series("dds", "image", cdr_len(&image), &m));
     // Both again with the DDS subscriber busy-polling `take`.
     if let Some(spin) = spin {
-        spin.store(SPIN_DDS, Ordering::SeqCst);
-        let m = runner
-            .series(
+        let (scan_m, image_m) = with_spinning(spin, SPIN_DDS, || {
+            let scan_m = runner.series(
                 "DDS scan, subscriber spinning",
                 Way::DdsScan,
                 |_| Ok(()),
                 |stamp| publish_scan(&scan_tx, stamp),
-            )
-            .and_then(|scan_m| {
-                let image_m = runner.series(
-                    "DDS image, subscriber spinning",
-                    Way::DdsImage,
-                    &ready_image,
-                    &send_image,
-                )?;
-                Ok((scan_m, image_m))
-            });
-        spin.store(SPIN_NONE, Ordering::SeqCst);
-        let (scan_m, image_m) = m?;
+            )?;
+            let image_m = runner.series(
+                "DDS image, subscriber spinning",
+                Way::DdsImage,
+                &ready_image,
+                &send_image,
+            )?;
+            Ok((scan_m, image_m))
+        })?;
         out.push(series("dds_spin", "scan", cdr_len(&laser), &scan_m));
         out.push(series("dds_spin", "image", cdr_len(&image), &image_m));
     }

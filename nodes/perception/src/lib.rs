@@ -14,9 +14,9 @@
 //! Conventions: angles in radians, counter-clockwise, 0 = +x of the odometry frame;
 //! distances in metres; positions `[x, y]` in the odometry frame.
 
-// Two `unsafe` blocks only, each the call of a loop's AVX2 build once the CPU has
-// reported AVX2: the SSIM kernel (`SsimScratch::eval_shift`) and the global index's scan
-// (`GlobalIndex::nearest`).
+// Three `unsafe` blocks only, each the call of a loop's AVX2 build once the CPU has
+// reported AVX2: the SSIM kernel (`SsimScratch::eval_shift`), the global index's scan
+// (`GlobalIndex::nearest`) and the panorama's resampling (`Preprocessor::process_into`).
 #![deny(unsafe_code)]
 
 pub mod adapter;

@@ -235,17 +235,19 @@ impl GlobalIndex {
             return Ok(());
         }
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
+        let scanned = std::arch::is_x86_feature_detected!("avx2") && {
             // SAFETY: the CPU has just reported AVX2.
             #[allow(unsafe_code)]
             unsafe {
                 self.scan_avx2(query, k, &mut skip)
             };
-            out.extend(self.heap.drain());
-            out.sort_unstable();
-            return Ok(());
+            true
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let scanned = false;
+        if !scanned {
+            self.scan(query, k, &mut skip);
         }
-        self.scan(query, k, &mut skip);
         out.extend(self.heap.drain());
         out.sort_unstable();
         Ok(())

@@ -210,9 +210,10 @@ pub struct ViewMemory {
     descriptor: Vec<u8>,
     candidates: Vec<(u32, ViewId)>,
     scratch: SsimScratch,
-    /// One more scratch per extra thread of the global pass.
+    /// One more scratch per extra thread of `compare_threads`.
     workers: Vec<SsimScratch>,
-    /// The global candidates' images, and their results (score, windows evaluated).
+    /// The images of the candidates compared side by side, and their results (score,
+    /// windows evaluated).
     fetched: Vec<GrayImage>,
     results: Vec<(Option<ShiftMatch>, u64)>,
     query: PreparedView,
@@ -496,6 +497,36 @@ impl ViewMemory {
         id
     }
 
+    /// The score a comparison must reach to matter, given the best so far: the
+    /// threshold, or the best score if higher (no bar without pruning).
+    fn bar(&self, best: Option<(ShiftMatch, ViewId)>) -> f64 {
+        if self.cfg.prune {
+            best.map_or(self.cfg.match_threshold, |(b, _)| {
+                b.score.max(self.cfg.match_threshold)
+            })
+        } else {
+            f64::NEG_INFINITY
+        }
+    }
+
+    /// Takes one comparison's result into `best` and `stats`, as candidates are taken one
+    /// after the other: a later one replaces the best only with a strictly higher score.
+    fn take(
+        r: Option<ShiftMatch>,
+        id: ViewId,
+        windows: u64,
+        best: &mut Option<(ShiftMatch, ViewId)>,
+        stats: &mut MatchStats,
+    ) {
+        stats.comparisons += 1;
+        stats.windows += windows;
+        match r {
+            Some(m) if best.is_none_or(|(b, _)| m.score > b.score) => *best = Some((m, id)),
+            Some(_) => {}
+            None => stats.pruned += 1,
+        }
+    }
+
     /// Compares the prepared query with view `id`; updates `best`.
     fn compare(
         &mut self,
@@ -504,13 +535,7 @@ impl ViewMemory {
         best: &mut Option<(ShiftMatch, ViewId)>,
         stats: &mut MatchStats,
     ) -> Result<()> {
-        let floor = if self.cfg.prune {
-            best.map_or(self.cfg.match_threshold, |(b, _)| {
-                b.score.max(self.cfg.match_threshold)
-            })
-        } else {
-            f64::NEG_INFINITY
-        };
+        let floor = self.bar(*best);
         let before = self.scratch.stats().windows;
         let img = self
             .source
@@ -520,13 +545,7 @@ impl ViewMemory {
             .scratch
             .best_shift_at_least(&self.query, img, self.cfg.max_shift, floor)
             .expect("sizes checked on entry");
-        stats.comparisons += 1;
-        stats.windows += self.scratch.stats().windows - before;
-        match r {
-            Some(m) if best.is_none_or(|(b, _)| m.score > b.score) => *best = Some((m, id)),
-            Some(_) => {}
-            None => stats.pruned += 1,
-        }
+        Self::take(r, id, self.scratch.stats().windows - before, best, stats);
         Ok(())
     }
 
@@ -552,13 +571,7 @@ impl ViewMemory {
             }
             _ => cands,
         };
-        let floor = if self.cfg.prune {
-            best.map_or(self.cfg.match_threshold, |(b, _)| {
-                b.score.max(self.cfg.match_threshold)
-            })
-        } else {
-            f64::NEG_INFINITY
-        };
+        let floor = self.bar(*best);
         let n = cands.len();
         self.fetched.truncate(n);
         for (k, &(_, id)) in cands.iter().enumerate() {
@@ -599,13 +612,7 @@ impl ViewMemory {
             _ => {}
         }
         for (&(r, windows), &(_, id)) in self.results.iter().zip(cands) {
-            stats.comparisons += 1;
-            stats.windows += windows;
-            match r {
-                Some(m) if best.is_none_or(|(b, _)| m.score > b.score) => *best = Some((m, id)),
-                Some(_) => {}
-                None => stats.pruned += 1,
-            }
+            Self::take(r, id, windows, best, stats);
         }
         Ok(())
     }
