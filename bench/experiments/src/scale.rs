@@ -53,10 +53,14 @@
 //!   [`InferenceNode::on_goal_request`] and journaled), then the arrival step, planned
 //!   towards it.
 //!
-//! A fifth line, `compaction`, times [`Persistence::compact`] (the whole checkpoint,
-//! written atomically, and a new journal), which the inference node runs after it has
-//! published a goal every 1,000 journal entries: not in a step's latency, but its cost per
-//! step is the compaction divided by 1,000.
+//! A fifth line, `compaction`, times what the inference node's loop pays for a
+//! compaction, which it starts after it has published a goal every 1,000 journal
+//! entries ([`Persistence::start_background`]: the entries recorded and the model
+//! copied) and finishes at a later step once the compaction's thread has written the
+//! checkpoint ([`Persistence::finish_background`]: the journal restarted after it):
+//! not in a step's latency; its cost per step is that divided by 1,000. The thread's
+//! own time (encoding the copy, checking that it restores, the atomic write with its
+//! fsyncs), which runs beside the node, is `background_median_us`.
 //!
 //! Resident memory: VmRSS of `/proc/self/status` before and after the model is built,
 //! divided by the states, and before and after the views are stored (descriptors,
@@ -220,6 +224,9 @@ struct Sample {
     perception: Duration,
     inference: Duration,
     persistence: Duration,
+    /// The compaction's thread (the checkpoint encoded, checked and written beside the
+    /// node); not in `total`.
+    background: Duration,
 }
 
 /// One line of the report (`--json` prints one per case).
@@ -239,6 +246,10 @@ pub struct CaseStats {
     pub perception_median_us: f64,
     pub inference_median_us: f64,
     pub persistence_median_us: f64,
+    /// `compaction` only: the median time of its thread, which encodes, checks and
+    /// writes the checkpoint beside the node (not in `median_us`, which is what the
+    /// node's loop pays: the copy of the model, then the journal restarted).
+    pub background_median_us: f64,
     /// Resident memory of the model per state and of the view memory per view, bytes.
     pub rss_bytes_per_state: f64,
     pub rss_bytes_per_view: f64,
@@ -433,6 +444,11 @@ impl Bench {
     /// journaling on.
     fn node(&self, at: StateId) -> InferenceNode {
         let mut model = self.model.clone();
+        // The copy has no spare room in its per-state arrays, so its first new state
+        // would copy them all (2–3 MB at 100,000 states). A running node's arrays have
+        // the room their last doubling left: it pays that copy once per doubling of
+        // the map, not at every new place. Room for the step's growth, as it has.
+        model.reserve(256, 16);
         model.place_at(at);
         let mut n = InferenceNode::with_model(model);
         n.set_journaling(true);
@@ -515,6 +531,7 @@ impl Bench {
                 perception,
                 inference,
                 persistence,
+                background: Duration::ZERO,
             },
         ))
     }
@@ -786,6 +803,7 @@ fn stats(
         perception_median_us: median_us(samples.iter().map(|s| s.perception).collect()),
         inference_median_us: median_us(samples.iter().map(|s| s.inference).collect()),
         persistence_median_us: median_us(samples.iter().map(|s| s.persistence).collect()),
+        background_median_us: median_us(samples.iter().map(|s| s.background).collect()),
         rss_bytes_per_state: per_state,
         rss_bytes_per_view: per_view,
         view_cache: 0,
@@ -1163,7 +1181,8 @@ fn time_new_place(
 }
 
 /// Times the compaction (outside the step: after the goal is published, every 1,000
-/// entries), at most 3 times.
+/// entries), at most 3 times: what the node's loop pays (starting it: the model copied;
+/// finishing it: the journal restarted) and, apart, its thread's time.
 fn time_compaction(
     bench: &mut Bench,
     from: StateId,
@@ -1173,11 +1192,21 @@ fn time_compaction(
     (0..iterations.min(3))
         .map(|_| -> Result<Sample, ScaleError> {
             let t0 = Instant::now();
-            bench.persist.compact(&mut node)?;
-            let d = t0.elapsed();
+            bench.persist.start_background(&mut node)?;
+            let start = t0.elapsed();
+            while bench.persist.background_running() {
+                std::thread::sleep(Duration::from_micros(200));
+            }
+            let t1 = Instant::now();
+            let done = bench
+                .persist
+                .finish_background()?
+                .ok_or_else(|| ScaleError::Fixture("no compaction was running".into()))?;
+            let d = start + t1.elapsed();
             Ok(Sample {
                 total: d,
                 persistence: d,
+                background: done.thread,
                 ..Sample::default()
             })
         })
@@ -1198,10 +1227,10 @@ pub fn table(r: &ScaleReport) -> String {
         r.view_image_bytes as f64 / r.views.max(1) as f64,
         r.view_cache
     );
-    s += "case        samples  as expected  median ms  p99 ms  max ms  perception  inference  persistence (medians, ms)\n";
+    s += "case        samples  as expected  median ms  p99 ms  max ms  perception  inference  persistence (medians, ms)  compaction thread\n";
     for c in &r.cases {
         s += &format!(
-            "{:<11} {:>7}  {:>11}  {:>9.2}  {:>6.2}  {:>6.2}  {:>10.2}  {:>9.2}  {:>11.2}\n",
+            "{:<11} {:>7}  {:>11}  {:>9.2}  {:>6.2}  {:>6.2}  {:>10.2}  {:>9.2}  {:>11.2}{}\n",
             c.case,
             c.samples,
             c.as_expected,
@@ -1210,7 +1239,12 @@ pub fn table(r: &ScaleReport) -> String {
             ms(c.max_us),
             ms(c.perception_median_us),
             ms(c.inference_median_us),
-            ms(c.persistence_median_us)
+            ms(c.persistence_median_us),
+            if c.case == "compaction" {
+                format!("  {:>24.2}", ms(c.background_median_us))
+            } else {
+                String::new()
+            }
         );
     }
     s

@@ -170,6 +170,51 @@ pub struct InferenceNode {
     entries: Vec<(u64, Entry)>,
 }
 
+/// A copy of what a checkpoint holds ([`InferenceNode::checkpoint_copy`]).
+#[derive(Debug, Clone)]
+pub struct CheckpointCopy {
+    goal_seq: u64,
+    last_odom: Option<[f64; 2]>,
+    lsn: u64,
+    model: crate::core::snapshot::SnapshotV2,
+}
+
+impl CheckpointCopy {
+    /// The checkpoint's bytes, as [`InferenceNode::checkpoint_bytes`] of the node it was
+    /// copied from, at that moment.
+    pub fn bytes(&self) -> Vec<u8> {
+        checkpoint_bytes_of(
+            self.goal_seq,
+            self.last_odom,
+            self.lsn,
+            &self.model.encode(),
+        )
+    }
+    /// The lsn of the last entry it holds.
+    pub fn lsn(&self) -> u64 {
+        self.lsn
+    }
+}
+
+fn checkpoint_bytes_of(
+    goal_seq: u64,
+    last_odom: Option<[f64; 2]>,
+    lsn: u64,
+    snapshot: &[u8],
+) -> Vec<u8> {
+    let mut bytes = Vec::new();
+    bytes.extend_from_slice(CHECKPOINT_MAGIC);
+    bytes.extend_from_slice(&goal_seq.to_le_bytes());
+    let odom = last_odom.unwrap_or([f64::NAN, f64::NAN]);
+    bytes.extend_from_slice(&odom[0].to_le_bytes());
+    bytes.extend_from_slice(&odom[1].to_le_bytes());
+    bytes.extend_from_slice(&lsn.to_le_bytes());
+    let crc = crc32fast::hash(&bytes[8..]);
+    bytes.extend_from_slice(&crc.to_le_bytes());
+    bytes.extend_from_slice(snapshot);
+    bytes
+}
+
 impl InferenceNode {
     /// A fresh node for a robot profile.
     pub fn new(profile: &RobotProfile, seed: u64) -> Result<Self, aifnav_config::ConfigError> {
@@ -509,17 +554,27 @@ impl InferenceNode {
     /// The checkpoint's bytes (format 2): magic, goal sequence, odometry at the last
     /// capture, lsn, CRC-32 of those fields, then the model snapshot.
     pub fn checkpoint_bytes(&self) -> Vec<u8> {
-        let mut bytes = Vec::new();
-        bytes.extend_from_slice(CHECKPOINT_MAGIC);
-        bytes.extend_from_slice(&self.goal_seq.to_le_bytes());
-        let odom = self.last_odom.unwrap_or([f64::NAN, f64::NAN]);
-        bytes.extend_from_slice(&odom[0].to_le_bytes());
-        bytes.extend_from_slice(&odom[1].to_le_bytes());
-        bytes.extend_from_slice(&self.lsn.to_le_bytes());
-        let crc = crc32fast::hash(&bytes[8..]);
-        bytes.extend_from_slice(&crc.to_le_bytes());
-        bytes.extend_from_slice(&self.model.snapshot());
-        bytes
+        checkpoint_bytes_of(
+            self.goal_seq,
+            self.last_odom,
+            self.lsn,
+            &self.model.snapshot(),
+        )
+    }
+
+    /// What the checkpoint holds, copied (the model's state without what a restore
+    /// rebuilds), so that another thread can encode and write it while this node goes
+    /// on ([`crate::persist::Persistence::compact_if_due`]). The model first recomputes
+    /// what a restore recomputes (the transition sums), so the node continues exactly as
+    /// one restored from this checkpoint would.
+    pub fn checkpoint_copy(&mut self) -> CheckpointCopy {
+        self.model.recompute_derived();
+        CheckpointCopy {
+            goal_seq: self.goal_seq,
+            last_odom: self.last_odom,
+            lsn: self.lsn,
+            model: self.model.snapshot_copy(),
+        }
     }
 
     /// Writes the checkpoint atomically: a temporary file in the same folder, synced,

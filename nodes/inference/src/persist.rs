@@ -15,14 +15,24 @@
 //!
 //! # Compaction
 //!
-//! Every `snapshot_every` entries, or when the journal exceeds `snapshot_bytes`, and at
-//! shutdown ([`Persistence::compact`]): the checkpoint is written atomically (temporary
-//! file, fsync, rename, fsync of the folder), then the journal is replaced atomically by
-//! an empty one whose base is the checkpoint's lsn. A crash between the two leaves the
-//! new checkpoint and the old journal, whose entries the checkpoint already holds: they
-//! are skipped by lsn. After writing a checkpoint the node continues from the model
-//! restored from it (what recovery would start from), so a recovered node is the live
-//! one bit for bit.
+//! Every `snapshot_every` entries, or when the journal exceeds `snapshot_bytes`
+//! ([`Persistence::compact_if_due`], called after the step's goal is published), on a
+//! thread of its own: the node's loop only records its entries and copies what the
+//! checkpoint holds ([`InferenceNode::checkpoint_copy`]); the thread encodes the copy,
+//! checks that it restores, and writes it atomically (temporary file, fsync, rename,
+//! fsync of the folder) while the node goes on journaling. The next call after the
+//! thread is done restarts the journal after the checkpoint's lsn with the entries
+//! journaled meanwhile, atomically ([`Persistence::finish_background`]). A crash before
+//! the rename leaves the old checkpoint and the whole journal; a crash between the
+//! rename and the restart leaves the new checkpoint and the old journal, whose entries
+//! the checkpoint already holds are skipped by lsn. At shutdown ([`Persistence::compact`])
+//! the checkpoint is written on the caller's thread, after waiting for one still being
+//! written.
+//!
+//! Either way the node continues exactly as a node recovered from that checkpoint
+//! would: the copy is taken after the model recomputed what a restore recomputes
+//! ([`crate::Model::recompute_derived`]), and a compaction on the caller's thread
+//! continues from the model restored from its bytes.
 //!
 //! # Recovery ([`Persistence::open`])
 //!
@@ -245,6 +255,32 @@ pub struct Persistence {
     journal: Journal,
     policy: CompactPolicy,
     compactions: u64,
+    /// The compaction writing its checkpoint on another thread, if one is.
+    background: Option<Background>,
+}
+
+/// A compaction whose checkpoint another thread encodes and writes.
+#[derive(Debug)]
+struct Background {
+    /// The lsn of the last entry the checkpoint holds.
+    lsn: u64,
+    /// The records journaled since (the new journal's records once the checkpoint is
+    /// durable).
+    since: Vec<Vec<u8>>,
+    /// The thread: encodes the copy, checks that it restores, writes it atomically;
+    /// returns the time it took.
+    thread: std::thread::JoinHandle<Result<std::time::Duration, PersistError>>,
+}
+
+/// What a compaction on another thread cost ([`Persistence::finish_background`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BackgroundCompaction {
+    /// The lsn of the last entry its checkpoint holds.
+    pub lsn: u64,
+    /// The thread's time: encoding, the restore check and the atomic write.
+    pub thread: std::time::Duration,
+    /// Entries that followed it in the old journal and start the new one.
+    pub carried: usize,
 }
 
 impl Persistence {
@@ -292,6 +328,7 @@ impl Persistence {
                 journal,
                 policy,
                 compactions: 0,
+                background: None,
             },
             node,
             rec,
@@ -306,7 +343,11 @@ impl Persistence {
             return Ok(());
         }
         for (lsn, e) in &entries {
-            self.journal.append_unsynced(&encode_entry(*lsn, e))?;
+            let record = encode_entry(*lsn, e);
+            self.journal.append_unsynced(&record)?;
+            if let Some(b) = &mut self.background {
+                b.since.push(record);
+            }
         }
         self.journal.sync()?;
         Ok(())
@@ -318,19 +359,107 @@ impl Persistence {
             || self.journal.len_bytes() >= self.policy.bytes
     }
 
-    /// [`Self::compact`] if [`Self::due`]; returns whether it ran.
+    /// Call after publishing a step's goal (off the decision's path). Finishes a
+    /// compaction whose thread is done ([`Self::finish_background`]), then, if
+    /// [`Self::due`] and none is running, starts one ([`Self::start_background`]).
+    /// Returns whether one was started.
     pub fn compact_if_due(&mut self, node: &mut InferenceNode) -> Result<bool, PersistError> {
-        if !self.due(node) {
+        if self
+            .background
+            .as_ref()
+            .is_some_and(|b| b.thread.is_finished())
+        {
+            self.finish_background()?;
+        }
+        if self.background.is_some() || !self.due(node) {
             return Ok(false);
         }
-        self.compact(node)?;
+        self.start_background(node)?;
         Ok(true)
     }
 
-    /// Writes the checkpoint and restarts the journal after it (see the module docs);
+    /// Starts a compaction whose checkpoint is encoded and written on another thread
+    /// while the node goes on: the node's entries are recorded, then what the
+    /// checkpoint holds is copied ([`InferenceNode::checkpoint_copy`]: the node's only
+    /// cost, a copy of the model). Until the thread is done the journal keeps growing
+    /// (and recovery uses the old checkpoint and this journal); once the checkpoint is
+    /// written, [`Self::finish_background`] restarts the journal after it with the
+    /// entries journaled meanwhile. A crash in between leaves the new checkpoint and
+    /// the old journal, whose entries up to the checkpoint's lsn are skipped (see the
+    /// module docs). Waits for a compaction still running first.
+    pub fn start_background(&mut self, node: &mut InferenceNode) -> Result<(), PersistError> {
+        if self.background.is_some() {
+            self.finish_background()?;
+        }
+        self.record(node)?;
+        let copy = node.checkpoint_copy();
+        let path = self.checkpoint.clone();
+        let lsn = copy.lsn();
+        let thread = std::thread::Builder::new()
+            .name("compaction".into())
+            .spawn(move || {
+                let t0 = std::time::Instant::now();
+                let bytes = copy.bytes();
+                drop(copy);
+                // A checkpoint that does not restore is never written.
+                InferenceNode::from_checkpoint_bytes(&path, &bytes).map_err(|source| {
+                    PersistError::Restore {
+                        path: path.clone(),
+                        source,
+                    }
+                })?;
+                journal::write_atomic(&path, &bytes).map_err(|source| NodeError::Io {
+                    path: path.clone(),
+                    source,
+                })?;
+                Ok(t0.elapsed())
+            })
+            .map_err(|source| NodeError::Io {
+                path: self.checkpoint.clone(),
+                source,
+            })?;
+        self.background = Some(Background {
+            lsn,
+            since: Vec::new(),
+            thread,
+        });
+        Ok(())
+    }
+
+    /// Whether a compaction's thread is still encoding or writing its checkpoint.
+    pub fn background_running(&self) -> bool {
+        self.background
+            .as_ref()
+            .is_some_and(|b| !b.thread.is_finished())
+    }
+
+    /// Waits for the compaction running on another thread, if any, then restarts the
+    /// journal after its checkpoint with the entries journaled since (one atomic
+    /// write). On an error the old checkpoint and the whole journal stay as they were.
+    pub fn finish_background(&mut self) -> Result<Option<BackgroundCompaction>, PersistError> {
+        let Some(b) = self.background.take() else {
+            return Ok(None);
+        };
+        let thread = match b.thread.join() {
+            Ok(r) => r?,
+            Err(panic) => std::panic::resume_unwind(panic),
+        };
+        let records: Vec<&[u8]> = b.since.iter().map(Vec::as_slice).collect();
+        self.journal = Journal::create_with(self.journal.path(), STEP_JOURNAL, b.lsn, &records)?;
+        self.compactions += 1;
+        Ok(Some(BackgroundCompaction {
+            lsn: b.lsn,
+            thread,
+            carried: records.len(),
+        }))
+    }
+
+    /// Writes the checkpoint and restarts the journal after it (see the module docs),
+    /// on this thread (at shutdown: after a compaction still running on another thread);
     /// the node continues from the model restored from the checkpoint. Record the
     /// node's entries first.
     pub fn compact(&mut self, node: &mut InferenceNode) -> Result<(), PersistError> {
+        self.finish_background()?;
         self.record(node)?;
         let bytes = node.checkpoint_bytes();
         let restored =
@@ -357,6 +486,16 @@ impl Persistence {
     /// Compactions done by this process.
     pub fn compactions(&self) -> u64 {
         self.compactions
+    }
+}
+
+impl Drop for Persistence {
+    /// Waits for a compaction still writing its checkpoint (the journal is left as it
+    /// is: with the old checkpoint or the new one, it recovers the same node).
+    fn drop(&mut self) {
+        if let Some(b) = self.background.take() {
+            let _ = b.thread.join();
+        }
     }
 }
 
@@ -654,6 +793,85 @@ mod tests {
         assert_eq!(rec.replayed, 0);
         assert!(rec.skipped >= 9);
         assert_eq!(back.checkpoint_bytes(), states[9]);
+    }
+
+    /// A compaction beside the node: the node's recovery (checkpoint + journal) is the
+    /// live node bit for bit while the thread writes, once the checkpoint is written
+    /// but the journal not yet restarted, and after; the journal restarts after the
+    /// checkpoint with the entries journaled meanwhile, and the next decision is the same.
+    #[test]
+    fn a_compaction_beside_the_node_loses_nothing_at_any_moment() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = profile();
+        for finish_after in [0usize, 1, 3] {
+            let ckpt = dir.path().join(format!("bg{finish_after}.ckpt"));
+            let (mut persist, mut node, _) = open(&ckpt, 1000);
+            let mut world = World::new(p.model.n_headings as usize);
+            for _ in 0..6 {
+                world.step(&mut node);
+                persist.record(&mut node).unwrap();
+            }
+            persist.start_background(&mut node).unwrap();
+            let at = node.lsn();
+            for _ in 0..finish_after {
+                world.step(&mut node);
+                persist.record(&mut node).unwrap();
+            }
+            // Whether or not the thread is done, the files recover the live node.
+            let (ro, _) = read(&ckpt).unwrap().unwrap();
+            assert_eq!(ro.checkpoint_bytes(), node.checkpoint_bytes());
+            while persist.background_running() {
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+            // Checkpoint written, journal not restarted: its first entries are skipped.
+            let (ro, rec) = read(&ckpt).unwrap().unwrap();
+            assert_eq!(rec.checkpoint_lsn, at);
+            assert_eq!(rec.replayed as usize, finish_after);
+            assert_eq!(ro.checkpoint_bytes(), node.checkpoint_bytes());
+            let done = persist.finish_background().unwrap().unwrap();
+            assert_eq!((done.lsn, done.carried), (at, finish_after));
+            assert_eq!(persist.journal().base(), at);
+            assert_eq!(persist.journal().records() as usize, finish_after);
+            assert_eq!(persist.compactions(), 1);
+            assert_eq!(persist.finish_background().unwrap(), None);
+            // Then appends go on in the new journal.
+            world.step(&mut node);
+            persist.record(&mut node).unwrap();
+            drop(persist);
+            let (_p, mut back, rec) = open(&ckpt, 1000);
+            assert_eq!((rec.checkpoint_lsn, rec.skipped), (at, 0));
+            assert_eq!(rec.replayed as usize, finish_after + 1);
+            assert_eq!(back.checkpoint_bytes(), node.checkpoint_bytes());
+            let o = world.observation();
+            assert_eq!(
+                node.on_observation(&o, 3_000).unwrap().0,
+                back.on_observation(&o, 3_000).unwrap().0
+            );
+        }
+    }
+
+    /// What a restore recomputes rather than reads (the transition sums) is, after
+    /// `recompute_derived`, the same in the live model bit for bit: the node that goes
+    /// on after a compaction beside it is the node recovery would rebuild.
+    #[test]
+    fn a_model_after_recompute_derived_is_its_restored_snapshot() {
+        let p = profile();
+        let mut node = InferenceNode::new(&p, 5).unwrap();
+        let mut world = World::new(p.model.n_headings as usize);
+        for _ in 0..60 {
+            world.step(&mut node);
+        }
+        let mut live = node.model().clone();
+        live.recompute_derived();
+        let back = crate::Model::restore(&live.snapshot()).unwrap();
+        assert_eq!(live.trans.len(), back.trans.len());
+        for (a, b) in live.trans.iter().zip(&back.trans) {
+            let bits = |t: &crate::core::transition_model::ActionCounts| -> Vec<u64> {
+                t.col_sums().iter().map(|v| v.to_bits()).collect()
+            };
+            assert_eq!(bits(a), bits(b));
+        }
+        assert_eq!(live.snapshot(), back.snapshot());
     }
 
     /// A recovered perception may know views the model never saw: an id the model has

@@ -361,18 +361,32 @@ impl Journal {
     /// Creates (or atomically replaces) `path` with an empty journal of `kind` whose
     /// records follow `base`.
     pub fn create(path: &Path, kind: Kind, base: u64) -> Result<Journal, JournalOpenError> {
+        Self::create_with(path, kind, base, &[])
+    }
+
+    /// Creates (or atomically replaces) `path` with a journal of `kind` whose records
+    /// follow `base` and start with `records` (written at once with [`write_atomic`]:
+    /// the old file or the new one, never a mix). Panics on a record larger than
+    /// [`MAX_RECORD`].
+    pub fn create_with(
+        path: &Path,
+        kind: Kind,
+        base: u64,
+        records: &[&[u8]],
+    ) -> Result<Journal, JournalOpenError> {
         let io = |source| JournalOpenError::Io {
             path: path.to_path_buf(),
             source,
         };
-        write_atomic(path, &header_bytes(kind, base)).map_err(io)?;
+        let bytes = image(kind, base, records);
+        write_atomic(path, &bytes).map_err(io)?;
         let file = OpenOptions::new().append(true).open(path).map_err(io)?;
         Ok(Journal {
             path: path.to_path_buf(),
             file,
             base,
-            len: HEADER_LEN,
-            records: 0,
+            len: bytes.len() as u64,
+            records: records.len() as u64,
             buf: Vec::new(),
         })
     }

@@ -337,6 +337,32 @@ impl Model {
         self.goal_reached = false;
     }
 
+    /// Recomputes what [`Model::restore`] recomputes rather than reads: the sum of each
+    /// transition column, kept up to date step by step, whose last bits can differ from
+    /// the sum computed afresh. After it the model continues exactly as one restored
+    /// from its snapshot (`persist`'s test
+    /// `a_model_after_recompute_derived_is_its_restored_snapshot`).
+    pub fn recompute_derived(&mut self) {
+        for t in &mut self.trans {
+            t.recompute_sums();
+        }
+    }
+
+    /// Makes room for `states` more states and `observations` more observation ids
+    /// without reallocating. Growing the model otherwise reallocates its per-state arrays
+    /// now and then (each doubles when full), and a copy of a model (`clone`, a restored
+    /// checkpoint) has no room to spare: its first new state copies every array. Changes
+    /// nothing the model computes.
+    pub fn reserve(&mut self, states: usize, observations: usize) {
+        self.poses.reserve(states);
+        self.visited.reserve(states);
+        self.visited_ids.reserve(states);
+        self.obs.reserve(states, observations);
+        for t in &mut self.trans {
+            t.reserve(states);
+        }
+    }
+
     // ----- building maps directly (benchmarks, tests, tools) ----------------------------
 
     /// Adds a state at `pose`; returns its id.

@@ -55,6 +55,12 @@ impl ObservationModel {
         self.n_obs
     }
 
+    /// Room for `states` more columns and `observations` more ids.
+    pub fn reserve(&mut self, states: usize, observations: usize) {
+        self.cols.reserve(states);
+        self.by_obs.reserve(observations);
+    }
+
     pub fn push_state(&mut self) {
         self.cols.push(ObsColumn::default());
     }

@@ -28,8 +28,11 @@ const MAGIC: &[u8; 8] = b"AIFNAVM\0";
 pub const SNAPSHOT_VERSION: u32 = 3;
 const HEADER: usize = 8 + 4 + 8 + 4;
 
-#[derive(Serialize, Deserialize)]
-struct SnapshotV2 {
+/// What a snapshot holds, copied out of the model (its encoding is
+/// [`SnapshotV2::encode`]): the model's state without what a restore rebuilds (the
+/// spatial index, the inverted observation index, the transition sums).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub(crate) struct SnapshotV2 {
     params: ModelParams,
     seed: u64,
     poses: Vec<[f64; 2]>,
@@ -47,10 +50,29 @@ struct SnapshotV2 {
     stats: ModelStats,
 }
 
+impl SnapshotV2 {
+    /// The snapshot's bytes (see the module docs for the format).
+    pub(crate) fn encode(&self) -> Vec<u8> {
+        let payload = postcard::to_stdvec(self).expect("model state always encodes");
+        let mut out = Vec::with_capacity(HEADER + payload.len());
+        out.extend_from_slice(MAGIC);
+        out.extend_from_slice(&SNAPSHOT_VERSION.to_le_bytes());
+        out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        out.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+        out.extend_from_slice(&payload);
+        out
+    }
+}
+
 impl Model {
     /// The whole model as bytes (see the module docs for the format).
     pub fn snapshot(&self) -> Vec<u8> {
-        let snap = SnapshotV2 {
+        self.snapshot_copy().encode()
+    }
+
+    /// What [`Self::snapshot`] encodes, copied (to encode elsewhere).
+    pub(crate) fn snapshot_copy(&self) -> SnapshotV2 {
+        SnapshotV2 {
             params: self.params.clone(),
             seed: self.seed,
             poses: self.poses.iter().map(|p| [p.x, p.y]).collect(),
@@ -66,15 +88,7 @@ impl Model {
             goal: self.goal,
             goal_reached: self.goal_reached,
             stats: self.stats,
-        };
-        let payload = postcard::to_stdvec(&snap).expect("model state always encodes");
-        let mut out = Vec::with_capacity(HEADER + payload.len());
-        out.extend_from_slice(MAGIC);
-        out.extend_from_slice(&SNAPSHOT_VERSION.to_le_bytes());
-        out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-        out.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
-        out.extend_from_slice(&payload);
-        out
+        }
     }
 
     /// Restores a model from [`Model::snapshot`] bytes.

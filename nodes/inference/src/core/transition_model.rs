@@ -85,6 +85,23 @@ impl ActionCounts {
     }
 
     /// Appends an empty column for a new state.
+    /// The sum of each column's counts (kept up to date; see [`Self::recompute_sums`]).
+    #[cfg(test)]
+    pub fn col_sums(&self) -> &[f64] {
+        &self.col_sum
+    }
+
+    /// Room for `columns` more columns of the initial capacity.
+    pub fn reserve(&mut self, columns: usize) {
+        let entries = columns * INITIAL_CAPACITY as usize;
+        self.col_ptr.reserve(columns);
+        self.col_nnz.reserve(columns);
+        self.row_idx.reserve(entries);
+        self.val.reserve(entries);
+        self.col_sum.reserve(columns);
+        self.verdict.reserve(columns);
+    }
+
     pub fn push_column(&mut self) {
         let end = *self.col_ptr.last().unwrap();
         self.col_ptr.push(end + INITIAL_CAPACITY);

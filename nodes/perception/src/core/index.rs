@@ -163,10 +163,18 @@ pub struct GlobalIndex {
     len: usize,
     data: Vec<u8>,
     heap: BinaryHeap<(u32, IndexId)>,
+    /// Threads that scan side by side (at least 1), each its own share of the buffer.
+    threads: usize,
 }
 
+/// Descriptors below which a scan stays on one thread: under about 20,000 the scan
+/// takes less than 0.15 ms, and a second thread would add its start-up (tens of µs) to
+/// win less than that.
+pub const PARALLEL_SCAN_MIN: usize = 20_000;
+
 impl GlobalIndex {
-    /// An empty index of descriptors of `descriptor_len` bytes (≥ 1).
+    /// An empty index of descriptors of `descriptor_len` bytes (≥ 1), scanned on one
+    /// thread ([`Self::set_threads`] for more).
     pub fn new(descriptor_len: usize) -> Result<Self> {
         if descriptor_len == 0 {
             return Err(PerceptionError::param(
@@ -179,7 +187,20 @@ impl GlobalIndex {
             len: descriptor_len,
             data: Vec::new(),
             heap: BinaryHeap::new(),
+            threads: 1,
         })
+    }
+
+    /// Threads that scan side by side once the index holds [`PARALLEL_SCAN_MIN`]
+    /// descriptors (≥ 1). The answer does not depend on it: each thread keeps the `k`
+    /// nearest of its share, and the `k` nearest of those are the `k` nearest of all
+    /// (distance, then id: the order a single scan keeps).
+    pub fn set_threads(&mut self, threads: usize) -> Result<()> {
+        if threads == 0 {
+            return Err(PerceptionError::param("threads", threads, "must be >= 1"));
+        }
+        self.threads = threads;
+        Ok(())
     }
 
     /// Number of indexed views.
@@ -220,7 +241,7 @@ impl GlobalIndex {
         &mut self,
         query: &[u8],
         k: usize,
-        mut skip: impl FnMut(IndexId) -> bool,
+        skip: impl Fn(IndexId) -> bool + Sync,
         out: &mut Vec<(u32, IndexId)>,
     ) -> Result<()> {
         if query.len() != self.len {
@@ -234,51 +255,129 @@ impl GlobalIndex {
         if k == 0 {
             return Ok(());
         }
-        #[cfg(target_arch = "x86_64")]
-        let scanned = std::arch::is_x86_feature_detected!("avx2") && {
-            // SAFETY: the CPU has just reported AVX2.
-            #[allow(unsafe_code)]
-            unsafe {
-                self.scan_avx2(query, k, &mut skip)
-            };
-            true
+        let n = self.len();
+        let threads = if n >= PARALLEL_SCAN_MIN {
+            self.threads.min(n)
+        } else {
+            1
         };
-        #[cfg(not(target_arch = "x86_64"))]
-        let scanned = false;
-        if !scanned {
-            self.scan(query, k, &mut skip);
+        // Shares of whole descriptors; the first stays on the caller's thread.
+        let per = n.div_ceil(threads);
+        let (len, data, heap) = (self.len, &self.data, &mut self.heap);
+        let skip = &skip;
+        let part = |t: usize, heap: &mut BinaryHeap<(u32, IndexId)>| {
+            let first = t * per;
+            let end = (first + per).min(n);
+            let share = Share {
+                data: &data[first * len..end * len],
+                len,
+                base: first as IndexId,
+                query,
+                k,
+            };
+            scan_share(share, skip, heap);
+        };
+        if threads == 1 {
+            part(0, heap);
+        } else {
+            std::thread::scope(|scope| {
+                let others: Vec<_> = (1..threads)
+                    .map(|t| {
+                        scope.spawn(move || {
+                            let mut h = BinaryHeap::with_capacity(k + 1);
+                            part(t, &mut h);
+                            h
+                        })
+                    })
+                    .collect();
+                part(0, heap);
+                for o in others {
+                    for e in o.join().expect("a descriptor scan thread panicked") {
+                        keep(heap, k, e);
+                    }
+                }
+            });
         }
         out.extend(self.heap.drain());
         out.sort_unstable();
         Ok(())
     }
+}
 
-    /// [`Self::scan`] compiled for AVX2 (the same integer sums, more bytes per instruction).
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    fn scan_avx2(&mut self, query: &[u8], k: usize, skip: &mut impl FnMut(IndexId) -> bool) {
-        self.scan(query, k, skip)
+/// Keeps in `heap` the `k` smallest `(distance, id)` pairs it has been given.
+#[inline(always)]
+fn keep(heap: &mut BinaryHeap<(u32, IndexId)>, k: usize, e: (u32, IndexId)) {
+    if heap.len() < k {
+        heap.push(e);
+    } else if heap.peek().is_some_and(|&worst| e < worst) {
+        heap.pop();
+        heap.push(e);
     }
+}
 
-    /// The `k` nearest descriptors not skipped, into the heap (unordered).
-    #[inline(always)]
-    fn scan(&mut self, query: &[u8], k: usize, skip: &mut impl FnMut(IndexId) -> bool) {
-        let heap = &mut self.heap;
-        heap.clear();
-        for (i, d) in self.data.chunks_exact(self.len).enumerate() {
-            let dist = distance(query, d);
-            if heap.len() == k && heap.peek().is_some_and(|&(worst, _)| dist >= worst) {
-                continue;
-            }
-            let id = i as IndexId;
-            if skip(id) {
-                continue;
-            }
-            if heap.len() == k {
-                heap.pop();
-            }
-            heap.push((dist, id));
+/// One scan's work: a share of the descriptors (`len` bytes each, ids from `base`), the
+/// query and how many nearest to keep.
+#[derive(Clone, Copy)]
+struct Share<'a> {
+    data: &'a [u8],
+    len: usize,
+    base: IndexId,
+    query: &'a [u8],
+    k: usize,
+}
+
+/// The `k` nearest descriptors of the share not skipped, into `heap` (cleared first,
+/// unordered). The AVX2 build is used when the CPU has it.
+fn scan_share(
+    share: Share,
+    skip: &impl Fn(IndexId) -> bool,
+    heap: &mut BinaryHeap<(u32, IndexId)>,
+) {
+    heap.clear();
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has just reported AVX2.
+        #[allow(unsafe_code)]
+        unsafe {
+            scan_avx2(share, skip, heap)
+        };
+        return;
+    }
+    scan(share, skip, heap);
+}
+
+/// [`scan`] compiled for AVX2 (the same integer sums, more bytes per instruction).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn scan_avx2(share: Share, skip: &impl Fn(IndexId) -> bool, heap: &mut BinaryHeap<(u32, IndexId)>) {
+    scan(share, skip, heap)
+}
+
+/// The `k` nearest descriptors of the share not skipped, into `heap` (unordered). Ids
+/// grow along the scan, so a candidate at the worst kept distance is never kept: the
+/// heap holds the `k` smallest `(distance, id)`.
+#[inline(always)]
+fn scan(share: Share, skip: &impl Fn(IndexId) -> bool, heap: &mut BinaryHeap<(u32, IndexId)>) {
+    let Share {
+        data,
+        len,
+        base,
+        query,
+        k,
+    } = share;
+    for (i, d) in data.chunks_exact(len).enumerate() {
+        let dist = distance(query, d);
+        if heap.len() == k && heap.peek().is_some_and(|&(worst, _)| dist >= worst) {
+            continue;
         }
+        let id = base + i as IndexId;
+        if skip(id) {
+            continue;
+        }
+        if heap.len() == k {
+            heap.pop();
+        }
+        heap.push((dist, id));
     }
 }
 
@@ -360,15 +459,23 @@ mod tests {
         }
         d.describe(&noise(64, 16, 3007), &mut v).unwrap();
         for k in [1, 16, 600] {
-            let mut skip = |id: IndexId| id % 7 == 3;
-            ix.scan(&v, k, &mut skip);
-            let mut portable: Vec<_> = ix.heap.drain().collect();
+            let skip = |id: IndexId| id % 7 == 3;
+            let mut heap = BinaryHeap::new();
+            let share = Share {
+                data: &ix.data,
+                len: ix.len,
+                base: 0,
+                query: &v,
+                k,
+            };
+            scan(share, &skip, &mut heap);
+            let mut portable: Vec<_> = heap.drain().collect();
             // SAFETY: AVX2 was detected above.
             #[allow(unsafe_code)]
             unsafe {
-                ix.scan_avx2(&v, k, &mut skip)
+                scan_avx2(share, &skip, &mut heap)
             };
-            let mut avx2: Vec<_> = ix.heap.drain().collect();
+            let mut avx2: Vec<_> = heap.drain().collect();
             portable.sort_unstable();
             avx2.sort_unstable();
             assert_eq!(portable, avx2, "k = {k}");
@@ -406,5 +513,46 @@ mod tests {
             assert_eq!(out, all[..k.min(all.len())], "k = {k}");
         }
         assert_eq!(out[0], (0, 42));
+    }
+
+    /// Scanned side by side, the index keeps the single scan's answer, ties included:
+    /// descriptors of a few values, so many distances are equal and the ids decide.
+    #[test]
+    fn threads_change_nothing_in_the_answer() {
+        let len = 12;
+        let n = PARALLEL_SCAN_MIN * 2 + 37;
+        let mut ix = GlobalIndex::new(len).unwrap();
+        let mut s = 0x2545_F491_4F6C_DD1Du64;
+        let mut descs = Vec::new();
+        for _ in 0..n {
+            let v: Vec<u8> = (0..len)
+                .map(|_| {
+                    s ^= s << 13;
+                    s ^= s >> 7;
+                    s ^= s << 17;
+                    (s >> 62) as u8
+                })
+                .collect();
+            ix.push(&v).unwrap();
+            descs.push(v);
+        }
+        let q = vec![1u8; len];
+        let skip = |id: IndexId| id % 7 == 3;
+        let mut all: Vec<(u32, IndexId)> = descs
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| !skip(i as IndexId))
+            .map(|(i, v)| (distance(&q, v), i as IndexId))
+            .collect();
+        all.sort_unstable();
+        let mut out = Vec::new();
+        for threads in [1, 2, 3, 8] {
+            ix.set_threads(threads).unwrap();
+            for k in [1, 16, 500] {
+                ix.nearest(&q, k, skip, &mut out).unwrap();
+                assert_eq!(out, all[..k], "{threads} threads, k = {k}");
+            }
+        }
+        assert!(ix.set_threads(0).is_err());
     }
 }

@@ -40,6 +40,8 @@
 //! matched id and its score are exact; only the reported best score of an unmatched view
 //! is affected (see [`MatchResult::best_similarity`]).
 
+use std::sync::atomic::{AtomicUsize, Ordering};
+
 use rustc_hash::FxHashMap;
 
 use crate::core::error::{PerceptionError, Result};
@@ -75,9 +77,11 @@ pub struct MatcherConfig {
     /// Threads that compare candidates side by side (default 2, at least 1; 1 compares
     /// them on the caller's thread): the local pass's after the nearest (compared first,
     /// on its own: at a known place it is usually the match), and the indexed global
-    /// pass's. The answer and the work counted do not depend on it: the candidates of a
-    /// batch are compared against the same bar (the threshold, or the best score before
-    /// the batch if higher), then the results are taken in candidate order.
+    /// pass's; also the threads of the global index's descriptor scan (from
+    /// [`crate::core::index::PARALLEL_SCAN_MIN`] views). The answer and the work counted
+    /// do not depend on it: the candidates of a batch are compared against the same bar
+    /// (the threshold, or the best score before the batch if higher), each thread taking
+    /// the next candidate not yet taken, then the results are taken in candidate order.
     pub compare_threads: usize,
 }
 
@@ -264,6 +268,8 @@ impl ViewMemory {
         // Validates the size against the SSIM window.
         PreparedView::new(&GrayImage::filled(width, height, 0)?)?;
         let describer = Describer::new(width, height)?;
+        let mut index = GlobalIndex::new(describer.len())?;
+        index.set_threads(cfg.compare_threads)?;
         Ok(Self {
             cfg,
             width,
@@ -271,7 +277,7 @@ impl ViewMemory {
             views: Vec::new(),
             source: Box::new(InMemoryViews::default()),
             grid: FxHashMap::default(),
-            index: GlobalIndex::new(describer.len())?,
+            index,
             describer,
             descriptor: Vec::new(),
             candidates: Vec::new(),
@@ -587,29 +593,45 @@ impl ViewMemory {
         self.results.clear();
         self.results.resize(n, (None, 0));
         let (query, max_shift) = (&self.query, self.cfg.max_shift);
-        let run = |scratch: &mut SsimScratch,
-                   imgs: &[GrayImage],
-                   out: &mut [(Option<ShiftMatch>, u64)]| {
-            for (img, out) in imgs.iter().zip(out) {
+        // Each thread takes the next candidate not yet taken, so a thread whose
+        // comparisons were pruned early is not left idle while another finishes its share.
+        let next = AtomicUsize::new(0);
+        let imgs = &self.fetched[..n];
+        let run = |scratch: &mut SsimScratch| {
+            let mut done = Vec::new();
+            loop {
+                let k = next.fetch_add(1, Ordering::Relaxed);
+                let Some(img) = imgs.get(k) else { break };
                 let before = scratch.stats().windows;
                 let r = scratch
                     .best_shift_at_least(query, img, max_shift, floor)
                     .expect("sizes checked on entry");
-                *out = (r, scratch.stats().windows - before);
+                done.push((k, (r, scratch.stats().windows - before)));
             }
+            done
         };
-        let chunk = n.div_ceil(1 + self.workers.len()).max(1);
-        let mut imgs = self.fetched.chunks(chunk);
-        let mut outs = self.results.chunks_mut(chunk);
-        match (imgs.next(), outs.next()) {
-            (Some(first), Some(first_out)) if n > chunk => std::thread::scope(|scope| {
-                for ((scratch, imgs), out) in self.workers.iter_mut().zip(imgs).zip(outs) {
-                    scope.spawn(move || run(scratch, imgs, out));
+        let helpers = self.workers.len().min(n.saturating_sub(1));
+        let results = &mut self.results;
+        if helpers == 0 {
+            for (k, r) in run(&mut self.scratch) {
+                results[k] = r;
+            }
+        } else {
+            let run = &run;
+            std::thread::scope(|scope| {
+                let others: Vec<_> = self.workers[..helpers]
+                    .iter_mut()
+                    .map(|scratch| scope.spawn(move || run(scratch)))
+                    .collect();
+                for (k, r) in run(&mut self.scratch) {
+                    results[k] = r;
                 }
-                run(&mut self.scratch, first, first_out);
-            }),
-            (Some(first), Some(first_out)) => run(&mut self.scratch, first, first_out),
-            _ => {}
+                for o in others {
+                    for (k, r) in o.join().expect("a comparison thread panicked") {
+                        results[k] = r;
+                    }
+                }
+            });
         }
         for (&(r, windows), &(_, id)) in self.results.iter().zip(cands) {
             Self::take(r, id, windows, best, stats);
