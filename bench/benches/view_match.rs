@@ -24,6 +24,7 @@ use std::f64::consts::PI;
 use std::hint::black_box;
 use std::time::Duration;
 
+use aifnav_perception::core::index::PARALLEL_SCAN_MIN;
 use aifnav_perception::{
     Describer, GlobalIndex, GlobalSearch, GrayImage, MatcherConfig, PanoramaConfig, PanoramaRef,
     PixelFormat, Preprocessor, ViewMemory,
@@ -164,14 +165,25 @@ fn bench_view_match(c: &mut Criterion) {
                 .expect("describe");
             index.push(&descs).expect("push");
         }
-        g.bench_function(format!("scan_{n}"), |b| {
-            b.iter(|| {
-                index
-                    .nearest(black_box(&qd), k, |_| false, &mut out)
-                    .expect("nearest");
-                out.len()
-            })
-        });
+        for threads in [1, 2] {
+            index.set_threads(threads).expect("threads");
+            // One thread keeps the benchmark's old name, so baselines still compare.
+            let name = match threads {
+                1 => format!("scan_{n}"),
+                t => format!("scan_{n}_{t}threads"),
+            };
+            if threads > 1 && n < PARALLEL_SCAN_MIN {
+                continue;
+            }
+            g.bench_function(name, |b| {
+                b.iter(|| {
+                    index
+                        .nearest(black_box(&qd), k, |_| false, &mut out)
+                        .expect("nearest");
+                    out.len()
+                })
+            });
+        }
     }
     g.finish();
     drop(index);
