@@ -171,7 +171,7 @@ pub struct InferenceNode {
 }
 
 /// A copy of what a checkpoint holds ([`InferenceNode::checkpoint_copy`]).
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct CheckpointCopy {
     goal_seq: u64,
     last_odom: Option<[f64; 2]>,
@@ -587,13 +587,6 @@ impl InferenceNode {
         })?;
         self.stats.checkpoints += 1;
         Ok(())
-    }
-
-    /// Continues with the model of `restored` (a node restored from this node's
-    /// checkpoint: the same goal sequence, odometry and lsn); the rest is kept.
-    pub(crate) fn adopt_restored(&mut self, restored: InferenceNode) {
-        debug_assert_eq!((restored.goal_seq, restored.lsn), (self.goal_seq, self.lsn));
-        self.model = restored.model;
     }
 
     /// Restores a node from a checkpoint written by [`Self::save_checkpoint`] (format 2,

@@ -30,9 +30,8 @@
 //! written.
 //!
 //! Either way the node continues exactly as a node recovered from that checkpoint
-//! would: the copy is taken after the model recomputed what a restore recomputes
-//! ([`crate::Model::recompute_derived`]), and a compaction on the caller's thread
-//! continues from the model restored from its bytes.
+//! would: the checkpoint is taken after the model recomputed what a restore recomputes
+//! ([`crate::Model::recompute_derived`], through [`InferenceNode::checkpoint_copy`]).
 //!
 //! # Recovery ([`Persistence::open`])
 //!
@@ -364,11 +363,7 @@ impl Persistence {
     /// [`Self::due`] and none is running, starts one ([`Self::start_background`]).
     /// Returns whether one was started.
     pub fn compact_if_due(&mut self, node: &mut InferenceNode) -> Result<bool, PersistError> {
-        if self
-            .background
-            .as_ref()
-            .is_some_and(|b| b.thread.is_finished())
-        {
+        if self.background.is_some() && !self.background_running() {
             self.finish_background()?;
         }
         if self.background.is_some() || !self.due(node) {
@@ -401,17 +396,7 @@ impl Persistence {
                 let t0 = std::time::Instant::now();
                 let bytes = copy.bytes();
                 drop(copy);
-                // A checkpoint that does not restore is never written.
-                InferenceNode::from_checkpoint_bytes(&path, &bytes).map_err(|source| {
-                    PersistError::Restore {
-                        path: path.clone(),
-                        source,
-                    }
-                })?;
-                journal::write_atomic(&path, &bytes).map_err(|source| NodeError::Io {
-                    path: path.clone(),
-                    source,
-                })?;
+                write_checkpoint(&path, &bytes)?;
                 Ok(t0.elapsed())
             })
             .map_err(|source| NodeError::Io {
@@ -455,26 +440,13 @@ impl Persistence {
     }
 
     /// Writes the checkpoint and restarts the journal after it (see the module docs),
-    /// on this thread (at shutdown: after a compaction still running on another thread);
-    /// the node continues from the model restored from the checkpoint. Record the
-    /// node's entries first.
+    /// on this thread (at shutdown: after a compaction still running on another thread).
+    /// Record the node's entries first.
     pub fn compact(&mut self, node: &mut InferenceNode) -> Result<(), PersistError> {
         self.finish_background()?;
         self.record(node)?;
-        let bytes = node.checkpoint_bytes();
-        let restored =
-            InferenceNode::from_checkpoint_bytes(&self.checkpoint, &bytes).map_err(|source| {
-                PersistError::Restore {
-                    path: self.checkpoint.clone(),
-                    source,
-                }
-            })?;
-        journal::write_atomic(&self.checkpoint, &bytes).map_err(|source| NodeError::Io {
-            path: self.checkpoint.clone(),
-            source,
-        })?;
+        write_checkpoint(&self.checkpoint, &node.checkpoint_copy().bytes())?;
         self.journal = Journal::create(self.journal.path(), STEP_JOURNAL, node.lsn())?;
-        node.adopt_restored(restored);
         self.compactions += 1;
         Ok(())
     }
@@ -487,6 +459,20 @@ impl Persistence {
     pub fn compactions(&self) -> u64 {
         self.compactions
     }
+}
+
+/// Writes checkpoint `bytes` to `path` atomically, once they are known to restore (a
+/// checkpoint that does not restore is never written).
+fn write_checkpoint(path: &Path, bytes: &[u8]) -> Result<(), PersistError> {
+    InferenceNode::from_checkpoint_bytes(path, bytes).map_err(|source| PersistError::Restore {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    journal::write_atomic(path, bytes).map_err(|source| NodeError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    Ok(())
 }
 
 impl Drop for Persistence {

@@ -31,7 +31,7 @@ const HEADER: usize = 8 + 4 + 8 + 4;
 /// What a snapshot holds, copied out of the model (its encoding is
 /// [`SnapshotV2::encode`]): the model's state without what a restore rebuilds (the
 /// spatial index, the inverted observation index, the transition sums).
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Serialize, Deserialize)]
 pub(crate) struct SnapshotV2 {
     params: ModelParams,
     seed: u64,

@@ -611,28 +611,20 @@ impl ViewMemory {
             done
         };
         let helpers = self.workers.len().min(n.saturating_sub(1));
-        let results = &mut self.results;
-        if helpers == 0 {
-            for (k, r) in run(&mut self.scratch) {
+        let (run, results) = (&run, &mut self.results);
+        std::thread::scope(|scope| {
+            let others: Vec<_> = self.workers[..helpers]
+                .iter_mut()
+                .map(|scratch| scope.spawn(move || run(scratch)))
+                .collect();
+            let mine = run(&mut self.scratch);
+            let theirs = others
+                .into_iter()
+                .flat_map(|o| o.join().expect("a comparison thread panicked"));
+            for (k, r) in mine.into_iter().chain(theirs) {
                 results[k] = r;
             }
-        } else {
-            let run = &run;
-            std::thread::scope(|scope| {
-                let others: Vec<_> = self.workers[..helpers]
-                    .iter_mut()
-                    .map(|scratch| scope.spawn(move || run(scratch)))
-                    .collect();
-                for (k, r) in run(&mut self.scratch) {
-                    results[k] = r;
-                }
-                for o in others {
-                    for (k, r) in o.join().expect("a comparison thread panicked") {
-                        results[k] = r;
-                    }
-                }
-            });
-        }
+        });
         for (&(r, windows), &(_, id)) in self.results.iter().zip(cands) {
             Self::take(r, id, windows, best, stats);
         }
