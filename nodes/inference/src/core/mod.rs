@@ -11,6 +11,8 @@
 //! - `planner`: Monte-Carlo tree search on expected free energy (SPEC §7), on a
 //!   `PlanView` the model lends it (the planner does not import the model).
 //! - `spatial`: the uniform-grid index over state poses.
+//! - `successors`: every state's successors in one record, the cache the planner's value
+//!   estimate walks (derived from `transition_model`, refreshed before each plan).
 //! - `state`: state ids, their status and goals, shared by the model and the planner.
 //! - `snapshot`: the versioned, checksummed snapshot of the whole model.
 //! - `error`: the core's errors, one enum per operation.
@@ -25,6 +27,7 @@ pub(crate) mod planner;
 pub(crate) mod snapshot;
 pub(crate) mod spatial;
 pub(crate) mod state;
+pub(crate) mod successors;
 pub(crate) mod transition_model;
 
 pub use action::Action;

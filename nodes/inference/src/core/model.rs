@@ -11,6 +11,7 @@ use crate::core::observation_model::ObservationModel;
 use crate::core::planner::PlanView;
 use crate::core::spatial::SpatialIndex;
 pub use crate::core::state::{Goal, StateId, StateStatus};
+use crate::core::successors::Successors;
 use crate::core::transition_model::ActionCounts;
 
 /// Observation ids above this are refused (they would size the model's tables).
@@ -181,6 +182,11 @@ pub struct Model {
     pub(crate) goal_reached: bool,
     pub(crate) stats: ModelStats,
     pub(crate) last_plan: Vec<crate::core::planner::PlanChild>,
+    /// Every state's successors in one record for the planner (derived from `trans`,
+    /// refreshed before each plan, never persisted).
+    pub(crate) successors: Successors,
+    /// Scratch of [`Self::refresh_successors`].
+    touched: Vec<u32>,
 }
 
 impl Model {
@@ -207,6 +213,8 @@ impl Model {
             goal_reached: false,
             stats: ModelStats::default(),
             last_plan: Vec::new(),
+            successors: Successors::default(),
+            touched: Vec::new(),
         })
     }
 
@@ -298,6 +306,7 @@ impl Model {
             + self.index.heap_bytes()
             + self.obs.heap_bytes()
             + self.trans.iter().map(|t| t.heap_bytes()).sum::<usize>()
+            + self.successors.heap_bytes()
             + self.belief.len() * 16
     }
 
@@ -342,10 +351,14 @@ impl Model {
     /// the sum computed afresh. After it the model continues exactly as one restored
     /// from its snapshot (`persist`'s test
     /// `a_model_after_recompute_derived_is_its_restored_snapshot`).
+    ///
+    /// The planner's successor cache is refreshed here for the columns whose sum
+    /// changed, so the next step does not pay for it.
     pub fn recompute_derived(&mut self) {
         for t in &mut self.trans {
             t.recompute_sums();
         }
+        self.refresh_successors();
     }
 
     /// Makes room for `states` more states and `observations` more observation ids
@@ -361,6 +374,7 @@ impl Model {
         for t in &mut self.trans {
             t.reserve(states);
         }
+        self.successors.reserve(states);
     }
 
     // ----- building maps directly (benchmarks, tests, tools) ----------------------------
@@ -819,7 +833,36 @@ impl Model {
         self.trans[k].predict_sparse(q)
     }
 
-    /// What the planner reads of the model.
+    /// Brings the successor cache up to date: a record for every new state and for every
+    /// state whose transition columns changed since the last refresh.
+    pub(crate) fn refresh_successors(&mut self) {
+        let n = self.n_states();
+        if self.successors.len() > n {
+            self.successors.clear();
+        }
+        let fresh_from = self.successors.len();
+        for s in fresh_from..n {
+            self.successors.refresh(s as StateId, &self.trans);
+        }
+        let mut touched = std::mem::take(&mut self.touched);
+        for k in 0..self.trans.len() {
+            self.trans[k].take_touched(&mut touched);
+            for &s in &touched {
+                if (s as usize) < fresh_from {
+                    self.successors.refresh(s, &self.trans);
+                }
+            }
+        }
+        touched.clear();
+        self.touched = touched;
+    }
+
+    /// Whether the successor cache holds what the transition columns give now.
+    fn successors_fresh(&self) -> bool {
+        self.successors.len() == self.n_states() && self.trans.iter().all(|t| t.untouched())
+    }
+
+    /// What the planner reads of the model (the successor cache only when fresh).
     pub(crate) fn plan_view(&self) -> PlanView<'_> {
         PlanView {
             params: &self.params,
@@ -829,6 +872,7 @@ impl Model {
             visited: &self.visited,
             obs: &self.obs,
             trans: &self.trans,
+            successors: self.successors_fresh().then_some(&self.successors),
             belief: &self.belief,
             lost: self.lost.is_some(),
             goal: self.goal,
@@ -1015,6 +1059,7 @@ impl Model {
             if reached {
                 self.clear_goal();
             }
+            self.refresh_successors();
             let (a, children) = crate::core::planner::plan(&self.plan_view());
             self.last_plan = children;
             a
@@ -1126,6 +1171,76 @@ mod tests {
         });
         m.belief = Belief::default();
         m.last_action = None;
+    }
+
+    /// The planner's successor cache against the transition columns over a run that
+    /// grows, learns from blocked moves and from free ones, relocalises and restores: after
+    /// every step (and after the compaction's `recompute_derived`) the refreshed cache is
+    /// the columns bit for bit, and the plan is lent the cache only when it is fresh.
+    #[test]
+    fn the_successor_cache_is_the_transition_columns_after_every_step() {
+        let mut m = Model::new(params(), 7).unwrap();
+        let a = m.add_state([0.0, 0.0], StateStatus::Visited);
+        m.observe(a, 0, 5.0);
+        m.place_at(a);
+        let n = (m.params.n_headings * m.params.bearings_per_heading) as usize;
+        let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            rng
+        };
+        let mut motion = MotionOutcome::None;
+        let mut delta = [0.0, 0.0];
+        let mut blocked = 0;
+        for step in 0..300 {
+            let free: Vec<f64> = (0..n)
+                .map(|_| 0.4 + (next() % 1000) as f64 / 1000.0 * 8.0)
+                .collect();
+            let d = m
+                .update(&StepInput {
+                    observation: (next() % 40) as u32,
+                    free_distance: &free,
+                    sensor_range: 12.0,
+                    odometry_delta: delta,
+                    motion,
+                })
+                .unwrap();
+            // Whatever the step changed after its plan is still to refresh.
+            assert_eq!(
+                m.plan_view().successors.is_some(),
+                m.trans.iter().all(|t| t.untouched()) && m.successors.len() == m.n_states()
+            );
+            m.refresh_successors();
+            assert!(m.plan_view().successors.is_some());
+            m.successors
+                .check(&m.trans, m.n_states())
+                .unwrap_or_else(|e| panic!("step {step}: {e}"));
+            if step % 50 == 49 {
+                m.recompute_derived();
+                m.refresh_successors();
+                m.successors.check(&m.trans, m.n_states()).unwrap();
+            }
+            let p = m.pose();
+            if next() % 5 == 0 {
+                motion = MotionOutcome::Blocked;
+                delta = [0.0, 0.0];
+                blocked += 1;
+            } else {
+                motion = MotionOutcome::Reached;
+                delta = [d.target_pose[0] - p[0], d.target_pose[1] - p[1]];
+            }
+        }
+        assert!(m.n_states() > 50, "the map grew: {} states", m.n_states());
+        assert!(blocked > 20);
+        assert!(m.stats.times_lost >= 1 && m.stats.relocalisations >= 1);
+        // A restored snapshot rebuilds its cache whole at its first refresh (its first
+        // plan).
+        let mut r = Model::restore(&m.snapshot()).unwrap();
+        assert!(r.plan_view().successors.is_none());
+        r.refresh_successors();
+        r.successors.check(&r.trans, r.n_states()).unwrap();
     }
 
     /// A false alarm while the odometry is right: two far-apart visited states look the

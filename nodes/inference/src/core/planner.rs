@@ -39,6 +39,7 @@ use crate::core::action::Action;
 use crate::core::belief::Belief;
 use crate::core::observation_model::ObservationModel;
 use crate::core::state::{Goal, StateId};
+use crate::core::successors::Successors;
 use crate::core::transition_model::ActionCounts;
 
 /// What the planner reads of the model ([`crate::Model`] lends it one per step): the
@@ -52,6 +53,9 @@ pub(crate) struct PlanView<'m> {
     pub visited: &'m [bool],
     pub obs: &'m ObservationModel,
     pub trans: &'m [ActionCounts],
+    /// Every state's successors in one record, lent only when fresh (the same as
+    /// `trans` gives); `None`: read `trans`.
+    pub successors: Option<&'m Successors>,
     pub belief: &'m Belief,
     /// The agent is lost (relocalising).
     pub lost: bool,
@@ -484,25 +488,34 @@ impl Context<'_> {
                 region.push(s);
             }
         }
-        // One pass over the transition columns: the region grows breadth first, and each
-        // state's successors (global ids for now) are its adjacency.
+        // One pass over the successors: the region grows breadth first, and each state's
+        // successors (global ids for now) are its adjacency. They come from the model's
+        // successor cache when it lends one (the same successors and bits as the
+        // transition columns, in fewer cache lines), else from the columns.
         let mut adj_ptr = Vec::with_capacity(MAX_REGION + 1);
         let mut adj: Vec<(u32, f64)> = Vec::with_capacity(MAX_REGION * m.trans.len());
         adj_ptr.push(0usize);
         let mut i = 0;
         while i < region.len() {
             let s = region[i];
-            for t in m.trans {
-                t.for_each_successor(s, |to, p| {
-                    if to == s {
-                        return;
+            let mut visit = |to: u32, p: f64| {
+                if local[to as usize] == NONE && region.len() < MAX_REGION {
+                    local[to as usize] = region.len() as u32;
+                    region.push(to);
+                }
+                adj.push((to, p * gamma));
+            };
+            match m.successors.and_then(|c| c.get(s)) {
+                Some((to, p)) => to.iter().zip(p).for_each(|(&to, &p)| visit(to, p)),
+                None => {
+                    for t in m.trans {
+                        t.for_each_successor(s, |to, p| {
+                            if to != s {
+                                visit(to, p);
+                            }
+                        });
                     }
-                    if local[to as usize] == NONE && region.len() < MAX_REGION {
-                        local[to as usize] = region.len() as u32;
-                        region.push(to);
-                    }
-                    adj.push((to, p * gamma));
-                });
+                }
             }
             adj_ptr.push(adj.len());
             i += 1;

@@ -31,6 +31,21 @@ pub(crate) struct ActionCounts {
     #[serde(skip)]
     col_sum: Vec<f64>,
     pub verdict: Vec<u8>,
+    /// Columns whose successors or probabilities changed since the last
+    /// [`Self::take_touched`] (for the model's successor cache).
+    #[serde(skip)]
+    touched: Touched,
+}
+
+/// Columns changed since they were last taken: bookkeeping for a derived cache, not part
+/// of the counts, so two `ActionCounts` with the same counts are equal whatever they hold.
+#[derive(Debug, Clone, Default)]
+struct Touched(Vec<u32>);
+
+impl PartialEq for Touched {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 impl ActionCounts {
@@ -42,6 +57,7 @@ impl ActionCounts {
             val: Vec::new(),
             col_sum: Vec::new(),
             verdict: Vec::new(),
+            touched: Touched::default(),
         }
     }
 
@@ -49,11 +65,30 @@ impl ActionCounts {
         self.col_nnz.len()
     }
 
-    /// Recomputes the cached column sums (after deserialisation).
+    /// Recomputes the cached column sums (after deserialisation); a column whose sum
+    /// changes (in its last bits: the kept sum is updated entry by entry) is touched.
     pub fn recompute_sums(&mut self) {
-        self.col_sum = (0..self.ncols())
-            .map(|j| self.column(j as u32).1.iter().sum())
-            .collect();
+        let n = self.ncols();
+        self.col_sum.resize(n, f64::NAN);
+        for j in 0..n {
+            let sum: f64 = self.column(j as u32).1.iter().sum();
+            if sum.to_bits() != self.col_sum[j].to_bits() {
+                self.col_sum[j] = sum;
+                self.touched.0.push(j as u32);
+            }
+        }
+    }
+
+    /// The columns changed (counts, successors or sums) since the last call, in the
+    /// order they changed, perhaps repeated; `into` is cleared first.
+    pub fn take_touched(&mut self, into: &mut Vec<u32>) {
+        into.clear();
+        std::mem::swap(into, &mut self.touched.0);
+    }
+
+    /// Whether no column changed since the last [`Self::take_touched`].
+    pub fn untouched(&self) -> bool {
+        self.touched.0.is_empty()
     }
 
     /// Checks the structural invariants (for restored snapshots).
@@ -110,6 +145,7 @@ impl ActionCounts {
         self.col_nnz.push(0);
         self.col_sum.push(0.0);
         self.verdict.push(VERDICT_UNKNOWN);
+        self.touched.0.push(self.col_nnz.len() as u32 - 1);
     }
 
     /// Rows and counts of column `s`.
@@ -219,6 +255,7 @@ impl ActionCounts {
     /// Makes `to` a candidate successor of `s` with the prior counts (neighbour `pn`,
     /// self `ps`); existing entries are left as they are.
     pub fn link(&mut self, s: u32, to: u32, pn: f64, ps: f64) {
+        self.touched.0.push(s);
         if to != s {
             self.insert(s, to, pn);
         }
@@ -230,6 +267,7 @@ impl ActionCounts {
     /// [`Self::link`]).
     pub fn add(&mut self, s: u32, to: u32, delta: f64, b_min: f64, b_max: f64) {
         if let Ok(i) = self.slot(s, to) {
+            self.touched.0.push(s);
             let old = self.val[i];
             let new = (old + delta).max(b_min);
             self.val[i] = new;
