@@ -678,7 +678,9 @@ fn child_perception(names: ServiceNames, real: bool) -> anyhow::Result<()> {
             return CallbackProgression::Stop;
         }
         let mut stop = false;
-        for obs in pending.drain(..) {
+        for mut obs in pending.drain(..) {
+            // Stamped when published, as the perception process does.
+            obs.stamps = obs.stamps.observed(now_ns());
             if let Err(e) = obs_pub.send(obs) {
                 failure = Some(e.into());
                 return CallbackProgression::Stop;

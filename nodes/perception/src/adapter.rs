@@ -227,7 +227,8 @@ impl PerceptionNode {
     }
 
     /// One observation from a panorama, the latest scan and the odometry at capture; its
-    /// observation hop is stamped at host time `now_ns`.
+    /// observation hop is stamped at host time `now_ns` (the perception process stamps it
+    /// again when it publishes the observation, after its view journal).
     pub fn on_panorama(
         &mut self,
         header: &PanoramaHeader,

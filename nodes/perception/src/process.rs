@@ -155,7 +155,11 @@ fn take_panoramas(
             store.append(c, node.memory_mut())?;
         }
     }
-    for obs in pending {
+    // The observation hop is stamped when it is published, after the match and the
+    // journal (the adapter stamps when its processing starts), so that perception's hop
+    // (ingest → observation) holds perception's work and inference's hop only its own.
+    for mut obs in pending {
+        obs.stamps = obs.stamps.observed(aifnav_runtime::now_ns());
         obs_pub.send(obs)?;
     }
     Ok(())
