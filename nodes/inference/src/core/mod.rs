@@ -12,7 +12,7 @@
 //!   `PlanView` the model lends it (the planner does not import the model).
 //! - `spatial`: the uniform-grid index over state poses.
 //! - `successors`: every state's successors in one record, the cache the planner's value
-//!   estimate walks (derived from `transition_model`, refreshed before each plan).
+//!   estimate walks (derived from `transition_model`, refreshed at every step).
 //! - `state`: state ids, their status and goals, shared by the model and the planner.
 //! - `snapshot`: the versioned, checksummed snapshot of the whole model.
 //! - `error`: the core's errors, one enum per operation.

@@ -183,7 +183,7 @@ pub struct Model {
     pub(crate) stats: ModelStats,
     pub(crate) last_plan: Vec<crate::core::planner::PlanChild>,
     /// Every state's successors in one record for the planner (derived from `trans`,
-    /// refreshed before each plan, never persisted).
+    /// refreshed at every step, never persisted).
     pub(crate) successors: Successors,
     /// Scratch of [`Self::refresh_successors`].
     touched: Vec<u32>,
@@ -1053,13 +1053,15 @@ impl Model {
             }
         }
         let mode = self.mode();
+        // Every step, planned or not, so the changed columns never pile up (a robot
+        // staying at its goal learns without planning).
+        self.refresh_successors();
         let action = if reached && self.params.on_goal_reached == OnGoalReached::Stay {
             Action::Stay
         } else {
             if reached {
                 self.clear_goal();
             }
-            self.refresh_successors();
             let (a, children) = crate::core::planner::plan(&self.plan_view());
             self.last_plan = children;
             a

@@ -9,7 +9,7 @@
 //!
 //! A derived cache, never persisted: each column the transition model changes is
 //! reported ([`ActionCounts::take_touched`]), the model refreshes those states' records
-//! before it plans, and the planner uses the cache only when it is fresh
+//! at every step before it plans, and the planner uses the cache only when it is fresh
 //! ([`crate::Model`] lends it to the planner only then). A record holds exactly what
 //! [`ActionCounts::for_each_successor`] gives, in the same order and with the same bits,
 //! so the planner's answer is the one it computes from the columns.

@@ -119,7 +119,6 @@ impl ActionCounts {
         Ok(())
     }
 
-    /// Appends an empty column for a new state.
     /// The sum of each column's counts (kept up to date; see [`Self::recompute_sums`]).
     #[cfg(test)]
     pub fn col_sums(&self) -> &[f64] {
@@ -137,6 +136,7 @@ impl ActionCounts {
         self.verdict.reserve(columns);
     }
 
+    /// Appends an empty column for a new state.
     pub fn push_column(&mut self) {
         let end = *self.col_ptr.last().unwrap();
         self.col_ptr.push(end + INITIAL_CAPACITY);
