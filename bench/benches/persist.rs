@@ -61,6 +61,8 @@ fn persist(c: &mut Criterion) {
             odometry_delta: p.odometry_delta,
             motion: MotionOutcome::Reached,
             odom: [1.0, 2.0],
+            heading_offset: 0.0,
+            heading_error: Some(0.01),
         });
         let jpath = dir.join(format!("model_{n}.ckpt.journal"));
         let mut journal = Journal::create(&jpath, STEP_JOURNAL, 0).expect("journal");

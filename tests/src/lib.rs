@@ -108,6 +108,8 @@ impl Agent {
                 free_distance: &free,
                 sensor_range: SENSOR_RANGE,
                 odometry_delta: self.delta,
+                heading_offset: 0.0,
+                heading_error: None,
                 motion: self.motion,
             })
             .expect("the rooms environment produces valid inputs");

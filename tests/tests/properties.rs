@@ -40,6 +40,8 @@ impl Step {
             free_distance: &self.free,
             sensor_range: self.sensor_range,
             odometry_delta: self.delta,
+            heading_offset: 0.0,
+            heading_error: None,
             motion: self.motion,
         }
     }

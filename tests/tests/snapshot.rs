@@ -79,6 +79,8 @@ fn drive(m: &mut Model, inputs: &mut Inputs, steps: usize) -> Vec<aifnav_inferen
                 free_distance: &free,
                 sensor_range: 5.0,
                 odometry_delta: delta,
+                heading_offset: 0.0,
+                heading_error: None,
                 motion,
             })
             .unwrap()
@@ -421,6 +423,8 @@ proptest! {
                 free_distance: &free,
                 sensor_range: 5.0,
                 odometry_delta: [0.0, 0.0],
+                heading_offset: 0.0,
+                heading_error: None,
                 motion: MotionOutcome::None,
             });
         }

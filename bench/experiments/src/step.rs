@@ -206,6 +206,8 @@ impl WarehouseMap {
             free_distance: &self.free_distance,
             sensor_range: self.sensor_range,
             odometry_delta: [0.0, 0.0],
+            heading_offset: 0.0,
+            heading_error: None,
             motion: MotionOutcome::None,
         }
     }
@@ -552,6 +554,8 @@ impl PreparedStep {
             free_distance: &self.free_distance,
             sensor_range: self.map.sensor_range,
             odometry_delta: self.odometry_delta,
+            heading_offset: 0.0,
+            heading_error: None,
             motion: MotionOutcome::Reached,
         }
     }

@@ -266,6 +266,8 @@ pub fn run_agent(layout: &Layout, cfg: &TolmanConfig, agent: usize) -> AgentReco
                         free_distance: &free,
                         sensor_range: SENSOR_RANGE,
                         odometry_delta: delta,
+                        heading_offset: 0.0,
+                        heading_error: None,
                         motion,
                     })
                     .expect("the rooms environment produces valid inputs");

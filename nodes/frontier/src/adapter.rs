@@ -341,6 +341,10 @@ impl FrontierNode {
             x: pose.x,
             y: pose.y,
             yaw: wrap_angle(pose.yaw),
+            // Its frame is the odometry's: no heading offset, and the believed position is
+            // the odometry position it answers.
+            odom_x: pose.x,
+            odom_y: pose.y,
             ..Belief::default()
         };
         b.set_mode(mode);

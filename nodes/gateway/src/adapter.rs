@@ -314,6 +314,9 @@ pub struct GatewayCore {
     believed: Option<u32>,
     /// Whether a map has been drawn (the trail is no longer).
     map_seen: bool,
+    /// The agent's frame from its last valid belief: believed position, the odometry
+    /// position it answered, heading offset (odometry yaw minus the agent's yaw).
+    frame: Option<([f64; 2], [f64; 2], f64)>,
 }
 
 impl GatewayCore {
@@ -334,6 +337,7 @@ impl GatewayCore {
             trail: BTreeMap::new(),
             believed: None,
             map_seen: false,
+            frame: None,
         })
     }
 
@@ -538,10 +542,20 @@ impl GatewayCore {
         }
     }
 
-    /// Translates a goal pose from ROS into the goal service's request.
+    /// Translates a goal pose from ROS (the odometry frame) into the goal service's
+    /// request (the agent's believed frame): carried from the odometry position of the
+    /// agent's last belief to its believed position and turned by its heading offset.
+    /// Before any belief the two frames are taken as one (the agent's frame starts as the
+    /// odometry's).
     pub fn on_goal_pose(&mut self, ros: &PoseStamped) -> Result<GoalRequest, Rejected> {
-        let r = translate_goal_pose(ros, &self.cfg.goal_pose)
+        let mut r = translate_goal_pose(ros, &self.cfg.goal_pose)
             .map_err(|e| self.reject(Channel::GoalPose, e))?;
+        if let Some((believed, odom, offset)) = self.frame {
+            let (sn, cs) = (-offset).sin_cos();
+            let (dx, dy) = (r.x - odom[0], r.y - odom[1]);
+            r.x = believed[0] + cs * dx - sn * dy;
+            r.y = believed[1] + sn * dx + cs * dy;
+        }
         self.stats.goal_poses += 1;
         Ok(r)
     }
@@ -598,6 +612,7 @@ impl GatewayCore {
     pub fn on_belief(&mut self, b: &Belief, now_ns: u64) -> Result<BeliefOutputs, Rejected> {
         let pose =
             translate_belief(b, &self.cfg.pose).map_err(|e| self.reject(Channel::Belief, e))?;
+        self.frame = Some(([b.x, b.y], [b.odom_x, b.odom_y], b.heading_offset));
         self.stats.poses += 1;
         let believed = b.most_likely().map(|(s, _)| s);
         if self.map_seen {
@@ -1285,5 +1300,36 @@ mod tests {
         );
         let s = core.stats();
         assert_eq!((s.goal_poses, s.rejected(Channel::GoalPose)), (1, 3));
+    }
+
+    /// Once the agent has a belief, a goal in the odometry frame is carried into its
+    /// believed frame: odometry (1, 0) is believed (5, 5) with a quarter turn of heading
+    /// offset, so odometry (1, 1) is (6, 5).
+    #[test]
+    fn goal_poses_are_carried_into_the_agents_frame_by_its_belief() {
+        let p = profile();
+        let mut core = GatewayCore::from_profile(&p).unwrap();
+        let b = Belief {
+            x: 5.0,
+            y: 5.0,
+            odom_x: 1.0,
+            odom_y: 0.0,
+            heading_offset: std::f64::consts::FRAC_PI_2,
+            ..Belief::default()
+        };
+        core.on_belief(&b, 10).unwrap();
+        let mut g = PoseStamped {
+            header: header(&p.topics.odom_frame),
+            ..PoseStamped::default()
+        };
+        g.pose.position.x = 1.0;
+        g.pose.position.y = 1.0;
+        g.pose.orientation = Quaternion::from_yaw(0.0);
+        let r = core.on_goal_pose(&g).unwrap();
+        assert!(
+            (r.x - 6.0).abs() < 1e-9 && (r.y - 5.0).abs() < 1e-9,
+            "{r:?}"
+        );
+        assert_eq!(r.radius, p.topics.goal_radius);
     }
 }

@@ -60,6 +60,10 @@ pub struct StepRecord {
     pub motion: MotionOutcome,
     /// The odometry `(x, y)` at the capture (the next step's delta starts there).
     pub odom: [f64; 2],
+    /// [`StepInput::heading_offset`].
+    pub heading_offset: f64,
+    /// [`StepInput::heading_error`].
+    pub heading_error: Option<f64>,
 }
 
 /// One change of the model, in the order the node made them.
@@ -307,6 +311,8 @@ impl InferenceNode {
                         sensor_range: r.sensor_range,
                         odometry_delta: r.odometry_delta,
                         motion: r.motion,
+                        heading_offset: r.heading_offset,
+                        heading_error: r.heading_error,
                     })
                     .map_err(|source| ReplayError::Step { lsn, source })?;
                 self.goal_seq = r.seq;
@@ -424,10 +430,14 @@ impl InferenceNode {
         }
         let motion = self.motion_outcome()?;
         let here = [odom_x, odom_y];
+        // The odometry's displacement, turned into the frame perception computed the
+        // observation in.
+        let offset = obs.heading_offset;
         let delta = match self.last_odom {
-            Some(p) => [here[0] - p[0], here[1] - p[1]],
+            Some(p) => rotate([here[0] - p[0], here[1] - p[1]], -offset),
             None => [0.0, 0.0],
         };
+        let heading_error = obs.heading_measurement();
         let free: Vec<f64> = obs.free_distances().iter().map(|&d| f64::from(d)).collect();
         let decision = self.model.update(&StepInput {
             observation: obs.observation_id,
@@ -435,6 +445,8 @@ impl InferenceNode {
             sensor_range: obs.sensor_range,
             odometry_delta: delta,
             motion,
+            heading_offset: offset,
+            heading_error,
         })?;
         self.last_odom = Some(here);
         self.stats.steps += 1;
@@ -462,6 +474,8 @@ impl InferenceNode {
                 odometry_delta: delta,
                 motion,
                 odom: here,
+                heading_offset: offset,
+                heading_error,
             }));
         } else {
             self.lsn += 1;
@@ -469,7 +483,7 @@ impl InferenceNode {
 
         let stamps = obs.stamps.decided(now_ns);
         let goal = self.goal_message(&decision, stamps, here, odom_yaw);
-        let belief = self.belief_message(&decision, stamps, odom_yaw);
+        let belief = self.belief_message(&decision, stamps, here, odom_yaw);
         Ok((goal, belief))
     }
 
@@ -484,8 +498,9 @@ impl InferenceNode {
         })
     }
 
-    /// The goal of `decision` in the odometry frame: its target offset added to the
-    /// odometry pose `here` at capture, facing the action's heading (STAY: `odom_yaw`).
+    /// The goal of `decision` in the odometry frame: its target offset (the agent's frame,
+    /// turned by the step's heading offset into the odometry frame) added to the odometry
+    /// pose `here` at capture, facing the action's heading (STAY: `odom_yaw`).
     fn goal_message(
         &self,
         decision: &Decision,
@@ -494,14 +509,17 @@ impl InferenceNode {
         odom_yaw: f64,
     ) -> GoalMsg {
         let expected = self.model.params().n_headings;
-        let offset = [
-            decision.target_pose[0] - decision.pose[0],
-            decision.target_pose[1] - decision.pose[1],
-        ];
+        let offset = rotate(
+            [
+                decision.target_pose[0] - decision.pose[0],
+                decision.target_pose[1] - decision.pose[1],
+            ],
+            decision.heading_offset,
+        );
         let (action, yaw) = match decision.action {
             Action::Heading(k) => (
                 u32::from(k),
-                k as f64 * std::f64::consts::TAU / f64::from(expected),
+                k as f64 * std::f64::consts::TAU / f64::from(expected) + decision.heading_offset,
             ),
             Action::Stay => (GoalMsg::STAY, odom_yaw),
         };
@@ -519,13 +537,22 @@ impl InferenceNode {
 
     /// The belief message of `decision` (pose in the believed frame, the model's top
     /// states, mode and verdict flags).
-    fn belief_message(&self, decision: &Decision, stamps: StampChain, odom_yaw: f64) -> BeliefMsg {
+    fn belief_message(
+        &self,
+        decision: &Decision,
+        stamps: StampChain,
+        here: [f64; 2],
+        odom_yaw: f64,
+    ) -> BeliefMsg {
         let mut belief = BeliefMsg {
             stamps,
             step: self.stats.steps,
             x: decision.pose[0],
             y: decision.pose[1],
-            yaw: odom_yaw,
+            yaw: aifnav_messages::wrap_angle(odom_yaw - decision.heading_offset),
+            heading_offset: decision.heading_offset,
+            odom_x: here[0],
+            odom_y: here[1],
             state: decision.state,
             probability: decision.confidence as f32,
             state_count: self.model.n_states() as u32,
@@ -652,6 +679,15 @@ fn entropy(q: &[(u32, f64)]) -> f64 {
         .sum::<f64>()
 }
 
+/// `v` turned by `angle` radians (counter-clockwise).
+fn rotate(v: [f64; 2], angle: f64) -> [f64; 2] {
+    if angle == 0.0 {
+        return v;
+    }
+    let (sn, cs) = angle.sin_cos();
+    [cs * v[0] - sn * v[1], sn * v[0] + cs * v[1]]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -703,6 +739,61 @@ mod tests {
         assert_eq!(restored.goal_seq(), 2);
         assert_eq!(restored.model().snapshot(), node.model().snapshot());
         assert!(!path.with_extension("tmp").exists());
+    }
+
+    /// The agent's heading offset reaches the goal and the belief: a measured heading
+    /// error turns the model's frame, and the goal (in the odometry frame) is the model's
+    /// target turned by the offset, facing its heading plus the offset.
+    #[test]
+    fn goals_are_turned_by_the_heading_offset() {
+        let mut p = profile();
+        p.model.heading_gain = 0.5;
+        let n = p.model.n_headings as usize;
+        let mut node = InferenceNode::new(&p, 3).unwrap();
+        let (first, _) = node
+            .on_observation(&obs(0, 8.0, n, (0.0, 0.0)), 3_000)
+            .unwrap();
+        let at = (first.x, first.y);
+        node.on_motion_result(&MotionResult::for_goal(
+            &first,
+            Out::Reached,
+            (at.0, at.1, 0.0),
+            1.0,
+            4_000,
+        ))
+        .unwrap();
+        // Arrived; the view's match measured 0.2 rad of heading error.
+        let measured = obs(1, 8.0, n, at).with_heading(0.0, Some(0.2)).unwrap();
+        let (goal, belief) = node.on_observation(&measured, 5_000).unwrap();
+        assert!(belief.probability >= p.model.conf_threshold as f32);
+        let offset = 0.2 * p.model.heading_gain;
+        // (The error travels as f32.)
+        assert!(
+            (belief.heading_offset - offset).abs() < 1e-6,
+            "{}",
+            belief.heading_offset
+        );
+        let offset = belief.heading_offset;
+        assert!(
+            (belief.yaw + offset).abs() < 1e-12,
+            "odometry yaw 0 minus the offset"
+        );
+        assert_eq!((belief.odom_x, belief.odom_y), at);
+        assert!(!goal.is_stay(), "the map ahead is free: the agent moves");
+        let k = goal.action as f64;
+        let heading = k * std::f64::consts::TAU / n as f64 + offset;
+        assert!(
+            aifnav_messages::wrap_angle(goal.yaw - heading).abs() < 1e-9,
+            "goal yaw {} for heading {k}",
+            goal.yaw
+        );
+        let direction = (goal.y - at.1).atan2(goal.x - at.0);
+        assert!(
+            aifnav_messages::wrap_angle(direction - heading).abs() < 1e-6,
+            "the goal lies at {direction} rad from the robot, its heading is {heading}"
+        );
+        let d = (goal.x - at.0).hypot(goal.y - at.1);
+        assert!((d - p.model.spacing()).abs() < 1e-6, "{d}");
     }
 
     #[test]

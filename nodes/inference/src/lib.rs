@@ -28,6 +28,8 @@
 //!         free_distance: &free,
 //!         sensor_range: 5.0,
 //!         odometry_delta: [0.0, 0.0],
+//!         heading_offset: 0.0,
+//!         heading_error: None,
 //!         motion: MotionOutcome::None,
 //!     })
 //!     .unwrap();

@@ -212,6 +212,8 @@ mod tests {
                     free_distance: &free,
                     sensor_range: 5.0,
                     odometry_delta: delta,
+                    heading_offset: 0.0,
+                    heading_error: None,
                     motion: if observation == 0 {
                         MotionOutcome::None
                     } else {

@@ -9,7 +9,7 @@
 //! - `<checkpoint>`: the checkpoint (format 2: it holds the lsn of the last entry it
 //!   contains).
 //! - `<checkpoint>.journal` ([`journal_path`]): an [`aifnav_runtime::journal`] file
-//!   (magic `AIFNAVJ\0`, version 1) whose header `base` is the lsn of the checkpoint it
+//!   (magic `AIFNAVJ\0`, version 2: 1 had no heading offset) whose header `base` is the lsn of the checkpoint it
 //!   was started after; each record's payload is the postcard encoding of
 //!   `(lsn: u64, entry: Entry)`.
 //!
@@ -68,7 +68,7 @@ use crate::adapter::{Entry, InferenceNode, NodeError, ReplayError};
 /// Magic and version of the step journal.
 pub const STEP_JOURNAL: Kind = Kind {
     magic: *b"AIFNAVJ\0",
-    version: 1,
+    version: 2,
 };
 
 pub use aifnav_runtime::journal::CompactPolicy;

@@ -115,9 +115,10 @@ impl StateErrorStats {
     }
 }
 
-/// How far the odometry (the agent's frame) drifted from the ground truth over a run,
-/// from the beliefs' headings (the odometry's at each capture) and, for a planner whose
-/// belief is its odometry pose (frontier), their positions.
+/// How far the agent's frame drifted from the ground truth over a run, from the beliefs'
+/// headings (the odometry's yaw at each capture minus the agent's heading offset; the
+/// odometry's own for the frontier explorer) and, for a planner whose belief is its
+/// odometry pose (frontier), their positions.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct DriftStats {
     /// Heading error at the last step, degrees (absolute).
@@ -1667,7 +1668,7 @@ fn map_subtitle(summary: &Summary) -> Vec<String> {
         ));
     }
     if let Some(d) = summary.odometry_drift {
-        let mut s = format!("odometry heading drift up to {:.0}°", d.heading_max_deg);
+        let mut s = format!("heading drift up to {:.0}°", d.heading_max_deg);
         if let Some(p) = d.position_max_m {
             s.push_str(&format!(", position drift up to {p:.2} m"));
         }

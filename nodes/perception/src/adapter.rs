@@ -48,14 +48,40 @@ pub struct GoalImageMatch {
 /// Perception state between messages: the view memory and reusable buffers.
 pub struct PerceptionNode {
     cfg: PanoramaConfig,
+    /// [`aifnav_config::PerceptionParams::heading_match_radius`].
+    heading_radius: f64,
     pre: Option<(usize, Preprocessor)>,
     view: GrayImage,
     memory: ViewMemory,
     sectors: SectorComputer,
     lost: bool,
+    /// The agent's frame, from its last belief (`None` until the first).
+    frame: Option<AgentFrame>,
     stats: NodeStats,
     /// What the matches since the last [`PerceptionNode::take_view_changes`] changed.
     changes: Vec<ViewChange>,
+}
+
+/// Where the agent's last belief put it: its believed position, the odometry position of
+/// the observation that belief answered, and its heading offset (odometry yaw minus the
+/// agent's yaw). A later odometry pose is carried into the agent's frame from there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct AgentFrame {
+    believed: [f64; 2],
+    odom: [f64; 2],
+    heading_offset: f64,
+}
+
+impl AgentFrame {
+    /// The odometry position `odom`, in the agent's frame.
+    fn position(&self, odom: [f64; 2]) -> [f64; 2] {
+        let (s, c) = (-self.heading_offset).sin_cos();
+        let (dx, dy) = (odom[0] - self.odom[0], odom[1] - self.odom[1]);
+        [
+            self.believed[0] + c * dx - s * dy,
+            self.believed[1] + s * dx + c * dy,
+        ]
+    }
 }
 
 impl PerceptionNode {
@@ -75,6 +101,7 @@ impl PerceptionNode {
         };
         Ok(Self {
             cfg,
+            heading_radius: p.heading_match_radius,
             pre: None,
             view: GrayImage::filled(w, h, 0)?,
             memory: ViewMemory::new(matcher, w, h)?,
@@ -84,6 +111,7 @@ impl PerceptionNode {
                 profile.base.radius + profile.control.safety_distance,
             ))?,
             lost: false,
+            frame: None,
             stats: NodeStats::default(),
             changes: Vec::new(),
         })
@@ -121,10 +149,18 @@ impl PerceptionNode {
         tracing::warn!("rejected {why}");
     }
 
-    /// Follows the agent's mode: while it is lost, views are matched against all views.
+    /// Follows the agent's mode (while it is lost, views are matched against all views)
+    /// and its frame: the next observations are computed in the agent's frame (the
+    /// panorama and the free distances turned by its heading offset, the views placed and
+    /// searched at the believed position). An invalid belief is ignored.
     pub fn on_belief(&mut self, b: &Belief) {
         if b.validate().is_ok() {
             self.lost = b.mode() == Ok(Mode::Lost);
+            self.frame = Some(AgentFrame {
+                believed: [b.x, b.y],
+                odom: [b.odom_x, b.odom_y],
+                heading_offset: b.heading_offset,
+            });
         }
     }
 
@@ -253,10 +289,33 @@ impl PerceptionNode {
         header.validate_payload(pixels.len())?;
         scan.validate()?;
         odom.validate()?;
-        self.preprocess(header, pixels, header.heading)?;
-        let m = self
-            .memory
-            .match_view(&self.view, [odom.x, odom.y], self.lost)?;
+        // The agent's frame: before the first belief it is the odometry's, and a node
+        // restarted beside a running agent (views stored, no belief yet) matches as if
+        // lost (every view, none placed) rather than at an odometry position that may be
+        // far from the believed one.
+        let (offset, position, lost) = match self.frame {
+            Some(f) => (f.heading_offset, f.position([odom.x, odom.y]), self.lost),
+            None => (0.0, [odom.x, odom.y], self.lost || !self.memory.is_empty()),
+        };
+        self.preprocess(header, pixels, header.heading - offset)?;
+        let m = self.memory.match_view(&self.view, position, lost)?;
+        // A match measures the heading error accumulated since the matched view was
+        // stored: the stored view rolled by `shift` columns aligns with this one. Only a
+        // view stored near here (seen from farther, the shift is mostly parallax) whose
+        // shift is inside the tolerance, not at its edge (the best may lie beyond it),
+        // and not one placed by this very match (a goal picture's view has the
+        // picture's own heading).
+        let stored_near = |at: Option<[f64; 2]>| {
+            at.is_some_and(|q| {
+                (q[0] - position[0]).hypot(q[1] - position[1]) <= self.heading_radius
+            })
+        };
+        let heading_error = (!m.is_new
+            && !m.located
+            && !lost
+            && m.shift.unsigned_abs() < self.memory.config().max_shift as u32
+            && stored_near(self.memory.pose(m.id)))
+        .then(|| f64::from(m.shift) * std::f64::consts::TAU / self.view.width() as f64);
         let free = self.sectors.compute(
             &LaserScanRef {
                 ranges: scan.ranges(),
@@ -265,7 +324,7 @@ impl PerceptionNode {
                 range_min: scan.range_min,
                 range_max: scan.range_max,
             },
-            odom.yaw,
+            odom.yaw - offset,
         )?;
         let free: Vec<f32> = free.iter().map(|&d| d as f32).collect();
         let obs = Observation::new(
@@ -276,7 +335,8 @@ impl PerceptionNode {
             &free,
             (odom.x, odom.y, odom.yaw),
             f64::from(scan.range_max),
-        )?;
+        )?
+        .with_heading(offset, heading_error)?;
         self.stats.observations += 1;
         if m.is_new {
             self.stats.new_views += 1;
@@ -460,5 +520,137 @@ mod tests {
         assert!(node.on_goal_image(&h, &px[..px.len() - 3]).is_err());
         assert_eq!(node.stats().rejected, 1);
         assert_eq!(node.views(), views);
+    }
+
+    /// A match measures the heading error the odometry's yaw gathered since the view was
+    /// stored (the column shift between them); a belief carrying that heading offset
+    /// turns the next views and free distances back into the agent's frame, and places the
+    /// views at the believed position.
+    #[test]
+    fn a_match_measures_the_heading_error_and_the_belief_turns_it_back() {
+        let p = profile();
+        let mut node = PerceptionNode::new(&p).unwrap();
+        let odom = |x, yaw| Odom::new(StampChain::ingest(1, 1_000), x, 0.0, yaw, 0.0, 0.0);
+        let s = scan(360, 3.0);
+        let (h, px) = pano(512, 128, 3);
+        let first = node
+            .on_panorama(&h, &px, &s, &odom(0.0, 0.0), 2_000)
+            .unwrap();
+        assert_eq!(
+            first.heading_measurement(),
+            None,
+            "a new view measures nothing"
+        );
+        assert_eq!(first.heading_offset, 0.0);
+        // The agent's first belief: at the origin of the odometry's frame.
+        node.on_belief(&Belief::default());
+        // The same place again, the odometry's yaw drifted by +0.1 rad: the camera's
+        // column 0 is taken to look 0.1 rad further counter-clockwise than it does.
+        let drift = 0.1;
+        let mut turned = h;
+        turned.heading = drift;
+        let again = node
+            .on_panorama(&turned, &px, &s, &odom(0.0, drift), 2_000)
+            .unwrap();
+        assert_eq!(again.observation_id, first.observation_id);
+        let column = std::f64::consts::TAU / f64::from(p.perception.panorama_width);
+        let e = again.heading_measurement().expect("a match measures");
+        assert!((e - drift).abs() <= column, "measured {e}, drift {drift}");
+        // The agent takes the offset: the same capture now measures no error.
+        let belief = Belief {
+            heading_offset: e,
+            ..Belief::default()
+        };
+        node.on_belief(&belief);
+        let corrected = node
+            .on_panorama(&turned, &px, &s, &odom(0.0, drift), 2_000)
+            .unwrap();
+        assert_eq!(corrected.heading_offset, e);
+        let e2 = corrected.heading_measurement().expect("a match measures");
+        assert!(e2.abs() <= column, "after the correction {e2}");
+
+        // Free distances: a wall 0.6 m away towards +y of the world. The robot faces +x,
+        // but its odometry's yaw has drifted to 0.3 rad: with the offset 0.3 the agent's
+        // frame is the world's again, so the free distances are those of an odometry
+        // without drift, and without the offset they are turned.
+        let n = 360;
+        let wall = |yaw: f64| {
+            let ranges: Vec<f32> = (0..n)
+                .map(|i| {
+                    let bearing = i as f64 * std::f64::consts::TAU / n as f64 + yaw;
+                    if bearing.sin() > 0.5 {
+                        (0.6 / bearing.sin()) as f32
+                    } else {
+                        3.0
+                    }
+                })
+                .collect();
+            Scan::full_circle(StampChain::ingest(1, 1_000), 0.1, 12.0, &ranges).unwrap()
+        };
+        let mut plain = PerceptionNode::new(&p).unwrap();
+        let straight = plain
+            .on_panorama(&h, &px, &wall(0.0), &odom(0.0, 0.0), 2_000)
+            .unwrap();
+        let mut off = PerceptionNode::new(&p).unwrap();
+        off.on_belief(&Belief {
+            heading_offset: 0.3,
+            ..Belief::default()
+        });
+        let mut h3 = h;
+        h3.heading = 0.3;
+        let physical = wall(0.0);
+        let through_offset = off
+            .on_panorama(&h3, &px, &physical, &odom(0.0, 0.3), 2_000)
+            .unwrap();
+        let unturned = plain
+            .on_panorama(&h3, &px, &physical, &odom(0.0, 0.3), 2_000)
+            .unwrap();
+        for (k, (a, b)) in straight
+            .free_distances()
+            .iter()
+            .zip(through_offset.free_distances())
+            .enumerate()
+        {
+            assert!((a - b).abs() < 0.05, "bearing {k}: {a} against {b}");
+        }
+        assert_ne!(straight.free_distances(), unturned.free_distances());
+
+        // Positions: the belief puts odometry (0, 0) at (5, 5) with a quarter turn, so
+        // odometry (1, 0) is (5, 4) in the agent's frame; a new view is stored there.
+        let mut placed = PerceptionNode::new(&p).unwrap();
+        placed.on_belief(&Belief {
+            x: 5.0,
+            y: 5.0,
+            heading_offset: std::f64::consts::FRAC_PI_2,
+            ..Belief::default()
+        });
+        let o = placed
+            .on_panorama(&h, &px, &s, &odom(1.0, 0.0), 2_000)
+            .unwrap();
+        assert!(o.is_new());
+        let at = placed.memory().pose(o.observation_id).unwrap();
+        assert!(
+            (at[0] - 5.0).abs() < 1e-9 && (at[1] - 4.0).abs() < 1e-9,
+            "{at:?}"
+        );
+
+        // A node that holds views but has had no belief yet (restarted beside a running
+        // agent) matches as if lost: the view is recognised, nothing is measured, and a
+        // new view is stored without a position.
+        let mut restarted = PerceptionNode::new(&p).unwrap();
+        restarted
+            .on_panorama(&h, &px, &s, &odom(0.0, 0.0), 2_000)
+            .unwrap();
+        let seen = restarted
+            .on_panorama(&turned, &px, &s, &odom(0.0, drift), 2_000)
+            .unwrap();
+        assert!(!seen.is_new());
+        assert_eq!(seen.heading_measurement(), None);
+        let (h4, px4) = pano(512, 128, 97);
+        let unseen = restarted
+            .on_panorama(&h4, &px4, &s, &odom(3.0, 0.0), 2_000)
+            .unwrap();
+        assert!(unseen.is_new());
+        assert_eq!(restarted.memory().pose(unseen.observation_id), None);
     }
 }

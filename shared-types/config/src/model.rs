@@ -143,6 +143,15 @@ pub struct ModelParams {
     /// around the odometry pose keep the odds `1 / kidnap_prior` in their favour, so
     /// relocalising far away needs views that only the far place explains (SPEC §6).
     pub kidnap_prior: f64,
+    /// Gain of the heading correction, in `[0, 1]`; 0 (the default) turns it off. Each step
+    /// at a known place
+    /// (the view matched a stored one, the belief confident, not lost) moves the agent's
+    /// heading offset (odometry yaw minus the agent's yaw) this share of the way towards
+    /// what the match measured: the column shift between the view and the stored one is
+    /// the heading error accumulated since it was stored. Without it the odometry's
+    /// heading drift turns the map (SPEC §9: the panorama is rotated by the *believed* yaw).
+    /// Off by default until the goal tests pass with it (0.5 is what was measured).
+    pub heading_gain: f64,
 }
 
 impl Default for ModelParams {
@@ -180,6 +189,7 @@ impl Default for ModelParams {
             lidar_contradiction_cost: std::f64::consts::LN_10,
             odometry_noise: 0.1,
             kidnap_prior: 0.01,
+            heading_gain: 0.0,
         }
     }
 }
@@ -235,6 +245,13 @@ impl ModelParams {
         check::positive("model.prior_neighbour", self.prior_neighbour)?;
         check::positive("model.prior_self", self.prior_self)?;
         check::open_unit("model.conf_threshold", self.conf_threshold)?;
+        if !(0.0..=1.0).contains(&self.heading_gain) {
+            return Err(ConfigError::invalid(
+                "model.heading_gain",
+                self.heading_gain,
+                "must be within [0, 1]",
+            ));
+        }
         check::positive("model.surprise_threshold", self.surprise_threshold)?;
         check::range_u32("model.relocalise_steps", self.relocalise_steps, 1, 100)?;
         check::range_u32(

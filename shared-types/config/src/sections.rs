@@ -46,6 +46,11 @@ pub struct PerceptionParams {
     /// Views of states within this distance of the predicted pose are compared first,
     /// metres.
     pub local_match_radius: f64,
+    /// A match measures the heading error (`model.heading_gain`) only when the matched
+    /// view was stored within this distance of the believed position, metres, and its
+    /// column shift is inside the tolerance (not at its edge): seen from farther, the
+    /// shift of a match is mostly parallax, not heading.
+    pub heading_match_radius: f64,
     /// Full stored views the perception node keeps decoded in memory when its views live
     /// in the view journal on disk (`--views`): a bounded LRU cache, about
     /// `panorama_width × panorama_height` bytes per view (16 KB at 256×64). Between 1 and
@@ -66,6 +71,7 @@ impl Default for PerceptionParams {
             ssim_k1: 0.01,
             ssim_k2: 0.03,
             local_match_radius: 2.0,
+            heading_match_radius: 0.5,
             view_cache: 1024,
         }
     }
@@ -96,6 +102,7 @@ impl PerceptionParams {
         check::open_unit("perception.ssim_k1", self.ssim_k1)?;
         check::open_unit("perception.ssim_k2", self.ssim_k2)?;
         check::positive("perception.local_match_radius", self.local_match_radius)?;
+        check::non_negative("perception.heading_match_radius", self.heading_match_radius)?;
         check::range_u32("perception.view_cache", self.view_cache, 1, 1_000_000)?;
         Ok(())
     }

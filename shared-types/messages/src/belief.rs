@@ -34,7 +34,7 @@ pub struct Belief {
     pub x: f64,
     /// Believed position, metres.
     pub y: f64,
-    /// Believed heading, radians.
+    /// Believed heading, radians (the agent's frame: odometry yaw minus `heading_offset`).
     pub yaw: f64,
     /// Most likely state, or [`Belief::NO_STATE`] while the map is empty.
     pub state: u32,
@@ -60,10 +60,19 @@ pub struct Belief {
     pub top_states: [u32; Belief::TOP_K],
     /// Their probabilities, non-increasing.
     pub top_probabilities: [f32; Belief::TOP_K],
+    /// The agent's heading offset after this step: odometry yaw minus the agent's yaw,
+    /// radians (perception computes the next observation in the frame it gives).
+    pub heading_offset: f64,
+    /// The odometry position of the observation this belief answers, metres (with `x`,
+    /// `y` and `heading_offset` it carries a later odometry position into the believed
+    /// frame).
+    pub odom_x: f64,
+    /// Its y, metres.
+    pub odom_y: f64,
 }
 
-const _: () = assert!(size_of::<Belief>() == 40 + 32 + 40 + 8 * Belief::TOP_K);
-const _: () = assert!(size_of::<Belief>() == 176);
+const _: () = assert!(size_of::<Belief>() == 40 + 32 + 40 + 8 * Belief::TOP_K + 24);
+const _: () = assert!(size_of::<Belief>() == 200);
 const _: () = assert!(align_of::<Belief>() == 8);
 
 impl Belief {
@@ -156,6 +165,9 @@ impl Belief {
         check::finite(f("Belief.x"), self.x)?;
         check::finite(f("Belief.y"), self.y)?;
         check::finite(f("Belief.yaw"), self.yaw)?;
+        check::finite(f("Belief.heading_offset"), self.heading_offset)?;
+        check::finite(f("Belief.odom_x"), self.odom_x)?;
+        check::finite(f("Belief.odom_y"), self.odom_y)?;
         self.mode()?;
         check::flags(f("Belief.flags"), self.flags, Self::KNOWN_FLAGS)?;
         check::within(f("Belief.probability"), self.probability.into(), 0.0, 1.0)?;
@@ -230,6 +242,9 @@ impl Default for Belief {
             _reserved: 0,
             top_states: [0; Self::TOP_K],
             top_probabilities: [0.0; Self::TOP_K],
+            heading_offset: 0.0,
+            odom_x: 0.0,
+            odom_y: 0.0,
         }
     }
 }

@@ -142,8 +142,8 @@ mod tests {
         assert_eq!(size_of::<Odom>(), 88);
         assert_eq!(size_of::<PanoramaHeader>(), 64);
         assert_eq!(size_of::<MapHeader>(), 80);
-        assert_eq!(size_of::<Observation>(), 344);
-        assert_eq!(size_of::<Belief>(), 176);
+        assert_eq!(size_of::<Observation>(), 360);
+        assert_eq!(size_of::<Belief>(), 200);
         assert_eq!(size_of::<Goal>(), 88);
         assert_eq!(size_of::<GoalRequest>(), 32);
         assert_eq!(size_of::<GoalReply>(), 256);

@@ -11,8 +11,11 @@ use super::stamp::StampChain;
 
 /// A discrete visual observation and the free distance in each action heading.
 ///
-/// Heading `k` of `n_headings` points at `k * 2π / n_headings` in the odometry frame
-/// (0 = +x, counter-clockwise) and owns the sector `±π / n_headings` around it.
+/// Heading `k` of `n_headings` points at `k * 2π / n_headings` in the agent's frame (0 =
+/// +x, counter-clockwise) and owns the sector `±π / n_headings` around it. The agent's frame
+/// is the odometry frame turned by `heading_offset`: a direction `φ` of the agent's frame
+/// is `φ + heading_offset` in the odometry frame (the offset inference estimates from the
+/// view matches and sends back in its belief; 0 until it has one).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("aifnav::Observation")]
@@ -38,10 +41,19 @@ pub struct Observation {
     pub odom_yaw: f64,
     /// Longest valid range of the scan the free distances come from, metres (finite, > 0).
     pub sensor_range: f64,
+    /// The heading offset the free distances and the view were computed with: odometry
+    /// yaw minus the agent's yaw, radians, finite.
+    pub heading_offset: f64,
+    /// With [`Observation::FLAG_HEADING_MEASURED`]: the heading error of the agent's frame
+    /// measured by the view match (the agent's yaw at capture minus its yaw when the
+    /// matched view was stored, radians, finite); 0 otherwise.
+    pub heading_error: f32,
+    /// Explicit padding; write 0.
+    pub _reserved: u32,
 }
 
-const _: () = assert!(size_of::<Observation>() == 40 + 16 + 4 * Observation::MAX_HEADINGS + 4 * 8);
-const _: () = assert!(size_of::<Observation>() == 344);
+const _: () = assert!(size_of::<Observation>() == 40 + 16 + 4 * Observation::MAX_HEADINGS + 6 * 8);
+const _: () = assert!(size_of::<Observation>() == 360);
 const _: () = assert!(align_of::<Observation>() == 8);
 
 impl Observation {
@@ -49,8 +61,10 @@ impl Observation {
     pub const MAX_HEADINGS: usize = 64;
     /// `observation_id` is a view seen for the first time (just stored).
     pub const FLAG_NEW_VIEW: u32 = 1;
+    /// `heading_error` holds a measurement (the view matched a stored one).
+    pub const FLAG_HEADING_MEASURED: u32 = 2;
     /// Every flag this version knows.
-    pub const KNOWN_FLAGS: u32 = Self::FLAG_NEW_VIEW;
+    pub const KNOWN_FLAGS: u32 = Self::FLAG_NEW_VIEW | Self::FLAG_HEADING_MEASURED;
 
     /// A validated observation; `free_distance.len()` is the number of headings,
     /// `(x, y, yaw)` the odometry pose at capture, `sensor_range` the scan's range.
@@ -79,6 +93,9 @@ impl Observation {
             odom_y,
             odom_yaw,
             sensor_range,
+            heading_offset: 0.0,
+            heading_error: 0.0,
+            _reserved: 0,
         };
         o.set_new(is_new);
         o.free_distance[..free_distance.len()].copy_from_slice(free_distance);
@@ -115,6 +132,25 @@ impl Observation {
         (self.odom_x, self.odom_y, self.odom_yaw)
     }
 
+    /// Sets the heading offset the observation was computed with and the heading error
+    /// its view match measured (`None`: no measurement), then validates.
+    pub fn with_heading(mut self, offset: f64, error: Option<f64>) -> Result<Self, MessageError> {
+        self.heading_offset = offset;
+        self.heading_error = error.unwrap_or(0.0) as f32;
+        if error.is_some() {
+            self.flags |= Self::FLAG_HEADING_MEASURED;
+        } else {
+            self.flags &= !Self::FLAG_HEADING_MEASURED;
+        }
+        self.validate()?;
+        Ok(self)
+    }
+
+    /// The heading error measured by the view match, if any (see `heading_error`).
+    pub fn heading_measurement(&self) -> Option<f64> {
+        (self.flags & Self::FLAG_HEADING_MEASURED != 0).then_some(f64::from(self.heading_error))
+    }
+
     /// Checks headings, distances, similarity, flags, the pose and the sensor range.
     pub fn validate(&self) -> Result<(), MessageError> {
         let f = FieldName::new;
@@ -142,6 +178,13 @@ impl Observation {
         check::finite(f("Observation.odom_y"), self.odom_y)?;
         check::finite(f("Observation.odom_yaw"), self.odom_yaw)?;
         check::positive(f("Observation.sensor_range"), self.sensor_range)?;
+        check::finite(f("Observation.heading_offset"), self.heading_offset)?;
+        check::within(
+            f("Observation.heading_error"),
+            self.heading_error.into(),
+            -std::f64::consts::PI,
+            std::f64::consts::PI,
+        )?;
         Ok(())
     }
 }
@@ -161,6 +204,9 @@ impl Default for Observation {
             odom_y: 0.0,
             odom_yaw: 0.0,
             sensor_range: 0.0,
+            heading_offset: 0.0,
+            heading_error: 0.0,
+            _reserved: 0,
         }
     }
 }

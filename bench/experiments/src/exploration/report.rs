@@ -316,7 +316,7 @@ pub fn results_table(rows: &[GroupRow]) -> String {
 /// the odometry's heading drifted.
 pub fn localisation_table(rows: &[GroupRow]) -> String {
     let mut t = String::from(
-        "| world | robot | planner | belief vs. truth per state, median (m) | odometry heading drift, largest (°) |\n|---|---|---|---|---|\n",
+        "| world | robot | planner | belief vs. truth per state, median (m) | heading drift of the agent's frame, largest (°) |\n|---|---|---|---|---|\n",
     );
     let fmt = |s: &Option<Spread>, d: usize| {
         s.map_or("–".into(), |s| {
@@ -422,7 +422,7 @@ pub fn section(report: &BenchReport, plots: &str, sec: &Section) -> String {
     let _ = writeln!(s, "### Localisation\n");
     let _ = writeln!(
         s,
-        "*belief vs. truth per state*: for each state the agent visited, the distance between where it believes the state is (its own frame, carried into the map frame by the start pose) and where the robot truly was when it first believed to be there; the median over a run's states, then median (min–max) over the runs (the active-inference agent only: the frontier explorer keeps no states). *odometry heading drift*: the largest heading error of the odometry the planner sees (the agent's frame) against the ground truth over a run, median (min–max) over the runs. Each run's `map.png` draws both (`summary.json`: `state_position_error`, `odometry_drift`).\n"
+        "*belief vs. truth per state*: for each state the agent visited, the distance between where it believes the state is (its own frame, carried into the map frame by the start pose) and where the robot truly was when it first believed to be there; the median over a run's states, then median (min–max) over the runs (the active-inference agent only: the frontier explorer keeps no states). *heading drift of the agent's frame*: the largest error of the heading the planner works in against the ground truth over a run, median (min–max) over the runs: for the active-inference agent the odometry's yaw minus the heading offset it corrects at the places it recognises (`model.heading_gain`), for the frontier explorer the odometry's yaw. Each run's `map.png` draws both (`summary.json`: `state_position_error`, `odometry_drift`).\n"
     );
     s.push_str(&localisation_table(&rows));
     s.push('\n');

@@ -110,10 +110,17 @@ pub struct StepInput<'a> {
     pub free_distance: &'a [f64],
     /// Range up to which the free distances are meaningful (the lidar's range_max).
     pub sensor_range: f64,
-    /// Odometry displacement since the previous step (metres, odometry frame).
+    /// Odometry displacement since the previous step (metres, in the agent's frame: the
+    /// odometry's turned by `−heading_offset`).
     pub odometry_delta: [f64; 2],
     /// Outcome of the previous decision's motion.
     pub motion: MotionOutcome,
+    /// The heading offset (odometry yaw minus the agent's yaw, radians) the free
+    /// distances, the view and the odometry delta were computed with.
+    pub heading_offset: f64,
+    /// The heading error of that frame measured by the view match (the agent's yaw now
+    /// minus its yaw when the matched view was stored, radians), if the view matched.
+    pub heading_error: Option<f64>,
 }
 
 /// What the agent decided.
@@ -133,6 +140,9 @@ pub struct Decision {
     pub confidence: f64,
     /// Believed pose after this step.
     pub pose: [f64; 2],
+    /// The heading offset after this step (odometry yaw minus the agent's yaw, radians):
+    /// a direction `φ` of the agent's frame is `φ + heading_offset` in the odometry frame.
+    pub heading_offset: f64,
     /// Observation surprise of this step, nats.
     pub surprise: f64,
     /// States created in this step.
@@ -176,6 +186,9 @@ pub struct Model {
     /// odometry driven, shrinks when a pose correction weighs in a visited state's
     /// position.
     pub(crate) pose_var: f64,
+    /// Odometry yaw minus the agent's yaw, radians (SPEC §9's believed yaw): corrected at
+    /// known places by the heading error the view match measured.
+    pub(crate) heading_offset: f64,
     pub(crate) last_action: Option<Action>,
     pub(crate) lost: Option<LostState>,
     pub(crate) goal: Option<Goal>,
@@ -207,6 +220,7 @@ impl Model {
             belief: Belief::default(),
             pose: Vector2::zeros(),
             pose_var: 0.0,
+            heading_offset: 0.0,
             last_action: None,
             lost: None,
             goal: None,
@@ -492,6 +506,22 @@ impl Model {
                 "must be finite and > 0",
             ));
         }
+        if !input.heading_offset.is_finite() {
+            return Err(bad(
+                "heading_offset",
+                input.heading_offset.to_string(),
+                "must be finite",
+            ));
+        }
+        if let Some(e) = input.heading_error
+            && !(e.is_finite() && e.abs() <= std::f64::consts::PI)
+        {
+            return Err(bad(
+                "heading_error",
+                e.to_string(),
+                "must be finite and within [-pi, pi]",
+            ));
+        }
         for v in input.odometry_delta {
             if !v.is_finite() || v.abs() > 1e4 {
                 return Err(bad(
@@ -561,7 +591,8 @@ impl Model {
 
         let mut created = self.place(&mut post, predicted);
         self.learn_step(o, &prev, &post, heading, input.motion, delta.norm());
-        let (am, _) = post.argmax().unwrap_or((0, 0.0));
+        let (am, conf) = post.argmax().unwrap_or((0, 0.0));
+        self.correct_heading(input, conf);
         self.mark_visited(am);
         self.belief = post;
 
@@ -578,6 +609,20 @@ impl Model {
         self.obs.learn(o, s, self.params.eta_a);
         let created = self.grow(s, input);
         self.decide(o, 0.0, created)
+    }
+
+    /// The heading correction: at a known place (the view matched a stored one and the
+    /// belief is confident; never while lost, which does not come here), the heading
+    /// offset moves `heading_gain` of the way towards the offset the match measured (the
+    /// offset the observation was computed with plus the error the match found).
+    fn correct_heading(&mut self, input: &StepInput, confidence: f64) {
+        if let Some(err) = input.heading_error
+            && confidence >= self.params.conf_threshold
+        {
+            let measured = input.heading_offset + err;
+            let gap = wrap_angle(measured - self.heading_offset);
+            self.heading_offset = wrap_angle(self.heading_offset + self.params.heading_gain * gap);
+        }
     }
 
     /// Whether this step shows the robot was moved without its knowledge; if so the agent
@@ -1079,6 +1124,7 @@ impl Model {
             state,
             confidence,
             pose: [self.pose.x, self.pose.y],
+            heading_offset: self.heading_offset,
             surprise,
             new_states: created,
             exploration: crate::core::planner::exploration_status(&self.plan_view()),
@@ -1099,6 +1145,16 @@ impl Model {
             }
         }
         best.map(|b| b.0).unwrap_or(state)
+    }
+}
+
+/// `a` wrapped into `(−π, π]`.
+fn wrap_angle(a: f64) -> f64 {
+    let w = a.rem_euclid(std::f64::consts::TAU);
+    if w > std::f64::consts::PI {
+        w - std::f64::consts::TAU
+    } else {
+        w
     }
 }
 
@@ -1145,6 +1201,8 @@ mod tests {
             free_distance: &free,
             sensor_range: 12.0,
             odometry_delta: delta,
+            heading_offset: 0.0,
+            heading_error: None,
             motion: MotionOutcome::Reached,
         })
         .unwrap()
@@ -1158,8 +1216,97 @@ mod tests {
             free_distance: free,
             sensor_range: 12.0,
             odometry_delta: delta,
+            heading_offset: 0.0,
+            heading_error: None,
             motion: MotionOutcome::None,
         }
+    }
+
+    /// The heading correction: a view match at a confidently known place moves the heading
+    /// offset `heading_gain` of the way towards what it measured; an unmatched view, an
+    /// unsure belief or a lost agent leave it; a restored snapshot keeps it.
+    #[test]
+    fn a_known_view_corrects_the_heading_offset_half_way() {
+        let n = (params().n_headings * params().bearings_per_heading) as usize;
+        let free = vec![10.0; n];
+        // Each step stays on A (as if the agent had chosen to stay).
+        let step = |m: &mut Model, offset: f64, error: Option<f64>| {
+            m.set_last_action(Action::Stay);
+            m.update(&StepInput {
+                heading_offset: offset,
+                heading_error: error,
+                ..still_input(&free, [0.0, 0.0])
+            })
+            .unwrap()
+        };
+        let (mut m, _, _) = two_states(false);
+        m.params.heading_gain = 0.5;
+        let d = step(&mut m, 0.0, None);
+        assert_eq!(d.heading_offset, 0.0, "no measurement, no correction");
+        // The view of A matched, 0.1 rad off: half of it is taken.
+        let d = step(&mut m, 0.0, Some(0.1));
+        assert!(d.confidence >= m.params.conf_threshold);
+        assert!(
+            (d.heading_offset - 0.05).abs() < 1e-12,
+            "{}",
+            d.heading_offset
+        );
+        // Perception computed this one with the new offset and still measures 0.05: the
+        // offset moves half of the remaining way, to 0.075.
+        let d = step(&mut m, 0.05, Some(0.05));
+        assert!(
+            (d.heading_offset - 0.075).abs() < 1e-12,
+            "{}",
+            d.heading_offset
+        );
+        // Across ±π the offset takes the short way round.
+        m.heading_offset = 3.1;
+        let d = step(&mut m, 3.1, Some(0.1));
+        assert!(
+            (d.heading_offset - (3.15 - std::f64::consts::TAU)).abs() < 1e-9,
+            "{}",
+            d.heading_offset
+        );
+        let restored = Model::restore(&m.snapshot()).unwrap();
+        assert_eq!(restored.heading_offset, m.heading_offset);
+        // A gain of 0 (the default) turns it off.
+        let (mut off, _, _) = two_states(false);
+        assert_eq!(off.params.heading_gain, 0.0);
+        assert_eq!(step(&mut off, 0.0, Some(0.1)).heading_offset, 0.0);
+        // An unsure belief does not correct.
+        let (mut unsure, _, _) = two_states(false);
+        unsure.params.heading_gain = 0.5;
+        let input = StepInput {
+            heading_error: Some(0.1),
+            ..still_input(&free, [0.0, 0.0])
+        };
+        unsure.correct_heading(&input, unsure.params.conf_threshold - 0.01);
+        assert_eq!(unsure.heading_offset, 0.0);
+        unsure.correct_heading(&input, unsure.params.conf_threshold);
+        assert!((unsure.heading_offset - 0.05).abs() < 1e-12);
+        // Nor does a lost agent.
+        let (mut lost, a, _) = two_states(false);
+        lost.params.heading_gain = 0.5;
+        make_lost(&mut lost, a);
+        let d = step(&mut lost, 0.0, Some(0.1));
+        assert_eq!(d.heading_offset, 0.0);
+        // Bad values are refused, naming the field, and change nothing.
+        let before = m.snapshot();
+        for (offset, error) in [
+            (f64::NAN, None),
+            (0.0, Some(f64::INFINITY)),
+            (0.0, Some(4.0)),
+        ] {
+            let e = m
+                .update(&StepInput {
+                    heading_offset: offset,
+                    heading_error: error,
+                    ..still_input(&free, [0.0, 0.0])
+                })
+                .unwrap_err();
+            assert!(e.to_string().contains("heading_"), "{e}");
+        }
+        assert_eq!(m.snapshot(), before);
     }
 
     /// Puts the robot on `s` and makes the agent lost, with no belief and no last action
@@ -1206,6 +1353,8 @@ mod tests {
                     free_distance: &free,
                     sensor_range: 12.0,
                     odometry_delta: delta,
+                    heading_offset: 0.0,
+                    heading_error: None,
                     motion,
                 })
                 .unwrap();
@@ -1455,6 +1604,8 @@ mod tests {
                 free_distance: &walls,
                 sensor_range: 12.0,
                 odometry_delta: [0.02, 0.0],
+                heading_offset: 0.0,
+                heading_error: None,
                 motion: MotionOutcome::Reached,
             })
             .unwrap();

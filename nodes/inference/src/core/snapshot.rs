@@ -2,7 +2,7 @@
 //!
 //! ```text
 //! magic  b"AIFNAVM\0"   8 bytes
-//! format version        u32 little-endian (currently 2: 1 had no pose variance)
+//! format version        u32 little-endian (currently 4: 3 had no heading offset)
 //! payload length        u64 little-endian
 //! CRC-32 of payload     u32 little-endian
 //! payload               postcard-encoded model state
@@ -25,7 +25,7 @@ use crate::core::transition_model::ActionCounts;
 
 const MAGIC: &[u8; 8] = b"AIFNAVM\0";
 /// The snapshot format this build writes and reads.
-pub const SNAPSHOT_VERSION: u32 = 3;
+pub const SNAPSHOT_VERSION: u32 = 4;
 const HEADER: usize = 8 + 4 + 8 + 4;
 
 /// What a snapshot holds, copied out of the model (its encoding is
@@ -43,6 +43,7 @@ pub(crate) struct SnapshotV2 {
     belief: Belief,
     pose: [f64; 2],
     pose_var: f64,
+    heading_offset: f64,
     last_action: Option<Action>,
     lost: Option<LostState>,
     goal: Option<Goal>,
@@ -83,6 +84,7 @@ impl Model {
             belief: self.belief.clone(),
             pose: [self.pose.x, self.pose.y],
             pose_var: self.pose_var,
+            heading_offset: self.heading_offset,
             last_action: self.last_action,
             lost: self.lost,
             goal: self.goal,
@@ -150,6 +152,7 @@ impl Model {
         if s.poses.iter().flatten().any(|v| !v.is_finite())
             || s.pose.iter().any(|v| !v.is_finite())
             || !(s.pose_var.is_finite() && s.pose_var >= 0.0)
+            || !s.heading_offset.is_finite()
         {
             return bad("a pose is not finite".into());
         }
@@ -209,6 +212,7 @@ impl Model {
         model.belief = s.belief;
         model.pose = Vector2::new(s.pose[0], s.pose[1]);
         model.pose_var = s.pose_var;
+        model.heading_offset = s.heading_offset;
         model.last_action = s.last_action;
         model.lost = s.lost;
         model.goal_reached = s.goal_reached;

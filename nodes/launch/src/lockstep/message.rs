@@ -228,6 +228,9 @@ codec_struct!(Observation {
     odom_y: f64,
     odom_yaw: f64,
     sensor_range: f64,
+    heading_offset: f64,
+    heading_error: f32,
+    _reserved: u32,
 });
 codec_struct!(Belief {
     stamps: StampChain,
@@ -247,6 +250,9 @@ codec_struct!(Belief {
     _reserved: u32,
     top_states: [u32; Belief::TOP_K],
     top_probabilities: [f32; Belief::TOP_K],
+    heading_offset: f64,
+    odom_x: f64,
+    odom_y: f64,
 });
 codec_struct!(Goal {
     stamps: StampChain,
