@@ -50,6 +50,9 @@ pub struct PerceptionNode {
     cfg: PanoramaConfig,
     /// [`aifnav_config::PerceptionParams::heading_match_radius`].
     heading_radius: f64,
+    /// The heading correction is on (`model.heading_gain > 0`): observations are computed
+    /// in the agent's frame. Off, they are in the odometry's, as they were before it.
+    agent_frame: bool,
     pre: Option<(usize, Preprocessor)>,
     view: GrayImage,
     memory: ViewMemory,
@@ -102,6 +105,7 @@ impl PerceptionNode {
         Ok(Self {
             cfg,
             heading_radius: p.heading_match_radius,
+            agent_frame: profile.model.heading_gain > 0.0,
             pre: None,
             view: GrayImage::filled(w, h, 0)?,
             memory: ViewMemory::new(matcher, w, h)?,
@@ -289,11 +293,13 @@ impl PerceptionNode {
         header.validate_payload(pixels.len())?;
         scan.validate()?;
         odom.validate()?;
-        // The agent's frame: before the first belief it is the odometry's, and a node
-        // restarted beside a running agent (views stored, no belief yet) matches as if
-        // lost (every view, none placed) rather than at an odometry position that may be
-        // far from the believed one.
+        // The agent's frame (with the heading correction on): before the first belief it
+        // is the odometry's, and a node restarted beside a running agent (views stored, no
+        // belief yet) matches as if lost (every view, none placed) rather than at an
+        // odometry position that may be far from the believed one. With the correction
+        // off, the odometry's frame: views placed and looked up at the odometry position.
         let (offset, position, lost) = match self.frame {
+            _ if !self.agent_frame => (0.0, [odom.x, odom.y], self.lost),
             Some(f) => (f.heading_offset, f.position([odom.x, odom.y]), self.lost),
             None => (0.0, [odom.x, odom.y], self.lost || !self.memory.is_empty()),
         };
@@ -528,7 +534,8 @@ mod tests {
     /// views at the believed position.
     #[test]
     fn a_match_measures_the_heading_error_and_the_belief_turns_it_back() {
-        let p = profile();
+        let mut p = profile();
+        p.model.heading_gain = 0.5;
         let mut node = PerceptionNode::new(&p).unwrap();
         let odom = |x, yaw| Odom::new(StampChain::ingest(1, 1_000), x, 0.0, yaw, 0.0, 0.0);
         let s = scan(360, 3.0);
@@ -652,5 +659,25 @@ mod tests {
             .unwrap();
         assert!(unseen.is_new());
         assert_eq!(restarted.memory().pose(unseen.observation_id), None);
+
+        // With the correction off (the default) the odometry's frame: the same belief
+        // places a new view at the odometry position, and the scan is not turned.
+        let mut plain_profile = p.clone();
+        plain_profile.model.heading_gain = 0.0;
+        let mut odometry_frame = PerceptionNode::new(&plain_profile).unwrap();
+        odometry_frame.on_belief(&Belief {
+            x: 5.0,
+            y: 5.0,
+            heading_offset: std::f64::consts::FRAC_PI_2,
+            ..Belief::default()
+        });
+        let o = odometry_frame
+            .on_panorama(&h, &px, &s, &odom(1.0, 0.0), 2_000)
+            .unwrap();
+        assert_eq!(o.heading_offset, 0.0);
+        assert_eq!(
+            odometry_frame.memory().pose(o.observation_id),
+            Some([1.0, 0.0])
+        );
     }
 }
