@@ -314,9 +314,8 @@ pub struct GatewayCore {
     believed: Option<u32>,
     /// Whether a map has been drawn (the trail is no longer).
     map_seen: bool,
-    /// The agent's frame from its last valid belief: believed position, the odometry
-    /// position it answered, heading offset (odometry yaw minus the agent's yaw).
-    frame: Option<([f64; 2], [f64; 2], f64)>,
+    /// The agent's last valid belief, which gives its frame (`None` until the first).
+    frame: Option<Belief>,
 }
 
 impl GatewayCore {
@@ -550,11 +549,8 @@ impl GatewayCore {
     pub fn on_goal_pose(&mut self, ros: &PoseStamped) -> Result<GoalRequest, Rejected> {
         let mut r = translate_goal_pose(ros, &self.cfg.goal_pose)
             .map_err(|e| self.reject(Channel::GoalPose, e))?;
-        if let Some((believed, odom, offset)) = self.frame {
-            let (sn, cs) = (-offset).sin_cos();
-            let (dx, dy) = (r.x - odom[0], r.y - odom[1]);
-            r.x = believed[0] + cs * dx - sn * dy;
-            r.y = believed[1] + sn * dx + cs * dy;
+        if let Some(b) = &self.frame {
+            [r.x, r.y] = b.agent_position([r.x, r.y]);
         }
         self.stats.goal_poses += 1;
         Ok(r)
@@ -612,7 +608,7 @@ impl GatewayCore {
     pub fn on_belief(&mut self, b: &Belief, now_ns: u64) -> Result<BeliefOutputs, Rejected> {
         let pose =
             translate_belief(b, &self.cfg.pose).map_err(|e| self.reject(Channel::Belief, e))?;
-        self.frame = Some(([b.x, b.y], [b.odom_x, b.odom_y], b.heading_offset));
+        self.frame = Some(*b);
         self.stats.poses += 1;
         let believed = b.most_likely().map(|(s, _)| s);
         if self.map_seen {

@@ -681,11 +681,8 @@ fn entropy(q: &[(u32, f64)]) -> f64 {
 
 /// `v` turned by `angle` radians (counter-clockwise).
 fn rotate(v: [f64; 2], angle: f64) -> [f64; 2] {
-    if angle == 0.0 {
-        return v;
-    }
-    let (sn, cs) = angle.sin_cos();
-    [cs * v[0] - sn * v[1], sn * v[0] + cs * v[1]]
+    let r = nalgebra::Rotation2::new(angle) * nalgebra::Vector2::new(v[0], v[1]);
+    [r.x, r.y]
 }
 
 #[cfg(test)]

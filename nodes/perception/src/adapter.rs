@@ -58,33 +58,11 @@ pub struct PerceptionNode {
     memory: ViewMemory,
     sectors: SectorComputer,
     lost: bool,
-    /// The agent's frame, from its last belief (`None` until the first).
-    frame: Option<AgentFrame>,
+    /// The agent's last valid belief, which gives its frame (`None` until the first).
+    frame: Option<Belief>,
     stats: NodeStats,
     /// What the matches since the last [`PerceptionNode::take_view_changes`] changed.
     changes: Vec<ViewChange>,
-}
-
-/// Where the agent's last belief put it: its believed position, the odometry position of
-/// the observation that belief answered, and its heading offset (odometry yaw minus the
-/// agent's yaw). A later odometry pose is carried into the agent's frame from there.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct AgentFrame {
-    believed: [f64; 2],
-    odom: [f64; 2],
-    heading_offset: f64,
-}
-
-impl AgentFrame {
-    /// The odometry position `odom`, in the agent's frame.
-    fn position(&self, odom: [f64; 2]) -> [f64; 2] {
-        let (s, c) = (-self.heading_offset).sin_cos();
-        let (dx, dy) = (odom[0] - self.odom[0], odom[1] - self.odom[1]);
-        [
-            self.believed[0] + c * dx - s * dy,
-            self.believed[1] + s * dx + c * dy,
-        ]
-    }
 }
 
 impl PerceptionNode {
@@ -160,11 +138,7 @@ impl PerceptionNode {
     pub fn on_belief(&mut self, b: &Belief) {
         if b.validate().is_ok() {
             self.lost = b.mode() == Ok(Mode::Lost);
-            self.frame = Some(AgentFrame {
-                believed: [b.x, b.y],
-                odom: [b.odom_x, b.odom_y],
-                heading_offset: b.heading_offset,
-            });
+            self.frame = Some(*b);
         }
     }
 
@@ -300,7 +274,11 @@ impl PerceptionNode {
         // off, the odometry's frame: views placed and looked up at the odometry position.
         let (offset, position, lost) = match self.frame {
             _ if !self.agent_frame => (0.0, [odom.x, odom.y], self.lost),
-            Some(f) => (f.heading_offset, f.position([odom.x, odom.y]), self.lost),
+            Some(b) => (
+                b.heading_offset,
+                b.agent_position([odom.x, odom.y]),
+                self.lost,
+            ),
             None => (0.0, [odom.x, odom.y], self.lost || !self.memory.is_empty()),
         };
         self.preprocess(header, pixels, header.heading - offset)?;

@@ -88,6 +88,15 @@ impl Belief {
     /// Every flag this version knows.
     pub const KNOWN_FLAGS: u32 = Self::FLAG_GOAL_REACHED | Self::FLAG_EXPLORATION_COMPLETE;
 
+    /// The odometry position `odom` carried into the agent's believed frame: from the
+    /// odometry position this belief answered (`odom_x`, `odom_y`) to its believed position
+    /// (`x`, `y`), turned by `−heading_offset`.
+    pub fn agent_position(&self, odom: [f64; 2]) -> [f64; 2] {
+        let (s, c) = (-self.heading_offset).sin_cos();
+        let (dx, dy) = (odom[0] - self.odom_x, odom[1] - self.odom_y);
+        [self.x + c * dx - s * dy, self.y + s * dx + c * dy]
+    }
+
     /// The mode, if its code is known.
     pub fn mode(&self) -> Result<Mode, MessageError> {
         Mode::try_from(self.mode)

@@ -122,7 +122,7 @@ impl Observation {
         &self.free_distance[..(self.n_headings as usize).min(Self::MAX_HEADINGS)]
     }
 
-    /// Direction of heading `k` in the odometry frame, radians.
+    /// Direction of heading `k` in the agent's frame, radians.
     pub fn heading_angle(&self, k: usize) -> f64 {
         k as f64 * TAU / f64::from(self.n_headings.max(1))
     }

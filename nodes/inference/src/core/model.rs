@@ -1,6 +1,7 @@
 //! The generative model and its one-step update (SPEC §3, §6).
 
 use aifnav_config::{ModelParams, OnGoalReached};
+use aifnav_messages::wrap_angle;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
@@ -1145,16 +1146,6 @@ impl Model {
             }
         }
         best.map(|b| b.0).unwrap_or(state)
-    }
-}
-
-/// `a` wrapped into `(−π, π]`.
-fn wrap_angle(a: f64) -> f64 {
-    let w = a.rem_euclid(std::f64::consts::TAU);
-    if w > std::f64::consts::PI {
-        w - std::f64::consts::TAU
-    } else {
-        w
     }
 }
 
