@@ -34,9 +34,13 @@ pub struct GoalArgs {
     /// Drop the goal: the agent goes back to exploring.
     #[arg(long)]
     pub clear: bool,
-    /// Frame of --pose: `agent` (the agent's own frame: odometry, origin at the start
-    /// pose; the frame of `beliefs.csv`) or `map` (the simulator's map frame, converted
-    /// with the odometry origin the simulator publishes).
+    /// Frame of --pose: `agent` (the agent's own frame, the frame of `beliefs.csv`: the
+    /// odometry's, origin at the start pose, as corrected onto the agent's map),
+    /// `odometry` (the robot's odometry as it reports it, drift included; inference
+    /// carries the pose into its own frame with its latest step) or `map` (the
+    /// simulator's map frame, carried into the agent's frame by the start pose the
+    /// simulator publishes as its odometry origin: the agent's frame is its own estimate
+    /// of the start pose's frame, with its drift corrected, so the pose goes as is).
     #[arg(long, value_enum, default_value_t = GoalFrame::Agent)]
     pub frame: GoalFrame,
     /// Service-name prefix of the running stack.
@@ -55,6 +59,7 @@ pub struct GoalArgs {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum GoalFrame {
     Agent,
+    Odometry,
     Map,
 }
 
@@ -125,13 +130,24 @@ pub fn run(a: &GoalArgs) -> anyhow::Result<()> {
         reached.step, reached.x, reached.y, reached.state
     );
     if let Some(s) = latest_status(&status) {
-        let (gx, gy) = s.odometry_to_map(request.x, request.y);
-        println!(
-            "ground truth: robot at ({:.2}, {:.2}) in the map frame, {:.2} m from the goal",
-            s.x,
-            s.y,
-            (s.x - gx).hypot(s.y - gy)
-        );
+        // The goal's map position is known for a map or odometry goal, not for a pose
+        // in the agent's frame (which drifts from the map with the agent's belief).
+        let goal = match a.frame {
+            GoalFrame::Map => a.pose.map(|[x, y]| (x, y)),
+            GoalFrame::Odometry | GoalFrame::Agent => None,
+        };
+        match goal {
+            Some((gx, gy)) => println!(
+                "ground truth: robot at ({:.2}, {:.2}) in the map frame, {:.2} m from the goal",
+                s.x,
+                s.y,
+                (s.x - gx).hypot(s.y - gy)
+            ),
+            None => println!(
+                "ground truth: robot at ({:.2}, {:.2}) in the map frame",
+                s.x, s.y
+            ),
+        }
     }
     Ok(())
 }
@@ -235,27 +251,29 @@ fn wait_belief(
     }
 }
 
-/// The request `a` asks for, a map-frame pose carried into the agent's frame by the
-/// simulator's odometry origin.
+/// The request `a` asks for: a pose of the agent's frame as it is, one of the odometry
+/// frame for inference to carry into its own, a map-frame pose carried into the agent's
+/// frame by the simulator's odometry origin (the start pose).
 fn request_of(a: &GoalArgs, sim: Option<&SimStatus>) -> anyhow::Result<GoalRequest> {
     let request = if a.clear {
         GoalRequest::clear()
     } else if let Some(v) = a.view {
         GoalRequest::view(v)
     } else if let Some([x, y]) = a.pose {
-        let (x, y) = match a.frame {
-            GoalFrame::Agent => (x, y),
+        match a.frame {
+            GoalFrame::Agent => GoalRequest::pose(x, y, a.radius),
+            GoalFrame::Odometry => GoalRequest::odometry_pose(x, y, a.radius),
             GoalFrame::Map => {
                 let Some(s) = sim else {
                     bail!(
-                        "--frame map needs the simulator's odometry origin, and no simulator publishes on `{}`: give the pose in the agent's frame (--frame agent; on a robot, the odometry frame)",
+                        "--frame map needs the simulator's odometry origin, and no simulator publishes on `{}`: give the pose in the odometry frame (--frame odometry) or the agent's (--frame agent)",
                         a.prefix
                     );
                 };
-                s.map_to_odometry(x, y)
+                let (x, y) = s.map_to_odometry(x, y);
+                GoalRequest::pose(x, y, a.radius)
             }
-        };
-        GoalRequest::pose(x, y, a.radius)
+        }
     } else {
         bail!("give one of --pose x,y, --view ID, --image FILE or --clear");
     };
@@ -284,6 +302,10 @@ fn describe(r: &GoalRequest) -> String {
     match r.command() {
         Ok(aifnav_messages::GoalCommand::Pose) => format!(
             "pose ({:.2}, {:.2}) within {:.2} m (agent's frame)",
+            r.x, r.y, r.radius
+        ),
+        Ok(aifnav_messages::GoalCommand::OdometryPose) => format!(
+            "pose ({:.2}, {:.2}) within {:.2} m (odometry frame)",
             r.x, r.y, r.radius
         ),
         Ok(aifnav_messages::GoalCommand::View) => format!("view {}", r.observation),

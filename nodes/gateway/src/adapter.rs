@@ -314,8 +314,6 @@ pub struct GatewayCore {
     believed: Option<u32>,
     /// Whether a map has been drawn (the trail is no longer).
     map_seen: bool,
-    /// The agent's last valid belief, which gives its frame (`None` until the first).
-    frame: Option<Belief>,
 }
 
 impl GatewayCore {
@@ -336,7 +334,6 @@ impl GatewayCore {
             trail: BTreeMap::new(),
             believed: None,
             map_seen: false,
-            frame: None,
         })
     }
 
@@ -542,16 +539,10 @@ impl GatewayCore {
     }
 
     /// Translates a goal pose from ROS (the odometry frame) into the goal service's
-    /// request (the agent's believed frame): carried from the odometry position of the
-    /// agent's last belief to its believed position and turned by its heading offset.
-    /// Before any belief the two frames are taken as one (the agent's frame starts as the
-    /// odometry's).
+    /// request, an odometry-frame pose that inference carries into the agent's frame.
     pub fn on_goal_pose(&mut self, ros: &PoseStamped) -> Result<GoalRequest, Rejected> {
-        let mut r = translate_goal_pose(ros, &self.cfg.goal_pose)
+        let r = translate_goal_pose(ros, &self.cfg.goal_pose)
             .map_err(|e| self.reject(Channel::GoalPose, e))?;
-        if let Some(b) = &self.frame {
-            [r.x, r.y] = b.agent_position([r.x, r.y]);
-        }
         self.stats.goal_poses += 1;
         Ok(r)
     }
@@ -608,7 +599,6 @@ impl GatewayCore {
     pub fn on_belief(&mut self, b: &Belief, now_ns: u64) -> Result<BeliefOutputs, Rejected> {
         let pose =
             translate_belief(b, &self.cfg.pose).map_err(|e| self.reject(Channel::Belief, e))?;
-        self.frame = Some(*b);
         self.stats.poses += 1;
         let believed = b.most_likely().map(|(s, _)| s);
         if self.map_seen {
@@ -1280,7 +1270,7 @@ mod tests {
         g.pose.orientation = Quaternion::from_yaw(2.0);
         assert_eq!(
             core.on_goal_pose(&g).unwrap(),
-            GoalRequest::pose(4.0, -2.0, 0.3)
+            GoalRequest::odometry_pose(4.0, -2.0, 0.3)
         );
         g.header.frame_id = "odom".into();
         let e = core.on_goal_pose(&g).unwrap_err();
@@ -1298,11 +1288,11 @@ mod tests {
         assert_eq!((s.goal_poses, s.rejected(Channel::GoalPose)), (1, 3));
     }
 
-    /// Once the agent has a belief, a goal in the odometry frame is carried into its
-    /// believed frame: odometry (1, 0) is believed (5, 5) with a quarter turn of heading
-    /// offset, so odometry (1, 1) is (6, 5).
+    /// A goal stays in the odometry frame whatever the agent believes: inference, which
+    /// holds the belief of its latest step, carries it into the agent's frame (the
+    /// gateway does not think; a belief it kept could be a step old).
     #[test]
-    fn goal_poses_are_carried_into_the_agents_frame_by_its_belief() {
+    fn goal_poses_go_to_inference_in_the_odometry_frame_whatever_the_belief() {
         let p = profile();
         let mut core = GatewayCore::from_profile(&p).unwrap();
         let b = Belief {
@@ -1322,10 +1312,9 @@ mod tests {
         g.pose.position.y = 1.0;
         g.pose.orientation = Quaternion::from_yaw(0.0);
         let r = core.on_goal_pose(&g).unwrap();
-        assert!(
-            (r.x - 6.0).abs() < 1e-9 && (r.y - 5.0).abs() < 1e-9,
-            "{r:?}"
+        assert_eq!(
+            r,
+            GoalRequest::odometry_pose(1.0, 1.0, p.topics.goal_radius)
         );
-        assert_eq!(r.radius, p.topics.goal_radius);
     }
 }

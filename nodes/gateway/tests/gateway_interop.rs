@@ -920,7 +920,7 @@ fn gateway_passes_cyclone_goal_poses_to_the_goal_service() {
     });
     let deadline = Instant::now() + DEADLINE;
     let first = serve_goals(&server, 1, deadline, |_| GoalReply::accepted(17));
-    assert_eq!(first, vec![GoalRequest::pose(2.5, -1.25, 0.75)]);
+    assert_eq!(first, vec![GoalRequest::odometry_pose(2.5, -1.25, 0.75)]);
     println!(
         "goal service got ({:.2}, {:.2}) radius {:.2}",
         first[0].x, first[0].y, first[0].radius
@@ -944,7 +944,7 @@ fn gateway_passes_cyclone_goal_poses_to_the_goal_service() {
     let second = serve_goals(&server, 1, deadline, |_| {
         GoalReply::rejected(18, "the test refuses")
     });
-    assert_eq!(second, vec![GoalRequest::pose(-3.0, 4.0, 0.75)]);
+    assert_eq!(second, vec![GoalRequest::odometry_pose(-3.0, 4.0, 0.75)]);
     assert_eq!(peer.line(), "acked");
     peer.finish();
     gw.wait("the refusal is counted", |s| s.goals.rejected == 1);

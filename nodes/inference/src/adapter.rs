@@ -369,6 +369,11 @@ impl InferenceNode {
                 GoalCommand::Pose => self
                     .set_goal(crate::Goal::pose(r.x, r.y, r.radius))
                     .map_err(|e| e.to_string()),
+                GoalCommand::OdometryPose => {
+                    let [x, y] = self.odometry_to_agent([r.x, r.y]);
+                    self.set_goal(crate::Goal::pose(x, y, r.radius))
+                        .map_err(|e| e.to_string())
+                }
                 GoalCommand::View => self
                     .set_goal(crate::Goal::observation(r.observation))
                     .map_err(|e| e.to_string()),
@@ -388,6 +393,22 @@ impl InferenceNode {
                 GoalReply::rejected(step, &reason)
             }
         }
+    }
+
+    /// A position of the odometry frame in the agent's frame: carried from the odometry
+    /// position of the latest step to the position believed after it, and turned by the
+    /// heading offset (what [`BeliefMsg::agent_position`] does with the published belief).
+    /// Before the first step the two frames are one.
+    pub fn odometry_to_agent(&self, odom: [f64; 2]) -> [f64; 2] {
+        let Some(at) = self.last_odom else {
+            return odom;
+        };
+        let d = rotate(
+            [odom[0] - at[0], odom[1] - at[1]],
+            -self.model.heading_offset(),
+        );
+        let p = self.model.pose();
+        [p[0] + d[0], p[1] + d[1]]
     }
 
     /// Whether the agent has nothing left to do after `last` (the belief of its latest
@@ -791,6 +812,25 @@ mod tests {
         );
         let d = (goal.x - at.0).hypot(goal.y - at.1);
         assert!((d - p.model.spacing()).abs() < 1e-6, "{d}");
+
+        // A goal given in the odometry frame is carried into the agent's by this step:
+        // 1 m ahead along the odometry's x axis is 1 m along −offset from the believed
+        // position, where the published belief puts it too.
+        let ahead = [at.0 + 1.0, at.1];
+        let r = node.on_goal_request(&GoalRequest::odometry_pose(ahead[0], ahead[1], 0.4));
+        assert_eq!(r.status().unwrap(), aifnav_messages::GoalStatus::Accepted);
+        let [gx, gy, radius] = node.model().goal().unwrap().pose.unwrap();
+        let want = [belief.x + offset.cos(), belief.y - offset.sin()];
+        assert!(
+            (gx - want[0]).abs() < 1e-12 && (gy - want[1]).abs() < 1e-12,
+            "({gx}, {gy}) against {want:?}"
+        );
+        let published = belief.agent_position(ahead);
+        assert!((gx - published[0]).abs() < 1e-12 && (gy - published[1]).abs() < 1e-12);
+        assert_eq!(radius, 0.4);
+        // Before any step the two frames are one.
+        let fresh = InferenceNode::new(&p, 3).unwrap();
+        assert_eq!(fresh.odometry_to_agent([2.0, -1.0]), [2.0, -1.0]);
     }
 
     #[test]

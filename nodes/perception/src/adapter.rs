@@ -77,6 +77,7 @@ impl PerceptionNode {
         let matcher = MatcherConfig {
             match_threshold: p.match_threshold,
             local_radius: p.local_match_radius,
+            local_candidates: p.local_match_candidates as usize,
             max_shift: shift_for_yaw_tolerance(p.yaw_tolerance_deg.to_radians(), w),
             ..MatcherConfig::default()
         };

@@ -46,6 +46,10 @@ pub struct PerceptionParams {
     /// Views of states within this distance of the predicted pose are compared first,
     /// metres.
     pub local_match_radius: f64,
+    /// Views within `local_match_radius` compared at most: the nearest, then the others
+    /// nearest by global descriptor (where the robot has stood many times dozens lie
+    /// within the radius). Between 1 and 100,000.
+    pub local_match_candidates: u32,
     /// A match measures the heading error (`model.heading_gain`) only when the matched
     /// view was stored within this distance of the believed position, metres, and its
     /// column shift is inside the tolerance (not at its edge): seen from farther, the
@@ -71,6 +75,7 @@ impl Default for PerceptionParams {
             ssim_k1: 0.01,
             ssim_k2: 0.03,
             local_match_radius: 2.0,
+            local_match_candidates: 16,
             heading_match_radius: 0.5,
             view_cache: 1024,
         }
@@ -102,6 +107,12 @@ impl PerceptionParams {
         check::open_unit("perception.ssim_k1", self.ssim_k1)?;
         check::open_unit("perception.ssim_k2", self.ssim_k2)?;
         check::positive("perception.local_match_radius", self.local_match_radius)?;
+        check::range_u32(
+            "perception.local_match_candidates",
+            self.local_match_candidates,
+            1,
+            100_000,
+        )?;
         check::non_negative("perception.heading_match_radius", self.heading_match_radius)?;
         check::range_u32("perception.view_cache", self.view_cache, 1, 1_000_000)?;
         Ok(())

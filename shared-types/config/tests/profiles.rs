@@ -157,6 +157,18 @@ fn out_of_range_value_names_the_key() {
         }
         None => panic!("expected an invalid value, got {err:?}"),
     }
+
+    // The local pass compares at least one view.
+    let err = RobotProfile::from_toml_str(
+        "name = \"n\"\n[perception]\nlocal_match_candidates = 0\n",
+        "local.toml",
+    )
+    .unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("perception.local_match_candidates = 0"),
+        "{err}"
+    );
 }
 
 #[test]

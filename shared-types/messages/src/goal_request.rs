@@ -20,6 +20,14 @@ code_enum! {
         View = 2,
         /// Drop the goal and go back to exploring.
         Clear = 3,
+        /// Go to `(x, y)` of the odometry frame (the robot's odometry as its driver or the
+        /// simulator reports it), reached within `radius`. Inference carries it into the
+        /// agent's frame with its latest step: from the odometry position of that step to
+        /// the believed position, turned by the agent's heading offset (before its first
+        /// step the two frames are one). The odometry drifts from the agent's map, so a
+        /// goal known on the robot's own odometry (or on a fixed map, through the
+        /// odometry's origin) is sent this way, not as a [`GoalCommand::Pose`].
+        OdometryPose = 4,
     }
 }
 
@@ -61,6 +69,15 @@ impl GoalRequest {
         }
     }
 
+    /// Go to `(x, y)` of the odometry frame, reached within `radius`
+    /// ([`GoalCommand::OdometryPose`]).
+    pub fn odometry_pose(x: f64, y: f64, radius: f64) -> Self {
+        Self {
+            command: GoalCommand::OdometryPose.code(),
+            ..Self::pose(x, y, radius)
+        }
+    }
+
     /// Go where view `observation` is seen.
     pub fn view(observation: u32) -> Self {
         Self {
@@ -91,7 +108,10 @@ impl GoalRequest {
     /// Checks the command and, for a pose, the position and radius.
     pub fn validate(&self) -> Result<(), MessageError> {
         let f = FieldName::new;
-        if self.command()? == GoalCommand::Pose {
+        if matches!(
+            self.command()?,
+            GoalCommand::Pose | GoalCommand::OdometryPose
+        ) {
             for (name, v) in [("GoalRequest.x", self.x), ("GoalRequest.y", self.y)] {
                 check::finite(f(name), v)?;
                 if v.abs() > Self::MAX_COORDINATE {
@@ -245,6 +265,19 @@ mod tests {
         );
         assert_eq!(
             field(GoalRequest::pose(0.0, 0.0, 5e3)),
+            "GoalRequest.radius"
+        );
+        // An odometry-frame pose is checked the same way.
+        let odom = GoalRequest::odometry_pose(1.0, -2.0, 0.5);
+        assert_eq!(odom.command().unwrap(), GoalCommand::OdometryPose);
+        assert_eq!((odom.x, odom.y, odom.radius), (1.0, -2.0, 0.5));
+        assert!(odom.validate().is_ok());
+        assert_eq!(
+            field(GoalRequest::odometry_pose(0.0, f64::NAN, 1.0)),
+            "GoalRequest.y"
+        );
+        assert_eq!(
+            field(GoalRequest::odometry_pose(0.0, 0.0, 0.0)),
             "GoalRequest.radius"
         );
         let mut unknown = GoalRequest::clear();

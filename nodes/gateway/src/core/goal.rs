@@ -1,9 +1,10 @@
-//! `geometry_msgs/PoseStamped` on `/aifnav/goal_pose` → a pose [`GoalRequest`] for the
-//! stack's goal service.
+//! `geometry_msgs/PoseStamped` on `/aifnav/goal_pose` → an odometry-frame pose
+//! [`GoalRequest`] for the stack's goal service.
 //!
-//! The goal service takes poses in the agent's frame: its odometry frame, the frame of
-//! [`aifnav_messages::Belief`]'s pose (what `aifnav goal --pose X,Y --frame agent` sends).
-//! `aifnav goal --frame map` can carry a map pose into that frame only because the
+//! The goal service takes poses in the odometry frame
+//! ([`aifnav_messages::GoalCommand::OdometryPose`], what `aifnav goal --frame odometry`
+//! sends) and carries them into the agent's frame itself, with the agent's latest step.
+//! `aifnav goal --frame map` can carry a map pose into the odometry frame only because the
 //! simulator publishes its odometry origin; on a robot that transform is TF's `map → odom`,
 //! which the gateway does not follow. So a goal must be stamped with the profile's
 //! `topics.odom_frame` (RViz: fixed frame = that frame); any other `frame_id` is refused
@@ -59,7 +60,7 @@ pub fn translate_goal_pose(
         &ros.pose.orientation,
         cfg.quaternion_tolerance,
     )?;
-    let request = GoalRequest::pose(x, y, cfg.radius);
+    let request = GoalRequest::odometry_pose(x, y, cfg.radius);
     request.validate()?;
     Ok(request)
 }
@@ -95,9 +96,9 @@ mod tests {
         };
         let r =
             translate_goal_pose(&goal("odom", 2.5, -1.0, Quaternion::from_yaw(1.0)), &cfg).unwrap();
-        assert_eq!(r.command().unwrap(), GoalCommand::Pose);
+        assert_eq!(r.command().unwrap(), GoalCommand::OdometryPose);
         assert_eq!((r.x, r.y, r.radius), (2.5, -1.0, 0.4));
-        assert_eq!(r, GoalRequest::pose(2.5, -1.0, 0.4));
+        assert_eq!(r, GoalRequest::odometry_pose(2.5, -1.0, 0.4));
     }
 
     #[test]

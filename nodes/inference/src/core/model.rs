@@ -251,9 +251,14 @@ impl Model {
     pub fn belief(&self) -> &Belief {
         &self.belief
     }
-    /// Believed pose (odometry frame).
+    /// Believed position (the agent's frame).
     pub fn pose(&self) -> [f64; 2] {
         [self.pose.x, self.pose.y]
+    }
+    /// The heading offset: a direction `φ` of the agent's frame is `φ + heading_offset`
+    /// in the odometry frame (0 with `heading_gain = 0`).
+    pub fn heading_offset(&self) -> f64 {
+        self.heading_offset
     }
     pub fn state_pose(&self, s: StateId) -> [f64; 2] {
         let p = self.poses[s as usize];

@@ -5,7 +5,10 @@
 //! stored ones by shift-tolerant SSIM ([`crate::core::ssim`](mod@crate::core::ssim)):
 //!
 //! 1. **local**: the views stored within `local_radius` of the predicted position,
-//!    found through a uniform grid (cell = `local_radius`), nearest first;
+//!    found through a uniform grid (cell = `local_radius`): the nearest first, then the
+//!    others nearest first by global descriptor, at most `local_candidates` in all (where
+//!    the robot has stood many times there are dozens of views within the radius; the
+//!    ones not compared stay open to the global pass);
 //! 2. **global**: the other views, only when the agent is lost or no local view
 //!    reaches `match_threshold` (the latter can be turned off: `global_fallback`).
 //!    [`GlobalSearch::Indexed`] (default) compares only the `candidates` views nearest
@@ -46,7 +49,7 @@ use rustc_hash::FxHashMap;
 
 use crate::core::error::{PerceptionError, Result};
 use crate::core::gray::GrayImage;
-use crate::core::index::{Describer, GlobalIndex};
+use crate::core::index::{self, Describer, GlobalIndex};
 use crate::core::ssim::{PreparedView, ShiftMatch, SsimParams, SsimScratch};
 use crate::core::views::{Access, InMemoryViews, ViewSource};
 
@@ -60,6 +63,10 @@ pub struct MatcherConfig {
     /// Radius around the predicted position searched first, metres (default 1.5; a few
     /// times the state spacing plus the expected drift).
     pub local_radius: f64,
+    /// Views the local pass compares at most (default [`DEFAULT_LOCAL_CANDIDATES`], at
+    /// least 1): the nearest by position, then the others within `local_radius` nearest
+    /// to the query's global descriptor ([`crate::core::index`]), ties by position.
+    pub local_candidates: usize,
     /// Circular column shifts tried, ± columns (default 8 = ±11.25° at 256 columns); see
     /// [`shift_for_yaw_tolerance`].
     pub max_shift: usize,
@@ -85,6 +92,13 @@ pub struct MatcherConfig {
     pub compare_threads: usize,
 }
 
+/// Views the local pass compares at most, by default. Measured on two 2,000-step runs of
+/// the 3.5 m lidar (the shipped warehouse, where 36 views lie within the radius on
+/// average, and nav2_bringup's warehouse), the best local view was among the nearest by
+/// position plus the 15 nearest by descriptor in all 1,251 local matches (among 12 in
+/// all but 2), and among the 16 nearest by position alone in all but 17.
+pub const DEFAULT_LOCAL_CANDIDATES: usize = 16;
+
 /// Candidates of the global pass by default. Each costs one SSIM shift search (on
 /// rendered panoramas the pruning rarely stops one early: flat floor and wall regions keep
 /// the score near the threshold), so K bounds the cost of an unmatched view. The recall
@@ -108,6 +122,7 @@ impl Default for MatcherConfig {
         Self {
             match_threshold: 0.7,
             local_radius: 1.5,
+            local_candidates: DEFAULT_LOCAL_CANDIDATES,
             max_shift: 8,
             prune: true,
             global_fallback: true,
@@ -210,8 +225,10 @@ pub struct ViewMemory {
     /// Descriptor of every view, index = id.
     index: GlobalIndex,
     describer: Describer,
-    /// The query's descriptor, and the global candidates (distance, id).
+    /// The query's descriptor (`described`: computed for the current search), and the
+    /// global candidates (distance, id).
     descriptor: Vec<u8>,
+    described: bool,
     candidates: Vec<(u32, ViewId)>,
     scratch: SsimScratch,
     /// One more scratch per extra thread of `compare_threads`.
@@ -221,9 +238,11 @@ pub struct ViewMemory {
     fetched: Vec<GrayImage>,
     results: Vec<(Option<ShiftMatch>, u64)>,
     query: PreparedView,
-    /// Reused buffers: local candidates (distance², id), global order (key, id), and
-    /// per-view marks of the current match.
+    /// Reused buffers: local candidates (distance², id) and their ranking by descriptor
+    /// (descriptor distance, distance², id), global order (key, id), and per-view marks
+    /// of the current match.
     local: Vec<(f64, ViewId)>,
+    ranked: Vec<(u32, f64, ViewId)>,
     order: Vec<(f32, ViewId)>,
     mark: Vec<u32>,
     generation: u32,
@@ -258,6 +277,13 @@ impl ViewMemory {
             ));
         }
         check_global(cfg.global)?;
+        if cfg.local_candidates == 0 {
+            return Err(PerceptionError::param(
+                "local_candidates",
+                cfg.local_candidates,
+                "must be >= 1",
+            ));
+        }
         if cfg.compare_threads == 0 {
             return Err(PerceptionError::param(
                 "compare_threads",
@@ -280,6 +306,7 @@ impl ViewMemory {
             index,
             describer,
             descriptor: Vec::new(),
+            described: false,
             candidates: Vec::new(),
             scratch: SsimScratch::new(cfg.ssim)?,
             workers: (1..cfg.compare_threads)
@@ -289,6 +316,7 @@ impl ViewMemory {
             results: Vec::new(),
             query: PreparedView::default(),
             local: Vec::new(),
+            ranked: Vec::new(),
             order: Vec::new(),
             mark: Vec::new(),
             generation: 0,
@@ -428,6 +456,7 @@ impl ViewMemory {
                 "must be finite",
             ));
         }
+        self.described = false;
         Ok(self.store(view, pose))
     }
 
@@ -481,9 +510,8 @@ impl ViewMemory {
 
     fn store(&mut self, view: &GrayImage, pose: Option<[f64; 2]>) -> ViewId {
         let id = ViewId::try_from(self.views.len()).expect("fewer than 2^32 views");
-        self.describer
-            .describe(view, &mut self.descriptor)
-            .expect("sizes checked on entry");
+        // The search that found no match may have described it already.
+        self.describe(view).expect("sizes checked on entry");
         let index_id = self
             .index
             .push(&self.descriptor)
@@ -646,13 +674,14 @@ impl ViewMemory {
             self.generation = 1;
         }
         let generation = self.generation;
+        self.described = false;
         let threshold = self.cfg.match_threshold;
         let mut stats = MatchStats::default();
         let mut best: Option<(ShiftMatch, ViewId)> = None;
 
         // 1. Local pass.
         if let Some(p) = pose {
-            self.local_pass(p, generation, access, &mut best, &mut stats)?;
+            self.local_pass(view, p, generation, access, &mut best, &mut stats)?;
         }
 
         // 2. Global pass, only when needed.
@@ -664,10 +693,21 @@ impl ViewMemory {
         Ok((best, stats))
     }
 
-    /// The local pass: compares the views indexed within `local_radius` of `p`, nearest
-    /// first, marking each with `generation`.
+    /// The query's global descriptor, computed once per search.
+    fn describe(&mut self, view: &GrayImage) -> Result<()> {
+        if !self.described {
+            self.describer.describe(view, &mut self.descriptor)?;
+            self.described = true;
+        }
+        Ok(())
+    }
+
+    /// The local pass: compares the views indexed within `local_radius` of `p`, the
+    /// nearest first, then (beyond `local_candidates`, the others ranked by descriptor)
+    /// the others, marking each compared one with `generation`.
     fn local_pass(
         &mut self,
+        view: &GrayImage,
         p: [f64; 2],
         generation: u32,
         access: Access,
@@ -696,6 +736,23 @@ impl ViewMemory {
         }
         local.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         stats.local_candidates = local.len();
+        let k = self.cfg.local_candidates;
+        if local.len() > k {
+            // Keep the nearest; rank the others by how like the query they look.
+            self.describe(view)?;
+            let mut ranked = std::mem::take(&mut self.ranked);
+            ranked.clear();
+            ranked.extend(local[1..].iter().map(|&(d2, id)| {
+                let d = self.index.descriptor(id).expect("every view is indexed");
+                (index::distance(&self.descriptor, d), d2, id)
+            }));
+            ranked.sort_unstable_by(|a, b| {
+                a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2))
+            });
+            local.truncate(1);
+            local.extend(ranked[..k - 1].iter().map(|&(_, d2, id)| (d2, id)));
+            self.ranked = ranked;
+        }
         for &(_, id) in &local {
             self.mark[id as usize] = generation;
         }
@@ -740,7 +797,7 @@ impl ViewMemory {
                 done?;
             }
             GlobalSearch::Indexed { candidates } => {
-                self.describer.describe(view, &mut self.descriptor)?;
+                self.describe(view)?;
                 let mut cands = std::mem::take(&mut self.candidates);
                 let mark = &self.mark;
                 self.index.nearest(
@@ -887,6 +944,49 @@ pub(crate) mod tests {
             m.set_global_search(GlobalSearch::Indexed { candidates: 0 })
                 .is_err()
         );
+    }
+
+    /// Where dozens of views lie within the radius (a place the robot stood at many
+    /// times), the local pass compares the nearest and then the ones most like the query
+    /// by descriptor, `local_candidates` in all; the ones it does not compare stay open to
+    /// the global pass.
+    #[test]
+    fn a_crowded_place_compares_the_nearest_and_the_most_alike() {
+        let crowded = |local_candidates| {
+            let cfg = MatcherConfig {
+                local_candidates,
+                ..MatcherConfig::default()
+            };
+            let mut m = ViewMemory::new(cfg, W, H).unwrap();
+            // 40 distinct views within 1 m of the origin, the later the farther.
+            for i in 0..40u64 {
+                let (r, a) = (0.025 * (i + 1) as f64, 2.4 * i as f64);
+                let p = [r * a.cos(), r * a.sin()];
+                assert_eq!(m.insert(&noise(500 + i), Some(p)).unwrap(), i as ViewId);
+            }
+            m
+        };
+        // The query is the farthest view, seen again.
+        let q = perturbed(&noise(539), 5);
+        let mut m = crowded(4);
+        let r = m.match_view(&q, [0.0, 0.0], false).unwrap();
+        assert_eq!((r.id, r.is_new), (39, false));
+        assert!(!r.stats.global_search, "{:?}", r.stats);
+        assert_eq!(r.stats.local_candidates, 40);
+        assert_eq!(r.stats.comparisons, 4);
+        // Comparing only the nearest, the local pass misses it and the global pass,
+        // which skips only the views already compared, finds it.
+        let mut m = crowded(1);
+        let r = m.match_view(&q, [0.0, 0.0], false).unwrap();
+        assert_eq!((r.id, r.is_new), (39, false));
+        assert!(r.stats.global_search);
+        assert_eq!(r.stats.comparisons, 1 + DEFAULT_GLOBAL_CANDIDATES);
+        let cfg = MatcherConfig {
+            local_candidates: 0,
+            ..MatcherConfig::default()
+        };
+        let e = ViewMemory::new(cfg, W, H).unwrap_err().to_string();
+        assert!(e.contains("local_candidates"), "{e}");
     }
 
     #[test]
