@@ -130,20 +130,16 @@ pub fn run(a: &GoalArgs) -> anyhow::Result<()> {
         reached.step, reached.x, reached.y, reached.state
     );
     if let Some(s) = latest_status(&status) {
-        // The goal's map position is known for a map or odometry goal, not for a pose
-        // in the agent's frame (which drifts from the map with the agent's belief).
-        let goal = match a.frame {
-            GoalFrame::Map => a.pose.map(|[x, y]| (x, y)),
-            GoalFrame::Odometry | GoalFrame::Agent => None,
-        };
-        match goal {
-            Some((gx, gy)) => println!(
+        // The goal's map position is known only for a map goal (poses of the agent's
+        // and the odometry's frames drift from the map).
+        match (a.frame, a.pose) {
+            (GoalFrame::Map, Some([gx, gy])) => println!(
                 "ground truth: robot at ({:.2}, {:.2}) in the map frame, {:.2} m from the goal",
                 s.x,
                 s.y,
                 (s.x - gx).hypot(s.y - gy)
             ),
-            None => println!(
+            _ => println!(
                 "ground truth: robot at ({:.2}, {:.2}) in the map frame",
                 s.x, s.y
             ),

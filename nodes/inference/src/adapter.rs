@@ -395,20 +395,19 @@ impl InferenceNode {
         }
     }
 
-    /// A position of the odometry frame in the agent's frame: carried from the odometry
-    /// position of the latest step to the position believed after it, and turned by the
-    /// heading offset (what [`BeliefMsg::agent_position`] does with the published belief).
+    /// A position of the odometry frame in the agent's frame, carried by the latest step
+    /// ([`aifnav_messages::odometry_to_agent`], as the published belief carries it).
     /// Before the first step the two frames are one.
     pub fn odometry_to_agent(&self, odom: [f64; 2]) -> [f64; 2] {
-        let Some(at) = self.last_odom else {
-            return odom;
-        };
-        let d = rotate(
-            [odom[0] - at[0], odom[1] - at[1]],
-            -self.model.heading_offset(),
-        );
-        let p = self.model.pose();
-        [p[0] + d[0], p[1] + d[1]]
+        match self.last_odom {
+            Some(at) => aifnav_messages::odometry_to_agent(
+                odom,
+                at,
+                self.model.pose(),
+                self.model.heading_offset(),
+            ),
+            None => odom,
+        }
     }
 
     /// Whether the agent has nothing left to do after `last` (the belief of its latest

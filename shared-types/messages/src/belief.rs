@@ -92,9 +92,12 @@ impl Belief {
     /// odometry position this belief answered (`odom_x`, `odom_y`) to its believed position
     /// (`x`, `y`), turned by `−heading_offset`.
     pub fn agent_position(&self, odom: [f64; 2]) -> [f64; 2] {
-        let (s, c) = (-self.heading_offset).sin_cos();
-        let (dx, dy) = (odom[0] - self.odom_x, odom[1] - self.odom_y);
-        [self.x + c * dx - s * dy, self.y + s * dx + c * dy]
+        odometry_to_agent(
+            odom,
+            [self.odom_x, self.odom_y],
+            [self.x, self.y],
+            self.heading_offset,
+        )
     }
 
     /// The mode, if its code is known.
@@ -256,6 +259,25 @@ impl Default for Belief {
             odom_y: 0.0,
         }
     }
+}
+
+/// The odometry position `odom` carried into the agent's frame by one step of the agent:
+/// from the odometry position `odom_at` of that step to the position `believed_at` the
+/// agent believed then, turned by `−heading_offset` (the agent's frame is the odometry's
+/// turned by the heading offset). The one place this carry is written: the [`Belief`]'s
+/// [`Belief::agent_position`] and inference's goals in the odometry frame use it.
+pub fn odometry_to_agent(
+    odom: [f64; 2],
+    odom_at: [f64; 2],
+    believed_at: [f64; 2],
+    heading_offset: f64,
+) -> [f64; 2] {
+    let (s, c) = (-heading_offset).sin_cos();
+    let (dx, dy) = (odom[0] - odom_at[0], odom[1] - odom_at[1]);
+    [
+        believed_at[0] + c * dx - s * dy,
+        believed_at[1] + s * dx + c * dy,
+    ]
 }
 
 #[cfg(test)]

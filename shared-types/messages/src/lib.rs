@@ -86,7 +86,7 @@ mod stamp;
 
 pub mod services;
 
-pub use belief::{Belief, Mode};
+pub use belief::{Belief, Mode, odometry_to_agent};
 pub use cmd_vel::CmdVel;
 pub use error::{FieldName, MessageError};
 pub use goal_request::{GoalCommand, GoalReply, GoalRequest, GoalStatus};
