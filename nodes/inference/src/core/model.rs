@@ -1117,6 +1117,22 @@ impl Model {
             self.last_plan = children;
             a
         };
+        let exploration = crate::core::planner::exploration_status(&self.plan_view());
+        // Exploring with no goal, STAY earns nothing: the tree chose it because no path
+        // within its horizon was worth more than 0, and staying changes nothing it plans
+        // with, so it would stay for good. Yet the verdict found an imagined state worth
+        // its expected free energy by the cheapest way there (`G < 0`, the map-wide
+        // search the tree's discounted horizon does not see to the end): the agent takes
+        // that way's first move. Once that way is blocked, its collision cost rises until
+        // the state is not worth it and the verdict says complete.
+        let action = match (action, exploration.way) {
+            (Action::Stay, Some(k))
+                if mode == Mode::Explore && self.goal.is_none() && !exploration.complete =>
+            {
+                Action::Heading(k as u16)
+            }
+            (a, _) => a,
+        };
         let target_state = self.target_of(action, state);
         self.last_action = Some(action);
         let tp = self.poses[target_state as usize];
@@ -1133,7 +1149,7 @@ impl Model {
             heading_offset: self.heading_offset,
             surprise,
             new_states: created,
-            exploration: crate::core::planner::exploration_status(&self.plan_view()),
+            exploration,
         }
     }
 
@@ -1798,5 +1814,71 @@ mod tests {
             "the correction shrinks the variance: {}",
             m.pose_var
         );
+    }
+
+    /// A corridor of `n` known places that all look the same (one view learnt at each, so
+    /// nothing new to see or to tell apart there), each move along it with a 10 % risk
+    /// of being blocked, and an imagined place at its end; the agent at the first place.
+    /// The imagined place lies beyond the tree's horizon (14 steps).
+    fn corridor_to_an_imagined_place(n: usize) -> (Model, StateId) {
+        let mut m = Model::new(ModelParams::default(), 5).unwrap();
+        let mut prev = m.add_state([0.0, 0.0], StateStatus::Visited);
+        m.observe(prev, 0, 500.0);
+        let first = prev;
+        for i in 1..=n {
+            let status = if i == n {
+                StateStatus::Imagined
+            } else {
+                StateStatus::Visited
+            };
+            let s = m.add_state([i as f64 * 0.65, 0.0], status);
+            if i < n {
+                m.observe(s, 0, 500.0);
+            }
+            // Edge 9, self-loop 1: P(blocked) = 0.1.
+            m.link(prev, 0, s, 8.0);
+            m.link(s, 6, prev, 8.0);
+            prev = s;
+        }
+        m.place_at(first);
+        (m, first)
+    }
+
+    #[test]
+    fn an_agent_the_tree_would_park_takes_the_way_the_verdict_found() {
+        let (mut m, _) = corridor_to_an_imagined_place(31);
+        let (tree_choice, children) = crate::core::planner::plan(&m.plan_view());
+        assert_eq!(
+            tree_choice,
+            Action::Stay,
+            "the corridor is too long for the tree: {children:?}"
+        );
+        let d = m.decide(0, 0.0, 0);
+        assert!(
+            !d.exploration.complete && d.exploration.best_g < 0.0,
+            "{:?}",
+            d.exploration
+        );
+        assert_eq!(d.exploration.way, Some(0), "{:?}", d.exploration);
+        assert_eq!(d.action, Action::Heading(0));
+        assert_eq!(d.target_state, 1);
+
+        // A corridor so long that the place is not worth the risk of the way: complete,
+        // and the agent stays.
+        let (mut m, _) = corridor_to_an_imagined_place(60);
+        let d = m.decide(0, 0.0, 0);
+        assert!(d.exploration.complete, "{:?}", d.exploration);
+        assert_eq!(d.action, Action::Stay);
+
+        // With a goal the fallback does not apply: the goal decides.
+        let (mut m, first) = corridor_to_an_imagined_place(31);
+        m.set_goal(Goal {
+            observation: None,
+            pose: Some([0.0, 0.0, 0.5]),
+        })
+        .unwrap();
+        m.place_at(first);
+        let d = m.decide(0, 0.0, 0);
+        assert_eq!(d.action, Action::Stay, "{:?}", d.exploration);
     }
 }

@@ -17,7 +17,10 @@
 //! [`exploration_status`] is the agent's own verdict on exploration: the best expected
 //! free energy `G(s) = collision(path to s) − R(s)` over the imagined states reachable
 //! from the belief; exploration is complete when no reachable imagined state has
-//! `G < 0`.
+//! `G < 0`. The search also gives the first heading of the cheapest way to the best one
+//! ([`ExplorationStatus::way`]): exploring with no goal, a tree that chose STAY (no path
+//! within its horizon worth more than 0) while the verdict is not complete would park
+//! the agent for good, so the model's decision takes that heading instead.
 //!
 //! STAY earns the goal utility of where the agent is, never the novelty again.
 //!
@@ -667,6 +670,9 @@ pub struct ExplorationStatus {
     /// No reachable imagined state is worth its expected free energy (`best_g ≥ 0`), and
     /// the agent is not lost.
     pub complete: bool,
+    /// The first heading of the cheapest way to [`Self::best_state`] from the state of
+    /// the belief it starts at (`None` when the agent may already be there).
+    pub way: Option<usize>,
 }
 
 /// States the exploration verdict settles at most per step. A map that has imagined
@@ -712,6 +718,7 @@ pub(crate) fn exploration_status(m: &PlanView) -> ExplorationStatus {
         collision: f64::INFINITY,
         information: 0.0,
         complete: false,
+        way: None,
     };
     if m.belief.argmax().is_none() {
         out.complete = !m.lost;
@@ -741,7 +748,7 @@ pub(crate) fn exploration_status(m: &PlanView) -> ExplorationStatus {
     let mut decided = false;
     while let Some(Reverse((bits, u))) = heap.pop() {
         let d = f64::from_bits(bits);
-        let Some(&(best, p_in)) = dist.get(&u) else {
+        let Some(&(best, p_in, first)) = dist.get(&u) else {
             continue;
         };
         if d > best {
@@ -762,6 +769,7 @@ pub(crate) fn exploration_status(m: &PlanView) -> ExplorationStatus {
             let g = d - r;
             if g < out.best_g {
                 (out.best_state, out.best_g, out.collision, out.information) = (Some(u), g, d, r);
+                out.way = (first != NO_HEADING).then_some(usize::from(first));
             }
             // An imagined state is a destination: the way on is not known yet (unless
             // the agent may be there).
@@ -769,7 +777,7 @@ pub(crate) fn exploration_status(m: &PlanView) -> ExplorationStatus {
                 continue;
             }
         }
-        relax_exits(m, u, d, &mut dist, &mut heap);
+        relax_exits(m, u, d, first, &mut dist, &mut heap);
     }
     // An exhausted heap is decided too: every reachable state was scored.
     decided |= heap.is_empty();
@@ -777,10 +785,13 @@ pub(crate) fn exploration_status(m: &PlanView) -> ExplorationStatus {
     out
 }
 
-/// Per state: the cost of the cheapest way there, and the probability that the last
-/// move of that way arrives (an imagined state's information is gained only if the
-/// move into it succeeds; 1 for the belief's own states).
-type StatusDist = FxHashMap<StateId, (f64, f64)>;
+/// Per state: the cost of the cheapest way there, the probability that the last move
+/// of that way arrives (an imagined state's information is gained only if the move into
+/// it succeeds; 1 for the belief's own states), and the way's first heading
+/// ([`NO_HEADING`] for the belief's own states).
+type StatusDist = FxHashMap<StateId, (f64, f64, u8)>;
+/// The first heading of a way that has no move yet.
+const NO_HEADING: u8 = u8::MAX;
 /// The search's queue: costs are >= 0, ordered by their bits (a non-negative f64 orders
 /// like its bits).
 type StatusHeap = BinaryHeap<Reverse<(u64, StateId)>>;
@@ -791,16 +802,23 @@ fn status_search_start(m: &PlanView) -> (StatusDist, StatusHeap) {
     let mut heap = BinaryHeap::new();
     for &(s, q) in m.belief.entries() {
         let d = (-q.max(1e-300).ln()).max(0.0);
-        dist.insert(s, (d, 1.0));
+        dist.insert(s, (d, 1.0, NO_HEADING));
         heap.push(Reverse((d.to_bits(), s)));
     }
     (dist, heap)
 }
 
-/// Relaxes the strongest exit of every heading from `u` (reached at cost `d`), edge
-/// cost the expected collision of that action.
-fn relax_exits(m: &PlanView, u: StateId, d: f64, dist: &mut StatusDist, heap: &mut StatusHeap) {
-    for t in m.trans {
+/// Relaxes the strongest exit of every heading from `u` (reached at cost `d` by a way
+/// whose first heading is `first`), edge cost the expected collision of that action.
+fn relax_exits(
+    m: &PlanView,
+    u: StateId,
+    d: f64,
+    first: u8,
+    dist: &mut StatusDist,
+    heap: &mut StatusHeap,
+) {
+    for (k, t) in m.trans.iter().enumerate() {
         let mut best: Option<(StateId, f64)> = None;
         t.for_each_successor(u, |to, p| {
             if to != u && best.is_none_or(|b| p > b.1) {
@@ -810,8 +828,9 @@ fn relax_exits(m: &PlanView, u: StateId, d: f64, dist: &mut StatusDist, heap: &m
         let Some((to, _)) = best else { continue };
         let p_arrive = 1.0 - t.prob(u, u).min(MAX_P_COLLISION);
         let nd = d - p_arrive.ln();
-        if dist.get(&to).is_none_or(|&(old, _)| nd < old) {
-            dist.insert(to, (nd, p_arrive));
+        if dist.get(&to).is_none_or(|&(old, _, _)| nd < old) {
+            let first = if first == NO_HEADING { k as u8 } else { first };
+            dist.insert(to, (nd, p_arrive, first));
             heap.push(Reverse((nd.to_bits(), to)));
         }
     }
