@@ -210,8 +210,16 @@ fn check_run(out: &Path, s: &Value, baseline: f64, nav2: bool) {
             num(robot, "cmd_vels"),
             num(server, "cmd_vels"),
         );
-        // Every goal of the agent went through the action and came back as a motion result.
-        assert_eq!(num(server, "accepted"), num(gw, "nav2_goals"), "{server}");
+        // Every goal of the agent went through the action and came back as a motion result,
+        // but the last one the gateway sent: the run ends on the simulator's distance limit
+        // while that goal may still be on its way over DDS (measured: the server accepted 17
+        // of 18 once under the full test run's load, and all 18 in three runs alone), as the
+        // last motion result may be missing (below).
+        let (accepted, sent) = (num(server, "accepted"), num(gw, "nav2_goals"));
+        assert!(
+            accepted == sent || accepted + 1.0 == sent,
+            "the server accepted {accepted} of the gateway's {sent} goals: {server}"
+        );
         assert!(num(server, "succeeded") >= 1.0, "{server}");
         assert!(num(gw, "nav2_motion_results") >= steps - 1.0, "{gw}");
         assert!(num(gw, "nav2_feedbacks") >= 1.0, "{gw}");
