@@ -1126,9 +1126,8 @@ impl Model {
         // that way's first move. Once that way is blocked, its collision cost rises until
         // the state is not worth it and the verdict says complete.
         let action = match (action, exploration.way) {
-            (Action::Stay, Some(k))
-                if mode == Mode::Explore && self.goal.is_none() && !exploration.complete =>
-            {
+            // Explore: not lost, and no goal.
+            (Action::Stay, Some(k)) if mode == Mode::Explore && !exploration.complete => {
                 Action::Heading(k as u16)
             }
             (a, _) => a,
