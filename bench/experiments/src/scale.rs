@@ -55,15 +55,17 @@
 //!
 //! A fifth line, `compaction`, times what the inference node's loop pays for a
 //! compaction, which it starts after it has published a goal every 1,000 journal
-//! entries ([`Persistence::start_background`]: the entries recorded and the model
-//! copied) and finishes at a later step once the compaction's thread has written the
+//! entries ([`Persistence::start_background`]: the entries recorded and the node's
+//! checkpoint copy brought up to date with what the 1,000 steps before it changed: the
+//! bench runs them, untimed, before each compaction) and finishes at a later step once the compaction's thread has written the
 //! checkpoint ([`Persistence::finish_background`]: the journal restarted after it):
 //! not in a step's latency; its cost per step is that divided by 1,000. The thread's
 //! own time (encoding the copy, checking that it restores, the atomic write with its
 //! fsyncs), which runs beside the node, is `background_median_us`.
 //!
 //! Resident memory: VmRSS of `/proc/self/status` before and after the model is built,
-//! divided by the states, and before and after the views are stored (descriptors,
+//! divided by the states (and, beside it, the heap bytes of the checkpoint copy the
+//! node's persistence keeps, counted from its arrays' capacities: `copy_bytes_per_state`), and before and after the views are stored (descriptors,
 //! positions, record offsets and the full cache of decoded views), divided by the views.
 
 use std::f64::consts::PI;
@@ -227,6 +229,9 @@ struct Sample {
     /// The compaction's thread (the checkpoint encoded, checked and written beside the
     /// node); not in `total`.
     background: Duration,
+    /// The compaction's two parts in the node's loop: starting it (the entries recorded,
+    /// the checkpoint copy brought up to date), finishing it (the journal restarted).
+    compaction_parts: (Duration, Duration),
 }
 
 /// One line of the report (`--json` prints one per case).
@@ -250,9 +255,19 @@ pub struct CaseStats {
     /// writes the checkpoint beside the node (not in `median_us`, which is what the
     /// node's loop pays: the copy of the model, then the journal restarted).
     pub background_median_us: f64,
+    /// `compaction` only: the medians of its two parts in the node's loop, starting it
+    /// (the entries recorded and the checkpoint copy brought up to date with what the
+    /// steps since the last one changed) and finishing it (the journal restarted after
+    /// the checkpoint: a new file written with the entries journaled meanwhile, synced,
+    /// renamed, the folder synced).
+    pub start_median_us: f64,
+    pub finish_median_us: f64,
     /// Resident memory of the model per state and of the view memory per view, bytes.
     pub rss_bytes_per_state: f64,
     pub rss_bytes_per_view: f64,
+    /// The heap bytes per state of the checkpoint copy the node's persistence keeps
+    /// beside the model (counted from its arrays' capacities, not measured).
+    pub copy_bytes_per_state: f64,
     /// Full views perception's cache held at most (the views themselves on disk).
     pub view_cache: usize,
 }
@@ -267,6 +282,8 @@ pub struct ScaleReport {
     pub views: usize,
     pub rss_bytes_per_state: f64,
     pub rss_bytes_per_view: f64,
+    /// See [`CaseStats::copy_bytes_per_state`].
+    pub copy_bytes_per_state: f64,
     /// Bytes of the global index per view (descriptors only).
     pub index_bytes_per_view: usize,
     /// Views the cache of full views holds at most, and the bytes of images perception
@@ -531,7 +548,7 @@ impl Bench {
                 perception,
                 inference,
                 persistence,
-                background: Duration::ZERO,
+                ..Sample::default()
             },
         ))
     }
@@ -804,8 +821,11 @@ fn stats(
         inference_median_us: median_us(samples.iter().map(|s| s.inference).collect()),
         persistence_median_us: median_us(samples.iter().map(|s| s.persistence).collect()),
         background_median_us: median_us(samples.iter().map(|s| s.background).collect()),
+        start_median_us: median_us(samples.iter().map(|s| s.compaction_parts.0).collect()),
+        finish_median_us: median_us(samples.iter().map(|s| s.compaction_parts.1).collect()),
         rss_bytes_per_state: per_state,
         rss_bytes_per_view: per_view,
+        copy_bytes_per_state: 0.0,
         view_cache: 0,
     }
 }
@@ -829,6 +849,7 @@ pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
         states,
         n_views,
         per_state,
+        copy_per_state,
         per_view,
         index_bytes_per_view,
         view_image_bytes,
@@ -865,7 +886,7 @@ pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
         ));
     }
     cases.insert(1, ("new_place", samples, outs));
-    let compactions = time_compaction(&mut bench, from, iterations)?;
+    let compactions = time_compaction(&mut bench, from, iterations, STEPS_BETWEEN_COMPACTIONS)?;
 
     for (case, _, outs) in &cases {
         for (i, o) in outs
@@ -895,6 +916,7 @@ pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
     ));
     for l in &mut lines {
         l.view_cache = view_cache;
+        l.copy_bytes_per_state = copy_per_state;
     }
     Ok(ScaleReport {
         cases: lines,
@@ -903,6 +925,7 @@ pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
         views: n_views,
         rss_bytes_per_state: per_state,
         rss_bytes_per_view: per_view,
+        copy_bytes_per_state: copy_per_state,
         index_bytes_per_view,
         view_cache,
         view_image_bytes,
@@ -933,6 +956,7 @@ struct BuiltWorld {
     states: usize,
     n_views: usize,
     per_state: f64,
+    copy_per_state: f64,
     per_view: f64,
     index_bytes_per_view: usize,
     view_image_bytes: usize,
@@ -975,6 +999,7 @@ fn build_world(
         InferenceNode::with_model(model.clone())
     })?;
     drop(restored);
+    let copy_per_state = persist.copy_heap_bytes() as f64 / states as f64;
     let mut bench = Bench {
         profile: profile.clone(),
         map,
@@ -1003,6 +1028,7 @@ fn build_world(
         states,
         n_views,
         per_state,
+        copy_per_state,
         per_view,
         index_bytes_per_view,
         view_image_bytes,
@@ -1180,17 +1206,57 @@ fn time_new_place(
     Ok((samples, outs, recognised))
 }
 
+/// Steps a node runs between two compactions (its policy's interval).
+const STEPS_BETWEEN_COMPACTIONS: usize = DEFAULT_COMPACTION.every as usize;
+
 /// Times the compaction (outside the step: after the goal is published, every 1,000
-/// entries), at most 3 times: what the node's loop pays (starting it: the model copied;
-/// finishing it: the journal restarted) and, apart, its thread's time.
+/// entries), at most 3 times: what the node's loop pays (starting it: the node's
+/// checkpoint copy brought up to date with what changed since the last one; finishing
+/// it: the journal restarted) and, apart, its thread's time. The node takes its whole
+/// copy first, as a starting node does ([`Persistence::follow`]), and before each
+/// compaction runs the 1,000 steps a node runs between two, untimed: each arrives where
+/// the node decided to go and perceives the place (new places, growth and learning, as
+/// exploring); `steps` is that walk's length.
 fn time_compaction(
     bench: &mut Bench,
     from: StateId,
     iterations: usize,
+    steps: usize,
 ) -> Result<Vec<Sample>, ScaleError> {
     let mut node = bench.node(from);
+    bench.persist.follow(&mut node);
+    let p = bench.model.state_pose(from);
+    let here = Pose2::new(p[0], p[1], 0.0);
+    let (obs, _, _) = bench.perceive(At {
+        truth: here,
+        odom: here,
+    })?;
+    let (mut goal, belief) = node.on_observation(&obs, bench.tick())?;
+    bench.persist.record(&mut node)?;
+    bench.perception.on_belief(&belief);
+    let mut at = here;
     (0..iterations.min(3))
         .map(|_| -> Result<Sample, ScaleError> {
+            for _ in 0..steps {
+                let (dx, dy) = (goal.x - at.x, goal.y - at.y);
+                let yaw = if dx.hypot(dy) > 1e-6 {
+                    dy.atan2(dx)
+                } else {
+                    at.yaw
+                };
+                let to = Pose2::new(goal.x, goal.y, yaw);
+                let (_, _, next, _) = bench.step(
+                    &mut node,
+                    &goal,
+                    MotionOutcome::Reached,
+                    At {
+                        truth: to,
+                        odom: to,
+                    },
+                    dx.hypot(dy),
+                )?;
+                (goal, at) = (next, to);
+            }
             let t0 = Instant::now();
             bench.persist.start_background(&mut node)?;
             let start = t0.elapsed();
@@ -1202,11 +1268,13 @@ fn time_compaction(
                 .persist
                 .finish_background()?
                 .ok_or_else(|| ScaleError::Fixture("no compaction was running".into()))?;
-            let d = start + t1.elapsed();
+            let finish = t1.elapsed();
+            let d = start + finish;
             Ok(Sample {
                 total: d,
                 persistence: d,
                 background: done.thread,
+                compaction_parts: (start, finish),
                 ..Sample::default()
             })
         })
@@ -1217,11 +1285,12 @@ fn time_compaction(
 pub fn table(r: &ScaleReport) -> String {
     let ms = |us: f64| us / 1000.0;
     let mut s = format!(
-        "{} states, {} views (world built in {:.1} s); resident memory {:.0} B per state, {:.0} B per view ({} B of it the global index, {:.0} B the cache of {} full views on disk)\n",
+        "{} states, {} views (world built in {:.1} s); resident memory {:.0} B per state (and {:.0} B of checkpoint copy, counted), {:.0} B per view ({} B of it the global index, {:.0} B the cache of {} full views on disk)\n",
         r.states,
         r.views,
         r.build_time.as_secs_f64(),
         r.rss_bytes_per_state,
+        r.copy_bytes_per_state,
         r.rss_bytes_per_view,
         r.index_bytes_per_view,
         r.view_image_bytes as f64 / r.views.max(1) as f64,
@@ -1241,7 +1310,12 @@ pub fn table(r: &ScaleReport) -> String {
             ms(c.inference_median_us),
             ms(c.persistence_median_us),
             if c.case == "compaction" {
-                format!("  {:>24.2}", ms(c.background_median_us))
+                format!(
+                    "  {:>24.2}  (in the loop: start {:.2}, finish {:.2})",
+                    ms(c.background_median_us),
+                    ms(c.start_median_us),
+                    ms(c.finish_median_us)
+                )
             } else {
                 String::new()
             }

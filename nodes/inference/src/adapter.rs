@@ -198,6 +198,10 @@ impl CheckpointCopy {
     pub fn lsn(&self) -> u64 {
         self.lsn
     }
+    /// Bytes of its arrays (their capacities).
+    pub fn heap_bytes(&self) -> usize {
+        self.model.heap_bytes()
+    }
 }
 
 fn checkpoint_bytes_of(
@@ -609,19 +613,32 @@ impl InferenceNode {
         )
     }
 
-    /// What the checkpoint holds, copied (the model's state without what a restore
-    /// rebuilds), so that another thread can encode and write it while this node goes
-    /// on ([`crate::persist::Persistence::compact_if_due`]). The model first recomputes
-    /// what a restore recomputes (the transition sums), so the node continues exactly as
-    /// one restored from this checkpoint would.
+    /// What the checkpoint holds, copied whole (the model's state without what a
+    /// restore rebuilds), so that another thread can encode and write it while this
+    /// node goes on ([`crate::persist::Persistence::compact_if_due`]). From then on the
+    /// model marks what changes, and [`Self::sync_checkpoint_copy`] brings this copy up
+    /// to date by copying only that (one copy per node: a new one restarts the marks).
+    /// A node restored from the checkpoint is this node bit for bit (the snapshot holds
+    /// the transition sums the model kept).
     pub fn checkpoint_copy(&mut self) -> CheckpointCopy {
-        self.model.recompute_derived();
         CheckpointCopy {
             goal_seq: self.goal_seq,
             last_odom: self.last_odom,
             lsn: self.lsn,
-            model: self.model.snapshot_copy(),
+            model: self.model.tracked_snapshot_copy(),
         }
+    }
+
+    /// Brings `copy` (this node's [`Self::checkpoint_copy`], brought up to date by this
+    /// call since) to the node as it is now: the cost follows what changed since the
+    /// last call (the states, observation and transition columns the steps touched, the
+    /// belief's support; a heading's arrays whole if a column outgrew its slots), not
+    /// the map's size.
+    pub fn sync_checkpoint_copy(&mut self, copy: &mut CheckpointCopy) {
+        copy.goal_seq = self.goal_seq;
+        copy.last_odom = self.last_odom;
+        copy.lsn = self.lsn;
+        self.model.sync_snapshot(&mut copy.model);
     }
 
     /// Writes the checkpoint atomically: a temporary file in the same folder, synced,

@@ -17,8 +17,11 @@
 //!
 //! Every `snapshot_every` entries, or when the journal exceeds `snapshot_bytes`
 //! ([`Persistence::compact_if_due`], called after the step's goal is published), on a
-//! thread of its own: the node's loop only records its entries and copies what the
-//! checkpoint holds ([`InferenceNode::checkpoint_copy`]); the thread encodes the copy,
+//! thread of its own: the node's loop only records its entries and brings its copy of
+//! what the checkpoint holds up to date ([`InferenceNode::sync_checkpoint_copy`]: it
+//! copies what changed since the last compaction, so its cost follows the steps'
+//! changes, not the map's size; [`Persistence::open`] takes the whole copy, as it
+//! recovers the node, [`InferenceNode::checkpoint_copy`]); the thread encodes the copy,
 //! checks that it restores, and writes it atomically (temporary file, fsync, rename,
 //! fsync of the folder) while the node goes on journaling. The next call after the
 //! thread is done restarts the journal after the checkpoint's lsn with the entries
@@ -30,8 +33,8 @@
 //! written.
 //!
 //! Either way the node continues exactly as a node recovered from that checkpoint
-//! would: the checkpoint is taken after the model recomputed what a restore recomputes
-//! ([`crate::Model::recompute_derived`], through [`InferenceNode::checkpoint_copy`]).
+//! would: the checkpoint holds the model's state bit for bit, its transition sums
+//! included (snapshot format 5).
 //!
 //! # Recovery ([`Persistence::open`])
 //!
@@ -63,7 +66,7 @@ use aifnav_runtime::journal::{
 };
 
 pub use crate::adapter::journal_path;
-use crate::adapter::{Entry, InferenceNode, NodeError, ReplayError};
+use crate::adapter::{CheckpointCopy, Entry, InferenceNode, NodeError, ReplayError};
 
 /// Magic and version of the step journal.
 pub const STEP_JOURNAL: Kind = Kind {
@@ -256,6 +259,9 @@ pub struct Persistence {
     compactions: u64,
     /// The compaction writing its checkpoint on another thread, if one is.
     background: Option<Background>,
+    /// The copy of the node's checkpoint state, as of the last compaction (its thread
+    /// hands it back), brought up to date at the next one; `None` before the first.
+    copy: Option<Box<CheckpointCopy>>,
 }
 
 /// A compaction whose checkpoint another thread encodes and writes.
@@ -267,8 +273,9 @@ struct Background {
     /// durable).
     since: Vec<Vec<u8>>,
     /// The thread: encodes the copy, checks that it restores, writes it atomically;
-    /// returns the time it took.
-    thread: std::thread::JoinHandle<Result<std::time::Duration, PersistError>>,
+    /// returns the time it took and the copy.
+    thread:
+        std::thread::JoinHandle<Result<(std::time::Duration, Box<CheckpointCopy>), PersistError>>,
 }
 
 /// What a compaction on another thread cost ([`Persistence::finish_background`]).
@@ -321,17 +328,24 @@ impl Persistence {
             Journal::create(&jpath, STEP_JOURNAL, node.lsn())?
         };
         node.set_journaling(true);
-        Ok((
-            Persistence {
-                checkpoint: checkpoint.to_path_buf(),
-                journal,
-                policy,
-                compactions: 0,
-                background: None,
-            },
-            node,
-            rec,
-        ))
+        let mut persist = Persistence {
+            checkpoint: checkpoint.to_path_buf(),
+            journal,
+            policy,
+            compactions: 0,
+            background: None,
+            copy: None,
+        };
+        persist.follow(&mut node);
+        Ok((persist, node, rec))
+    }
+
+    /// Takes a whole copy of what `node`'s checkpoint holds (a cost that grows with the
+    /// map, paid here, where recovery has just paid for reading it) and makes `node` the
+    /// node this persistence follows: each compaction then copies only what changed.
+    /// [`Self::open`] does it for the node it returns; call it for another node.
+    pub fn follow(&mut self, node: &mut InferenceNode) {
+        self.copy = Some(Box::new(node.checkpoint_copy()));
     }
 
     /// Appends the node's new entries and syncs them: call before publishing what they
@@ -373,10 +387,26 @@ impl Persistence {
         Ok(true)
     }
 
+    /// The copy of what `node`'s checkpoint holds, as `node` is now: the copy of the
+    /// last compaction brought up to date (what changed since), or, after a failed
+    /// write, a whole copy.
+    fn copy_of(&mut self, node: &mut InferenceNode) -> Box<CheckpointCopy> {
+        match self.copy.take() {
+            // The copy follows this node (a copy from a later lsn cannot be).
+            Some(mut copy) if copy.lsn() <= node.lsn() => {
+                node.sync_checkpoint_copy(&mut copy);
+                copy
+            }
+            _ => Box::new(node.checkpoint_copy()),
+        }
+    }
+
     /// Starts a compaction whose checkpoint is encoded and written on another thread
-    /// while the node goes on: the node's entries are recorded, then what the
-    /// checkpoint holds is copied ([`InferenceNode::checkpoint_copy`]: the node's only
-    /// cost, a copy of the model). Until the thread is done the journal keeps growing
+    /// while the node goes on: the node's entries are recorded, then the copy of what
+    /// the checkpoint holds is brought up to date ([`InferenceNode::sync_checkpoint_copy`]:
+    /// the node's only cost, a copy of what changed since the last compaction). Pass the
+    /// node [`Self::open`] returned, or one given to [`Self::follow`]: the model's marks
+    /// of what changed follow one copy. Until the thread is done the journal keeps growing
     /// (and recovery uses the old checkpoint and this journal); once the checkpoint is
     /// written, [`Self::finish_background`] restarts the journal after it with the
     /// entries journaled meanwhile. A crash in between leaves the new checkpoint and
@@ -387,7 +417,7 @@ impl Persistence {
             self.finish_background()?;
         }
         self.record(node)?;
-        let copy = node.checkpoint_copy();
+        let copy = self.copy_of(node);
         let path = self.checkpoint.clone();
         let lsn = copy.lsn();
         let thread = std::thread::Builder::new()
@@ -395,9 +425,9 @@ impl Persistence {
             .spawn(move || {
                 let t0 = std::time::Instant::now();
                 let bytes = copy.bytes();
-                drop(copy);
                 write_checkpoint(&path, &bytes)?;
-                Ok(t0.elapsed())
+                drop(bytes);
+                Ok((t0.elapsed(), copy))
             })
             .map_err(|source| NodeError::Io {
                 path: self.checkpoint.clone(),
@@ -420,15 +450,18 @@ impl Persistence {
 
     /// Waits for the compaction running on another thread, if any, then restarts the
     /// journal after its checkpoint with the entries journaled since (one atomic
-    /// write). On an error the old checkpoint and the whole journal stay as they were.
+    /// write); the copy comes back for the next compaction. On an error the old
+    /// checkpoint and the whole journal stay as they were (and the next compaction
+    /// copies the whole model).
     pub fn finish_background(&mut self) -> Result<Option<BackgroundCompaction>, PersistError> {
         let Some(b) = self.background.take() else {
             return Ok(None);
         };
-        let thread = match b.thread.join() {
+        let (thread, copy) = match b.thread.join() {
             Ok(r) => r?,
             Err(panic) => std::panic::resume_unwind(panic),
         };
+        self.copy = Some(copy);
         let records: Vec<&[u8]> = b.since.iter().map(Vec::as_slice).collect();
         self.journal = Journal::create_with(self.journal.path(), STEP_JOURNAL, b.lsn, &records)?;
         self.compactions += 1;
@@ -445,10 +478,17 @@ impl Persistence {
     pub fn compact(&mut self, node: &mut InferenceNode) -> Result<(), PersistError> {
         self.finish_background()?;
         self.record(node)?;
-        write_checkpoint(&self.checkpoint, &node.checkpoint_copy().bytes())?;
+        let copy = self.copy_of(node);
+        write_checkpoint(&self.checkpoint, &copy.bytes())?;
+        self.copy = Some(copy);
         self.journal = Journal::create(self.journal.path(), STEP_JOURNAL, node.lsn())?;
         self.compactions += 1;
         Ok(())
+    }
+
+    /// Bytes of the checkpoint copy it keeps (0 while a compaction's thread holds it).
+    pub fn copy_heap_bytes(&self) -> usize {
+        self.copy.as_ref().map_or(0, |c| c.heap_bytes())
     }
 
     /// The journal.
@@ -836,28 +876,41 @@ mod tests {
         }
     }
 
-    /// What a restore recomputes rather than reads (the transition sums) is, after
-    /// `recompute_derived`, the same in the live model bit for bit: the node that goes
-    /// on after a compaction beside it is the node recovery would rebuild.
+    /// A restored snapshot is the live model bit for bit, its transition sums as the
+    /// model kept them step by step (format 5): the node that goes on after a
+    /// compaction is the node recovery would rebuild. A format-4 snapshot (each column
+    /// with free slots after it, no sums) still restores: the same columns, the sums
+    /// recomputed from the counts.
     #[test]
-    fn a_model_after_recompute_derived_is_its_restored_snapshot() {
+    fn a_restored_snapshot_is_the_model_and_format_4_still_restores() {
         let p = profile();
         let mut node = InferenceNode::new(&p, 5).unwrap();
         let mut world = World::new(p.model.n_headings as usize);
         for _ in 0..60 {
             world.step(&mut node);
         }
-        let mut live = node.model().clone();
-        live.recompute_derived();
+        let live = node.model();
+        let bits = |t: &crate::core::transition_model::ActionCounts| -> Vec<u64> {
+            t.col_sums().iter().map(|v| v.to_bits()).collect()
+        };
         let back = crate::Model::restore(&live.snapshot()).unwrap();
         assert_eq!(live.trans.len(), back.trans.len());
         for (a, b) in live.trans.iter().zip(&back.trans) {
-            let bits = |t: &crate::core::transition_model::ActionCounts| -> Vec<u64> {
-                t.col_sums().iter().map(|v| v.to_bits()).collect()
-            };
             assert_eq!(bits(a), bits(b));
         }
         assert_eq!(live.snapshot(), back.snapshot());
+
+        let old = crate::Model::restore(&live.snapshot_copy().encode_v4()).unwrap();
+        for (a, b) in live.trans.iter().zip(&old.trans) {
+            assert_eq!(
+                postcard::to_stdvec(a).unwrap(),
+                postcard::to_stdvec(b).unwrap()
+            );
+            for (x, y) in a.col_sums().iter().zip(b.col_sums()) {
+                assert!((x - y).abs() <= 1e-12 * (1.0 + x.abs()), "{x} vs {y}");
+            }
+        }
+        assert_eq!(old.n_states(), live.n_states());
     }
 
     /// A recovered perception may know views the model never saw: an id the model has

@@ -68,7 +68,7 @@ impl Model {
             // The map knows the passage ends at a wall (seen by the lidar), but the lidar
             // sees free space well past it.
             let t = &self.trans[k];
-            let ends_at_wall = t.verdict[cur as usize] == VERDICT_BLOCKED
+            let ends_at_wall = t.verdict(cur) == VERDICT_BLOCKED
                 && self.strongest_exit(cur, k).is_none_or(|e| e.1 < 0.2);
             if ends_at_wall {
                 let wall = self.poses[cur as usize] + self.headings.unit(k) * spacing - at;
@@ -119,7 +119,7 @@ impl Model {
                 continue;
             }
             let t = &self.trans[k];
-            let ends_at_wall = t.verdict[cur as usize] == VERDICT_BLOCKED
+            let ends_at_wall = t.verdict(cur) == VERDICT_BLOCKED
                 && self.strongest_exit(cur, k).is_none_or(|e| e.1 < 0.2);
             if ends_at_wall {
                 let wall = self.poses[cur as usize] + self.headings.unit(k) * spacing - at;
@@ -129,7 +129,7 @@ impl Model {
                     && free_towards(input, wall).min(range) > wall_at + margin
                 {
                     // Seen free now: the next sighting either way is new evidence.
-                    self.trans[k].verdict[cur as usize] = VERDICT_FREE;
+                    self.trans[k].set_verdict(cur, VERDICT_FREE);
                 }
             }
         }
@@ -319,7 +319,7 @@ impl Model {
                             self.predicted_blocked(from, k, t)
                         }
                         Some(_) => {}
-                        None => self.trans[k].verdict[from as usize] = VERDICT_BLOCKED,
+                        None => self.trans[k].set_verdict(from, VERDICT_BLOCKED),
                     }
                     *link = None;
                     continue;
@@ -423,7 +423,7 @@ impl Model {
             if tr.prob(s, t) > 0.0 {
                 tr.add(s, t, rate, b_min, b_max);
                 tr.add(s, s, -rate, b_min, b_max);
-                tr.verdict[s as usize] = VERDICT_BLOCKED;
+                tr.set_verdict(s, VERDICT_BLOCKED);
             }
         }
     }
@@ -439,7 +439,7 @@ impl Model {
         );
         let t = &mut self.trans[k];
         let fresh = t.prob(s, to) == 0.0;
-        if t.verdict[s as usize] == verdict && !(fresh && verdict == VERDICT_FREE) {
+        if t.verdict(s) == verdict && !(fresh && verdict == VERDICT_FREE) {
             return;
         }
         t.link(s, to, pn, ps);
@@ -447,6 +447,6 @@ impl Model {
         if rate < 0.0 {
             t.add(s, s, -rate, b_min, b_max);
         }
-        t.verdict[s as usize] = verdict;
+        t.set_verdict(s, verdict);
     }
 }

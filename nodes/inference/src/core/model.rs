@@ -201,6 +201,10 @@ pub struct Model {
     pub(crate) successors: Successors,
     /// Scratch of [`Self::refresh_successors`].
     touched: Vec<u32>,
+    /// States whose pose or visited flag changed since the checkpoint copy was last
+    /// brought up to date ([`Self::sync_snapshot`]; the observation and transition
+    /// columns keep their own marks).
+    pub(crate) dirty: crate::core::dirty::Dirty,
 }
 
 impl Model {
@@ -230,6 +234,7 @@ impl Model {
             last_plan: Vec::new(),
             successors: Successors::default(),
             touched: Vec::new(),
+            dirty: Default::default(),
         })
     }
 
@@ -366,14 +371,10 @@ impl Model {
         self.goal_reached = false;
     }
 
-    /// Recomputes what [`Model::restore`] recomputes rather than reads: the sum of each
-    /// transition column, kept up to date step by step, whose last bits can differ from
-    /// the sum computed afresh. After it the model continues exactly as one restored
-    /// from its snapshot (`persist`'s test
-    /// `a_model_after_recompute_derived_is_its_restored_snapshot`).
-    ///
-    /// The planner's successor cache is refreshed here for the columns whose sum
-    /// changed, so the next step does not pay for it.
+    /// Recomputes the sum of each transition column from its counts (what a restore of
+    /// a format-4 snapshot does), and refreshes the planner's successor records of the
+    /// columns whose sum changed in its last bits (the successor cache's test).
+    #[cfg(test)]
     pub fn recompute_derived(&mut self) {
         for t in &mut self.trans {
             t.recompute_sums();
@@ -457,6 +458,7 @@ impl Model {
         if !self.visited[s as usize] {
             self.visited[s as usize] = true;
             self.visited_ids.push(s);
+            self.dirty.mark(s);
         }
     }
 
@@ -465,6 +467,7 @@ impl Model {
         let from = self.poses[s as usize];
         self.index.relocate(s, from, to);
         self.poses[s as usize] = to;
+        self.dirty.mark(s);
     }
 
     pub(crate) fn sigma_p(&self) -> f64 {
@@ -1333,16 +1336,11 @@ mod tests {
         m.last_action = None;
     }
 
-    /// The planner's successor cache against the transition columns over a run that
-    /// grows, learns from blocked moves and from free ones, relocalises and restores: after
-    /// every step (and after the compaction's `recompute_derived`) the refreshed cache is
-    /// the columns bit for bit, and the plan is lent the cache only when it is fresh.
-    #[test]
-    fn the_successor_cache_is_the_transition_columns_after_every_step() {
-        let mut m = Model::new(params(), 7).unwrap();
-        let a = m.add_state([0.0, 0.0], StateStatus::Visited);
-        m.observe(a, 0, 5.0);
-        m.place_at(a);
+    /// Drives `m` (one visited state, placed) through `steps` steps of random lidar and
+    /// views, one move in five blocked: it grows, learns from blocked moves and free
+    /// ones, is lost and relocalises. `after(m, step)` runs after each step; returns the
+    /// blocked moves.
+    fn random_run(m: &mut Model, steps: usize, mut after: impl FnMut(&mut Model, usize)) -> usize {
         let n = (m.params.n_headings * m.params.bearings_per_heading) as usize;
         let mut rng = 0x9e37_79b9_7f4a_7c15u64;
         let mut next = move || {
@@ -1354,7 +1352,7 @@ mod tests {
         let mut motion = MotionOutcome::None;
         let mut delta = [0.0, 0.0];
         let mut blocked = 0;
-        for step in 0..300 {
+        for step in 0..steps {
             let free: Vec<f64> = (0..n)
                 .map(|_| 0.4 + (next() % 1000) as f64 / 1000.0 * 8.0)
                 .collect();
@@ -1369,6 +1367,37 @@ mod tests {
                     motion,
                 })
                 .unwrap();
+            after(m, step);
+            let p = m.pose();
+            if next() % 5 == 0 {
+                motion = MotionOutcome::Blocked;
+                delta = [0.0, 0.0];
+                blocked += 1;
+            } else {
+                motion = MotionOutcome::Reached;
+                delta = [d.target_pose[0] - p[0], d.target_pose[1] - p[1]];
+            }
+        }
+        blocked
+    }
+
+    /// A model with one visited state, placed on it (the start of [`random_run`]).
+    fn one_state_model() -> Model {
+        let mut m = Model::new(params(), 7).unwrap();
+        let a = m.add_state([0.0, 0.0], StateStatus::Visited);
+        m.observe(a, 0, 5.0);
+        m.place_at(a);
+        m
+    }
+
+    /// The planner's successor cache against the transition columns over a run that
+    /// grows, learns from blocked moves and from free ones, relocalises and restores: after
+    /// every step (and after `recompute_derived`) the refreshed cache is the columns bit
+    /// for bit, and the plan is lent the cache only when it is fresh.
+    #[test]
+    fn the_successor_cache_is_the_transition_columns_after_every_step() {
+        let mut m = one_state_model();
+        let blocked = random_run(&mut m, 300, |m, step| {
             // Whatever the step changed after its plan is still to refresh.
             assert_eq!(
                 m.plan_view().successors.is_some(),
@@ -1384,16 +1413,7 @@ mod tests {
                 m.refresh_successors();
                 m.successors.check(&m.trans, m.n_states()).unwrap();
             }
-            let p = m.pose();
-            if next() % 5 == 0 {
-                motion = MotionOutcome::Blocked;
-                delta = [0.0, 0.0];
-                blocked += 1;
-            } else {
-                motion = MotionOutcome::Reached;
-                delta = [d.target_pose[0] - p[0], d.target_pose[1] - p[1]];
-            }
-        }
+        });
         assert!(m.n_states() > 50, "the map grew: {} states", m.n_states());
         assert!(blocked > 20);
         assert!(m.stats.times_lost >= 1 && m.stats.relocalisations >= 1);
@@ -1403,6 +1423,61 @@ mod tests {
         assert!(r.plan_view().successors.is_none());
         r.refresh_successors();
         r.successors.check(&r.trans, r.n_states()).unwrap();
+    }
+
+    /// The compaction's checkpoint copy, brought up to date now and then by what changed
+    /// ([`Model::sync_snapshot`]), is the model's snapshot byte for byte after each
+    /// update, over a run that grows (columns outgrowing their slots included), learns,
+    /// is lost and relocalises; a restored snapshot is the model bit for bit (its
+    /// snapshot is the same bytes, and so is the next step's), and follows its own copy.
+    #[test]
+    fn the_checkpoint_copy_follows_the_model_by_what_changed() {
+        let mut m = one_state_model();
+        let mut copy = m.tracked_snapshot_copy();
+        let (mut syncs, mut partial) = (0, 0);
+        let mut every = 1;
+        random_run(&mut m, 400, |m, step| {
+            if step % every != 0 {
+                return;
+            }
+            every = 1 + (step * 7919) % 37;
+            // Syncs that copied no array whole (the marks described every change).
+            let whole =
+                m.dirty.whole() || m.obs.dirty_whole() || m.trans.iter().any(|t| t.dirty_whole());
+
+            m.sync_snapshot(&mut copy);
+            syncs += 1;
+            partial += usize::from(!whole);
+            assert!(
+                copy.encode() == m.snapshot(),
+                "step {step}: the copy differs from the model's snapshot"
+            );
+        });
+        assert!(
+            syncs > 20 && partial * 2 > syncs && m.n_states() > 50,
+            "{syncs} syncs ({partial} by marks alone), {} states",
+            m.n_states()
+        );
+        assert!(m.stats.times_lost >= 1 && m.stats.relocalisations >= 1);
+        // Restored: the same bits (the column sums as the model kept them), the same next
+        // step, and a copy of its own that follows it.
+        let bytes = m.snapshot();
+        let mut r = Model::restore(&bytes).unwrap();
+        assert!(r.snapshot() == bytes);
+        let mut rcopy = r.tracked_snapshot_copy();
+        let (mut a, mut b) = (m.clone(), r.clone());
+        let mut after = Vec::new();
+        random_run(&mut a, 30, |a, _| after.push(a.snapshot()));
+        random_run(&mut b, 30, |b, step| {
+            assert!(
+                b.snapshot() == after[step],
+                "step {step}: the restored model parted"
+            );
+        });
+        random_run(&mut r, 30, |r, _| {
+            r.sync_snapshot(&mut rcopy);
+            assert!(rcopy.encode() == r.snapshot());
+        });
     }
 
     /// A false alarm while the odometry is right: two far-apart visited states look the
@@ -1466,7 +1541,7 @@ mod tests {
         let mut last = None;
         for _ in 0..m.params.relocalise_steps {
             for k in 0..3 {
-                m.trans[k].verdict[l as usize] = VERDICT_BLOCKED;
+                m.trans[k].set_verdict(l, VERDICT_BLOCKED);
             }
             last = Some(m.update(&input).unwrap());
         }
@@ -1736,8 +1811,8 @@ mod tests {
         // one contradiction per state. Growth clears the verdict once it sees it free, so
         // it is set again before each step.
         let wall = |m: &mut Model| {
-            m.trans[3].verdict[a as usize] = VERDICT_BLOCKED;
-            m.trans[3].verdict[b as usize] = VERDICT_BLOCKED;
+            m.trans[3].set_verdict(a, VERDICT_BLOCKED);
+            m.trans[3].set_verdict(b, VERDICT_BLOCKED);
         };
         wall(&mut m);
         let d = arrive(&mut m, 7, [2.0, 0.0]);

@@ -2,14 +2,27 @@
 //!
 //! ```text
 //! magic  b"AIFNAVM\0"   8 bytes
-//! format version        u32 little-endian (currently 4: 3 had no heading offset)
+//! format version        u32 little-endian (currently 5; 4 is still read)
 //! payload length        u64 little-endian
 //! CRC-32 of payload     u32 little-endian
-//! payload               postcard-encoded model state
+//! payload               postcard-encoded model state, then (format 5) each heading's
+//!                       transition column sums
 //! ```
+//!
+//! Format 5 encodes each heading's transition counts without their layout (each column's
+//! entries in column order: two models with the same counts encode alike, whatever free
+//! slots they keep) and stores the column sums the model kept step by step, so that a
+//! restored model is the model bit for bit (format 4 kept the arrays with their free
+//! slots and no sums: a restore recomputed them, and their last bits could differ); each
+//! sum is checked against its column's counts. Format 3 had no heading offset.
 //!
 //! A snapshot of another version, a truncated or corrupt file, or one whose content is
 //! inconsistent is refused with a [`SnapshotError`]; nothing is partially restored.
+//!
+//! The checkpoint copy ([`Model::tracked_snapshot_copy`]) is kept up to date by
+//! [`Model::sync_snapshot`], which copies only what changed since its last call (the
+//! model's [`crate::core::dirty`] marks): what a compaction pays in the node's loop
+//! follows the changes, not the map's size.
 
 use aifnav_config::ModelParams;
 use nalgebra::Vector2;
@@ -21,25 +34,28 @@ use crate::core::error::SnapshotError;
 use crate::core::model::{Goal, LostState, Model, ModelStats};
 use crate::core::observation_model::{ObsColumn, ObservationModel};
 use crate::core::spatial::SpatialIndex;
-use crate::core::transition_model::ActionCounts;
+use crate::core::transition_model::{ActionCounts, CountsV4};
 
 const MAGIC: &[u8; 8] = b"AIFNAVM\0";
-/// The snapshot format this build writes and reads.
-pub const SNAPSHOT_VERSION: u32 = 4;
+/// The snapshot format this build writes (it also reads [`SNAPSHOT_VERSION_SUMS_RECOMPUTED`]).
+pub const SNAPSHOT_VERSION: u32 = 5;
+/// The previous format, still read: no column sums (a restore recomputes them).
+pub const SNAPSHOT_VERSION_SUMS_RECOMPUTED: u32 = 4;
 const HEADER: usize = 8 + 4 + 8 + 4;
 
 /// What a snapshot holds, copied out of the model (its encoding is
 /// [`SnapshotV2::encode`]): the model's state without what a restore rebuilds (the
-/// spatial index, the inverted observation index, the transition sums).
+/// spatial index, the inverted observation index, the planner's successor records). The
+/// transition column sums travel in `trans` (encoded beside the struct).
 #[derive(Debug, Serialize, Deserialize)]
-pub(crate) struct SnapshotV2 {
+pub(crate) struct SnapshotV2<T = ActionCounts> {
     params: ModelParams,
     seed: u64,
     poses: Vec<[f64; 2]>,
     visited: Vec<bool>,
     obs_cols: Vec<ObsColumn>,
     n_obs: u32,
-    trans: Vec<ActionCounts>,
+    trans: Vec<T>,
     belief: Belief,
     pose: [f64; 2],
     pose_var: f64,
@@ -51,19 +67,83 @@ pub(crate) struct SnapshotV2 {
     stats: ModelStats,
 }
 
+impl<T> SnapshotV2<T> {
+    /// The same snapshot with each heading's counts converted by `f`.
+    fn map_trans<U, E>(self, f: impl FnMut(T) -> Result<U, E>) -> Result<SnapshotV2<U>, E> {
+        Ok(SnapshotV2 {
+            trans: self.trans.into_iter().map(f).collect::<Result<_, E>>()?,
+            params: self.params,
+            seed: self.seed,
+            poses: self.poses,
+            visited: self.visited,
+            obs_cols: self.obs_cols,
+            n_obs: self.n_obs,
+            belief: self.belief,
+            pose: self.pose,
+            pose_var: self.pose_var,
+            heading_offset: self.heading_offset,
+            last_action: self.last_action,
+            lost: self.lost,
+            goal: self.goal,
+            goal_reached: self.goal_reached,
+            stats: self.stats,
+        })
+    }
+}
+
 impl SnapshotV2 {
     /// The snapshot's bytes (see the module docs for the format).
     pub(crate) fn encode(&self) -> Vec<u8> {
-        let payload = postcard::to_stdvec(self).expect("model state always encodes");
-        let mut out = Vec::with_capacity(HEADER + payload.len());
-        out.extend_from_slice(MAGIC);
-        out.extend_from_slice(&SNAPSHOT_VERSION.to_le_bytes());
-        out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-        out.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
-        out.extend_from_slice(&payload);
-        out
+        let sums: Vec<&[f64]> = self.trans.iter().map(ActionCounts::col_sums).collect();
+        let payload = postcard::to_stdvec(&(self, sums)).expect("model state always encodes");
+        framed(SNAPSHOT_VERSION, &payload)
+    }
+
+    /// The snapshot as format 4 wrote it (the arrays with one free slot after each
+    /// column, no sums), to test that such files still restore.
+    #[cfg(test)]
+    pub(crate) fn encode_v4(self) -> Vec<u8> {
+        let v4 = self
+            .map_trans(|t| Ok::<_, ()>(CountsV4::of(&t, 1)))
+            .unwrap();
+        framed(
+            SNAPSHOT_VERSION_SUMS_RECOMPUTED,
+            &postcard::to_stdvec(&v4).unwrap(),
+        )
+    }
+
+    /// Bytes of the copy's arrays (their capacities), as [`Model::heap_bytes`] counts
+    /// the model's.
+    pub(crate) fn heap_bytes(&self) -> usize {
+        self.poses.capacity() * 16
+            + self.visited.capacity()
+            + self.obs_cols.capacity() * std::mem::size_of::<ObsColumn>()
+            + self
+                .obs_cols
+                .iter()
+                .map(|c| c.entries.capacity() * 8)
+                .sum::<usize>()
+            + self
+                .trans
+                .iter()
+                .map(ActionCounts::heap_bytes)
+                .sum::<usize>()
+            + self.belief.len() * 16
     }
 }
+
+/// The header (see the module docs) and `payload`.
+fn framed(version: u32, payload: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(HEADER + payload.len());
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&version.to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&crc32fast::hash(payload).to_le_bytes());
+    out.extend_from_slice(payload);
+    out
+}
+
+impl SnapshotV2 {}
 
 impl Model {
     /// The whole model as bytes (see the module docs for the format).
@@ -93,6 +173,58 @@ impl Model {
         }
     }
 
+    /// [`Self::snapshot_copy`], after which the model's marks follow this copy: bring it
+    /// up to date with [`Self::sync_snapshot`] (one copy per model).
+    pub(crate) fn tracked_snapshot_copy(&mut self) -> SnapshotV2 {
+        self.dirty.take();
+        self.obs.sync_into(&mut Vec::new());
+        for t in &mut self.trans {
+            t.sync_into(&mut ActionCounts::new());
+        }
+        self.snapshot_copy()
+    }
+
+    /// Brings `s` (from [`Self::tracked_snapshot_copy`], brought up to date by this call
+    /// since) to the model as it is: copies the states, observation columns and
+    /// transition columns changed since the last call (every array of a heading whose
+    /// layout was rebuilt), and the rest of the state (the belief: its support). Then
+    /// `s` is [`Self::snapshot_copy`] of the model.
+    pub(crate) fn sync_snapshot(&mut self, s: &mut SnapshotV2) {
+        s.params.clone_from(&self.params);
+        s.seed = self.seed;
+        match self.dirty.take() {
+            None => {
+                s.poses = self.poses.iter().map(|p| [p.x, p.y]).collect();
+                s.visited.clone_from(&self.visited);
+            }
+            Some(changed) => {
+                let had = s.poses.len();
+                s.poses.extend(self.poses[had..].iter().map(|p| [p.x, p.y]));
+                s.visited.extend_from_slice(&self.visited[had..]);
+                for i in changed {
+                    let i = i as usize;
+                    s.poses[i] = [self.poses[i].x, self.poses[i].y];
+                    s.visited[i] = self.visited[i];
+                }
+            }
+        }
+        self.obs.sync_into(&mut s.obs_cols);
+        s.n_obs = self.obs.n_obs();
+        s.trans.resize_with(self.trans.len(), ActionCounts::new);
+        for (t, c) in self.trans.iter_mut().zip(&mut s.trans) {
+            t.sync_into(c);
+        }
+        s.belief.clone_from(&self.belief);
+        s.pose = [self.pose.x, self.pose.y];
+        s.pose_var = self.pose_var;
+        s.heading_offset = self.heading_offset;
+        s.last_action = self.last_action;
+        s.lost = self.lost;
+        s.goal = self.goal;
+        s.goal_reached = self.goal_reached;
+        s.stats = self.stats;
+    }
+
     /// Restores a model from [`Model::snapshot`] bytes.
     pub fn restore(bytes: &[u8]) -> Result<Model, SnapshotError> {
         if bytes.len() < 8 || &bytes[..8] != MAGIC {
@@ -102,7 +234,7 @@ impl Model {
             return Err(SnapshotError::Truncated("header"));
         }
         let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
-        if version != SNAPSHOT_VERSION {
+        if version != SNAPSHOT_VERSION && version != SNAPSHOT_VERSION_SUMS_RECOMPUTED {
             return Err(SnapshotError::UnsupportedVersion {
                 found: version,
                 supported: SNAPSHOT_VERSION,
@@ -119,11 +251,24 @@ impl Model {
         if computed != stored {
             return Err(SnapshotError::Checksum { stored, computed });
         }
-        let snap: SnapshotV2 = postcard::from_bytes(payload).map_err(SnapshotError::Decode)?;
-        Self::from_snapshot(snap)
+        let (snap, sums) = if version == SNAPSHOT_VERSION {
+            let (snap, sums): (SnapshotV2, Vec<Vec<f64>>) =
+                postcard::from_bytes(payload).map_err(SnapshotError::Decode)?;
+            (snap, Some(sums))
+        } else {
+            let snap: SnapshotV2<CountsV4> =
+                postcard::from_bytes(payload).map_err(SnapshotError::Decode)?;
+            let snap = snap
+                .map_trans(ActionCounts::try_from)
+                .map_err(|e| SnapshotError::Inconsistent(format!("transitions: {e}")))?;
+            (snap, None)
+        };
+        Self::from_snapshot(snap, sums)
     }
 
-    fn from_snapshot(s: SnapshotV2) -> Result<Model, SnapshotError> {
+    /// The model of a decoded snapshot; `sums`: the transition column sums it stored
+    /// (format 5), else they are recomputed.
+    fn from_snapshot(s: SnapshotV2, sums: Option<Vec<Vec<f64>>>) -> Result<Model, SnapshotError> {
         let bad = |m: String| Err(SnapshotError::Inconsistent(m));
         s.params.validate()?;
         let n = s.poses.len();
@@ -168,12 +313,24 @@ impl Model {
                 return bad(format!("observation column {j} is invalid"));
             }
         }
+        if let Some(sums) = &sums
+            && sums.len() != nh
+        {
+            return bad(format!(
+                "{} headings of column sums for {nh} headings",
+                sums.len()
+            ));
+        }
+        let mut sums = sums.map(Vec::into_iter);
         let mut trans = s.trans;
         for (k, t) in trans.iter_mut().enumerate() {
-            t.check(n, s.params.b_min).map_err(|e| {
-                SnapshotError::Inconsistent(format!("transitions of heading {k}: {e}"))
-            })?;
-            t.recompute_sums();
+            let inconsistent =
+                |e: String| SnapshotError::Inconsistent(format!("transitions of heading {k}: {e}"));
+            t.check(n, s.params.b_min).map_err(inconsistent)?;
+            match sums.as_mut().and_then(Iterator::next) {
+                Some(stored) => t.set_sums(stored).map_err(inconsistent)?,
+                None => t.recompute_sums(),
+            }
         }
         let b = s.belief.entries();
         if b.iter()

@@ -25,9 +25,15 @@ impl SpatialIndex {
         )
     }
 
+    /// Adds `id` at `p`. A cell keeps its ids in increasing order (whatever order they
+    /// came or moved in), so an index rebuilt from the poses (a restored snapshot) visits
+    /// the states in the order the live one does.
     pub fn insert(&mut self, id: u32, p: Vector2<f64>) {
         let k = self.key(p);
-        self.cells.entry(k).or_default().push(id);
+        let ids = self.cells.entry(k).or_default();
+        if let Err(i) = ids.binary_search(&id) {
+            ids.insert(i, id);
+        }
     }
 
     /// Moves `id` from `from` to `to`.

@@ -1,16 +1,19 @@
 //! The transition model B: Dirichlet counts `b_a[s', s]`, one sparse column-major matrix
 //! per heading (STAY is the identity and is never stored).
 //!
-//! Each action's counts live in faer's CSC layout with per-column slack (`col_ptr` +
-//! `col_nnz`): a column holds only its candidate successors (the neighbour(s) in that
-//! heading and the state itself, "blocked"), kept sorted. Updating a count is in place;
-//! adding a state appends a column; linking a new neighbour fills a free slot, and only a
-//! column without one triggers a rebuild of that action's arrays. An empty column means
-//! "no known successor": `P(s | s, a) = 1`. The arrays are borrowed as a
-//! [`faer::sparse::SparseColMatRef`] for dense products (global relocalisation).
+//! Each action's counts live in a column-major layout with per-column slack
+//! (`col_start`, `col_cap`, `col_nnz`): a column holds only its candidate successors (the
+//! neighbour(s) in that heading and the state itself, "blocked"), kept sorted. Updating a
+//! count is in place; adding a state appends a column; linking a new neighbour fills a
+//! free slot, and a column without one moves to the end of the arrays with twice the
+//! slots (the arrays are packed once a fifth of them is dead). An empty column means "no
+//! known successor": `P(s | s, a) = 1`. Dense products (global relocalisation) run on
+//! faer, on a packed CSC copy ([`ActionCounts::to_faer`]).
 
-use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use serde::{Deserialize, Serialize};
+
+use crate::core::dirty::Dirty;
 
 /// What the lidar last said about a column (growth applies predicted evidence only when
 /// this changes, so seeing the same corridor a hundred times is not a hundred pieces of
@@ -22,19 +25,177 @@ pub(crate) const VERDICT_BLOCKED: u8 = 2;
 /// Slots reserved in a new column (neighbour + self).
 const INITIAL_CAPACITY: u32 = 2;
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// One heading's counts. Column `j`'s slots are `col_start[j]..col_start[j] + col_cap[j]`
+/// of `row_idx`/`val`, its entries the first `col_nnz[j]` of them. A column that
+/// outgrows its slots moves to the end of the arrays with twice as many (its old slots
+/// are zeroed and counted as `dead`); once the dead slots pass a quarter of the live
+/// ones the arrays are packed again. So a new successor costs the column's own size, amortised,
+/// not the map's (the copy the compaction keeps, [`Self::sync_into`], follows a moved
+/// column by copying that column).
+///
+/// Encoded (serde) without the layout: each column's entries in column order
+/// ([`CountsRecord`]); a decoded one gets `max(entries, 2)` slots per column.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(try_from = "CountsRecord")]
 pub(crate) struct ActionCounts {
+    col_start: Vec<u32>,
+    col_cap: Vec<u32>,
+    col_nnz: Vec<u32>,
+    row_idx: Vec<u32>,
+    val: Vec<f64>,
+    /// Slots of the arrays no column holds.
+    dead: usize,
+    /// Kept up to date entry by entry; a snapshot stores them beside the encoding
+    /// ([`crate::core::snapshot`]), so that a restored model has the same bits.
+    col_sum: Vec<f64>,
+    verdict: Vec<u8>,
+    /// Columns whose successors or probabilities changed since the last
+    /// [`Self::take_touched`] (for the model's successor cache).
+    touched: Touched,
+    /// Columns changed since the checkpoint copy was last brought up to date
+    /// ([`Self::sync_into`]).
+    dirty: Dirty,
+}
+
+/// The encoding of [`ActionCounts`]: entries per column, then every column's entries in
+/// column order (rows sorted within a column), and the lidar's verdicts.
+#[derive(Debug, Serialize, Deserialize)]
+pub(crate) struct CountsRecord<R = Vec<u32>, V = Vec<f64>> {
+    col_nnz: Vec<u32>,
+    row_idx: R,
+    val: V,
+    verdict: Vec<u8>,
+}
+
+/// The entries of every column, in column order, as one sequence (serialised without
+/// copying them out).
+struct Entries<'a, T> {
+    counts: &'a ActionCounts,
+    of: fn(&ActionCounts) -> &[T],
+}
+
+impl<T: Serialize> Serialize for Entries<'_, T> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeSeq;
+        let c = self.counts;
+        let total: usize = c.col_nnz.iter().map(|&n| n as usize).sum();
+        let all = (self.of)(c);
+        let mut seq = s.serialize_seq(Some(total))?;
+        for j in 0..c.ncols() {
+            let a = c.col_start[j] as usize;
+            for e in &all[a..a + c.col_nnz[j] as usize] {
+                seq.serialize_element(e)?;
+            }
+        }
+        seq.end()
+    }
+}
+
+impl Serialize for ActionCounts {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        CountsRecord {
+            col_nnz: self.col_nnz.clone(),
+            row_idx: Entries {
+                counts: self,
+                of: |c| &c.row_idx,
+            },
+            val: Entries {
+                counts: self,
+                of: |c| &c.val,
+            },
+            verdict: self.verdict.clone(),
+        }
+        .serialize(s)
+    }
+}
+
+impl TryFrom<CountsRecord> for ActionCounts {
+    type Error = String;
+    fn try_from(r: CountsRecord) -> Result<Self, String> {
+        let n = r.col_nnz.len();
+        let total: u64 = r.col_nnz.iter().map(|&k| u64::from(k)).sum();
+        if r.row_idx.len() as u64 != total || r.val.len() as u64 != total || r.verdict.len() != n {
+            return Err(format!(
+                "{n} columns of {total} entries in all, but {} rows, {} counts and {} verdicts",
+                r.row_idx.len(),
+                r.val.len(),
+                r.verdict.len()
+            ));
+        }
+        let mut c = ActionCounts::new();
+        c.reserve(n);
+        let mut at = 0usize;
+        for &k in &r.col_nnz {
+            let k = k as usize;
+            c.push_column_of(&r.row_idx[at..at + k], &r.val[at..at + k]);
+            at += k;
+        }
+        c.verdict = r.verdict;
+        c.touched = Touched::default();
+        c.dirty = Dirty::default();
+        Ok(c)
+    }
+}
+
+/// A heading's counts as snapshot format 4 encoded them: the arrays with their slack,
+/// column `j`'s slots `col_ptr[j]..col_ptr[j + 1]`.
+#[derive(Debug, Serialize, Deserialize)]
+pub(crate) struct CountsV4 {
     col_ptr: Vec<u32>,
     col_nnz: Vec<u32>,
     row_idx: Vec<u32>,
     val: Vec<f64>,
-    #[serde(skip)]
-    col_sum: Vec<f64>,
-    pub verdict: Vec<u8>,
-    /// Columns whose successors or probabilities changed since the last
-    /// [`Self::take_touched`] (for the model's successor cache).
-    #[serde(skip)]
-    touched: Touched,
+    verdict: Vec<u8>,
+}
+
+impl CountsV4 {
+    /// `c` laid out as format 4 did, with `slack` free slots after each column (to
+    /// write format-4 snapshots in tests).
+    #[cfg(test)]
+    pub fn of(c: &ActionCounts, slack: usize) -> Self {
+        let mut v = CountsV4 {
+            col_ptr: vec![0],
+            col_nnz: c.col_nnz.clone(),
+            row_idx: Vec::new(),
+            val: Vec::new(),
+            verdict: c.verdict.clone(),
+        };
+        for j in 0..c.ncols() {
+            let (r, x) = c.column(j as u32);
+            v.row_idx
+                .extend(r.iter().copied().chain(std::iter::repeat_n(0, slack)));
+            v.val
+                .extend(x.iter().copied().chain(std::iter::repeat_n(0.0, slack)));
+            v.col_ptr.push(v.row_idx.len() as u32);
+        }
+        v
+    }
+}
+
+impl TryFrom<CountsV4> for ActionCounts {
+    type Error = String;
+    fn try_from(v: CountsV4) -> Result<Self, String> {
+        let n = v.col_nnz.len();
+        if v.col_ptr.len() != n + 1 || v.row_idx.len() != v.val.len() {
+            return Err("array lengths disagree".into());
+        }
+        let mut rec = CountsRecord {
+            col_nnz: v.col_nnz,
+            row_idx: Vec::new(),
+            val: Vec::new(),
+            verdict: v.verdict,
+        };
+        for j in 0..n {
+            let (a, b) = (v.col_ptr[j] as usize, v.col_ptr[j + 1] as usize);
+            let e = a + rec.col_nnz[j] as usize;
+            if a > b || e > b || b > v.row_idx.len() {
+                return Err(format!("column {j} overflows its slots"));
+            }
+            rec.row_idx.extend_from_slice(&v.row_idx[a..e]);
+            rec.val.extend_from_slice(&v.val[a..e]);
+        }
+        ActionCounts::try_from(rec)
+    }
 }
 
 /// Columns changed since they were last taken: bookkeeping for a derived cache, not part
@@ -51,13 +212,16 @@ impl PartialEq for Touched {
 impl ActionCounts {
     pub fn new() -> Self {
         Self {
-            col_ptr: vec![0],
+            col_start: Vec::new(),
+            col_cap: Vec::new(),
             col_nnz: Vec::new(),
             row_idx: Vec::new(),
             val: Vec::new(),
+            dead: 0,
             col_sum: Vec::new(),
             verdict: Vec::new(),
             touched: Touched::default(),
+            dirty: Dirty::default(),
         }
     }
 
@@ -75,6 +239,7 @@ impl ActionCounts {
             if sum.to_bits() != self.col_sum[j].to_bits() {
                 self.col_sum[j] = sum;
                 self.touched.0.push(j as u32);
+                self.dirty.mark(j as u32);
             }
         }
     }
@@ -93,17 +258,19 @@ impl ActionCounts {
 
     /// Checks the structural invariants (for restored snapshots).
     pub fn check(&self, n: usize, b_min: f64) -> Result<(), String> {
-        if self.col_nnz.len() != n || self.col_ptr.len() != n + 1 || self.verdict.len() != n {
+        if self.col_nnz.len() != n
+            || self.col_start.len() != n
+            || self.col_cap.len() != n
+            || self.verdict.len() != n
+        {
             return Err(format!("column count differs from the {n} states"));
         }
-        if self.row_idx.len() != self.val.len()
-            || *self.col_ptr.last().unwrap() as usize > self.row_idx.len()
-        {
+        if self.row_idx.len() != self.val.len() {
             return Err("array lengths disagree".into());
         }
         for j in 0..n {
-            let (a, b) = (self.col_ptr[j], self.col_ptr[j + 1]);
-            if a > b || self.col_nnz[j] > b - a {
+            let (a, cap) = (self.col_start[j] as usize, self.col_cap[j]);
+            if a + cap as usize > self.row_idx.len() || self.col_nnz[j] > cap {
                 return Err(format!("column {j} overflows its slots"));
             }
             let (rows, vals) = self.column(j as u32);
@@ -120,15 +287,81 @@ impl ActionCounts {
     }
 
     /// The sum of each column's counts (kept up to date; see [`Self::recompute_sums`]).
-    #[cfg(test)]
     pub fn col_sums(&self) -> &[f64] {
         &self.col_sum
+    }
+
+    /// Takes `sums` as the column sums of a restored snapshot (the bits the model had),
+    /// once each is checked against the sum of its column's counts.
+    pub fn set_sums(&mut self, sums: Vec<f64>) -> Result<(), String> {
+        let n = self.ncols();
+        if sums.len() != n {
+            return Err(format!("{} column sums for {n} columns", sums.len()));
+        }
+        for (j, &stored) in sums.iter().enumerate() {
+            let sum: f64 = self.column(j as u32).1.iter().sum();
+            if !(stored.is_finite() && (stored - sum).abs() <= 1e-6 * (1.0 + sum.abs())) {
+                return Err(format!(
+                    "column {j}: stored sum {stored}, its counts sum to {sum}"
+                ));
+            }
+        }
+        self.col_sum = sums;
+        self.dirty.mark_all();
+        Ok(())
+    }
+
+    /// What the lidar last said about column `s`.
+    pub fn verdict(&self, s: u32) -> u8 {
+        self.verdict[s as usize]
+    }
+
+    /// Records what the lidar says about column `s`.
+    pub fn set_verdict(&mut self, s: u32, verdict: u8) {
+        self.verdict[s as usize] = verdict;
+        self.dirty.mark(s);
+    }
+
+    /// Whether the next [`Self::sync_into`] copies every array.
+    #[cfg(test)]
+    pub fn dirty_whole(&self) -> bool {
+        self.dirty.whole()
+    }
+
+    /// Brings `copy` (an earlier copy of these counts, brought up to date by this call
+    /// since) to these counts, column by column: the appended columns and the columns
+    /// changed since. The copy keeps a layout of its own (a column moved or the arrays
+    /// packed here change nothing there); its entries, sums and verdicts are these, and
+    /// so is its encoding. The marks then start again.
+    pub fn sync_into(&mut self, copy: &mut ActionCounts) {
+        let Some(cols) = self.dirty.take() else {
+            copy.clone_from(self);
+            copy.touched.0.clear();
+            copy.dirty.mark_all();
+            return;
+        };
+        let n = self.ncols();
+        copy.reserve(n.saturating_sub(copy.ncols()));
+        while copy.ncols() < n {
+            copy.push_column_of(&[], &[]);
+        }
+        for j in cols {
+            let (rows, vals) = self.column(j);
+            copy.set_column(j as usize, rows, vals);
+            let j = j as usize;
+            copy.col_sum[j] = self.col_sum[j];
+            copy.verdict[j] = self.verdict[j];
+        }
+        // The copy's own bookkeeping is never read.
+        copy.touched.0.clear();
+        copy.dirty.mark_all();
     }
 
     /// Room for `columns` more columns of the initial capacity.
     pub fn reserve(&mut self, columns: usize) {
         let entries = columns * INITIAL_CAPACITY as usize;
-        self.col_ptr.reserve(columns);
+        self.col_start.reserve(columns);
+        self.col_cap.reserve(columns);
         self.col_nnz.reserve(columns);
         self.row_idx.reserve(entries);
         self.val.reserve(entries);
@@ -138,20 +371,49 @@ impl ActionCounts {
 
     /// Appends an empty column for a new state.
     pub fn push_column(&mut self) {
-        let end = *self.col_ptr.last().unwrap();
-        self.col_ptr.push(end + INITIAL_CAPACITY);
-        self.row_idx.resize((end + INITIAL_CAPACITY) as usize, 0);
-        self.val.resize((end + INITIAL_CAPACITY) as usize, 0.0);
-        self.col_nnz.push(0);
-        self.col_sum.push(0.0);
+        self.push_column_of(&[], &[]);
+    }
+
+    /// Appends a column holding `rows` and `vals` (at least the initial capacity), its
+    /// sum computed and its verdict unknown.
+    fn push_column_of(&mut self, rows: &[u32], vals: &[f64]) {
+        let j = self.col_nnz.len() as u32;
+        let cap = (rows.len() as u32).max(INITIAL_CAPACITY);
+        let start = self.row_idx.len() as u32;
+        self.row_idx.extend_from_slice(rows);
+        self.val.extend_from_slice(vals);
+        self.row_idx.resize((start + cap) as usize, 0);
+        self.val.resize((start + cap) as usize, 0.0);
+        self.col_start.push(start);
+        self.col_cap.push(cap);
+        self.col_nnz.push(rows.len() as u32);
+        self.col_sum.push(vals.iter().sum());
         self.verdict.push(VERDICT_UNKNOWN);
-        self.touched.0.push(self.col_nnz.len() as u32 - 1);
+        self.touched.0.push(j);
+        self.dirty.mark(j);
+    }
+
+    /// Makes column `j` hold `rows` and `vals` (moving it to the end if its slots are
+    /// too few); its sum and verdict are the caller's.
+    fn set_column(&mut self, j: usize, rows: &[u32], vals: &[f64]) {
+        if rows.len() as u32 > self.col_cap[j] {
+            self.grow_column(j, (rows.len() as u32).max(self.col_cap[j] * 2));
+        }
+        let a = self.col_start[j] as usize;
+        let cap = self.col_cap[j] as usize;
+        self.row_idx[a..a + rows.len()].copy_from_slice(rows);
+        self.val[a..a + vals.len()].copy_from_slice(vals);
+        self.row_idx[a + rows.len()..a + cap].fill(0);
+        self.val[a + vals.len()..a + cap].fill(0.0);
+        self.col_nnz[j] = rows.len() as u32;
+        self.touched.0.push(j as u32);
+        self.dirty.mark(j as u32);
     }
 
     /// Rows and counts of column `s`.
     pub fn column(&self, s: u32) -> (&[u32], &[f64]) {
         let j = s as usize;
-        let a = self.col_ptr[j] as usize;
+        let a = self.col_start[j] as usize;
         let e = a + self.col_nnz[j] as usize;
         (&self.row_idx[a..e], &self.val[a..e])
     }
@@ -198,8 +460,7 @@ impl ActionCounts {
     }
 
     fn slot(&self, s: u32, to: u32) -> Result<usize, usize> {
-        let j = s as usize;
-        let a = self.col_ptr[j] as usize;
+        let a = self.col_start[s as usize] as usize;
         let (rows, _) = self.column(s);
         rows.binary_search(&to).map(|i| a + i).map_err(|i| a + i)
     }
@@ -211,12 +472,12 @@ impl ActionCounts {
             Err(p) => p,
         };
         let j = s as usize;
-        let cap = self.col_ptr[j + 1] - self.col_ptr[j];
+        let cap = self.col_cap[j];
         if self.col_nnz[j] == cap {
             self.grow_column(j, cap.max(1) * 2);
             return self.insert(s, to, count);
         }
-        let end = (self.col_ptr[j] + self.col_nnz[j]) as usize;
+        let end = (self.col_start[j] + self.col_nnz[j]) as usize;
         self.row_idx.copy_within(pos..end, pos + 1);
         self.val.copy_within(pos..end, pos + 1);
         self.row_idx[pos] = to;
@@ -226,36 +487,49 @@ impl ActionCounts {
         true
     }
 
-    /// Rebuilds the arrays with column `j` given `new_cap` slots.
+    /// Gives column `j` `new_cap` slots at the end of the arrays (its old slots zeroed,
+    /// now dead); packs the arrays once the dead slots pass a quarter of the live ones.
     fn grow_column(&mut self, j: usize, new_cap: u32) {
-        let n = self.ncols();
-        let mut col_ptr = Vec::with_capacity(n + 1);
-        let mut row_idx = Vec::with_capacity(self.row_idx.len() + new_cap as usize);
-        let mut val = Vec::with_capacity(row_idx.capacity());
-        col_ptr.push(0u32);
-        for c in 0..n {
-            let cap = if c == j {
-                new_cap
-            } else {
-                self.col_ptr[c + 1] - self.col_ptr[c]
-            };
-            let (rows, vals) = self.column(c as u32);
-            row_idx.extend_from_slice(rows);
-            val.extend_from_slice(vals);
-            let pad = cap as usize - rows.len();
-            row_idx.extend(std::iter::repeat_n(0, pad));
-            val.extend(std::iter::repeat_n(0.0, pad));
-            col_ptr.push(row_idx.len() as u32);
+        let (a, cap) = (self.col_start[j] as usize, self.col_cap[j] as usize);
+        let k = self.col_nnz[j] as usize;
+        let start = self.row_idx.len();
+        self.row_idx.extend_from_within(a..a + k);
+        self.val.extend_from_within(a..a + k);
+        self.row_idx.resize(start + new_cap as usize, 0);
+        self.val.resize(start + new_cap as usize, 0.0);
+        self.row_idx[a..a + cap].fill(0);
+        self.val[a..a + cap].fill(0.0);
+        self.col_start[j] = start as u32;
+        self.col_cap[j] = new_cap;
+        self.dead += cap;
+        // Its entries are the same: a copy (which keeps its own layout) has nothing to
+        // follow here.
+        if self.dead > ((self.row_idx.len() - self.dead) / 4).max(1024) {
+            self.pack();
         }
-        self.col_ptr = col_ptr;
+    }
+
+    /// Rewrites the arrays without dead slots, each column keeping its capacity.
+    fn pack(&mut self) {
+        let live = self.row_idx.len() - self.dead;
+        let mut row_idx = Vec::with_capacity(live + live / 4);
+        let mut val = Vec::with_capacity(row_idx.capacity());
+        for j in 0..self.ncols() {
+            let (a, cap) = (self.col_start[j] as usize, self.col_cap[j] as usize);
+            self.col_start[j] = row_idx.len() as u32;
+            row_idx.extend_from_slice(&self.row_idx[a..a + cap]);
+            val.extend_from_slice(&self.val[a..a + cap]);
+        }
         self.row_idx = row_idx;
         self.val = val;
+        self.dead = 0;
     }
 
     /// Makes `to` a candidate successor of `s` with the prior counts (neighbour `pn`,
     /// self `ps`); existing entries are left as they are.
     pub fn link(&mut self, s: u32, to: u32, pn: f64, ps: f64) {
         self.touched.0.push(s);
+        self.dirty.mark(s);
         if to != s {
             self.insert(s, to, pn);
         }
@@ -268,6 +542,7 @@ impl ActionCounts {
     pub fn add(&mut self, s: u32, to: u32, delta: f64, b_min: f64, b_max: f64) {
         if let Ok(i) = self.slot(s, to) {
             self.touched.0.push(s);
+            self.dirty.mark(s);
             let old = self.val[i];
             let new = (old + delta).max(b_min);
             self.val[i] = new;
@@ -275,7 +550,7 @@ impl ActionCounts {
             self.col_sum[j] += new - old;
             if self.col_sum[j] > b_max {
                 let f = b_max / self.col_sum[j];
-                let a = self.col_ptr[j] as usize;
+                let a = self.col_start[j] as usize;
                 let e = a + self.col_nnz[j] as usize;
                 let mut sum = 0.0;
                 for v in &mut self.val[a..e] {
@@ -287,22 +562,28 @@ impl ActionCounts {
         }
     }
 
-    /// Borrowed as a faer CSC matrix (`n × n`, counts).
-    pub fn as_faer(&self) -> SparseColMatRef<'_, u32, f64> {
+    /// The counts as a faer CSC matrix (`n × n`), packed: each column's entries, in
+    /// column order (the same products, in the same order, as the columns give).
+    pub fn to_faer(&self) -> faer::sparse::SparseColMat<u32, f64> {
         let n = self.ncols();
-        let sym = SymbolicSparseColMatRef::new_checked(
-            n,
-            n,
-            &self.col_ptr,
-            Some(&self.col_nnz),
-            &self.row_idx,
-        );
-        SparseColMatRef::new(sym, &self.val)
+        let mut col_ptr = Vec::with_capacity(n + 1);
+        let total: usize = self.col_nnz.iter().map(|&k| k as usize).sum();
+        let (mut rows, mut vals) = (Vec::with_capacity(total), Vec::with_capacity(total));
+        col_ptr.push(0u32);
+        for j in 0..n {
+            let (r, v) = self.column(j as u32);
+            rows.extend_from_slice(r);
+            vals.extend_from_slice(v);
+            col_ptr.push(rows.len() as u32);
+        }
+        let sym = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, rows);
+        SparseColMat::new(sym, vals)
     }
 
     /// Stored entries (for memory accounting).
     pub fn heap_bytes(&self) -> usize {
-        self.col_ptr.capacity() * 4
+        self.col_start.capacity() * 4
+            + self.col_cap.capacity() * 4
             + self.col_nnz.capacity() * 4
             + self.row_idx.capacity() * 4
             + self.val.capacity() * 8
@@ -330,7 +611,7 @@ pub(crate) fn dense_predict(b: &ActionCounts, x: &[f64]) -> Vec<f64> {
     faer::sparse::linalg::matmul::sparse_dense_matmul(
         y.as_mat_mut(),
         Accum::Replace,
-        b.as_faer(),
+        b.to_faer().as_ref(),
         scaled.as_mat(),
         1.0,
         Par::Seq,

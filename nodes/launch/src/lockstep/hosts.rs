@@ -288,8 +288,10 @@ impl FrontierHost {
 
 /// The planner of a run.
 pub enum PlannerHost {
-    Inference(InferenceHost),
-    Frontier(FrontierHost),
+    /// Both boxed: each node is hundreds of bytes, and they differ by more than clippy's
+    /// bound for an enum's variants.
+    Inference(Box<InferenceHost>),
+    Frontier(Box<FrontierHost>),
 }
 
 impl PlannerHost {
@@ -352,17 +354,17 @@ impl Hosts {
     pub fn new(sim: &NodeConfig, planner: Planner) -> Result<Self, BuildError> {
         let profile: &RobotProfile = &sim.profile;
         let planner = match planner {
-            Planner::Aif => PlannerHost::Inference(InferenceHost {
+            Planner::Aif => PlannerHost::Inference(Box::new(InferenceHost {
                 node: InferenceNode::new(profile, sim.seed).map_err(BuildError::Inference)?,
-            }),
-            Planner::Frontier => PlannerHost::Frontier(FrontierHost {
+            })),
+            Planner::Frontier => PlannerHost::Frontier(Box::new(FrontierHost {
                 node: FrontierNode::new(
                     profile,
                     FrontierParams::default(),
                     StepTrigger::Observation,
                 )
                 .map_err(BuildError::Frontier)?,
-            }),
+            })),
         };
         Ok(Self {
             sim: SimHost::new(sim)?,
