@@ -7,15 +7,16 @@
 //!   state and the step of the belief.
 //! - **Bounded**: at most [`MapHeader::MAX_STATES`] states and [`MapHeader::MAX_EDGES`]
 //!   edges a message. Beyond that the states nearest the believed state are kept (ties by
-//!   id), then the edges between kept states whose nearer end is nearest; the header's
-//!   totals say how much the map has and [`MapStats`] counts the cut messages.
+//!   id; found through the model's spatial index, so a message costs what it holds, not
+//!   the map), then the edges between kept states whose nearer end is nearest; the
+//!   header's `total_states` says how many states the map has, `total_edges` how many
+//!   edges leave the states sent (the map's when they are all sent), and [`MapStats`]
+//!   counts the cut messages.
 //! - **When**: after a step, if the map differs from the last one sent (states, edges or
 //!   believed state) and `[map] publish_period_s` of the host clock passed since that send
 //!   (the clock is injected), or when the agent goes idle (so the final map is sent).
 //!
 //! Reading the model only, it changes nothing the agent decides.
-
-use std::collections::BTreeMap;
 
 use aifnav_config::MapParams;
 use aifnav_messages::{
@@ -47,38 +48,46 @@ pub fn map_message(
 ) -> CognitiveMap {
     let n = model.n_states();
     let floor = edge_floor as f32;
-    // The largest probability over the headings, per ordered pair.
-    let mut edges: BTreeMap<(StateId, StateId), f32> = BTreeMap::new();
-    for s in 0..n as StateId {
-        model.for_each_edge(s, |_, to, p| {
-            let p = p.min(1.0) as f32;
-            if to != s && p >= floor {
-                let e = edges.entry((s, to)).or_insert(p);
-                *e = e.max(p);
-            }
-        });
-    }
     let believed = belief
         .most_likely()
         .map(|(s, _)| s)
         .filter(|&s| (s as usize) < n);
     let centre = believed.map_or([belief.x, belief.y], |s| model.state_pose(s));
-    let distance = |s: StateId| {
-        let p = model.state_pose(s);
-        (p[0] - centre[0]).hypot(p[1] - centre[1])
+    // Rank of every kept state, nearest the believed state first (ties by id): the
+    // model's spatial index finds them, so the cost follows the message, not the map.
+    let nearest = model.nearest_states(centre, max_states);
+    // (state, rank), by state.
+    let mut ranks: Vec<(StateId, usize)> = nearest
+        .iter()
+        .enumerate()
+        .map(|(r, &(_, s))| (s, r))
+        .collect();
+    ranks.sort_unstable();
+    let rank = |s: StateId| {
+        ranks
+            .binary_search_by_key(&s, |e| e.0)
+            .ok()
+            .map(|i| ranks[i].1)
     };
-    // Rank of every state, nearest the believed state first.
-    let mut order: Vec<(f64, StateId)> = (0..n as StateId).map(|s| (distance(s), s)).collect();
-    order.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    let mut rank = vec![usize::MAX; n];
-    for (r, &(_, s)) in order.iter().take(max_states).enumerate() {
-        rank[s as usize] = r;
+    // The largest probability over the headings, per ordered pair leaving a kept state
+    // (every state's when the map fits in the message).
+    let mut edges: Vec<((StateId, StateId), f32)> = Vec::new();
+    for &(s, _) in &ranks {
+        let first = edges.len();
+        model.for_each_edge(s, |_, to, p| {
+            let p = p.min(1.0) as f32;
+            if to != s && p >= floor {
+                edges.push(((s, to), p));
+            }
+        });
+        edges[first..].sort_unstable_by(|a, b| a.0.cmp(&b.0).then(b.1.total_cmp(&a.1)));
     }
-    let kept = |s: StateId| rank[s as usize] != usize::MAX;
+    // Sorted by pair (states in order, each one's targets in order), the largest first.
+    edges.dedup_by_key(|e| e.0);
 
-    let mut states: Vec<MapState> = (0..n as StateId)
-        .filter(|&s| kept(s))
-        .map(|s| {
+    let states: Vec<MapState> = ranks
+        .iter()
+        .map(|&(s, _)| {
             let [x, y] = model.state_pose(s);
             let status = match model.state_status(s) {
                 StateStatus::Visited => MapStateStatus::Visited,
@@ -87,13 +96,11 @@ pub fn map_message(
             MapState::new(s, status, model.state_observation(s), x, y)
         })
         .collect();
-    states.sort_by_key(|s| s.id);
     let mut out_edges: Vec<(usize, MapEdge)> = edges
         .iter()
-        .filter(|((a, b), _)| kept(*a) && kept(*b))
-        .map(|(&(from, to), &probability)| {
-            let near = rank[from as usize].min(rank[to as usize]);
-            (near, MapEdge::new(from, to, probability))
+        .filter_map(|&((from, to), probability)| {
+            let near = rank(from)?.min(rank(to)?);
+            Some((near, MapEdge::new(from, to, probability)))
         })
         .collect();
     if out_edges.len() > max_edges {
@@ -106,6 +113,8 @@ pub fn map_message(
         step: belief.step,
         believed,
         total_states: u32::try_from(n).unwrap_or(u32::MAX),
+        // The edges leaving the states sent: the map's when it fits in the message
+        // (counting the whole map's would cost the whole map).
         total_edges: u32::try_from(edges.len()).unwrap_or(u32::MAX),
         frame: MapFrame::Believed,
         edge_floor: floor,
@@ -191,6 +200,7 @@ fn same_map(a: &CognitiveMap, b: &CognitiveMap) -> bool {
 mod tests {
     use super::*;
     use aifnav_config::ModelParams;
+    use std::collections::BTreeMap;
 
     use crate::{MotionOutcome, StepInput};
 
@@ -309,6 +319,72 @@ mod tests {
             }
         }
         assert!(map.states.iter().any(|s| s.id == belief.state));
+    }
+
+    /// On a map of 3,600 states the message keeps what a sort of every state keeps: the
+    /// 500 nearest the centre (ties by id: the grid puts many at equal distances) and
+    /// every edge between them, found through the spatial index; and from the map's
+    /// corners (the disc growing across it), for the message's 2,048 and for one.
+    #[test]
+    fn a_map_larger_than_the_message_keeps_what_a_full_sort_keeps() {
+        let params = ModelParams {
+            n_headings: 4,
+            ..ModelParams::default()
+        };
+        let mut model = Model::new(params, 7).unwrap();
+        let side = 60u32;
+        for i in 0..side * side {
+            let (x, y) = (f64::from(i % side) * 0.7, f64::from(i / side) * 0.7);
+            model.add_state([x, y], StateStatus::Visited);
+        }
+        for i in 0..side * side {
+            if i % side + 1 < side {
+                model.link(i, 0, i + 1, f64::from(i % 3));
+            }
+            if i / side + 1 < side {
+                model.link(i, 1, i + side, 0.0);
+            }
+        }
+        for (state, keep) in [(1830, 500), (0, 500), (61, 2048), (3599, 1)] {
+            model.place_at(state);
+            let mut belief = Belief {
+                state_count: model.n_states() as u32,
+                ..Belief::default()
+            };
+            belief.set_top([(state, 1.0)]);
+            let map = map_message(&model, &belief, 0.0, keep, usize::MAX);
+            map.validate().unwrap();
+            let centre = model.state_pose(state);
+            let mut all: Vec<(f64, StateId)> = (0..model.n_states() as StateId)
+                .map(|s| {
+                    let p = model.state_pose(s);
+                    ((p[0] - centre[0]).hypot(p[1] - centre[1]), s)
+                })
+                .collect();
+            all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            let mut want: Vec<StateId> = all.iter().take(keep).map(|e| e.1).collect();
+            want.sort_unstable();
+            let got: Vec<StateId> = map.states.iter().map(|s| s.id).collect();
+            assert_eq!(got, want, "centre {state}, {keep} kept");
+            let mut want_edges = Vec::new();
+            for &s in &want {
+                let mut best: BTreeMap<StateId, f32> = BTreeMap::new();
+                model.for_each_edge(s, |_, to, p| {
+                    if to != s && want.binary_search(&to).is_ok() {
+                        let e = best.entry(to).or_insert(p as f32);
+                        *e = e.max(p as f32);
+                    }
+                });
+                want_edges.extend(best.into_iter().map(|(to, p)| (s, to, p)));
+            }
+            let got_edges: Vec<(StateId, StateId, f32)> = map
+                .edges
+                .iter()
+                .map(|e| (e.from, e.to, e.probability))
+                .collect();
+            assert_eq!(got_edges, want_edges, "centre {state}, {keep} kept");
+            assert_eq!(map.total_states as usize, model.n_states());
+        }
     }
 
     #[test]

@@ -7,7 +7,8 @@
 //! ([`MapState::BYTES`] = 32 and [`MapEdge::BYTES`] = 16 bytes a record). A message holds
 //! at most [`MapHeader::MAX_STATES`] states and [`MapHeader::MAX_EDGES`] edges; a larger
 //! map is cut to the states nearest the believed state (and the edges between them), and
-//! `total_states` / `total_edges` say how much the map has. [`CognitiveMap`] is the owned,
+//! `total_states` says how many states the map has, `total_edges` how many edges leave the
+//! states sent (the map's edges when every state is sent). [`CognitiveMap`] is the owned,
 //! validated form: [`CognitiveMap::header`] and [`CognitiveMap::write_payload`] to send,
 //! [`CognitiveMap::decode`] to receive.
 
@@ -55,7 +56,8 @@ pub struct MapHeader {
     pub edge_count: u32,
     /// States in the whole map (`>= state_count`; more when the message was cut).
     pub total_states: u32,
-    /// Edges of probability `>= edge_floor` in the whole map (`>= edge_count`).
+    /// Edges of probability `>= edge_floor` leaving the states sent (`>= edge_count`): the
+    /// whole map's when every state is sent (`total_states == state_count`).
     pub total_edges: u32,
     /// [`MapFrame`] code.
     pub frame: u32,

@@ -292,6 +292,48 @@ impl Model {
         }
     }
     /// Calls `f(heading, to, P(to | s, heading))` for every stored successor of `s`.
+    /// The `k` states nearest `p`, by distance then id, nearest first, with their
+    /// distances (all of them when there are at most `k`). The spatial index is searched
+    /// in growing discs, so the cost follows `k` where the states are about as dense as
+    /// the index's cells; a disc whose cells outnumber the states scans every state.
+    pub fn nearest_states(&self, p: [f64; 2], k: usize) -> Vec<(f64, StateId)> {
+        let n = self.n_states();
+        if k == 0 {
+            return Vec::new();
+        }
+        let dist = |s: StateId| {
+            let q = self.poses[s as usize];
+            (q.x - p[0]).hypot(q.y - p[1])
+        };
+        let cell = self.params.influence_radius;
+        let mut found = Vec::new();
+        let mut r = cell;
+        loop {
+            let cells = (2.0 * r / cell + 2.0).powi(2);
+            if n <= k || cells > n as f64 {
+                found = (0..n as StateId).map(|s| (dist(s), s)).collect();
+                break;
+            }
+            found.clear();
+            self.index.for_each_near(Vector2::new(p[0], p[1]), r, |s| {
+                let d = dist(s);
+                if d <= r {
+                    found.push((d, s));
+                }
+            });
+            if found.len() >= k {
+                break;
+            }
+            r *= 2.0;
+        }
+        if found.len() > k {
+            found.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            found.truncate(k);
+        }
+        found.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        found
+    }
+
     pub fn for_each_edge(&self, s: StateId, mut f: impl FnMut(usize, StateId, f64)) {
         for (k, t) in self.trans.iter().enumerate() {
             t.for_each_successor(s, |to, p| f(k, to, p));
