@@ -291,7 +291,6 @@ impl Model {
             Action::Heading(k) => self.trans[k as usize].prob(s, to),
         }
     }
-    /// Calls `f(heading, to, P(to | s, heading))` for every stored successor of `s`.
     /// The `k` states nearest `p`, by distance then id, nearest first, with their
     /// distances (all of them when there are at most `k`). The spatial index is searched
     /// in growing discs, so the cost follows `k` where the states are about as dense as
@@ -326,14 +325,12 @@ impl Model {
             }
             r *= 2.0;
         }
-        if found.len() > k {
-            found.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-            found.truncate(k);
-        }
         found.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        found.truncate(k);
         found
     }
 
+    /// Calls `f(heading, to, P(to | s, heading))` for every stored successor of `s`.
     pub fn for_each_edge(&self, s: StateId, mut f: impl FnMut(usize, StateId, f64)) {
         for (k, t) in self.trans.iter().enumerate() {
             t.for_each_successor(s, |to, p| f(k, to, p));

@@ -78,6 +78,11 @@ impl ObservationModel {
         self.dirty.whole()
     }
 
+    /// Starts the marks again (empty), for a copy just taken whole.
+    pub fn restart_marks(&mut self) {
+        self.dirty.take();
+    }
+
     /// Brings `copy` (an earlier copy of the columns, brought up to date by this call
     /// since) to these columns, copying only those changed since; the marks then start
     /// again.

@@ -177,9 +177,9 @@ impl Model {
     /// up to date with [`Self::sync_snapshot`] (one copy per model).
     pub(crate) fn tracked_snapshot_copy(&mut self) -> SnapshotV2 {
         self.dirty.take();
-        self.obs.sync_into(&mut Vec::new());
+        self.obs.restart_marks();
         for t in &mut self.trans {
-            t.sync_into(&mut ActionCounts::new());
+            t.restart_marks();
         }
         self.snapshot_copy()
     }

@@ -29,9 +29,9 @@ const INITIAL_CAPACITY: u32 = 2;
 /// of `row_idx`/`val`, its entries the first `col_nnz[j]` of them. A column that
 /// outgrows its slots moves to the end of the arrays with twice as many (its old slots
 /// are zeroed and counted as `dead`); once the dead slots pass a quarter of the live
-/// ones the arrays are packed again. So a new successor costs the column's own size, amortised,
-/// not the map's (the copy the compaction keeps, [`Self::sync_into`], follows a moved
-/// column by copying that column).
+/// ones the arrays are packed again. So a new successor costs the column's own size,
+/// amortised, not the map's (the copy the compaction keeps, [`Self::sync_into`], keeps a
+/// layout of its own and follows the columns' entries).
 ///
 /// Encoded (serde) without the layout: each column's entries in column order
 /// ([`CountsRecord`]); a decoded one gets `max(entries, 2)` slots per column.
@@ -58,12 +58,13 @@ pub(crate) struct ActionCounts {
 }
 
 /// The encoding of [`ActionCounts`]: entries per column, then every column's entries in
-/// column order (rows sorted within a column), and the lidar's verdicts.
-#[derive(Debug, Serialize, Deserialize)]
-pub(crate) struct CountsRecord<R = Vec<u32>, V = Vec<f64>> {
+/// column order (rows sorted within a column), and the lidar's verdicts (what
+/// `ActionCounts`' `Serialize` writes, field by field, without copying the arrays).
+#[derive(Debug, Deserialize)]
+pub(crate) struct CountsRecord {
     col_nnz: Vec<u32>,
-    row_idx: R,
-    val: V,
+    row_idx: Vec<u32>,
+    val: Vec<f64>,
     verdict: Vec<u8>,
 }
 
@@ -93,19 +94,25 @@ impl<T: Serialize> Serialize for Entries<'_, T> {
 
 impl Serialize for ActionCounts {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        CountsRecord {
-            col_nnz: self.col_nnz.clone(),
-            row_idx: Entries {
+        use serde::ser::SerializeStruct;
+        let mut r = s.serialize_struct("CountsRecord", 4)?;
+        r.serialize_field("col_nnz", &self.col_nnz)?;
+        r.serialize_field(
+            "row_idx",
+            &Entries {
                 counts: self,
                 of: |c| &c.row_idx,
             },
-            val: Entries {
+        )?;
+        r.serialize_field(
+            "val",
+            &Entries {
                 counts: self,
                 of: |c| &c.val,
             },
-            verdict: self.verdict.clone(),
-        }
-        .serialize(s)
+        )?;
+        r.serialize_field("verdict", &self.verdict)?;
+        r.end()
     }
 }
 
@@ -131,8 +138,8 @@ impl TryFrom<CountsRecord> for ActionCounts {
             at += k;
         }
         c.verdict = r.verdict;
+        // A restored model builds its successor records whole at its first plan.
         c.touched = Touched::default();
-        c.dirty = Dirty::default();
         Ok(c)
     }
 }
@@ -307,7 +314,6 @@ impl ActionCounts {
             }
         }
         self.col_sum = sums;
-        self.dirty.mark_all();
         Ok(())
     }
 
@@ -320,6 +326,11 @@ impl ActionCounts {
     pub fn set_verdict(&mut self, s: u32, verdict: u8) {
         self.verdict[s as usize] = verdict;
         self.dirty.mark(s);
+    }
+
+    /// Starts the marks again (empty), for a copy just taken whole.
+    pub fn restart_marks(&mut self) {
+        self.dirty.take();
     }
 
     /// Whether the next [`Self::sync_into`] copies every array.
