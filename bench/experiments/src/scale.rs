@@ -8,7 +8,10 @@
 //! between states, a shelf row every fourth row with three aisle rows between, a
 //! cross-aisle every 12 columns), built with the TurtleBot3 Waffle profile's model. Every
 //! visited state `k` has its own view, observation id `k`; the frontier is one column of
-//! imagined states, and the floor beyond it is free but unmapped. The simulator draws it:
+//! imagined states, and the floor beyond it is free but unmapped. Its transitions have the
+//! spread of a learnt map: besides the lattice's six, a third of the visited states have
+//! weak successors in most headings (8–24 in all, a real map's third above 8), the others
+//! now and then one (`link_learnt_spread` in [`crate::step`]). The simulator draws it:
 //! an [`OccupancyGrid`] at 0.1 m whose occupied cells are those the fixture's lidar calls
 //! obstacles (the Voronoi cells of the shelf sites and the space around the floor), the
 //! simulator's renderer makes the profile's 512×128 camera image at each place and its
@@ -863,10 +866,23 @@ pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
     ));
 
     let from = bench.map.current;
-    let to = bench
+    let east = bench
         .map
         .neighbour(from, 0)
         .ok_or_else(|| ScaleError::Fixture("the start state has no east neighbour".into()))?;
+    // The cases' move: where the node goes when a goal steers it to the east neighbour.
+    // On the spread of a learnt map that may be another neighbour (at 100,516 states the
+    // start state's planner takes the one at 60°).
+    let (_, goal, _) = bench.try_prepare(from, bench.model.state_pose(east))?;
+    let to = goal.target_state;
+    ensure(
+        (0..N_HEADINGS).any(|k| bench.map.neighbour(from, k) == Some(to)),
+        || {
+            format!(
+                "steered to its east neighbour {east}, state {from} went to {to}, not a neighbour"
+            )
+        },
+    )?;
     let mut cases: Vec<(&'static str, Vec<Sample>, Vec<Outcome>)> = Vec::new();
     let iterations = cfg.iterations.max(1);
 

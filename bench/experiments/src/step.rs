@@ -8,7 +8,8 @@
 //! = 2 m (see [`warehouse_params`]). Lattice rows run along +x, `√3` m apart; odd rows are
 //! shifted by half a spacing, so the six neighbours of a site lie exactly in headings
 //! 0, 2, 4, 6, 8, 10 (0°, 60°, …, 300°) of the 12 headings. Odd headings (30°, 90°, …)
-//! have no neighbour inside their ±15° sector and get no link.
+//! have no neighbour inside their ±15° sector and get no link (except in
+//! [`scale_model`], whose states have the spread successors of a learnt map).
 //!
 //! The floor is roughly square. Every fourth lattice row is a **shelf row** (sites without
 //! a state, obstacles for the lidar), with three aisle rows between shelf rows, a
@@ -383,6 +384,9 @@ fn build_warehouse(
         state_obs,
     };
     link_lattice(&mut model, &map);
+    if one_view {
+        link_learnt_spread(&mut model, &map, &mut rng);
+    }
     let current = robot_start(&model, &map);
     model.place_at(current);
     map.current = current;
@@ -499,6 +503,52 @@ fn link_lattice(model: &mut Model, map: &WarehouseMap) {
                 (false, true) => EXTRA_PREDICTED_REVERSE,
             };
             model.link(s, k, to, extra);
+        }
+    }
+}
+
+/// Share of [`scale_model`]'s visited states whose headings spread over several places.
+const SPREAD_SHARE: f64 = 0.35;
+/// Count of a spread edge: what a few noisy moves teach.
+const EXTRA_SPREAD: f64 = 1.0;
+
+/// The successors a learnt map has beyond the lattice's six ([`scale_model`] only).
+///
+/// On a real floor odometry noise and turns that end between two places spread a heading
+/// over several successors: the 100 m run's map (12,420 states) has 7.1 a state on
+/// average, a third of its states more than 8 and one 41, where the lattice gives every
+/// state 6. So a share [`SPREAD_SHARE`] of the visited states gets, in each odd heading,
+/// each of the two neighbours beside it with probability ½, and in each even heading the
+/// place two steps away with probability ¼ (8–24 successors, 13.5 on average); each
+/// other visited state, in each odd heading, one neighbour beside it with probability
+/// 1/12. All with the count [`EXTRA_SPREAD`]: what a few noisy moves teach, so the
+/// lattice's edges stay the likely ones.
+fn link_learnt_spread(model: &mut Model, map: &WarehouseMap, rng: &mut ChaCha8Rng) {
+    for s in 0..map.n_states as StateId {
+        if model.state_status(s) != StateStatus::Visited {
+            continue;
+        }
+        let spread = rng.random_bool(SPREAD_SHARE);
+        for k in 0..N_HEADINGS {
+            let mut to: Vec<StateId> = Vec::new();
+            if k % 2 == 1 {
+                let sides = [k - 1, (k + 1) % N_HEADINGS];
+                if spread {
+                    to.extend(
+                        sides
+                            .iter()
+                            .filter(|_| rng.random_bool(0.5))
+                            .filter_map(|&j| map.neighbour(s, j)),
+                    );
+                } else if rng.random_bool(1.0 / 12.0) {
+                    to.extend(map.neighbour(s, sides[rng.random_range(0..2)]));
+                }
+            } else if spread && rng.random_bool(0.25) {
+                to.extend(map.neighbour(s, k).and_then(|n| map.neighbour(n, k)));
+            }
+            for t in to {
+                model.link(s, k, t, EXTRA_SPREAD);
+            }
         }
     }
 }
@@ -724,6 +774,35 @@ mod tests {
                 .count();
             assert!(unmapped * 20 > got, "{unmapped} unmapped sites");
         }
+    }
+
+    /// The scale map's states have a learnt map's successor spread (the 100 m run's: 7.1
+    /// on average, a third above 8, up to 41), and the lattice's edges stay the likely
+    /// ones.
+    #[test]
+    fn the_scale_map_has_a_learnt_maps_successor_spread() {
+        let (m, map) = scale_model(warehouse_params(), 10_000, 1);
+        let n = m.n_states();
+        let mut counts = Vec::with_capacity(n);
+        for s in 0..n as StateId {
+            let mut k = 0usize;
+            m.for_each_edge(s, |_, to, _| k += usize::from(to != s));
+            counts.push(k);
+            for h in (0..N_HEADINGS).step_by(2) {
+                if let Some(t) = map.neighbour(s, h) {
+                    assert!(m.transition_prob(s, Action::Heading(h as u16), t) > 0.5);
+                }
+            }
+        }
+        let mean = counts.iter().sum::<usize>() as f64 / n as f64;
+        let above_8 = counts.iter().filter(|&&k| k > 8).count() as f64 / n as f64;
+        let max = counts.iter().copied().max().unwrap_or(0);
+        assert!((7.0..=10.0).contains(&mean), "{mean} successors per state");
+        assert!(
+            (0.25..=0.45).contains(&above_8),
+            "{above_8} of the states above 8"
+        );
+        assert!(max >= 18, "at most {max} successors");
     }
 
     #[test]

@@ -422,6 +422,10 @@ pub struct ExploreArgs {
     /// instead of as processes, and record every node input in `run.mcap`.
     #[arg(long, conflicts_with_all = ["realtime", "prefix"])]
     pub in_process: bool,
+    /// With --in-process: no `run.mcap` (a recording holds every panorama, about 1.8 MB
+    /// a decision); the run still writes `compute.csv`, each node's compute per decision.
+    #[arg(long, requires = "in_process")]
+    pub no_record: bool,
     /// Who decides where to go: `aif` (the active-inference agent) or `frontier`
     /// (Yamauchi's frontier explorer, the yardstick; same simulator and control).
     #[arg(long, value_enum, default_value_t = PlannerArg::Aif)]
@@ -713,7 +717,7 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
         planner: a.planner.planner(),
     };
     let s = if a.in_process {
-        aifnav_launch::supervisor::run_in_process(&cfg)?
+        aifnav_launch::supervisor::run_in_process_with(&cfg, !a.no_record)?
     } else if a.via_ros2 {
         anyhow::ensure!(
             a.planner == PlannerArg::Aif,
@@ -808,6 +812,23 @@ fn run_explore(a: ExploreArgs) -> anyhow::Result<()> {
             "latency.png: not drawn (in process the clock is simulated and the nodes share one process: no latency, no memory of a node's own)"
         ),
         None => println!("latency.png: no decision was recorded"),
+    }
+    if let Some(c) = &s.compute {
+        let ms = |l: &aifnav_launch::supervisor::LatencyStats| {
+            format!("{:.2}/{:.2}/{:.2} ms", l.p50_ms, l.p99_ms, l.max_ms)
+        };
+        println!(
+            "compute.csv: {} decisions; compute without transport p50/p99/max: perception {}, {} {}; over the last tenth ({} -> {} states): perception {}, {} {}",
+            c.planner.samples,
+            ms(&c.perception),
+            s.planner,
+            ms(&c.planner),
+            c.last_tenth_states[0],
+            c.last_tenth_states[1],
+            ms(&c.perception_last_tenth),
+            s.planner,
+            ms(&c.planner_last_tenth),
+        );
     }
     println!("results in {}", a.out.display());
     Ok(())

@@ -219,6 +219,47 @@ pub struct Summary {
     /// The per-decision record of `latency.csv` and `latency.png`, summed up (`None`:
     /// a run in process, which measures no latency; see [`crate::decisions`]).
     pub decision_record: Option<RecordSummary>,
+    /// A run in process: the nodes' compute per decision, without transport
+    /// (`compute.csv`, see [`crate::lockstep::ComputeRow`]); `None` for a run as
+    /// processes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub compute: Option<ComputeSummary>,
+}
+
+/// The nodes' compute per decision in a run in process, on the host clock.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct ComputeSummary {
+    /// Perception, panorama to observation, every decision.
+    pub perception: LatencyStats,
+    /// The planner, observation to decision, every decision.
+    pub planner: LatencyStats,
+    /// States at the start and the end of the last tenth of the decisions.
+    pub last_tenth_states: [u32; 2],
+    /// Perception over the last tenth of the decisions (the largest map).
+    pub perception_last_tenth: LatencyStats,
+    /// The planner over the last tenth.
+    pub planner_last_tenth: LatencyStats,
+}
+
+impl ComputeSummary {
+    /// The figures of `rows` (`None` when there is none).
+    pub fn of(rows: &[crate::lockstep::ComputeRow]) -> Option<Self> {
+        if rows.is_empty() {
+            return None;
+        }
+        let tail = &rows[rows.len() - rows.len().div_ceil(10)..];
+        let stats = |rows: &[crate::lockstep::ComputeRow],
+                     f: fn(&crate::lockstep::ComputeRow) -> u64| {
+            LatencyStats::from_ns(rows.iter().map(f).collect())
+        };
+        Some(Self {
+            perception: stats(rows, |r| r.perception_ns),
+            planner: stats(rows, |r| r.planner_ns),
+            last_tenth_states: [tail[0].states, tail[tail.len() - 1].states],
+            perception_last_tenth: stats(tail, |r| r.perception_ns),
+            planner_last_tenth: stats(tail, |r| r.planner_ns),
+        })
+    }
 }
 
 /// A closed loop over ROS 2 ([`run_via_ros2`]): the simulator as a ROS 2 robot on a
@@ -1401,6 +1442,12 @@ fn read_model(
 /// same results as [`run`]. Lock-step only; `timeout` and `progress` do not apply (no
 /// wall clock decides anything), and of the simulator arguments only `--scenario NAME|FILE`.
 pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
+    run_in_process_with(cfg, true)
+}
+
+/// [`run_in_process`], recording the run (`run.mcap`) only if `record`: a recording
+/// holds every panorama, about 1.8 MB a decision.
+pub fn run_in_process_with(cfg: &ExploreConfig, record: bool) -> anyhow::Result<Summary> {
     anyhow::ensure!(!cfg.realtime, "--in-process runs in lock-step only");
     let profile = RobotProfile::resolve(&cfg.robot)?;
     let world = aifnav_sim::World::resolve(&cfg.world)
@@ -1445,7 +1492,10 @@ pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         planner: cfg.planner,
     };
     let started = Instant::now();
-    let r = crate::lockstep::run(&spec, &cfg.out, true)?;
+    if !record {
+        let _ = std::fs::remove_file(cfg.out.join(crate::record::RECORDING_FILE));
+    }
+    let r = crate::lockstep::run(&spec, &cfg.out, record)?;
     r.first_visits
         .write_beliefs_csv(&cfg.out.join("beliefs.csv"))
         .context("cannot write beliefs.csv")?;
@@ -1463,7 +1513,9 @@ pub fn run_in_process(cfg: &ExploreConfig) -> anyhow::Result<Summary> {
         state_count_drops: r.state_count_drops,
         stop_reason: r.stop_reason,
         // No latency: on the simulated clock every hop takes no time (`samples` 0), and
-        // no `latency.csv` / `latency.png` (`decision_record` stays `None`).
+        // no `latency.csv` / `latency.png` (`decision_record` stays `None`); the nodes'
+        // compute instead.
+        compute: ComputeSummary::of(&r.compute),
         ..Summary::default()
     };
     summary.wall_time_s = started.elapsed().as_secs_f64();

@@ -6,7 +6,7 @@ use std::path::Path;
 use aifnav_launch::lockstep::{Hosts, RunSpec, Runtime, Target, run};
 use aifnav_launch::record::{RECORDING_FILE, Recorder};
 use aifnav_launch::replay::{Recording, ReplayError, ReplayOptions, ReplayOutcome, replay};
-use aifnav_launch::supervisor::{ExploreConfig, Planner, run_in_process};
+use aifnav_launch::supervisor::{ExploreConfig, Planner, run_in_process, run_in_process_with};
 
 fn spec(seed: u64, steps: u64) -> RunSpec {
     RunSpec {
@@ -27,12 +27,49 @@ fn read(dir: &Path, name: &str) -> String {
     std::fs::read_to_string(dir.join(name)).unwrap()
 }
 
-/// `summary.json` of the CLI's in-process run, without the wall-clock time.
+/// `summary.json` of the CLI's in-process run, without what the wall clock measured (the
+/// run's time and the nodes' compute, see [`compute_rows`]).
 fn summary_without_wall_time(dir: &Path) -> serde_json::Value {
     let mut v: serde_json::Value = serde_json::from_str(&read(dir, "summary.json")).unwrap();
-    let wall = v.as_object_mut().unwrap().remove("wall_time_s");
+    let o = v.as_object_mut().unwrap();
+    let wall = o.remove("wall_time_s");
     assert!(wall.is_some(), "summary.json has no wall_time_s: {v}");
+    let compute = o.remove("compute").expect("summary.json has no compute");
+    let steps = o["steps"].as_u64().unwrap();
+    assert_eq!(
+        compute["planner"]["samples"].as_u64(),
+        Some(steps),
+        "{compute}"
+    );
     v
+}
+
+/// `compute.csv` of an in-process run: `(step, states, perception_ms, planner_ms)`,
+/// checked to hold one row per decision in step order, each with a time of each node.
+fn compute_rows(dir: &Path) -> Vec<(u64, u32, f64, f64)> {
+    let text = read(dir, "compute.csv");
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("step,states,perception_ms,planner_ms"));
+    let rows: Vec<(u64, u32, f64, f64)> = lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            assert_eq!(f.len(), 4, "{l}");
+            (
+                f[0].parse().unwrap(),
+                f[1].parse().unwrap(),
+                f[2].parse().unwrap(),
+                f[3].parse().unwrap(),
+            )
+        })
+        .collect();
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!(r.0, i as u64 + 1, "row {i}: {r:?}");
+        assert!(
+            r.2 > 0.0 && r.3 > 0.0,
+            "row {i} without a node's time: {r:?}"
+        );
+    }
+    rows
 }
 
 fn explore_config(dir: &Path, seed: u64, steps: u64) -> ExploreConfig {
@@ -83,6 +120,13 @@ fn the_same_seed_gives_byte_identical_trajectory_and_summary() {
     for f in ["map.png", "coverage.png", "model.ckpt", RECORDING_FILE] {
         assert!(a.path().join(f).is_file(), "{f} missing");
     }
+    let rows = compute_rows(a.path());
+    assert_eq!(rows.len() as u64, sa.steps);
+    assert_eq!(rows.last().map(|r| r.1), Some(sa.states));
+    assert!(
+        rows.windows(2).all(|w| w[0].1 <= w[1].1),
+        "states shrank: {rows:?}"
+    );
     // Another seed is another run (the comparison can fail).
     let c = tempfile::tempdir().unwrap();
     run_in_process(&explore_config(c.path(), 6, 12)).unwrap();
@@ -94,6 +138,17 @@ fn frontier_config(dir: &Path, seed: u64, steps: u64) -> ExploreConfig {
         planner: Planner::Frontier,
         ..explore_config(dir, seed, steps)
     }
+}
+
+#[test]
+fn a_run_without_recording_writes_everything_else() {
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let sa = run_in_process(&explore_config(a.path(), 5, 12)).unwrap();
+    let sb = run_in_process_with(&explore_config(b.path(), 5, 12), false).unwrap();
+    assert!(!b.path().join(RECORDING_FILE).exists());
+    assert_same_files(a.path(), b.path());
+    assert_eq!(compute_rows(b.path()).len() as u64, sb.steps);
+    assert_eq!((sb.steps, sb.states), (sa.steps, sa.states));
 }
 
 #[test]

@@ -508,16 +508,13 @@ impl Context<'_> {
                 }
                 adj.push((to, p * gamma));
             };
-            match m.successors.and_then(|c| c.get(s)) {
-                Some((to, p)) => to.iter().zip(p).for_each(|(&to, &p)| visit(to, p)),
-                None => {
-                    for t in m.trans {
-                        t.for_each_successor(s, |to, p| {
-                            if to != s {
-                                visit(to, p);
-                            }
-                        });
-                    }
+            if !m.successors.is_some_and(|c| c.for_each(s, &mut visit)) {
+                for t in m.trans {
+                    t.for_each_successor(s, |to, p| {
+                        if to != s {
+                            visit(to, p);
+                        }
+                    });
                 }
             }
             adj_ptr.push(adj.len());

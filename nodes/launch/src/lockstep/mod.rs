@@ -27,6 +27,10 @@
 //! # Clock
 //! Time is the simulator's: hop stamps are the simulated time of the current tick
 //! ([`hosts::HOP_CLOCK_OFFSET_NS`]); nothing reads the wall clock to decide anything.
+//! The wall clock only measures: how long perception took to turn each panorama into an
+//! observation and the planner each observation into a decision ([`ComputeRow`]), the
+//! nodes' compute without transport, on a trajectory that is the same on every machine,
+//! so two builds can be timed on the same work.
 //!
 //! # Recording
 //! With a [`Recorder`], every delivery (adapter, message, simulated time) and the digests
@@ -39,6 +43,7 @@ pub mod spec;
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 use aifnav_messages::Belief;
 
@@ -73,6 +78,25 @@ pub enum RunError {
     Checkpoint(#[source] aifnav_inference::adapter::NodeError),
 }
 
+/// One decision's compute in a run in process (wall clock, see the module docs).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ComputeRow {
+    /// The agent step (the belief's).
+    pub step: u64,
+    /// States after the step.
+    pub states: u32,
+    /// Perception: the panorama (with its scan and odometry) to the observation, ns.
+    pub perception_ns: u64,
+    /// The planner: the observation to the belief and goal, ns.
+    pub planner_ns: u64,
+}
+
+/// The columns of [`COMPUTE_CSV`].
+pub const COMPUTE_CSV_HEADER: &str = "step,states,perception_ms,planner_ms";
+
+/// Where a run in process writes its [`ComputeRow`]s.
+pub const COMPUTE_CSV: &str = "compute.csv";
+
 /// What a run did, as the supervisor would have seen it on the belief topic.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct RunReport {
@@ -90,6 +114,8 @@ pub struct RunReport {
     pub recording: Option<PathBuf>,
     /// The first step the agent believed to be in each state.
     pub first_visits: crate::render::FirstVisits,
+    /// Every decision's compute, in step order.
+    pub compute: Vec<ComputeRow>,
 }
 
 impl RunReport {
@@ -110,6 +136,8 @@ pub struct Runtime {
     queue: VecDeque<(Target, Message)>,
     recorder: Option<Recorder>,
     report: RunReport,
+    /// Perception's time on the last panorama it answered with an observation, ns.
+    last_perception_ns: u64,
 }
 
 impl Runtime {
@@ -120,6 +148,7 @@ impl Runtime {
             queue: VecDeque::new(),
             recorder,
             report: RunReport::default(),
+            last_perception_ns: 0,
         }
     }
 
@@ -130,7 +159,10 @@ impl Runtime {
     /// Delivers one message and queues what the adapter publishes.
     fn deliver(&mut self, target: Target, m: &Message) -> Result<(), RecordError> {
         let now = self.hosts.now_ns();
+        let started = Instant::now();
         let out = self.hosts.deliver(target, m, now);
+        let took = u64::try_from(started.elapsed().as_nanos()).unwrap_or(u64::MAX);
+        self.time(target, m, &out, took);
         if let Some(r) = &mut self.recorder {
             r.input(self.report.inputs, target, m, now, &out)?;
         }
@@ -144,6 +176,29 @@ impl Runtime {
             }
         }
         Ok(())
+    }
+
+    /// Keeps what a delivery cost when it made an observation or a decision.
+    fn time(&mut self, target: Target, m: &Message, out: &[Message], took: u64) {
+        match target {
+            Target::Perception if out.iter().any(|o| matches!(o, Message::Observation(_))) => {
+                self.last_perception_ns = took;
+            }
+            Target::Inference | Target::Frontier if matches!(m, Message::Observation(_)) => {
+                if let Some(b) = out.iter().find_map(|o| match o {
+                    Message::Belief(b) => Some(b),
+                    _ => None,
+                }) {
+                    self.report.compute.push(ComputeRow {
+                        step: b.step,
+                        states: b.state_count,
+                        perception_ns: self.last_perception_ns,
+                        planner_ns: took,
+                    });
+                }
+            }
+            _ => {}
+        }
     }
 
     /// Runs from the start until the simulator's stop rules end the run, then delivers
@@ -179,6 +234,8 @@ impl Runtime {
         let core = self.hosts.sim.core_mut();
         core.set_stop_reason(&reason);
         core.finish(seed).map_err(RunError::Output)?;
+        write_compute_csv(&out.join(COMPUTE_CSV), &self.report.compute)
+            .map_err(RunError::Output)?;
         if let Some(node) = self.hosts.planner.inference_mut() {
             let checkpoint = out.join(CHECKPOINT_FILE);
             node.save_checkpoint(&checkpoint)
@@ -194,8 +251,27 @@ impl Runtime {
     }
 }
 
-/// Runs `spec` in this process, writing the simulator's files and the checkpoint into
-/// `out` and, if `record`, the recording ([`crate::record::RECORDING_FILE`]).
+/// Writes `rows` as [`COMPUTE_CSV_HEADER`] columns (milliseconds).
+fn write_compute_csv(path: &Path, rows: &[ComputeRow]) -> std::io::Result<()> {
+    use std::fmt::Write as _;
+    let mut text = String::with_capacity(32 * (rows.len() + 1));
+    text.push_str(COMPUTE_CSV_HEADER);
+    text.push('\n');
+    for r in rows {
+        let _ = writeln!(
+            text,
+            "{},{},{:.4},{:.4}",
+            r.step,
+            r.states,
+            r.perception_ns as f64 * 1e-6,
+            r.planner_ns as f64 * 1e-6
+        );
+    }
+    std::fs::write(path, text)
+}
+
+/// Runs `spec` in this process, writing the simulator's files, [`COMPUTE_CSV`] and the
+/// checkpoint into `out` and, if `record`, the recording ([`crate::record::RECORDING_FILE`]).
 pub fn run(spec: &RunSpec, out: &Path, record: bool) -> Result<RunReport, RunError> {
     let cfg = spec.node_config(Some(out))?;
     let hosts = Hosts::new(&cfg, spec.planner)?;
