@@ -144,18 +144,18 @@ impl Successors {
         let mut r = self.records[j];
         let n = succ.len();
         let more = n.saturating_sub(INLINE);
-        // A pool whose offsets would pass `u32` leaves the state to the columns.
-        let room = more > 0 && u32::try_from(self.pool.len() + block_len(class_of(more))).is_ok();
-        if more == 0 || n >= UNCACHED as usize || !room {
+        // Left to the columns: `u16::MAX` successors or more, or extras that would take
+        // the pool's offsets past `u32`.
+        let cached = n < UNCACHED as usize
+            && (more == 0 || u32::try_from(self.pool.len() + block_len(class_of(more))).is_ok());
+        if !cached || more == 0 {
             self.release(&mut r);
         } else if r.class == NO_BLOCK || more > block_len(r.class) {
             self.release(&mut r);
             r.class = class_of(more);
             r.extra = self.alloc(r.class);
         }
-        if n >= UNCACHED as usize || (more > 0 && r.class == NO_BLOCK) {
-            r.len = UNCACHED;
-        } else {
+        if cached {
             r.len = n as u16;
             for (i, &(to, p)) in succ.iter().take(INLINE).enumerate() {
                 r.to[i] = to;
@@ -163,6 +163,8 @@ impl Successors {
             }
             let a = r.extra as usize;
             self.pool[a..a + more].copy_from_slice(&succ[INLINE.min(n)..]);
+        } else {
+            r.len = UNCACHED;
         }
         self.records[j] = r;
         self.scratch = succ;
