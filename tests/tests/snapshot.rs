@@ -334,6 +334,11 @@ fn an_observation_count_beyond_the_limit_is_refused() {
     // The unforged re-encoding restores (the needle really is the count).
     assert!(Model::restore(&forged(1_000_001)).is_ok());
     let n = u64::from(aifnav_inference::MAX_OBSERVATION_ID) + 2;
+    assert!(matches!(
+        Model::check_snapshot(&forged(n)),
+        Err(SnapshotError::Inconsistent(_))
+    ));
+    assert_eq!(same_verdict(&forged(1_000_001)), None);
     match Model::restore(&forged(n)) {
         Err(SnapshotError::Inconsistent(_)) => {}
         Ok(r) => panic!(
@@ -342,6 +347,26 @@ fn an_observation_count_beyond_the_limit_is_refused() {
             r.n_observations()
         ),
         Err(e) => panic!("refused, but as {e:?} rather than Inconsistent"),
+    }
+}
+
+/// `None` when [`Model::check_snapshot`] gives `bytes` the verdict [`Model::restore`]
+/// gives (the same error, or both accept); else what each said. A compaction checks what
+/// it writes with the first and recovery loads it with the second.
+fn same_verdict(bytes: &[u8]) -> Option<(String, String)> {
+    let restore = Model::restore(bytes).map(drop).map_err(|e| e.to_string());
+    let check = Model::check_snapshot(bytes).map_err(|e| e.to_string());
+    (restore != check).then(|| (format!("{restore:?}"), format!("{check:?}")))
+}
+
+#[test]
+fn the_check_without_a_model_agrees_with_a_restore() {
+    let b = sample();
+    assert_eq!(same_verdict(&b), None);
+    assert!(Model::check_snapshot(&b).is_ok());
+    for n in [0, HEADER - 1, HEADER + 3, b.len() - 1] {
+        assert_eq!(same_verdict(&b[..n]), None, "cut at {n}");
+        assert!(Model::check_snapshot(&b[..n]).is_err(), "cut at {n}");
     }
 }
 
@@ -376,6 +401,7 @@ proptest! {
         c[i] ^= x;
         let r = Model::restore(&c);
         prop_assert!(r.is_err(), "byte {} ^ {:#x} accepted", i, x);
+        prop_assert_eq!(same_verdict(&c), None);
         let expected_kind = match i {
             0..8 => "BadMagic",
             8..12 => "UnsupportedVersion",
@@ -415,7 +441,9 @@ proptest! {
         if let Some(c) = cut {
             payload.truncate(c.index(payload.len()));
         }
-        if let Ok(mut m) = Model::restore(&frame(&payload)) {
+        let framed = frame(&payload);
+        prop_assert_eq!(same_verdict(&framed), None);
+        if let Ok(mut m) = Model::restore(&framed) {
             let nh = m.params().n_headings as usize;
             let free = vec![1.0; nh];
             let _ = m.update(&StepInput {

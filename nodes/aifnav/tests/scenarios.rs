@@ -170,7 +170,7 @@ fn edges_into(m: &aifnav_inference::Model, to: u32) -> Vec<(u32, usize, f64)> {
 /// the move there fails, the agent must reach the far side another way, and the map
 /// elsewhere must stay as it was.
 #[test]
-#[ignore = "scenario falls short (measured 20 Dec, third session): the box, moved at the scenario's fixed t = 60 s (step 17), covers no state the agent visited before (the agent's states in the left side aisle are at the aisle ends; its nearest stop to the box's target is 0.64 m away, at t = 25 s). A `visited` trigger (fire once the robot has stood within R of a place and is D away) was tried: with R = 0.4 m it never fires in this run; the run completes at 100 % in 89 steps without collision; replay: aifnav explore --in-process --scenario moved_box --out out/moved_box"]
+#[ignore = "scenario falls short (measured 25 Dec): the pallet now lands on a visited state (the `visited` trigger arms where the robot slows on a place, as it does on every place it reaches; it used to require a full stop, which never happens in an agent run, so it never fired), covering state 8 only. The lidar sees the pallet before any move into it: the edges into state 8 weaken from 0.93, 0.90 and 0.80 to 0.57, 0.40 and 0.01, the agent never tries the move, goes round to the far side without collision and calls exploration complete at 100 % (125 steps); but the way in (from state 7) stays at 0.57, above the 0.5 the test asks, and only 4 states far from the pallet were visited before the move (the test compares at least 5). With `away: 4.0` the move comes later and the agent never revisits the aisle (edges 0.93, 0.60, 0.80). What the scenario lacks is a reason to go through there: a goal beyond the pallet. Replay: aifnav explore --in-process --scenario moved_box --out out/moved_box"]
 fn moved_box_weakens_the_edges_into_the_covered_state_and_nothing_else() {
     let file = scenario_file("moved_box");
     let full = explore(&file, &[]);
@@ -180,8 +180,8 @@ fn moved_box_weakens_the_edges_into_the_covered_state_and_nothing_else() {
     let (mb, ma) = (before.model(), full.model());
     let (mb, ma) = (mb.model(), ma.model());
 
-    // The box's footprint after the move (centre 0.6, 3.45; 1.0 × 0.6 m).
-    let inside_box = |(x, y): (f64, f64)| (x - 0.6).abs() <= 0.5 && (y - 3.45).abs() <= 0.3;
+    // The box's footprint after the move (centre 0.6, 3.2; 1.0 × 0.6 m).
+    let inside_box = |(x, y): (f64, f64)| (x - 0.6).abs() <= 0.5 && (y - 3.2).abs() <= 0.3;
     // The state the box now covers: a state visited before the move whose first visit
     // found the robot truly inside the footprint.
     let first_visit = |s: u32| full.beliefs.iter().find(|b| b.state == s && b.mode != LOST);
@@ -258,7 +258,7 @@ fn moved_box_weakens_the_edges_into_the_covered_state_and_nothing_else() {
             continue;
         }
         let (x, y) = before.to_map(mb.state_pose(t));
-        if (x - 0.6).hypot(y - 3.45) < 1.5 {
+        if (x - 0.6).hypot(y - 3.2) < 1.5 {
             continue;
         }
         far += 1;

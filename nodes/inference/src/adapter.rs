@@ -187,12 +187,7 @@ impl CheckpointCopy {
     /// The checkpoint's bytes, as [`InferenceNode::checkpoint_bytes`] of the node it was
     /// copied from, at that moment.
     pub fn bytes(&self) -> Vec<u8> {
-        checkpoint_bytes_of(
-            self.goal_seq,
-            self.last_odom,
-            self.lsn,
-            &self.model.encode(),
-        )
+        checkpoint_bytes_of(self.goal_seq, self.last_odom, self.lsn, &self.model)
     }
     /// The lsn of the last entry it holds.
     pub fn lsn(&self) -> u64 {
@@ -208,7 +203,7 @@ fn checkpoint_bytes_of(
     goal_seq: u64,
     last_odom: Option<[f64; 2]>,
     lsn: u64,
-    snapshot: &[u8],
+    snapshot: &crate::core::snapshot::SnapshotV2,
 ) -> Vec<u8> {
     let mut bytes = Vec::new();
     bytes.extend_from_slice(CHECKPOINT_MAGIC);
@@ -219,7 +214,7 @@ fn checkpoint_bytes_of(
     bytes.extend_from_slice(&lsn.to_le_bytes());
     let crc = crc32fast::hash(&bytes[8..]);
     bytes.extend_from_slice(&crc.to_le_bytes());
-    bytes.extend_from_slice(snapshot);
+    snapshot.encode_into(&mut bytes);
     bytes
 }
 
@@ -609,7 +604,7 @@ impl InferenceNode {
             self.goal_seq,
             self.last_odom,
             self.lsn,
-            &self.model.snapshot(),
+            &self.model.snapshot_copy(),
         )
     }
 
@@ -665,6 +660,44 @@ impl InferenceNode {
 
     /// [`Self::load_checkpoint`] from the file's bytes (`path` names it in errors).
     pub fn from_checkpoint_bytes(path: &Path, bytes: &[u8]) -> Result<Self, NodeError> {
+        let h = CheckpointHeader::parse(path, bytes)?;
+        let model = Model::restore(&bytes[h.model_at..]).map_err(|source| NodeError::Snapshot {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mut node = Self::with_model(model);
+        node.goal_seq = h.goal_seq;
+        node.lsn = h.lsn;
+        // Steps go on counting from the checkpoint (one step per goal).
+        node.stats.steps = h.goal_seq;
+        node.last_odom = (h.x.is_finite() && h.y.is_finite()).then_some([h.x, h.y]);
+        Ok(node)
+    }
+
+    /// Whether [`Self::from_checkpoint_bytes`] of `bytes` would give a node: every check
+    /// it makes ([`Model::check_snapshot`]), without building the model.
+    pub fn check_checkpoint_bytes(path: &Path, bytes: &[u8]) -> Result<(), NodeError> {
+        let h = CheckpointHeader::parse(path, bytes)?;
+        Model::check_snapshot(&bytes[h.model_at..]).map_err(|source| NodeError::Snapshot {
+            path: path.to_path_buf(),
+            source,
+        })
+    }
+}
+
+/// The fields of a checkpoint's header, and where its model's snapshot starts.
+struct CheckpointHeader {
+    goal_seq: u64,
+    x: f64,
+    y: f64,
+    lsn: u64,
+    model_at: usize,
+}
+
+impl CheckpointHeader {
+    /// The header of `bytes` (magic, length and CRC-32 checked; `path` names the file
+    /// in errors).
+    fn parse(path: &Path, bytes: &[u8]) -> Result<Self, NodeError> {
         let bad = |reason: String| NodeError::Checkpoint {
             path: path.to_path_buf(),
             reason,
@@ -692,20 +725,13 @@ impl InferenceNode {
             }
             _ => return Err(bad("not an aifnav inference checkpoint".into())),
         };
-        let goal_seq = u64::from_le_bytes(u64_at(8));
-        let x = f64::from_le_bytes(u64_at(16));
-        let y = f64::from_le_bytes(u64_at(24));
-        let model = Model::restore(&bytes[model_at..]).map_err(|source| NodeError::Snapshot {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let mut node = Self::with_model(model);
-        node.goal_seq = goal_seq;
-        node.lsn = lsn;
-        // Steps go on counting from the checkpoint (one step per goal).
-        node.stats.steps = goal_seq;
-        node.last_odom = (x.is_finite() && y.is_finite()).then_some([x, y]);
-        Ok(node)
+        Ok(Self {
+            goal_seq: u64::from_le_bytes(u64_at(8)),
+            x: f64::from_le_bytes(u64_at(16)),
+            y: f64::from_le_bytes(u64_at(24)),
+            lsn,
+            model_at,
+        })
     }
 }
 

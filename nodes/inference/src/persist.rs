@@ -22,7 +22,8 @@
 //! copies what changed since the last compaction, so its cost follows the steps'
 //! changes, not the map's size; [`Persistence::open`] takes the whole copy, as it
 //! recovers the node, [`InferenceNode::checkpoint_copy`]); the thread encodes the copy,
-//! checks that it restores, and writes it atomically (temporary file, fsync, rename,
+//! checks that it would restore (it decodes it and makes every check a load makes, without
+//! building the model: [`InferenceNode::check_checkpoint_bytes`]), and writes it atomically (temporary file, fsync, rename,
 //! fsync of the folder) while the node goes on journaling. The next call after the
 //! thread is done restarts the journal after the checkpoint's lsn with the entries
 //! journaled meanwhile, atomically ([`Persistence::finish_background`]). A crash before
@@ -504,7 +505,7 @@ impl Persistence {
 /// Writes checkpoint `bytes` to `path` atomically, once they are known to restore (a
 /// checkpoint that does not restore is never written).
 fn write_checkpoint(path: &Path, bytes: &[u8]) -> Result<(), PersistError> {
-    InferenceNode::from_checkpoint_bytes(path, bytes).map_err(|source| PersistError::Restore {
+    InferenceNode::check_checkpoint_bytes(path, bytes).map_err(|source| PersistError::Restore {
         path: path.to_path_buf(),
         source,
     })?;

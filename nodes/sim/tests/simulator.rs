@@ -296,13 +296,11 @@ fn scheduled_events_fire_on_time() {
     assert!(sim.pending_events().is_empty());
 }
 
-/// A `visited` trigger fires once the robot has stood at the place and is `away` from
-/// it, whatever the time: never while it has not stood there (driving through does not
-/// count), never while it is still near.
-#[test]
-fn a_visited_trigger_fires_once_the_robot_has_been_there_and_left() {
+/// A 10 × 4 m room, the robot at `(x, 2)` facing east, and a pallet that appears at
+/// (4, 2) once the robot has been within 0.3 m of it and is 1.5 m away.
+fn pallet_at_a_visited_place(x: f64) -> Simulator {
     let mut sim = Simulator::new(
-        room_world(10.0, 4.0, Pose2::new(1.0, 2.0, 0.0)),
+        room_world(10.0, 4.0, Pose2::new(x, 2.0, 0.0)),
         exact_params(),
         0,
     )
@@ -319,6 +317,29 @@ fn a_visited_trigger_fires_once_the_robot_has_been_there_and_left() {
             obstacle: BoxObstacle::axis_aligned(3.8, 1.8, 4.2, 2.2),
         },
     );
+    sim
+}
+
+/// Drives east at 0.5 m/s for 10 s and checks that the pallet of
+/// [`pallet_at_a_visited_place`] appears once, when the robot is 1.5 m past the place.
+fn assert_fires_driving_east_at_5_5(sim: &mut Simulator) {
+    let mut fired_at = None;
+    for _ in 0..200 {
+        sim.step(CmdVel::new(0.5, 0.0), 0.05);
+        if fired_at.is_none() && sim.boxes().count() == 1 {
+            fired_at = Some(sim.ground_truth().x);
+        }
+    }
+    let x = fired_at.expect("never fired");
+    assert!((5.5..5.6).contains(&x), "fired at x = {x}");
+}
+
+/// A `visited` trigger fires once the robot has slowed at the place and is `away` from
+/// it, whatever the time: never while it has not slowed there (driving through does not
+/// count), never while it is still near.
+#[test]
+fn a_visited_trigger_fires_once_the_robot_has_been_there_and_left() {
+    let mut sim = pallet_at_a_visited_place(1.0);
     // Waiting far from the place: nothing, however long.
     sim.step(CmdVel::STOP, 20.0);
     assert_eq!(sim.boxes().count(), 0);
@@ -334,16 +355,22 @@ fn a_visited_trigger_fires_once_the_robot_has_been_there_and_left() {
     }
     sim.step(CmdVel::STOP, 2.0);
     assert_eq!(sim.boxes().count(), 0, "fired while still at the place");
-    let mut fired_at = None;
-    for _ in 0..200 {
-        sim.step(CmdVel::new(0.5, 0.0), 0.05);
-        if fired_at.is_none() && sim.boxes().count() == 1 {
-            fired_at = Some(sim.ground_truth().x);
-        }
-    }
-    let x = fired_at.expect("never fired");
-    assert!((5.5..5.6).contains(&x), "fired at x = {x}");
+    assert_fires_driving_east_at_5_5(&mut sim);
     assert_eq!(sim.event_log().len(), 1);
+}
+
+/// An agent's robot never stops on a place (the next goal is there before it does): it
+/// slows on it. Slowing through the place below [`VisitedTrigger::SLOW`] arms the
+/// trigger, as reaching it does; it fires `away` from it.
+#[test]
+fn a_visited_trigger_arms_where_the_robot_slows_without_stopping() {
+    let mut sim = pallet_at_a_visited_place(3.0);
+    let slow = 0.8 * VisitedTrigger::SLOW;
+    while sim.ground_truth().x < 4.1 {
+        sim.step(CmdVel::new(slow, 0.0), 0.05);
+    }
+    assert!(sim.ground_truth_velocity().0 > 0.0, "the robot kept moving");
+    assert_fires_driving_east_at_5_5(&mut sim);
 }
 
 #[test]

@@ -42,6 +42,8 @@ pub const SNAPSHOT_VERSION: u32 = 5;
 /// The previous format, still read: no column sums (a restore recomputes them).
 pub const SNAPSHOT_VERSION_SUMS_RECOMPUTED: u32 = 4;
 const HEADER: usize = 8 + 4 + 8 + 4;
+/// Each heading's transition column sums, as format 5 stores them.
+type ColumnSums = Vec<Vec<f64>>;
 
 /// What a snapshot holds, copied out of the model (its encoding is
 /// [`SnapshotV2::encode`]): the model's state without what a restore rebuilds (the
@@ -94,9 +96,34 @@ impl<T> SnapshotV2<T> {
 impl SnapshotV2 {
     /// The snapshot's bytes (see the module docs for the format).
     pub(crate) fn encode(&self) -> Vec<u8> {
+        let mut out = Vec::new();
+        self.encode_into(&mut out);
+        out
+    }
+
+    /// Appends the snapshot's bytes to `out`: the header, then the payload encoded in
+    /// place, into room reserved for its exact size (no second buffer, and none twice the
+    /// size by doubling: a compaction's thread holds the copy and one encoding).
+    pub(crate) fn encode_into(&self, out: &mut Vec<u8>) {
         let sums: Vec<&[f64]> = self.trans.iter().map(ActionCounts::col_sums).collect();
-        let payload = postcard::to_stdvec(&(self, sums)).expect("model state always encodes");
-        framed(SNAPSHOT_VERSION, &payload)
+        let value = (self, sums);
+        let size =
+            postcard::experimental::serialized_size(&value).expect("model state always encodes");
+        out.reserve_exact(HEADER + size);
+        let at = out.len();
+        out.extend_from_slice(MAGIC);
+        out.extend_from_slice(&SNAPSHOT_VERSION.to_le_bytes());
+        out.extend_from_slice(&[0; 12]);
+        let mut bytes =
+            postcard::to_extend(&value, std::mem::take(out)).expect("model state always encodes");
+        let payload = at + HEADER;
+        let (len, crc) = (
+            (bytes.len() - payload) as u64,
+            crc32fast::hash(&bytes[payload..]),
+        );
+        bytes[at + 12..at + 20].copy_from_slice(&len.to_le_bytes());
+        bytes[at + 20..at + 24].copy_from_slice(&crc.to_le_bytes());
+        *out = bytes;
     }
 
     /// The snapshot as format 4 wrote it (the arrays with one free slot after each
@@ -133,6 +160,7 @@ impl SnapshotV2 {
 }
 
 /// The header (see the module docs) and `payload`.
+#[cfg(test)]
 fn framed(version: u32, payload: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(HEADER + payload.len());
     out.extend_from_slice(MAGIC);
@@ -227,6 +255,22 @@ impl Model {
 
     /// Restores a model from [`Model::snapshot`] bytes.
     pub fn restore(bytes: &[u8]) -> Result<Model, SnapshotError> {
+        let (snap, sums) = Self::decode(bytes)?;
+        Self::build(Self::validated(snap, sums)?)
+    }
+
+    /// Whether [`Self::restore`] of `bytes` would give a model: the same decoding and
+    /// every check, without building the model (its spatial index, observation index and
+    /// the planner's successor records), so that a compaction can check what it is about
+    /// to write for the memory of one decoded copy.
+    pub fn check_snapshot(bytes: &[u8]) -> Result<(), SnapshotError> {
+        let (snap, sums) = Self::decode(bytes)?;
+        Self::validated(snap, sums).map(drop)
+    }
+
+    /// The snapshot in `bytes` (header, checksum and payload checked) and, format 5,
+    /// its column sums.
+    fn decode(bytes: &[u8]) -> Result<(SnapshotV2, Option<ColumnSums>), SnapshotError> {
         if bytes.len() < 8 || &bytes[..8] != MAGIC {
             return Err(SnapshotError::BadMagic);
         }
@@ -263,12 +307,13 @@ impl Model {
                 .map_err(|e| SnapshotError::Inconsistent(format!("transitions: {e}")))?;
             (snap, None)
         };
-        Self::from_snapshot(snap, sums)
+        Ok((snap, sums))
     }
 
-    /// The model of a decoded snapshot; `sums`: the transition column sums it stored
-    /// (format 5), else they are recomputed.
-    fn from_snapshot(s: SnapshotV2, sums: Option<Vec<Vec<f64>>>) -> Result<Model, SnapshotError> {
+    /// A decoded snapshot, every field checked against the others, its transition
+    /// columns given their sums; `sums`: the sums it stored (format 5), else they are
+    /// recomputed. What passes builds a model ([`Self::build`]).
+    fn validated(mut s: SnapshotV2, sums: Option<ColumnSums>) -> Result<SnapshotV2, SnapshotError> {
         let bad = |m: String| Err(SnapshotError::Inconsistent(m));
         s.params.validate()?;
         let n = s.poses.len();
@@ -322,8 +367,7 @@ impl Model {
             ));
         }
         let mut sums = sums.map(Vec::into_iter);
-        let mut trans = s.trans;
-        for (k, t) in trans.iter_mut().enumerate() {
+        for (k, t) in s.trans.iter_mut().enumerate() {
             let inconsistent =
                 |e: String| SnapshotError::Inconsistent(format!("transitions of heading {k}: {e}"));
             t.check(n, s.params.b_min).map_err(inconsistent)?;
@@ -350,6 +394,18 @@ impl Model {
         {
             return bad("relocalisation state refers to a missing state".into());
         }
+        if let Some(g) = s.goal {
+            Model::new(s.params.clone(), s.seed)?
+                .set_goal(g)
+                .map_err(SnapshotError::Goal)?;
+        }
+        Ok(s)
+    }
+
+    /// The model of a snapshot that passed [`Self::validated`].
+    fn build(s: SnapshotV2) -> Result<Model, SnapshotError> {
+        let nh = s.params.n_headings as usize;
+        let n = s.poses.len();
         let mut model = Model::new(s.params.clone(), s.seed)?;
         if let Some(g) = s.goal {
             model.set_goal(g).map_err(SnapshotError::Goal)?;
@@ -365,7 +421,7 @@ impl Model {
         model.visited = s.visited;
         model.index = index;
         model.obs = ObservationModel::from_columns(s.params.alpha0, s.obs_cols, s.n_obs);
-        model.trans = trans;
+        model.trans = s.trans;
         model.belief = s.belief;
         model.pose = Vector2::new(s.pose[0], s.pose[1]);
         model.pose_var = s.pose_var;

@@ -286,12 +286,13 @@ struct ActiveLidarFault {
 pub enum Trigger {
     Time(f64),
     Step(u64),
-    /// The first physics step at which the robot's true position, having stood still
-    /// (where it captures its views) within `radius` of `(x, y)` (map frame, metres)
-    /// since the start, is at least `away` from it: an event tied to where the run has
-    /// been, not to the clock (a box moved onto a place the robot has visited, a
-    /// kidnapping into a part of the map it knows). Driving through the place does not
-    /// count.
+    /// The first physics step at which the robot's true position, having slowed below
+    /// [`VisitedTrigger::SLOW`] within `radius` of `(x, y)` (map frame, metres) since
+    /// the start, is at least `away` from it: an event tied to where the run has been,
+    /// not to the clock (a box moved onto a place the robot has visited, a kidnapping
+    /// into a part of the map it knows). Driving through the place does not count. The
+    /// robot slows on each place it reaches (control brakes on the goal), but need not
+    /// stop there: with the next goal already given, it drives on.
     Visited(VisitedTrigger),
 }
 
@@ -306,6 +307,11 @@ pub struct VisitedTrigger {
 }
 
 impl VisitedTrigger {
+    /// The speed (m/s) below which the robot counts as reaching a place, not driving
+    /// through it: the TurtleBot3s cruise at 0.26 m/s and slow to 0.05–0.1 m/s on the
+    /// goal they reach.
+    pub const SLOW: f64 = 0.1;
+
     /// Why the trigger can never fire sensibly, if it cannot.
     pub fn check(&self) -> Result<(), String> {
         if !(self.x.is_finite() && self.y.is_finite()) {
@@ -915,7 +921,7 @@ impl Simulator {
         let step = self.steps;
         let eps = 1e-6 * self.dt;
         let here = self.robot.pose;
-        let at_rest = self.robot.linear.abs() < 1e-3 && self.robot.angular.abs() < 1e-3;
+        let slow = self.robot.linear.abs() < VisitedTrigger::SLOW;
         self.armed.resize(self.schedule.len(), false);
         let mut i = 0;
         while i < self.schedule.len() {
@@ -924,7 +930,7 @@ impl Simulator {
                 Trigger::Step(n) => n <= step,
                 Trigger::Visited(v) => {
                     let d = (here.x - v.x).hypot(here.y - v.y);
-                    if d <= v.radius && at_rest {
+                    if d <= v.radius && slow {
                         self.armed[i] = true;
                     }
                     self.armed[i] && d >= v.away
