@@ -394,10 +394,11 @@ impl Model {
         {
             return bad("relocalisation state refers to a missing state".into());
         }
+        // What `build` starts from (an empty model: the parameters' own checks) and the
+        // goal it sets, so that what passes here builds.
+        let mut empty = Model::new(s.params.clone(), s.seed)?;
         if let Some(g) = s.goal {
-            Model::new(s.params.clone(), s.seed)?
-                .set_goal(g)
-                .map_err(SnapshotError::Goal)?;
+            empty.set_goal(g).map_err(SnapshotError::Goal)?;
         }
         Ok(s)
     }
