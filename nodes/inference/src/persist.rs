@@ -22,9 +22,10 @@
 //! copies what changed since the last compaction, so its cost follows the steps'
 //! changes, not the map's size; [`Persistence::open`] takes the whole copy, as it
 //! recovers the node, [`InferenceNode::checkpoint_copy`]); the thread encodes the copy,
-//! checks that it would restore (it decodes it and makes every check a load makes, without
-//! building the model: [`InferenceNode::check_checkpoint_bytes`]), and writes it atomically (temporary file, fsync, rename,
-//! fsync of the folder) while the node goes on journaling. The next call after the
+//! checks that it would restore (it decodes it and makes every check a load makes,
+//! without building the model: [`InferenceNode::check_checkpoint_bytes`]), and writes it
+//! atomically (temporary file, fsync, rename, fsync of the folder) while the node goes
+//! on journaling. The next call after the
 //! thread is done restarts the journal after the checkpoint's lsn with the entries
 //! journaled meanwhile, atomically ([`Persistence::finish_background`]). A crash before
 //! the rename leaves the old checkpoint and the whole journal; a crash between the

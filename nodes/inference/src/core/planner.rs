@@ -509,13 +509,7 @@ impl Context<'_> {
                 adj.push((to, p * gamma));
             };
             if !m.successors.is_some_and(|c| c.for_each(s, &mut visit)) {
-                for t in m.trans {
-                    t.for_each_successor(s, |to, p| {
-                        if to != s {
-                            visit(to, p);
-                        }
-                    });
-                }
+                crate::core::successors::for_each_in_columns(m.trans, s, &mut visit);
             }
             adj_ptr.push(adj.len());
             i += 1;

@@ -72,6 +72,20 @@ fn block_len(class: u8) -> usize {
     MIN_BLOCK << class
 }
 
+/// Calls `f(to, P(to | s, heading))` for every successor of `s` other than itself in the
+/// transition columns, heading after heading: what a record holds, and what the planner
+/// reads for a state without one.
+#[inline]
+pub(crate) fn for_each_in_columns(trans: &[ActionCounts], s: u32, mut f: impl FnMut(u32, f64)) {
+    for t in trans {
+        t.for_each_successor(s, |to, p| {
+            if to != s {
+                f(to, p);
+            }
+        });
+    }
+}
+
 /// The records of states `0..len()`.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Successors {
@@ -134,13 +148,7 @@ impl Successors {
         }
         let mut succ = std::mem::take(&mut self.scratch);
         succ.clear();
-        for t in trans {
-            t.for_each_successor(s, |to, p| {
-                if to != s {
-                    succ.push((to, p));
-                }
-            });
-        }
+        for_each_in_columns(trans, s, |to, p| succ.push((to, p)));
         let mut r = self.records[j];
         let n = succ.len();
         let more = n.saturating_sub(INLINE);
@@ -229,13 +237,7 @@ impl Successors {
                 }
             }
             let mut want = Vec::new();
-            for t in trans {
-                t.for_each_successor(s, |to, p| {
-                    if to != s {
-                        want.push((to, p.to_bits()));
-                    }
-                });
-            }
+            for_each_in_columns(trans, s, |to, p| want.push((to, p.to_bits())));
             let mut got = Vec::new();
             if self.for_each(s, |to, p| got.push((to, p.to_bits()))) && got != want {
                 return Err(format!("state {s}: cached {got:?}, columns {want:?}"));
@@ -261,13 +263,7 @@ mod tests {
 
     fn columns(trans: &[ActionCounts], s: u32) -> Vec<(u32, f64)> {
         let mut v = Vec::new();
-        for t in trans {
-            t.for_each_successor(s, |to, p| {
-                if to != s {
-                    v.push((to, p));
-                }
-            });
-        }
+        for_each_in_columns(trans, s, |to, p| v.push((to, p)));
         v
     }
 
