@@ -149,7 +149,8 @@ fn mini_warehouse_is_explored_without_collision() {
     assert_eq!(summary["collisions"], 0);
 }
 
-/// PIDs of the processes whose command line contains all of `needles`.
+/// PIDs of the processes whose command line contains all of `needles` (nodes: not a
+/// compaction's child).
 fn pids_matching(needles: &[&str]) -> Vec<i32> {
     let mut out = Vec::new();
     for e in std::fs::read_dir("/proc").unwrap().flatten() {
@@ -160,6 +161,11 @@ fn pids_matching(needles: &[&str]) -> Vec<i32> {
             continue;
         };
         let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+        // Inference's compaction child shares its node's command line; it is not a node.
+        let comm = std::fs::read_to_string(e.path().join("comm")).unwrap_or_default();
+        if comm.trim() == aifnav_inference::persist::COMPACTION_PROCESS {
+            continue;
+        }
         if needles.iter().all(|n| cmd.contains(n)) {
             out.push(pid);
         }

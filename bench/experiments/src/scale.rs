@@ -58,17 +58,18 @@
 //!
 //! A fifth line, `compaction`, times what the inference node's loop pays for a
 //! compaction, which it starts after it has published a goal every 1,000 journal
-//! entries ([`Persistence::start_background`]: the entries recorded and the node's
-//! checkpoint copy brought up to date with what the 1,000 steps before it changed: the
-//! bench runs them, untimed, before each compaction) and finishes at a later step once the compaction's thread has written the
-//! checkpoint ([`Persistence::finish_background`]: the journal restarted after it):
-//! not in a step's latency; its cost per step is that divided by 1,000. The thread's
-//! own time (encoding the copy, checking that it restores, the atomic write with its
-//! fsyncs), which runs beside the node, is `background_median_us`.
+//! entries ([`Persistence::start_background`]: the entries recorded and the process
+//! forked, the child seeing the node as it is, copy-on-write; the bench runs the 1,000
+//! steps before each compaction, untimed) and finishes at a later step once the
+//! compaction's child has written the checkpoint ([`Persistence::finish_background`]:
+//! the journal restarted after it): not in a step's latency; its cost per step is that
+//! divided by 1,000. The child's own time (encoding the node, checking that it
+//! restores, the atomic write with its fsyncs), which runs beside the node, is
+//! `background_median_us`, and what it allocated at its peak, per state,
+//! `child_peak_bytes_per_state` (memory the machine lends the child while it runs).
 //!
 //! Resident memory: VmRSS of `/proc/self/status` before and after the model is built,
-//! divided by the states (and, beside it, the heap bytes of the checkpoint copy the
-//! node's persistence keeps, counted from its arrays' capacities: `copy_bytes_per_state`), and before and after the views are stored (descriptors,
+//! divided by the states, and before and after the views are stored (descriptors,
 //! positions, record offsets and the full cache of decoded views), divided by the views.
 
 use std::f64::consts::PI;
@@ -229,11 +230,13 @@ struct Sample {
     perception: Duration,
     inference: Duration,
     persistence: Duration,
-    /// The compaction's thread (the checkpoint encoded, checked and written beside the
+    /// The compaction's child (the checkpoint encoded, checked and written beside the
     /// node); not in `total`.
     background: Duration,
+    /// What the compaction's child allocated at its peak, bytes.
+    child_peak: Option<u64>,
     /// The compaction's two parts in the node's loop: starting it (the entries recorded,
-    /// the checkpoint copy brought up to date), finishing it (the journal restarted).
+    /// the process forked), finishing it (the journal restarted).
     compaction_parts: (Duration, Duration),
 }
 
@@ -254,23 +257,23 @@ pub struct CaseStats {
     pub perception_median_us: f64,
     pub inference_median_us: f64,
     pub persistence_median_us: f64,
-    /// `compaction` only: the median time of its thread, which encodes, checks and
-    /// writes the checkpoint beside the node (not in `median_us`, which is what the
-    /// node's loop pays: the copy of the model, then the journal restarted).
+    /// `compaction` only: the median time of its child process, which encodes, checks
+    /// and writes the checkpoint beside the node (not in `median_us`, which is what the
+    /// node's loop pays: the fork, then the journal restarted).
     pub background_median_us: f64,
     /// `compaction` only: the medians of its two parts in the node's loop, starting it
-    /// (the entries recorded and the checkpoint copy brought up to date with what the
-    /// steps since the last one changed) and finishing it (the journal restarted after
-    /// the checkpoint: a new file written with the entries journaled meanwhile, synced,
-    /// renamed, the folder synced).
+    /// (the entries recorded and the process forked) and finishing it (the journal
+    /// restarted after the checkpoint: a new file written with the entries journaled
+    /// meanwhile, synced, renamed, the folder synced).
     pub start_median_us: f64,
     pub finish_median_us: f64,
     /// Resident memory of the model per state and of the view memory per view, bytes.
     pub rss_bytes_per_state: f64,
     pub rss_bytes_per_view: f64,
-    /// The heap bytes per state of the checkpoint copy the node's persistence keeps
-    /// beside the model (counted from its arrays' capacities, not measured).
-    pub copy_bytes_per_state: f64,
+    /// `compaction` only: the median of what its child allocated at its peak (its
+    /// resident memory above the node's pages it shares: the encoding and the check's
+    /// decoded copy), per state; 0 for the other cases or where `/proc` does not say.
+    pub child_peak_bytes_per_state: f64,
     /// Full views perception's cache held at most (the views themselves on disk).
     pub view_cache: usize,
 }
@@ -285,8 +288,6 @@ pub struct ScaleReport {
     pub views: usize,
     pub rss_bytes_per_state: f64,
     pub rss_bytes_per_view: f64,
-    /// See [`CaseStats::copy_bytes_per_state`].
-    pub copy_bytes_per_state: f64,
     /// Bytes of the global index per view (descriptors only).
     pub index_bytes_per_view: usize,
     /// Views the cache of full views holds at most, and the bytes of images perception
@@ -828,7 +829,13 @@ fn stats(
         finish_median_us: median_us(samples.iter().map(|s| s.compaction_parts.1).collect()),
         rss_bytes_per_state: per_state,
         rss_bytes_per_view: per_view,
-        copy_bytes_per_state: 0.0,
+        child_peak_bytes_per_state: {
+            let mut peaks: Vec<u64> = samples.iter().filter_map(|s| s.child_peak).collect();
+            peaks.sort_unstable();
+            peaks
+                .get(peaks.len() / 2)
+                .map_or(0.0, |&m| m as f64 / states.max(1) as f64)
+        },
         view_cache: 0,
     }
 }
@@ -852,7 +859,6 @@ pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
         states,
         n_views,
         per_state,
-        copy_per_state,
         per_view,
         index_bytes_per_view,
         view_image_bytes,
@@ -932,7 +938,6 @@ pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
     ));
     for l in &mut lines {
         l.view_cache = view_cache;
-        l.copy_bytes_per_state = copy_per_state;
     }
     Ok(ScaleReport {
         cases: lines,
@@ -941,7 +946,6 @@ pub fn measure_scale(cfg: &ScaleConfig) -> Result<ScaleReport, ScaleError> {
         views: n_views,
         rss_bytes_per_state: per_state,
         rss_bytes_per_view: per_view,
-        copy_bytes_per_state: copy_per_state,
         index_bytes_per_view,
         view_cache,
         view_image_bytes,
@@ -972,7 +976,6 @@ struct BuiltWorld {
     states: usize,
     n_views: usize,
     per_state: f64,
-    copy_per_state: f64,
     per_view: f64,
     index_bytes_per_view: usize,
     view_image_bytes: usize,
@@ -1015,7 +1018,6 @@ fn build_world(
         InferenceNode::with_model(model.clone())
     })?;
     drop(restored);
-    let copy_per_state = persist.copy_heap_bytes() as f64 / states as f64;
     let mut bench = Bench {
         profile: profile.clone(),
         map,
@@ -1044,7 +1046,6 @@ fn build_world(
         states,
         n_views,
         per_state,
-        copy_per_state,
         per_view,
         index_bytes_per_view,
         view_image_bytes,
@@ -1226,11 +1227,9 @@ fn time_new_place(
 const STEPS_BETWEEN_COMPACTIONS: usize = DEFAULT_COMPACTION.every as usize;
 
 /// Times the compaction (outside the step: after the goal is published, every 1,000
-/// entries), at most 3 times: what the node's loop pays (starting it: the node's
-/// checkpoint copy brought up to date with what changed since the last one; finishing
-/// it: the journal restarted) and, apart, its thread's time. The node takes its whole
-/// copy first, as a starting node does ([`Persistence::follow`]), and before each
-/// compaction runs the 1,000 steps a node runs between two, untimed: each arrives where
+/// entries), at most 3 times: what the node's loop pays (starting it: the entries
+/// recorded and the process forked; finishing it: the journal restarted) and, apart, its
+/// child's time and peak memory. Before each compaction the node runs the 1,000 steps a node runs between two, untimed: each arrives where
 /// the node decided to go and perceives the place (new places, growth and learning, as
 /// exploring); `steps` is that walk's length.
 fn time_compaction(
@@ -1240,7 +1239,6 @@ fn time_compaction(
     steps: usize,
 ) -> Result<Vec<Sample>, ScaleError> {
     let mut node = bench.node(from);
-    bench.persist.follow(&mut node);
     let p = bench.model.state_pose(from);
     let here = Pose2::new(p[0], p[1], 0.0);
     let (obs, _, _) = bench.perceive(At {
@@ -1276,7 +1274,7 @@ fn time_compaction(
             let t0 = Instant::now();
             bench.persist.start_background(&mut node)?;
             let start = t0.elapsed();
-            while bench.persist.background_running() {
+            while bench.persist.background_running()? {
                 std::thread::sleep(Duration::from_micros(200));
             }
             let t1 = Instant::now();
@@ -1289,7 +1287,8 @@ fn time_compaction(
             Ok(Sample {
                 total: d,
                 persistence: d,
-                background: done.thread,
+                background: done.child,
+                child_peak: done.child_peak_growth,
                 compaction_parts: (start, finish),
                 ..Sample::default()
             })
@@ -1301,18 +1300,17 @@ fn time_compaction(
 pub fn table(r: &ScaleReport) -> String {
     let ms = |us: f64| us / 1000.0;
     let mut s = format!(
-        "{} states, {} views (world built in {:.1} s); resident memory {:.0} B per state (and {:.0} B of checkpoint copy, counted), {:.0} B per view ({} B of it the global index, {:.0} B the cache of {} full views on disk)\n",
+        "{} states, {} views (world built in {:.1} s); resident memory {:.0} B per state, {:.0} B per view ({} B of it the global index, {:.0} B the cache of {} full views on disk)\n",
         r.states,
         r.views,
         r.build_time.as_secs_f64(),
         r.rss_bytes_per_state,
-        r.copy_bytes_per_state,
         r.rss_bytes_per_view,
         r.index_bytes_per_view,
         r.view_image_bytes as f64 / r.views.max(1) as f64,
         r.view_cache
     );
-    s += "case        samples  as expected  median ms  p99 ms  max ms  perception  inference  persistence (medians, ms)  compaction thread\n";
+    s += "case        samples  as expected  median ms  p99 ms  max ms  perception  inference  persistence (medians, ms)  compaction child\n";
     for c in &r.cases {
         s += &format!(
             "{:<11} {:>7}  {:>11}  {:>9.2}  {:>6.2}  {:>6.2}  {:>10.2}  {:>9.2}  {:>11.2}{}\n",
@@ -1327,10 +1325,11 @@ pub fn table(r: &ScaleReport) -> String {
             ms(c.persistence_median_us),
             if c.case == "compaction" {
                 format!(
-                    "  {:>24.2}  (in the loop: start {:.2}, finish {:.2})",
+                    "  {:>24.2}  (in the loop: start {:.2}, finish {:.2}; the child's peak {:.0} B per state)",
                     ms(c.background_median_us),
                     ms(c.start_median_us),
-                    ms(c.finish_median_us)
+                    ms(c.finish_median_us),
+                    c.child_peak_bytes_per_state
                 )
             } else {
                 String::new()

@@ -222,6 +222,13 @@ fn bench_scale_prints_one_json_line_per_case() {
     }
     // Three runs, two steps each while kidnapped.
     assert_eq!(lines[2]["samples"], 6);
+    // The compaction's child wrote its checkpoints and said what it took.
+    let c = &lines[4];
+    assert!(c["background_median_us"].as_f64().unwrap() > 0.0, "{c}");
+    assert!(
+        c["child_peak_bytes_per_state"].as_f64().unwrap() > 0.0,
+        "{c}"
+    );
     // The journals were written in --dir.
     assert!(dir.path().join("views.journal").metadata().unwrap().len() > 16 * 1024);
     assert!(dir.path().join("model.ckpt").exists());

@@ -174,31 +174,6 @@ pub struct InferenceNode {
     entries: Vec<(u64, Entry)>,
 }
 
-/// A copy of what a checkpoint holds ([`InferenceNode::checkpoint_copy`]).
-#[derive(Debug)]
-pub struct CheckpointCopy {
-    goal_seq: u64,
-    last_odom: Option<[f64; 2]>,
-    lsn: u64,
-    model: crate::core::snapshot::SnapshotV2,
-}
-
-impl CheckpointCopy {
-    /// The checkpoint's bytes, as [`InferenceNode::checkpoint_bytes`] of the node it was
-    /// copied from, at that moment.
-    pub fn bytes(&self) -> Vec<u8> {
-        checkpoint_bytes_of(self.goal_seq, self.last_odom, self.lsn, &self.model)
-    }
-    /// The lsn of the last entry it holds.
-    pub fn lsn(&self) -> u64 {
-        self.lsn
-    }
-    /// Bytes of its arrays (their capacities).
-    pub fn heap_bytes(&self) -> usize {
-        self.model.heap_bytes()
-    }
-}
-
 fn checkpoint_bytes_of(
     goal_seq: u64,
     last_odom: Option<[f64; 2]>,
@@ -606,34 +581,6 @@ impl InferenceNode {
             self.lsn,
             &self.model.snapshot_copy(),
         )
-    }
-
-    /// What the checkpoint holds, copied whole (the model's state without what a
-    /// restore rebuilds), so that another thread can encode and write it while this
-    /// node goes on ([`crate::persist::Persistence::compact_if_due`]). From then on the
-    /// model marks what changes, and [`Self::sync_checkpoint_copy`] brings this copy up
-    /// to date by copying only that (one copy per node: a new one restarts the marks).
-    /// A node restored from the checkpoint is this node bit for bit (the snapshot holds
-    /// the transition sums the model kept).
-    pub fn checkpoint_copy(&mut self) -> CheckpointCopy {
-        CheckpointCopy {
-            goal_seq: self.goal_seq,
-            last_odom: self.last_odom,
-            lsn: self.lsn,
-            model: self.model.tracked_snapshot_copy(),
-        }
-    }
-
-    /// Brings `copy` (this node's [`Self::checkpoint_copy`], brought up to date by this
-    /// call since) to the node as it is now: the cost follows what changed since the
-    /// last call (the states, observation and transition columns the steps touched, the
-    /// belief's support; a heading's arrays whole if a column outgrew its slots), not
-    /// the map's size.
-    pub fn sync_checkpoint_copy(&mut self, copy: &mut CheckpointCopy) {
-        copy.goal_seq = self.goal_seq;
-        copy.last_odom = self.last_odom;
-        copy.lsn = self.lsn;
-        self.model.sync_snapshot(&mut copy.model);
     }
 
     /// Writes the checkpoint atomically: a temporary file in the same folder, synced,

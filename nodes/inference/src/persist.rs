@@ -16,23 +16,24 @@
 //! # Compaction
 //!
 //! Every `snapshot_every` entries, or when the journal exceeds `snapshot_bytes`
-//! ([`Persistence::compact_if_due`], called after the step's goal is published), on a
-//! thread of its own: the node's loop only records its entries and brings its copy of
-//! what the checkpoint holds up to date ([`InferenceNode::sync_checkpoint_copy`]: it
-//! copies what changed since the last compaction, so its cost follows the steps'
-//! changes, not the map's size; [`Persistence::open`] takes the whole copy, as it
-//! recovers the node, [`InferenceNode::checkpoint_copy`]); the thread encodes the copy,
-//! checks that it would restore (it decodes it and makes every check a load makes,
-//! without building the model: [`InferenceNode::check_checkpoint_bytes`]), and writes it
-//! atomically (temporary file, fsync, rename, fsync of the folder) while the node goes
-//! on journaling. The next call after the
-//! thread is done restarts the journal after the checkpoint's lsn with the entries
-//! journaled meanwhile, atomically ([`Persistence::finish_background`]). A crash before
-//! the rename leaves the old checkpoint and the whole journal; a crash between the
-//! rename and the restart leaves the new checkpoint and the old journal, whose entries
-//! the checkpoint already holds are skipped by lsn. At shutdown ([`Persistence::compact`])
-//! the checkpoint is written on the caller's thread, after waiting for one still being
-//! written.
+//! ([`Persistence::compact_if_due`], called after the step's goal is published), in a
+//! child process: the node's loop records its entries and forks
+//! ([`aifnav_runtime::forked`]). The child sees the node as it was at the fork
+//! (copy-on-write: the kernel copies only the pages the node changes while the child
+//! runs), encodes it, checks that it would restore (it decodes it and makes every check a
+//! load makes, without building the model: [`InferenceNode::check_checkpoint_bytes`]),
+//! and writes it atomically (temporary file, fsync, rename, fsync of the folder) while
+//! the node goes on journaling. So the node keeps no copy of its model between
+//! compactions, and what the encoding and the check allocate is the child's, given back
+//! when it exits. The next call after the child is done restarts the journal after the
+//! checkpoint's lsn with the entries journaled meanwhile, atomically
+//! ([`Persistence::finish_background`]). A crash before the rename leaves the old
+//! checkpoint and the whole journal; a crash between the rename and the restart leaves
+//! the new checkpoint and the old journal, whose entries the checkpoint already holds are
+//! skipped by lsn. A node killed while its child writes takes the child with it (the
+//! child dies with its parent; the temporary file it leaves is replaced by the next
+//! write). At shutdown ([`Persistence::compact`]) the checkpoint is written in the node's
+//! own process, after waiting for a child still writing.
 //!
 //! Either way the node continues exactly as a node recovered from that checkpoint
 //! would: the checkpoint holds the model's state bit for bit, its transition sums
@@ -68,7 +69,7 @@ use aifnav_runtime::journal::{
 };
 
 pub use crate::adapter::journal_path;
-use crate::adapter::{CheckpointCopy, Entry, InferenceNode, NodeError, ReplayError};
+use crate::adapter::{Entry, InferenceNode, NodeError, ReplayError};
 
 /// Magic and version of the step journal.
 pub const STEP_JOURNAL: Kind = Kind {
@@ -77,6 +78,9 @@ pub const STEP_JOURNAL: Kind = Kind {
 };
 
 pub use aifnav_runtime::journal::CompactPolicy;
+
+/// The name (`comm`) of the compaction's child process, as `ps` and `top` show it.
+pub const COMPACTION_PROCESS: &str = "aifnav-compact";
 
 /// Inference's compaction: a checkpoint every 1,000 steps or 16 MiB of step journal.
 pub const DEFAULT_COMPACTION: CompactPolicy = CompactPolicy {
@@ -176,6 +180,15 @@ pub enum PersistError {
     /// Starting the new journal failed.
     #[error("step journal: {0}")]
     Journal(#[from] JournalOpenError),
+    /// The compaction's child process could not be started or waited for, or failed
+    /// (the old checkpoint and the whole journal are kept).
+    #[error("compaction of {}: {source}", path.display())]
+    Compaction {
+        /// The checkpoint.
+        path: PathBuf,
+        /// Why.
+        source: aifnav_runtime::forked::ForkedError,
+    },
     /// The checkpoint just written does not restore (a bug: the old state is kept).
     #[error("checkpoint {} does not restore: {source}", path.display())]
     Restore {
@@ -259,14 +272,11 @@ pub struct Persistence {
     journal: Journal,
     policy: CompactPolicy,
     compactions: u64,
-    /// The compaction writing its checkpoint on another thread, if one is.
+    /// The compaction writing its checkpoint in a child process, if one is.
     background: Option<Background>,
-    /// The copy of the node's checkpoint state, as of the last compaction (its thread
-    /// hands it back), brought up to date at the next one; `None` before the first.
-    copy: Option<Box<CheckpointCopy>>,
 }
 
-/// A compaction whose checkpoint another thread encodes and writes.
+/// A compaction whose checkpoint a child process encodes and writes.
 #[derive(Debug)]
 struct Background {
     /// The lsn of the last entry the checkpoint holds.
@@ -274,19 +284,21 @@ struct Background {
     /// The records journaled since (the new journal's records once the checkpoint is
     /// durable).
     since: Vec<Vec<u8>>,
-    /// The thread: encodes the copy, checks that it restores, writes it atomically;
-    /// returns the time it took and the copy.
-    thread:
-        std::thread::JoinHandle<Result<(std::time::Duration, Box<CheckpointCopy>), PersistError>>,
+    /// The child: encodes the node as it was at the fork, checks that it restores,
+    /// writes it atomically.
+    child: aifnav_runtime::forked::Forked,
 }
 
-/// What a compaction on another thread cost ([`Persistence::finish_background`]).
+/// What a compaction in a child process cost ([`Persistence::finish_background`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BackgroundCompaction {
     /// The lsn of the last entry its checkpoint holds.
     pub lsn: u64,
-    /// The thread's time: encoding, the restore check and the atomic write.
-    pub thread: std::time::Duration,
+    /// The child's time: encoding, the restore check and the atomic write.
+    pub child: std::time::Duration,
+    /// What the child allocated at its peak beyond the node's pages it shares (the
+    /// encoding and the check's decoded copy), if `/proc` says.
+    pub child_peak_growth: Option<u64>,
     /// Entries that followed it in the old journal and start the new one.
     pub carried: usize,
 }
@@ -330,24 +342,14 @@ impl Persistence {
             Journal::create(&jpath, STEP_JOURNAL, node.lsn())?
         };
         node.set_journaling(true);
-        let mut persist = Persistence {
+        let persist = Persistence {
             checkpoint: checkpoint.to_path_buf(),
             journal,
             policy,
             compactions: 0,
             background: None,
-            copy: None,
         };
-        persist.follow(&mut node);
         Ok((persist, node, rec))
-    }
-
-    /// Takes a whole copy of what `node`'s checkpoint holds (a cost that grows with the
-    /// map, paid here, where recovery has just paid for reading it) and makes `node` the
-    /// node this persistence follows: each compaction then copies only what changed.
-    /// [`Self::open`] does it for the node it returns; call it for another node.
-    pub fn follow(&mut self, node: &mut InferenceNode) {
-        self.copy = Some(Box::new(node.checkpoint_copy()));
     }
 
     /// Appends the node's new entries and syncs them: call before publishing what they
@@ -375,11 +377,11 @@ impl Persistence {
     }
 
     /// Call after publishing a step's goal (off the decision's path). Finishes a
-    /// compaction whose thread is done ([`Self::finish_background`]), then, if
+    /// compaction whose child is done ([`Self::finish_background`]), then, if
     /// [`Self::due`] and none is running, starts one ([`Self::start_background`]).
     /// Returns whether one was started.
     pub fn compact_if_due(&mut self, node: &mut InferenceNode) -> Result<bool, PersistError> {
-        if self.background.is_some() && !self.background_running() {
+        if self.background.is_some() && !self.background_running()? {
             self.finish_background()?;
         }
         if self.background.is_some() || !self.due(node) {
@@ -389,108 +391,82 @@ impl Persistence {
         Ok(true)
     }
 
-    /// The copy of what `node`'s checkpoint holds, as `node` is now: the copy of the
-    /// last compaction brought up to date (what changed since), or, after a failed
-    /// write, a whole copy.
-    fn copy_of(&mut self, node: &mut InferenceNode) -> Box<CheckpointCopy> {
-        match self.copy.take() {
-            // The copy follows this node (a copy from a later lsn cannot be).
-            Some(mut copy) if copy.lsn() <= node.lsn() => {
-                node.sync_checkpoint_copy(&mut copy);
-                copy
-            }
-            _ => Box::new(node.checkpoint_copy()),
-        }
-    }
-
-    /// Starts a compaction whose checkpoint is encoded and written on another thread
-    /// while the node goes on: the node's entries are recorded, then the copy of what
-    /// the checkpoint holds is brought up to date ([`InferenceNode::sync_checkpoint_copy`]:
-    /// the node's only cost, a copy of what changed since the last compaction). Pass the
-    /// node [`Self::open`] returned, or one given to [`Self::follow`]: the model's marks
-    /// of what changed follow one copy. Until the thread is done the journal keeps growing
-    /// (and recovery uses the old checkpoint and this journal); once the checkpoint is
-    /// written, [`Self::finish_background`] restarts the journal after it with the
-    /// entries journaled meanwhile. A crash in between leaves the new checkpoint and
-    /// the old journal, whose entries up to the checkpoint's lsn are skipped (see the
-    /// module docs). Waits for a compaction still running first.
+    /// Starts a compaction whose checkpoint a child process encodes, checks and writes
+    /// while the node goes on: the node's entries are recorded, then the process forks
+    /// ([`aifnav_runtime::forked`]): the child sees the node as it is now, copy-on-write,
+    /// and the node's loop pays only the fork (the kernel copies the process's page
+    /// tables; no copy of the model is kept between compactions). Until the child is done
+    /// the journal keeps growing (and recovery uses the old checkpoint and this journal);
+    /// once the checkpoint is written, [`Self::finish_background`] restarts the journal
+    /// after it with the entries journaled meanwhile. A crash in between leaves the new
+    /// checkpoint and the old journal, whose entries up to the checkpoint's lsn are
+    /// skipped (see the module docs). Waits for a compaction still running first.
     pub fn start_background(&mut self, node: &mut InferenceNode) -> Result<(), PersistError> {
         if self.background.is_some() {
             self.finish_background()?;
         }
         self.record(node)?;
-        let copy = self.copy_of(node);
-        let path = self.checkpoint.clone();
-        let lsn = copy.lsn();
-        let thread = std::thread::Builder::new()
-            .name("compaction".into())
-            .spawn(move || {
-                let t0 = std::time::Instant::now();
-                let bytes = copy.bytes();
-                write_checkpoint(&path, &bytes)?;
-                drop(bytes);
-                Ok((t0.elapsed(), copy))
-            })
-            .map_err(|source| NodeError::Io {
-                path: self.checkpoint.clone(),
-                source,
-            })?;
+        let path = &self.checkpoint;
+        let child = aifnav_runtime::forked::spawn(COMPACTION_PROCESS, || {
+            write_checkpoint(path, &node.checkpoint_bytes()).map_err(|e| e.to_string())
+        })
+        .map_err(|source| PersistError::Compaction {
+            path: path.clone(),
+            source,
+        })?;
         self.background = Some(Background {
-            lsn,
+            lsn: node.lsn(),
             since: Vec::new(),
-            thread,
+            child,
         });
         Ok(())
     }
 
-    /// Whether a compaction's thread is still encoding or writing its checkpoint.
-    pub fn background_running(&self) -> bool {
-        self.background
-            .as_ref()
-            .is_some_and(|b| !b.thread.is_finished())
+    /// Whether a compaction's child is still encoding or writing its checkpoint.
+    pub fn background_running(&mut self) -> Result<bool, PersistError> {
+        let Some(b) = &mut self.background else {
+            return Ok(false);
+        };
+        b.child
+            .is_running()
+            .map_err(|source| PersistError::Compaction {
+                path: self.checkpoint.clone(),
+                source,
+            })
     }
 
-    /// Waits for the compaction running on another thread, if any, then restarts the
-    /// journal after its checkpoint with the entries journaled since (one atomic
-    /// write); the copy comes back for the next compaction. On an error the old
-    /// checkpoint and the whole journal stay as they were (and the next compaction
-    /// copies the whole model).
+    /// Waits for the compaction's child, if one is running, then restarts the journal
+    /// after its checkpoint with the entries journaled since (one atomic write). On an
+    /// error the old checkpoint and the whole journal stay as they were.
     pub fn finish_background(&mut self) -> Result<Option<BackgroundCompaction>, PersistError> {
         let Some(b) = self.background.take() else {
             return Ok(None);
         };
-        let (thread, copy) = match b.thread.join() {
-            Ok(r) => r?,
-            Err(panic) => std::panic::resume_unwind(panic),
-        };
-        self.copy = Some(copy);
+        let done = b.child.wait().map_err(|source| PersistError::Compaction {
+            path: self.checkpoint.clone(),
+            source,
+        })?;
         let records: Vec<&[u8]> = b.since.iter().map(Vec::as_slice).collect();
         self.journal = Journal::create_with(self.journal.path(), STEP_JOURNAL, b.lsn, &records)?;
         self.compactions += 1;
         Ok(Some(BackgroundCompaction {
             lsn: b.lsn,
-            thread,
+            child: done.elapsed,
+            child_peak_growth: done.peak_growth,
             carried: records.len(),
         }))
     }
 
     /// Writes the checkpoint and restarts the journal after it (see the module docs),
-    /// on this thread (at shutdown: after a compaction still running on another thread).
-    /// Record the node's entries first.
+    /// in this process (at shutdown: after waiting for a compaction still running in a
+    /// child). Record the node's entries first.
     pub fn compact(&mut self, node: &mut InferenceNode) -> Result<(), PersistError> {
         self.finish_background()?;
         self.record(node)?;
-        let copy = self.copy_of(node);
-        write_checkpoint(&self.checkpoint, &copy.bytes())?;
-        self.copy = Some(copy);
+        write_checkpoint(&self.checkpoint, &node.checkpoint_bytes())?;
         self.journal = Journal::create(self.journal.path(), STEP_JOURNAL, node.lsn())?;
         self.compactions += 1;
         Ok(())
-    }
-
-    /// Bytes of the checkpoint copy it keeps (0 while a compaction's thread holds it).
-    pub fn copy_heap_bytes(&self) -> usize {
-        self.copy.as_ref().map_or(0, |c| c.heap_bytes())
     }
 
     /// The journal.
@@ -522,7 +498,7 @@ impl Drop for Persistence {
     /// is: with the old checkpoint or the new one, it recovers the same node).
     fn drop(&mut self) {
         if let Some(b) = self.background.take() {
-            let _ = b.thread.join();
+            let _ = b.child.wait();
         }
     }
 }
@@ -824,7 +800,7 @@ mod tests {
     }
 
     /// A compaction beside the node: the node's recovery (checkpoint + journal) is the
-    /// live node bit for bit while the thread writes, once the checkpoint is written
+    /// live node bit for bit while the child writes, once the checkpoint is written
     /// but the journal not yet restarted, and after; the journal restarts after the
     /// checkpoint with the entries journaled meanwhile, and the next decision is the same.
     #[test]
@@ -845,10 +821,10 @@ mod tests {
                 world.step(&mut node);
                 persist.record(&mut node).unwrap();
             }
-            // Whether or not the thread is done, the files recover the live node.
+            // Whether or not the child is done, the files recover the live node.
             let (ro, _) = read(&ckpt).unwrap().unwrap();
             assert_eq!(ro.checkpoint_bytes(), node.checkpoint_bytes());
-            while persist.background_running() {
+            while persist.background_running().unwrap() {
                 std::thread::sleep(std::time::Duration::from_millis(1));
             }
             // Checkpoint written, journal not restarted: its first entries are skipped.

@@ -38,7 +38,8 @@ use aifnav_perception::store::ViewStore;
 use aifnav_perception::{MatcherConfig, ViewMemory};
 use aifnav_transport::Bus;
 
-/// PIDs of the processes whose command line contains all of `needles`.
+/// PIDs of the processes whose command line contains all of `needles` (nodes: not a
+/// compaction's child).
 fn pids_matching(needles: &[&str]) -> Vec<i32> {
     let mut out = Vec::new();
     let Ok(dir) = std::fs::read_dir("/proc") else {
@@ -62,6 +63,11 @@ fn pids_matching(needles: &[&str]) -> Vec<i32> {
             continue;
         }
         let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+        // Inference's compaction child shares its node's command line; it is not a node.
+        let comm = std::fs::read_to_string(e.path().join("comm")).unwrap_or_default();
+        if comm.trim() == aifnav_inference::persist::COMPACTION_PROCESS {
+            continue;
+        }
         if needles.iter().all(|n| cmd.contains(n)) {
             out.push(pid);
         }

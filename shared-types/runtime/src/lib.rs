@@ -2,10 +2,13 @@
 //! that the `aifnav` supervisor passes to each node, the logging set-up, and the host
 //! clock that processes hand to their adapters, and the line to a service manager
 //! ([`readiness`]: systemd readiness and watchdog), and the append-only [`journal`] files
-//! the nodes persist their memory in.
+//! the nodes persist their memory in, and [`forked`] work (a checkpoint written by a child
+//! process on a copy-on-write image of the node).
 
-#![forbid(unsafe_code)]
+#![deny(unsafe_code)]
 
+#[allow(unsafe_code)]
+pub mod forked;
 pub mod journal;
 pub mod readiness;
 

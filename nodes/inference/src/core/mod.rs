@@ -14,15 +14,11 @@
 //! - `successors`: every state's successors in one record, the cache the planner's value
 //!   estimate walks (derived from `transition_model`, refreshed at every step).
 //! - `state`: state ids, their status and goals, shared by the model and the planner.
-//! - `snapshot`: the versioned, checksummed snapshot of the whole model, and the
-//!   checkpoint copy kept up to date by what changed.
-//! - `dirty`: the marks of what changed since the checkpoint copy was last brought up
-//!   to date.
+//! - `snapshot`: the versioned, checksummed snapshot of the whole model.
 //! - `error`: the core's errors, one enum per operation.
 
 pub(crate) mod action;
 pub(crate) mod belief;
-pub(crate) mod dirty;
 pub(crate) mod error;
 pub(crate) mod growth;
 pub(crate) mod model;

@@ -201,10 +201,6 @@ pub struct Model {
     pub(crate) successors: Successors,
     /// Scratch of [`Self::refresh_successors`].
     touched: Vec<u32>,
-    /// States whose pose or visited flag changed since the checkpoint copy was last
-    /// brought up to date ([`Self::sync_snapshot`]; the observation and transition
-    /// columns keep their own marks).
-    pub(crate) dirty: crate::core::dirty::Dirty,
 }
 
 impl Model {
@@ -234,7 +230,6 @@ impl Model {
             last_plan: Vec::new(),
             successors: Successors::default(),
             touched: Vec::new(),
-            dirty: Default::default(),
         })
     }
 
@@ -497,7 +492,6 @@ impl Model {
         if !self.visited[s as usize] {
             self.visited[s as usize] = true;
             self.visited_ids.push(s);
-            self.dirty.mark(s);
         }
     }
 
@@ -506,7 +500,6 @@ impl Model {
         let from = self.poses[s as usize];
         self.index.relocate(s, from, to);
         self.poses[s as usize] = to;
-        self.dirty.mark(s);
     }
 
     pub(crate) fn sigma_p(&self) -> f64 {
@@ -1464,58 +1457,26 @@ mod tests {
         r.successors.check(&r.trans, r.n_states()).unwrap();
     }
 
-    /// The compaction's checkpoint copy, brought up to date now and then by what changed
-    /// ([`Model::sync_snapshot`]), is the model's snapshot byte for byte after each
-    /// update, over a run that grows (columns outgrowing their slots included), learns,
-    /// is lost and relocalises; a restored snapshot is the model bit for bit (its
-    /// snapshot is the same bytes, and so is the next step's), and follows its own copy.
+    /// A restored snapshot is the model bit for bit, after a run that grows (columns
+    /// outgrowing their slots included), learns, is lost and relocalises: its snapshot is
+    /// the same bytes (the column sums as the model kept them), and so is every snapshot
+    /// of the next 30 steps.
     #[test]
-    fn the_checkpoint_copy_follows_the_model_by_what_changed() {
+    fn a_restored_model_is_the_model_bit_for_bit_and_goes_on_alike() {
         let mut m = one_state_model();
-        let mut copy = m.tracked_snapshot_copy();
-        let (mut syncs, mut partial) = (0, 0);
-        let mut every = 1;
-        random_run(&mut m, 400, |m, step| {
-            if step % every != 0 {
-                return;
-            }
-            every = 1 + (step * 7919) % 37;
-            // Syncs that copied no array whole (the marks described every change).
-            let whole =
-                m.dirty.whole() || m.obs.dirty_whole() || m.trans.iter().any(|t| t.dirty_whole());
-
-            m.sync_snapshot(&mut copy);
-            syncs += 1;
-            partial += usize::from(!whole);
-            assert!(
-                copy.encode() == m.snapshot(),
-                "step {step}: the copy differs from the model's snapshot"
-            );
-        });
-        assert!(
-            syncs > 20 && partial * 2 > syncs && m.n_states() > 50,
-            "{syncs} syncs ({partial} by marks alone), {} states",
-            m.n_states()
-        );
+        random_run(&mut m, 400, |_, _| {});
+        assert!(m.n_states() > 50, "{} states", m.n_states());
         assert!(m.stats.times_lost >= 1 && m.stats.relocalisations >= 1);
-        // Restored: the same bits (the column sums as the model kept them), the same next
-        // step, and a copy of its own that follows it.
         let bytes = m.snapshot();
         let mut r = Model::restore(&bytes).unwrap();
         assert!(r.snapshot() == bytes);
-        let mut rcopy = r.tracked_snapshot_copy();
-        let (mut a, mut b) = (m.clone(), r.clone());
         let mut after = Vec::new();
-        random_run(&mut a, 30, |a, _| after.push(a.snapshot()));
-        random_run(&mut b, 30, |b, step| {
+        random_run(&mut m, 30, |m, _| after.push(m.snapshot()));
+        random_run(&mut r, 30, |r, step| {
             assert!(
-                b.snapshot() == after[step],
+                r.snapshot() == after[step],
                 "step {step}: the restored model parted"
             );
-        });
-        random_run(&mut r, 30, |r, _| {
-            r.sync_snapshot(&mut rcopy);
-            assert!(rcopy.encode() == r.snapshot());
         });
     }
 

@@ -8,8 +8,6 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::core::dirty::Dirty;
-
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub(crate) struct ObsColumn {
     /// (observation, count), sorted by observation.
@@ -25,8 +23,6 @@ pub(crate) struct ObservationModel {
     /// Inverted index: observation -> states that have counts for it.
     by_obs: Vec<Vec<u32>>,
     alpha0: f64,
-    /// Columns changed since the checkpoint copy was last brought up to date.
-    dirty: Dirty,
 }
 
 impl ObservationModel {
@@ -36,7 +32,6 @@ impl ObservationModel {
             n_obs: 2,
             by_obs: Vec::new(),
             alpha0,
-            dirty: Dirty::default(),
         }
     }
 
@@ -46,7 +41,6 @@ impl ObservationModel {
             n_obs: n_obs.max(2),
             by_obs: Vec::new(),
             alpha0,
-            dirty: Dirty::default(),
         };
         m.by_obs = vec![Vec::new(); m.n_obs as usize];
         for (s, c) in m.cols.iter().enumerate() {
@@ -69,32 +63,6 @@ impl ObservationModel {
 
     pub fn push_state(&mut self) {
         self.cols.push(ObsColumn::default());
-        self.dirty.mark(self.cols.len() as u32 - 1);
-    }
-
-    /// Whether the next [`Self::sync_into`] copies every column.
-    #[cfg(test)]
-    pub fn dirty_whole(&self) -> bool {
-        self.dirty.whole()
-    }
-
-    /// Starts the marks again (empty), for a copy just taken whole.
-    pub fn restart_marks(&mut self) {
-        self.dirty.take();
-    }
-
-    /// Brings `copy` (an earlier copy of the columns, brought up to date by this call
-    /// since) to these columns, copying only those changed since; the marks then start
-    /// again.
-    pub fn sync_into(&mut self, copy: &mut Vec<ObsColumn>) {
-        let Some(changed) = self.dirty.take() else {
-            copy.clone_from(&self.cols);
-            return;
-        };
-        copy.resize_with(self.cols.len(), ObsColumn::default);
-        for s in changed {
-            copy[s as usize].clone_from(&self.cols[s as usize]);
-        }
     }
 
     /// Makes `o` a known observation id.
@@ -143,7 +111,6 @@ impl ObservationModel {
     /// `a[o, s] += amount`.
     pub fn learn(&mut self, o: u32, s: u32, amount: f64) {
         self.ensure_obs(o);
-        self.dirty.mark(s);
         let c = &mut self.cols[s as usize];
         match c.entries.binary_search_by_key(&o, |e| e.0) {
             Ok(i) => c.entries[i].1 += amount as f32,

@@ -18,11 +18,6 @@
 //!
 //! A snapshot of another version, a truncated or corrupt file, or one whose content is
 //! inconsistent is refused with a [`SnapshotError`]; nothing is partially restored.
-//!
-//! The checkpoint copy ([`Model::tracked_snapshot_copy`]) is kept up to date by
-//! [`Model::sync_snapshot`], which copies only what changed since its last call (the
-//! model's [`crate::core::dirty`] marks): what a compaction pays in the node's loop
-//! follows the changes, not the map's size.
 
 use aifnav_config::ModelParams;
 use nalgebra::Vector2;
@@ -138,25 +133,6 @@ impl SnapshotV2 {
             &postcard::to_stdvec(&v4).unwrap(),
         )
     }
-
-    /// Bytes of the copy's arrays (their capacities), as [`Model::heap_bytes`] counts
-    /// the model's.
-    pub(crate) fn heap_bytes(&self) -> usize {
-        self.poses.capacity() * 16
-            + self.visited.capacity()
-            + self.obs_cols.capacity() * std::mem::size_of::<ObsColumn>()
-            + self
-                .obs_cols
-                .iter()
-                .map(|c| c.entries.capacity() * 8)
-                .sum::<usize>()
-            + self
-                .trans
-                .iter()
-                .map(ActionCounts::heap_bytes)
-                .sum::<usize>()
-            + self.belief.len() * 16
-    }
 }
 
 /// The header (see the module docs) and `payload`.
@@ -199,58 +175,6 @@ impl Model {
             goal_reached: self.goal_reached,
             stats: self.stats,
         }
-    }
-
-    /// [`Self::snapshot_copy`], after which the model's marks follow this copy: bring it
-    /// up to date with [`Self::sync_snapshot`] (one copy per model).
-    pub(crate) fn tracked_snapshot_copy(&mut self) -> SnapshotV2 {
-        self.dirty.take();
-        self.obs.restart_marks();
-        for t in &mut self.trans {
-            t.restart_marks();
-        }
-        self.snapshot_copy()
-    }
-
-    /// Brings `s` (from [`Self::tracked_snapshot_copy`], brought up to date by this call
-    /// since) to the model as it is: copies the states, observation columns and
-    /// transition columns changed since the last call (every array of a heading whose
-    /// layout was rebuilt), and the rest of the state (the belief: its support). Then
-    /// `s` is [`Self::snapshot_copy`] of the model.
-    pub(crate) fn sync_snapshot(&mut self, s: &mut SnapshotV2) {
-        s.params.clone_from(&self.params);
-        s.seed = self.seed;
-        match self.dirty.take() {
-            None => {
-                s.poses = self.poses.iter().map(|p| [p.x, p.y]).collect();
-                s.visited.clone_from(&self.visited);
-            }
-            Some(changed) => {
-                let had = s.poses.len();
-                s.poses.extend(self.poses[had..].iter().map(|p| [p.x, p.y]));
-                s.visited.extend_from_slice(&self.visited[had..]);
-                for i in changed {
-                    let i = i as usize;
-                    s.poses[i] = [self.poses[i].x, self.poses[i].y];
-                    s.visited[i] = self.visited[i];
-                }
-            }
-        }
-        self.obs.sync_into(&mut s.obs_cols);
-        s.n_obs = self.obs.n_obs();
-        s.trans.resize_with(self.trans.len(), ActionCounts::new);
-        for (t, c) in self.trans.iter_mut().zip(&mut s.trans) {
-            t.sync_into(c);
-        }
-        s.belief.clone_from(&self.belief);
-        s.pose = [self.pose.x, self.pose.y];
-        s.pose_var = self.pose_var;
-        s.heading_offset = self.heading_offset;
-        s.last_action = self.last_action;
-        s.lost = self.lost;
-        s.goal = self.goal;
-        s.goal_reached = self.goal_reached;
-        s.stats = self.stats;
     }
 
     /// Restores a model from [`Model::snapshot`] bytes.

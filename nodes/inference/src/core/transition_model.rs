@@ -13,8 +13,6 @@
 use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use serde::{Deserialize, Serialize};
 
-use crate::core::dirty::Dirty;
-
 /// What the lidar last said about a column (growth applies predicted evidence only when
 /// this changes, so seeing the same corridor a hundred times is not a hundred pieces of
 /// evidence, and a block the lidar cannot see is not erased by it).
@@ -30,8 +28,7 @@ const INITIAL_CAPACITY: u32 = 2;
 /// outgrows its slots moves to the end of the arrays with twice as many (its old slots
 /// are zeroed and counted as `dead`); once the dead slots pass a quarter of the live
 /// ones the arrays are packed again. So a new successor costs the column's own size,
-/// amortised, not the map's (the copy the compaction keeps, [`Self::sync_into`], keeps a
-/// layout of its own and follows the columns' entries).
+/// amortised, not the map's.
 ///
 /// Encoded (serde) without the layout: each column's entries in column order
 /// ([`CountsRecord`]); a decoded one gets `max(entries, 2)` slots per column.
@@ -52,9 +49,6 @@ pub(crate) struct ActionCounts {
     /// Columns whose successors or probabilities changed since the last
     /// [`Self::take_touched`] (for the model's successor cache).
     touched: Touched,
-    /// Columns changed since the checkpoint copy was last brought up to date
-    /// ([`Self::sync_into`]).
-    dirty: Dirty,
 }
 
 /// The encoding of [`ActionCounts`]: entries per column, then every column's entries in
@@ -228,7 +222,6 @@ impl ActionCounts {
             col_sum: Vec::new(),
             verdict: Vec::new(),
             touched: Touched::default(),
-            dirty: Dirty::default(),
         }
     }
 
@@ -246,7 +239,6 @@ impl ActionCounts {
             if sum.to_bits() != self.col_sum[j].to_bits() {
                 self.col_sum[j] = sum;
                 self.touched.0.push(j as u32);
-                self.dirty.mark(j as u32);
             }
         }
     }
@@ -325,47 +317,6 @@ impl ActionCounts {
     /// Records what the lidar says about column `s`.
     pub fn set_verdict(&mut self, s: u32, verdict: u8) {
         self.verdict[s as usize] = verdict;
-        self.dirty.mark(s);
-    }
-
-    /// Starts the marks again (empty), for a copy just taken whole.
-    pub fn restart_marks(&mut self) {
-        self.dirty.take();
-    }
-
-    /// Whether the next [`Self::sync_into`] copies every array.
-    #[cfg(test)]
-    pub fn dirty_whole(&self) -> bool {
-        self.dirty.whole()
-    }
-
-    /// Brings `copy` (an earlier copy of these counts, brought up to date by this call
-    /// since) to these counts, column by column: the appended columns and the columns
-    /// changed since. The copy keeps a layout of its own (a column moved or the arrays
-    /// packed here change nothing there); its entries, sums and verdicts are these, and
-    /// so is its encoding. The marks then start again.
-    pub fn sync_into(&mut self, copy: &mut ActionCounts) {
-        let Some(cols) = self.dirty.take() else {
-            copy.clone_from(self);
-            copy.touched.0.clear();
-            copy.dirty.mark_all();
-            return;
-        };
-        let n = self.ncols();
-        copy.reserve(n.saturating_sub(copy.ncols()));
-        while copy.ncols() < n {
-            copy.push_column_of(&[], &[]);
-        }
-        for j in cols {
-            let (rows, vals) = self.column(j);
-            copy.set_column(j as usize, rows, vals);
-            let j = j as usize;
-            copy.col_sum[j] = self.col_sum[j];
-            copy.verdict[j] = self.verdict[j];
-        }
-        // The copy's own bookkeeping is never read.
-        copy.touched.0.clear();
-        copy.dirty.mark_all();
     }
 
     /// Room for `columns` more columns of the initial capacity.
@@ -401,24 +352,6 @@ impl ActionCounts {
         self.col_sum.push(vals.iter().sum());
         self.verdict.push(VERDICT_UNKNOWN);
         self.touched.0.push(j);
-        self.dirty.mark(j);
-    }
-
-    /// Makes column `j` hold `rows` and `vals` (moving it to the end if its slots are
-    /// too few); its sum and verdict are the caller's.
-    fn set_column(&mut self, j: usize, rows: &[u32], vals: &[f64]) {
-        if rows.len() as u32 > self.col_cap[j] {
-            self.grow_column(j, (rows.len() as u32).max(self.col_cap[j] * 2));
-        }
-        let a = self.col_start[j] as usize;
-        let cap = self.col_cap[j] as usize;
-        self.row_idx[a..a + rows.len()].copy_from_slice(rows);
-        self.val[a..a + vals.len()].copy_from_slice(vals);
-        self.row_idx[a + rows.len()..a + cap].fill(0);
-        self.val[a + vals.len()..a + cap].fill(0.0);
-        self.col_nnz[j] = rows.len() as u32;
-        self.touched.0.push(j as u32);
-        self.dirty.mark(j as u32);
     }
 
     /// Rows and counts of column `s`.
@@ -540,7 +473,6 @@ impl ActionCounts {
     /// self `ps`); existing entries are left as they are.
     pub fn link(&mut self, s: u32, to: u32, pn: f64, ps: f64) {
         self.touched.0.push(s);
-        self.dirty.mark(s);
         if to != s {
             self.insert(s, to, pn);
         }
@@ -553,7 +485,6 @@ impl ActionCounts {
     pub fn add(&mut self, s: u32, to: u32, delta: f64, b_min: f64, b_max: f64) {
         if let Ok(i) = self.slot(s, to) {
             self.touched.0.push(s);
-            self.dirty.mark(s);
             let old = self.val[i];
             let new = (old + delta).max(b_min);
             self.val[i] = new;
