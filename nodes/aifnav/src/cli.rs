@@ -118,8 +118,9 @@ fn parse_size(s: &str) -> Result<(f64, f64), String> {
 
 #[derive(Debug, Args)]
 pub struct RunArgs {
-    /// Robot profile: a shipped name (turtlebot3_waffle, turtlebot3_lds, rosbot_xl) or a
-    /// .toml file.
+    /// Robot profile: a shipped name (turtlebot3_360, turtlebot3_waffle, turtlebot3_lds,
+    /// rosbot_xl) or a .toml file. The robot needs a 360° camera (or a camera rig):
+    /// turtlebot3_360 is a TurtleBot3 with one.
     #[arg(long)]
     pub robot: String,
     /// Results, logs and the robot's memory (the checkpoint `model.ckpt` and the views
@@ -616,8 +617,11 @@ fn run_world_generate(a: GenerateArgs) -> anyhow::Result<()> {
 
 fn run_install_units(a: InstallUnitsArgs) -> anyhow::Result<()> {
     // The profile must load now, not when systemd first starts a node.
-    aifnav_config::RobotProfile::resolve(&a.robot)
+    let profile = aifnav_config::RobotProfile::resolve(&a.robot)
         .with_context(|| format!("--robot {}", a.robot))?;
+    if !a.sim {
+        warn_without_camera(&profile);
+    }
     let exe = match a.exe {
         Some(e) => e,
         None => std::env::current_exe().context("cannot find the aifnav executable")?,
@@ -839,6 +843,19 @@ fn mb(kb: Option<u64>) -> f64 {
     kb.map_or(f64::NAN, |k| k as f64 / 1024.0)
 }
 
+/// A real robot whose profile has no 360° camera (nor a rig) gives perception no panorama,
+/// so the agent never steps: said before anything starts (the gateway says it again).
+fn warn_without_camera(profile: &aifnav_config::RobotProfile) {
+    if !profile.camera.panoramic {
+        eprintln!(
+            "warning: robot {} has camera.panoramic = false: the gateway makes no panoramas, so \
+             the agent never steps; use a profile with a 360° camera or a camera rig (e.g. \
+             turtlebot3_360, a TurtleBot3 with one)",
+            profile.name
+        );
+    }
+}
+
 fn run_robot(a: RunArgs) -> anyhow::Result<()> {
     let timeout = match a.timeout {
         Some(t) => {
@@ -848,8 +865,9 @@ fn run_robot(a: RunArgs) -> anyhow::Result<()> {
         None => None,
     };
     // Refused at once, before any node starts.
-    aifnav_config::RobotProfile::resolve(&a.robot)
+    let profile = aifnav_config::RobotProfile::resolve(&a.robot)
         .with_context(|| format!("--robot {}", a.robot))?;
+    warn_without_camera(&profile);
     aifnav_messages::ServiceNames::new(&a.prefix)
         .with_context(|| format!("--prefix {}", a.prefix))?;
     let cfg = aifnav_launch::supervisor::RobotConfig {

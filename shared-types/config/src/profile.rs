@@ -14,7 +14,7 @@ use aifnav_messages::Observation;
 const _: () = assert!(Observation::MAX_HEADINGS >= 64);
 
 /// The shipped profiles, embedded so the binaries work from any directory.
-const BUILTIN: [(&str, &str); 3] = [
+const BUILTIN: [(&str, &str); 4] = [
     (
         "turtlebot3_waffle",
         include_str!("../../../configs/robots/turtlebot3_waffle.toml"),
@@ -26,6 +26,10 @@ const BUILTIN: [(&str, &str); 3] = [
     (
         "rosbot_xl",
         include_str!("../../../configs/robots/rosbot_xl.toml"),
+    ),
+    (
+        "turtlebot3_360",
+        include_str!("../../../configs/robots/turtlebot3_360.toml"),
     ),
 ];
 

@@ -11,7 +11,15 @@ fn shipped_dir() -> PathBuf {
 #[test]
 fn every_shipped_profile_loads_and_validates() {
     let names = RobotProfile::builtin_names();
-    assert_eq!(names, ["turtlebot3_waffle", "turtlebot3_lds", "rosbot_xl"]);
+    assert_eq!(
+        names,
+        [
+            "turtlebot3_waffle",
+            "turtlebot3_lds",
+            "rosbot_xl",
+            "turtlebot3_360"
+        ]
+    );
     for name in names {
         let builtin = RobotProfile::builtin(name).unwrap();
         assert_eq!(builtin.name, name);
@@ -52,6 +60,18 @@ fn shipped_profiles_match_their_robots() {
     assert!(xl.camera.panoramic);
     assert_eq!(xl.lidar.range_max, 18.0);
     assert_eq!(xl.base.max_linear, 0.8);
+    // The real TurtleBot3 for `aifnav run`: the LDS-01 setting with a 360° camera, so the
+    // gateway makes panoramas (the other TurtleBot3 profiles have none on the robot).
+    let t360 = RobotProfile::builtin("turtlebot3_360").unwrap();
+    assert!(t360.camera.panoramic && t360.camera.mount_yaws.is_empty());
+    assert_eq!((t360.camera.width, t360.camera.height), (1920, 960));
+    assert_eq!(t360.topics.camera, "/panorama/image_raw");
+    assert!(!waffle.camera.panoramic && !lds.camera.panoramic);
+    let mut as_lds = t360.clone();
+    as_lds.name = lds.name.clone();
+    as_lds.camera = lds.camera.clone();
+    as_lds.topics.camera = lds.topics.camera.clone();
+    assert_eq!(as_lds, lds, "turtlebot3_360 is turtlebot3_lds with a 360° camera");
 }
 
 #[test]
