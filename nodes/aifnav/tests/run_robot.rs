@@ -2,41 +2,22 @@
 //! peer (`nodes/gateway/tests/python/cyclone_peer.py robot`) plays a robot publishing
 //! `/scan`, `/odom` and a 360° camera image; the supervised stack (gateway, perception,
 //! inference, control) must come up, send the believed pose back to the peer over DDS,
-//! stop on SIGINT with exit status 0, leave `summary.json` and the inference checkpoint,
-//! and leave no node process behind.
+//! stop on a terminal's Ctrl-C (SIGINT to its whole process group) with exit status 0,
+//! the nodes stopped in the supervisor's order, leave `summary.json` and the inference
+//! checkpoint, and leave no node process behind.
 
 #[path = "../../gateway/tests/common/mod.rs"]
 mod common;
+mod stack;
 
+use std::os::unix::process::CommandExt;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use aifnav_gateway::ros::msg::geometry_msgs::PoseWithCovarianceStamped;
 use common::{DOMAIN, Peer, from_json};
-
-/// The pids of the node processes of the stack with service prefix `prefix`
-/// (`aifnav node NAME … --prefix PREFIX …`).
-fn node_pids(prefix: &str) -> Vec<u32> {
-    let mut pids = Vec::new();
-    for e in std::fs::read_dir("/proc").expect("/proc").flatten() {
-        let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else {
-            continue;
-        };
-        let Ok(raw) = std::fs::read(e.path().join("cmdline")) else {
-            continue;
-        };
-        let args: Vec<&[u8]> = raw.split(|&b| b == 0).collect();
-        let is_node = args.get(1) == Some(&&b"node"[..]);
-        let has_prefix = args
-            .windows(2)
-            .any(|w| w[0] == b"--prefix" && w[1] == prefix.as_bytes());
-        if is_node && has_prefix {
-            pids.push(pid);
-        }
-    }
-    pids
-}
+use stack::node_pids;
 
 /// A TurtleBot3 Waffle with a 360° camera (the shipped profile has none).
 fn robot_file(dir: &Path) -> std::path::PathBuf {
@@ -94,6 +75,8 @@ fn run_drives_a_cyclone_robot_and_stops_cleanly_on_sigint() {
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(log)
+        // A process group of its own, as a shell runs a foreground job.
+        .process_group(0)
         .spawn()
         .expect("start aifnav run");
     let show_logs = || {
@@ -128,11 +111,9 @@ fn run_drives_a_cyclone_robot_and_stops_cleanly_on_sigint() {
         "gateway, perception, inference, control: {pids:?}"
     );
 
-    // Ctrl-C.
+    // Ctrl-C: SIGINT to the whole foreground group, as a terminal sends it.
     let t = Instant::now();
-    // SAFETY: kill(2) on the child we started; no memory is touched.
-    let sent = unsafe { libc::kill(aifnav.id() as libc::pid_t, libc::SIGINT) };
-    assert_eq!(sent, 0, "cannot send SIGINT");
+    stack::signal_group(aifnav.id(), libc::SIGINT);
     let status = loop {
         if let Some(s) = aifnav.try_wait().expect("wait") {
             break s;
@@ -178,9 +159,14 @@ fn run_drives_a_cyclone_robot_and_stops_cleanly_on_sigint() {
     let len = std::fs::metadata(&ckpt).map(|m| m.len()).unwrap_or(0);
     assert!(len > 0, "no checkpoint at {}", ckpt.display());
 
-    // No node outlives the supervisor.
+    // No node outlives the supervisor, and only the supervisor got the SIGINT: it stopped
+    // the nodes one after the other, in its order.
     let left = node_pids(&prefix);
     assert!(left.is_empty(), "node processes left: {left:?}");
+    stack::assert_stopped_in_order(
+        &out.join("logs"),
+        &aifnav_launch::supervisor::ROBOT_STOP_ORDER,
+    );
     peer.finish();
     println!("aifnav run stopped cleanly");
 }

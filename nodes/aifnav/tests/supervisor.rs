@@ -1,52 +1,15 @@
 //! The supervisor leaves nothing behind: its nodes die with it, even when it is killed
 //! with SIGKILL, and the iceoryx2 resources it could not clean up are removed by the next
-//! start.
+//! start. A terminal's Ctrl-C (SIGINT to the whole foreground process group) reaches only
+//! the supervisor, which stops the nodes in its order.
 
+mod stack;
+
+use std::os::unix::process::CommandExt;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// `(pid, parent pid, state)` of every process, from `/proc/*/stat`.
-fn processes() -> Vec<(u32, u32, char)> {
-    let mut out = Vec::new();
-    let Ok(dir) = std::fs::read_dir("/proc") else {
-        return out;
-    };
-    for e in dir.flatten() {
-        let Some(pid) = e.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else {
-            continue;
-        };
-        let Ok(stat) = std::fs::read_to_string(e.path().join("stat")) else {
-            continue;
-        };
-        // `pid (comm) state ppid …`; comm may hold spaces and parentheses.
-        let Some(rest) = stat.rfind(')').map(|i| &stat[i + 1..]) else {
-            continue;
-        };
-        let mut f = rest.split_whitespace();
-        let state = f.next().and_then(|s| s.chars().next()).unwrap_or('?');
-        let ppid = f.next().and_then(|s| s.parse().ok()).unwrap_or(0);
-        out.push((pid, ppid, state));
-    }
-    out
-}
-
-/// Whether `pid` is a process that still runs (a zombie has finished).
-fn running(pid: u32) -> bool {
-    processes()
-        .iter()
-        .any(|&(p, _, state)| p == pid && state != 'Z' && state != 'X')
-}
-
-fn wait_for<T>(what: &str, timeout: Duration, mut f: impl FnMut() -> Option<T>) -> T {
-    let until = Instant::now() + timeout;
-    loop {
-        if let Some(v) = f() {
-            return v;
-        }
-        assert!(Instant::now() < until, "timed out waiting for {what}");
-        std::thread::sleep(Duration::from_millis(50));
-    }
-}
+use stack::{processes, running, wait_for};
 
 /// `aifnav explore` in real time on the mini warehouse under its own prefix.
 fn explore(prefix: &str, out: &std::path::Path) -> Command {
@@ -163,4 +126,60 @@ fn a_supervisor_that_fails_stops_the_nodes_it_started() {
         left.is_empty(),
         "nodes survived a failed run: {left:?} ({err})"
     );
+}
+
+/// What a terminal's Ctrl-C does: SIGINT to every process of the foreground group. The
+/// nodes are in groups of their own, so only the supervisor gets it, and it stops them
+/// in its order (control, perception, inference, the simulator): each stops once, on the
+/// supervisor's SIGTERM, after the one before it has exited; the run exits 0 and leaves
+/// the checkpoint, and no node is left. Without groups of their own the nodes would get
+/// the SIGINT themselves and stop at once in any order, and the supervisor could restart
+/// one it saw die first.
+#[test]
+fn ctrl_c_to_the_process_group_stops_the_nodes_in_order() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let prefix = format!("supervisor_ctrl_c_{}/", std::process::id());
+    // Real time, so the run is still going at the Ctrl-C; in a process group of its own
+    // (as a shell runs a foreground job), so the group's SIGINT does not reach this test.
+    let mut sup = explore(&prefix, &out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .process_group(0)
+        .spawn()
+        .unwrap();
+    let pgid = sup.id();
+    let logs = out.join("logs");
+    let order = ["control", "perception", "inference", "sim"];
+    wait_for("every node ready", Duration::from_secs(60), || {
+        stack::all_ready(&logs, &order).then_some(())
+    });
+    // Steps go on (goals, motion, a checkpoint to write).
+    std::thread::sleep(Duration::from_secs(2));
+    let nodes = stack::node_pids(&prefix);
+    assert_eq!(nodes.len(), 4, "control, perception, inference, sim: {nodes:?}");
+
+    stack::signal_group(pgid, libc::SIGINT);
+    let t = Instant::now();
+    let status = wait_for("the supervisor to exit", Duration::from_secs(60), || {
+        sup.try_wait().unwrap()
+    });
+    let mut stdout = String::new();
+    std::io::Read::read_to_string(&mut sup.stdout.take().unwrap(), &mut stdout).unwrap();
+    assert!(
+        status.success(),
+        "exit {status} {:?} after the Ctrl-C:\n{stdout}",
+        t.elapsed()
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["stop_reason"], "interrupted", "{summary}");
+    assert_eq!(summary["restarts"], 0, "{summary}");
+    let ckpt = out.join("model.ckpt");
+    let len = std::fs::metadata(&ckpt).map(|m| m.len()).unwrap_or(0);
+    assert!(len > 0, "no checkpoint at {}", ckpt.display());
+    let left = stack::node_pids(&prefix);
+    assert!(left.is_empty(), "node processes left: {left:?}");
+    stack::assert_stopped_in_order(&logs, &order);
 }

@@ -339,7 +339,12 @@ fn spawn(exe: &Path, name: &'static str, args: &[OsString], logs: &Path) -> anyh
         .args(args)
         .stdin(Stdio::null())
         .stdout(log.try_clone()?)
-        .stderr(log);
+        .stderr(log)
+        // A process group of its own: a terminal's Ctrl-C (SIGINT to the foreground
+        // group) reaches only the supervisor, which stops the nodes in its order. The
+        // node still dies with the supervisor (below), and reads no terminal (stdin is
+        // null, its output goes to its log).
+        .process_group(0);
     // SAFETY: getpid(2) is async-signal-safe.
     let supervisor = unsafe { libc::getpid() };
     // SAFETY: the closure runs in the forked child before exec and calls only the
