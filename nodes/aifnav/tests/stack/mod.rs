@@ -67,7 +67,12 @@ pub fn node_pids(prefix: &str) -> Vec<u32> {
 pub fn signal(pid: u32, sig: libc::c_int) {
     // SAFETY: kill(2) on the PID of a child this test owns; no memory is touched.
     let r = unsafe { libc::kill(pid as libc::pid_t, sig) };
-    assert_eq!(r, 0, "kill({pid}, {sig}): {}", std::io::Error::last_os_error());
+    assert_eq!(
+        r,
+        0,
+        "kill({pid}, {sig}): {}",
+        std::io::Error::last_os_error()
+    );
 }
 
 /// Sends `sig` to every process of group `pgid`, as a terminal's Ctrl-C sends SIGINT to
@@ -137,7 +142,11 @@ pub fn assert_stopped_in_order(logs: &Path, order: &[&str]) {
                 .any(|s| line.contains(s)),
             "{name} did not stop on a signal: {line}"
         );
-        let stamp = line.split_whitespace().next().unwrap_or_default().to_owned();
+        let stamp = line
+            .split_whitespace()
+            .next()
+            .unwrap_or_default()
+            .to_owned();
         stops.push((stamp, *name));
     }
     for w in stops.windows(2) {
