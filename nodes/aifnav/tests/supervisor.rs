@@ -157,7 +157,11 @@ fn ctrl_c_to_the_process_group_stops_the_nodes_in_order() {
     // Steps go on (goals, motion, a checkpoint to write).
     std::thread::sleep(Duration::from_secs(2));
     let nodes = stack::node_pids(&prefix);
-    assert_eq!(nodes.len(), 4, "control, perception, inference, sim: {nodes:?}");
+    assert_eq!(
+        nodes.len(),
+        4,
+        "control, perception, inference, sim: {nodes:?}"
+    );
 
     stack::signal_group(pgid, libc::SIGINT);
     let t = Instant::now();
@@ -172,8 +176,7 @@ fn ctrl_c_to_the_process_group_stops_the_nodes_in_order() {
         t.elapsed()
     );
     let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
-            .unwrap();
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["stop_reason"], "interrupted", "{summary}");
     assert_eq!(summary["restarts"], 0, "{summary}");
     let ckpt = out.join("model.ckpt");

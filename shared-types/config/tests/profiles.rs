@@ -71,7 +71,10 @@ fn shipped_profiles_match_their_robots() {
     as_lds.name = lds.name.clone();
     as_lds.camera = lds.camera.clone();
     as_lds.topics.camera = lds.topics.camera.clone();
-    assert_eq!(as_lds, lds, "turtlebot3_360 is turtlebot3_lds with a 360° camera");
+    assert_eq!(
+        as_lds, lds,
+        "turtlebot3_360 is turtlebot3_lds with a 360° camera"
+    );
 }
 
 #[test]
