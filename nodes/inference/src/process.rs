@@ -29,8 +29,8 @@ pub struct Args {
     /// that was published.
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
-    /// Journal entries between compactions (a full checkpoint, written on a thread of
-    /// its own beside the node, then the journal restarted after it).
+    /// Journal entries between compactions (a full checkpoint, written by a child
+    /// process beside the node, then the journal restarted after it).
     #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u64).range(1..))]
     pub snapshot_every: u64,
     /// Journal size (bytes) that triggers a compaction.

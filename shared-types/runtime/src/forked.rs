@@ -10,8 +10,9 @@
 //! - It dies with the thread that forked it (`PR_SET_PDEATHSIG`): a killed node leaves
 //!   no writer behind (and one killed between the fork and that call is noticed by the
 //!   child, which then exits at once).
-//! - It gives up real-time scheduling if the node had it (a background writer never
-//!   preempts a node's loop) and runs at a lower priority (nice 10).
+//! - It runs at the node's priority, as a thread of the node would: it changes no
+//!   scheduling attribute (a node's systemd unit forbids those system calls, and a
+//!   forbidden call kills the process).
 //!
 //! **What the closure may do.** A child of a multi-threaded process holds only the
 //! forking thread, and a lock another thread held at the fork stays held in it. glibc
@@ -139,20 +140,14 @@ fn child<F>(
 where
     F: FnOnce() -> Result<(), String>,
 {
-    // SAFETY: prctl, getppid, sched_getscheduler, sched_setscheduler and setpriority
-    // only read or set this process's attributes; `name` and `param` outlive the calls.
+    // SAFETY: prctl and getppid only read or set this process's attributes; `name`
+    // outlives the call.
     unsafe {
         libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
         libc::prctl(libc::PR_SET_NAME, name.as_ptr());
         if libc::getppid() != parent {
             libc::_exit(ORPHANED);
         }
-        let policy = libc::sched_getscheduler(0);
-        if policy == libc::SCHED_FIFO || policy == libc::SCHED_RR {
-            let param = libc::sched_param { sched_priority: 0 };
-            libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
-        }
-        libc::setpriority(libc::PRIO_PROCESS, 0, 10);
     }
     close_other_descriptors(report.as_raw_fd());
     // The child's resident memory at the start, and its peak reset to it (clear_refs 5),
