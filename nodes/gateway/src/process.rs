@@ -235,6 +235,8 @@ pub struct GatewayCounters {
     pub nav2_results: u64,
     /// Nav2 mode: motion results published.
     pub nav2_motion_results: u64,
+    /// Nav2 mode: results that carried a Nav2 error code.
+    pub nav2_result_errors: u64,
 }
 
 impl From<&GatewayStats> for GatewayCounters {
@@ -256,6 +258,7 @@ impl From<&GatewayStats> for GatewayCounters {
             nav2_feedbacks: s.nav2.feedbacks,
             nav2_results: s.nav2.results,
             nav2_motion_results: s.nav2.motion_results,
+            nav2_result_errors: s.nav2.result_errors,
         }
     }
 }
@@ -405,6 +408,11 @@ pub struct Nav2Stats {
     pub results: u64,
     /// Motion results published.
     pub motion_results: u64,
+    /// Results that carried a Nav2 error code (Jazzy's `error_code` not `NONE`; each is
+    /// also logged with its message).
+    pub result_errors: u64,
+    /// The last such code (0: none yet).
+    pub last_error_code: u16,
     /// Action errors (writes, reads).
     pub errors: u64,
 }
@@ -1650,6 +1658,8 @@ impl Io<'_> {
                 } => {
                     n.results += 1;
                     if let Some((code, msg)) = result.error() {
+                        n.result_errors += 1;
+                        n.last_error_code = code;
                         tracing::warn!(seq, status, code, "Nav2 error: {msg}");
                     }
                     let r = tracker.on_result(seq, status, &result, now);

@@ -45,7 +45,7 @@ use std::sync::mpsc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use aifnav_config::RobotProfile;
+use aifnav_config::{RobotProfile, RosServiceMapping};
 use aifnav_gateway::adapter::{Channel, GatewayCore};
 use aifnav_gateway::core::RejectKind;
 use aifnav_gateway::core::belief::{PoseConfig, translate_belief};
@@ -54,7 +54,6 @@ use aifnav_gateway::core::odom::{OdomConfig, translate_odom};
 use aifnav_gateway::core::panorama::{CameraRig, RigConfig};
 use aifnav_gateway::core::scan::{ScanConfig, translate_scan};
 use aifnav_gateway::process::{Exit, GatewaySummary};
-use aifnav_gateway::ros::jazzy;
 use aifnav_gateway::ros::msg::builtin_interfaces::Time;
 use aifnav_gateway::ros::msg::geometry_msgs::{
     PoseStamped, PoseWithCovarianceStamped, Quaternion, Twist, Vector3,
@@ -62,6 +61,7 @@ use aifnav_gateway::ros::msg::geometry_msgs::{
 use aifnav_gateway::ros::msg::nav2_msgs::{NavigateToPoseFeedback, NavigateToPoseGoal};
 use aifnav_gateway::ros::msg::sensor_msgs::{Image, LaserScan};
 use aifnav_gateway::ros::msg::visualization_msgs::MarkerArray;
+use aifnav_gateway::ros::{Distro, humble, jazzy};
 use aifnav_gateway::{GatewayConfig, GatewayError, GatewayHandle, GatewayStats, run};
 use aifnav_messages::{
     Belief, CmdVel, CognitiveMap, Goal, GoalReply, GoalRequest, MapEdge, MapState, MapStateStatus,
@@ -77,7 +77,7 @@ use ros2_client::action::{
 use ros2_client::action_msgs::CancelGoalResponseEnum;
 use ros2_client::service::RmwRequestId;
 use ros2_client::{
-    ActionTypeName, Context, ContextOptions, Name, NodeName, NodeOptions, ServiceMapping,
+    ActionTypeName, Context, ContextOptions, Message, Name, NodeName, NodeOptions, ServiceMapping,
 };
 
 /// The robot of these tests: a 64 × 16 panoramic camera whose column 0 looks 0.5 rad left,
@@ -1079,116 +1079,159 @@ enum Nav2Seen {
     Cancel(usize),
 }
 
-type StandInServer =
-    ActionServer<NavigateToPoseGoal, jazzy::NavigateToPoseResult, NavigateToPoseFeedback>;
+/// A `NavigateToPose` result of one distro, as the stand-in sends it.
+trait StandInResult: Message + Clone + Send + 'static {
+    /// The result of a goal that ends with Nav2 error `code` and `msg`: Jazzy's carries
+    /// them, Humble's (`std_msgs/Empty`) cannot.
+    fn with_error(error: Option<(u16, &str)>) -> Self;
+}
 
-/// A stand-in for Nav2's `navigate_to_pose` server on its own ros2-client node: it accepts
-/// every goal and sends one feedback for it, ends goal `i` with the status the test sends
-/// on `finish`, and answers a cancel by ending the goal CANCELED. Runs until `finish` is
-/// closed.
+impl StandInResult for jazzy::NavigateToPoseResult {
+    fn with_error(error: Option<(u16, &str)>) -> Self {
+        let (error_code, error_msg) = error.unwrap_or((Self::NONE, ""));
+        Self {
+            error_code,
+            error_msg: error_msg.into(),
+        }
+    }
+}
+
+impl StandInResult for humble::NavigateToPoseResult {
+    fn with_error(_: Option<(u16, &str)>) -> Self {
+        Self::default()
+    }
+}
+
+/// How the stand-in ends goal `i`: its status and the Nav2 error its result carries.
+type Finish = (usize, GoalStatusEnum, Option<(u16, &'static str)>);
+
+/// A stand-in for Nav2's `navigate_to_pose` server on its own ros2-client node, with the
+/// service mapping `mapping` and the result type of the distro this build speaks
+/// ([`Distro::DEFAULT`]: a gateway expecting the other distro's result fails to decode
+/// it): it accepts every goal and sends one feedback for it, ends goal `i` as the test
+/// sends on `finish`, and answers a cancel by ending the goal CANCELED. Runs until
+/// `finish` is closed.
 fn nav2_stand_in(
-    finish: mpsc::Receiver<(usize, GoalStatusEnum)>,
+    mapping: ServiceMapping,
+    finish: mpsc::Receiver<Finish>,
     seen: mpsc::Sender<Nav2Seen>,
 ) -> JoinHandle<()> {
-    std::thread::spawn(move || {
-        let context = Context::with_options(ContextOptions::new().domain_id(DOMAIN))
-            .expect("stand-in context");
-        let mut node = context
-            .new_node(
-                NodeName::new("/", "nav2_stand_in").expect("name"),
-                NodeOptions::new(),
-            )
-            .expect("stand-in node");
-        let qos = aifnav_gateway::nav2_action::server_qos();
-        let server: StandInServer = node
-            .create_action_server(
-                ServiceMapping::Enhanced,
-                &Name::new("/", "navigate_to_pose").expect("name"),
-                &ActionTypeName::new("nav2_msgs", "NavigateToPose"),
-                qos,
-            )
-            .expect("stand-in action server");
-        let mut goals: Vec<GoalId> = Vec::new();
-        let mut result_requests: Vec<(GoalId, RmwRequestId)> = Vec::new();
-        let mut to_end: Vec<(usize, GoalStatusEnum)> = Vec::new();
-        let deadline = Instant::now() + DEADLINE;
-        loop {
-            match finish.try_recv() {
-                Ok(f) => to_end.push(f),
-                Err(mpsc::TryRecvError::Disconnected) => return,
-                Err(mpsc::TryRecvError::Empty) => {}
-            }
-            assert!(
-                Instant::now() < deadline,
-                "the stand-in ran past {DEADLINE:?}"
-            );
-            while let Some((req, g)) = server.receive_goal().expect("receive goal") {
-                server
-                    .send_goal_response(
-                        req,
-                        SendGoalResponse {
-                            accepted: true,
-                            stamp: ros2_client::builtin_interfaces::Time::ZERO,
-                        },
-                    )
-                    .expect("goal response");
-                server
-                    .send_feedback(
-                        g.goal_id,
-                        NavigateToPoseFeedback {
-                            current_pose: g.goal.pose.clone(),
-                            distance_remaining: 1.5,
-                            ..NavigateToPoseFeedback::default()
-                        },
-                    )
-                    .expect("feedback");
-                goals.push(g.goal_id);
-                let _ = seen.send(Nav2Seen::Goal(goals.len() - 1, g.goal));
-            }
-            while let Some((req, r)) = server.receive_result_request().expect("result request") {
-                result_requests.push((r.goal_id, req));
-            }
-            while let Some((req, c)) = server.receive_cancel_request().expect("cancel request") {
-                // ros2-client keeps the request's goal id private; its Debug shows it.
-                let text = format!("{c:?}");
-                let i = goals
-                    .iter()
-                    .position(|id| text.contains(&format!("{id:?}")))
-                    .expect("a cancel for a goal the stand-in has");
-                server
-                    .send_cancel_response(
-                        req,
-                        CancelGoalResponse {
-                            return_code: CancelGoalResponseEnum::None,
-                            goals_canceling: Vec::new(),
-                        },
-                    )
-                    .expect("cancel response");
-                to_end.push((i, GoalStatusEnum::Canceled));
-                let _ = seen.send(Nav2Seen::Cancel(i));
-            }
-            to_end.retain(|&(i, status)| {
-                let Some(&(_, req)) = goals
-                    .get(i)
-                    .and_then(|id| result_requests.iter().find(|(g, _)| g == id))
-                else {
-                    return true;
-                };
-                server
-                    .send_result(
-                        req,
-                        GetResultResponse {
-                            status,
-                            result: jazzy::NavigateToPoseResult::default(),
-                        },
-                    )
-                    .expect("result");
-                false
-            });
-            std::thread::sleep(Duration::from_millis(5));
-        }
-    })
+    match Distro::DEFAULT {
+        Distro::Jazzy => std::thread::spawn(move || {
+            serve_navigate_to_pose::<jazzy::NavigateToPoseResult>(mapping, &finish, &seen)
+        }),
+        Distro::Humble => std::thread::spawn(move || {
+            serve_navigate_to_pose::<humble::NavigateToPoseResult>(mapping, &finish, &seen)
+        }),
+    }
 }
+
+fn serve_navigate_to_pose<R: StandInResult>(
+    mapping: ServiceMapping,
+    finish: &mpsc::Receiver<Finish>,
+    seen: &mpsc::Sender<Nav2Seen>,
+) {
+    let context =
+        Context::with_options(ContextOptions::new().domain_id(DOMAIN)).expect("stand-in context");
+    let mut node = context
+        .new_node(
+            NodeName::new("/", "nav2_stand_in").expect("name"),
+            NodeOptions::new(),
+        )
+        .expect("stand-in node");
+    let qos = aifnav_gateway::nav2_action::server_qos();
+    let server: ActionServer<NavigateToPoseGoal, R, NavigateToPoseFeedback> = node
+        .create_action_server(
+            mapping,
+            &Name::new("/", "navigate_to_pose").expect("name"),
+            &ActionTypeName::new("nav2_msgs", "NavigateToPose"),
+            qos,
+        )
+        .expect("stand-in action server");
+    let mut goals: Vec<GoalId> = Vec::new();
+    let mut result_requests: Vec<(GoalId, RmwRequestId)> = Vec::new();
+    let mut to_end: Vec<Finish> = Vec::new();
+    let deadline = Instant::now() + DEADLINE;
+    loop {
+        match finish.try_recv() {
+            Ok(f) => to_end.push(f),
+            Err(mpsc::TryRecvError::Disconnected) => return,
+            Err(mpsc::TryRecvError::Empty) => {}
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the stand-in ran past {DEADLINE:?}"
+        );
+        while let Some((req, g)) = server.receive_goal().expect("receive goal") {
+            server
+                .send_goal_response(
+                    req,
+                    SendGoalResponse {
+                        accepted: true,
+                        stamp: ros2_client::builtin_interfaces::Time::ZERO,
+                    },
+                )
+                .expect("goal response");
+            server
+                .send_feedback(
+                    g.goal_id,
+                    NavigateToPoseFeedback {
+                        current_pose: g.goal.pose.clone(),
+                        distance_remaining: 1.5,
+                        ..NavigateToPoseFeedback::default()
+                    },
+                )
+                .expect("feedback");
+            goals.push(g.goal_id);
+            let _ = seen.send(Nav2Seen::Goal(goals.len() - 1, g.goal));
+        }
+        while let Some((req, r)) = server.receive_result_request().expect("result request") {
+            result_requests.push((r.goal_id, req));
+        }
+        while let Some((req, c)) = server.receive_cancel_request().expect("cancel request") {
+            // ros2-client keeps the request's goal id private; its Debug shows it.
+            let text = format!("{c:?}");
+            let i = goals
+                .iter()
+                .position(|id| text.contains(&format!("{id:?}")))
+                .expect("a cancel for a goal the stand-in has");
+            server
+                .send_cancel_response(
+                    req,
+                    CancelGoalResponse {
+                        return_code: CancelGoalResponseEnum::None,
+                        goals_canceling: Vec::new(),
+                    },
+                )
+                .expect("cancel response");
+            to_end.push((i, GoalStatusEnum::Canceled, None));
+            let _ = seen.send(Nav2Seen::Cancel(i));
+        }
+        to_end.retain(|&(i, status, error)| {
+            let Some(&(_, req)) = goals
+                .get(i)
+                .and_then(|id| result_requests.iter().find(|(g, _)| g == id))
+            else {
+                return true;
+            };
+            server
+                .send_result(
+                    req,
+                    GetResultResponse {
+                        status,
+                        result: R::with_error(error),
+                    },
+                )
+                .expect("result");
+            false
+        });
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// A Nav2 error the stand-in's Jazzy result carries (nav2_msgs' `NO_VALID_PATH` of
+/// ComputePathToPose; any nonzero code is an error).
+const NAV2_ERROR: (u16, &str) = (104, "stand-in: no valid path");
 
 #[test]
 fn gateway_drives_through_a_navigate_to_pose_server_and_reports_motion_results() {
@@ -1198,13 +1241,43 @@ fn gateway_drives_through_a_navigate_to_pose_server_and_reports_motion_results()
     ) {
         return;
     }
+    drives_through_a_navigate_to_pose_server("nav2", RosServiceMapping::Enhanced);
+}
+
+/// The same with the service mapping of rmw_cyclonedds (`[topics] service_mapping =
+/// "cyclone"`): the goal, result and cancel services carry Cyclone's request header.
+#[test]
+fn gateway_drives_through_a_navigate_to_pose_server_with_the_cyclone_service_mapping() {
+    if ran_in_own_netns(
+        "gateway_drives_through_a_navigate_to_pose_server_with_the_cyclone_service_mapping",
+        "Nav2 (service mapping Cyclone) got goal 1 at (1.50, -2.00)",
+    ) {
+        return;
+    }
+    drives_through_a_navigate_to_pose_server("nav2_cyclone", RosServiceMapping::Cyclone);
+}
+
+fn drives_through_a_navigate_to_pose_server(name: &str, service_mapping: RosServiceMapping) {
+    let mapping_name = match service_mapping {
+        RosServiceMapping::Enhanced => "enhanced",
+        RosServiceMapping::Cyclone => "cyclone",
+        RosServiceMapping::Basic => "basic",
+    };
     let profile = RobotProfile::from_toml_str(
-        &format!("{PROFILE}\n[control]\nbackend = \"nav2\"\n"),
+        &format!(
+            "{PROFILE}\n[control]\nbackend = \"nav2\"\n[topics]\nservice_mapping = \"{mapping_name}\"\n"
+        ),
         "nav2_robot.toml",
     )
     .expect("nav2 profile");
-    let mut gw = Gateway::start_with("nav2", profile);
-    let bus = Bus::new(gw.names.clone(), "gwtest_nav2").expect("iceoryx2");
+    assert_eq!(profile.topics.service_mapping, service_mapping);
+    let mapping = match service_mapping {
+        RosServiceMapping::Enhanced => ServiceMapping::Enhanced,
+        RosServiceMapping::Cyclone => ServiceMapping::Cyclone,
+        RosServiceMapping::Basic => ServiceMapping::Basic,
+    };
+    let mut gw = Gateway::start_with(name, profile);
+    let bus = Bus::new(gw.names.clone(), &format!("gwtest_{name}")).expect("iceoryx2");
     let goals = bus.publisher::<Goal>(Topic::Goal).expect("goal publisher");
     let results = bus
         .subscriber::<MotionResult>(Topic::MotionResult)
@@ -1235,7 +1308,7 @@ fn gateway_drives_through_a_navigate_to_pose_server_and_reports_motion_results()
     assert!(s.nav2.enabled && !s.nav2.server_ready, "{:?}", s.nav2);
     let (finish, finish_rx) = mpsc::channel();
     let (seen_tx, seen) = mpsc::channel();
-    let server = nav2_stand_in(finish_rx, seen_tx);
+    let server = nav2_stand_in(mapping, finish_rx, seen_tx);
     gw.wait("the gateway sees the action server", |s| {
         s.nav2.server_ready
     });
@@ -1250,7 +1323,12 @@ fn gateway_drives_through_a_navigate_to_pose_server_and_reports_motion_results()
     assert_eq!((q.x, q.y), (0.0, 0.0));
     assert_eq!(g.behavior_tree, "");
     println!(
-        "Nav2 got goal 1 at ({:.2}, {:.2}) yaw {:.2}",
+        "Nav2{} got goal 1 at ({:.2}, {:.2}) yaw {:.2}",
+        if mapping == ServiceMapping::Cyclone {
+            " (service mapping Cyclone)"
+        } else {
+            ""
+        },
         p.position.x,
         p.position.y,
         q.yaw()
@@ -1258,7 +1336,9 @@ fn gateway_drives_through_a_navigate_to_pose_server_and_reports_motion_results()
     gw.wait("Nav2 accepted it and its feedback arrived", |s| {
         s.nav2.server_ready && s.nav2.accepted == 1 && s.nav2.feedbacks >= 1
     });
-    finish.send((0, GoalStatusEnum::Succeeded)).expect("finish");
+    finish
+        .send((0, GoalStatusEnum::Succeeded, None))
+        .expect("finish");
     let next_result = || {
         let r = results
             .recv_timeout(left())
@@ -1296,13 +1376,29 @@ fn gateway_drives_through_a_navigate_to_pose_server_and_reports_motion_results()
     gw.wait("the canceled goal's result came back", |s| {
         s.nav2.results == 2 && s.nav2.cancels_answered == 1 && s.nav2.accepted == 3
     });
-    finish.send((2, GoalStatusEnum::Aborted)).expect("finish");
+    finish
+        .send((2, GoalStatusEnum::Aborted, None))
+        .expect("finish");
     let (seq, outcome, _) = next_result();
     assert_eq!(
         (seq, outcome),
         (3, MotionOutcome::Blocked),
         "nothing for the canceled goal 2, Blocked for 3"
     );
+
+    // ABORTED with a Nav2 error (Jazzy's result carries it; Humble's cannot): Blocked,
+    // and the error is counted (and logged).
+    goals.send(goal(4, 0.5, 0.5, 1.0)).expect("send goal");
+    assert!(matches!(
+        seen.recv_timeout(left()).expect("goal 4"),
+        Nav2Seen::Goal(3, _)
+    ));
+    gw.wait("Nav2 accepted the fourth goal", |s| s.nav2.accepted == 4);
+    finish
+        .send((3, GoalStatusEnum::Aborted, Some(NAV2_ERROR)))
+        .expect("finish");
+    let (seq, outcome, _) = next_result();
+    assert_eq!((seq, outcome), (4, MotionOutcome::Blocked));
     let s = gw.stop().stats;
     assert_eq!(results.next().expect("motion_result"), None);
     let n = s.nav2;
@@ -1316,8 +1412,19 @@ fn gateway_drives_through_a_navigate_to_pose_server_and_reports_motion_results()
             n.motion_results,
             n.errors
         ),
-        (3, 3, 0, 1, 3, 2, 0),
+        (4, 4, 0, 1, 4, 3, 0),
         "{n:?}"
+    );
+    let want_errors = match Distro::DEFAULT {
+        Distro::Jazzy => (1, NAV2_ERROR.0),
+        Distro::Humble => (0, 0),
+    };
+    assert_eq!((n.result_errors, n.last_error_code), want_errors, "{n:?}");
+    println!(
+        "{} result of goal 4: Blocked, Nav2 errors counted {} (last code {})",
+        Distro::DEFAULT,
+        n.result_errors,
+        n.last_error_code
     );
     drop(finish);
     server.join().expect("the stand-in does not panic");
