@@ -56,7 +56,7 @@ use aifnav_gateway::core::scan::{ScanConfig, translate_scan};
 use aifnav_gateway::process::{Exit, GatewaySummary};
 use aifnav_gateway::ros::msg::builtin_interfaces::Time;
 use aifnav_gateway::ros::msg::geometry_msgs::{
-    PoseStamped, PoseWithCovarianceStamped, Quaternion, Twist, Vector3,
+    PoseStamped, PoseWithCovarianceStamped, Quaternion, Twist, TwistStamped, Vector3,
 };
 use aifnav_gateway::ros::msg::nav2_msgs::{NavigateToPoseFeedback, NavigateToPoseGoal};
 use aifnav_gateway::ros::msg::sensor_msgs::{Image, LaserScan};
@@ -773,6 +773,93 @@ fn wait_notify(sock: &UnixDatagram, line: &str, deadline: Instant) -> Vec<String
             }
         }
     }
+}
+
+/// `[topics] cmd_vel_stamped`: the commands go out as TwistStamped (what Jazzy's Nav2
+/// and ros2_control take), in the profile's base frame, stamped when sent.
+#[test]
+fn gateway_sends_stamped_cmd_vel_to_cyclone() {
+    if ran_in_own_netns(
+        "gateway_sends_stamped_cmd_vel_to_cyclone",
+        "Cyclone decoded the stop TwistStamped",
+    ) {
+        return;
+    }
+    let profile = RobotProfile::from_toml_str(
+        &format!("{PROFILE}\n[topics]\ncmd_vel_stamped = true\nbase_frame = \"base_footprint\"\n"),
+        "stamped_robot.toml",
+    )
+    .expect("stamped profile");
+    assert!(profile.topics.cmd_vel_stamped);
+    let base_frame = profile.topics.base_frame.clone();
+    assert_eq!(base_frame, "base_footprint", "not the default base_link");
+    let mut gw = Gateway::start_with("stamped", profile);
+    let bus = Bus::new(gw.names.clone(), "gwtest_stamped").expect("iceoryx2");
+    let cmd = bus
+        .publisher::<CmdVel>(Topic::CmdVel)
+        .expect("cmd_vel publisher");
+    // The peer reads rt/cmd_vel as geometry_msgs/TwistStamped: a Twist would not match
+    // its type (and could not decode as one).
+    let mut peer = Peer::start(&[
+        "subscribe".into(),
+        "--topic=cmd_vel_stamped".into(),
+        "--count=100000".into(),
+    ]);
+    assert_eq!(peer.line(), "ready");
+    gw.wait("the peer's TwistStamped reader matches", |s| {
+        s.matched.cmd_vel_subscribers >= 1
+    });
+    let stamps = StampChain::ingest(1_765_000_000_250_000_000, 10).controlled(11);
+    cmd.send(CmdVel::new(stamps, f64::NAN, 0.5)).expect("send");
+    gw.wait("the NaN command is rejected", |s| {
+        s.core.rejected(Channel::CmdVel) == 1
+    });
+    let before = aifnav_runtime::now_ns();
+    let line = stream_until_received(&mut peer, "cmd_vel (stamped)", || {
+        cmd.send(CmdVel::new(stamps, 0.22, -1.25)).expect("send");
+    });
+    let after = aifnav_runtime::now_ns();
+    let got: TwistStamped = from_json(&line);
+    let command = Twist {
+        linear: Vector3 {
+            x: 0.22,
+            y: 0.0,
+            z: 0.0,
+        },
+        angular: Vector3 {
+            x: 0.0,
+            y: 0.0,
+            z: -1.25,
+        },
+    };
+    assert_eq!(got.twist, command);
+    assert_eq!(got.header.frame_id, base_frame);
+    // Stamped by the gateway when it sent it (not the command's sensor stamp).
+    let stamp_ns = got.header.stamp.sec as u64 * 1_000_000_000 + got.header.stamp.nanosec as u64;
+    assert!(stamp_ns > 0, "zero stamp: {got:?}");
+    assert!(
+        (before..=after).contains(&stamp_ns),
+        "stamp {stamp_ns} not between {before} and {after}: {got:?}"
+    );
+    println!("Cyclone decoded TwistStamped: {got:?}");
+
+    let summary = gw.stop();
+    assert_eq!(summary.exit, Exit::Requested);
+    // After the streamed command (copies may still be in flight), the zero of the stop,
+    // stamped too.
+    loop {
+        let t: TwistStamped = from_json(&peer.line());
+        assert_eq!(t.header.frame_id, base_frame);
+        assert!(t.header.stamp.sec > 0, "zero stamp: {t:?}");
+        if t.twist == Twist::default() {
+            println!("Cyclone decoded the stop TwistStamped: {t:?}");
+            break;
+        }
+        assert_eq!(t.twist, command, "only the command, then the stop");
+    }
+    let s = summary.stats;
+    assert_eq!(s.core.rejected(Channel::CmdVel), 1);
+    assert_eq!((s.ros_write_errors, s.ipc_errors), (0, 0));
 }
 
 #[test]

@@ -27,7 +27,7 @@ back as NaN (no field of these messages is optional).
 
 Topics: scan (sensor_msgs/LaserScan on rt/scan), odom (nav_msgs/Odometry on rt/odom),
 image (sensor_msgs/Image on rt/camera/image_raw), cmd_vel (geometry_msgs/Twist on
-rt/cmd_vel), pose (geometry_msgs/PoseWithCovarianceStamped on rt/aifnav/pose), markers
+rt/cmd_vel), cmd_vel_stamped (geometry_msgs/TwistStamped on rt/cmd_vel), pose (geometry_msgs/PoseWithCovarianceStamped on rt/aifnav/pose), markers
 (visualization_msgs/MarkerArray on rt/aifnav/map_markers, transient-local), goal_pose
 (geometry_msgs/PoseStamped on rt/aifnav/goal_pose), goal_image (sensor_msgs/Image on
 rt/aifnav/goal_image), rig_front, rig_left, rig_right (sensor_msgs/Image on
@@ -139,6 +139,12 @@ class Twist(IdlStruct, typename=ros("geometry_msgs", "Twist")):
 
 
 @dataclass
+class TwistStamped(IdlStruct, typename=ros("geometry_msgs", "TwistStamped")):
+    header: Header
+    twist: Twist
+
+
+@dataclass
 class TwistWithCovariance(IdlStruct, typename=ros("geometry_msgs", "TwistWithCovariance")):
     twist: Twist
     covariance: t.array[t.float64, 36]
@@ -230,6 +236,8 @@ TOPICS = {
     "odom": ("rt/odom", Odometry, False),
     "image": ("rt/camera/image_raw", Image, False),
     "cmd_vel": ("rt/cmd_vel", Twist, False),
+    # The same topic with `[topics] cmd_vel_stamped` (as Jazzy's Nav2 takes it).
+    "cmd_vel_stamped": ("rt/cmd_vel", TwistStamped, False),
     "pose": ("rt/aifnav/pose", PoseWithCovarianceStamped, False),
     "markers": ("rt/aifnav/map_markers", MarkerArray, True),
     "goal_pose": ("rt/aifnav/goal_pose", PoseStamped, False),
