@@ -16,7 +16,8 @@
 //!   `/aifnav/pose` and a MarkerArray on `/aifnav/map_markers` with the map's visited and
 //!   imagined states and its edges in place of the belief's trail (transient-local: read
 //!   by a peer that joins afterwards); a NaN command is counted and not sent; on stop the gateway sends a zero
-//!   Twist;
+//!   Twist; with `cmd_vel_stamped` the commands are TwistStamped in the profile's base
+//!   frame, stamped when sent;
 //! - goals: PoseStamped goals from the peer reach a goal service served by the test as
 //!   pose requests with the values sent and the profile's radius; a goal in another frame,
 //!   a NaN one and one with a non-unit quaternion are counted per kind and not sent;
@@ -28,8 +29,10 @@
 //! - Nav2 mode: inference's goals reach a stand-in `navigate_to_pose` server (ros2-client's
 //!   ActionServer in this process: there is no Cyclone action server in Python) only once
 //!   it is there, with the odometry frame and the heading's quaternion; its SUCCEEDED and
-//!   ABORTED results come back as Reached and Blocked motion results; a goal replaced by
-//!   the next is canceled and its CANCELED result reports nothing;
+//!   ABORTED results (the result type of the build's distro; on Jazzy one with a Nav2
+//!   error code, which is counted) come back as Reached and Blocked motion results; a goal
+//!   replaced by the next is canceled and its CANCELED result reports nothing; all of it
+//!   with the enhanced (Fast DDS) and the Cyclone service mapping;
 //! - the binary: on the DDS domain of `ROS_DOMAIN_ID`, READY=1 to a `NOTIFY_SOCKET`, a
 //!   clean exit on SIGTERM.
 //!
