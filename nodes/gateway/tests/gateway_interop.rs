@@ -566,6 +566,35 @@ fn gateway_joins_a_rig_of_cyclone_cameras_into_one_panorama() {
     assert_eq!(summary.stats.core.panoramas, 2);
 }
 
+/// Starts a peer reading the gateway's commands as `topic` (the peer's name for the
+/// message type on `rt/cmd_vel`), waits until it matches, checks that a NaN command is
+/// rejected and never reaches it, then sends (0.22 m/s, −1.25 rad/s) until the peer prints
+/// it; the peer (still reading) and the line it printed.
+fn command_read_by_peer(
+    gw: &mut Gateway,
+    cmd: &aifnav_transport::Pub<CmdVel>,
+    topic: &str,
+) -> (Peer, String) {
+    let mut peer = Peer::start(&[
+        "subscribe".into(),
+        format!("--topic={topic}"),
+        "--count=100000".into(),
+    ]);
+    assert_eq!(peer.line(), "ready");
+    gw.wait(&format!("the peer's {topic} reader matches"), |s| {
+        s.matched.cmd_vel_subscribers >= 1
+    });
+    let stamps = StampChain::ingest(1_765_000_000_250_000_000, 10).controlled(11);
+    cmd.send(CmdVel::new(stamps, f64::NAN, 0.5)).expect("send");
+    gw.wait("the NaN command is rejected", |s| {
+        s.core.rejected(Channel::CmdVel) == 1
+    });
+    let line = stream_until_received(&mut peer, topic, || {
+        cmd.send(CmdVel::new(stamps, 0.22, -1.25)).expect("send");
+    });
+    (peer, line)
+}
+
 #[test]
 fn gateway_sends_iceoryx2_commands_and_belief_to_cyclone() {
     if ran_in_own_netns(
@@ -585,23 +614,7 @@ fn gateway_sends_iceoryx2_commands_and_belief_to_cyclone() {
     let map_pub = bus.map_publisher().expect("map publisher");
 
     // cmd_vel: the peer prints every Twist it reads, until it is killed.
-    let mut cmd_peer = Peer::start(&[
-        "subscribe".into(),
-        "--topic=cmd_vel".into(),
-        "--count=100000".into(),
-    ]);
-    assert_eq!(cmd_peer.line(), "ready");
-    gw.wait("the peer's cmd_vel reader matches", |s| {
-        s.matched.cmd_vel_subscribers >= 1
-    });
-    let stamps = StampChain::ingest(1_765_000_000_250_000_000, 10).controlled(11);
-    cmd.send(CmdVel::new(stamps, f64::NAN, 0.5)).expect("send");
-    gw.wait("the NaN command is rejected", |s| {
-        s.core.rejected(Channel::CmdVel) == 1
-    });
-    let line = stream_until_received(&mut cmd_peer, "cmd_vel", || {
-        cmd.send(CmdVel::new(stamps, 0.22, -1.25)).expect("send");
-    });
+    let (mut cmd_peer, line) = command_read_by_peer(&mut gw, &cmd, "cmd_vel");
     let got: Twist = from_json(&line);
     let command = Twist {
         linear: Vector3 {
@@ -803,24 +816,8 @@ fn gateway_sends_stamped_cmd_vel_to_cyclone() {
         .expect("cmd_vel publisher");
     // The peer reads rt/cmd_vel as geometry_msgs/TwistStamped: a Twist would not match
     // its type (and could not decode as one).
-    let mut peer = Peer::start(&[
-        "subscribe".into(),
-        "--topic=cmd_vel_stamped".into(),
-        "--count=100000".into(),
-    ]);
-    assert_eq!(peer.line(), "ready");
-    gw.wait("the peer's TwistStamped reader matches", |s| {
-        s.matched.cmd_vel_subscribers >= 1
-    });
-    let stamps = StampChain::ingest(1_765_000_000_250_000_000, 10).controlled(11);
-    cmd.send(CmdVel::new(stamps, f64::NAN, 0.5)).expect("send");
-    gw.wait("the NaN command is rejected", |s| {
-        s.core.rejected(Channel::CmdVel) == 1
-    });
     let before = aifnav_runtime::now_ns();
-    let line = stream_until_received(&mut peer, "cmd_vel (stamped)", || {
-        cmd.send(CmdVel::new(stamps, 0.22, -1.25)).expect("send");
-    });
+    let (mut peer, line) = command_read_by_peer(&mut gw, &cmd, "cmd_vel_stamped");
     let after = aifnav_runtime::now_ns();
     let got: TwistStamped = from_json(&line);
     let command = Twist {
