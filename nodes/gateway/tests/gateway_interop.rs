@@ -566,6 +566,22 @@ fn gateway_joins_a_rig_of_cyclone_cameras_into_one_panorama() {
     assert_eq!(summary.stats.core.panoramas, 2);
 }
 
+/// The command [`command_read_by_peer`] sends, as a Twist.
+fn sent_twist() -> Twist {
+    Twist {
+        linear: Vector3 {
+            x: 0.22,
+            y: 0.0,
+            z: 0.0,
+        },
+        angular: Vector3 {
+            x: 0.0,
+            y: 0.0,
+            z: -1.25,
+        },
+    }
+}
+
 /// Starts a peer reading the gateway's commands as `topic` (the peer's name for the
 /// message type on `rt/cmd_vel`), waits until it matches, checks that a NaN command is
 /// rejected and never reaches it, then sends (0.22 m/s, −1.25 rad/s) until the peer prints
@@ -616,18 +632,7 @@ fn gateway_sends_iceoryx2_commands_and_belief_to_cyclone() {
     // cmd_vel: the peer prints every Twist it reads, until it is killed.
     let (mut cmd_peer, line) = command_read_by_peer(&mut gw, &cmd, "cmd_vel");
     let got: Twist = from_json(&line);
-    let command = Twist {
-        linear: Vector3 {
-            x: 0.22,
-            y: 0.0,
-            z: 0.0,
-        },
-        angular: Vector3 {
-            x: 0.0,
-            y: 0.0,
-            z: -1.25,
-        },
-    };
+    let command = sent_twist();
     assert_eq!(got, command);
     println!("Cyclone decoded Twist: {got:?}");
 
@@ -820,18 +825,7 @@ fn gateway_sends_stamped_cmd_vel_to_cyclone() {
     let (mut peer, line) = command_read_by_peer(&mut gw, &cmd, "cmd_vel_stamped");
     let after = aifnav_runtime::now_ns();
     let got: TwistStamped = from_json(&line);
-    let command = Twist {
-        linear: Vector3 {
-            x: 0.22,
-            y: 0.0,
-            z: 0.0,
-        },
-        angular: Vector3 {
-            x: 0.0,
-            y: 0.0,
-            z: -1.25,
-        },
-    };
+    let command = sent_twist();
     assert_eq!(got.twist, command);
     assert_eq!(got.header.frame_id, base_frame);
     // Stamped by the gateway when it sent it (not the command's sensor stamp).
