@@ -16,7 +16,8 @@ mod common;
 use std::time::{Duration, Instant};
 
 use common::{
-    DEADLINE, DOMAIN, Peer, camera_image, from_json, in_own_netns, odometry, sample, scan,
+    DEADLINE, DOMAIN, Peer, camera_image, command_twist, from_json, in_own_netns, odometry, sample,
+    scan,
 };
 
 use aifnav_gateway::core::markers::{
@@ -27,7 +28,7 @@ use aifnav_gateway::core::panorama::{CameraRig, RigConfig};
 use aifnav_gateway::core::scan::{ScanConfig, translate_scan};
 use aifnav_gateway::core::{RejectKind, RejectionCounters};
 use aifnav_gateway::ros::msg::RosMessage;
-use aifnav_gateway::ros::msg::geometry_msgs::{Twist, Vector3};
+use aifnav_gateway::ros::msg::geometry_msgs::Twist;
 use aifnav_gateway::ros::msg::nav_msgs::Odometry;
 use aifnav_gateway::ros::msg::sensor_msgs::{Image, LaserScan};
 use aifnav_gateway::ros::msg::visualization_msgs::MarkerArray;
@@ -288,18 +289,7 @@ fn cyclone_reads_cmd_vel_and_map_markers() {
     assert_eq!((edge.points[1].x, edge.points[1].y), (1.5, 0.5));
     markers_peer.finish();
 
-    let twist = Twist {
-        linear: Vector3 {
-            x: 0.22,
-            y: 0.0,
-            z: 0.0,
-        },
-        angular: Vector3 {
-            x: 0.0,
-            y: 0.0,
-            z: -1.25,
-        },
-    };
+    let twist = command_twist();
     let mut cmd_peer = Peer::start(&["subscribe".into(), "--topic=cmd_vel".into()]);
     assert_eq!(cmd_peer.line(), "ready");
     wait_for_reader(&cmd_pub, &node, deadline);

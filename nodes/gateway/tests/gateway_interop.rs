@@ -59,7 +59,7 @@ use aifnav_gateway::core::scan::{ScanConfig, translate_scan};
 use aifnav_gateway::process::{Exit, GatewaySummary};
 use aifnav_gateway::ros::msg::builtin_interfaces::Time;
 use aifnav_gateway::ros::msg::geometry_msgs::{
-    PoseStamped, PoseWithCovarianceStamped, Quaternion, Twist, TwistStamped, Vector3,
+    PoseStamped, PoseWithCovarianceStamped, Quaternion, Twist, TwistStamped,
 };
 use aifnav_gateway::ros::msg::nav2_msgs::{NavigateToPoseFeedback, NavigateToPoseGoal};
 use aifnav_gateway::ros::msg::sensor_msgs::{Image, LaserScan};
@@ -72,7 +72,8 @@ use aifnav_messages::{
 };
 use aifnav_transport::{Bus, GoalServer, PanoramaSub};
 use common::{
-    DEADLINE, DOMAIN, Peer, camera_image, from_json, odometry, ran_in_own_netns, sample, scan,
+    DEADLINE, DOMAIN, Peer, camera_image, command_twist, from_json, odometry, ran_in_own_netns,
+    sample, scan,
 };
 use ros2_client::action::{
     ActionServer, CancelGoalResponse, GetResultResponse, GoalId, GoalStatusEnum, SendGoalResponse,
@@ -566,25 +567,9 @@ fn gateway_joins_a_rig_of_cyclone_cameras_into_one_panorama() {
     assert_eq!(summary.stats.core.panoramas, 2);
 }
 
-/// The command [`command_read_by_peer`] sends, as a Twist.
-fn sent_twist() -> Twist {
-    Twist {
-        linear: Vector3 {
-            x: 0.22,
-            y: 0.0,
-            z: 0.0,
-        },
-        angular: Vector3 {
-            x: 0.0,
-            y: 0.0,
-            z: -1.25,
-        },
-    }
-}
-
 /// Starts a peer reading the gateway's commands as `topic` (the peer's name for the
 /// message type on `rt/cmd_vel`), waits until it matches, checks that a NaN command is
-/// rejected and never reaches it, then sends (0.22 m/s, −1.25 rad/s) until the peer prints
+/// rejected and never reaches it, then sends [`command_twist`] until the peer prints
 /// it; the peer (still reading) and the line it printed.
 fn command_read_by_peer(
     gw: &mut Gateway,
@@ -605,8 +590,10 @@ fn command_read_by_peer(
     gw.wait("the NaN command is rejected", |s| {
         s.core.rejected(Channel::CmdVel) == 1
     });
+    let t = command_twist();
     let line = stream_until_received(&mut peer, topic, || {
-        cmd.send(CmdVel::new(stamps, 0.22, -1.25)).expect("send");
+        cmd.send(CmdVel::new(stamps, t.linear.x, t.angular.z))
+            .expect("send");
     });
     (peer, line)
 }
@@ -632,7 +619,7 @@ fn gateway_sends_iceoryx2_commands_and_belief_to_cyclone() {
     // cmd_vel: the peer prints every Twist it reads, until it is killed.
     let (mut cmd_peer, line) = command_read_by_peer(&mut gw, &cmd, "cmd_vel");
     let got: Twist = from_json(&line);
-    let command = sent_twist();
+    let command = command_twist();
     assert_eq!(got, command);
     println!("Cyclone decoded Twist: {got:?}");
 
@@ -825,7 +812,7 @@ fn gateway_sends_stamped_cmd_vel_to_cyclone() {
     let (mut peer, line) = command_read_by_peer(&mut gw, &cmd, "cmd_vel_stamped");
     let after = aifnav_runtime::now_ns();
     let got: TwistStamped = from_json(&line);
-    let command = sent_twist();
+    let command = command_twist();
     assert_eq!(got.twist, command);
     assert_eq!(got.header.frame_id, base_frame);
     // Stamped by the gateway when it sent it (not the command's sensor stamp).

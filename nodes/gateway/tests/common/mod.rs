@@ -20,7 +20,7 @@ use std::sync::mpsc;
 use std::time::Duration;
 
 use aifnav_gateway::ros::msg::builtin_interfaces::Time;
-use aifnav_gateway::ros::msg::geometry_msgs::Quaternion;
+use aifnav_gateway::ros::msg::geometry_msgs::{Quaternion, Twist, Vector3};
 use aifnav_gateway::ros::msg::nav_msgs::Odometry;
 use aifnav_gateway::ros::msg::sensor_msgs::{Image, LaserScan};
 use aifnav_gateway::ros::msg::std_msgs::Header;
@@ -213,6 +213,22 @@ pub fn sample_in_file<M: Serialize>(topic: &str, m: &M, path: &std::path::Path) 
 
 pub fn from_json<M: DeserializeOwned>(line: &str) -> M {
     serde_json::from_str(line).unwrap_or_else(|e| panic!("the peer's JSON {line}: {e}"))
+}
+
+/// The velocity command the interop tests send (0.22 m/s, −1.25 rad/s), as a Twist.
+pub fn command_twist() -> Twist {
+    Twist {
+        linear: Vector3 {
+            x: 0.22,
+            y: 0.0,
+            z: 0.0,
+        },
+        angular: Vector3 {
+            x: 0.0,
+            y: 0.0,
+            z: -1.25,
+        },
+    }
 }
 
 pub fn header(frame: &str) -> Header {
