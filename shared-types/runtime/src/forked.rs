@@ -374,13 +374,18 @@ mod tests {
         );
     }
 
-    #[test]
-    fn a_killed_child_is_reported_as_died() {
-        let mut child = spawn("test-child", || {
+    /// A child that sleeps 30 s (the test kills it).
+    fn sleeping_child(name: &str) -> Forked {
+        spawn(name, || {
             std::thread::sleep(Duration::from_secs(30));
             Ok(())
         })
-        .unwrap();
+        .unwrap()
+    }
+
+    #[test]
+    fn a_killed_child_is_reported_as_died() {
+        let mut child = sleeping_child("test-child");
         assert!(child.is_running().unwrap());
         // SAFETY: kill has no memory preconditions; the pid is our child, not reaped.
         assert_eq!(unsafe { libc::kill(child.pid(), libc::SIGKILL) }, 0);
@@ -393,11 +398,7 @@ mod tests {
 
     #[test]
     fn the_child_has_its_name() {
-        let mut child = spawn("aifnav-test-nm", || {
-            std::thread::sleep(Duration::from_secs(30));
-            Ok(())
-        })
-        .unwrap();
+        let mut child = sleeping_child("aifnav-test-nm");
         let comm = std::path::PathBuf::from(format!("/proc/{}/comm", child.pid()));
         let t0 = Instant::now();
         // The child names itself just after the fork.
