@@ -458,3 +458,39 @@ proptest! {
         }
     }
 }
+
+/// A checkpoint that the build before snapshot format 6 wrote (main at `127c43b`:
+/// `aifnav explore --in-process --world mini_warehouse --robot turtlebot3_lds
+/// --max-steps 30`) still loads: its 34 states and 26 visited, the seen floor's
+/// parameters at their defaults and its grid empty; and the model it gives writes
+/// format 6, which restores to the same bytes.
+#[test]
+fn a_checkpoint_of_format_5_written_by_the_previous_build_still_loads() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures/model_format5_mini_warehouse.ckpt");
+    let bytes = std::fs::read(&path).unwrap();
+    // The model snapshot inside the checkpoint is format 5.
+    let at = bytes
+        .windows(8)
+        .position(|w| w == b"AIFNAVM\0")
+        .expect("a model snapshot");
+    assert_eq!(
+        u32::from_le_bytes(bytes[at + 8..at + 12].try_into().unwrap()),
+        5
+    );
+
+    let node = aifnav_inference::InferenceNode::load_checkpoint(&path).unwrap();
+    let m = node.model();
+    assert_eq!((m.n_states(), m.n_visited()), (34, 26));
+    assert_eq!(
+        m.params().seen_floor,
+        aifnav_config::SeenFloorParams::default()
+    );
+    let now = m.snapshot();
+    assert_eq!(
+        u32::from_le_bytes(now[8..12].try_into().unwrap()),
+        SNAPSHOT_VERSION
+    );
+    assert_eq!(SNAPSHOT_VERSION, 6);
+    assert_eq!(Model::restore(&now).unwrap().snapshot(), now);
+}

@@ -860,7 +860,7 @@ mod tests {
     /// with free slots after it, no sums) still restores: the same columns, the sums
     /// recomputed from the counts.
     #[test]
-    fn a_restored_snapshot_is_the_model_and_format_4_still_restores() {
+    fn a_restored_snapshot_is_the_model_and_formats_5_and_4_still_restore() {
         let p = profile();
         let mut node = InferenceNode::new(&p, 5).unwrap();
         let mut world = World::new(p.model.n_headings as usize);
@@ -877,6 +877,29 @@ mod tests {
             assert_eq!(bits(a), bits(b));
         }
         assert_eq!(live.snapshot(), back.snapshot());
+        // The seen floor travels whole: its chunks, the odometry and every share.
+        let grid = |m: &crate::Model| -> Vec<((i32, i32), Vec<u8>)> {
+            m.seen.chunks().map(|(k, c)| (k, c.to_vec())).collect()
+        };
+        assert!(!grid(live).is_empty(), "the walk painted no floor");
+        assert!(
+            live.seen_gain.iter().any(|&g| g < 1.0),
+            "no share was measured"
+        );
+        assert_eq!(grid(live), grid(&back));
+        assert_eq!(live.seen_gain, back.seen_gain);
+        assert_eq!(live.odom, back.odom);
+
+        // Format 5: the same model without the seen floor, whose parameters decode to
+        // their defaults and whose grid starts empty.
+        let v5 = crate::Model::restore(&live.snapshot_copy().encode_v5()).unwrap();
+        assert_eq!(v5.params(), live.params());
+        assert!(grid(&v5).is_empty());
+        assert!(v5.seen_gain.iter().all(|&g| g == 1.0));
+        assert_eq!(v5.n_states(), live.n_states());
+        for (a, b) in live.trans.iter().zip(&v5.trans) {
+            assert_eq!(bits(a), bits(b));
+        }
 
         let old = crate::Model::restore(&live.snapshot_copy().encode_v4()).unwrap();
         for (a, b) in live.trans.iter().zip(&old.trans) {

@@ -8,7 +8,7 @@ mod profile;
 mod sections;
 mod topics;
 
-pub use model::{LearningRates, ModelParams, OnGoalReached, RateRow};
+pub use model::{LearningRates, ModelParams, OnGoalReached, RateRow, SeenFloorParams};
 pub use profile::{ProfileError, RobotProfile};
 pub use sections::{
     BaseParams, CameraParams, ControlBackend, ControlParams, LidarParams, MapParams,

@@ -58,6 +58,94 @@ pub enum OnGoalReached {
     Explore,
 }
 
+/// The floor the lidar has seen, and what it makes an imagined place worth. The model
+/// paints a coarse grid (unknown, free, occupied cells) from every step's free distances in
+/// the raw odometry frame, and scales an imagined state's novelty by the edge of the seen
+/// floor near its place (free cells beside unknown ones): a place on floor already seen all
+/// round shows nothing new of the map when the robot gets there.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SeenFloorParams {
+    /// Keep the seen floor and weigh imagined places by it. Off, every imagined place is
+    /// worth its full Dirichlet novelty (the model before 25 December).
+    pub enabled: bool,
+    /// Side of a grid cell, metres.
+    pub cell: f64,
+    /// Radius around an imagined place within which edge cells count, metres.
+    pub edge_radius: f64,
+    /// Imagined states are re-measured each step within `min(sensor range, reach) +
+    /// edge_radius + 1` metres of the robot (farther ones keep their last share).
+    pub reach: f64,
+    /// Share of its novelty an imagined place with no edge cell near it keeps, in `[0, 1]`.
+    pub min_share: f64,
+    /// Edge cells near a place at which it is worth its full novelty.
+    pub full_edge_cells: f64,
+    /// Depth of the occupied band painted beyond a bearing short of the sensor range, metres.
+    pub wall_depth: f64,
+    /// The exploration verdict weighs imagined places by the same share (else at their
+    /// full novelty, so every reachable imagined place is visited before "complete").
+    pub verdict_scaled: bool,
+}
+
+impl Default for SeenFloorParams {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            cell: 0.25,
+            edge_radius: 3.0,
+            reach: 6.0,
+            min_share: 0.1,
+            full_edge_cells: 8.0,
+            wall_depth: 0.4,
+            verdict_scaled: true,
+        }
+    }
+}
+
+impl SeenFloorParams {
+    /// Checks every field; the error names it as `model.seen_floor.<field>`.
+    fn validate(&self) -> Result<(), ConfigError> {
+        use super::check;
+        if !(self.cell.is_finite() && (0.05..=2.0).contains(&self.cell)) {
+            return Err(ConfigError::invalid(
+                "model.seen_floor.cell",
+                self.cell,
+                "must be between 0.05 and 2 m",
+            ));
+        }
+        if !(self.edge_radius.is_finite() && self.edge_radius > 0.0 && self.edge_radius <= 20.0) {
+            return Err(ConfigError::invalid(
+                "model.seen_floor.edge_radius",
+                self.edge_radius,
+                "must be above 0 and at most 20 m",
+            ));
+        }
+        if !(self.reach.is_finite() && self.reach > 0.0 && self.reach <= 100.0) {
+            return Err(ConfigError::invalid(
+                "model.seen_floor.reach",
+                self.reach,
+                "must be above 0 and at most 100 m",
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.min_share) {
+            return Err(ConfigError::invalid(
+                "model.seen_floor.min_share",
+                self.min_share,
+                "must be within [0, 1]",
+            ));
+        }
+        check::positive("model.seen_floor.full_edge_cells", self.full_edge_cells)?;
+        if !(self.wall_depth.is_finite() && (0.0..=5.0).contains(&self.wall_depth)) {
+            return Err(ConfigError::invalid(
+                "model.seen_floor.wall_depth",
+                self.wall_depth,
+                "must be within [0, 5] m",
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Parameters of the generative model, with the defaults of SPEC §11.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -152,6 +240,10 @@ pub struct ModelParams {
     /// heading drift turns the map (SPEC §9: the panorama is rotated by the *believed* yaw).
     /// Off by default until the goal tests pass with it (0.5 is what was measured).
     pub heading_gain: f64,
+    /// The floor the lidar has seen (`[model.seen_floor]`). Last, so that a snapshot of
+    /// an older format, whose parameters end before it, still decodes (the field then
+    /// takes its default).
+    pub seen_floor: SeenFloorParams,
 }
 
 impl Default for ModelParams {
@@ -190,6 +282,7 @@ impl Default for ModelParams {
             odometry_noise: 0.1,
             kidnap_prior: 0.01,
             heading_gain: 0.0,
+            seen_floor: SeenFloorParams::default(),
         }
     }
 }
@@ -290,6 +383,7 @@ impl ModelParams {
             1,
             self.n_headings,
         )?;
+        self.seen_floor.validate()?;
         Ok(())
     }
 }

@@ -375,6 +375,42 @@ mod tests {
         );
     }
 
+    /// The seen floor's table: read from the profile, every field checked by name, an
+    /// unknown key refused.
+    #[test]
+    fn the_seen_floor_table_is_read_and_checked() {
+        let p = RobotProfile::from_toml_str(
+            "name = \"x\"\n[model.seen_floor]\nenabled = false\nmin_share = 0.3\n",
+            "seen.toml",
+        )
+        .unwrap();
+        assert!(!p.model.seen_floor.enabled);
+        assert_eq!(p.model.seen_floor.min_share, 0.3);
+        assert_eq!(p.model.seen_floor.cell, 0.25);
+        for (key, value) in [
+            ("cell", "0.01"),
+            ("edge_radius", "0.0"),
+            ("reach", "-1.0"),
+            ("min_share", "1.5"),
+            ("full_edge_cells", "0.0"),
+            ("wall_depth", "nan"),
+        ] {
+            let text = format!("name = \"x\"\n[model.seen_floor]\n{key} = {value}\n");
+            let e = RobotProfile::from_toml_str(&text, "bad.toml").unwrap_err();
+            let msg = e.to_string();
+            assert!(
+                msg.contains(&format!("model.seen_floor.{key}")),
+                "{key}: {msg}"
+            );
+        }
+        let e = RobotProfile::from_toml_str(
+            "name = \"x\"\n[model.seen_floor]\ncells = 1.0\n",
+            "typo.toml",
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("cells"), "{e}");
+    }
+
     #[test]
     fn locate_finds_dotted_keys() {
         let text = "name = \"a\"\n[model]\n# c\ngamma = 2\n[lidar] # x\n  beems = 3\n";

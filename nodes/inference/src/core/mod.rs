@@ -24,6 +24,7 @@ pub(crate) mod growth;
 pub(crate) mod model;
 pub(crate) mod observation_model;
 pub(crate) mod planner;
+pub(crate) mod seen;
 pub(crate) mod snapshot;
 pub(crate) mod spatial;
 pub(crate) mod state;

@@ -10,6 +10,7 @@ use crate::core::belief::Belief;
 use crate::core::error::{GoalError, NewModelError, StepError};
 use crate::core::observation_model::ObservationModel;
 use crate::core::planner::PlanView;
+use crate::core::seen::SeenFloor;
 use crate::core::spatial::SpatialIndex;
 pub use crate::core::state::{Goal, StateId, StateStatus};
 use crate::core::successors::Successors;
@@ -201,6 +202,16 @@ pub struct Model {
     pub(crate) successors: Successors,
     /// Scratch of [`Self::refresh_successors`].
     touched: Vec<u32>,
+    /// The floor the lidar has seen, in the raw odometry frame.
+    pub(crate) seen: SeenFloor,
+    /// Per state: the share of an imagined state's novelty its place is worth, from the
+    /// edge of the seen floor near it (1 for a state never measured).
+    pub(crate) seen_gain: Vec<f32>,
+    /// The raw odometry position (the deltas integrated, turned back by the heading
+    /// offset): the seen floor's frame.
+    pub(crate) odom: Vector2<f64>,
+    /// Scratch of [`Self::see_floor`].
+    seen_scratch: Vec<StateId>,
 }
 
 impl Model {
@@ -208,6 +219,7 @@ impl Model {
     pub fn new(params: ModelParams, seed: u64) -> Result<Self, NewModelError> {
         params.validate()?;
         let n = params.n_headings as usize;
+        let seen = SeenFloor::new(params.seen_floor.cell);
         Ok(Self {
             headings: Headings::new(n),
             index: SpatialIndex::new(params.influence_radius),
@@ -230,6 +242,10 @@ impl Model {
             last_plan: Vec::new(),
             successors: Successors::default(),
             touched: Vec::new(),
+            seen,
+            seen_gain: Vec::new(),
+            odom: Vector2::zeros(),
+            seen_scratch: Vec::new(),
         })
     }
 
@@ -440,6 +456,7 @@ impl Model {
         let p = Vector2::new(pose[0], pose[1]);
         self.poses.push(p);
         self.visited.push(false);
+        self.seen_gain.push(1.0);
         self.index.insert(id, p);
         self.obs.push_state();
         for t in &mut self.trans {
@@ -581,6 +598,8 @@ impl Model {
         // A rejected input leaves the model exactly as it was (the caller counts it).
         self.validate_input(input)?;
         self.stats.steps += 1;
+        self.odom += nalgebra::Rotation2::new(input.heading_offset)
+            * Vector2::new(input.odometry_delta[0], input.odometry_delta[1]);
         let o = input.observation;
         self.obs.ensure_obs(o);
         let delta = Vector2::new(input.odometry_delta[0], input.odometry_delta[1]);
@@ -639,6 +658,7 @@ impl Model {
 
         // 6. growth, 7. plan.
         created += self.grow(am, input);
+        self.see_floor(input);
         Ok(self.decide(o, surprise, created))
     }
 
@@ -649,7 +669,52 @@ impl Model {
         self.belief = Belief::point(s);
         self.obs.learn(o, s, self.params.eta_a);
         let created = self.grow(s, input);
+        self.see_floor(input);
         self.decide(o, 0.0, created)
+    }
+
+    /// Paints this step's free distances into the seen floor (raw odometry frame) and
+    /// measures, for every imagined state near the robot, the edge of the seen floor
+    /// around its place ([`aifnav_config::SeenFloorParams`]).
+    fn see_floor(&mut self, input: &StepInput) {
+        let t = self.params.seen_floor;
+        if !t.enabled {
+            return;
+        }
+        let range = input.sensor_range;
+        let (origin, yaw) = (self.odom, input.heading_offset);
+        self.seen.observe(
+            origin,
+            yaw,
+            input.free_distance,
+            range,
+            self.params.robot_radius,
+            t.wall_depth,
+        );
+        let r = t.edge_radius;
+        let reach = range.min(t.reach) + r + 1.0;
+        let mut near = std::mem::take(&mut self.seen_scratch);
+        near.clear();
+        self.index.for_each_near(self.pose, reach, |e| {
+            if !self.visited[e as usize] {
+                near.push(e);
+            }
+        });
+        // A state's place in the grid's frame: its offset from the believed pose, turned
+        // from the agent's frame into the odometry's.
+        let rot = nalgebra::Rotation2::new(yaw);
+        let here = self.pose;
+        let centres: Vec<Vector2<f64>> = near
+            .iter()
+            .map(|&e| origin + rot * (self.poses[e as usize] - here))
+            .collect();
+        let counts = self.seen.edge_counts(&centres, r);
+        for (&e, n) in near.iter().zip(counts) {
+            self.seen_gain[e as usize] = (t.min_share
+                + (1.0 - t.min_share) * (f64::from(n) / t.full_edge_cells).min(1.0))
+                as f32;
+        }
+        self.seen_scratch = near;
     }
 
     /// The heading correction: at a known place (the view matched a stored one and the
@@ -962,6 +1027,7 @@ impl Model {
             belief: &self.belief,
             lost: self.lost.is_some(),
             goal: self.goal,
+            seen_gain: &self.seen_gain,
         }
     }
 

@@ -63,6 +63,9 @@ pub(crate) struct PlanView<'m> {
     /// The agent is lost (relocalising).
     pub lost: bool,
     pub goal: Option<Goal>,
+    /// Per state: the share of an imagined state's novelty its place is worth, in
+    /// `[min_share, 1]` (1 for a state the seen floor never measured).
+    pub seen_gain: &'m [f32],
 }
 
 impl PlanView<'_> {
@@ -606,10 +609,20 @@ fn best_reachable_value(adj_ptr: &[usize], adj: &[(u32, f64)], rewards: &[f64]) 
         .collect()
 }
 
-/// `R(s)`: Dirichlet novelty of the state's observation column plus the goal utility.
+/// `R(s)`: Dirichlet novelty of the state's observation column (an imagined state's
+/// scaled by its seen-floor share, [`PlanView::seen_gain`]) plus the goal utility.
 pub(crate) fn state_reward(m: &PlanView, s: StateId) -> f64 {
+    state_reward_with(m, s, true)
+}
+
+/// `R(s)`, with the seen-floor share of an imagined state's novelty (`seen`) or without
+/// it (the share is 1 for every state when the seen floor is off).
+pub(crate) fn state_reward_with(m: &PlanView, s: StateId, seen: bool) -> f64 {
     let p = &m.params;
-    let novelty = 1.0 / (2.0 * (m.obs.total(s) + p.alpha0));
+    let mut novelty = 1.0 / (2.0 * (m.obs.total(s) + p.alpha0));
+    if seen && !m.visited[s as usize] {
+        novelty *= f64::from(m.seen_gain.get(s as usize).copied().unwrap_or(1.0));
+    }
     novelty + utility(m, s)
 }
 
@@ -756,7 +769,7 @@ pub(crate) fn exploration_status(m: &PlanView) -> ExplorationStatus {
         }
         if u != start && !m.visited[u as usize] {
             out.reachable_imagined += 1;
-            let r = state_reward(m, u) * p_in;
+            let r = state_reward_with(m, u, m.params.seen_floor.verdict_scaled) * p_in;
             let g = d - r;
             if g < out.best_g {
                 (out.best_state, out.best_g, out.collision, out.information) = (Some(u), g, d, r);

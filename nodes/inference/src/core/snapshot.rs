@@ -2,12 +2,18 @@
 //!
 //! ```text
 //! magic  b"AIFNAVM\0"   8 bytes
-//! format version        u32 little-endian (currently 5; 4 is still read)
+//! format version        u32 little-endian (currently 6; 5 and 4 are still read)
 //! payload length        u64 little-endian
 //! CRC-32 of payload     u32 little-endian
-//! payload               postcard-encoded model state, then (format 5) each heading's
-//!                       transition column sums
+//! payload               postcard-encoded model state, then (formats 5 and 6) each
+//!                       heading's transition column sums, then (format 6) the seen floor
 //! ```
+//!
+//! Format 6 adds the seen floor (`core/seen.rs`): the grid's chunks, the integrated raw
+//! odometry it is painted in, and every state's seen-floor share; and its parameters
+//! (`model.seen_floor`, the last field of the model's parameters). A format 5 or 4 snapshot
+//! restores with those parameters at their defaults and an empty seen floor, every share
+//! 1: the grid fills again as the robot looks round.
 //!
 //! Format 5 encodes each heading's transition counts without their layout (each column's
 //! entries in column order: two models with the same counts encode alike, whatever free
@@ -28,14 +34,21 @@ use crate::core::belief::Belief;
 use crate::core::error::SnapshotError;
 use crate::core::model::{Goal, LostState, Model, ModelStats};
 use crate::core::observation_model::{ObsColumn, ObservationModel};
+use crate::core::seen::{CHUNK_CELLS, SeenFloor};
 use crate::core::spatial::SpatialIndex;
 use crate::core::transition_model::{ActionCounts, CountsV4};
 
 const MAGIC: &[u8; 8] = b"AIFNAVM\0";
-/// The snapshot format this build writes (it also reads [`SNAPSHOT_VERSION_SUMS_RECOMPUTED`]).
-pub const SNAPSHOT_VERSION: u32 = 5;
-/// The previous format, still read: no column sums (a restore recomputes them).
+/// The snapshot format this build writes (it also reads [`SNAPSHOT_VERSION_NO_SEEN_FLOOR`]
+/// and [`SNAPSHOT_VERSION_SUMS_RECOMPUTED`]).
+pub const SNAPSHOT_VERSION: u32 = 6;
+/// The previous format, still read: no seen floor.
+pub const SNAPSHOT_VERSION_NO_SEEN_FLOOR: u32 = 5;
+/// The format before it, still read: no seen floor and no column sums (a restore
+/// recomputes them).
 pub const SNAPSHOT_VERSION_SUMS_RECOMPUTED: u32 = 4;
+/// The fields of the model's parameters in formats 4 and 5 (all but `seen_floor`).
+const PARAMS_FIELDS_V5: usize = 33;
 const HEADER: usize = 8 + 4 + 8 + 4;
 /// Each heading's transition column sums, as format 5 stores them.
 type ColumnSums = Vec<Vec<f64>>;
@@ -45,8 +58,8 @@ type ColumnSums = Vec<Vec<f64>>;
 /// spatial index, the inverted observation index, the planner's successor records). The
 /// transition column sums travel in `trans` (encoded beside the struct).
 #[derive(Debug, Serialize, Deserialize)]
-pub(crate) struct SnapshotV2<T = ActionCounts> {
-    params: ModelParams,
+pub(crate) struct SnapshotV2<T = ActionCounts, P = ModelParams> {
+    params: P,
     seed: u64,
     poses: Vec<[f64; 2]>,
     visited: Vec<bool>,
@@ -62,14 +75,65 @@ pub(crate) struct SnapshotV2<T = ActionCounts> {
     goal: Option<Goal>,
     goal_reached: bool,
     stats: ModelStats,
+    /// The seen floor (format 6 encodes it after the column sums; `None` for an older
+    /// format's snapshot).
+    #[serde(skip)]
+    seen: Option<SeenSnapshot>,
 }
 
-impl<T> SnapshotV2<T> {
-    /// The same snapshot with each heading's counts converted by `f`.
-    fn map_trans<U, E>(self, f: impl FnMut(T) -> Result<U, E>) -> Result<SnapshotV2<U>, E> {
+/// The seen floor as format 6 stores it.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub(crate) struct SeenSnapshot {
+    /// The integrated raw odometry, the grid's frame.
+    odom: [f64; 2],
+    /// Every state's seen-floor share.
+    gains: Vec<f32>,
+    /// The chunks' keys, in the order they were created.
+    keys: Vec<(i32, i32)>,
+    /// Their cells, chunk after chunk.
+    cells: Vec<u8>,
+}
+
+/// The model's parameters as formats 4 and 5 encoded them: every field but the last,
+/// `seen_floor`, which decodes to its default.
+struct LegacyParams(ModelParams);
+
+impl<'de> Deserialize<'de> for LegacyParams {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Fields;
+        impl<'de> serde::de::Visitor<'de> for Fields {
+            type Value = ModelParams;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                write!(
+                    f,
+                    "the {PARAMS_FIELDS_V5} fields of format 5's model parameters"
+                )
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                seq: A,
+            ) -> Result<ModelParams, A::Error> {
+                // The fields in order; the parameters' container default fills the ones
+                // after them.
+                ModelParams::deserialize(serde::de::value::SeqAccessDeserializer::new(seq))
+            }
+        }
+        d.deserialize_tuple(PARAMS_FIELDS_V5, Fields)
+            .map(LegacyParams)
+    }
+}
+
+impl<T, P> SnapshotV2<T, P> {
+    /// The same snapshot with each heading's counts converted by `f` and the parameters
+    /// by `g`.
+    fn convert<U, Q, E>(
+        self,
+        f: impl FnMut(T) -> Result<U, E>,
+        g: impl FnOnce(P) -> Q,
+    ) -> Result<SnapshotV2<U, Q>, E> {
         Ok(SnapshotV2 {
             trans: self.trans.into_iter().map(f).collect::<Result<_, E>>()?,
-            params: self.params,
+            params: g(self.params),
             seed: self.seed,
             poses: self.poses,
             visited: self.visited,
@@ -84,6 +148,7 @@ impl<T> SnapshotV2<T> {
             goal: self.goal,
             goal_reached: self.goal_reached,
             stats: self.stats,
+            seen: self.seen,
         })
     }
 }
@@ -101,7 +166,7 @@ impl SnapshotV2 {
     /// size by doubling: a compaction's thread holds the copy and one encoding).
     pub(crate) fn encode_into(&self, out: &mut Vec<u8>) {
         let sums: Vec<&[f64]> = self.trans.iter().map(ActionCounts::col_sums).collect();
-        let value = (self, sums);
+        let value = (self, sums, &self.seen);
         let size =
             postcard::experimental::serialized_size(&value).expect("model state always encodes");
         out.reserve_exact(HEADER + size);
@@ -125,14 +190,36 @@ impl SnapshotV2 {
     /// column, no sums), to test that such files still restore.
     #[cfg(test)]
     pub(crate) fn encode_v4(self) -> Vec<u8> {
+        let params = self.params.clone();
         let v4 = self
-            .map_trans(|t| Ok::<_, ()>(CountsV4::of(&t, 1)))
+            .convert(|t| Ok::<_, ()>(CountsV4::of(&t, 1)), |p| p)
             .unwrap();
         framed(
             SNAPSHOT_VERSION_SUMS_RECOMPUTED,
-            &postcard::to_stdvec(&v4).unwrap(),
+            &without_seen_params(postcard::to_stdvec(&v4).unwrap(), &params),
         )
     }
+
+    /// The snapshot as format 5 wrote it (format 6 without the seen floor and its
+    /// parameters), to test that such files still restore.
+    #[cfg(test)]
+    pub(crate) fn encode_v5(&self) -> Vec<u8> {
+        let sums: Vec<&[f64]> = self.trans.iter().map(ActionCounts::col_sums).collect();
+        framed(
+            SNAPSHOT_VERSION_NO_SEEN_FLOOR,
+            &without_seen_params(postcard::to_stdvec(&(self, sums)).unwrap(), &self.params),
+        )
+    }
+}
+
+/// A payload that starts with `params` as format 6 encodes them, with the encoding of
+/// their last field (`seen_floor`) cut out: the parameters as formats 4 and 5 encoded them.
+#[cfg(test)]
+fn without_seen_params(mut payload: Vec<u8>, params: &ModelParams) -> Vec<u8> {
+    let end = postcard::to_stdvec(params).unwrap().len();
+    let seen = postcard::to_stdvec(&params.seen_floor).unwrap().len();
+    payload.drain(end - seen..end);
+    payload
 }
 
 /// The header (see the module docs) and `payload`.
@@ -174,6 +261,16 @@ impl Model {
             goal: self.goal,
             goal_reached: self.goal_reached,
             stats: self.stats,
+            seen: Some(SeenSnapshot {
+                odom: [self.odom.x, self.odom.y],
+                gains: self.seen_gain.clone(),
+                keys: self.seen.chunks().map(|(k, _)| k).collect(),
+                cells: self
+                    .seen
+                    .chunks()
+                    .flat_map(|(_, c)| c.iter().copied())
+                    .collect(),
+            }),
         }
     }
 
@@ -202,7 +299,13 @@ impl Model {
             return Err(SnapshotError::Truncated("header"));
         }
         let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
-        if version != SNAPSHOT_VERSION && version != SNAPSHOT_VERSION_SUMS_RECOMPUTED {
+        if ![
+            SNAPSHOT_VERSION,
+            SNAPSHOT_VERSION_NO_SEEN_FLOOR,
+            SNAPSHOT_VERSION_SUMS_RECOMPUTED,
+        ]
+        .contains(&version)
+        {
             return Err(SnapshotError::UnsupportedVersion {
                 found: version,
                 supported: SNAPSHOT_VERSION,
@@ -219,17 +322,30 @@ impl Model {
         if computed != stored {
             return Err(SnapshotError::Checksum { stored, computed });
         }
-        let (snap, sums) = if version == SNAPSHOT_VERSION {
-            let (snap, sums): (SnapshotV2, Vec<Vec<f64>>) =
-                postcard::from_bytes(payload).map_err(SnapshotError::Decode)?;
-            (snap, Some(sums))
-        } else {
-            let snap: SnapshotV2<CountsV4> =
-                postcard::from_bytes(payload).map_err(SnapshotError::Decode)?;
-            let snap = snap
-                .map_trans(ActionCounts::try_from)
-                .map_err(|e| SnapshotError::Inconsistent(format!("transitions: {e}")))?;
-            (snap, None)
+        let legacy = |p: LegacyParams| p.0;
+        let (snap, sums) = match version {
+            SNAPSHOT_VERSION => {
+                let (mut snap, sums, seen): (SnapshotV2, ColumnSums, Option<SeenSnapshot>) =
+                    postcard::from_bytes(payload).map_err(SnapshotError::Decode)?;
+                snap.seen = seen;
+                (snap, Some(sums))
+            }
+            SNAPSHOT_VERSION_NO_SEEN_FLOOR => {
+                let (snap, sums): (SnapshotV2<ActionCounts, LegacyParams>, ColumnSums) =
+                    postcard::from_bytes(payload).map_err(SnapshotError::Decode)?;
+                let snap = snap
+                    .convert(Ok::<_, std::convert::Infallible>, legacy)
+                    .unwrap_or_else(|e| match e {});
+                (snap, Some(sums))
+            }
+            _ => {
+                let snap: SnapshotV2<CountsV4, LegacyParams> =
+                    postcard::from_bytes(payload).map_err(SnapshotError::Decode)?;
+                let snap = snap
+                    .convert(ActionCounts::try_from, legacy)
+                    .map_err(|e| SnapshotError::Inconsistent(format!("transitions: {e}")))?;
+                (snap, None)
+            }
         };
         Ok((snap, sums))
     }
@@ -318,6 +434,39 @@ impl Model {
         {
             return bad("relocalisation state refers to a missing state".into());
         }
+        if let Some(seen) = &s.seen {
+            if seen.gains.len() != n {
+                return bad(format!(
+                    "{} seen-floor shares for {n} states",
+                    seen.gains.len()
+                ));
+            }
+            if let Some(j) = seen
+                .gains
+                .iter()
+                .position(|g| !(g.is_finite() && (0.0..=1.0).contains(g)))
+            {
+                return bad(format!(
+                    "seen-floor share {} of state {j} is not within [0, 1]",
+                    seen.gains[j]
+                ));
+            }
+            if seen.odom.iter().any(|v| !v.is_finite()) {
+                return bad("the seen floor's odometry position is not finite".into());
+            }
+            if seen.cells.len() != seen.keys.len() * CHUNK_CELLS {
+                return bad(format!(
+                    "{} seen-floor cells for {} chunks of {CHUNK_CELLS}",
+                    seen.cells.len(),
+                    seen.keys.len()
+                ));
+            }
+            let mut keys = seen.keys.clone();
+            keys.sort_unstable();
+            if let Some(w) = keys.windows(2).find(|w| w[0] == w[1]) {
+                return bad(format!("seen-floor chunk {:?} is listed twice", w[0]));
+            }
+        }
         // What `build` starts from (an empty model: the parameters' own checks) and the
         // goal it sets, so that what passes here builds.
         let mut empty = Model::new(s.params.clone(), s.seed)?;
@@ -344,6 +493,21 @@ impl Model {
         model.visited_ids = (0..n as u32).filter(|&i| s.visited[i as usize]).collect();
         model.poses = poses;
         model.visited = s.visited;
+        match s.seen {
+            Some(seen) => {
+                let chunks = seen
+                    .keys
+                    .into_iter()
+                    .zip(seen.cells.chunks_exact(CHUNK_CELLS))
+                    .map(|(k, c)| (k, c.try_into().expect("chunks_exact gives whole chunks")))
+                    .collect();
+                model.seen = SeenFloor::from_chunks(s.params.seen_floor.cell, chunks)
+                    .map_err(SnapshotError::Inconsistent)?;
+                model.seen_gain = seen.gains;
+                model.odom = Vector2::new(seen.odom[0], seen.odom[1]);
+            }
+            None => model.seen_gain = vec![1.0; n],
+        }
         model.index = index;
         model.obs = ObservationModel::from_columns(s.params.alpha0, s.obs_cols, s.n_obs);
         model.trans = s.trans;
