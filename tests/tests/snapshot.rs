@@ -116,9 +116,15 @@ fn restored_model_is_the_same_model_in_the_loop() {
 #[test]
 fn restored_model_is_the_same_model_on_random_inputs_and_goals() {
     for (seed, n_headings) in [(1u64, 4u32), (2, 12), (3, 8)] {
+        // The seen floor on in two of the three (its grid, odometry and shares must
+        // travel for the decisions after the restore to be the same).
         let params = ModelParams {
             n_headings,
             num_simulations: 100,
+            seen_floor: aifnav_config::SeenFloorParams {
+                enabled: seed != 1,
+                ..Default::default()
+            },
             ..ModelParams::default()
         };
         let mut m = Model::new(params, seed).unwrap();

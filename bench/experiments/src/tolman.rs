@@ -14,7 +14,7 @@
 //! enter the closed room B). Route 2 again means it had not learnt that B also closes
 //! Route 2; Route 3 directly is the insight.
 
-use aifnav_config::ModelParams;
+use aifnav_config::{ModelParams, SeenFloorParams};
 use aifnav_inference::{Action, Goal, Model, MotionOutcome, StepInput};
 use serde::Serialize;
 
@@ -178,6 +178,14 @@ pub fn maze_params() -> ModelParams {
         num_simulations: 200,
         // The rooms "lidar" is exact: one contradicted door or wall means kidnapped.
         lidar_contradictions_lost: 1,
+        // The rooms' "lidar" sees along rows of doors, not a room's floor, and what a room
+        // holds (its colour, the observation) is known only by entering it: the seen
+        // floor's premise, that a place whose floor the lidar saw shows nothing new, does
+        // not hold in these worlds. The paper's agent, without it.
+        seen_floor: SeenFloorParams {
+            enabled: false,
+            ..SeenFloorParams::default()
+        },
         ..ModelParams::default()
     }
 }

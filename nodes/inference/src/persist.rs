@@ -861,7 +861,8 @@ mod tests {
     /// recomputed from the counts.
     #[test]
     fn a_restored_snapshot_is_the_model_and_formats_5_and_4_still_restore() {
-        let p = profile();
+        let mut p = profile();
+        p.model.seen_floor.enabled = true;
         let mut node = InferenceNode::new(&p, 5).unwrap();
         let mut world = World::new(p.model.n_headings as usize);
         for _ in 0..60 {
@@ -891,9 +892,13 @@ mod tests {
         assert_eq!(live.odom, back.odom);
 
         // Format 5: the same model without the seen floor, whose parameters decode to
-        // their defaults and whose grid starts empty.
+        // their defaults (off) and whose grid starts empty.
         let v5 = crate::Model::restore(&live.snapshot_copy().encode_v5()).unwrap();
-        assert_eq!(v5.params(), live.params());
+        let defaults = aifnav_config::ModelParams {
+            seen_floor: Default::default(),
+            ..live.params().clone()
+        };
+        assert_eq!(v5.params(), &defaults);
         assert!(grid(&v5).is_empty());
         assert!(v5.seen_gain.iter().all(|&g| g == 1.0));
         assert_eq!(v5.n_states(), live.n_states());

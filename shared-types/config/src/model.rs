@@ -66,8 +66,12 @@ pub enum OnGoalReached {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SeenFloorParams {
-    /// Keep the seen floor and weigh imagined places by it. Off, every imagined place is
-    /// worth its full Dirichlet novelty (the model before 25 December).
+    /// Keep the seen floor and weigh imagined places by it. Off (the default), every
+    /// imagined place is worth its full Dirichlet novelty, as in the paper. On, the agent
+    /// drives much less to see 90 % of a building with the 3.5 m lidar, but two runs of
+    /// the shipped benchmark fail and the hallucinating-lidar scenario and the pose-goal
+    /// test no longer pass (`bench/RESULTS.md`, *A value of a place that knows whether
+    /// its floor has been seen*), so it stays off until they do.
     pub enabled: bool,
     /// Side of a grid cell, metres.
     pub cell: f64,
@@ -90,7 +94,7 @@ pub struct SeenFloorParams {
 impl Default for SeenFloorParams {
     fn default() -> Self {
         Self {
-            enabled: true,
+            enabled: false,
             cell: 0.25,
             edge_radius: 3.0,
             reach: 6.0,

@@ -380,11 +380,12 @@ mod tests {
     #[test]
     fn the_seen_floor_table_is_read_and_checked() {
         let p = RobotProfile::from_toml_str(
-            "name = \"x\"\n[model.seen_floor]\nenabled = false\nmin_share = 0.3\n",
+            "name = \"x\"\n[model.seen_floor]\nenabled = true\nmin_share = 0.3\n",
             "seen.toml",
         )
         .unwrap();
-        assert!(!p.model.seen_floor.enabled);
+        assert!(p.model.seen_floor.enabled);
+        assert!(!RobotProfile::default().model.seen_floor.enabled);
         assert_eq!(p.model.seen_floor.min_share, 0.3);
         assert_eq!(p.model.seen_floor.cell, 0.25);
         for (key, value) in [
