@@ -205,7 +205,8 @@ pub struct Model {
     /// The floor the lidar has seen, in the raw odometry frame.
     pub(crate) seen: SeenFloor,
     /// Per state: the share of an imagined state's novelty its place is worth, from the
-    /// edge of the seen floor near it (1 for a state never measured).
+    /// edge of the seen floor near it (1 for a state never measured); empty with the seen
+    /// floor off.
     pub(crate) seen_gain: Vec<f32>,
     /// The raw odometry position (the deltas integrated, turned back by the heading
     /// offset): the seen floor's frame.
@@ -456,7 +457,9 @@ impl Model {
         let p = Vector2::new(pose[0], pose[1]);
         self.poses.push(p);
         self.visited.push(false);
-        self.seen_gain.push(1.0);
+        if self.params.seen_floor.enabled {
+            self.seen_gain.push(1.0);
+        }
         self.index.insert(id, p);
         self.obs.push_state();
         for t in &mut self.trans {

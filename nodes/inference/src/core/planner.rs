@@ -64,7 +64,8 @@ pub(crate) struct PlanView<'m> {
     pub lost: bool,
     pub goal: Option<Goal>,
     /// Per state: the share of an imagined state's novelty its place is worth, in
-    /// `[min_share, 1]` (1 for a state the seen floor never measured).
+    /// `[min_share, 1]` (1 for a state the seen floor never measured; empty, every share 1,
+    /// with the seen floor off).
     pub seen_gain: &'m [f32],
 }
 

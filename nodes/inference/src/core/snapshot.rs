@@ -75,8 +75,8 @@ pub(crate) struct SnapshotV2<T = ActionCounts, P = ModelParams> {
     goal: Option<Goal>,
     goal_reached: bool,
     stats: ModelStats,
-    /// The seen floor (format 6 encodes it after the column sums; `None` for an older
-    /// format's snapshot).
+    /// The seen floor (format 6 encodes it after the column sums; `None` with the seen
+    /// floor off, and for an older format's snapshot).
     #[serde(skip)]
     seen: Option<SeenSnapshot>,
 }
@@ -261,15 +261,11 @@ impl Model {
             goal: self.goal,
             goal_reached: self.goal_reached,
             stats: self.stats,
-            seen: Some(SeenSnapshot {
+            seen: self.params.seen_floor.enabled.then(|| SeenSnapshot {
                 odom: [self.odom.x, self.odom.y],
                 gains: self.seen_gain.clone(),
                 keys: self.seen.chunks().map(|(k, _)| k).collect(),
-                cells: self
-                    .seen
-                    .chunks()
-                    .flat_map(|(_, c)| c.iter().copied())
-                    .collect(),
+                cells: self.seen.chunks().flat_map(|(_, c)| c.iter().copied()).collect(),
             }),
         }
     }
@@ -435,6 +431,9 @@ impl Model {
             return bad("relocalisation state refers to a missing state".into());
         }
         if let Some(seen) = &s.seen {
+            if !s.params.seen_floor.enabled {
+                return bad("a seen floor stored for a model with the seen floor off".into());
+            }
             if seen.gains.len() != n {
                 return bad(format!(
                     "{} seen-floor shares for {n} states",
@@ -506,7 +505,8 @@ impl Model {
                 model.seen_gain = seen.gains;
                 model.odom = Vector2::new(seen.odom[0], seen.odom[1]);
             }
-            None => model.seen_gain = vec![1.0; n],
+            None if s.params.seen_floor.enabled => model.seen_gain = vec![1.0; n],
+            None => {}
         }
         model.index = index;
         model.obs = ObservationModel::from_columns(s.params.alpha0, s.obs_cols, s.n_obs);
