@@ -265,7 +265,11 @@ impl Model {
                 odom: [self.odom.x, self.odom.y],
                 gains: self.seen_gain.clone(),
                 keys: self.seen.chunks().map(|(k, _)| k).collect(),
-                cells: self.seen.chunks().flat_map(|(_, c)| c.iter().copied()).collect(),
+                cells: self
+                    .seen
+                    .chunks()
+                    .flat_map(|(_, c)| c.iter().copied())
+                    .collect(),
             }),
         }
     }
