@@ -110,42 +110,14 @@ impl SeenFloorParams {
     /// Checks every field; the error names it as `model.seen_floor.<field>`.
     fn validate(&self) -> Result<(), ConfigError> {
         use super::check;
-        if !(self.cell.is_finite() && (0.05..=2.0).contains(&self.cell)) {
-            return Err(ConfigError::invalid(
-                "model.seen_floor.cell",
-                self.cell,
-                "must be between 0.05 and 2 m",
-            ));
-        }
-        if !(self.edge_radius.is_finite() && self.edge_radius > 0.0 && self.edge_radius <= 20.0) {
-            return Err(ConfigError::invalid(
-                "model.seen_floor.edge_radius",
-                self.edge_radius,
-                "must be above 0 and at most 20 m",
-            ));
-        }
-        if !(self.reach.is_finite() && self.reach > 0.0 && self.reach <= 100.0) {
-            return Err(ConfigError::invalid(
-                "model.seen_floor.reach",
-                self.reach,
-                "must be above 0 and at most 100 m",
-            ));
-        }
-        if !(0.0..=1.0).contains(&self.min_share) {
-            return Err(ConfigError::invalid(
-                "model.seen_floor.min_share",
-                self.min_share,
-                "must be within [0, 1]",
-            ));
-        }
+        check::range_f64("model.seen_floor.cell", self.cell, 0.05, 2.0)?;
+        check::positive("model.seen_floor.edge_radius", self.edge_radius)?;
+        check::range_f64("model.seen_floor.edge_radius", self.edge_radius, 0.0, 20.0)?;
+        check::positive("model.seen_floor.reach", self.reach)?;
+        check::range_f64("model.seen_floor.reach", self.reach, 0.0, 100.0)?;
+        check::range_f64("model.seen_floor.min_share", self.min_share, 0.0, 1.0)?;
         check::positive("model.seen_floor.full_edge_cells", self.full_edge_cells)?;
-        if !(self.wall_depth.is_finite() && (0.0..=5.0).contains(&self.wall_depth)) {
-            return Err(ConfigError::invalid(
-                "model.seen_floor.wall_depth",
-                self.wall_depth,
-                "must be within [0, 5] m",
-            ));
-        }
+        check::range_f64("model.seen_floor.wall_depth", self.wall_depth, 0.0, 5.0)?;
         Ok(())
     }
 }
