@@ -289,8 +289,13 @@ pub struct BenchExploreArgs {
     pub processes: bool,
     /// Keep every in-process run's recording (`<work>/<run>/run.mcap`, up to a gigabyte
     /// for a long warehouse run), not only the failed runs'.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "no_record")]
     pub keep_recordings: bool,
+    /// Record no in-process run (no `run.mcap`: a failed run replays from its command,
+    /// not with `aifnav replay`), for a study of many variants: a failed warehouse run's
+    /// recording is 0.5–0.8 GB.
+    #[arg(long, conflicts_with = "processes")]
+    pub no_record: bool,
     /// Free space around the robot's disc at a start pose, metres.
     #[arg(long, default_value_t = 0.3)]
     pub clearance: f64,
@@ -1047,6 +1052,7 @@ fn run_bench_explore(a: BenchExploreArgs) -> anyhow::Result<()> {
             exploration::Hosting::InProcess
         },
         keep_recordings: a.keep_recordings,
+        record: !a.no_record,
         clearance: a.clearance,
         min_separation: a.min_separation,
         stall_distance: a.stall_distance,

@@ -225,3 +225,59 @@ fn bench_explore_refuses_bad_inputs_before_running() {
         );
     }
 }
+
+/// `--no-record` records no run, not even a failed one (whose recording the benchmark
+/// otherwise keeps), and the section says so; and a profile that turns the seen floor on
+/// (`[model.seen_floor]`) runs through the benchmark like any other.
+#[test]
+fn bench_explore_without_recordings_and_with_the_seen_floor_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let shipped = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../configs/robots/turtlebot3_lds.toml"),
+    )
+    .unwrap();
+    let profile = dir.path().join("lds_seen.toml");
+    std::fs::write(
+        &profile,
+        shipped.replace("name = \"turtlebot3_lds\"", "name = \"lds_seen\"")
+            + "\n[model.seen_floor]\nenabled = true\n",
+    )
+    .unwrap();
+    let out = dir.path().join("bench");
+    let run = Command::new(env!("CARGO_BIN_EXE_aifnav"))
+        .args(["bench", "explore", "--worlds", "mini_warehouse", "--robots"])
+        .arg(&profile)
+        .args(["--planners", "aif", "--starts", "1", "--max-steps", "6"])
+        .args(["--no-record", "--quiet", "--out"])
+        .arg(&out)
+        .arg("--work")
+        .arg(dir.path().join("runs"))
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let md = std::fs::read_to_string(out.join("RESULTS.md")).unwrap();
+    assert!(
+        md.contains("| mini_warehouse_lds_seen_aif_s1 |"),
+        "the 6-step run is below 90 % and listed as failed:\n{md}"
+    );
+    assert!(md.contains("--in-process --no-record`"), "{md}");
+    assert!(md.contains("this benchmark recorded no run"), "{md}");
+    let run_dir = dir
+        .path()
+        .join("runs")
+        .join("mini_warehouse_lds_seen_aif_s1");
+    assert!(run_dir.join("summary.json").is_file());
+    assert!(
+        !run_dir.join("run.mcap").exists(),
+        "a recording was written"
+    );
+    // The model the run left holds the seen floor's setting.
+    let node =
+        aifnav_inference::InferenceNode::load_checkpoint(&run_dir.join("model.ckpt")).unwrap();
+    assert!(node.model().params().seen_floor.enabled);
+}

@@ -90,6 +90,10 @@ pub struct BenchConfig {
     /// ones (a warehouse run's is most of a gigabyte; a run that succeeded replays from
     /// its command).
     pub keep_recordings: bool,
+    /// Record the in-process runs at all (`false`: no `run.mcap` is written, so a failed
+    /// run replays from its command only; a variant study of many benchmarks runs without
+    /// the 0.5–0.8 GB each failed warehouse run's recording takes).
+    pub record: bool,
     /// Clearance of the start poses beyond the robot's radius, metres.
     pub clearance: f64,
     /// Start poses at least this far apart where the floor allows, metres.
@@ -420,7 +424,7 @@ fn run_one(cfg: &BenchConfig, spec: &RunSpec, index: usize, world: &World) -> Ru
     let _ = std::fs::remove_dir_all(&ecfg.out);
     let started = Instant::now();
     let outcome = match cfg.hosting {
-        Hosting::InProcess => supervisor::run_in_process(&ecfg),
+        Hosting::InProcess => supervisor::run_in_process_with(&ecfg, cfg.record),
         Hosting::Processes => supervisor::run(&ecfg),
     }
     .map_err(|e| format!("{e:#}"))
@@ -598,6 +602,7 @@ mod tests {
             timeout: Duration::from_secs(600),
             hosting: Hosting::InProcess,
             keep_recordings: false,
+            record: true,
             clearance: 0.3,
             min_separation: 1.5,
             stall_distance: 30.0,

@@ -398,6 +398,8 @@ pub fn section(report: &BenchReport, plots: &str, sec: &Section) -> String {
         cfg.seed,
         cfg.seed,
         match cfg.hosting {
+            Hosting::InProcess if !cfg.record =>
+                "Each run is a lock-step run of the nodes in one process on the simulated clock (`aifnav explore --in-process --no-record`: simulator, perception, planner and control adapters, not recorded)",
             Hosting::InProcess =>
                 "Each run is a lock-step run of the nodes in one process on the simulated clock (`aifnav explore --in-process`: simulator, perception, planner and control adapters, every input recorded in the run's `run.mcap`, kept for the failed runs)",
             Hosting::Processes =>
@@ -460,6 +462,8 @@ pub fn section(report: &BenchReport, plots: &str, sec: &Section) -> String {
         failed.len(),
         report.results.len(),
         match cfg.hosting {
+            Hosting::InProcess if !cfg.record =>
+                ", which gives the same trajectory bit for bit, for either planner, and records it (`run.mcap` in its `--out`) for `aifnav replay`: this benchmark recorded no run.",
             Hosting::InProcess =>
                 ", which gives the same trajectory bit for bit, for either planner; `aifnav replay <work>/<run>/run.mcap` re-runs the recorded inputs through the nodes and names the first step that differs.",
             Hosting::Processes =>
