@@ -2,7 +2,46 @@
 //! one start, both planners, a few steps. The RESULTS.md section must have a row per
 //! planner, keep what else the file holds, and name a replay command for each failure.
 
-use std::process::Command;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// One 6-step run of the agent in the mini warehouse from one start, quiet: `aifnav bench
+/// explore --worlds mini_warehouse --robots ROBOT --planners aif --starts 1 --max-steps 6
+/// --quiet ARGS… --out DIR/bench --work DIR/runs`.
+fn bench_explore_mini(dir: &Path, robot: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_aifnav"))
+        .args(["bench", "explore", "--worlds", "mini_warehouse", "--robots"])
+        .arg(robot)
+        .args([
+            "--planners",
+            "aif",
+            "--starts",
+            "1",
+            "--max-steps",
+            "6",
+            "--quiet",
+        ])
+        .args(args)
+        .arg("--out")
+        .arg(dir.join("bench"))
+        .arg("--work")
+        .arg(dir.join("runs"))
+        .output()
+        .unwrap()
+}
+
+/// A copy of the shipped `turtlebot3_lds` profile named `name`, with `extra` appended.
+fn lds_profile_copy(dir: &Path, name: &str, extra: &str) -> PathBuf {
+    let shipped = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/robots/turtlebot3_lds.toml"),
+    )
+    .unwrap();
+    let renamed = shipped.replace("name = \"turtlebot3_lds\"", &format!("name = \"{name}\""));
+    assert_ne!(renamed, shipped);
+    let path = dir.join(format!("{name}.toml"));
+    std::fs::write(&path, renamed + extra).unwrap();
+    path
+}
 
 #[test]
 fn bench_explore_writes_its_section_rows_plot_and_replays() {
@@ -162,26 +201,9 @@ fn bench_explore_writes_its_section_rows_plot_and_replays() {
 #[test]
 fn bench_explore_measures_a_robot_profile_given_as_a_file() {
     let dir = tempfile::tempdir().unwrap();
-    let shipped = std::fs::read_to_string(
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../configs/robots/turtlebot3_lds.toml"),
-    )
-    .unwrap();
-    let renamed = shipped.replace("name = \"turtlebot3_lds\"", "name = \"lds_copy\"");
-    assert_ne!(renamed, shipped);
-    let profile = dir.path().join("lds_copy.toml");
-    std::fs::write(&profile, renamed).unwrap();
+    let profile = lds_profile_copy(dir.path(), "lds_copy", "");
     let out = dir.path().join("bench");
-    let run = Command::new(env!("CARGO_BIN_EXE_aifnav"))
-        .args(["bench", "explore", "--worlds", "mini_warehouse", "--robots"])
-        .arg(&profile)
-        .args(["--planners", "aif", "--starts", "1", "--max-steps", "6"])
-        .args(["--quiet", "--out"])
-        .arg(&out)
-        .arg("--work")
-        .arg(dir.path().join("runs"))
-        .output()
-        .unwrap();
+    let run = bench_explore_mini(dir.path(), &profile, &[]);
     let stdout = String::from_utf8_lossy(&run.stdout);
     assert!(
         run.status.success(),
@@ -232,29 +254,13 @@ fn bench_explore_refuses_bad_inputs_before_running() {
 #[test]
 fn bench_explore_without_recordings_and_with_the_seen_floor_on() {
     let dir = tempfile::tempdir().unwrap();
-    let shipped = std::fs::read_to_string(
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../../configs/robots/turtlebot3_lds.toml"),
-    )
-    .unwrap();
-    let profile = dir.path().join("lds_seen.toml");
-    std::fs::write(
-        &profile,
-        shipped.replace("name = \"turtlebot3_lds\"", "name = \"lds_seen\"")
-            + "\n[model.seen_floor]\nenabled = true\n",
-    )
-    .unwrap();
+    let profile = lds_profile_copy(
+        dir.path(),
+        "lds_seen",
+        "\n[model.seen_floor]\nenabled = true\n",
+    );
     let out = dir.path().join("bench");
-    let run = Command::new(env!("CARGO_BIN_EXE_aifnav"))
-        .args(["bench", "explore", "--worlds", "mini_warehouse", "--robots"])
-        .arg(&profile)
-        .args(["--planners", "aif", "--starts", "1", "--max-steps", "6"])
-        .args(["--no-record", "--quiet", "--out"])
-        .arg(&out)
-        .arg("--work")
-        .arg(dir.path().join("runs"))
-        .output()
-        .unwrap();
+    let run = bench_explore_mini(dir.path(), &profile, &["--no-record"]);
     assert!(
         run.status.success(),
         "{}",
