@@ -465,7 +465,8 @@ proptest! {
     }
 }
 
-/// A checkpoint that the build before snapshot format 6 wrote (main at `127c43b`:
+/// A checkpoint that a build before snapshot format 6 wrote (main at `420afcf`, whose model
+/// is that of `127c43b`, the last commit before format 6:
 /// `aifnav explore --in-process --world mini_warehouse --robot turtlebot3_lds
 /// --max-steps 30`) still loads: its 34 states and 26 visited, the seen floor's
 /// parameters at their defaults and its grid empty; and the model it gives writes
