@@ -209,7 +209,7 @@ pub struct Model {
     /// floor off.
     pub(crate) seen_gain: Vec<f32>,
     /// The raw odometry position (the deltas integrated, turned back by the heading
-    /// offset): the seen floor's frame.
+    /// offset): the seen floor's frame (zero with the seen floor off).
     pub(crate) odom: Vector2<f64>,
     /// Scratch of [`Self::see_floor`].
     seen_scratch: Vec<StateId>,
@@ -601,8 +601,11 @@ impl Model {
         // A rejected input leaves the model exactly as it was (the caller counts it).
         self.validate_input(input)?;
         self.stats.steps += 1;
-        self.odom += nalgebra::Rotation2::new(input.heading_offset)
-            * Vector2::new(input.odometry_delta[0], input.odometry_delta[1]);
+        if self.params.seen_floor.enabled {
+            // Every step, lost or not: the seen floor's frame is the odometry's.
+            self.odom += nalgebra::Rotation2::new(input.heading_offset)
+                * Vector2::new(input.odometry_delta[0], input.odometry_delta[1]);
+        }
         let o = input.observation;
         self.obs.ensure_obs(o);
         let delta = Vector2::new(input.odometry_delta[0], input.odometry_delta[1]);

@@ -30,7 +30,7 @@ pub(crate) const CHUNK_CELLS: usize = (CHUNK * CHUNK) as usize;
 pub(crate) type ChunkCells = [u8; CHUNK_CELLS];
 
 /// The grid (see the module docs).
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub(crate) struct SeenFloor {
     cell: f64,
     /// Chunk coordinates to their index in `cells`.
@@ -54,21 +54,16 @@ impl SeenFloor {
         }
     }
 
-    /// The grid from its chunks (as [`Self::chunks`] lists them); `Err` names a chunk
-    /// listed twice.
-    pub(crate) fn from_chunks(
-        cell: f64,
-        chunks: Vec<((i32, i32), ChunkCells)>,
-    ) -> Result<Self, String> {
+    /// The grid from its chunks, as [`Self::chunks`] lists them (each key once: a
+    /// snapshot's are checked before a restore builds from them).
+    pub(crate) fn from_chunks(cell: f64, chunks: Vec<((i32, i32), ChunkCells)>) -> Self {
         let mut g = Self::new(cell);
         for (i, (key, cells)) in chunks.into_iter().enumerate() {
-            if g.chunks.insert(key, i as u32).is_some() {
-                return Err(format!("chunk {key:?} is listed twice"));
-            }
+            g.chunks.insert(key, i as u32);
             g.keys.push(key);
             g.cells.push(cells);
         }
-        Ok(g)
+        g
     }
 
     /// Every chunk's key and cells, in the order they were created.

@@ -82,7 +82,7 @@ pub(crate) struct SnapshotV2<T = ActionCounts, P = ModelParams> {
 }
 
 /// The seen floor as format 6 stores it.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Serialize, Deserialize)]
 pub(crate) struct SeenSnapshot {
     /// The integrated raw odometry, the grid's frame.
     odom: [f64; 2],
@@ -504,8 +504,7 @@ impl Model {
                     .zip(seen.cells.chunks_exact(CHUNK_CELLS))
                     .map(|(k, c)| (k, c.try_into().expect("chunks_exact gives whole chunks")))
                     .collect();
-                model.seen = SeenFloor::from_chunks(s.params.seen_floor.cell, chunks)
-                    .map_err(SnapshotError::Inconsistent)?;
+                model.seen = SeenFloor::from_chunks(s.params.seen_floor.cell, chunks);
                 model.seen_gain = seen.gains;
                 model.odom = Vector2::new(seen.odom[0], seen.odom[1]);
             }
@@ -524,5 +523,78 @@ impl Model {
         model.goal_reached = s.goal_reached;
         model.stats = s.stats;
         Ok(model)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::model::{MotionOutcome, StepInput};
+
+    /// A model with the seen floor on after a few steps down a corridor.
+    fn walked() -> Model {
+        let params = ModelParams {
+            seen_floor: aifnav_config::SeenFloorParams {
+                enabled: true,
+                ..Default::default()
+            },
+            ..ModelParams::default()
+        };
+        let n = params.n_bearings();
+        let mut m = Model::new(params, 3).unwrap();
+        let free: Vec<f64> = (0..n).map(|i| if i % 30 < 3 { 3.0 } else { 0.6 }).collect();
+        for o in 0..6 {
+            m.update(&StepInput {
+                observation: o,
+                free_distance: &free,
+                sensor_range: 3.5,
+                odometry_delta: if o == 0 { [0.0, 0.0] } else { [0.8, 0.0] },
+                motion: MotionOutcome::Reached,
+                heading_offset: 0.0,
+                heading_error: None,
+            })
+            .unwrap();
+        }
+        m
+    }
+
+    /// The refusal a snapshot gets once `tamper` has changed its seen floor.
+    fn refused(tamper: impl FnOnce(&mut SnapshotV2)) -> String {
+        let mut s = walked().snapshot_copy();
+        tamper(&mut s);
+        match Model::restore(&s.encode()) {
+            Err(SnapshotError::Inconsistent(m)) => m,
+            other => panic!("not refused as inconsistent: {other:?}"),
+        }
+    }
+
+    /// A seen floor that does not fit the model is refused with what is wrong, never
+    /// restored.
+    #[test]
+    fn an_inconsistent_seen_floor_is_refused() {
+        let s = walked().snapshot_copy();
+        let seen = s.seen.as_ref().expect("the seen floor is on");
+        assert!(seen.keys.len() > 1, "the walk painted one chunk");
+        assert!(seen.gains.iter().any(|&g| g < 1.0), "no share was measured");
+
+        let m = refused(|s| {
+            s.seen.as_mut().unwrap().gains.pop();
+        });
+        assert!(m.contains("seen-floor shares for"), "{m}");
+        let m = refused(|s| s.seen.as_mut().unwrap().gains[0] = 1.5);
+        assert!(m.contains("is not within [0, 1]"), "{m}");
+        let m = refused(|s| s.seen.as_mut().unwrap().odom[1] = f64::NAN);
+        assert!(m.contains("odometry position is not finite"), "{m}");
+        let m = refused(|s| {
+            s.seen.as_mut().unwrap().cells.pop();
+        });
+        assert!(m.contains("seen-floor cells for"), "{m}");
+        let m = refused(|s| {
+            let seen = s.seen.as_mut().unwrap();
+            seen.keys[1] = seen.keys[0];
+        });
+        assert!(m.contains("is listed twice"), "{m}");
+        let m = refused(|s| s.params.seen_floor.enabled = false);
+        assert!(m.contains("seen floor off"), "{m}");
     }
 }
