@@ -469,8 +469,8 @@ proptest! {
 /// is that of `127c43b`, the last commit before format 6:
 /// `aifnav explore --in-process --world mini_warehouse --robot turtlebot3_lds
 /// --max-steps 30`) still loads: its 34 states and 26 visited, the seen floor's
-/// parameters at their defaults and its grid empty; and the model it gives writes
-/// format 6, which restores to the same bytes.
+/// parameters at their defaults and its grid empty; and the model it gives writes the
+/// current format (7), which restores to the same bytes.
 #[test]
 fn a_checkpoint_of_format_5_written_by_the_previous_build_still_loads() {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -498,6 +498,6 @@ fn a_checkpoint_of_format_5_written_by_the_previous_build_still_loads() {
         u32::from_le_bytes(now[8..12].try_into().unwrap()),
         SNAPSHOT_VERSION
     );
-    assert_eq!(SNAPSHOT_VERSION, 6);
+    assert_eq!(SNAPSHOT_VERSION, 7);
     assert_eq!(Model::restore(&now).unwrap().snapshot(), now);
 }

@@ -297,7 +297,6 @@ fn lost_episode(run: &Run, from: u64) -> Option<(BeliefRow, BeliefRow)> {
 /// Kidnapping: at t = 420 s the robot is carried without notice into the first aisle, a
 /// known place that looks like many.
 #[test]
-#[ignore = "agent bug (measured 20 Dec, second session, after that session's growth changes; before them it was Lost at once but never relocalised): teleported at t = 420 s (step 94), the agent is never Lost in the 200 steps of the run (184.9 m): it does not notice the kidnapping at all; replay: aifnav explore --in-process --scenario kidnapping --out out/kidnapping"]
 fn kidnapping_is_noticed_learning_stops_and_the_agent_relocalises() {
     let run = explore(&scenario_file("kidnapping"), &[]);
     let teleport = run.beliefs.iter().find(|b| b.t >= 420.0).unwrap().step;
@@ -353,7 +352,6 @@ fn kidnapping_is_noticed_learning_stops_and_the_agent_relocalises() {
 /// is lost at once and cannot relocalise; after `relocalise_timeout` steps it trusts its
 /// odometry again and goes on (learning) from there.
 #[test]
-#[ignore = "agent bug (measured 20 Dec, second session, after that session's growth changes; before them it noticed 6 steps late): teleported at t = 420 s (step 94) into an aisle it has not seen, the agent is never Lost in the 160 steps of the run (144.2 m); replay: aifnav explore --in-process --scenario kidnapping_unknown --out out/kidnapping_unknown"]
 fn kidnapped_into_the_unknown_the_agent_falls_back_on_dead_reckoning() {
     let timeout = aifnav_config::RobotProfile::resolve("turtlebot3_lds")
         .unwrap()
@@ -394,13 +392,18 @@ fn kidnapped_into_the_unknown_the_agent_falls_back_on_dead_reckoning() {
         "a lost step reached the confidence threshold: {lost_rows:?}"
     );
     // Dead reckoning: the believed pose goes on from the odometry (it does not jump to
-    // a relocalised state) and the belief is certain again.
+    // a relocalised state): from the last lost step it moves as far as the robot did
+    // (the lost agent moves, looking for a place it knows); and the belief is certain
+    // again.
     let back = run.beliefs.iter().find(|b| b.step > last.step).unwrap();
     assert_ne!(back.mode, LOST);
-    let jump = (back.x - last.x).hypot(back.y - last.y);
+    let believed = (back.x - last.x).hypot(back.y - last.y);
+    let ((x0, y0), (x1, y1)) = (run.truth(last.t), run.truth(back.t));
+    let jump = (believed - (x1 - x0).hypot(y1 - y0)).abs();
     assert!(
         jump < 0.3,
-        "the believed pose jumped {jump:.2} m on resuming"
+        "the believed pose moved {believed:.2} m on resuming, the robot {:.2} m",
+        (x1 - x0).hypot(y1 - y0)
     );
     assert!(back.probability > 0.99, "{back:?}");
     // And it learns again: the map grows after the fallback.

@@ -455,6 +455,8 @@ impl InferenceNode {
             action = ?decision.action,
             mode = ?decision.mode,
             states = self.model.n_states(),
+            scan_checked = self.model.scan_consistency().checked,
+            scan_contradicted = self.model.scan_consistency().contradicted,
             exploration = ?decision.exploration,
             plan = ?self.model.last_plan(),
             "decision"
@@ -757,8 +759,10 @@ mod tests {
         p.model.heading_gain = 0.5;
         let n = p.model.n_headings as usize;
         let mut node = InferenceNode::new(&p, 3).unwrap();
+        // Open floor to the lidar's range all round: a wall 8 m away all round at both
+        // poses would be a round room that moved with the robot, a kidnapping.
         let (first, _) = node
-            .on_observation(&obs(0, 8.0, n, (0.0, 0.0)), 3_000)
+            .on_observation(&obs(0, 12.0, n, (0.0, 0.0)), 3_000)
             .unwrap();
         let at = (first.x, first.y);
         node.on_motion_result(&MotionResult::for_goal(
@@ -770,7 +774,7 @@ mod tests {
         ))
         .unwrap();
         // Arrived; the view's match measured 0.2 rad of heading error.
-        let measured = obs(1, 8.0, n, at).with_heading(0.0, Some(0.2)).unwrap();
+        let measured = obs(1, 12.0, n, at).with_heading(0.0, Some(0.2)).unwrap();
         let (goal, belief) = node.on_observation(&measured, 5_000).unwrap();
         assert!(belief.probability >= p.model.conf_threshold as f32);
         let offset = 0.2 * p.model.heading_gain;

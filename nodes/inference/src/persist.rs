@@ -856,11 +856,11 @@ mod tests {
 
     /// A restored snapshot is the live model bit for bit, its transition sums as the
     /// model kept them step by step (format 5): the node that goes on after a
-    /// compaction is the node recovery would rebuild. A format-4 snapshot (each column
-    /// with free slots after it, no sums) still restores: the same columns, the sums
-    /// recomputed from the counts.
+    /// compaction is the node recovery would rebuild. Formats 6 (no last scan) and 5 (no
+    /// seen floor either) still restore, and so does format 4 (each column with free
+    /// slots after it, no sums): the same columns, the sums recomputed from the counts.
     #[test]
-    fn a_restored_snapshot_is_the_model_and_formats_5_and_4_still_restore() {
+    fn a_restored_snapshot_is_the_model_and_formats_6_5_and_4_still_restore() {
         let mut p = profile();
         p.model.seen_floor.enabled = true;
         let mut node = InferenceNode::new(&p, 5).unwrap();
@@ -890,6 +890,19 @@ mod tests {
         assert_eq!(grid(live), grid(&back));
         assert_eq!(live.seen_gain, back.seen_gain);
         assert_eq!(live.odom, back.odom);
+        // And the last step's scan, which the next step's check compares with its own.
+        assert!(live.last_scan.is_some());
+        assert_eq!(live.last_scan, back.last_scan);
+
+        // Format 6: the same model without the last scan.
+        let v6 = crate::Model::restore(&live.snapshot_copy().encode_v6()).unwrap();
+        assert_eq!(v6.last_scan, None);
+        assert_eq!(v6.params(), live.params());
+        assert_eq!(grid(&v6), grid(live));
+        assert_eq!(v6.n_states(), live.n_states());
+        for (a, b) in live.trans.iter().zip(&v6.trans) {
+            assert_eq!(bits(a), bits(b));
+        }
 
         // Format 5: the same model without the seen floor, whose parameters decode to
         // their defaults (off) and whose grid starts empty.

@@ -295,12 +295,22 @@ impl PerceptionNode {
                 (q[0] - position[0]).hypot(q[1] - position[1]) <= self.heading_radius
             })
         };
-        let heading_error = (!m.is_new
-            && !m.located
-            && !lost
+        // The agent lost, the view was searched at any heading: its shift measures how
+        // far the robot was turned without the odometry knowing, whatever its size (the
+        // agent weighs the lidar turned by it, and turns its frame by it once it has
+        // relocalised on that place, if it corrects its heading). Not for a node that
+        // matches as if lost only because it has had no belief yet.
+        let tracked = !lost
             && m.shift.unsigned_abs() < self.memory.config().max_shift as u32
-            && stored_near(self.memory.pose(m.id)))
-        .then(|| f64::from(m.shift) * std::f64::consts::TAU / self.view.width() as f64);
+            && stored_near(self.memory.pose(m.id));
+        let agent_lost = self.lost;
+        // (Half a turn is kept just inside ±π, which the message checks after rounding
+        // to f32.)
+        let heading_error = (!m.is_new && !m.located && (agent_lost || tracked)).then(|| {
+            let half = std::f64::consts::PI - 1e-6;
+            (f64::from(m.shift) * std::f64::consts::TAU / self.view.width() as f64)
+                .clamp(-half, half)
+        });
         let free = self.sectors.compute(
             &LaserScanRef {
                 ranges: scan.ranges(),

@@ -4,6 +4,8 @@
 //!
 //! - `action`: the action space (headings + STAY).
 //! - `belief`: the sparse belief over states.
+//! - `consistency`: the scan-to-scan check, whether a step's lidar can have been measured
+//!   where the odometry says the robot went since the previous step's (SPEC §6).
 //! - `model`: the [`Model`] and its one-step update (SPEC §3, §6).
 //! - `observation_model`: the Dirichlet counts of `A_o`.
 //! - `transition_model`: the Dirichlet counts of `B`, one CSC matrix per heading.
@@ -19,6 +21,7 @@
 
 pub(crate) mod action;
 pub(crate) mod belief;
+pub(crate) mod consistency;
 pub(crate) mod error;
 pub(crate) mod growth;
 pub(crate) mod model;

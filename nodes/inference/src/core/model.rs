@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::core::action::{Action, Headings};
 use crate::core::belief::Belief;
+use crate::core::consistency::{self, Consistency, LastScan};
 use crate::core::error::{GoalError, NewModelError, StepError};
 use crate::core::observation_model::ObservationModel;
 use crate::core::planner::PlanView;
@@ -24,8 +25,8 @@ pub const MAX_OBSERVATION_ID: u32 = 1 << 24;
 const SPATIAL_PRIOR_FLOOR: f64 = 1e-3;
 /// Posterior entries below this are dropped (SPEC §3.3).
 const POSTERIOR_EPS: f64 = 1e-9;
-/// Share of the uniform prior over visited states kept while relocalising, so a wrong
-/// hypothesis can be abandoned.
+/// Share of the uniform prior over visited states mixed into the prediction of a
+/// confident belief while relocalising, so a wrong hypothesis can be abandoned.
 const RELOCALISE_MIXING: f64 = 0.01;
 /// Belief mass below which a state is not worth a learning update.
 const LEARN_EPS: f64 = 1e-3;
@@ -125,6 +126,17 @@ pub struct StepInput<'a> {
     pub heading_error: Option<f64>,
 }
 
+/// `free` (bearing `i` at `i·2π/n` in the agent's frame) read in the agent's frame turned
+/// by `err` radians (the heading offset plus `err`): bearing `j` of the result is bearing
+/// `j + err·n/2π` of `free`, rounded to the nearest bearing.
+fn turned_free(free: &[f64], err: f64) -> Vec<f64> {
+    let n = free.len();
+    let e = (err / std::f64::consts::TAU * n as f64).round() as i64;
+    (0..n as i64)
+        .map(|j| free[(j + e).rem_euclid(n as i64) as usize])
+        .collect()
+}
+
 /// What the agent decided.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Decision {
@@ -213,6 +225,19 @@ pub struct Model {
     pub(crate) odom: Vector2<f64>,
     /// Scratch of [`Self::see_floor`].
     seen_scratch: Vec<StateId>,
+    /// The previous step's scan, for the scan-to-scan check of the next
+    /// ([`crate::core::consistency`]).
+    pub(crate) last_scan: Option<LastScan>,
+    /// This step's scan-to-scan check.
+    scan_check: Consistency,
+    /// The lost episode began with a scan the odometry cannot explain: the odometry's
+    /// pose is known wrong, so it gets no say in the relocalisation (no false alarm to
+    /// fall back on).
+    pub(crate) odometry_refuted: bool,
+    /// While lost, the heading offset the latest view match measured (the offset the
+    /// observation was computed with plus the match's heading error: a kidnapping turns
+    /// the robot too, by any angle); `None` until a lost step's view matches.
+    pub(crate) lost_heading: Option<f64>,
 }
 
 impl Model {
@@ -247,6 +272,10 @@ impl Model {
             seen_gain: Vec::new(),
             odom: Vector2::zeros(),
             seen_scratch: Vec::new(),
+            last_scan: None,
+            scan_check: Consistency::default(),
+            lost_heading: None,
+            odometry_refuted: false,
         })
     }
 
@@ -499,6 +528,8 @@ impl Model {
         self.pose = self.poses[s as usize];
         self.pose_var = 0.0;
         self.lost = None;
+        self.odometry_refuted = false;
+        self.lost_heading = None;
         self.last_action = None;
     }
 
@@ -609,6 +640,7 @@ impl Model {
         let o = input.observation;
         self.obs.ensure_obs(o);
         let delta = Vector2::new(input.odometry_delta[0], input.odometry_delta[1]);
+        self.check_scan(input, delta);
         if self.poses.is_empty() {
             return Ok(self.first_step(o, delta, input));
         }
@@ -627,13 +659,33 @@ impl Model {
             self.tracking_prior(&prev, if moved { heading } else { None }, predicted)
         };
         let use_pose = self.lost.is_none();
-        let (mut post, l_obs) = self.posterior(&prior, o, predicted, use_pose, input);
+        // Lost, perception searched the view at any heading and measured how far the
+        // robot was turned (a kidnapping turns it by any angle): the lidar is weighed
+        // at the candidate states in the frame turned by that much, or a wall seen a
+        // sector off would count against the very place the view was matched at.
+        let turned;
+        let lidar_input = match input.heading_error {
+            Some(err) if !use_pose => {
+                turned = turned_free(input.free_distance, err);
+                &StepInput {
+                    free_distance: &turned,
+                    ..*input
+                }
+            }
+            _ => input,
+        };
+        let (mut post, l_obs) = self.posterior(&prior, o, predicted, use_pose, lidar_input);
         let surprise = -l_obs.max(1e-300).ln();
 
         // 6. surprise and kidnapping.
         if self.lost.is_none() && self.kidnapped(o, surprise, predicted, &post, input) {
             let global = self.relocalisation_prior(&Belief::default(), None);
             post = self.posterior(&global, o, predicted, false, input).0;
+        }
+        if self.lost.is_some()
+            && let Some(e) = input.heading_error
+        {
+            self.lost_heading = Some(wrap_angle(input.heading_offset + e));
         }
         if self.lost.is_some() {
             let (belief, dead_reckoning) = self.relocalisation_step(post, heading, predicted);
@@ -723,6 +775,37 @@ impl Model {
         self.seen_scratch = near;
     }
 
+    /// Compares this step's scan with the previous step's, the odometry's displacement
+    /// apart ([`crate::core::consistency`]), and keeps this one for the next step.
+    fn check_scan(&mut self, input: &StepInput, delta: Vector2<f64>) {
+        let cur = LastScan {
+            free: input.free_distance.to_vec(),
+            offset: input.heading_offset,
+            range: input.sensor_range,
+        };
+        self.scan_check = match &self.last_scan {
+            Some(prev) => {
+                let rr = self.params.robot_radius;
+                consistency::compare(
+                    &prev.frame(),
+                    &cur.frame(),
+                    nalgebra::Rotation2::new(input.heading_offset) * delta,
+                    rr,
+                    rr + consistency::TOLERANCE_PAST_RADIUS,
+                )
+            }
+            None => Consistency::default(),
+        };
+        self.last_scan = Some(cur);
+    }
+
+    /// The last step's scan-to-scan check: the previous step's lidar returns and this
+    /// step's, each looked at from the other's pose (the odometry's displacement apart),
+    /// and how many of them the other sees free floor well past.
+    pub fn scan_consistency(&self) -> Consistency {
+        self.scan_check
+    }
+
     /// The heading correction: at a known place (the view matched a stored one and the
     /// belief is confident; never while lost, which does not come here), the heading
     /// offset moves `heading_gain` of the way towards the offset the match measured (the
@@ -773,7 +856,16 @@ impl Model {
         // to (exploring, two new views in a row are the rule), until the timeout.
         let lidar_lost = lidar >= f64::from(self.params.lidar_contradictions_lost) - 1e-9;
         let obs_lost = contradicted && far && lidar >= 0.5;
-        let lost_now = lidar_lost || obs_lost;
+        // The transition itself surprising (SPEC §6): this step's lidar cannot have been
+        // measured where the odometry says the robot went from the previous step's. It
+        // needs no map, so it holds where the map is young or fits anywhere (a robot
+        // carried from a place it has just grown into a look-alike aisle: a new view
+        // that no state explains, and a map around the believed state too sparse for
+        // the lidar to contradict).
+        let scan_lost = self.scan_check.says_moved_elsewhere();
+        let lost_now = lidar_lost || obs_lost || scan_lost;
+        self.odometry_refuted = scan_lost;
+        self.lost_heading = None;
         if lost_now {
             self.stats.times_lost += 1;
             self.lost = Some(LostState {
@@ -815,11 +907,26 @@ impl Model {
         lost.last_argmax = Some(am);
         if lost.consistent >= self.params.relocalise_steps {
             self.lost = None;
-            if (self.poses[am as usize] - predicted).norm() > self.params.influence_radius {
+            let refuted = std::mem::take(&mut self.odometry_refuted);
+            let lost_heading = self.lost_heading.take();
+            if refuted
+                || (self.poses[am as usize] - predicted).norm() > self.params.influence_radius
+            {
                 // Re-anchored on a state the odometry does not reach: the robot is
-                // somewhere within its position model.
+                // somewhere within its position model, and faces the way the match of
+                // this step's view measured (lost, perception searches a view at any
+                // heading: a robot carried elsewhere was turned too, by any angle). The
+                // frame turns by all of it, not by the tracking gain: the error is a jump,
+                // not a drift.
                 self.pose = self.poses[am as usize];
                 self.pose_var = self.sigma_p().powi(2);
+                // (Only with the heading correction on: with it off, perception keeps
+                // the odometry's frame, which the agent's must then stay.)
+                if let Some(h) = lost_heading
+                    && self.params.heading_gain > 0.0
+                {
+                    self.heading_offset = h;
+                }
             } else {
                 // A false alarm: the state covers the odometry pose, which stays.
                 self.pose = predicted;
@@ -830,6 +937,8 @@ impl Model {
             // nowhere it knows): trust dead reckoning again, at the state under the
             // odometry pose or at a new one.
             self.lost = None;
+            self.odometry_refuted = false;
+            self.lost_heading = None;
             self.pose = predicted;
             dead_reckoning = true;
             let r = self.params.influence_radius;
@@ -947,17 +1056,28 @@ impl Model {
         Belief::from_weights(w)
     }
 
-    /// Prior while lost: uniform over all states (visited or imagined: the robot may be
-    /// somewhere it only predicted) at first, then the transition
-    /// prediction of the relocalisation belief mixed with a little of that uniform prior.
+    /// Prior while lost (SPEC §6, global relocalisation): uniform over the visited
+    /// states, the places a view can relocalise the robot at; once a step has found one
+    /// state at the confidence threshold, the transition prediction of that belief
+    /// (the next step confirms it or not) mixed with `RELOCALISE_MIXING` of the uniform
+    /// prior. Not the prediction of an unsure belief: from where the agent does not know
+    /// it is, the map's transitions predict nothing, and carried from step to step they
+    /// pile the belief onto imagined states (a new view, the rule while lost, is best
+    /// explained by a place never seen), against which the view of a known place that
+    /// comes next cannot win. No visited state yet: uniform over all.
     fn relocalisation_prior(&self, prev: &Belief, heading: Option<usize>) -> Belief {
-        let n_all = self.n_states().max(1) as f64;
-        if prev.is_empty() {
-            return Belief::from_weights(
-                (0..self.n_states() as u32)
-                    .map(|s| (s, 1.0 / n_all))
-                    .collect(),
-            );
+        let confirming = self.lost.is_some_and(|l| l.consistent > 0);
+        if prev.is_empty() || !confirming || self.visited_ids.is_empty() {
+            if self.visited_ids.is_empty() {
+                let n_all = self.n_states().max(1) as f64;
+                return Belief::from_weights(
+                    (0..self.n_states() as u32)
+                        .map(|s| (s, 1.0 / n_all))
+                        .collect(),
+                );
+            }
+            let n = self.visited_ids.len() as f64;
+            return Belief::from_weights(self.visited_ids.iter().map(|&s| (s, 1.0 / n)).collect());
         }
         let mut w = match heading {
             Some(k) if prev.len() * 8 > self.n_states() => {
@@ -981,7 +1101,12 @@ impl Model {
                 .map(|&(s, p)| (s, p * (1.0 - RELOCALISE_MIXING)))
                 .collect::<Vec<_>>(),
         };
-        w.extend((0..self.n_states() as u32).map(|s| (s, RELOCALISE_MIXING / n_all)));
+        let n_visited = self.visited_ids.len().max(1) as f64;
+        w.extend(
+            self.visited_ids
+                .iter()
+                .map(|&s| (s, RELOCALISE_MIXING / n_visited)),
+        );
         Belief::from_weights(w)
     }
 
@@ -1034,6 +1159,8 @@ impl Model {
             lost: self.lost.is_some(),
             goal: self.goal,
             seen_gain: &self.seen_gain,
+            free_here: self.last_scan.as_ref().map(|l| l.free.as_slice()),
+            last_action: self.last_action,
         }
     }
 
@@ -1063,6 +1190,8 @@ impl Model {
             let d2 = (self.poses[s as usize] - predicted).norm_squared();
             let lp = if use_pose {
                 (-d2 * inv2s2).exp()
+            } else if self.odometry_refuted {
+                1.0
             } else {
                 (-d2 * lost_inv2s2).exp() + kidnap
             };
@@ -1241,7 +1370,7 @@ impl Model {
         };
         let target_state = self.target_of(action, state);
         self.last_action = Some(action);
-        let tp = self.poses[target_state as usize];
+        let tp = self.target_pose(action, mode, state, confidence, target_state);
         Decision {
             action,
             target_state,
@@ -1256,6 +1385,38 @@ impl Model {
             surprise,
             new_states: created,
             exploration,
+        }
+    }
+
+    /// Where control is sent: the target state's place; while lost, a move relative to
+    /// where the robot is, as the odometry measures it (the map's places are not where
+    /// the agent believes it is): one state spacing along the heading, or, once a state
+    /// holds the confidence threshold, the target's offset from that state.
+    fn target_pose(
+        &self,
+        action: Action,
+        mode: Mode,
+        state: StateId,
+        confidence: f64,
+        target_state: StateId,
+    ) -> Vector2<f64> {
+        let tp = self.poses[target_state as usize];
+        match action {
+            Action::Heading(k) if mode == Mode::Lost => {
+                if confidence >= self.params.conf_threshold && target_state != state {
+                    // The map's offset turned into the robot's frame by the turn this
+                    // step's view match measured (a kidnapping turns the robot too).
+                    let turn = nalgebra::Rotation2::new(
+                        self.lost_heading
+                            .map_or(0.0, |h| wrap_angle(h - self.heading_offset)),
+                    );
+                    self.pose + turn * (tp - self.poses[state as usize])
+                } else {
+                    self.pose + self.headings.unit(k as usize) * self.params.spacing()
+                }
+            }
+            Action::Stay if mode == Mode::Lost => self.pose,
+            _ => tp,
         }
     }
 
@@ -1457,8 +1618,17 @@ mod tests {
         let mut delta = [0.0, 0.0];
         let mut blocked = 0;
         for step in 0..steps {
+            // Open floor but for a few random returns: too few (under 24 between two
+            // steps) for the scan-to-scan check to decide on, as random returns would
+            // otherwise make every step a kidnapping.
             let free: Vec<f64> = (0..n)
-                .map(|_| 0.4 + (next() % 1000) as f64 / 1000.0 * 8.0)
+                .map(|_| {
+                    if next() % 100 < 12 {
+                        0.4 + (next() % 1000) as f64 / 1000.0 * 8.0
+                    } else {
+                        12.0
+                    }
+                })
                 .collect();
             let d = m
                 .update(&StepInput {
@@ -1903,6 +2073,99 @@ mod tests {
         assert_eq!(d.mode, Mode::Explore, "{d:?}");
         assert_eq!(d.state, b);
         assert!(m.observation_likelihood(8, b) > m.observation_likelihood(8, a));
+    }
+
+    /// The free distances a robot at `at` measures in a 6 × 3 m room centred on the
+    /// origin (walls at |x| = 3, |y| = 1.5), `n` bearings, 3.5 m lidar.
+    fn in_room(at: [f64; 2], n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|i| {
+                let a = i as f64 * std::f64::consts::TAU / n as f64;
+                let (dx, dy) = (a.cos(), a.sin());
+                let tx = if dx.abs() > 1e-9 {
+                    ((3.0f64.copysign(dx)) - at[0]) / dx
+                } else {
+                    f64::INFINITY
+                };
+                let ty = if dy.abs() > 1e-9 {
+                    ((1.5f64.copysign(dy)) - at[1]) / dy
+                } else {
+                    f64::INFINITY
+                };
+                tx.min(ty).min(3.5)
+            })
+            .collect()
+    }
+
+    /// A kidnapping the map cannot show: the agent has seen only a few new views in a
+    /// room (every one new, no state to contradict), then the lidar reads a place the
+    /// odometry cannot have reached from the last one. The scan-to-scan check calls it
+    /// lost, learning stops (no state is added), and while lost it moves along a heading
+    /// the lidar sees open, to a place relative to where it is. The same scans with the
+    /// odometry that fits them are a walk, not a kidnapping.
+    #[test]
+    fn a_scan_the_odometry_cannot_explain_is_a_kidnapping_and_the_lost_agent_moves() {
+        let p = ModelParams {
+            robot_radius: 0.2,
+            ..ModelParams::default()
+        };
+        let n = p.n_bearings();
+        let step = |m: &mut Model, o: u32, at: [f64; 2], delta: [f64; 2]| {
+            let free = in_room(at, n);
+            m.update(&StepInput {
+                observation: o,
+                free_distance: &free,
+                sensor_range: 3.5,
+                odometry_delta: delta,
+                heading_offset: 0.0,
+                heading_error: None,
+                motion: MotionOutcome::Reached,
+            })
+            .unwrap()
+        };
+        // A walk along the room: every step consistent.
+        let walk = [[-2.0, 0.0], [-1.2, 0.3], [-0.4, 0.0], [0.4, -0.3]];
+        let mut m = Model::new(p.clone(), 7).unwrap();
+        let mut last = walk[0];
+        for (o, &at) in walk.iter().enumerate() {
+            let d = step(&mut m, o as u32, at, [at[0] - last[0], at[1] - last[1]]);
+            last = at;
+            assert_ne!(d.mode, Mode::Lost, "step {o}: {:?}", m.scan_consistency());
+            assert!(
+                m.scan_consistency().share() < 0.1,
+                "{:?}",
+                m.scan_consistency()
+            );
+        }
+        assert!(
+            m.scan_consistency().checked >= 24,
+            "{:?}",
+            m.scan_consistency()
+        );
+        // Carried to the far corner of the room while the odometry says it moved 0.8 m
+        // on: a new view, and scans that disagree.
+        let states = m.n_states();
+        let d = step(&mut m, 9, [2.4, 1.0], [0.8, 0.0]);
+        let c = m.scan_consistency();
+        assert!(c.says_moved_elsewhere(), "{c:?}");
+        assert_eq!(d.mode, Mode::Lost, "{c:?}");
+        assert_eq!(m.n_states(), states, "a state was added while lost");
+        // Lost and unsure: a move along a heading the lidar sees open for a whole
+        // spacing, to the robot's own pose plus one spacing (not to a state's place).
+        let free = in_room([2.4, 1.0], n);
+        let k = d.action.heading().expect("lost, the agent moves");
+        let per = n / p.n_headings as usize;
+        assert!(free[k * per] >= p.spacing(), "heading {k}: {free:?}");
+        let off = Vector2::new(d.target_pose[0] - d.pose[0], d.target_pose[1] - d.pose[1]);
+        assert!((off.norm() - p.spacing()).abs() < 1e-9, "{d:?}");
+        // The same last scan with the odometry that fits it: no kidnapping.
+        let mut m = Model::new(p, 7).unwrap();
+        let mut last = walk[0];
+        for (o, &at) in walk.iter().chain([[2.4, 1.0]].iter()).enumerate() {
+            let d = step(&mut m, o as u32, at, [at[0] - last[0], at[1] - last[1]]);
+            last = at;
+            assert_ne!(d.mode, Mode::Lost, "{:?}", m.scan_consistency());
+        }
     }
 
     #[test]

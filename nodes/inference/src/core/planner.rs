@@ -67,6 +67,11 @@ pub(crate) struct PlanView<'m> {
     /// `[min_share, 1]` (1 for a state the seen floor never measured; empty, every share 1,
     /// with the seen floor off).
     pub seen_gain: &'m [f32],
+    /// This step's free distances per bearing (`n_headings · bearings_per_heading`,
+    /// heading `k` along bearing `k · bearings_per_heading`), if the model has a scan.
+    pub free_here: Option<&'m [f64]>,
+    /// The action the last step decided.
+    pub last_action: Option<Action>,
 }
 
 impl PlanView<'_> {
@@ -163,11 +168,44 @@ pub(crate) fn plan(m: &PlanView) -> (Action, Vec<PlanChild>) {
     }
     let mut children = tree.root_children(gamma);
     value_stay(&mut children, gamma);
+    let by_value =
+        |x: &&PlanChild, y: &&PlanChild| x.value.total_cmp(&y.value).then(x.visits.cmp(&y.visits));
     // The first action of the best path found (ties by visits).
-    let best = children
-        .iter()
-        .max_by(|x, y| x.value.total_cmp(&y.value).then(x.visits.cmp(&y.visits)))
-        .map_or(Action::Stay, |c| c.action);
+    let best = if ctx.epistemic_only {
+        // Lost and not confident anywhere: staying re-observes the view the belief
+        // already holds, so only a move can tell where the robot is, and whether a move
+        // is free is what the lidar sees here, not what the map holds at states the
+        // robot may not be at. The best move the lidar leaves a whole state spacing
+        // open; staying only when none.
+        // Nor back the way it came (the place it has just looked at), while another
+        // way is open.
+        let open = |c: &&PlanChild| match (c.action, m.free_here) {
+            (Action::Heading(k), Some(free)) => {
+                let per = free.len() / m.trans.len().max(1);
+                free.get(k as usize * per)
+                    .is_some_and(|&d| d >= m.params.spacing())
+            }
+            _ => false,
+        };
+        let n = m.trans.len();
+        let back = |c: &&PlanChild| match (c.action, m.last_action) {
+            (Action::Heading(k), Some(Action::Heading(j))) => {
+                k as usize == (j as usize + n / 2) % n
+            }
+            _ => false,
+        };
+        children
+            .iter()
+            .filter(|c| open(c) && !back(c))
+            .max_by(by_value)
+            .or_else(|| children.iter().filter(open).max_by(by_value))
+            .map_or(Action::Stay, |c| c.action)
+    } else {
+        children
+            .iter()
+            .max_by(by_value)
+            .map_or(Action::Stay, |c| c.action)
+    };
     (best, children)
 }
 

@@ -2,12 +2,19 @@
 //!
 //! ```text
 //! magic  b"AIFNAVM\0"   8 bytes
-//! format version        u32 little-endian (currently 6; 5 and 4 are still read)
+//! format version        u32 little-endian (currently 7; 6, 5 and 4 are still read)
 //! payload length        u64 little-endian
 //! CRC-32 of payload     u32 little-endian
-//! payload               postcard-encoded model state, then (formats 5 and 6) each
-//!                       heading's transition column sums, then (format 6) the seen floor
+//! payload               postcard-encoded model state, then (formats 5 to 7) each
+//!                       heading's transition column sums, then (formats 6 and 7) the
+//!                       seen floor, then (format 7) the last step's scan
 //! ```
+//!
+//! Format 7 adds the last step's scan (its free distances, the heading offset they were
+//! computed with, the lidar's range), which the next step's scan-to-scan check compares
+//! with its own (`core/consistency.rs`), whether the current lost episode began with
+//! a scan the odometry cannot explain, and the heading its latest view match measured. A format 6 snapshot restores without them: the
+//! first step after the restore checks nothing, as a model's first step does.
 //!
 //! Format 6 adds the seen floor (`core/seen.rs`): the grid's chunks, the integrated raw
 //! odometry it is painted in, and every state's seen-floor share; and its parameters
@@ -31,6 +38,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::core::action::{Action, Headings};
 use crate::core::belief::Belief;
+use crate::core::consistency::LastScan;
 use crate::core::error::SnapshotError;
 use crate::core::model::{Goal, LostState, Model, ModelStats};
 use crate::core::observation_model::{ObsColumn, ObservationModel};
@@ -39,10 +47,12 @@ use crate::core::spatial::SpatialIndex;
 use crate::core::transition_model::{ActionCounts, CountsV4};
 
 const MAGIC: &[u8; 8] = b"AIFNAVM\0";
-/// The snapshot format this build writes (it also reads [`SNAPSHOT_VERSION_NO_SEEN_FLOOR`]
-/// and [`SNAPSHOT_VERSION_SUMS_RECOMPUTED`]).
-pub const SNAPSHOT_VERSION: u32 = 6;
-/// The previous format, still read: no seen floor.
+/// The snapshot format this build writes (it also reads [`SNAPSHOT_VERSION_NO_LAST_SCAN`],
+/// [`SNAPSHOT_VERSION_NO_SEEN_FLOOR`] and [`SNAPSHOT_VERSION_SUMS_RECOMPUTED`]).
+pub const SNAPSHOT_VERSION: u32 = 7;
+/// The previous format, still read: no last scan.
+pub const SNAPSHOT_VERSION_NO_LAST_SCAN: u32 = 6;
+/// The format before it, still read: no seen floor either.
 pub const SNAPSHOT_VERSION_NO_SEEN_FLOOR: u32 = 5;
 /// The format before it, still read: no seen floor and no column sums (a restore
 /// recomputes them).
@@ -79,6 +89,26 @@ pub(crate) struct SnapshotV2<T = ActionCounts, P = ModelParams> {
     /// floor off, and for an older format's snapshot).
     #[serde(skip)]
     seen: Option<SeenSnapshot>,
+    /// The last step's scan (format 7 encodes it after the seen floor; `None` before a
+    /// model's first step, and for an older format's snapshot).
+    #[serde(skip)]
+    last_scan: Option<LastScan>,
+    /// Whether the lost episode began with a scan the odometry cannot explain (format 7,
+    /// beside the last scan; `false` for an older format's snapshot).
+    #[serde(skip)]
+    odometry_refuted: bool,
+    /// While lost, the heading offset the latest view match measured (format 7).
+    #[serde(skip)]
+    lost_heading: Option<f64>,
+}
+
+/// What format 7 encodes after the seen floor: the last step's scan and whether the
+/// odometry was refuted.
+#[derive(Debug, Serialize, Deserialize)]
+struct StepMemory {
+    last_scan: Option<LastScan>,
+    odometry_refuted: bool,
+    lost_heading: Option<f64>,
 }
 
 /// The seen floor as format 6 stores it.
@@ -149,6 +179,9 @@ impl<T, P> SnapshotV2<T, P> {
             goal_reached: self.goal_reached,
             stats: self.stats,
             seen: self.seen,
+            last_scan: self.last_scan,
+            odometry_refuted: self.odometry_refuted,
+            lost_heading: self.lost_heading,
         })
     }
 }
@@ -166,7 +199,12 @@ impl SnapshotV2 {
     /// size by doubling: a compaction's thread holds the copy and one encoding).
     pub(crate) fn encode_into(&self, out: &mut Vec<u8>) {
         let sums: Vec<&[f64]> = self.trans.iter().map(ActionCounts::col_sums).collect();
-        let value = (self, sums, &self.seen);
+        let memory = StepMemory {
+            last_scan: self.last_scan.clone(),
+            odometry_refuted: self.odometry_refuted,
+            lost_heading: self.lost_heading,
+        };
+        let value = (self, sums, &self.seen, &memory);
         let size =
             postcard::experimental::serialized_size(&value).expect("model state always encodes");
         out.reserve_exact(HEADER + size);
@@ -200,6 +238,17 @@ impl SnapshotV2 {
         )
     }
 
+    /// The snapshot as format 6 wrote it (format 7 without the last scan), to test that
+    /// such files still restore.
+    #[cfg(test)]
+    pub(crate) fn encode_v6(&self) -> Vec<u8> {
+        let sums: Vec<&[f64]> = self.trans.iter().map(ActionCounts::col_sums).collect();
+        framed(
+            SNAPSHOT_VERSION_NO_LAST_SCAN,
+            &postcard::to_stdvec(&(self, sums, &self.seen)).unwrap(),
+        )
+    }
+
     /// The snapshot as format 5 wrote it (format 6 without the seen floor and its
     /// parameters), to test that such files still restore.
     #[cfg(test)]
@@ -212,7 +261,7 @@ impl SnapshotV2 {
     }
 }
 
-/// A payload that starts with `params` as format 6 encodes them, with the encoding of
+/// A payload that starts with `params` as formats 6 and 7 encode them, with the encoding of
 /// their last field (`seen_floor`) cut out: the parameters as formats 4 and 5 encoded them.
 #[cfg(test)]
 fn without_seen_params(mut payload: Vec<u8>, params: &ModelParams) -> Vec<u8> {
@@ -271,6 +320,9 @@ impl Model {
                     .flat_map(|(_, c)| c.iter().copied())
                     .collect(),
             }),
+            last_scan: self.last_scan.clone(),
+            odometry_refuted: self.odometry_refuted,
+            lost_heading: self.lost_heading,
         }
     }
 
@@ -301,6 +353,7 @@ impl Model {
         let version = u32::from_le_bytes(bytes[8..12].try_into().unwrap());
         if ![
             SNAPSHOT_VERSION,
+            SNAPSHOT_VERSION_NO_LAST_SCAN,
             SNAPSHOT_VERSION_NO_SEEN_FLOOR,
             SNAPSHOT_VERSION_SUMS_RECOMPUTED,
         ]
@@ -325,6 +378,16 @@ impl Model {
         let legacy = |p: LegacyParams| p.0;
         let (snap, sums) = match version {
             SNAPSHOT_VERSION => {
+                type V7 = (SnapshotV2, ColumnSums, Option<SeenSnapshot>, StepMemory);
+                let (mut snap, sums, seen, memory): V7 =
+                    postcard::from_bytes(payload).map_err(SnapshotError::Decode)?;
+                snap.seen = seen;
+                snap.last_scan = memory.last_scan;
+                snap.odometry_refuted = memory.odometry_refuted;
+                snap.lost_heading = memory.lost_heading;
+                (snap, Some(sums))
+            }
+            SNAPSHOT_VERSION_NO_LAST_SCAN => {
                 let (mut snap, sums, seen): (SnapshotV2, ColumnSums, Option<SeenSnapshot>) =
                     postcard::from_bytes(payload).map_err(SnapshotError::Decode)?;
                 snap.seen = seen;
@@ -470,6 +533,41 @@ impl Model {
                 return bad(format!("seen-floor chunk {:?} is listed twice", w[0]));
             }
         }
+        if s.odometry_refuted && s.lost.is_none() {
+            return bad("the odometry is marked refuted, but the model is not lost".into());
+        }
+        if let Some(h) = s.lost_heading {
+            if s.lost.is_none() {
+                return bad("a heading measured while lost, but the model is not lost".into());
+            }
+            if !(h.is_finite() && h.abs() <= std::f64::consts::PI) {
+                return bad(format!(
+                    "the heading measured while lost, {h}, is not within [-pi, pi]"
+                ));
+            }
+        }
+        if let Some(scan) = &s.last_scan {
+            // As a step's input: an odd number of bearings per heading.
+            let len = scan.free.len();
+            if len == 0 || !len.is_multiple_of(nh) || (len / nh).is_multiple_of(2) {
+                return bad(format!(
+                    "the last scan has {len} free distances for {nh} headings (an odd \
+                     number per heading)"
+                ));
+            }
+            if let Some(j) = scan.free.iter().position(|d| d.is_nan() || *d < 0.0) {
+                return bad(format!(
+                    "free distance {} of bearing {j} of the last scan is NaN or negative",
+                    scan.free[j]
+                ));
+            }
+            if !(scan.offset.is_finite() && scan.range.is_finite() && scan.range > 0.0) {
+                return bad(format!(
+                    "the last scan's heading offset {} or range {} is not finite (range > 0)",
+                    scan.offset, scan.range
+                ));
+            }
+        }
         // What `build` starts from (an empty model: the parameters' own checks) and the
         // goal it sets, so that what passes here builds.
         let mut empty = Model::new(s.params.clone(), s.seed)?;
@@ -522,6 +620,9 @@ impl Model {
         model.lost = s.lost;
         model.goal_reached = s.goal_reached;
         model.stats = s.stats;
+        model.last_scan = s.last_scan;
+        model.odometry_refuted = s.odometry_refuted;
+        model.lost_heading = s.lost_heading;
         Ok(model)
     }
 }
@@ -566,6 +667,31 @@ mod tests {
             Err(SnapshotError::Inconsistent(m)) => m,
             other => panic!("not refused as inconsistent: {other:?}"),
         }
+    }
+
+    /// The last step's scan, the refuted odometry and the heading measured while lost
+    /// (format 7) are checked too: a scan of the wrong shape or with a NaN, and a lost
+    /// episode's marks on a model that is not lost, are refused with what is wrong.
+    #[test]
+    fn an_inconsistent_step_memory_is_refused() {
+        let s = walked().snapshot_copy();
+        assert!(s.last_scan.is_some() && s.lost.is_none());
+        let m = refused(|s| {
+            s.last_scan.as_mut().unwrap().free.pop();
+        });
+        assert!(m.contains("free distances for"), "{m}");
+        let m = refused(|s| s.last_scan.as_mut().unwrap().free[3] = f64::NAN);
+        assert!(m.contains("NaN or negative"), "{m}");
+        let m = refused(|s| s.last_scan.as_mut().unwrap().range = 0.0);
+        assert!(m.contains("range"), "{m}");
+        let m = refused(|s| s.odometry_refuted = true);
+        assert!(m.contains("refuted"), "{m}");
+        let m = refused(|s| s.lost_heading = Some(0.3));
+        assert!(m.contains("not lost"), "{m}");
+        // A free distance of +inf (no return) is a scan, not an error.
+        let mut s = walked().snapshot_copy();
+        s.last_scan.as_mut().unwrap().free[0] = f64::INFINITY;
+        Model::restore(&s.encode()).unwrap();
     }
 
     /// A seen floor that does not fit the model is refused with what is wrong, never

@@ -50,6 +50,7 @@ use rustc_hash::FxHashMap;
 use crate::core::error::{PerceptionError, Result};
 use crate::core::gray::GrayImage;
 use crate::core::index::{self, Describer, GlobalIndex};
+use crate::core::rotation::Profiles;
 use crate::core::ssim::{PreparedView, ShiftMatch, SsimParams, SsimScratch};
 use crate::core::views::{Access, InMemoryViews, ViewSource};
 
@@ -210,6 +211,10 @@ struct Stored {
 
 type Cell = (i64, i64);
 
+/// Coarse headings searched per candidate while lost ([`crate::core::rotation`]): each adds at most
+/// one `±max_shift` SSIM search.
+const PROPOSALS: usize = 3;
+
 /// All stored views' ids and positions, the spatial index over them, the global
 /// descriptor index ([`ViewMemory::index_bytes_per_view`] bytes per view) and the
 /// [`ViewSource`] holding their images.
@@ -238,6 +243,13 @@ pub struct ViewMemory {
     fetched: Vec<GrayImage>,
     results: Vec<(Option<ShiftMatch>, u64)>,
     query: PreparedView,
+    /// Whether the current search is for a query facing any way (the agent lost): each
+    /// candidate is then searched round the coarse headings [`crate::core::rotation`] proposes, from
+    /// the query's profiles and the candidate's, `centres[k]` for the `k`-th fetched.
+    any_heading: bool,
+    query_profiles: Profiles,
+    view_profiles: Profiles,
+    centres: Vec<Vec<i32>>,
     /// Reused buffers: local candidates (distance², id) and their ranking by descriptor
     /// (descriptor distance, distance², id), global order (key, id), and per-view marks
     /// of the current match.
@@ -315,6 +327,10 @@ impl ViewMemory {
             fetched: Vec::new(),
             results: Vec::new(),
             query: PreparedView::default(),
+            any_heading: false,
+            query_profiles: Profiles::default(),
+            view_profiles: Profiles::default(),
+            centres: Vec::new(),
             local: Vec::new(),
             ranked: Vec::new(),
             order: Vec::new(),
@@ -393,9 +409,11 @@ impl ViewMemory {
     }
 
     /// Matches `view` (a working image) seen at `predicted_pose` (`[x, y]`, metres,
-    /// odometry frame). `lost`: skip the local pass and compare with every view; a new
-    /// view stored while lost gets no position (it gets one the first time it is matched
-    /// while not lost).
+    /// odometry frame). `lost`: skip the local pass and search the views globally, each
+    /// at any heading (round the [`crate::core::rotation`] proposals: a robot carried elsewhere faces
+    /// a way its odometry does not know; the match's shift then measures that turn); a
+    /// new view stored while lost gets no position (it gets one the first time it is
+    /// matched while not lost).
     pub fn match_view(
         &mut self,
         view: &GrayImage,
@@ -409,7 +427,7 @@ impl ViewMemory {
                 "must be finite",
             ));
         }
-        self.match_impl(view, (!lost).then_some(predicted_pose))
+        self.match_impl(view, (!lost).then_some(predicted_pose), lost)
     }
 
     /// The search of [`ViewMemory::match_view`] without its effects: which stored view
@@ -426,7 +444,7 @@ impl ViewMemory {
                 "must be finite",
             ));
         }
-        let (best, stats) = self.search(view, predicted_pose, Access::Peek)?;
+        let (best, stats) = self.search(view, predicted_pose, false, Access::Peek)?;
         let threshold = self.cfg.match_threshold;
         Ok(Lookup {
             id: best.filter(|(m, _)| m.score >= threshold).map(|(_, id)| id),
@@ -441,7 +459,7 @@ impl ViewMemory {
     /// otherwise it gets a new id and is stored without a position; it gets the robot's
     /// position the first time an observation matches it.
     pub fn register_goal(&mut self, view: &GrayImage) -> Result<MatchResult> {
-        self.match_impl(view, None)
+        self.match_impl(view, None, false)
     }
 
     /// Stores `view` under a new id without matching (e.g. restoring a saved memory).
@@ -575,10 +593,26 @@ impl ViewMemory {
             .source
             .get(id, access)
             .map_err(|error| PerceptionError::ViewSource { id, error })?;
-        let r = self
-            .scratch
-            .best_shift_at_least(&self.query, img, self.cfg.max_shift, floor)
-            .expect("sizes checked on entry");
+        let r = if self.any_heading {
+            self.view_profiles.compute(img);
+            let mut centres = std::mem::take(&mut self.centres);
+            centres.resize_with(1, Vec::new);
+            self.query_profiles
+                .proposals(&self.view_profiles, PROPOSALS, &mut centres[0]);
+            let r = self.scratch.best_shift_near_at_least(
+                &self.query,
+                img,
+                &centres[0],
+                self.cfg.max_shift,
+                floor,
+            );
+            self.centres = centres;
+            r
+        } else {
+            self.scratch
+                .best_shift_at_least(&self.query, img, self.cfg.max_shift, floor)
+        }
+        .expect("sizes checked on entry");
         Self::take(r, id, self.scratch.stats().windows - before, best, stats);
         Ok(())
     }
@@ -618,9 +652,20 @@ impl ViewMemory {
                 None => self.fetched.push(img.clone()),
             }
         }
+        let any_heading = self.any_heading;
+        if any_heading {
+            self.centres
+                .resize_with(n.max(self.centres.len()), Vec::new);
+            for k in 0..n {
+                self.view_profiles.compute(&self.fetched[k]);
+                self.query_profiles
+                    .proposals(&self.view_profiles, PROPOSALS, &mut self.centres[k]);
+            }
+        }
         self.results.clear();
         self.results.resize(n, (None, 0));
         let (query, max_shift) = (&self.query, self.cfg.max_shift);
+        let centres = &self.centres;
         // Each thread takes the next candidate not yet taken, so a thread whose
         // comparisons were pruned early is not left idle while another finishes its share.
         let next = AtomicUsize::new(0);
@@ -631,9 +676,12 @@ impl ViewMemory {
                 let k = next.fetch_add(1, Ordering::Relaxed);
                 let Some(img) = imgs.get(k) else { break };
                 let before = scratch.stats().windows;
-                let r = scratch
-                    .best_shift_at_least(query, img, max_shift, floor)
-                    .expect("sizes checked on entry");
+                let r = if any_heading {
+                    scratch.best_shift_near_at_least(query, img, &centres[k], max_shift, floor)
+                } else {
+                    scratch.best_shift_at_least(query, img, max_shift, floor)
+                }
+                .expect("sizes checked on entry");
                 done.push((k, (r, scratch.stats().windows - before)));
             }
             done
@@ -664,10 +712,15 @@ impl ViewMemory {
         &mut self,
         view: &GrayImage,
         pose: Option<[f64; 2]>,
+        any_heading: bool,
         access: Access,
     ) -> Result<(Option<(ShiftMatch, ViewId)>, MatchStats)> {
         self.check_size(view)?;
         self.query.prepare(view)?;
+        self.any_heading = any_heading;
+        if any_heading {
+            self.query_profiles.compute(view);
+        }
         self.generation = self.generation.wrapping_add(1);
         if self.generation == 0 {
             self.mark.fill(0);
@@ -816,8 +869,13 @@ impl ViewMemory {
         Ok(())
     }
 
-    fn match_impl(&mut self, view: &GrayImage, pose: Option<[f64; 2]>) -> Result<MatchResult> {
-        let (best, stats) = self.search(view, pose, Access::Keep)?;
+    fn match_impl(
+        &mut self,
+        view: &GrayImage,
+        pose: Option<[f64; 2]>,
+        any_heading: bool,
+    ) -> Result<MatchResult> {
+        let (best, stats) = self.search(view, pose, any_heading, Access::Keep)?;
         let threshold = self.cfg.match_threshold;
         let best_similarity = best.map(|(m, _)| m.score);
         Ok(match best {
@@ -1039,6 +1097,34 @@ pub(crate) mod tests {
             .match_view(&perturbed(&far, 9), [0.5, 0.0], true)
             .unwrap();
         assert_eq!((r.id, r.is_new, r.stats.global_search), (1, false, true));
+    }
+
+    /// A robot carried elsewhere was turned by an angle its odometry does not know: while
+    /// lost, a view is matched at any heading (round the coarse headings the profiles
+    /// propose), and the shift measures the turn; tracking, the same view beyond the
+    /// `±max_shift` search is no match.
+    #[test]
+    fn a_lost_view_is_matched_at_any_heading() {
+        let mut m = memory();
+        let a = noise(1);
+        m.match_view(&a, [0.0, 0.0], false).unwrap();
+        for i in 2..8u64 {
+            m.match_view(&noise(i), [3.0 * i as f64, 0.0], false)
+                .unwrap();
+        }
+        let max = m.config().max_shift as isize;
+        for turn in [max + 3, 16, -(max + 2), 13] {
+            let q = perturbed(&a, 5).rolled(turn);
+            let tracked = m.lookup(&q, Some([0.1, 0.0])).unwrap();
+            assert_eq!(tracked.id, None, "turn {turn}: {tracked:?}");
+            let n = m.len();
+            let r = m.match_view(&q, [40.0, 9.0], true).unwrap();
+            assert_eq!((r.id, r.is_new), (0, false), "turn {turn}: {r:?}");
+            let want = turn.rem_euclid(W as isize) as i32;
+            assert_eq!(r.shift.rem_euclid(W as i32), want, "turn {turn}: {r:?}");
+            assert!(r.shift.unsigned_abs() as usize <= W / 2);
+            assert_eq!(m.len(), n);
+        }
     }
 
     #[test]

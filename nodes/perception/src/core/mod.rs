@@ -11,6 +11,8 @@
 //!   ([`InMemoryViews`] here; on disk in [`crate::store`]).
 //! - [`index`]: [`GlobalIndex`], shift-invariant view descriptors and the bounded
 //!   candidate search of the matcher's global pass.
+//! - [`rotation`]: coarse headings between two panoramas, the shifts the matcher searches
+//!   round while the agent is lost (its heading may have changed by any angle).
 //! - [`sectors`]: per-heading free distances from a laser scan.
 //! - [`error`](mod@error): the error type, [`PerceptionError`].
 
@@ -19,6 +21,7 @@ pub mod gray;
 pub mod index;
 pub mod matcher;
 pub mod panorama;
+pub mod rotation;
 pub mod sectors;
 pub mod ssim;
 pub mod views;

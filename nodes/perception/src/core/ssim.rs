@@ -527,19 +527,48 @@ impl SsimScratch {
         max_shift: usize,
         floor: f64,
     ) -> Result<Option<ShiftMatch>> {
+        self.best_shift_near_at_least(a, b, &[0], max_shift, floor)
+    }
+
+    /// [`Self::best_shift_at_least`] round each of `centres` in turn: the shifts
+    /// `c + s` for `s` in the order 0, −1, +1, …, `±max_shift` (wrapped into
+    /// `[−W/2, W/2)`, each tried once). For a query facing any way: the centres are the
+    /// coarse headings [`crate::core::rotation`] proposes. With `centres = [0]` it is
+    /// `best_shift_at_least`, shift for shift.
+    pub fn best_shift_near_at_least(
+        &mut self,
+        a: &PreparedView,
+        b: &GrayImage,
+        centres: &[i32],
+        max_shift: usize,
+        floor: f64,
+    ) -> Result<Option<ShiftMatch>> {
         check_sizes(a.width, a.height, b.width(), b.height())?;
         if floor.is_nan() {
             return Err(PerceptionError::param("floor", floor, "must not be NaN"));
         }
         self.prepare_b(b);
+        let w = self.w as i32;
+        let wrap = |s: i32| {
+            let s = s.rem_euclid(w);
+            if s >= w - w / 2 { s - w } else { s }
+        };
+        let mut tried: Vec<i32> = Vec::new();
         let mut best: Option<ShiftMatch> = None;
-        for shift in shift_order(max_shift, self.w) {
-            let bar = best.map_or(floor, |b| b.score.max(floor));
-            if let Some(score) = self.eval_shift(a, shift, bar)
-                && score >= bar
-                && best.is_none_or(|b| score > b.score)
-            {
-                best = Some(ShiftMatch { score, shift });
+        for &c in centres {
+            for d in shift_order(max_shift, self.w) {
+                let shift = wrap(c + d);
+                if tried.contains(&shift) {
+                    continue;
+                }
+                tried.push(shift);
+                let bar = best.map_or(floor, |b| b.score.max(floor));
+                if let Some(score) = self.eval_shift(a, shift, bar)
+                    && score >= bar
+                    && best.is_none_or(|b| score > b.score)
+                {
+                    best = Some(ShiftMatch { score, shift });
+                }
             }
         }
         Ok(best)
