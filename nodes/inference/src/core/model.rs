@@ -913,11 +913,11 @@ impl Model {
                 || (self.poses[am as usize] - predicted).norm() > self.params.influence_radius
             {
                 // Re-anchored on a state the odometry does not reach: the robot is
-                // somewhere within its position model, and faces the way the match of
-                // this step's view measured (lost, perception searches a view at any
-                // heading: a robot carried elsewhere was turned too, by any angle). The
-                // frame turns by all of it, not by the tracking gain: the error is a jump,
-                // not a drift.
+                // somewhere within its position model, and faces the way the last view
+                // match of the lost episode measured (lost, perception searches a view at
+                // any heading: a robot carried elsewhere was turned too, by any angle).
+                // The frame turns by all of it, not by the tracking gain: the error is a
+                // jump, not a drift.
                 self.pose = self.poses[am as usize];
                 self.pose_var = self.sigma_p().powi(2);
                 // (Only with the heading correction on: with it off, perception keeps
