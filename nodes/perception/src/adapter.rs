@@ -517,6 +517,55 @@ mod tests {
         assert_eq!(node.views(), views);
     }
 
+    /// A lost agent's robot may have been turned by any angle: its views are searched at
+    /// any heading, and the match measures the turn however large; tracking, the same
+    /// view turned beyond the search's ±8 columns is a new one and measures nothing.
+    #[test]
+    fn a_lost_agent_s_view_is_matched_at_any_heading_and_measures_the_turn() {
+        let p = profile();
+        let odom = |yaw| Odom::new(StampChain::ingest(1, 1_000), 0.0, 0.0, yaw, 0.0, 0.0);
+        let s = scan(360, 3.0);
+        // Blocks of seeded noise: no period, so a turned view matches only at its turn.
+        let (h, _) = pano(512, 128, 11);
+        let px: Vec<u8> = (0..512 * 128 * 3)
+            .map(|i: u32| {
+                let (x, y) = (i / 3 % 512 / 8, i / 3 / 512 / 8);
+                let v = (x.wrapping_mul(2_654_435_761) ^ y.wrapping_mul(40_503)).rotate_right(13);
+                (v & 0xff) as u8
+            })
+            .collect();
+        let turn = 1.1;
+        let mut turned = h;
+        turned.heading = turn;
+        let column = std::f64::consts::TAU / f64::from(p.perception.panorama_width);
+        for lost in [false, true] {
+            let mut node = PerceptionNode::new(&p).unwrap();
+            node.on_belief(&Belief::default());
+            let first = node.on_panorama(&h, &px, &s, &odom(0.0), 2_000).unwrap();
+            assert!(first.is_new());
+            // The same picture, but the odometry's yaw is 1.1 rad off what it was.
+            let mut b = Belief::default();
+            if lost {
+                b.set_mode(Mode::Lost);
+            }
+            node.on_belief(&b);
+            let again = node
+                .on_panorama(&turned, &px, &s, &odom(turn), 2_000)
+                .unwrap();
+            if lost {
+                assert_eq!(again.observation_id, first.observation_id);
+                let e = again.heading_measurement().expect("a lost match measures");
+                assert!((e - turn).abs() <= column, "measured {e}, turn {turn}");
+            } else {
+                assert!(
+                    again.is_new(),
+                    "a 1.1 rad turn is beyond the tracking search"
+                );
+                assert_eq!(again.heading_measurement(), None);
+            }
+        }
+    }
+
     /// A match measures the heading error the odometry's yaw gathered since the view was
     /// stored (the column shift between them); a belief carrying that heading offset
     /// turns the next views and free distances back into the agent's frame, and places the
