@@ -303,10 +303,9 @@ impl PerceptionNode {
         let tracked = !lost
             && m.shift.unsigned_abs() < self.memory.config().max_shift as u32
             && stored_near(self.memory.pose(m.id));
-        let agent_lost = self.lost;
         // (Half a turn is kept just inside ±π, which the message checks after rounding
         // to f32.)
-        let heading_error = (!m.is_new && !m.located && (agent_lost || tracked)).then(|| {
+        let heading_error = (!m.is_new && !m.located && (self.lost || tracked)).then(|| {
             let half = std::f64::consts::PI - 1e-6;
             (f64::from(m.shift) * std::f64::consts::TAU / self.view.width() as f64)
                 .clamp(-half, half)

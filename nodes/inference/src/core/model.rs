@@ -864,9 +864,9 @@ impl Model {
         // the lidar to contradict).
         let scan_lost = self.scan_check.says_moved_elsewhere();
         let lost_now = lidar_lost || obs_lost || scan_lost;
-        self.odometry_refuted = scan_lost;
-        self.lost_heading = None;
         if lost_now {
+            self.odometry_refuted = scan_lost;
+            self.lost_heading = None;
             self.stats.times_lost += 1;
             self.lost = Some(LostState {
                 steps: 0,

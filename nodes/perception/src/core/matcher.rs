@@ -593,26 +593,22 @@ impl ViewMemory {
             .source
             .get(id, access)
             .map_err(|error| PerceptionError::ViewSource { id, error })?;
-        let r = if self.any_heading {
+        if self.any_heading {
             self.view_profiles.compute(img);
-            let mut centres = std::mem::take(&mut self.centres);
-            centres.resize_with(1, Vec::new);
+            self.centres
+                .resize_with(self.centres.len().max(1), Vec::new);
             self.query_profiles
-                .proposals(&self.view_profiles, PROPOSALS, &mut centres[0]);
-            let r = self.scratch.best_shift_near_at_least(
-                &self.query,
-                img,
-                &centres[0],
-                self.cfg.max_shift,
-                floor,
-            );
-            self.centres = centres;
-            r
-        } else {
-            self.scratch
-                .best_shift_at_least(&self.query, img, self.cfg.max_shift, floor)
+                .proposals(&self.view_profiles, PROPOSALS, &mut self.centres[0]);
         }
-        .expect("sizes checked on entry");
+        let centres: &[i32] = if self.any_heading {
+            &self.centres[0]
+        } else {
+            &[0]
+        };
+        let r = self
+            .scratch
+            .best_shift_near_at_least(&self.query, img, centres, self.cfg.max_shift, floor)
+            .expect("sizes checked on entry");
         Self::take(r, id, self.scratch.stats().windows - before, best, stats);
         Ok(())
     }
@@ -676,12 +672,10 @@ impl ViewMemory {
                 let k = next.fetch_add(1, Ordering::Relaxed);
                 let Some(img) = imgs.get(k) else { break };
                 let before = scratch.stats().windows;
-                let r = if any_heading {
-                    scratch.best_shift_near_at_least(query, img, &centres[k], max_shift, floor)
-                } else {
-                    scratch.best_shift_at_least(query, img, max_shift, floor)
-                }
-                .expect("sizes checked on entry");
+                let c: &[i32] = if any_heading { &centres[k] } else { &[0] };
+                let r = scratch
+                    .best_shift_near_at_least(query, img, c, max_shift, floor)
+                    .expect("sizes checked on entry");
                 done.push((k, (r, scratch.stats().windows - before)));
             }
             done
